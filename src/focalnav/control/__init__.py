@@ -1,0 +1,1 @@
+"""focalnav.control (filled in by later issues)."""

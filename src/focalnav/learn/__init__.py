@@ -1,0 +1,1 @@
+"""focalnav.learn (filled in by later issues)."""

@@ -1,0 +1,170 @@
+"""Motion-parallax erosion steps: Algorithm 1 of the proximity paper, per window of a grid.
+
+Program (A current frame, B previous frame):
+
+1. ``R_a = |A - B| > t`` (sub, abs, subtract IN(t), 1-bit ADC);
+2. for each window of the grid: ``R_b = R_a AND R_w`` (R_w a rectangle load), steps = 0;
+   while ``GlobalOr(R_b)``: ``R_c = NOT R_b``; ``R_d`` = OR of R_c's north and east neighbours
+   when steps is odd, of its south and west neighbours when even (outside the array counts
+   as 0 in R_b, so 1 in R_c); ``R_b = R_b AND NOT R_d``; steps += 1.
+3. The step count is the width of the widest motion edge in the window.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from focalnav.core.config import param, validate
+from focalnav.core.errors import InputError
+from focalnav.ppa import bits
+from focalnav.ppa.chip import PPA
+
+
+@dataclass(frozen=True)
+class ErosionConfig:
+    """Parameters of :func:`erosion_steps`."""
+
+    threshold: int = param(10, "threshold t on |current - previous| (LSB of the 0..127 image)", ge=-128, le=127)
+    grid_rows: int = param(1, "rows of the window grid (the proximity paper uses 2)", ge=1, le=64)
+    grid_cols: int = param(1, "columns of the window grid (the proximity paper uses 5)", ge=1, le=64)
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+
+def grid_windows(height: int, width: int, rows: int, cols: int) -> list[tuple[int, int, int, int]]:
+    """Cells of a rows x cols grid over an H x W array, row-major, as inclusive
+    (row0, col0, row1, col1); edges at round(i * H / rows)."""
+    if rows > height or cols > width:
+        raise InputError(f"a {rows} x {cols} grid does not fit a {height} x {width} array")
+    r_edges = [round(i * height / rows) for i in range(rows + 1)]
+    c_edges = [round(j * width / cols) for j in range(cols + 1)]
+    return [(r_edges[i], c_edges[j], r_edges[i + 1] - 1, c_edges[j + 1] - 1)
+            for i in range(rows) for j in range(cols)]
+
+
+def motion_mask(ppa: PPA, threshold: int, *, current: str = "A", previous: str = "B",
+                dst: str = "R5", tmp: str = "C") -> None:
+    """``dst = |current - previous| > threshold`` (Algorithm 1, line 7)."""
+    ppa.sub(tmp, current, previous)
+    ppa.abs(tmp, tmp)
+    ppa.set_in(threshold)
+    ppa.sub(tmp, tmp, "IN")
+    ppa.binarise(dst, tmp)
+
+
+def erosion_steps(ppa: PPA, config: ErosionConfig = ErosionConfig(), *, current: str = "A",
+                  previous: str = "B", tmp: str = "C",
+                  dregs: tuple[str, str, str, str] = ("R5", "R6", "R7", "R8")) -> np.ndarray:
+    """Erosion step count per grid window of the motion mask of two frames.
+
+    Returns
+    -------
+    steps : ndarray of shape (grid_rows, grid_cols) or (B, grid_rows, grid_cols), int64
+        Steps until the window's motion mask is eroded away (0 for no motion).
+    """
+    ra, rw_b, rc, rd = dregs
+    motion_mask(ppa, config.threshold, current=current, previous=previous, dst=ra, tmp=tmp)
+    windows = grid_windows(ppa.config.height, ppa.config.width, config.grid_rows, config.grid_cols)
+    n_chips = 1 if ppa.batch is None else ppa.batch
+    steps = np.zeros((n_chips, len(windows)), np.int64)
+    for k, (r0, c0, r1, c1) in enumerate(windows):
+        if ppa.fused_exact:
+            steps[:, k] = _window_steps_fused(ppa, ra, rw_b, rc, rd, (r0, c0, r1, c1))
+            continue
+        ppa.load_rect(rw_b, r0, c0, r1, c1)
+        ppa.AND(rw_b, ra, rw_b)
+        done = np.zeros(n_chips, bool)
+        count = 0
+        while True:
+            alive = np.atleast_1d(ppa.global_or(rw_b))
+            done |= ~alive
+            if done.all():
+                break
+            ppa.NOT(rc, rw_b)
+            dirs = ("north", "east") if count % 2 == 1 else ("south", "west")
+            ppa.dnews(rd, rc, dirs, boundary=True)
+            ppa.AND_NOT(rw_b, rw_b, rd)
+            count += 1
+            steps[~done, k] += 1
+    shape = (config.grid_rows, config.grid_cols)
+    return steps[0].reshape(shape) if ppa.batch is None else steps.reshape(n_chips, *shape)
+
+
+def _window_steps_fused(ppa: PPA, ra: str, rb: str, rc: str, rd: str,
+                        window: tuple[int, int, int, int]) -> np.ndarray:
+    """The window loop as array code on the window's bits only; same result and counts."""
+    r0, c0, r1, c1 = window
+    width = ppa.config.width
+    plane = bits.unpack(ppa.words[ra], width)[:, r0:r1 + 1, c0:c1 + 1]
+    sub = bits.pack(plane)
+    sub_w = c1 - c0 + 1
+    n_chips = plane.shape[0]
+    steps = np.zeros(n_chips, np.int64)
+    count = 0
+    last_c = None
+    while True:
+        alive = sub.reshape(n_chips, -1).any(axis=1)
+        if not alive.any():
+            break
+        steps[alive] += 1
+        comp = ~sub
+        comp[..., -1] &= bits.tail_mask(sub_w)
+        if count % 2 == 1:
+            d = bits.read_north(comp, sub_w, True) | bits.read_east(comp, sub_w, True)
+        else:
+            d = bits.read_south(comp, sub_w, True) | bits.read_west(comp, sub_w, True)
+        sub &= ~d
+        last_c = comp
+        count += 1
+    # registers as the program leaves them: rb empty (eroded), rc/rd from the last iteration
+    full = np.zeros((n_chips, ppa.config.height, width), bool)
+    ppa.store_digital_words(rb, bits.pack(full))
+    if last_c is not None:
+        ppa.store_digital_words(rc, _embed(ppa, bits.unpack(last_c, sub_w), window, fill=True))
+        ppa.store_digital_words(rd, _embed_window_dnews(ppa, rc, count - 1))
+    ppa.counter.add("set")
+    ppa.counter.add("digital", 1 + 2 * count)
+    ppa.counter.add("dnews", count)
+    ppa.counter.add("global_or", count + 1)
+    return steps
+
+
+def _embed(ppa: PPA, window_plane: np.ndarray, window: tuple[int, int, int, int], *,
+           fill: bool) -> np.ndarray:
+    r0, c0, r1, c1 = window
+    full = np.full((window_plane.shape[0], ppa.config.height, ppa.config.width), fill)
+    full[:, r0:r1 + 1, c0:c1 + 1] = window_plane
+    return bits.pack(full)
+
+
+def _embed_window_dnews(ppa: PPA, rc: str, last_count: int) -> np.ndarray:
+    dirs = ("north", "east") if last_count % 2 == 1 else ("south", "west")
+    width = ppa.config.width
+    words = ppa.words[rc]
+    out = bits.READERS[dirs[0]](words, width, True)
+    out |= bits.READERS[dirs[1]](words, width, True)
+    return out
+
+
+def erosion_steps_reference(current: np.ndarray, previous: np.ndarray,
+                            config: ErosionConfig = ErosionConfig()) -> np.ndarray:
+    """Independent reference with scipy.ndimage.binary_erosion: (grid_rows, grid_cols) steps."""
+    from scipy import ndimage
+
+    moving = np.abs(np.asarray(current, np.float32) - np.asarray(previous, np.float32)) - np.float32(config.threshold) > 0
+    h, w = moving.shape
+    # structures keep a pixel only if it and its (south, west) / (north, east) neighbours are set
+    even = np.array([[0, 0, 0], [1, 1, 0], [0, 1, 0]], bool)
+    odd = np.array([[0, 1, 0], [0, 1, 1], [0, 0, 0]], bool)
+    out = np.zeros(config.grid_rows * config.grid_cols, np.int64)
+    for k, (r0, c0, r1, c1) in enumerate(grid_windows(h, w, config.grid_rows, config.grid_cols)):
+        region = moving[r0:r1 + 1, c0:c1 + 1]
+        n = 0
+        while region.any():
+            region = ndimage.binary_erosion(region, structure=even if n % 2 == 0 else odd, border_value=0)
+            n += 1
+        out[k] = n
+    return out.reshape(config.grid_rows, config.grid_cols)

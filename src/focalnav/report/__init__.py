@@ -1,0 +1,1 @@
+"""focalnav.report (filled in by later issues)."""

@@ -1,0 +1,1 @@
+"""focalnav.systems (filled in by later issues)."""

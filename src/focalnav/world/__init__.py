@@ -1,0 +1,1 @@
+"""focalnav.world (filled in by later issues)."""
