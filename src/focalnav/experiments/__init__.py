@@ -1,0 +1,9 @@
+"""Experiments: one per paper table or figure, the registry, the runner and the results store.
+
+An experiment module builds an :class:`~focalnav.experiments.registry.Experiment` and calls
+:func:`~focalnav.experiments.registry.register` at import time. The modules listed in
+:data:`EXPERIMENT_MODULES` are imported the first time the registry is used.
+"""
+
+#: Modules that register experiments, imported (in this order) when the registry is first used.
+EXPERIMENT_MODULES: tuple[str, ...] = ()

@@ -1,0 +1,311 @@
+"""The main job: run registered experiments, store every trial as it finishes, draw figures.
+
+:func:`reproduce` is the library function behind ``focalnav reproduce``. The runner sits below
+the report layer, so it does not import it: the caller passes ``report_writer`` (the CLI passes
+:func:`focalnav.report.html.write_report`).
+"""
+
+from __future__ import annotations
+
+import time
+import traceback
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TextIO
+
+from focalnav import __version__
+from focalnav.core.errors import FocalnavError
+from focalnav.experiments import registry
+from focalnav.experiments.registry import PROFILES, Experiment, Trial
+from focalnav.experiments.store import STORE_NAME, ResultRow, ResultStore, utc_now
+
+#: Trial key under which a failure of an experiment's ``trials(profile)`` call is stored.
+TRIALS_FAILED_KEY = "(trials)"
+LOG_NAME = "log.txt"
+FIGURES_DIR = "figures"
+
+
+@dataclass(frozen=True)
+class Progress:
+    """A progress event: an experiment starts (``trial_index == 0``) or a trial finished.
+
+    Attributes
+    ----------
+    experiment_index, n_experiments : int
+        1-based position of the experiment in the run, and the number of experiments.
+    experiment_id : str
+    trial_index, n_trials : int
+        1-based position of the finished trial (0 when the experiment starts), and the
+        experiment's number of trials.
+    trial_key : str
+        Key of the finished trial ("" when the experiment starts).
+    status : str
+        ``"start"``, ``"ok"``, ``"failed"`` or ``"figures"``.
+    trial_s : float
+        Wall time of the trial, s (0 for other events).
+    elapsed_s : float
+        Wall time since the run started, s.
+    """
+
+    experiment_index: int
+    n_experiments: int
+    experiment_id: str
+    trial_index: int
+    n_trials: int
+    trial_key: str
+    status: str
+    trial_s: float
+    elapsed_s: float
+
+    def format(self) -> str:
+        """One line for a terminal, e.g. ``[1/2 ppa-kernels-v1] trial 3/12 ok edges/camera``."""
+        head = f"[{self.experiment_index}/{self.n_experiments} {self.experiment_id}]"
+        if self.status == "start":
+            body = f"starting, {self.n_trials} trials"
+        elif self.status == "figures":
+            body = "figures"
+        else:
+            body = (f"trial {self.trial_index}/{self.n_trials} {self.status}"
+                    f" {self.trial_key} ({self.trial_s:.2f} s)")
+        return f"{head} {body}  elapsed {self.elapsed_s:.1f} s"
+
+
+@dataclass(frozen=True)
+class RunSummary:
+    """What :func:`reproduce` did.
+
+    Attributes
+    ----------
+    out_dir, store_path, log_path : Path
+        The run folder, its ``results.sqlite`` and ``log.txt``.
+    report_path : Path or None
+        ``report.html`` where a report writer was given.
+    profile : str
+        ``"quick"`` or ``"full"``.
+    experiment_ids : tuple of str
+        Experiments run, in order.
+    n_trials, n_failed : int
+        Trials run, and how many of them raised (stored as failed).
+    failures : tuple of str
+        ``"experiment/trial: message"`` for each failed trial.
+    figure_errors : tuple of str
+        ``"experiment: message"`` for each figure function that raised.
+    elapsed_s : float
+        Wall time of the run, s.
+    """
+
+    out_dir: Path
+    store_path: Path
+    log_path: Path
+    report_path: Path | None
+    profile: str
+    experiment_ids: tuple[str, ...]
+    n_trials: int
+    n_failed: int
+    failures: tuple[str, ...]
+    figure_errors: tuple[str, ...]
+    elapsed_s: float
+
+    @property
+    def ok(self) -> bool:
+        """True when no trial and no figure failed."""
+        return self.n_failed == 0 and not self.figure_errors
+
+
+def _error_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def select_experiments(only: Sequence[str] | None) -> tuple[Experiment, ...]:
+    """The experiments ``only`` names (in that order, duplicates dropped), or all of them.
+
+    Raises
+    ------
+    FocalnavError
+        An unknown id, an empty selection, or no experiments registered.
+    """
+    if only is None:
+        exps = registry.all_experiments()
+        if not exps:
+            raise FocalnavError("no experiments are registered")
+        return exps
+    if isinstance(only, str):
+        only = [only]
+    ids = list(dict.fromkeys(only))
+    if not ids:
+        raise FocalnavError("no experiments selected")
+    return tuple(registry.get(i) for i in ids)
+
+
+class _Log:
+    def __init__(self, fh: TextIO) -> None:
+        self.fh = fh
+
+    def __call__(self, message: str) -> None:
+        for line in message.rstrip("\n").splitlines() or [""]:
+            self.fh.write(f"{utc_now()} {line}\n")
+        self.fh.flush()
+
+
+def reproduce(out_dir: str | Path, *, profile: str = "quick", only: Sequence[str] | None = None,
+              progress: Callable[[Progress], None] | None = None,
+              report_writer: Callable[[Path], Path] | None = None,
+              command: str | None = None) -> RunSummary:
+    """Run experiments and write a run folder.
+
+    Trials run one after another; each is stored in ``results.sqlite`` in one transaction as it
+    finishes, so an interrupted run (including ``KeyboardInterrupt``, which is re-raised) keeps
+    every finished trial. A trial that raises is stored as failed with its error message and the
+    run goes on. Then each experiment's figure function writes PNGs into
+    ``out_dir/figures/<experiment id>/``.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        Run folder; created if missing. Must not hold a ``results.sqlite`` already.
+    profile : {"quick", "full"}
+        Passed to each experiment's ``trials``.
+    only : sequence of str, optional
+        Experiment ids to run (in that order); all registered experiments by default.
+    progress : callable, optional
+        Called with a :class:`Progress` when an experiment starts and after each trial.
+    report_writer : callable, optional
+        ``report_writer(out_dir) -> Path``, called at the end to write ``report.html``.
+    command : str, optional
+        The command line to record in the store (default: a description of this call).
+
+    Returns
+    -------
+    RunSummary
+
+    Raises
+    ------
+    FocalnavError
+        Unknown profile or experiment id, or ``out_dir`` already holds results.
+    """
+    if profile not in PROFILES:
+        raise FocalnavError(f"unknown profile {profile!r} (known: {', '.join(PROFILES)})")
+    experiments = select_experiments(only)
+    out = Path(out_dir)
+    store_path = out / STORE_NAME
+    if store_path.exists():
+        raise FocalnavError(f"{out} already holds results ({STORE_NAME}); refusing to overwrite"
+                            " them — choose another --out folder")
+    out.mkdir(parents=True, exist_ok=True)
+    if command is None:
+        command = f"reproduce(profile={profile!r}, only={only!r})"
+    t_run = time.perf_counter()
+    store = ResultStore.create(store_path)
+    failures: list[str] = []
+    figure_errors: list[str] = []
+    n_trials = 0
+    log_path = out / LOG_NAME
+    with store, open(log_path, "a", encoding="utf-8") as log_fh:
+        log = _Log(log_fh)
+        store.begin_run(focalnav_version=__version__, profile=profile, command=command)
+        log(f"focalnav {__version__}: {command}")
+        log(f"profile {profile}; experiments: {', '.join(e.id for e in experiments)}")
+        status = "aborted"
+        try:
+            for i, exp in enumerate(experiments, start=1):
+                n_trials += _run_experiment(exp, i, len(experiments), profile, out, store, log,
+                                            progress, t_run, failures, figure_errors)
+            status = "finished"
+        except KeyboardInterrupt:
+            status = "interrupted"
+            log("interrupted; every finished trial is kept in the store")
+            raise
+        except BaseException as exc:
+            log(f"run aborted: {_error_line(exc)}")
+            raise
+        finally:
+            try:
+                store.end_run(status)
+            except FocalnavError as exc:  # pragma: no cover - store unwritable at the end
+                log(f"could not record the end of the run: {exc}")
+        elapsed = time.perf_counter() - t_run
+        log(f"done in {elapsed:.1f} s: {n_trials} trials, {len(failures)} failed,"
+            f" {len(figure_errors)} figure errors")
+    report_path = report_writer(out) if report_writer is not None else None
+    return RunSummary(out, store_path, log_path, report_path, profile,
+                      tuple(e.id for e in experiments), n_trials, len(failures),
+                      tuple(failures), tuple(figure_errors), elapsed)
+
+
+def _run_experiment(exp: Experiment, index: int, n_exp: int, profile: str, out: Path,
+                    store: ResultStore, log: _Log, progress: Callable[[Progress], None] | None,
+                    t_run: float, failures: list[str], figure_errors: list[str]) -> int:
+    """Run one experiment's trials and figures; returns the number of trials run."""
+    def emit(j: int, n: int, key: str, status: str, trial_s: float = 0.0) -> None:
+        if progress is not None:
+            progress(Progress(index, n_exp, exp.id, j, n, key, status, trial_s,
+                              time.perf_counter() - t_run))
+
+    try:
+        trials = registry.check_trials(exp, exp.trials(profile))
+    except Exception as exc:
+        store.add_experiment(exp, 0)
+        msg = _error_line(exc)
+        store.record_failure(exp.id, Trial(TRIALS_FAILED_KEY, {}, 0), msg, elapsed_s=0.0)
+        failures.append(f"{exp.id}/{TRIALS_FAILED_KEY}: {msg}")
+        log(f"{exp.id}: trials({profile!r}) failed: {msg}\n{traceback.format_exc()}")
+        emit(1, 1, TRIALS_FAILED_KEY, "failed")
+        return 1
+    store.add_experiment(exp, len(trials))
+    log(f"{exp.id}: {exp.title} — {len(trials)} trials")
+    emit(0, len(trials), "", "start")
+    for j, trial in enumerate(trials, start=1):
+        t0 = time.perf_counter()
+        try:
+            metrics = registry.check_metrics(exp, trial, exp.run_trial(trial))
+        except Exception as exc:
+            dt = time.perf_counter() - t0
+            msg = _error_line(exc)
+            store.record_failure(exp.id, trial, msg, elapsed_s=dt)
+            failures.append(f"{exp.id}/{trial.key}: {msg}")
+            log(f"{exp.id}/{trial.key}: FAILED after {dt:.3f} s: {msg}\n"
+                f"{traceback.format_exc()}")
+            emit(j, len(trials), trial.key, "failed", dt)
+            continue
+        dt = time.perf_counter() - t0
+        store.record_trial(exp.id, trial, metrics, elapsed_s=dt)
+        log(f"{exp.id}/{trial.key}: ok in {dt:.3f} s, {len(metrics)} metrics")
+        emit(j, len(trials), trial.key, "ok", dt)
+    if exp.figures is not None:
+        rows = store.rows(exp.id)
+        if rows:
+            _draw_figures(exp, rows, out, store, log, figure_errors)
+            emit(len(trials), len(trials), "", "figures")
+        else:
+            log(f"{exp.id}: no results, no figures")
+    return len(trials)
+
+
+def _draw_figures(exp: Experiment, rows: Sequence[ResultRow], out: Path, store: ResultStore,
+                  log: _Log, figure_errors: list[str]) -> None:
+    assert exp.figures is not None
+    fig_dir = out / FIGURES_DIR / exp.id
+    try:
+        fig_dir.mkdir(parents=True, exist_ok=True)
+        paths = list(exp.figures(rows, fig_dir))
+        rel: list[str] = []
+        root = out.resolve()
+        for p in paths:
+            p = Path(p).resolve()
+            if not p.is_file():
+                raise FocalnavError(f"figure function returned {p}, which is not a file")
+            try:
+                rel.append(p.relative_to(root).as_posix())
+            except ValueError:
+                raise FocalnavError(
+                    f"figure {p} is outside the run folder {root}") from None
+    except Exception as exc:
+        msg = _error_line(exc)
+        store.record_figures(exp.id, [], msg)
+        figure_errors.append(f"{exp.id}: {msg}")
+        log(f"{exp.id}: figures FAILED: {msg}\n{traceback.format_exc()}")
+        return
+    store.record_figures(exp.id, rel)
+    log(f"{exp.id}: {len(rel)} figures: {', '.join(rel)}")

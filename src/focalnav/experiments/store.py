@@ -1,0 +1,429 @@
+"""The results store: one SQLite file (``results.sqlite``) per run folder.
+
+Tables
+------
+``meta``
+    ``key -> value`` text pairs; ``format = focalnav-results`` marks a focalnav store and
+    ``schema_version`` its layout.
+``runs``
+    One row per invocation that wrote to the store: focalnav version, profile, command,
+    start/finish time (UTC, ISO 8601) and status (``running``, ``finished``, ``interrupted``).
+``experiments``
+    Title, summary, paper and departures of every experiment the run started, so that a
+    report can be rebuilt from the store alone.
+``trials``
+    One row per finished trial: status ``ok`` or ``failed`` (with the error message), seed,
+    params (JSON), elapsed seconds and finish time.
+``results``
+    One row per (experiment, trial, metric): value, unit, paper value, note, seed, params
+    (JSON), elapsed seconds of the trial and its finish time.
+``figures``
+    Figure files (relative to the run folder) or the error a figure function raised.
+
+Every trial is written in one transaction when it finishes, so an interrupted run keeps every
+finished trial and never holds part of one. Rows are never updated or deleted.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sqlite3
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from focalnav.core.errors import FocalnavError
+from focalnav.experiments.registry import Experiment, Metric, Trial
+
+#: Name of the store file inside a run folder.
+STORE_NAME = "results.sqlite"
+FORMAT = "focalnav-results"
+SCHEMA_VERSION = 1
+
+_SCHEMA = """
+CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE runs (
+    run_id INTEGER PRIMARY KEY,
+    focalnav_version TEXT NOT NULL,
+    profile TEXT NOT NULL,
+    command TEXT NOT NULL,
+    started TEXT NOT NULL,
+    finished TEXT,
+    status TEXT NOT NULL
+);
+CREATE TABLE experiments (
+    experiment_id TEXT PRIMARY KEY,
+    position INTEGER NOT NULL,
+    title TEXT NOT NULL,
+    summary TEXT NOT NULL,
+    paper TEXT,
+    departures TEXT NOT NULL,
+    n_trials INTEGER NOT NULL
+);
+CREATE TABLE trials (
+    experiment_id TEXT NOT NULL,
+    trial_key TEXT NOT NULL,
+    run_id INTEGER NOT NULL,
+    status TEXT NOT NULL CHECK (status IN ('ok', 'failed')),
+    error TEXT,
+    seed INTEGER NOT NULL,
+    params TEXT NOT NULL,
+    elapsed_s REAL NOT NULL,
+    finished TEXT NOT NULL,
+    PRIMARY KEY (experiment_id, trial_key)
+);
+CREATE TABLE results (
+    experiment_id TEXT NOT NULL,
+    trial_key TEXT NOT NULL,
+    metric TEXT NOT NULL,
+    value REAL,
+    unit TEXT NOT NULL,
+    paper REAL,
+    note TEXT NOT NULL,
+    seed INTEGER NOT NULL,
+    params TEXT NOT NULL,
+    elapsed_s REAL NOT NULL,
+    timestamp TEXT NOT NULL,
+    PRIMARY KEY (experiment_id, trial_key, metric)
+);
+CREATE TABLE figures (
+    experiment_id TEXT NOT NULL,
+    position INTEGER NOT NULL,
+    path TEXT,
+    error TEXT
+);
+"""
+
+
+def utc_now() -> str:
+    """Current UTC time as ISO 8601 text with seconds, e.g. ``2025-01-31T12:00:00Z``."""
+    return datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+@dataclass(frozen=True)
+class ResultRow:
+    """One stored metric of one trial.
+
+    Attributes
+    ----------
+    experiment_id, trial_key, metric : str
+        What the row is.
+    value : float
+        Our value in ``unit`` (NaN where the trial reported NaN).
+    unit : str
+        Unit of ``value`` and ``paper``.
+    paper : float or None
+        The paper's value, if it gives one.
+    note : str
+        Free text from the metric.
+    seed : int
+        The trial's seed.
+    params : Mapping[str, Any]
+        The trial's parameters (decoded from JSON).
+    elapsed_s : float
+        Wall time of the whole trial, s.
+    timestamp : str
+        When the trial finished (UTC, ISO 8601).
+    """
+
+    experiment_id: str
+    trial_key: str
+    metric: str
+    value: float
+    unit: str
+    paper: float | None
+    note: str
+    seed: int
+    params: Mapping[str, Any]
+    elapsed_s: float
+    timestamp: str
+
+    @property
+    def gap(self) -> float | None:
+        """``value - paper`` where the paper gives a value, else None."""
+        return None if self.paper is None else self.value - self.paper
+
+
+@dataclass(frozen=True)
+class TrialRecord:
+    """One finished trial as stored (status ``"ok"`` or ``"failed"``)."""
+
+    experiment_id: str
+    trial_key: str
+    status: str
+    error: str | None
+    seed: int
+    params: Mapping[str, Any]
+    elapsed_s: float
+    finished: str
+
+
+@dataclass(frozen=True)
+class ExperimentRecord:
+    """An experiment's description as stored when the run started it."""
+
+    experiment_id: str
+    title: str
+    summary: str
+    paper: str | None
+    departures: tuple[str, ...]
+    n_trials: int
+
+
+@dataclass(frozen=True)
+class FigureRecord:
+    """A figure file (``path``, relative to the run folder) or a figure error."""
+
+    experiment_id: str
+    path: str | None
+    error: str | None
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """One invocation that wrote to the store."""
+
+    run_id: int
+    focalnav_version: str
+    profile: str
+    command: str
+    started: str
+    finished: str | None
+    status: str
+
+
+def _params_json(params: Mapping[str, Any]) -> str:
+    return json.dumps(dict(params), sort_keys=True, allow_nan=False)
+
+
+class ResultStore:
+    """A focalnav results store. Make one with :meth:`create` or :meth:`open`.
+
+    The store is used as a context manager or closed with :meth:`close`.
+    """
+
+    def __init__(self, conn: sqlite3.Connection, path: Path, *, readonly: bool) -> None:
+        self._conn = conn
+        self.path = path
+        self.readonly = readonly
+        self.run_id: int | None = None
+
+    # -- opening ---------------------------------------------------------------------------
+    @classmethod
+    def create(cls, path: str | Path) -> ResultStore:
+        """Create a new, empty store at ``path``.
+
+        Raises
+        ------
+        FocalnavError
+            ``path`` already exists (results are never overwritten).
+        """
+        path = Path(path)
+        if path.exists():
+            raise FocalnavError(f"{path} already exists; refusing to overwrite stored results")
+        try:
+            # 'x' would be ideal; sqlite has no exclusive create, so claim the name first
+            with open(path, "xb"):
+                pass
+        except FileExistsError:
+            raise FocalnavError(
+                f"{path} already exists; refusing to overwrite stored results") from None
+        conn = sqlite3.connect(path, isolation_level=None)
+        try:
+            conn.executescript("BEGIN;" + _SCHEMA + "COMMIT;")
+            conn.executemany("INSERT INTO meta VALUES (?, ?)",
+                             [("format", FORMAT), ("schema_version", str(SCHEMA_VERSION))])
+        except BaseException:
+            conn.close()
+            raise
+        return cls(conn, path, readonly=False)
+
+    @classmethod
+    def open(cls, path: str | Path, *, readonly: bool = True) -> ResultStore:
+        """Open an existing store.
+
+        Raises
+        ------
+        FocalnavError
+            The file is missing, not a focalnav store, of an unknown schema version, or corrupt.
+        """
+        path = Path(path)
+        if not path.is_file():
+            raise FocalnavError(f"{path}: no results store here (file not found)")
+        mode = "ro" if readonly else "rw"
+        try:
+            conn = sqlite3.connect(f"{path.resolve().as_uri()}?mode={mode}", uri=True,
+                                   isolation_level=None)
+        except sqlite3.Error as exc:
+            raise FocalnavError(f"{path}: cannot open results store ({exc})") from None
+        try:
+            rows = dict(conn.execute("SELECT key, value FROM meta").fetchall())
+            conn.execute("PRAGMA quick_check").fetchall()
+        except sqlite3.DatabaseError as exc:
+            conn.close()
+            raise FocalnavError(
+                f"{path}: not a focalnav results store or corrupt ({exc})") from None
+        if rows.get("format") != FORMAT:
+            conn.close()
+            raise FocalnavError(f"{path}: not a focalnav results store")
+        if rows.get("schema_version") != str(SCHEMA_VERSION):
+            conn.close()
+            raise FocalnavError(
+                f"{path}: results store schema version {rows.get('schema_version')} is not"
+                f" supported (this focalnav reads version {SCHEMA_VERSION})")
+        return cls(conn, path, readonly=readonly)
+
+    def close(self) -> None:
+        self._conn.close()
+
+    def __enter__(self) -> ResultStore:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- writing ---------------------------------------------------------------------------
+    def _write(self, sql_rows: Sequence[tuple[str, Sequence[Sequence[Any]]]]) -> None:
+        """Run the statements in one transaction (all or nothing)."""
+        if self.readonly:
+            raise FocalnavError(f"{self.path}: store is open read-only")
+        conn = self._conn
+        try:
+            conn.execute("BEGIN IMMEDIATE")
+            try:
+                for sql, rows in sql_rows:
+                    conn.executemany(sql, rows)
+            except BaseException:
+                conn.execute("ROLLBACK")
+                raise
+            conn.execute("COMMIT")
+        except sqlite3.IntegrityError as exc:
+            raise FocalnavError(f"{self.path}: refusing to overwrite stored results ({exc})") \
+                from None
+        except sqlite3.Error as exc:
+            raise FocalnavError(f"{self.path}: cannot write results ({exc})") from None
+
+    def begin_run(self, *, focalnav_version: str, profile: str, command: str) -> int:
+        """Record the start of a run; returns its id (also kept as :attr:`run_id`)."""
+        self._write([("INSERT INTO runs (focalnav_version, profile, command, started, status)"
+                      " VALUES (?, ?, ?, ?, 'running')",
+                      [(focalnav_version, profile, command, utc_now())])])
+        self.run_id = int(self._query("SELECT MAX(run_id) FROM runs")[0][0])
+        return self.run_id
+
+    def end_run(self, status: str) -> None:
+        """Record the end of the current run with ``status`` (``finished``/``interrupted``)."""
+        if self.run_id is None:
+            raise FocalnavError("end_run() without begin_run()")
+        self._write([("UPDATE runs SET finished = ?, status = ? WHERE run_id = ?",
+                      [(utc_now(), status, self.run_id)])])
+
+    def add_experiment(self, exp: Experiment, n_trials: int) -> None:
+        """Record an experiment's description (once per store)."""
+        pos = self._conn.execute("SELECT COUNT(*) FROM experiments").fetchone()[0]
+        self._write([("INSERT INTO experiments VALUES (?, ?, ?, ?, ?, ?, ?)",
+                      [(exp.id, pos, exp.title, exp.summary, exp.paper,
+                        json.dumps(list(exp.departures)), n_trials)])])
+
+    def record_trial(self, experiment_id: str, trial: Trial, metrics: Sequence[Metric], *,
+                     elapsed_s: float) -> None:
+        """Store a finished trial and all its metrics in one transaction."""
+        params = _params_json(trial.params)
+        now = utc_now()
+        rows = [(experiment_id, trial.key, m.name,
+                 None if math.isnan(m.value) else float(m.value), m.unit,
+                 None if m.paper is None else float(m.paper), m.note, trial.seed, params,
+                 float(elapsed_s), now) for m in metrics]
+        self._write([
+            ("INSERT INTO trials VALUES (?, ?, ?, 'ok', NULL, ?, ?, ?, ?)",
+             [(experiment_id, trial.key, self.run_id or 0, trial.seed, params,
+               float(elapsed_s), now)]),
+            ("INSERT INTO results VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)", rows),
+        ])
+
+    def record_failure(self, experiment_id: str, trial: Trial, error: str, *,
+                       elapsed_s: float) -> None:
+        """Store a trial that raised, with its error message (and no metrics)."""
+        try:
+            params = _params_json(trial.params)
+        except (TypeError, ValueError):
+            params = "{}"
+        self._write([("INSERT INTO trials VALUES (?, ?, ?, 'failed', ?, ?, ?, ?, ?)",
+                      [(experiment_id, trial.key, self.run_id or 0, error, int(trial.seed),
+                        params, float(elapsed_s), utc_now())])])
+
+    def record_figures(self, experiment_id: str, paths: Sequence[str],
+                       error: str | None = None) -> None:
+        """Store an experiment's figure paths (relative to the run folder) or its figure error."""
+        start = self._conn.execute("SELECT COUNT(*) FROM figures WHERE experiment_id = ?",
+                                   (experiment_id,)).fetchone()[0]
+        rows: list[tuple[Any, ...]] = [(experiment_id, start + i, p, None)
+                                       for i, p in enumerate(paths)]
+        if error is not None:
+            rows.append((experiment_id, start + len(rows), None, error))
+        self._write([("INSERT INTO figures VALUES (?, ?, ?, ?)", rows)])
+
+    # -- reading ---------------------------------------------------------------------------
+    def _query(self, sql: str, args: Sequence[Any] = ()) -> list[tuple[Any, ...]]:
+        try:
+            return self._conn.execute(sql, args).fetchall()
+        except sqlite3.DatabaseError as exc:
+            raise FocalnavError(f"{self.path}: cannot read results ({exc})") from None
+
+    def rows(self, experiment_id: str | None = None) -> tuple[ResultRow, ...]:
+        """Stored metric rows, in the order they were written (optionally of one experiment)."""
+        sql = ("SELECT experiment_id, trial_key, metric, value, unit, paper, note, seed, params,"
+               " elapsed_s, timestamp FROM results")
+        args: tuple[Any, ...] = ()
+        if experiment_id is not None:
+            sql += " WHERE experiment_id = ?"
+            args = (experiment_id,)
+        return tuple(
+            ResultRow(e, k, m, math.nan if v is None else float(v), u, p, n, int(s),
+                      json.loads(pj), float(el), ts)
+            for e, k, m, v, u, p, n, s, pj, el, ts in self._query(sql + " ORDER BY rowid", args))
+
+    def iter_trials(self, experiment_id: str | None = None) -> Iterator[TrialRecord]:
+        sql = ("SELECT experiment_id, trial_key, status, error, seed, params, elapsed_s, finished"
+               " FROM trials")
+        args: tuple[Any, ...] = ()
+        if experiment_id is not None:
+            sql += " WHERE experiment_id = ?"
+            args = (experiment_id,)
+        for e, k, st, err, s, pj, el, fin in self._query(sql + " ORDER BY rowid", args):
+            yield TrialRecord(e, k, st, err, int(s), json.loads(pj), float(el), fin)
+
+    def finished_trial_keys(self, experiment_id: str, *, include_failed: bool = False
+                            ) -> frozenset[str]:
+        """Keys of the trials of ``experiment_id`` already stored (``ok`` ones only by default).
+
+        A resumed run skips these and runs the rest.
+        """
+        sql = "SELECT trial_key FROM trials WHERE experiment_id = ?"
+        if not include_failed:
+            sql += " AND status = 'ok'"
+        return frozenset(r[0] for r in self._query(sql, (experiment_id,)))
+
+    def failed_trials(self, experiment_id: str | None = None) -> tuple[TrialRecord, ...]:
+        return tuple(t for t in self.iter_trials(experiment_id) if t.status == "failed")
+
+    def experiments(self) -> tuple[ExperimentRecord, ...]:
+        """Experiments the store holds, in the order the run started them."""
+        return tuple(
+            ExperimentRecord(e, t, s, p, tuple(json.loads(d)), int(n))
+            for e, t, s, p, d, n in self._query(
+                "SELECT experiment_id, title, summary, paper, departures, n_trials"
+                " FROM experiments ORDER BY position"))
+
+    def figures(self, experiment_id: str) -> tuple[FigureRecord, ...]:
+        return tuple(FigureRecord(experiment_id, p, err) for p, err in self._query(
+            "SELECT path, error FROM figures WHERE experiment_id = ? ORDER BY position",
+            (experiment_id,)))
+
+    def runs(self) -> tuple[RunRecord, ...]:
+        return tuple(RunRecord(int(r), v, p, c, s, f, st) for r, v, p, c, s, f, st in self._query(
+            "SELECT run_id, focalnav_version, profile, command, started, finished, status"
+            " FROM runs ORDER BY run_id"))
