@@ -1,0 +1,235 @@
+"""A self-contained HTML report of a run folder, built from its ``results.sqlite`` alone.
+
+For each experiment the report shows its title, id, paper and summary; a table of every metric
+with our value next to the paper's (and the gap ``ours - paper``, absolute and relative, where
+the paper gives a value); the list of departures from the paper; the figures (embedded as
+base64 PNG, so the file can be mailed on its own); and any failed trials with their errors.
+Plain HTML and CSS, no JavaScript.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import math
+import os
+import secrets
+from collections.abc import Sequence
+from pathlib import Path
+
+from focalnav.core.errors import FocalnavError
+from focalnav.experiments.store import (
+    STORE_NAME,
+    ExperimentRecord,
+    FigureRecord,
+    ResultRow,
+    ResultStore,
+    TrialRecord,
+)
+
+#: Name of the report file inside a run folder.
+REPORT_NAME = "report.html"
+
+_MIME = {".png": "image/png", ".jpg": "image/jpeg", ".jpeg": "image/jpeg",
+         ".svg": "image/svg+xml", ".gif": "image/gif"}
+
+_CSS = """
+body { font-family: system-ui, -apple-system, "Segoe UI", Roboto, sans-serif; margin: 2em auto;
+       max-width: 72em; padding: 0 1em; color: #222; line-height: 1.45; }
+h1 { border-bottom: 2px solid #444; padding-bottom: .2em; }
+h2 { margin-top: 2.2em; border-bottom: 1px solid #bbb; padding-bottom: .15em; }
+code { background: #f2f2f2; padding: 0 .25em; border-radius: 3px; }
+table { border-collapse: collapse; margin: .8em 0; font-size: 0.92em; }
+th, td { border: 1px solid #ccc; padding: .25em .6em; text-align: left; vertical-align: top; }
+th { background: #eee; }
+td.num { text-align: right; font-variant-numeric: tabular-nums; white-space: nowrap; }
+td.params { color: #666; font-size: 0.85em; }
+.failed { color: #a00; font-weight: 600; }
+.ok { color: #070; }
+.muted { color: #777; }
+figure { margin: 1em 0; }
+figure img { max-width: 100%; border: 1px solid #ddd; }
+figcaption { color: #555; font-size: 0.85em; }
+ul.departures li { margin-bottom: .3em; }
+"""
+
+
+def _e(text: object) -> str:
+    return html.escape(str(text), quote=True)
+
+
+def format_value(value: float | None) -> str:
+    """Text for a number in the report: integers in full, others to 4 significant digits."""
+    if value is None:
+        return ""
+    if math.isnan(value):
+        return "n/a"
+    if float(value).is_integer() and abs(value) < 1e12:
+        return str(int(value))
+    return f"{value:.4g}"
+
+
+def format_gap(row: ResultRow) -> str:
+    """``ours - paper`` and, where the paper's value is not 0, the gap relative to it."""
+    gap = row.gap
+    if gap is None or math.isnan(gap):
+        return ""
+    text = ("+" if gap > 0 else "") + format_value(gap)
+    if row.paper:
+        text += f" ({100.0 * gap / abs(row.paper):+.1f}%)"
+    return text
+
+
+def _params_text(params: object) -> str:
+    return json.dumps(params, sort_keys=True, separators=(", ", ": "))
+
+
+def _metrics_table(rows: Sequence[ResultRow]) -> str:
+    if not rows:
+        return '<p class="muted">No results stored.</p>'
+    out = ["<table class=\"metrics\"><thead><tr><th>trial</th><th>metric</th><th>ours</th>"
+           "<th>paper</th><th>gap (ours &minus; paper)</th><th>unit</th><th>note</th>"
+           "<th>seed</th><th>params</th></tr></thead><tbody>"]
+    for r in rows:
+        out.append(
+            f"<tr><td><code>{_e(r.trial_key)}</code></td><td>{_e(r.metric)}</td>"
+            f"<td class=\"num\">{_e(format_value(r.value))}</td>"
+            f"<td class=\"num\">{_e(format_value(r.paper))}</td>"
+            f"<td class=\"num\">{_e(format_gap(r))}</td><td>{_e(r.unit)}</td>"
+            f"<td>{_e(r.note)}</td><td class=\"num\">{r.seed}</td>"
+            f"<td class=\"params\">{_e(_params_text(r.params))}</td></tr>")
+    out.append("</tbody></table>")
+    return "".join(out)
+
+
+def _figure_html(run_dir: Path, fig: FigureRecord) -> str:
+    if fig.error is not None:
+        return f'<p class="failed">Figure function failed: {_e(fig.error)}</p>'
+    assert fig.path is not None
+    path = run_dir / fig.path
+    mime = _MIME.get(path.suffix.lower())
+    try:
+        data = path.read_bytes()
+    except OSError:
+        return f'<p class="failed">Figure file missing: <code>{_e(fig.path)}</code></p>'
+    if mime is None:
+        return f'<p>Figure <code>{_e(fig.path)}</code> (not an image type the report embeds)</p>'
+    b64 = base64.b64encode(data).decode("ascii")
+    return (f'<figure><img src="data:{mime};base64,{b64}" alt="{_e(fig.path)}">'
+            f"<figcaption>{_e(fig.path)}</figcaption></figure>")
+
+
+def _failed_table(failed: Sequence[TrialRecord]) -> str:
+    out = ['<h3 class="failed">Failed trials</h3><table><thead><tr><th>trial</th><th>error</th>'
+           "<th>seed</th><th>params</th></tr></thead><tbody>"]
+    for t in failed:
+        out.append(f"<tr><td><code>{_e(t.trial_key)}</code></td><td class=\"failed\">"
+                   f"{_e(t.error or '')}</td><td class=\"num\">{t.seed}</td>"
+                   f"<td class=\"params\">{_e(_params_text(t.params))}</td></tr>")
+    out.append("</tbody></table>")
+    return "".join(out)
+
+
+def _experiment_section(run_dir: Path, store: ResultStore, exp: ExperimentRecord) -> str:
+    rows = store.rows(exp.experiment_id)
+    trials = list(store.iter_trials(exp.experiment_id))
+    failed = [t for t in trials if t.status == "failed"]
+    n_ok = len(trials) - len(failed)
+    parts = [f'<section id="{_e(exp.experiment_id)}">',
+             f"<h2>{_e(exp.title)}</h2>",
+             f"<p><code>{_e(exp.experiment_id)}</code>"
+             + (f" &middot; paper: <code>{_e(exp.paper)}</code>" if exp.paper else "")
+             + f" &middot; trials: {n_ok} ok"
+             + (f', <span class="failed">{len(failed)} failed</span>' if failed else "")
+             + (f" of {exp.n_trials}" if exp.n_trials != len(trials) else "")
+             + "</p>",
+             f"<p>{_e(exp.summary)}</p>",
+             "<h3>Results</h3>", _metrics_table(rows)]
+    parts.append("<h3>Departures from the paper</h3>")
+    if exp.departures:
+        parts.append('<ul class="departures">'
+                     + "".join(f"<li>{_e(d)}</li>" for d in exp.departures) + "</ul>")
+    else:
+        parts.append('<p class="muted">None listed.</p>')
+    figures = store.figures(exp.experiment_id)
+    if figures:
+        parts.append("<h3>Figures</h3>")
+        parts.extend(_figure_html(run_dir, f) for f in figures)
+    if failed:
+        parts.append(_failed_table(failed))
+    parts.append("</section>")
+    return "\n".join(parts)
+
+
+def render_report(run_dir: str | Path) -> str:
+    """The report's HTML text for the run folder ``run_dir`` (see :func:`write_report`)."""
+    run_dir = Path(run_dir)
+    store_path = run_dir / STORE_NAME
+    if not store_path.is_file():
+        raise FocalnavError(f"{run_dir}: not a run folder (no {STORE_NAME})")
+    with ResultStore.open(store_path, readonly=True) as store:
+        runs = store.runs()
+        exps = store.experiments()
+        body = [f"<h1>focalnav run report</h1><p class=\"muted\">{_e(run_dir.resolve())}</p>"]
+        if runs:
+            body.append("<table><thead><tr><th>run</th><th>focalnav</th><th>profile</th>"
+                        "<th>command</th><th>started (UTC)</th><th>finished (UTC)</th>"
+                        "<th>status</th></tr></thead><tbody>")
+            for r in runs:
+                cls = "ok" if r.status == "finished" else "failed"
+                body.append(f"<tr><td class=\"num\">{r.run_id}</td><td>{_e(r.focalnav_version)}"
+                            f"</td><td>{_e(r.profile)}</td><td><code>{_e(r.command)}</code></td>"
+                            f"<td>{_e(r.started)}</td><td>{_e(r.finished or '')}</td>"
+                            f"<td class=\"{cls}\">{_e(r.status)}</td></tr>")
+            body.append("</tbody></table>")
+        if exps:
+            body.append("<h3>Experiments</h3><table><thead><tr><th>id</th><th>title</th>"
+                        "<th>trials ok</th><th>failed</th></tr></thead><tbody>")
+            for exp in exps:
+                trials = list(store.iter_trials(exp.experiment_id))
+                n_failed = sum(t.status == "failed" for t in trials)
+                body.append(
+                    f"<tr><td><a href=\"#{_e(exp.experiment_id)}\"><code>"
+                    f"{_e(exp.experiment_id)}</code></a></td><td>{_e(exp.title)}</td>"
+                    f"<td class=\"num\">{len(trials) - n_failed}</td>"
+                    f"<td class=\"num{' failed' if n_failed else ''}\">{n_failed}</td></tr>")
+            body.append("</tbody></table>")
+        else:
+            body.append('<p class="muted">The store holds no experiments.</p>')
+        body.extend(_experiment_section(run_dir, store, exp) for exp in exps)
+    return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+            "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">"
+            f"<title>focalnav report — {_e(run_dir.name)}</title><style>{_CSS}</style></head>"
+            "<body>\n" + "\n".join(body) + "\n</body></html>\n")
+
+
+def write_report(run_dir: str | Path) -> Path:
+    """Build ``report.html`` in ``run_dir`` from its ``results.sqlite`` (written atomically).
+
+    Parameters
+    ----------
+    run_dir : str or Path
+        A run folder written by :func:`focalnav.experiments.runner.reproduce`.
+
+    Returns
+    -------
+    path : Path
+        ``run_dir / "report.html"``.
+
+    Raises
+    ------
+    FocalnavError
+        ``run_dir`` has no results store, or it is not a focalnav store or is corrupt.
+    """
+    run_dir = Path(run_dir)
+    text = render_report(run_dir)
+    path = run_dir / REPORT_NAME
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path

@@ -1,0 +1,73 @@
+from __future__ import annotations
+
+import base64
+import re
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+
+from focalnav.core.errors import FocalnavError
+from focalnav.experiments.registry import Experiment
+from focalnav.experiments.runner import reproduce
+from focalnav.experiments.store import ResultRow
+from focalnav.report.html import format_gap, format_value, write_report
+
+
+@pytest.fixture
+def run_dir(tmp_path: Path, register_fake: Callable[..., Experiment]) -> Path:
+    register_fake(fail=("t2",))
+    out = tmp_path / "run"
+    reproduce(out, only=["fake-exp-v1"])
+    return out
+
+
+def test_report_sections(run_dir: Path) -> None:
+    path = write_report(run_dir)
+    assert path == run_dir / "report.html"
+    text = path.read_text(encoding="utf-8")
+    assert text.startswith("<!DOCTYPE html>") and "<script" not in text
+    assert "Fake experiment fake-exp-v1" in text and "<code>fake-exp-v1</code>" in text
+    assert "fake-paper" in text
+    # summary is escaped, not interpreted
+    assert "Doubles numbers &lt;for tests&gt; &amp; checks escaping." in text
+    # our value next to the paper's, and the gap ours - paper (t1: double = 2.0 vs 2.0; t0: 0 vs 2)
+    assert re.search(r"<td class=\"num\">0</td><td class=\"num\">2</td>"
+                     r"<td class=\"num\">-2 \(-100.0%\)</td><td>m</td><td>Table 1</td>", text)
+    assert "<li>Not a real experiment.</li>" in text and "<li>Paper value is invented.</li>" in text
+    assert "Failed trials" in text and "ValueError: boom in t2" in text
+    # the figure is embedded, byte for byte
+    png = (run_dir / "figures" / "fake-exp-v1" / "double.png").read_bytes()
+    assert f"data:image/png;base64,{base64.b64encode(png).decode()}" in text
+
+
+def test_report_survives_missing_figure(run_dir: Path) -> None:
+    (run_dir / "figures" / "fake-exp-v1" / "double.png").unlink()
+    text = write_report(run_dir).read_text(encoding="utf-8")
+    assert "Figure file missing" in text
+
+
+def test_report_needs_a_store(tmp_path: Path) -> None:
+    with pytest.raises(FocalnavError, match="not a run folder"):
+        write_report(tmp_path)
+
+
+def test_report_on_corrupt_store(tmp_path: Path) -> None:
+    (tmp_path / "results.sqlite").write_bytes(b"not sqlite at all" * 100)
+    with pytest.raises(FocalnavError, match="not a focalnav results store"):
+        write_report(tmp_path)
+    assert not (tmp_path / "report.html").exists()
+
+
+def _row(value: float, paper: float | None) -> ResultRow:
+    return ResultRow("e-v1", "t", "m", value, "", paper, "", 0, {}, 0.0, "")
+
+
+def test_number_formatting() -> None:
+    assert format_value(123456.0) == "123456"
+    assert format_value(0.000123456) == "0.0001235"
+    assert format_value(float("nan")) == "n/a"
+    assert format_value(None) == ""
+    assert format_gap(_row(1.5, 1.0)) == "+0.5 (+50.0%)"
+    assert format_gap(_row(1.0, 0.0)) == "+1"
+    assert format_gap(_row(1.0, None)) == ""
