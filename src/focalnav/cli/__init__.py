@@ -1,0 +1,1 @@
+"""The ``focalnav`` command line (parses and prints; the work is done by library functions)."""

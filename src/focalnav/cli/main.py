@@ -1,0 +1,184 @@
+"""``focalnav`` command line: ``list``, ``reproduce``, ``report``, ``ppa kernels``, ``ppa run``.
+
+The CLI only parses arguments and prints; every command calls one library function. Errors a
+user can cause (:class:`~focalnav.core.errors.FocalnavError`, and ``OSError`` such as an
+unwritable output folder) are printed as one line ``focalnav: error: <message>`` on stderr
+with exit status 2, never as a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from collections.abc import Sequence
+from datetime import UTC, datetime
+from pathlib import Path
+
+from focalnav import __version__
+from focalnav.core.errors import FocalnavError
+
+EXIT_OK = 0
+EXIT_FAILED = 1  # the run finished but some trials or figures failed
+EXIT_ERROR = 2  # bad input, bad files, usage errors
+EXIT_INTERRUPTED = 130
+
+
+def _default_run_dir() -> Path:
+    return Path("runs") / datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="focalnav",
+        description="Lightweight vision-based robot navigation: reproduce the papers' experiments"
+                    " and run on-sensor kernels on your own images.")
+    parser.add_argument("--version", action="version", version=f"focalnav {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    sub.add_parser("list", help="list the registered experiments")
+
+    rep = sub.add_parser("reproduce", help="run the experiments and write a run folder",
+                         description="Run the registered experiments (quick profile by default)"
+                                     " and write results.sqlite, figures, log.txt and"
+                                     " report.html into a new run folder.")
+    prof = rep.add_mutually_exclusive_group()
+    prof.add_argument("--quick", dest="profile", action="store_const", const="quick",
+                      help="laptop scale, minutes (default)")
+    prof.add_argument("--full", dest="profile", action="store_const", const="full",
+                      help="paper scale")
+    rep.set_defaults(profile="quick")
+    rep.add_argument("--only", nargs="+", metavar="ID", action="extend",
+                     help="run only these experiment ids")
+    rep.add_argument("--out", type=Path, metavar="DIR",
+                     help="run folder (default: runs/<UTC timestamp>); must not hold results")
+    rep.add_argument("-q", "--quiet", action="store_true", help="no progress lines on stderr")
+
+    rpt = sub.add_parser("report", help="rebuild report.html of a run folder from its store")
+    rpt.add_argument("run_dir", type=Path, metavar="RUN_DIR")
+
+    ppa = sub.add_parser("ppa", help="pixel-processor-array kernels on your own images")
+    ppa_sub = ppa.add_subparsers(dest="ppa_command", metavar="PPA_COMMAND", required=True)
+    ppa_sub.add_parser("kernels", help="list the kernels and their parameters")
+    run = ppa_sub.add_parser(
+        "run", help="run a kernel on PNG/JPEG/NPY images",
+        description="Run a kernel on images (one per input for 1-frame kernels, consecutive"
+                    " pairs for 2-frame kernels); writes <stem>.npz per input and summary.json.")
+    run.add_argument("kernel", metavar="KERNEL")
+    run.add_argument("images", nargs="+", type=Path, metavar="IMAGE")
+    run.add_argument("--out", type=Path, metavar="DIR",
+                     help="output folder (default: runs/ppa-<KERNEL>-<UTC timestamp>)")
+    run.add_argument("--noise", type=int, default=0, metavar="LEVEL",
+                     help="PPA error level 0-3 (default 0: none)")
+    run.add_argument("--seed", type=int, default=0, metavar="N", help="seed (default 0)")
+    run.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                     help="kernel parameter (repeatable); see 'focalnav ppa kernels'")
+    return parser
+
+
+def _cmd_list(args: argparse.Namespace) -> int:
+    from focalnav.experiments.registry import all_experiments
+
+    exps = all_experiments()
+    if not exps:
+        print("no experiments are registered")
+        return EXIT_OK
+    width = max(len(e.id) for e in exps)
+    for exp in exps:
+        print(f"{exp.id:<{width}}  {exp.title}")
+    return EXIT_OK
+
+
+def _cmd_reproduce(args: argparse.Namespace, argv: Sequence[str]) -> int:
+    from focalnav.experiments.runner import Progress, reproduce
+    from focalnav.report.html import write_report
+
+    out = args.out if args.out is not None else _default_run_dir()
+
+    def show(event: Progress) -> None:
+        print(event.format(), file=sys.stderr, flush=True)
+
+    command = "focalnav " + " ".join(shlex.quote(a) for a in argv)
+    try:
+        summary = reproduce(out, profile=args.profile, only=args.only,
+                            progress=None if args.quiet else show, report_writer=write_report,
+                            command=command)
+    except KeyboardInterrupt:
+        print(f"focalnav: interrupted; finished trials are kept in {out}"
+              f" (rebuild the report with: focalnav report {shlex.quote(str(out))})",
+              file=sys.stderr)
+        return EXIT_INTERRUPTED
+    print(f"{summary.n_trials} trials of {len(summary.experiment_ids)} experiments in"
+          f" {summary.elapsed_s:.1f} s; {summary.n_failed} failed")
+    for line in summary.failures:
+        print(f"failed: {line}", file=sys.stderr)
+    for line in summary.figure_errors:
+        print(f"figure failed: {line}", file=sys.stderr)
+    print(f"report: {summary.report_path}")
+    return EXIT_OK if summary.ok else EXIT_FAILED
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from focalnav.report.html import write_report
+
+    print(write_report(args.run_dir))
+    return EXIT_OK
+
+
+def _cmd_ppa_kernels(args: argparse.Namespace) -> int:
+    from focalnav.experiments.ppa_files import kernel_specs
+
+    for spec in kernel_specs():
+        frames = "1 frame" if spec.n_frames == 1 else f"{spec.n_frames} frames"
+        print(f"{spec.name} ({frames}): {spec.summary}")
+        for name, default, doc in spec.parameters():
+            print(f"    --param {name}=VALUE  (default {default!r})  {doc}")
+    return EXIT_OK
+
+
+def _cmd_ppa_run(args: argparse.Namespace) -> int:
+    from focalnav.experiments.ppa_files import parse_params, run_kernel_on_files
+
+    params = parse_params(args.param)
+    out = args.out
+    if out is None:
+        out = Path("runs") / f"ppa-{args.kernel}-{datetime.now(UTC):%Y%m%dT%H%M%SZ}"
+    written = run_kernel_on_files(args.kernel, args.images, out, noise_level=args.noise,
+                                  seed=args.seed, params=params)
+    for path in written:
+        print(path)
+    return EXIT_OK
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``focalnav`` command line with ``argv`` (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        Exit status: 0 success, 1 some trials failed, 2 error (one line on stderr),
+        130 interrupted.
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = _build_parser()
+    args = parser.parse_args(argv)
+    try:
+        if args.command == "list":
+            return _cmd_list(args)
+        if args.command == "reproduce":
+            return _cmd_reproduce(args, argv)
+        if args.command == "report":
+            return _cmd_report(args)
+        if args.command == "ppa":
+            if args.ppa_command == "kernels":
+                return _cmd_ppa_kernels(args)
+            return _cmd_ppa_run(args)
+    except (FocalnavError, OSError) as exc:
+        message = " ".join(str(exc).split()) or type(exc).__name__
+        print(f"focalnav: error: {message}", file=sys.stderr)
+        return EXIT_ERROR
+    except KeyboardInterrupt:
+        print("focalnav: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    parser.error(f"unknown command {args.command!r}")  # pragma: no cover
+    return EXIT_ERROR  # pragma: no cover
