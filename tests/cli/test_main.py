@@ -280,6 +280,7 @@ def test_ppa_run_kernel_errors(tmp_path: Path, fake_kernels: types.ModuleType,
     assert main(["ppa", "run", "edges", str(images[0]), "--param", "speed=3",
                  "--out", str(tmp_path / "o")]) == 2
     _one_line_error(capsys, "unknown parameter 'speed'")
+    assert not (tmp_path / "o").exists()  # nothing written when the first input fails
     assert main(["ppa", "run", "diff", str(images[0]), "--out", str(tmp_path / "o")]) == 2
     _one_line_error(capsys, "needs at least 2 images")
 
@@ -322,3 +323,24 @@ def test_python_dash_m(tmp_path: Path) -> None:
                           capture_output=True, text=True, check=False, cwd=tmp_path)
     assert done.returncode == 2
     assert done.stderr.startswith("focalnav: error: ") and len(done.stderr.splitlines()) == 1
+
+
+def test_ppa_run_real_kernels(tmp_path: Path, images: list[Path],
+                              capsys: pytest.CaptureFixture[str]) -> None:
+    """The real focalnav.ppa.kernels behind the CLI (no fake)."""
+    kernels = pytest.importorskip("focalnav.ppa.kernels")
+    names = {spec.name: spec for spec in kernels.list_kernels()}
+    assert main(["ppa", "kernels"]) == 0
+    listing = capsys.readouterr().out
+    for name in names:
+        assert name in listing
+    for name, spec in names.items():
+        out = tmp_path / name
+        assert main(["ppa", "run", name, *map(str, images), "--out", str(out)]) == 0, name
+        summary = json.loads((out / "summary.json").read_text())
+        assert len(summary["inputs"]) == len(images) - spec.n_frames + 1
+        assert summary["inputs"][0]["counts"]["total"] > 0
+        assert summary["inputs"][0]["chip_time_s"] > 0
+    assert main(["ppa", "run", "edges", str(images[0]), "--param", "bogus=1",
+                 "--out", str(tmp_path / "x")]) == 2
+    _one_line_error(capsys, "bogus")

@@ -168,7 +168,6 @@ def run_kernel_on_files(kernel: str, paths: Sequence[str | os.PathLike[str]],
                             " (choose another --out folder)")
     params = dict(params or {})
     run_kernel = _kernels().run_kernel
-    out.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
     entries: list[dict[str, Any]] = []
     config: Any = None
@@ -176,6 +175,8 @@ def run_kernel_on_files(kernel: str, paths: Sequence[str | os.PathLike[str]],
         result = run_kernel(kernel, [images[k] for k in group], params=params,
                             noise_level=noise_level, seed=seed)
         arrays = {str(k): np.asarray(v) for k, v in result.outputs.items()}
+        if not written:  # the first input ran: bad params or noise level would have raised
+            out.mkdir(parents=True, exist_ok=True)
         written.append(save_npz(target, **arrays))
         if config is None:
             config = _jsonable(result.config)
