@@ -8,6 +8,8 @@ digital instructions cost well under a microsecond at 256 x 256.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 WORD = 64
@@ -45,25 +47,60 @@ def unpack(words: np.ndarray, width: int) -> np.ndarray:
     return bits.view(bool)
 
 
+@functools.lru_cache(maxsize=32)
+def _row_masks(n_rows: int, nw: int, width: int) -> dict[str, np.ndarray]:
+    """Flat per-word masks for horizontal shifts of ``n_rows`` rows of ``nw`` words."""
+    all_ones = np.uint64(0xFFFFFFFFFFFFFFFF)
+    not_first = np.full((n_rows, nw), all_ones)
+    not_first[:, 0] = 0
+    not_last = np.full((n_rows, nw), all_ones)
+    not_last[:, -1] = 0
+    valid = np.full((n_rows, nw), all_ones)
+    valid[:, -1] = tail_mask(width)
+    first_bit = np.zeros((n_rows, nw), np.uint64)
+    first_bit[:, 0] = 1
+    last_bit = np.zeros((n_rows, nw), np.uint64)
+    last_bit[:, -1] = np.uint64(1 << ((width - 1) % WORD))
+    out = {"not_first": not_first, "not_last": not_last, "valid": valid,
+           "first_bit": first_bit, "last_bit": last_bit}
+    for arr in out.values():
+        arr.shape = (-1,)
+        arr.flags.writeable = False
+    return out
+
+
 def read_west(x: np.ndarray, width: int, boundary: bool, out: np.ndarray | None = None) -> np.ndarray:
     """Each PE gets the bit of its west neighbour (column c - 1); column 0 gets ``boundary``."""
-    out = np.left_shift(x, _ONE, out=out)
-    if x.shape[-1] > 1:
-        out[..., 1:] |= x[..., :-1] >> _SHIFT_TOP
+    nw = x.shape[-1]
+    masks = _row_masks(x.size // nw, nw, width)
+    flat = np.ascontiguousarray(x).reshape(-1)
+    res = np.left_shift(flat, _ONE, out=None if out is None else out.reshape(-1))
+    carry = np.empty_like(flat)
+    np.right_shift(flat[:-1], _SHIFT_TOP, out=carry[1:])
+    carry[0] = 0
+    carry &= masks["not_first"]
+    res |= carry
     if boundary:
-        out[..., 0] |= _ONE
-    out[..., -1] &= tail_mask(width)
-    return out
+        res |= masks["first_bit"]
+    if width % WORD:
+        res &= masks["valid"]
+    return res.reshape(x.shape)
 
 
 def read_east(x: np.ndarray, width: int, boundary: bool, out: np.ndarray | None = None) -> np.ndarray:
     """Each PE gets the bit of its east neighbour (column c + 1); column W - 1 gets ``boundary``."""
-    out = np.right_shift(x, _ONE, out=out)
-    if x.shape[-1] > 1:
-        out[..., :-1] |= x[..., 1:] << _SHIFT_TOP
+    nw = x.shape[-1]
+    masks = _row_masks(x.size // nw, nw, width)
+    flat = np.ascontiguousarray(x).reshape(-1)
+    res = np.right_shift(flat, _ONE, out=None if out is None else out.reshape(-1))
+    carry = np.empty_like(flat)
+    np.left_shift(flat[1:], _SHIFT_TOP, out=carry[:-1])
+    carry[-1] = 0
+    carry &= masks["not_last"]
+    res |= carry
     if boundary:
-        out[..., -1] |= np.uint64(1 << ((width - 1) % WORD))
-    return out
+        res |= masks["last_bit"]
+    return res.reshape(x.shape)
 
 
 def read_north(x: np.ndarray, width: int, boundary: bool, out: np.ndarray | None = None) -> np.ndarray:

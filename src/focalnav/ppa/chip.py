@@ -143,6 +143,10 @@ class PPA:
         self._fast = fused and self.error.level == 0
         self._analog = {name: np.zeros(self._shape, np.float32) for name in ANALOG_REGISTERS}
         self._pix = np.zeros(self._shape, np.float32)
+        # Upper bounds of |value| per register, so that soft saturation (level >= 2) scans a
+        # plane only when a value could have passed the knee. Noise draws are bounded because
+        # they come from a finite bank.
+        self._bound: dict[str, float] = dict.fromkeys((*ANALOG_REGISTERS, "PIX"), 0.0)
         self._in_value = 0
         self._digital = {name: np.zeros(self._words_shape, np.uint64) for name in DIGITAL_REGISTERS}
         self._pool: list[np.ndarray] = []
@@ -152,6 +156,8 @@ class PPA:
         n = b * h * w
         level = self.error.level
         self._bank = NoiseBank(self._rng, n) if level >= 1 else None
+        self._transfer_bank = (NoiseBank(self._rng, n, scale=self.error.transfer_sigma)
+                               if level >= 1 and self.error.transfer_sigma else None)
         if level >= 3:
             self._fpn = (self._rng.standard_normal(self._shape, dtype=np.float32)
                          * np.float32(self.error.fpn_sigma))
@@ -160,6 +166,7 @@ class PPA:
         else:
             self._fpn = None
             self._pixel_gain = None
+        self._fpn_max = float(np.abs(self._fpn).max()) if self._fpn is not None else 0.0
 
     # ------------------------------------------------------------------ helpers
     @property
@@ -252,8 +259,19 @@ class PPA:
         return shift_analog(self._analog["NEWS"], direction, self.config.analog_boundary,
                              np.empty(self._shape, np.float32))
 
-    def _perturb(self, value: np.ndarray) -> None:
-        """Apply the error of one analog write to ``value`` in place."""
+    def _source_bound(self, name: str) -> float:
+        """An upper bound of |value| of analog source ``name``."""
+        bound = self._bound.get(name)
+        if bound is not None:
+            return bound
+        if name == "IN":
+            noise = 0.0 if self._bank is None else self.error.in_sigma * self._bank.max_abs
+            return abs(self._in_value) + noise
+        return max(self._bound["NEWS"], abs(self.config.analog_boundary))
+
+    def _perturb(self, value: np.ndarray, bound: float) -> float:
+        """Apply the error of one analog write to ``value`` in place; returns the new bound of
+        |value| given ``bound`` before the error."""
         e = self.error
         if e.transfer_loss:
             value *= np.float32(1.0 - e.transfer_loss)
@@ -263,29 +281,36 @@ class PPA:
             sigma += np.float32(e.transfer_sigma)
             sigma *= self._noise()
             value += sigma
-        elif e.transfer_sigma:
-            value += self._noise() * np.float32(e.transfer_sigma)
-        if e.level >= 2:
-            soft_saturate(value, e.saturation_knee, e.saturation_limit)
+            bound += self._bank.max_abs * (e.transfer_sigma + e.transfer_relative_sigma * bound)
+        elif self._transfer_bank is not None:
+            value += self._transfer_bank.draw(self._shape)
+            bound += self._transfer_bank.max_abs
+        if e.level >= 2 and bound > e.saturation_knee:
+            bound = soft_saturate(value, e.saturation_knee, e.saturation_limit)
         if self._fpn is not None:
             value += self._fpn
+            bound += self._fpn_max
+        return bound
 
-    def _store(self, dst: str, value: np.ndarray) -> None:
-        """Write ``value`` (a scratch plane this object owns) into ``dst`` where FLAG is set."""
+    def _store(self, dst: str, value: np.ndarray, bound: float = np.inf) -> None:
+        """Write ``value`` (a scratch plane this object owns) into ``dst`` where FLAG is set;
+        ``bound`` bounds |value| (infinite when unknown)."""
         if self._flag_all:
+            self._bound[dst] = bound
             old = self._analog[dst]
             self._analog[dst] = value
             self._release(old)
         else:
+            self._bound[dst] = max(self._bound[dst], bound)
             target = self._analog[dst]
             cv2.copyTo(value.reshape(self._flat_shape), self._flag_mask(),
                        target.reshape(self._flat_shape))
             self._release(value)
 
-    def _commit(self, dst: str, value: np.ndarray) -> None:
+    def _commit(self, dst: str, value: np.ndarray, bound: float) -> None:
         if self._bank is not None:
-            self._perturb(value)
-        self._store(dst, value)
+            bound = self._perturb(value, bound)
+        self._store(dst, value, bound)
 
     def _copy_into(self, dst: str, src: np.ndarray) -> None:
         """dst = src where FLAG (exact, fused path)."""
@@ -330,6 +355,7 @@ class PPA:
         """Host write of an analog register (a test and set-up aid; not a chip instruction)."""
         self._check_analog_dst(name)
         self._analog[name][...] = self._as_planes(values, f"values for {name}")
+        self._bound[name] = float(np.abs(self._analog[name]).max())
 
     def load_digital(self, name: str, values: np.ndarray) -> None:
         """Host write of a digital register from a boolean plane (not a chip instruction)."""
@@ -379,6 +405,7 @@ class PPA:
         if full_range:
             pix -= np.float32(128.0)
         self._pix = pix
+        self._bound["PIX"] = 128.0 if full_range else scale
         self.counter.add("capture")
 
     def capture_hdr(self, dst: str, irradiance: np.ndarray, *,
@@ -423,7 +450,7 @@ class PPA:
             raise InputError(f"bus takes 1 to 4 sources, got {len(srcs)}")
         value = self._neg_sum(srcs, self._scratch())
         self.counter.add("bus")
-        self._commit(dst, value)
+        self._commit(dst, value, sum(self._source_bound(x) for x in srcs))
 
     def bus2(self, dst0: str, dst1: str, *srcs: str) -> None:
         """Two-destination bus: both get ``-(src0 + ...) / 2``."""
@@ -433,13 +460,14 @@ class PPA:
             raise InputError("bus2 needs two different destinations")
         if not 1 <= len(srcs) <= 4:
             raise InputError(f"bus2 takes 1 to 4 sources, got {len(srcs)}")
+        bound = 0.5 * sum(self._source_bound(x) for x in srcs)
         value = self._neg_sum(srcs, self._scratch())
         value *= np.float32(0.5)
         other = self._scratch()
         np.copyto(other, value)
         self.counter.add("bus")
-        self._commit(dst0, value)
-        self._commit(dst1, other)
+        self._commit(dst0, value, bound)
+        self._commit(dst1, other, bound)
 
     # ------------------------------------------------------------------ analog macros
     def neg(self, dst: str, src: str) -> None:
@@ -541,18 +569,21 @@ class PPA:
             self.mov(dst, src)
             return
         current = self._source(src)
+        bound = self._source_bound(src)
         for _ in range(times):
             out = self._scratch()
             for b in range(self._shape[0]):
                 cv2.GaussianBlur(current[b], (3, 3), 0, dst=out[b], borderType=cv2.BORDER_REPLICATE)
             self.counter.add("blur")
-            self._commit(dst, out)
+            self._commit(dst, out, bound)  # a low-pass filter does not raise the maximum
             current = self._analog[dst]
+            bound = self._bound[dst]
 
     def where(self, src: str) -> None:
         """``FLAG = src > 0``: later analog writes happen only where FLAG is set."""
-        value = self._source(src)
-        self._set_flag_words(bits.pack(value > 0))
+        plane = self._source(src) > 0
+        self._set_flag_words(bits.pack(plane))
+        self._flag_u8 = plane.reshape(self._flat_shape).view(np.uint8)
         self.counter.add("where")
 
     def all(self) -> None:

@@ -57,32 +57,40 @@ class ErrorModel:
             raise ConfigError("saturation_limit must be greater than saturation_knee")
 
 
-def soft_saturate(values: np.ndarray, knee: float, limit: float) -> np.ndarray:
-    """Compress |values| beyond ``knee`` smoothly towards ``limit``, in place; returns values.
+def soft_saturate(values: np.ndarray, knee: float, limit: float) -> float:
+    """Compress |values| beyond ``knee`` smoothly towards ``limit``, in place; returns the
+    largest |value| afterwards (a bound).
 
     f(v) = v for |v| <= knee, else sign(v) * (knee + s * tanh((|v| - knee) / s)) with
     s = limit - knee: continuous with slope 1 at the knee, bounded by ``limit``.
     """
+    largest = max(float(values.max()), -float(values.min()))
+    if largest <= knee:  # the common case: two read passes
+        return largest
     over = np.abs(values) > knee
-    if over.any():
-        v = values[over]
-        span = limit - knee
-        values[over] = np.sign(v) * (knee + span * np.tanh((np.abs(v) - knee) / span))
-    return values
+    v = values[over]
+    span = limit - knee
+    values[over] = np.sign(v) * (knee + span * np.tanh((np.abs(v) - knee) / span))
+    return knee + span * float(np.tanh((largest - knee) / span))
 
 
 class NoiseBank:
     """Standard normal draws served as contiguous slices at random offsets (see module doc)."""
 
-    def __init__(self, rng: np.random.Generator, size: int, *, min_bank: int = 1 << 21) -> None:
+    def __init__(self, rng: np.random.Generator, size: int, *, scale: float = 1.0,
+                 min_bank: int = 1 << 21) -> None:
         self._size = size
-        self._bank = rng.standard_normal(max(min_bank, 4 * size), dtype=np.float32)
+        self._bank = rng.standard_normal(max(min_bank, 2 * size), dtype=np.float32)
+        if scale != 1.0:
+            self._bank *= np.float32(scale)  # pre-scaled: a draw is then one addition
+        self.max_abs = float(np.abs(self._bank).max())
+        """Largest |draw| the bank can serve (a rigorous bound of the noise)."""
         self._offsets = np.empty(0, dtype=np.int64)
         self._next = 0
         self._rng = rng
 
     def draw(self, shape: tuple[int, ...]) -> np.ndarray:
-        """A read-only array of standard normals of ``shape`` (product must equal ``size``)."""
+        """An array of normals (std ``scale``) of ``shape`` (product ``size``); do not write it."""
         if self._next >= self._offsets.size:
             self._offsets = self._rng.integers(0, self._bank.size - self._size, size=4096)
             self._next = 0

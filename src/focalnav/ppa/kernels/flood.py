@@ -33,7 +33,8 @@ class FloodInvertConfig:
 def flood_invert_step(ppa: PPA, image: str, *, black: str, filled: str) -> None:
     """One operation on digital ``image``: flood the border-connected black PEs white, invert."""
     ppa.NOT(black, image)
-    ppa.flood(filled, black, black, boundary_as_source=True)
+    # seeds = image: disjoint from the mask ``black``, so the flood starts at the border only
+    ppa.flood(filled, image, black, boundary_as_source=True)
     ppa.OR(image, image, filled)
     ppa.NOT(image, image)
 
