@@ -116,8 +116,10 @@ def _one_line_error(capsys: pytest.CaptureFixture[str], *needles: str) -> str:
 def test_list(register_fake: Callable[..., Experiment], capsys: pytest.CaptureFixture[str]) -> None:
     register_fake()
     assert main(["list"]) == 0
-    out = capsys.readouterr().out
-    assert "fake-exp-v1  Fake experiment fake-exp-v1" in out
+    lines = [line.split(None, 1) for line in capsys.readouterr().out.splitlines()]
+    assert ["fake-exp-v1", "Fake experiment fake-exp-v1"] in lines
+    ids = [line[0] for line in lines]
+    assert ids == sorted(ids)
 
 
 def test_reproduce_and_report(tmp_path: Path, register_fake: Callable[..., Experiment],
