@@ -10,7 +10,8 @@ Analog registers ``A``-``F`` and ``NEWS`` are float32 planes in LSB units of the
 scale. Read-only sources: ``PIX`` (the photodiode, set by :meth:`PPA.capture`), ``IN`` (the
 controller constant of :meth:`PPA.set_in`, wrapped to signed 8 bits) and ``XN``/``XE``/``XS``/
 ``XW``: the ``NEWS`` register of the north (row - 1), east (col + 1), south (row + 1) or west
-(col - 1) neighbour; beyond the array edge they read ``ChipConfig.analog_boundary``.
+(col - 1) neighbour; beyond the array edge they read ``-ChipConfig.analog_boundary``, so that
+``movx`` (which negates the neighbour's ``NEWS`` once more) delivers ``analog_boundary`` there.
 
 The native analog operation is the bus: ``bus(d, x0, x1, ...)`` stores ``-(x0 + x1 + ...)``;
 ``bus2(d0, d1, x...)`` stores ``-(sum) / 2`` in both. The macros are built on it as in the SDK
@@ -256,8 +257,10 @@ class PPA:
         direction = NEIGHBOUR_SOURCES.get(name)
         if direction is None:
             raise InputError(f"unknown analog source {name!r} (known: {', '.join(ANALOG_SOURCES)})")
-        return shift_analog(self._analog["NEWS"], direction, self.config.analog_boundary,
-                             np.empty(self._shape, np.float32))
+        # beyond the edge XN.. read -analog_boundary, so that movx (bus(NEWS, s); bus(d, XN))
+        # delivers +analog_boundary there, as documented and as the fused movx computes
+        return shift_analog(self._analog["NEWS"], direction, -self.config.analog_boundary,
+                            np.empty(self._shape, np.float32))
 
     def _source_bound(self, name: str) -> float:
         """An upper bound of |value| of analog source ``name``."""
@@ -529,14 +532,14 @@ class PPA:
 
     def div2(self, dst: str, src: str) -> None:
         """``dst = src / 2`` (2 buses: a two-destination bus halves)."""
+        if dst == "NEWS":
+            raise InputError("div2 cannot write NEWS (it is the macro's temporary)")
         if self._fast:
             self._check_analog_dst(dst)
             out = np.multiply(self._source(src), np.float32(0.5), out=self._scratch())
             self.counter.add("bus", 2)
             self._store(dst, out)
         else:
-            if dst == "NEWS":
-                raise InputError("div2 cannot write NEWS (it is the macro's temporary)")
             self.bus2("NEWS", dst, src)
             self.bus(dst, "NEWS")
 
@@ -732,6 +735,42 @@ class PPA:
         assert res is not None
         self.counter.add("dnews")
         self._dwrite(dst, res)
+
+    def dilate(self, dst: str, src: str, *, steps: int = 1, tmp: str = "R12",
+               boundary: bool = False) -> None:
+        """4-connected binary dilation of ``src`` into ``dst``, ``steps`` times; per step
+        ``dnews(tmp, x)`` and ``OR(dst, x, tmp)`` (2 instructions). Beyond the array edge
+        ``src`` is taken as ``boundary``. ``tmp`` is overwritten."""
+        if steps < 0:
+            raise InputError(f"steps must be >= 0, got {steps}")
+        if tmp in (dst, src):
+            raise InputError("dilate needs a temporary register distinct from dst and src")
+        current = src
+        if steps == 0:
+            self.copy(dst, src)
+        for _ in range(steps):
+            self.dnews(tmp, current, boundary=boundary)
+            self.OR(dst, current, tmp)
+            current = dst
+
+    def erode(self, dst: str, src: str, *, steps: int = 1, tmp: str = "R12",
+              boundary: bool = False) -> None:
+        """4-connected binary erosion of ``src`` into ``dst``, ``steps`` times: a PE stays set
+        only if it and its four neighbours are set; beyond the edge ``src`` is taken as
+        ``boundary`` (False: edge PEs erode, like scipy's ``border_value=0``). Per step
+        ``NOT(tmp, x)``, ``dnews(tmp, tmp)``, ``AND_NOT(dst, x, tmp)`` (3 instructions)."""
+        if steps < 0:
+            raise InputError(f"steps must be >= 0, got {steps}")
+        if tmp in (dst, src):
+            raise InputError("erode needs a temporary register distinct from dst and src")
+        current = src
+        if steps == 0:
+            self.copy(dst, src)
+        for _ in range(steps):
+            self.NOT(tmp, current)
+            self.dnews(tmp, tmp, boundary=not boundary)
+            self.AND_NOT(dst, current, tmp)
+            current = dst
 
     def flood(self, dst: str, seeds: str, mask: str, *, boundary_as_source: bool = False,
               max_steps: int | None = None) -> None:
