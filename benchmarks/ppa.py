@@ -20,7 +20,6 @@ import numpy as np
 from scipy import ndimage
 
 from focalnav.ppa import PPA, ChipConfig
-from focalnav.ppa import bits
 
 H = W = 256
 
@@ -157,7 +156,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  analog level {level}: worst {max(analog) * 1e6:.1f} us, median {np.median(analog) * 1e6:.1f} us (target {limit * 1e6:.0f} us)")
     digital = [results[(1, 0, n)] for c, n, _, _ in cases(make_chip(None, 0)) if c == "digital" and n != "flood"]
     print(f"  digital (no flood): worst {max(digital) * 1e6:.2f} us, median {np.median(digital) * 1e6:.2f} us (target 2 us)")
-    _ = bits
     return 0
 
 
