@@ -52,6 +52,11 @@ figure { margin: 1em 0; }
 figure img { max-width: 100%; border: 1px solid #ddd; }
 figcaption { color: #555; font-size: 0.85em; }
 ul.departures li { margin-bottom: .3em; }
+details { margin: .8em 0; }
+div.scroll { overflow-x: auto; }
+table.pivot td code { white-space: nowrap; }
+summary { cursor: pointer; color: #335; }
+table.paper td.gap { font-weight: 600; color: #8a4b00; }
 """
 
 
@@ -103,6 +108,58 @@ def _metrics_table(rows: Sequence[ResultRow]) -> str:
     return "".join(out)
 
 
+def _paper_table(rows: Sequence[ResultRow]) -> str:
+    """Each metric the paper gives a figure for: the paper's value beside ours over trials."""
+    groups: dict[tuple[str, float, str], list[float]] = {}
+    notes: dict[tuple[str, float, str], str] = {}
+    for r in rows:
+        if r.paper is None:
+            continue
+        key = (r.metric, r.paper, r.unit)
+        groups.setdefault(key, []).append(r.value)
+        notes.setdefault(key, r.note)
+    if not groups:
+        return ""
+    out = ['<h3>Paper vs ours</h3><table class="paper"><thead><tr><th>metric</th><th>paper</th>'
+           "<th>ours (mean)</th><th>ours (min &ndash; max)</th><th>trials</th>"
+           "<th>gap (mean &minus; paper)</th><th>unit</th><th>source</th></tr></thead><tbody>"]
+    for (metric, paper, unit), values in groups.items():
+        finite = [v for v in values if not math.isnan(v)]
+        mean = sum(finite) / len(finite) if finite else math.nan
+        span = (f"{format_value(min(finite))} &ndash; {format_value(max(finite))}"
+                if finite else "n/a")
+        gap = mean - paper
+        gap_text = "" if math.isnan(gap) else ("+" if gap > 0 else "") + format_value(gap)
+        if paper and not math.isnan(gap):
+            gap_text += f" ({100.0 * gap / abs(paper):+.1f}%)"
+        out.append(f"<tr><td>{_e(metric)}</td><td class=\"num\">{_e(format_value(paper))}</td>"
+                   f"<td class=\"num\">{_e(format_value(mean))}</td><td class=\"num\">{span}</td>"
+                   f"<td class=\"num\">{len(values)}</td><td class=\"num gap\">{_e(gap_text)}</td>"
+                   f"<td>{_e(unit)}</td><td>{_e(notes[(metric, paper, unit)])}</td></tr>")
+    out.append("</tbody></table>")
+    return "".join(out)
+
+
+def _pivot_table(rows: Sequence[ResultRow]) -> str:
+    """One line per trial, one column per metric (units in the header)."""
+    metrics: dict[str, str] = {}
+    by_trial: dict[str, dict[str, float]] = {}
+    for r in rows:
+        metrics.setdefault(r.metric, r.unit)
+        by_trial.setdefault(r.trial_key, {})[r.metric] = r.value
+    if not by_trial:
+        return ""
+    head = "".join(f"<th>{_e(m)}" + (f"<br><span class=\"muted\">{_e(u)}</span>" if u else "")
+                   + "</th>" for m, u in metrics.items())
+    out = [f'<h3>Results by trial</h3><div class="scroll"><table class="pivot"><thead><tr>'
+           f"<th>trial</th>{head}</tr></thead><tbody>"]
+    for key, values in by_trial.items():
+        cells = "".join(f'<td class="num">{_e(format_value(values.get(m)))}</td>' for m in metrics)
+        out.append(f"<tr><td><code>{_e(key)}</code></td>{cells}</tr>")
+    out.append("</tbody></table></div>")
+    return "".join(out)
+
+
 def _figure_html(run_dir: Path, fig: FigureRecord) -> str:
     if fig.error is not None:
         return f'<p class="failed">Figure function failed: {_e(fig.error)}</p>'
@@ -145,7 +202,9 @@ def _experiment_section(run_dir: Path, store: ResultStore, exp: ExperimentRecord
              + (f" of {exp.n_trials}" if exp.n_trials != len(trials) else "")
              + "</p>",
              f"<p>{_e(exp.summary)}</p>",
-             "<h3>Results</h3>", _metrics_table(rows)]
+             _paper_table(rows), _pivot_table(rows),
+             f"<details><summary>All stored rows ({len(rows)}), with notes, seeds and "
+             "parameters</summary>", _metrics_table(rows), "</details>"]
     parts.append("<h3>Departures from the paper</h3>")
     if exp.departures:
         parts.append('<ul class="departures">'
