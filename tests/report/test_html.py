@@ -71,3 +71,17 @@ def test_number_formatting() -> None:
     assert format_gap(_row(1.5, 1.0)) == "+0.5 (+50.0%)"
     assert format_gap(_row(1.0, 0.0)) == "+1"
     assert format_gap(_row(1.0, None)) == ""
+
+
+def test_report_paper_summary_and_pivot(run_dir: Path) -> None:
+    text = write_report(run_dir).read_text(encoding="utf-8")
+    # paper vs ours over the two successful trials: double = 0 and 2 against the paper's 2
+    paper = text[text.index("<h3>Paper vs ours</h3>"):text.index("<h3>Results by trial</h3>")]
+    assert re.search(r"<td>double</td><td class=\"num\">2</td><td class=\"num\">1</td>"
+                     r"<td class=\"num\">0 &ndash; 2</td><td class=\"num\">2</td>"
+                     r"<td class=\"num gap\">-1 \(-50.0%\)</td>", paper)
+    assert "count" not in paper  # no paper figure for it
+    # one line per trial, one column per metric
+    pivot = text[text.index("<h3>Results by trial</h3>"):text.index("<details>")]
+    assert re.search(r"<code>t1</code></td><td class=\"num\">2</td><td class=\"num\">2</td>", pivot)
+    assert "<code>t2</code>" not in pivot  # the failed trial has no results
