@@ -30,6 +30,9 @@ class CostModel:
     """Timing assumptions for the chip-time estimate (SCAMP-5: ~10 MHz instruction clock)."""
 
     clock_hz: float = param(10e6, "controller instruction clock (Hz)", gt=0)
+    analog_cycles: int = param(1, "cycles of one bus micro-operation or blur (assumption)", ge=1)
+    flag_cycles: int = param(1, "cycles of where/all (assumption)", ge=1)
+    digital_cycles: int = param(1, "cycles of one digital instruction (assumption)", ge=1)
     flood_cycles: int = param(20, "cycles of one asynchronous flood (REFERENCE: < 20 clocks)", ge=1)
     global_or_s: float = param(0.2e-6, "time of a global OR read-out (s; assumption)", ge=0)
     global_count_s: float = param(14e-6, "time of a global count (s; SDK global_sum_16 figure)", ge=0)
@@ -46,11 +49,12 @@ class CostModel:
 
 
 def _op_costs(model: CostModel) -> dict[str, OpCost]:
-    analog = OpCost("analog")
-    digital = OpCost("digital")
+    analog = OpCost("analog", model.analog_cycles)
+    digital = OpCost("digital", model.digital_cycles)
+    flag = OpCost("flag", model.flag_cycles)
     return {
         "bus": analog, "blur": analog,
-        "where": OpCost("flag"), "all": OpCost("flag"),
+        "where": flag, "all": flag,
         "digital": digital, "dnews": digital, "set": digital,
         "flood": OpCost("flood", model.flood_cycles),
         "global_or": OpCost("global", 1, model.global_or_s),
