@@ -35,7 +35,9 @@ macro                      micro-operations                                    b
 both directions with the edge PE replicated (an assumption: the chip's blur is only documented
 as "approximately Gaussian"). ``where(s)`` sets ``FLAG = s > 0``; analog writes are skipped
 where FLAG is 0; ``all()`` sets FLAG everywhere. The content of ``NEWS`` after a macro is
-unspecified (it is the macros' temporary, as in the SDK).
+unspecified (it is the macros' temporary, as in the SDK). Hence ``movx`` and ``abs`` under a
+``where`` mask, which read the ``NEWS`` of unflagged PEs (a flagged PE's unflagged neighbour;
+``abs``'s own ``where(NEWS)``), give unspecified values there, as on the chip.
 
 At error level 0 each macro runs as fused array code whose result equals the
 micro-operation program exactly (tested); at levels 1-3 the micro-operations run one by one so

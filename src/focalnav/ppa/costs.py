@@ -114,7 +114,8 @@ class CostCounter:
     def add(self, name: str, n: int = 1) -> None:
         if name not in self._costs:
             raise KeyError(f"unknown instruction name {name!r}")
-        self.counts[name] += n
+        if n:  # no zero entries: counts compare equal however they were reached
+            self.counts[name] += n
 
     def reset(self) -> None:
         self.counts.clear()

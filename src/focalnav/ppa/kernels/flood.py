@@ -50,8 +50,11 @@ def flood_invert(ppa: PPA, config: FloodInvertConfig = FloodInvertConfig(), *, s
     bbox : tuple (row0, col0, row1, col1) inclusive, or None (a list of them for a batch)
         Bounding box of ``mask``.
     vanish_op : ndarray like ``mask``, int16
-        With ``extra_operations``: the operation (N + 1, N + 2, ...) at which each PE of
-        ``mask`` vanished, -1 if it survived them all, 0 outside ``mask``. All 0 without.
+        With ``extra_operations``: for each PE of ``mask`` or of a hole enclosed by it, the
+        operation (N + 1, N + 2, ...) after which it is no longer inside what is left (white or
+        an enclosed black hole), -1 if it still is after them all; 0 elsewhere. All 0 without.
+        A target enclosed by m boundaries vanishes at operation m. The extra operations cost
+        one NOT and one flood more than ``extra_operations`` plain steps.
     """
     ppa.set_in(config.threshold)
     ppa.sub("NEWS", src, "IN")
@@ -62,20 +65,30 @@ def flood_invert(ppa: PPA, config: FloodInvertConfig = FloodInvertConfig(), *, s
     bbox = ppa.bounding_box(image)
     vanish = np.zeros(mask.shape, np.int16)
     if config.extra_operations:
-        vanish[mask] = -1
+        # a PE is inside a target while it is white or in an enclosed black hole, i.e. not
+        # reached by the flood from the border through the black PEs (whiteness alone says
+        # nothing: every white PE turns black at each operation)
+        ppa.NOT(black, image)
+        ppa.flood(filled, image, black, boundary_as_source=True)
+        inside = ~ppa.peek(filled)
+        vanish[inside] = -1
         for k in range(config.extra_operations):
-            flood_invert_step(ppa, image, black=black, filled=filled)
-            still = ppa.peek(image)
-            vanish[mask & ~still & (vanish == -1)] = config.operations + k + 1
+            ppa.OR(image, image, filled)  # the rest of the operation (flood_invert_step)
+            ppa.NOT(image, image)
+            ppa.NOT(black, image)  # the start of the next one tells what is still inside
+            ppa.flood(filled, image, black, boundary_as_source=True)
+            still = ~ppa.peek(filled)
+            vanish[inside & ~still & (vanish == -1)] = config.operations + k + 1
     return mask, bbox, vanish
 
 
 def targets_by_ring_count(mask: np.ndarray, vanish_op: np.ndarray) -> list[tuple[tuple[int, int, int, int], int]]:
-    """Host post-processing: each 4-connected region of ``mask`` as (bbox, vanish operation),
+    """Host post-processing: each target, a 4-connected region of ``mask`` with its holes
+    filled (so the nested rings of one target are one region), as (bbox, vanish operation),
     sorted by the operation at which it vanished (fewest rings first; -1 = survived)."""
     from scipy import ndimage
 
-    labels, _n = ndimage.label(mask)
+    labels, _n = ndimage.label(ndimage.binary_fill_holes(mask))
     out = []
     for idx, sl in enumerate(ndimage.find_objects(labels), start=1):
         if sl is None:

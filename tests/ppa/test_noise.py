@@ -1,0 +1,257 @@
+"""Error levels 1-3: the injected error has the documented statistics (256 x 256 PEs, tolerances
+from the sample size); seeded reproducibility; level 0 is exact."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from focalnav.ppa import PPA, ChipConfig, ErrorModel
+from focalnav.ppa.noise import NoiseBank, soft_saturate
+
+N_SIDE = 256
+N = N_SIDE * N_SIDE
+CHIP = ChipConfig(N_SIDE, N_SIDE)
+QUIET = {"transfer_sigma": 0.0, "in_sigma": 0.0, "capture_sigma": 0.0,
+         "global_sum_relative_sigma": 0.0, "fpn_sigma": 0.0, "pixel_gain_sigma": 0.0}
+
+
+def _check_gaussian(err: np.ndarray, sigma: float, *, n: int | None = None, mean: float = 0.0) -> None:
+    """mean within 5 standard errors, std within 5 standard errors of a normal's std."""
+    err = np.asarray(err, np.float64).ravel()
+    n = n or err.size
+    assert abs(err.mean() - mean) < 5 * sigma / math.sqrt(n) + 1e-7, (err.mean(), mean)
+    assert abs(err.std() - sigma) < 5 * sigma / math.sqrt(2 * n) + 1e-7, (err.std(), sigma)
+
+
+def _chip(rng_seed: int = 1, **error) -> tuple[PPA, np.ndarray]:
+    level = error.pop("level", 1)
+    ppa = PPA(CHIP, error=ErrorModel(level=level, **{**QUIET, **error}), rng=rng_seed)
+    a = np.random.default_rng(99).uniform(-100, 100, (N_SIDE, N_SIDE)).astype(np.float32)
+    ppa.load_analog("A", a)
+    return ppa, a.astype(np.float64)
+
+
+@pytest.mark.parametrize("sigma", [0.09, 0.5])
+def test_transfer_noise_per_bus_write(sigma: float) -> None:
+    ppa, a = _chip(transfer_sigma=sigma)
+    assert not ppa.fused_exact
+    ppa.neg("E", "A")  # 1 write
+    e1 = ppa.peek("E") + a
+    _check_gaussian(e1, sigma)
+    ppa.mov("F", "A")  # 2 writes: -(-a + n1) + n2
+    _check_gaussian(ppa.peek("F") - a, math.sqrt(2) * sigma)
+    ppa.add("D", "A", "A")
+    _check_gaussian(ppa.peek("D") - 2 * a, math.sqrt(2) * sigma)
+    ppa.neg("E", "A")  # a fresh draw: independent of the first
+    e2 = ppa.peek("E") + a
+    assert abs(np.corrcoef(e1.ravel(), e2.ravel())[0, 1]) < 5 / math.sqrt(N)
+    ppa.bus2("B", "C", "A")  # one bus, two writes: each its own error
+    _check_gaussian(ppa.peek("B") + a / 2, sigma)
+    assert not np.array_equal(ppa.peek("B"), ppa.peek("C"))
+
+
+def test_transfer_relative_sigma() -> None:
+    rel = 0.01
+    ppa, a = _chip(transfer_relative_sigma=rel)
+    ppa.neg("E", "A")
+    err = ppa.peek("E") + a
+    _check_gaussian(err / np.abs(a), rel)  # std proportional to |value|
+    big = np.abs(a) > 50
+    assert err[big].std() > 2 * err[~big].std()
+
+
+def test_transfer_loss_is_systematic() -> None:
+    loss = 0.07
+    ppa, a = _chip(transfer_loss=loss)
+    ppa.neg("E", "A")
+    np.testing.assert_allclose(ppa.peek("E"), -a * (1 - loss), rtol=1e-6, atol=1e-5)
+    ppa.mov("F", "A")  # two writes, two losses
+    np.testing.assert_allclose(ppa.peek("F"), a * (1 - loss) ** 2, rtol=1e-6, atol=1e-5)
+
+
+@pytest.mark.parametrize("in_sigma", [0.5, 2.0])
+def test_in_error(in_sigma: float) -> None:
+    ppa, _ = _chip(in_sigma=in_sigma)
+    ppa.load("E", 10)
+    _check_gaussian(ppa.peek("E") - 10, in_sigma)
+    ppa.set_in(-20)
+    ppa.bus("F", "IN")
+    ppa.bus("D", "IN")  # each read of IN draws afresh
+    _check_gaussian(ppa.peek("F") - 20, in_sigma)
+    assert not np.array_equal(ppa.peek("F"), ppa.peek("D"))
+    # with transfer noise too: load = IN read + 2 writes
+    ppa2, _ = _chip(in_sigma=in_sigma, transfer_sigma=0.3)
+    ppa2.load("E", 10)
+    _check_gaussian(ppa2.peek("E") - 10, math.sqrt(in_sigma ** 2 + 2 * 0.3 ** 2))
+
+
+def test_capture_noise() -> None:
+    ppa, _ = _chip(capture_sigma=0.5)
+    ppa.capture(np.full((N_SIDE, N_SIDE), 0.5))
+    _check_gaussian(ppa.peek("PIX") - 63.5, 0.5)
+    first = ppa.peek("PIX")
+    ppa.capture(np.full((N_SIDE, N_SIDE), 0.5))
+    assert not np.array_equal(first, ppa.peek("PIX")), "temporal noise changes per capture"
+    ppa.capture(np.zeros((N_SIDE, N_SIDE)))
+    assert ppa.peek("PIX").min() >= 0, "still clipped to the range"
+
+
+def test_global_sum_relative_error() -> None:
+    rel = 0.05
+    n_chips = 4000
+    ppa = PPA(ChipConfig(4, 4), batch=n_chips, error=ErrorModel(level=1, **{**QUIET, "global_sum_relative_sigma": rel}))
+    ppa.load_analog("A", np.full((n_chips, 4, 4), 10.0))
+    sums = ppa.global_sum("A")
+    _check_gaussian(sums / 160 - 1, rel)
+    ppa0 = PPA(ChipConfig(4, 4), batch=3, error=ErrorModel(level=1, **QUIET))
+    ppa0.load_analog("A", np.full((3, 4, 4), 10.0))
+    np.testing.assert_array_equal(ppa0.global_sum("A"), [160.0] * 3)
+
+
+def test_soft_saturate_function() -> None:
+    v = np.linspace(-2000, 2000, 40001)
+    out = v.copy()
+    bound = soft_saturate(out, 128.0, 256.0)  # in place; returns a bound of |out|
+    assert np.abs(out).max() <= bound + 1e-9
+    inside = np.abs(v) <= 128
+    np.testing.assert_array_equal(out[inside], v[inside])  # identity below the knee
+    assert np.all(np.diff(out) > 0), "strictly monotone"
+    assert np.all(np.abs(out) < 256), "bounded by the limit"
+    assert out[-1] == pytest.approx(256, abs=1e-6) and out[0] == pytest.approx(-256, abs=1e-6)
+    np.testing.assert_allclose(out, -out[::-1])  # odd
+    # continuous with slope 1 at the knee
+    k = np.array([128.0, 128.001])
+    soft_saturate(k, 128.0, 256.0)
+    assert np.diff(k)[0] == pytest.approx(0.001, rel=1e-3)
+    x = np.array([150.0])
+    soft_saturate(x, 128.0, 256.0)
+    assert x[0] == pytest.approx(128 + 128 * math.tanh(22 / 128))
+
+
+@pytest.mark.parametrize("noisy", [False, True])
+def test_level2_soft_saturation_example(noisy: bool) -> None:
+    """in(70) + in(80) stores about 150, reads back as 127, and halving gives about 75."""
+    error = ErrorModel(level=2) if noisy else ErrorModel(level=2, **QUIET)
+    ppa = PPA(CHIP, error=error, rng=3)
+    ppa.load("A", 70)
+    ppa.load("B", 80)
+    ppa.add("C", "A", "B")
+    stored = ppa.peek("C")
+    assert abs(stored.mean() - 150) < 1.0
+    assert stored.max() < 256 and stored.mean() < 150  # compressed, not clipped
+    assert np.all(ppa.read("C") == 127)
+    ppa.div2("D", "C")
+    assert abs(ppa.peek("D").mean() - 75) < 1.0
+    assert np.all(np.abs(ppa.read("D") - 75) <= 3)
+    if not noisy:
+        def f(x: float) -> float:
+            arr = np.array([x], np.float64)
+            soft_saturate(arr, 128.0, 256.0)
+            return float(arr[0])
+
+        assert stored[0, 0] == pytest.approx(f(-f(-150.0)), abs=1e-4)
+
+
+def test_level2_writes_saturate_softly() -> None:
+    ppa = PPA(ChipConfig(1, 801), error=ErrorModel(level=2, **QUIET))
+    v = np.arange(-400, 401, dtype=np.float32).reshape(1, -1)
+    ppa.load_analog("A", v)
+    ppa.neg("B", "A")
+    out = -ppa.peek("B")[0]
+    inside = np.abs(v[0]) <= 128
+    np.testing.assert_array_equal(out[inside], v[0][inside])
+    assert np.all(np.diff(out) > 0) and np.abs(out).max() < 256
+    ppa1 = PPA(ChipConfig(1, 801), error=ErrorModel(level=1, **QUIET))
+    ppa1.load_analog("A", v)
+    ppa1.neg("B", "A")
+    np.testing.assert_array_equal(-ppa1.peek("B")[0], v[0])  # level 1 has no saturation
+
+
+def test_level3_fixed_pattern_offset() -> None:
+    fpn = 0.05
+    ppa, a = _chip(level=3, fpn_sigma=fpn)
+    ppa.neg("E", "A")
+    ppa.neg("F", "A")
+    off1 = ppa.peek("E") + a
+    off2 = ppa.peek("F") + a
+    np.testing.assert_allclose(off1, off2, atol=1e-5)  # the same offset for a PE on every write
+    _check_gaussian(off1, fpn)  # std fpn_sigma across PEs
+    ppa.load_analog("B", np.full((N_SIDE, N_SIDE), 17.0))
+    ppa.neg("C", "B")
+    np.testing.assert_allclose(ppa.peek("C") + 17, off1, atol=1e-5)  # does not depend on the value
+    ppa.mov("D", "A")  # -(-a + o) + o: the offset of a double negation cancels
+    np.testing.assert_allclose(ppa.peek("D"), a, atol=1e-4)
+
+
+def test_level3_pixel_gain() -> None:
+    gain = 0.01
+    ppa, _ = _chip(level=3, pixel_gain_sigma=gain)
+    ppa.capture(np.full((N_SIDE, N_SIDE), 0.5))
+    g1 = ppa.peek("PIX") / 63.5 - 1
+    _check_gaussian(g1, gain)
+    ppa.capture(np.full((N_SIDE, N_SIDE), 0.25))
+    np.testing.assert_allclose(ppa.peek("PIX") / 31.75 - 1, g1, atol=1e-5)  # fixed per PE
+
+
+def test_level3_with_defaults_combines_errors() -> None:
+    ppa, a = _chip(level=3, transfer_sigma=0.09, fpn_sigma=0.05)
+    ppa.neg("E", "A")
+    _check_gaussian(ppa.peek("E") + a, math.hypot(0.09, 0.05))
+
+
+def _program(level: int, seed: int, **error) -> list[np.ndarray]:
+    ppa = PPA(ChipConfig(32, 70), error=ErrorModel(level=level, **error), rng=seed)
+    rng = np.random.default_rng(0)
+    ppa.capture(rng.uniform(0, 1, (32, 70)))
+    ppa.mov("A", "PIX")
+    ppa.load("B", 30)
+    ppa.sub("C", "A", "B")
+    ppa.abs("C", "C")
+    ppa.blur("D", "C", 2)
+    ppa.div2("E", "D")
+    ppa.binarise("R1", "C")
+    return [ppa.peek(r) for r in ("A", "B", "C", "D", "E", "PIX", "R1")] + [np.array(ppa.global_sum("E"))]
+
+
+@pytest.mark.parametrize("level", [1, 2, 3])
+def test_same_seed_identical_different_seed_different(level: int) -> None:
+    a, b, c = _program(level, 5), _program(level, 5), _program(level, 6)
+    assert all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+    assert not all(np.array_equal(x, y) for x, y in zip(a, c, strict=True))
+    zero = _program(0, 5)
+    assert not np.array_equal(a[3], zero[3]), "noise changes the result"
+
+
+def test_levels_differ() -> None:
+    outs = [_program(level, 5)[4] for level in range(4)]
+    for i, j in [(0, 1), (0, 2), (0, 3), (1, 3), (2, 3)]:
+        assert not np.array_equal(outs[i], outs[j])
+    # the program stays below the saturation knee: level 2 adds nothing to level 1 there
+    assert np.array_equal(outs[1], outs[2])
+
+
+def test_level0_has_no_noise_whatever_the_parameters() -> None:
+    loud = {"transfer_sigma": 5.0, "in_sigma": 5.0, "capture_sigma": 5.0, "fpn_sigma": 5.0,
+            "global_sum_relative_sigma": 0.5, "pixel_gain_sigma": 0.5, "transfer_loss": 0.5}
+    a = _program(0, 1, **loud)
+    b = _program(0, 2)
+    assert all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+    ppa = PPA(ChipConfig(8, 8), error=ErrorModel(level=0, **loud), rng=4)
+    ppa.load("A", 100)
+    ppa.add("A", "A", "A")  # no saturation at level 0 either
+    assert np.all(ppa.peek("A") == 200)
+
+
+def test_noise_bank_draws() -> None:
+    scaled = NoiseBank(np.random.default_rng(0), 1000, scale=0.5, min_bank=5000)
+    d = np.stack([scaled.draw((1000,)) for _ in range(200)])
+    assert abs(d.std() - 0.5) < 0.02 and np.abs(d).max() <= scaled.max_abs
+    bank = NoiseBank(np.random.default_rng(0), 1000, min_bank=5000)
+    draws = [bank.draw((10, 100)) for _ in range(5000)]
+    assert draws[0].shape == (10, 100) and draws[0].dtype == np.float32
+    assert not np.array_equal(draws[0], draws[1])
+    allv = np.stack(draws[:200]).ravel()
+    assert abs(allv.mean()) < 0.05 and abs(allv.std() - 1) < 0.05
