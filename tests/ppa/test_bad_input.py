@@ -130,7 +130,7 @@ def test_source_counts_and_misc(ppa: PPA) -> None:
         ppa.AND("R1")
     with _raises(InputError, "at least one direction"):
         ppa.dnews("R1", "R2", ())
-    with _raises(InputError, "max_steps must be >= 0"):
+    with _raises(InputError, "max_steps must be None or an integer >= 0"):
         ppa.flood("R1", "R2", "R3", max_steps=-1)
     with _raises(InputError, "limit must be >= 0"):
         ppa.events("R1", limit=-1)
@@ -232,3 +232,14 @@ def test_run_kernel_errors() -> None:
         run_kernel("erosion-steps", [img, img], params={"grid_rows": "two"})
     with _raises(ConfigError, "remove_isolated"):
         run_kernel("edges", [img], params={"remove_isolated": "maybe"})
+
+
+def test_bad_batch_seed_and_max_steps() -> None:
+    with _raises(InputError, "batch must be a positive integer"):
+        PPA(batch=True)
+    with _raises(InputError, "seed must be a non-negative integer"):
+        PPA(rng=-1)
+    with _raises(InputError, "rng must be a numpy Generator"):
+        PPA(rng="seed")  # type: ignore[arg-type]
+    with _raises(InputError, "max_steps must be None or an integer"):
+        PPA().flood("R1", "R2", "R3", max_steps=1.5)  # type: ignore[arg-type]

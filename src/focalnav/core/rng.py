@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from focalnav.core.errors import InputError
+
 RngLike = np.random.Generator | int | None
 
 
@@ -22,6 +24,6 @@ def as_generator(rng: RngLike) -> np.random.Generator:
         return np.random.default_rng(0)
     if isinstance(rng, (int, np.integer)) and not isinstance(rng, bool):
         if rng < 0:
-            raise ValueError(f"seed must be a non-negative integer, got {rng}")
+            raise InputError(f"seed must be a non-negative integer, got {rng}")
         return np.random.default_rng(int(rng))
-    raise TypeError(f"rng must be a numpy Generator, an int seed or None, got {type(rng).__name__}")
+    raise InputError(f"rng must be a numpy Generator, an int seed or None, got {type(rng).__name__}")

@@ -130,7 +130,8 @@ class PPA:
                  error: ErrorModel | int = 0, cost: CostModel | None = None,
                  rng: RngLike = None, fused: bool = True) -> None:
         self.config = config or ChipConfig()
-        if batch is not None and (not isinstance(batch, (int, np.integer)) or batch < 1):
+        if batch is not None and (not isinstance(batch, (int, np.integer)) or isinstance(batch, bool)
+                                  or batch < 1):
             raise InputError(f"batch must be a positive integer or None, got {batch!r}")
         self.batch = None if batch is None else int(batch)
         self.error = error if isinstance(error, ErrorModel) else ErrorModel(level=int(error))
@@ -805,8 +806,8 @@ class PPA:
                 out[b] = lut[labels]
             words = bits.pack(out)
         else:
-            if max_steps < 0:
-                raise InputError(f"max_steps must be >= 0, got {max_steps}")
+            if not isinstance(max_steps, (int, np.integer)) or isinstance(max_steps, bool) or max_steps < 0:
+                raise InputError(f"max_steps must be None or an integer >= 0, got {max_steps!r}")
             words = bits.pack(s)
             mwords = self._digital[mask]
             for _ in range(max_steps):
