@@ -800,10 +800,10 @@ class PPA:
                     continue
                 n, labels = cv2.connectedComponents(m[b].view(np.uint8), connectivity=4,
                                                     ltype=cv2.CV_32S)
-                lut = np.zeros(n, bool)
-                lut[labels[s[b]]] = True
+                lut = np.zeros(n, bool)  # which components hold a seed
+                lut[labels.ravel()[np.flatnonzero(s[b])]] = True
                 lut[0] = False
-                out[b] = lut[labels]
+                np.take(lut, labels, out=out[b])
             words = bits.pack(out)
         else:
             if not isinstance(max_steps, (int, np.integer)) or isinstance(max_steps, bool) or max_steps < 0:
