@@ -119,6 +119,40 @@ def baselines(batch: int):
     }
 
 
+def kernel_times(repeat: int) -> None:
+    """Whole kernels per frame at B = 1 and B = 64 (level 0, fused), on random textures."""
+    from focalnav.ppa.kernels import (
+        EdgesConfig,
+        ErosionConfig,
+        FloodInvertConfig,
+        edges,
+        erosion_steps,
+        flood_invert,
+    )
+
+    rng = np.random.default_rng(0)
+    print("\nWhole kernels (level 0), per frame:")
+    for name in ("edges", "erosion-steps 2x5", "flood-invert x4"):
+        per_frame = {}
+        for batch in (1, 64):
+            ppa = PPA(ChipConfig(height=H, width=W), batch=None if batch == 1 else batch, rng=0)
+            shape = ppa.shape
+            ppa.load_analog("A", rng.uniform(0, 127, shape).astype(np.float32))
+            ppa.load_analog("B", rng.uniform(0, 127, shape).astype(np.float32))
+            if name == "edges":
+                def fn(ppa=ppa):
+                    edges(ppa, EdgesConfig(threshold=60))
+            elif name.startswith("erosion"):
+                def fn(ppa=ppa):
+                    erosion_steps(ppa, ErosionConfig(threshold=100, grid_rows=2, grid_cols=5))
+            else:
+                def fn(ppa=ppa):
+                    flood_invert(ppa, FloodInvertConfig(operations=4))
+            per_frame[batch] = best_time(fn, 3 if batch == 1 else 1, repeat) / batch
+        print(f"  {name:18} B=1 {per_frame[1] * 1e6:9.1f} us   B=64 {per_frame[64] * 1e6:9.1f} us"
+              f"   ratio {per_frame[64] / per_frame[1]:.2f}")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repeats (noisier)")
@@ -156,6 +190,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  analog level {level}: worst {max(analog) * 1e6:.1f} us, median {np.median(analog) * 1e6:.1f} us (target {limit * 1e6:.0f} us)")
     digital = [results[(1, 0, n)] for c, n, _, _ in cases(make_chip(None, 0)) if c == "digital" and n != "flood"]
     print(f"  digital (no flood): worst {max(digital) * 1e6:.2f} us, median {np.median(digital) * 1e6:.2f} us (target 2 us)")
+    kernel_times(repeat)
     return 0
 
 
