@@ -26,23 +26,21 @@ def test_pack_unpack_round_trip_and_layout(width: int, lead: tuple[int, ...], rn
     plane = rng.random((*lead, 5, width)) < 0.4
     words = bits.pack(plane)
     assert words.dtype == np.uint64
-    assert words.shape == (*lead, 5, bits.n_words(width))
+    assert words.shape == (*lead, bits.n_words(width), 5) == bits.words_shape(plane.shape)
     np.testing.assert_array_equal(bits.unpack(words, width), plane)
-    # layout: column c is bit c % 64 of word c // 64, least significant bit first
-    flat_w = words.reshape(-1, words.shape[-1])
-    flat_p = plane.reshape(-1, width)
+    # layout: word [k, r] holds row r's columns 64k..64k+63, column c in bit c % 64
     for c in {0, width - 1, width // 2, min(63, width - 1)}:
-        got = (flat_w[:, c // 64] >> np.uint64(c % 64)) & np.uint64(1)
-        np.testing.assert_array_equal(got.astype(bool), flat_p[:, c])
+        got = (words[..., c // 64, :] >> np.uint64(c % 64)) & np.uint64(1)
+        np.testing.assert_array_equal(got.astype(bool), plane[..., :, c])
     # padding bits past W are 0
     tail = bits.tail_mask(width)
-    assert not np.any(words[..., -1] & ~tail)
+    assert not np.any(words[..., -1, :] & ~tail)
 
 
 def test_pack_full_plane_has_zero_padding() -> None:
     words = bits.pack(np.ones((3, 100), bool))
-    assert np.all(words[:, 0] == np.uint64(0xFFFFFFFFFFFFFFFF))
-    assert np.all(words[:, 1] == np.uint64((1 << 36) - 1))
+    assert np.all(words[0, :] == np.uint64(0xFFFFFFFFFFFFFFFF))
+    assert np.all(words[1, :] == np.uint64((1 << 36) - 1))
 
 
 def _shift_reference(plane: np.ndarray, direction: str, boundary: bool) -> np.ndarray:
@@ -60,7 +58,7 @@ def test_readers_match_numpy_shift(width: int, direction: str, boundary: bool, r
     words = bits.pack(plane)
     out = bits.READERS[direction](words, width, boundary)
     np.testing.assert_array_equal(bits.unpack(out, width), _shift_reference(plane, direction, boundary))
-    assert not np.any(out[..., -1] & ~bits.tail_mask(width)), "padding bits leaked"
+    assert not np.any(out[..., -1, :] & ~bits.tail_mask(width)), "padding bits leaked"
     # into a given output array, too
     buf = np.full_like(words, np.uint64(0xFFFFFFFFFFFFFFFF))
     out2 = bits.READERS[direction](words, width, boundary, out=buf)
@@ -72,3 +70,18 @@ def test_popcount_matches_sum(width: int, rng) -> None:
     plane = rng.random((3, 7, width)) < 0.3
     np.testing.assert_array_equal(bits.popcount(bits.pack(plane)), plane.sum(axis=(1, 2)))
     assert bits.popcount(bits.pack(np.ones((4, width), bool))) == 4 * width
+
+
+@pytest.mark.parametrize("width", WIDTHS)
+@pytest.mark.parametrize("boundary", [False, True])
+def test_neighbour_or_equals_or_of_readers(width: int, boundary: bool, rng) -> None:
+    words = bits.pack(rng.random((2, 7, width)) < 0.3)
+    names = ("north", "east", "south", "west")
+    for r in range(1, 5):
+        for dirs in itertools.combinations(names, r):
+            expected = np.zeros_like(words)
+            for d in dirs:
+                expected |= bits.READERS[d](words, width, boundary)
+            np.testing.assert_array_equal(bits.neighbour_or(words, width, dirs, boundary), expected)
+    with pytest.raises(ValueError, match="no known direction"):
+        bits.neighbour_or(words, width, (), boundary)

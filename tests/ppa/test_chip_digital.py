@@ -48,7 +48,7 @@ def _chip(shape, planes: dict[str, np.ndarray], batch: int | None = None) -> PPA
 def _assert_padding_clean(ppa: PPA) -> None:
     tail = bits.tail_mask(ppa.config.width)
     for name, words in ppa.words.items():
-        assert not np.any(words[..., -1] & ~tail), f"padding bits of {name} are set"
+        assert not np.any(words[..., -1, :] & ~tail), f"padding bits of {name} are set"
 
 
 def _shift(x: np.ndarray, direction: str, boundary: bool) -> np.ndarray:

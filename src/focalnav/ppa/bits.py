@@ -1,18 +1,22 @@
 """Bit-packed binary planes.
 
-A binary plane of shape (B, H, W) is stored as ``uint64`` words of shape (B, H, ceil(W / 64)):
-column ``c`` is bit ``c % 64`` of word ``c // 64`` (least significant bit first). Bits past
-``W`` in the last word are always 0. One word operation then updates 64 PEs, which makes
-digital instructions cost well under a microsecond at 256 x 256.
+A binary plane of shape (B, H, W) is stored as ``uint64`` words of shape
+(B, ceil(W / 64), H): word ``[b, k, r]`` holds columns ``64 k .. 64 k + 63`` of row ``r``,
+column ``c`` in bit ``c % 64`` (least significant bit first). Bits past ``W`` in the last
+word column are always 0.
+
+The word-column layout keeps every neighbour shift on contiguous runs of H words: a north or
+south read is a copy of each word column moved by one row, an east or west read a shift by one
+bit with the carry taken from the whole next (or previous) word column. One word operation
+updates 64 PEs, so a digital instruction costs about a microsecond at 256 x 256.
 """
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 
 WORD = 64
+_ALL = np.uint64(0xFFFFFFFFFFFFFFFF)
 _ONE = np.uint64(1)
 _SHIFT_TOP = np.uint64(WORD - 1)
 
@@ -23,95 +27,72 @@ def n_words(width: int) -> int:
 
 
 def tail_mask(width: int) -> np.uint64:
-    """Mask of the valid bits of the last word of a row."""
+    """Mask of the valid bits of the last word column."""
     rest = width % WORD
-    return np.uint64(0xFFFFFFFFFFFFFFFF) if rest == 0 else np.uint64((1 << rest) - 1)
+    return _ALL if rest == 0 else np.uint64((1 << rest) - 1)
+
+
+def words_shape(shape: tuple[int, ...]) -> tuple[int, ...]:
+    """Shape of the words that hold a plane of ``shape`` (..., H, W)."""
+    *lead, h, w = shape
+    return (*lead, n_words(w), h)
 
 
 def pack(plane: np.ndarray) -> np.ndarray:
-    """Pack a boolean plane (..., H, W) into uint64 words (..., H, ceil(W / 64))."""
+    """Pack a boolean plane (..., H, W) into uint64 words (..., ceil(W / 64), H)."""
     plane = np.asarray(plane, dtype=bool)
     width = plane.shape[-1]
     padded_width = n_words(width) * WORD
     if padded_width != width:
         pad = [(0, 0)] * (plane.ndim - 1) + [(0, padded_width - width)]
         plane = np.pad(plane, pad)
-    packed = np.packbits(plane, axis=-1, bitorder="little")
-    return np.ascontiguousarray(packed).view("<u8").astype(np.uint64, copy=False)
+    packed = np.ascontiguousarray(np.packbits(plane, axis=-1, bitorder="little"))
+    rows = packed.view("<u8").astype(np.uint64, copy=False)  # (..., H, nw)
+    return np.ascontiguousarray(np.swapaxes(rows, -1, -2))
 
 
 def unpack(words: np.ndarray, width: int) -> np.ndarray:
-    """Unpack uint64 words (..., H, nw) into a boolean plane (..., H, width)."""
-    as_bytes = np.ascontiguousarray(words).astype("<u8", copy=False).view(np.uint8)
-    bits = np.unpackbits(as_bytes, axis=-1, bitorder="little", count=width)
+    """Unpack uint64 words (..., nw, H) into a boolean plane (..., H, width)."""
+    rows = np.ascontiguousarray(np.swapaxes(words, -1, -2)).astype("<u8", copy=False)
+    bits = np.unpackbits(rows.view(np.uint8), axis=-1, bitorder="little", count=width)
     return bits.view(bool)
 
 
-@functools.lru_cache(maxsize=32)
-def _row_masks(n_rows: int, nw: int, width: int) -> dict[str, np.ndarray]:
-    """Flat per-word masks for horizontal shifts of ``n_rows`` rows of ``nw`` words."""
-    all_ones = np.uint64(0xFFFFFFFFFFFFFFFF)
-    not_first = np.full((n_rows, nw), all_ones)
-    not_first[:, 0] = 0
-    not_last = np.full((n_rows, nw), all_ones)
-    not_last[:, -1] = 0
-    valid = np.full((n_rows, nw), all_ones)
-    valid[:, -1] = tail_mask(width)
-    first_bit = np.zeros((n_rows, nw), np.uint64)
-    first_bit[:, 0] = 1
-    last_bit = np.zeros((n_rows, nw), np.uint64)
-    last_bit[:, -1] = np.uint64(1 << ((width - 1) % WORD))
-    out = {"not_first": not_first, "not_last": not_last, "valid": valid,
-           "first_bit": first_bit, "last_bit": last_bit}
-    for arr in out.values():
-        arr.shape = (-1,)
-        arr.flags.writeable = False
-    return out
+def _boundary_column(width: int, like: np.ndarray) -> np.ndarray:
+    """Words of one row with every valid column set, shaped to broadcast over (..., nw)."""
+    col = np.full(like.shape[-2], _ALL)
+    col[-1] = tail_mask(width)
+    return col
 
 
 def read_west(x: np.ndarray, width: int, boundary: bool, out: np.ndarray | None = None) -> np.ndarray:
     """Each PE gets the bit of its west neighbour (column c - 1); column 0 gets ``boundary``."""
-    nw = x.shape[-1]
-    masks = _row_masks(x.size // nw, nw, width)
-    flat = np.ascontiguousarray(x).reshape(-1)
-    res = np.left_shift(flat, _ONE, out=None if out is None else out.reshape(-1))
-    carry = np.empty_like(flat)
-    np.right_shift(flat[:-1], _SHIFT_TOP, out=carry[1:])
-    carry[0] = 0
-    carry &= masks["not_first"]
-    res |= carry
+    out = np.left_shift(x, _ONE, out=out)
+    if x.shape[-2] > 1:
+        out[..., 1:, :] |= x[..., :-1, :] >> _SHIFT_TOP
     if boundary:
-        res |= masks["first_bit"]
+        out[..., 0, :] |= _ONE
     if width % WORD:
-        res &= masks["valid"]
-    return res.reshape(x.shape)
+        out[..., -1, :] &= tail_mask(width)
+    return out
 
 
 def read_east(x: np.ndarray, width: int, boundary: bool, out: np.ndarray | None = None) -> np.ndarray:
     """Each PE gets the bit of its east neighbour (column c + 1); column W - 1 gets ``boundary``."""
-    nw = x.shape[-1]
-    masks = _row_masks(x.size // nw, nw, width)
-    flat = np.ascontiguousarray(x).reshape(-1)
-    res = np.right_shift(flat, _ONE, out=None if out is None else out.reshape(-1))
-    carry = np.empty_like(flat)
-    np.left_shift(flat[1:], _SHIFT_TOP, out=carry[:-1])
-    carry[-1] = 0
-    carry &= masks["not_last"]
-    res |= carry
+    out = np.right_shift(x, _ONE, out=out)
+    if x.shape[-2] > 1:
+        out[..., :-1, :] |= x[..., 1:, :] << _SHIFT_TOP
     if boundary:
-        res |= masks["last_bit"]
-    return res.reshape(x.shape)
+        out[..., -1, :] |= np.uint64(1 << ((width - 1) % WORD))
+    return out
 
 
 def read_north(x: np.ndarray, width: int, boundary: bool, out: np.ndarray | None = None) -> np.ndarray:
     """Each PE gets the bit of its north neighbour (row r - 1); row 0 gets ``boundary``."""
     if out is None:
         out = np.empty_like(x)
-    out[..., 1:, :] = x[..., :-1, :]
-    out[..., 0, :] = 0
-    if boundary:
-        out[..., 0, :] = np.uint64(0xFFFFFFFFFFFFFFFF)
-        out[..., 0, -1] = tail_mask(width)
+    out[..., 1:] = x[..., :-1]
+    out[..., 0] = _boundary_column(width, x) if boundary else 0
     return out
 
 
@@ -119,15 +100,61 @@ def read_south(x: np.ndarray, width: int, boundary: bool, out: np.ndarray | None
     """Each PE gets the bit of its south neighbour (row r + 1); row H - 1 gets ``boundary``."""
     if out is None:
         out = np.empty_like(x)
-    out[..., :-1, :] = x[..., 1:, :]
-    out[..., -1, :] = 0
-    if boundary:
-        out[..., -1, :] = np.uint64(0xFFFFFFFFFFFFFFFF)
-        out[..., -1, -1] = tail_mask(width)
+    out[..., :-1] = x[..., 1:]
+    out[..., -1] = _boundary_column(width, x) if boundary else 0
     return out
 
 
 READERS = {"north": read_north, "east": read_east, "south": read_south, "west": read_west}
+
+
+def neighbour_or(x: np.ndarray, width: int, directions, boundary: bool,
+                 out: np.ndarray | None = None) -> np.ndarray:
+    """OR of the bits of the neighbours in ``directions`` (any of north/east/south/west; each
+    at most once), with ``boundary`` beyond the edge: what one DNEWS instruction computes.
+    Same result as OR-ing the :data:`READERS`, in fewer array operations."""
+    if out is None:
+        out = np.empty_like(x)
+    started = False
+    if "north" in directions:
+        out[..., 1:] = x[..., :-1]
+        out[..., 0] = _boundary_column(width, x) if boundary else 0
+        started = True
+    if "south" in directions:
+        if started:
+            out[..., :-1] |= x[..., 1:]
+            if boundary:
+                out[..., -1] |= _boundary_column(width, x)
+        else:
+            out[..., :-1] = x[..., 1:]
+            out[..., -1] = _boundary_column(width, x) if boundary else 0
+        started = True
+    multi_word = x.shape[-2] > 1
+    if "east" in directions:
+        if started:
+            out |= x >> _ONE
+        else:
+            np.right_shift(x, _ONE, out=out)
+        if multi_word:
+            out[..., :-1, :] |= x[..., 1:, :] << _SHIFT_TOP
+        if boundary:
+            out[..., -1, :] |= np.uint64(1 << ((width - 1) % WORD))
+        started = True
+    if "west" in directions:
+        if started:
+            out |= x << _ONE
+        else:
+            np.left_shift(x, _ONE, out=out)
+        if multi_word:
+            out[..., 1:, :] |= x[..., :-1, :] >> _SHIFT_TOP
+        if boundary:
+            out[..., 0, :] |= _ONE
+        if width % WORD:
+            out[..., -1, :] &= tail_mask(width)
+        started = True
+    if not started:
+        raise ValueError(f"no known direction in {directions!r}")
+    return out
 
 
 def popcount(words: np.ndarray, axes: tuple[int, ...] = (-2, -1)) -> np.ndarray:

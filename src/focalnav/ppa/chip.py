@@ -141,7 +141,7 @@ class PPA:
         b = 1 if self.batch is None else self.batch
         self._shape = (b, h, w)
         self._flat_shape = (b * h, w)
-        self._words_shape = (b, h, bits.n_words(w))
+        self._words_shape = bits.words_shape(self._shape)
         self._tail = bits.tail_mask(w)
         self._exact_tail = w % bits.WORD == 0
         self._fast = fused and self.error.level == 0
@@ -199,7 +199,7 @@ class PPA:
 
     @property
     def words(self) -> dict[str, np.ndarray]:
-        """The bit-packed digital registers, (B, H, nw) uint64, for fused kernels (read-only use)."""
+        """The bit-packed digital registers, (B, nw, H) uint64 (see focalnav.ppa.bits), for fused kernels (read-only use)."""
         return self._digital
 
     def store_analog(self, dst: str, values: np.ndarray) -> None:
@@ -328,7 +328,7 @@ class PPA:
 
     def _ones_words(self) -> np.ndarray:
         words = np.full(self._words_shape, np.uint64(0xFFFFFFFFFFFFFFFF))
-        words[..., -1] = self._tail
+        words[..., -1, :] = self._tail
         return words
 
     def _set_flag_words(self, words: np.ndarray) -> None:
@@ -663,7 +663,7 @@ class PPA:
         if invert:
             np.invert(res, out=res)
             if not self._exact_tail:
-                res[..., -1] &= self._tail
+                res[..., -1, :] &= self._tail
         self.counter.add("digital")
         self._dwrite(dst, res)
 
@@ -692,7 +692,7 @@ class PPA:
         out = self._dout(dst, (src,))
         res = np.invert(self._digital[src], out=out)
         if not self._exact_tail:
-            res[..., -1] &= self._tail
+            res[..., -1, :] &= self._tail
         self.counter.add("digital")
         self._dwrite(dst, res)
 
@@ -719,23 +719,15 @@ class PPA:
               boundary: bool = False) -> None:
         """``dst`` = OR of the ``src`` bits of the neighbours in ``directions`` (north: the PE
         at row - 1, east: col + 1, ...); beyond the edge a neighbour reads ``boundary``."""
-        self._dout(dst, (src,))
+        x = self._check_digital(src)
+        self._check_digital(dst)
         if isinstance(directions, str):
             directions = (directions,)
         if not directions:
             raise InputError("dnews needs at least one direction")
-        x = self._digital[src]
-        width = self.config.width
-        res = None
-        tmp = None
         for d in directions:
-            reader = bits.READERS[_check_direction(d)]
-            if res is None:
-                res = reader(x, width, boundary)
-            else:
-                tmp = reader(x, width, boundary, out=tmp)
-                res |= tmp
-        assert res is not None
+            _check_direction(d)
+        res = bits.neighbour_or(x, self.config.width, frozenset(directions), boundary)
         self.counter.add("dnews")
         self._dwrite(dst, res)
 
@@ -811,9 +803,8 @@ class PPA:
             words = bits.pack(s)
             mwords = self._digital[mask]
             for _ in range(max_steps):
-                grown = words.copy()
-                for reader in bits.READERS.values():
-                    grown |= reader(words, width, False)
+                grown = bits.neighbour_or(words, width, DIRECTIONS, False)
+                grown |= words
                 grown &= mwords
                 if np.array_equal(grown, words):
                     break

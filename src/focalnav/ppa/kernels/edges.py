@@ -17,7 +17,7 @@ import numpy as np
 
 from focalnav.core.config import param, validate
 from focalnav.ppa import bits
-from focalnav.ppa.chip import PPA, shift_analog
+from focalnav.ppa.chip import DIRECTIONS, PPA, shift_analog
 
 
 @dataclass(frozen=True)
@@ -66,11 +66,7 @@ def edges(ppa: PPA, config: EdgesConfig = EdgesConfig(), *, src: str = "A", dst:
 
 def _neighbour_or(words: np.ndarray, width: int, boundary: bool) -> np.ndarray:
     """OR of the four neighbours' bits (what ``dnews`` with all directions computes)."""
-    readers = iter(bits.READERS.values())
-    out = next(readers)(words, width, boundary)
-    for reader in readers:
-        out |= reader(words, width, boundary)
-    return out
+    return bits.neighbour_or(words, width, DIRECTIONS, boundary)
 
 
 def _edges_fused(ppa: PPA, config: EdgesConfig, src: str, dst: str, b: str, c: str,

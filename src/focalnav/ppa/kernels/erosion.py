@@ -84,8 +84,7 @@ def erosion_steps(ppa: PPA, config: ErosionConfig = ErosionConfig(), *, current:
             if done.all():
                 break
             ppa.NOT(rc, rw_b)
-            dirs = ("north", "east") if count % 2 == 1 else ("south", "west")
-            ppa.dnews(rd, rc, dirs, boundary=True)
+            ppa.dnews(rd, rc, _erosion_directions(count), boundary=True)
             ppa.AND_NOT(rw_b, rw_b, rd)
             count += 1
             steps[~done, k] += 1
@@ -111,11 +110,8 @@ def _window_steps_fused(ppa: PPA, ra: str, rb: str, rc: str, rd: str,
             break
         steps[alive] += 1
         comp = ~sub
-        comp[..., -1] &= bits.tail_mask(sub_w)
-        if count % 2 == 1:
-            d = bits.read_north(comp, sub_w, True) | bits.read_east(comp, sub_w, True)
-        else:
-            d = bits.read_south(comp, sub_w, True) | bits.read_west(comp, sub_w, True)
+        comp[..., -1, :] &= bits.tail_mask(sub_w)
+        d = bits.neighbour_or(comp, sub_w, _erosion_directions(count), True)
         sub &= ~d
         last_c = comp
         count += 1
@@ -141,12 +137,12 @@ def _embed(ppa: PPA, window_plane: np.ndarray, window: tuple[int, int, int, int]
 
 
 def _embed_window_dnews(ppa: PPA, rc: str, last_count: int) -> np.ndarray:
-    dirs = ("north", "east") if last_count % 2 == 1 else ("south", "west")
-    width = ppa.config.width
-    words = ppa.words[rc]
-    out = bits.READERS[dirs[0]](words, width, True)
-    out |= bits.READERS[dirs[1]](words, width, True)
-    return out
+    return bits.neighbour_or(ppa.words[rc], ppa.config.width, _erosion_directions(last_count), True)
+
+
+def _erosion_directions(step: int) -> tuple[str, str]:
+    """Algorithm 1: N|E of the complement on odd steps, S|W on even ones."""
+    return ("north", "east") if step % 2 == 1 else ("south", "west")
 
 
 def erosion_steps_reference(current: np.ndarray, previous: np.ndarray,
