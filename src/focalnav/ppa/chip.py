@@ -56,6 +56,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from focalnav.core.arrays import check_real_array
 from focalnav.core.config import param, validate
 from focalnav.core.errors import InputError
 from focalnav.core.rng import RngLike, as_generator
@@ -345,17 +346,7 @@ class PPA:
 
     # ------------------------------------------------------------------ host I/O (not counted)
     def _as_planes(self, values: np.ndarray, what: str) -> np.ndarray:
-        arr = np.asarray(values)
-        if arr.dtype == object or not (np.issubdtype(arr.dtype, np.number) or arr.dtype == bool):
-            raise InputError(f"{what}: expected a numeric array, got dtype {arr.dtype}")
-        if np.iscomplexobj(arr):
-            raise InputError(f"{what}: complex values are not allowed")
-        if arr.shape != self.shape:
-            raise InputError(f"{what}: expected shape {self.shape}, got {arr.shape}")
-        arr = arr.reshape(self._shape)
-        if arr.dtype.kind == "f" and not np.isfinite(arr).all():
-            raise InputError(f"{what}: contains NaN or infinite values")
-        return arr
+        return check_real_array(values, what, shape=self.shape).reshape(self._shape)
 
     def load_analog(self, name: str, values: np.ndarray) -> None:
         """Host write of an analog register (a test and set-up aid; not a chip instruction)."""

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from focalnav.core import config as cfg
+from focalnav.core.arrays import check_real_array
 from focalnav.core.errors import ConfigError, InputError
 from focalnav.ppa.chip import PPA, ChipConfig
 from focalnav.ppa.costs import InstructionCounts
@@ -139,17 +140,13 @@ def get_kernel(name: str) -> KernelSpec:
 
 
 def _check_frame(frame: np.ndarray, index: int) -> np.ndarray:
-    arr = np.asarray(frame)
-    if arr.dtype == object or not (np.issubdtype(arr.dtype, np.number) or arr.dtype == bool) \
-            or np.iscomplexobj(arr):
-        raise InputError(f"frame {index}: expected a real numeric array, got dtype {arr.dtype}")
+    what = f"frame {index}"
+    arr = check_real_array(frame, what)
     if arr.ndim != 2:
-        raise InputError(f"frame {index}: expected a 2-D grey image (H, W), got shape {arr.shape}")
+        raise InputError(f"{what}: expected a 2-D grey image (H, W), got shape {arr.shape}")
     arr = arr.astype(np.float32)
-    if not np.isfinite(arr).all():
-        raise InputError(f"frame {index}: contains NaN or infinite values")
-    if arr.min() < 0:
-        raise InputError(f"frame {index}: grey values must be >= 0 (0..255), got {arr.min()}")
+    if arr.size and arr.min() < 0:
+        raise InputError(f"{what}: grey values must be >= 0 (0..255), got {arr.min()}")
     return arr
 
 
