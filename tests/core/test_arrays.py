@@ -17,8 +17,9 @@ from focalnav.core.errors import InputError
     (np.zeros(4), {"ndim": 2}, "expected 2 dimensions"),
 ])
 def test_bad_arrays_are_named(values: np.ndarray, kwargs: dict, match: str) -> None:
-    with pytest.raises(InputError, match=f"frame 7: {match}"):
+    with pytest.raises(InputError, match=match) as info:
         check_real_array(values, "frame 7", **kwargs)
+    assert str(info.value).startswith("frame 7: ")
 
 
 def test_good_arrays_pass_unchanged() -> None:
