@@ -280,3 +280,33 @@ def test_make_sensor_kinds():
     np.testing.assert_allclose(ir.sensor2body.rpy, (0, 0, 0.5))
     for kind in ("imu", "rangefinder", "sonar", "mocap"):
         make_sensor(kind)
+
+
+def test_range_caster_matches_raycast():
+    from focalnav.world.rangecast import RangeCaster
+    from focalnav.world.raycast import raycast
+
+    rng = np.random.default_rng(0)
+    prims = [GroundPlane(), GroundPlane(height=3.0, material=Material(ir_dark=True), object_id=9)]
+    for k in range(12):
+        prims.append(Box(tuple(rng.uniform([-3, -3, 0.2], [3, 3, 1.5])), tuple(rng.uniform(0.1, 1.0, 3)),
+                         yaw=float(rng.uniform(-3, 3)), material=Material(ir_dark=bool(k % 3 == 0)), object_id=10 + k))
+        prims.append(Cylinder(tuple(rng.uniform(-3, 3, 2)), float(rng.uniform(0.02, 0.4)), 0.0,
+                              float(rng.uniform(0.3, 2.0)), material=Material(ir_dark=bool(k % 4 == 0)), object_id=30 + k))
+    scene = Scene(tuple(prims))
+    origins = rng.uniform([-3, -3, 0.05], [3, 3, 2.0], (3000, 3))
+    dirs = rng.normal(size=(3000, 3))
+    caster = RangeCaster(scene)
+    for dark in (False, True):
+        ref = raycast(scene, origins, dirs, max_distance=5.0, skip_ir_dark=dark).distance
+        got = caster.distances(origins, dirs, max_distance=5.0, skip_ir_dark=dark)
+        np.testing.assert_array_equal(np.isinf(got), np.isinf(ref))
+        fin = np.isfinite(ref)
+        np.testing.assert_allclose(got[fin], ref[fin], rtol=1e-12, atol=1e-12)
+    no_ground = Scene(tuple(p for p in prims if not isinstance(p, GroundPlane)))
+    ref = raycast(no_ground, origins, dirs).distance
+    got = caster.distances(origins, dirs, skip_ground=True)
+    np.testing.assert_array_equal(np.isinf(got), np.isinf(ref))
+    np.testing.assert_allclose(got[np.isfinite(ref)], ref[np.isfinite(ref)], rtol=1e-12, atol=1e-12)
+    with pytest.raises(InputError):
+        caster.distances(origins[:2], np.zeros((2, 3)))

@@ -29,8 +29,8 @@ from focalnav.core.config import from_mapping, param, validate
 from focalnav.core.errors import ConfigError, InputError
 from focalnav.core.geometry import Pose, matrix_from_quat_wxyz, quat_wxyz_from_matrix
 from focalnav.core.rng import RngLike, as_generator
-from focalnav.world.raycast import raycast
-from focalnav.world.scene import GroundPlane, Scene
+from focalnav.world.rangecast import RangeCaster
+from focalnav.world.scene import Scene
 
 GRAVITY = 9.80665
 _TIME_EPS = 1e-9
@@ -69,6 +69,15 @@ class _Sensor:
         self._held: Any = None
         self._t0: float | None = None
         self._next_k = 0
+        self._caster: RangeCaster | None = None
+
+    def _cast(self, scene: Scene, origins: np.ndarray, directions: np.ndarray, **kw: Any) -> np.ndarray:
+        """Distances (N,) of rays in ``scene`` (arrays of the scene cached between reads)."""
+        if not isinstance(scene, Scene):
+            raise InputError(f"{type(self).__name__} needs a Scene, got {type(scene).__name__}")
+        if self._caster is None or self._caster.scene is not scene:
+            self._caster = RangeCaster(scene)
+        return self._caster.distances(origins, directions, **kw)
 
     def reset(self, rng: RngLike = None) -> None:
         """Forget held samples (and, for sensors with biases, draw new ones from ``rng``)."""
@@ -186,8 +195,8 @@ class IRProximity(_Sensor):
     def _measure(self, scene: Scene, state: Any, rng: np.random.Generator) -> IRReading:
         cfg = self.config
         origin, direction = self._ray(state)
-        hit = raycast(scene, origin, direction, max_distance=cfg.cutoff_range_m, skip_ir_dark=True)
-        true_d = float(hit.distance[0])
+        true_d = float(self._cast(scene, origin, direction, max_distance=cfg.cutoff_range_m,
+                                  skip_ir_dark=True)[0])
         v = float(cfg.voltage(true_d)) if math.isfinite(true_d) else cfg.c
         v = float(np.clip(v + cfg.noise_v * rng.standard_normal(), 0.0, cfg.v_max))
         return IRReading(distance_m=float(cfg.distance(v)), voltage_v=v, true_distance_m=true_d,
@@ -296,7 +305,7 @@ class LaserRangefinder(_Sensor):
     def _measure(self, scene: Scene, state: Any, rng: np.random.Generator) -> RangeReading:
         cfg = self.config
         origin, direction = self._ray(state)
-        d = float(raycast(scene, origin, direction, max_distance=cfg.max_range_m).distance[0])
+        d = float(self._cast(scene, origin, direction, max_distance=cfg.max_range_m)[0])
         noise = cfg.noise_m * rng.standard_normal()
         if not math.isfinite(d):
             return RangeReading(cfg.max_range_m, False)
@@ -347,24 +356,14 @@ class Sonar(_Sensor):
             dirs += list(np.stack([np.full_like(phi, np.cos(half)), np.sin(half) * np.cos(phi),
                                    np.sin(half) * np.sin(phi)], axis=1))
         self.directions_sensor = np.array(dirs)
-        self._scene_cache: tuple[Scene | None, Scene | None] = (None, None)
-
-    def _target(self, scene: Scene) -> Scene:
-        if not self.config.ignore_ground:
-            return scene
-        if self._scene_cache[0] is not scene:
-            kept = tuple(p for p in scene.primitives if not isinstance(p, GroundPlane))
-            self._scene_cache = (scene, Scene(kept, scene.lighting, scene.name))
-        return self._scene_cache[1]  # type: ignore[return-value]
 
     def _measure(self, scene: Scene, state: Any, rng: np.random.Generator) -> RangeReading:
         cfg = self.config
         sensor2world = _state_pose(state).compose(self.sensor2body)
         dirs = sensor2world.rotate(self.directions_sensor)
         origins = np.broadcast_to(sensor2world.translation, dirs.shape)
-        target = self._target(scene)
-        d = float(np.min(raycast(target, origins, dirs, max_distance=cfg.max_range_m).distance)) \
-            if target.primitives else math.inf
+        d = float(np.min(self._cast(scene, origins, dirs, max_distance=cfg.max_range_m,
+                                    skip_ground=cfg.ignore_ground)))
         noise = cfg.noise_m * rng.standard_normal()
         if not math.isfinite(d):
             return RangeReading(cfg.max_range_m, False)
