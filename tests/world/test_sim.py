@@ -176,3 +176,21 @@ def test_bad_input():
         simulate(room(), car, s0, ctrl, rate_hz=50, duration_s=1.0, frame_fn=lambda t, s: np.zeros((2, 2)))
     with pytest.raises(InputError, match="waypoints"):
         CarWaypointController([[0.0, float("nan")]])
+
+
+def test_moving_obstacle_scene():
+    def scene_at(t):  # a wall sliding toward the standing car at 1 m/s
+        return Scene((GroundPlane(), Box((3.0 - t, 0.0, 0.5), (0.2, 4.0, 1.0), object_id=21)))
+
+    sensors = {"ir": IRProximity(IRProximityConfig(noise_v=0.0))}
+    ep = simulate(scene_at, AckermannCar(), VehicleState(), ConstantController(CarCommand(0.0, 0.0)),
+                  rate_hz=50, duration_s=5.0, sensors=sensors)
+    true_d = ep.readings["ir.true_distance_m"]
+    assert np.isinf(true_d[0])  # beyond the IR cutoff at first
+    np.testing.assert_allclose(true_d[70:100], 3.0 - ep.timestamps[70:100] - 0.1 - 0.2, atol=1e-9)
+    assert ep.metadata["collided"] and ep.metadata["collision_object_id"] == 21
+    front = 0.43 - 0.08
+    assert ep.timestamps[-1] == pytest.approx(3.0 - 0.1 - front, abs=0.021)
+    with pytest.raises(InputError, match="scene"):
+        simulate(lambda t: None, AckermannCar(), VehicleState(), ConstantController(CarCommand()),
+                 rate_hz=50, duration_s=1.0)

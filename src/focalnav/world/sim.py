@@ -71,7 +71,7 @@ def _columns(prefix: str, reading: Any) -> dict[str, Any]:
     return out
 
 
-def simulate(scene: Scene, vehicle: Any, initial_state: VehicleState, controller: Controller, *,
+def simulate(scene: Scene | Callable[[float], Scene], vehicle: Any, initial_state: VehicleState, controller: Controller, *,
              rate_hz: float, duration_s: float, sensors: Mapping[str, Any] | None = None,
              seed: int = 0, frame_fn: FrameFn | None = None, frame_every: int = 1,
              stop_on_collision: bool = True, footprint: Footprint | object | None = _DEFAULT,
@@ -80,7 +80,8 @@ def simulate(scene: Scene, vehicle: Any, initial_state: VehicleState, controller
 
     Parameters
     ----------
-    scene : Scene, static for the run
+    scene : Scene, or a callable ``scene(t) -> Scene`` for moving obstacles (e.g.
+        ``scenario.scene`` bound to a seed); collisions and sensors use the scene at each step
     vehicle : a vehicle of :mod:`focalnav.world.vehicles` (``reset``, ``step``, ``footprint``)
     initial_state : VehicleState
     controller : callable ``(t, state, readings) -> command``
@@ -111,8 +112,9 @@ def simulate(scene: Scene, vehicle: Any, initial_state: VehicleState, controller
     duration_s = _positive("duration_s", duration_s)
     if isinstance(frame_every, bool) or not isinstance(frame_every, (int, np.integer)) or frame_every < 1:
         raise InputError(f"frame_every must be an integer >= 1, got {frame_every!r}")
-    if not isinstance(scene, Scene):
-        raise InputError(f"scene must be a Scene, got {type(scene).__name__}")
+    scene_at = scene if callable(scene) and not isinstance(scene, Scene) else None
+    if scene_at is None and not isinstance(scene, Scene):
+        raise InputError(f"scene must be a Scene or a callable t -> Scene, got {type(scene).__name__}")
     if not isinstance(initial_state, VehicleState):
         raise InputError(f"initial_state must be a VehicleState, got {type(initial_state).__name__}")
     if not callable(controller):
@@ -127,6 +129,10 @@ def simulate(scene: Scene, vehicle: Any, initial_state: VehicleState, controller
         footprint = getattr(vehicle, "footprint", None)
     if footprint is not None and not isinstance(footprint, (RectFootprint, CircleFootprint)):
         raise InputError(f"footprint must be a RectFootprint, CircleFootprint or None, got {type(footprint).__name__}")
+    if scene_at is not None:
+        scene = scene_at(float(initial_state.t))
+        if not isinstance(scene, Scene):
+            raise InputError(f"scene(t) must return a Scene, got {type(scene).__name__}")
     checker = CollisionChecker(scene, footprint) if footprint is not None else None
 
     dt = 1.0 / rate_hz
@@ -153,6 +159,12 @@ def simulate(scene: Scene, vehicle: Any, initial_state: VehicleState, controller
 
     for k in range(n_steps):
         t = state.t
+        if scene_at is not None and k > 0:
+            scene = scene_at(t)
+            if not isinstance(scene, Scene):
+                raise InputError(f"scene(t) must return a Scene, got {type(scene).__name__}")
+            if checker is not None:
+                checker = CollisionChecker(scene, checker.footprint)
         hit = checker.check(state) if checker is not None else None
         readings = {name: sensor.read(scene, state, rngs[name]) for name, sensor in sensors.items()}
         if frame_fn is not None and k % frame_every == 0:
