@@ -86,3 +86,34 @@ def test_route_poses_follow_the_legs() -> None:
 def test_unknown_scenario() -> None:
     with pytest.raises(ConfigError, match="unknown scenario 'nope-v1' \\(known: laser-course-dark-v1"):
         get_scenario("nope-v1")
+
+
+# the test room's route runs straight at the container on purpose: the vehicles must avoid it
+ROUTED = [s.id for s in list_scenarios() if s.vehicle != "multirotor" and s.id != "proximity-test-room-v1"]
+
+
+@pytest.mark.parametrize("scenario_id", ROUTED)
+@pytest.mark.parametrize("seed", [0, 1])
+def test_scripted_routes_are_collision_free(scenario_id: str, seed: int) -> None:
+    from focalnav.world.collision import CollisionChecker
+    from focalnav.world.vehicles import make_vehicle
+
+    s = get_scenario(scenario_id)
+    travel = s.route_length_m / s.speed_mps
+    times = np.linspace(0, min(travel, s.duration_s), 120)
+    footprint = make_vehicle(s.vehicle).footprint
+    static = CollisionChecker(s.scene(seed), footprint) if not s.moving else None
+    for t, pose in zip(times, route_poses(s, times), strict=True):
+        checker = static or CollisionChecker(s.scene(seed, float(t)), footprint)
+        result = checker.check(pose)
+        assert not result.collided, (scenario_id, seed, float(t), result)
+
+
+def test_test_room_route_meets_the_container() -> None:
+    from focalnav.world.collision import CollisionChecker
+    from focalnav.world.vehicles import make_vehicle
+
+    s = get_scenario("proximity-test-room-v1")
+    checker = CollisionChecker(s.scene(0), make_vehicle(s.vehicle).footprint)
+    hits = [checker.check(p) for p in route_poses(s, np.linspace(0, 4.5, 40))]
+    assert any(h.collided and h.object_id == 40 for h in hits)

@@ -161,11 +161,28 @@ def room(width: float, depth: float, height: float, wall: Material, *, first_id:
     ]
 
 
+def _distance_to_path(x: float, y: float, path: np.ndarray) -> float:
+    """Distance (m) from point (x, y) to the polyline ``path`` (K, 2)."""
+    if len(path) == 0:
+        return np.inf
+    if len(path) == 1:
+        return float(np.hypot(x - path[0, 0], y - path[0, 1]))
+    a, b = path[:-1], path[1:]
+    ab = b - a
+    denom = np.maximum((ab ** 2).sum(axis=1), 1e-12)
+    u = np.clip(((np.array([x, y]) - a) * ab).sum(axis=1) / denom, 0, 1)
+    closest = a + u[:, None] * ab
+    return float(np.hypot(closest[:, 0] - x, closest[:, 1] - y).min())
+
+
 def scatter_boxes(rng: np.random.Generator, n: int, area: tuple[float, float, float, float], *,
                   keep_clear: tuple[float, float, float], sizes: tuple[float, float],
-                  textures: tuple[str, ...], first_id: int) -> list[Box]:
+                  textures: tuple[str, ...], first_id: int,
+                  path: tuple[tuple[float, float], ...] = (), path_clearance: float = 0.6) -> list[Box]:
     """``n`` boxes with random size/yaw/texture in ``area`` (x0, x1, y0, y1), at least
-    ``keep_clear[2]`` m from point ``keep_clear[:2]`` (the start) and not overlapping."""
+    ``keep_clear[2]`` m from point ``keep_clear[:2]`` (the start), ``path_clearance`` m from the
+    polyline ``path`` (the scripted route), and not overlapping."""
+    path_xy = np.array(path, dtype=float).reshape(-1, 2)
     boxes: list[Box] = []
     tries = 0
     while len(boxes) < n and tries < 2000:
@@ -175,6 +192,8 @@ def scatter_boxes(rng: np.random.Generator, n: int, area: tuple[float, float, fl
         y = rng.uniform(area[2] + sy, area[3] - sy)
         r = np.hypot(sx, sy) / 2
         if np.hypot(x - keep_clear[0], y - keep_clear[1]) < keep_clear[2] + r:
+            continue
+        if _distance_to_path(x, y, path_xy) < path_clearance + r:
             continue
         if any(np.hypot(x - b.center[0], y - b.center[1]) < r + np.hypot(*b.size[:2]) / 2 + 0.3 for b in boxes):
             continue
@@ -208,15 +227,22 @@ def _car_mounts(camera_height: float = 0.15) -> tuple[tuple[CameraMount, ...], t
 
 
 # ---------------------------------------------------------------------------- scenario builders
+def _loop_path(points: tuple[tuple[float, float, float], ...],
+               start: tuple[float, float] = (0.0, 0.0)) -> tuple[tuple[float, float], ...]:
+    """The closed polyline (xy) of a looping route from ``start`` through ``points``."""
+    return (start, *((p[0], p[1]) for p in points), start)
+
+
 def _train_room(width: float, depth: float, wall_tex: str, floor_tex: str, n_boxes: int,
-                brightness: float) -> Callable[[int], Scene]:
+                brightness: float, route: tuple[tuple[float, float, float], ...]) -> Callable[[int], Scene]:
     def build(seed: int) -> Scene:
         rng = as_generator(seed)
         prims = [GroundPlane(material=Material(texture=floor_tex, texture_scale_m=1.5, albedo=0.55))]
         prims += room(width, depth, 1.0, Material(texture=wall_tex, texture_scale_m=1.5, albedo=0.75))
         prims += scatter_boxes(rng, n_boxes, (-width / 2, width / 2, -depth / 2, depth / 2),
                                keep_clear=(0.0, 0.0, 0.8), sizes=(0.3, 0.8),
-                               textures=("brick", "gravel", "checker", "noise", "stripes"), first_id=20)
+                               textures=("brick", "gravel", "checker", "noise", "stripes"), first_id=20,
+                               path=_loop_path(route), path_clearance=0.3)
         return Scene(tuple(prims), Lighting(brightness=brightness, sky=0.6), name=f"room-{width}x{depth}")
     return build
 
@@ -237,14 +263,16 @@ def _free_roam(seed: int) -> Scene:
     prims: list = [GroundPlane(material=Material(texture="noise", texture_scale_m=2.0, albedo=0.5))]
     prims += room(8.0, 6.0, 1.0, Material(texture="brick", texture_scale_m=1.5, albedo=0.7))
     prims += scatter_boxes(rng, 5, (-4, 4, -3, 3), keep_clear=(0.0, 0.0, 1.0), sizes=(0.3, 0.9),
-                           textures=("gravel", "checker", "noise"), first_id=20)
+                           textures=("gravel", "checker", "noise"), first_id=20,
+                           path=_loop_path(_ROUTE_ROAM), path_clearance=0.4)
+    route = np.array(_loop_path(_ROUTE_ROAM))
     for k in range(4):
         x, y = rng.uniform(-3.5, 3.5), rng.uniform(-2.5, 2.5)
-        if np.hypot(x, y) > 1.2:
+        if np.hypot(x, y) > 1.2 and _distance_to_path(x, y, route) > 0.7:
             prims += chair(float(x), float(y), float(rng.uniform(0, np.pi)), 50 + k)
     for k in range(3):  # low steps a car bumps into
         x, y = rng.uniform(-3.5, 3.5), rng.uniform(-2.5, 2.5)
-        if np.hypot(x, y) > 1.2:
+        if np.hypot(x, y) > 1.2 and _distance_to_path(x, y, route) > 0.8:
             prims.append(Box((float(x), float(y), 0.03), (0.8, 0.3, 0.06), yaw=float(rng.uniform(0, np.pi)),
                              material=Material(texture="flat", albedo=0.6), object_id=60 + k))
     return Scene(tuple(prims), Lighting(brightness=0.9, sky=0.6), name="free-roam")
@@ -256,7 +284,8 @@ def _laser_course(brightness: float) -> Callable[[int], Scene]:
         prims: list = [GroundPlane(material=Material(texture="gravel", texture_scale_m=1.0, albedo=0.5))]
         prims += room(5.0, 5.0, 0.8, Material(texture="flat", albedo=0.8, color=(0.9, 0.9, 0.85)))
         prims += scatter_boxes(rng, 6, (-2.5, 2.5, -2.5, 2.5), keep_clear=(-1.8, 0.0, 0.6),
-                               sizes=(0.25, 0.6), textures=("flat", "noise", "checker"), first_id=20)
+                               sizes=(0.25, 0.6), textures=("flat", "noise", "checker"), first_id=20,
+                               path=_loop_path(_ROUTE_LASER, (-1.8, 0.0)), path_clearance=0.35)
         return Scene(tuple(prims), Lighting(brightness=brightness, ambient=0.5, sun=0.5, sky=0.5),
                      name=f"laser-course-{brightness}")
     return build
@@ -345,6 +374,10 @@ def _complex_path() -> tuple[tuple[float, float, float], ...]:
     return tuple((scale * x, scale * y, 5.0) for x, y in pts[1:])
 
 
+_ROUTE_A = ((2.0, 0.0, 0.0), (2.0, 1.6, 0.0), (-2.0, 1.6, 0.0), (-2.0, -1.6, 0.0), (2.0, -1.6, 0.0))
+_ROUTE_B = ((-2.5, 0.0, 0.0), (-2.5, 1.2, 0.0), (2.5, 1.2, 0.0), (2.5, -1.2, 0.0), (-2.5, -1.2, 0.0))
+_ROUTE_ROAM = ((3.0, 0.0, 0.0), (3.0, 2.0, 0.0), (-3.0, 2.0, 0.0), (-3.0, -2.0, 0.0), (3.0, -2.0, 0.0))
+_ROUTE_LASER = ((1.8, 0.0, 0.0), (1.8, 1.8, 0.0), (-1.8, 1.8, 0.0), (-1.8, -1.8, 0.0))
 _DOWN_CAM = CameraMount("ppa-down", 256, 256, 50.0, Pose(DOWNWARD_CAM2BODY, [0.0, 0.0, -0.05]), 200.0)
 _UAS_SENSORS = (SensorMount("imu", "imu", rate_hz=200.0), SensorMount("rangefinder", "rangefinder",
                 Pose.from_xyz_rpy(0, 0, -0.05, pitch=np.pi / 2), 50.0), SensorMount("gps", "gps", rate_hz=5.0))
@@ -366,14 +399,14 @@ SCENARIOS: dict[str, Scenario] = {s.id: s for s in (
     Scenario("proximity-train-room-a-v1", "Proximity training room A (6 x 5 m, 7 boxes)",
              "proximity-estimation-on-sensor-features",
              "Indoor room with textured boxes where the RC car is driven to collect features and IR readings.",
-             _train_room(6.0, 5.0, "brick", "noise", 7, 1.0), "ackermann-car", (0.0, 0.0, 0.0, 0.0),
-             ((2.0, 0.0, 0.0), (2.0, 1.6, 0.0), (-2.0, 1.6, 0.0), (-2.0, -1.6, 0.0), (2.0, -1.6, 0.0)),
+             _train_room(6.0, 5.0, "brick", "noise", 7, 1.0, _ROUTE_A), "ackermann-car", (0.0, 0.0, 0.0, 0.0),
+             _ROUTE_A,
              1.2, 50.0, 30.0, _CAR_CAMS, _CAR_SENSORS, loop_route=True),
     Scenario("proximity-train-room-b-v1", "Proximity training room B (7 x 4 m, 6 boxes, dimmer)",
              "proximity-estimation-on-sensor-features",
              "A second training room with other textures and lighting.",
-             _train_room(7.0, 4.0, "stripes", "gravel", 6, 0.8), "ackermann-car", (0.0, 0.0, 0.0, np.pi),
-             ((-2.5, 0.0, 0.0), (-2.5, 1.2, 0.0), (2.5, 1.2, 0.0), (2.5, -1.2, 0.0), (-2.5, -1.2, 0.0)),
+             _train_room(7.0, 4.0, "stripes", "gravel", 6, 0.8, _ROUTE_B), "ackermann-car", (0.0, 0.0, 0.0, np.pi),
+             _ROUTE_B,
              1.2, 50.0, 30.0, _CAR_CAMS, _CAR_SENSORS, loop_route=True),
     Scenario("proximity-test-room-v1", "Proximity test room with an IR-dark container",
              "proximity-estimation-on-sensor-features",
@@ -383,21 +416,18 @@ SCENARIOS: dict[str, Scenario] = {s.id: s for s in (
     Scenario("proximity-free-roam-v1", "Cluttered free-roaming space: chair legs and low steps",
              "proximity-estimation-on-sensor-features",
              "Uncontrolled environment of section IV-C: boxes, chairs with thin legs, low steps.",
-             _free_roam, "diff-rover", (0.0, 0.0, 0.0, 0.0),
-             ((3.0, 0.0, 0.0), (3.0, 2.0, 0.0), (-3.0, 2.0, 0.0), (-3.0, -2.0, 0.0), (3.0, -2.0, 0.0)),
+             _free_roam, "diff-rover", (0.0, 0.0, 0.0, 0.0), _ROUTE_ROAM,
              0.7, 50.0, 40.0, _CAR_CAMS, _CAR_SENSORS, loop_route=True),
     Scenario("laser-course-v1", "Laser robot obstacle course, normal lighting",
              "laser-pointer-monocular-navigation",
              "A 5 x 5 m room with coloured obstacles; a tracked robot with a webcam and two red laser pointers.",
-             _laser_course(1.0), "diff-rover", (-1.8, 0.0, 0.0, 0.0),
-             ((1.8, 0.0, 0.0), (1.8, 1.8, 0.0), (-1.8, 1.8, 0.0), (-1.8, -1.8, 0.0)), 0.3, 15.0, 40.0,
+             _laser_course(1.0), "diff-rover", (-1.8, 0.0, 0.0, 0.0), _ROUTE_LASER, 0.3, 15.0, 40.0,
              (CameraMount("webcam", 320, 240, 60.0, Pose(FORWARD_CAM2BODY, [0.08, 0.0, 0.15]), 15.0),),
              (*_ROVER_SONARS, SensorMount("mocap", "mocap", rate_hz=15.0)), _LASERS, loop_route=True),
     Scenario("laser-course-dark-v1", "Laser robot obstacle course, bad lighting",
              "laser-pointer-monocular-navigation",
              "The same course at a third of the light, to test the dot detector in bad lighting.",
-             _laser_course(0.35), "diff-rover", (-1.8, 0.0, 0.0, 0.0),
-             ((1.8, 0.0, 0.0), (1.8, 1.8, 0.0), (-1.8, 1.8, 0.0), (-1.8, -1.8, 0.0)), 0.3, 15.0, 40.0,
+             _laser_course(0.35), "diff-rover", (-1.8, 0.0, 0.0, 0.0), _ROUTE_LASER, 0.3, 15.0, 40.0,
              (CameraMount("webcam", 320, 240, 60.0, Pose(FORWARD_CAM2BODY, [0.08, 0.0, 0.15]), 15.0),),
              (*_ROVER_SONARS, SensorMount("mocap", "mocap", rate_hz=15.0)), _LASERS, loop_route=True),
     Scenario("odometry-rectangle-v1", "Multirotor 50 x 25 m rectangle at 5 m over a field, ring target",
@@ -412,7 +442,7 @@ SCENARIOS: dict[str, Scenario] = {s.id: s for s in (
              "ppa-visual-odometry-uas",
              "The long complex flight path (Fig. 12, ~790 m) over the same kind of field.",
              _field, "multirotor", (0.0, 0.0, 5.0, 0.0), _complex_path(), 3.0, 200.0, 300.0,
-             (_DOWN_CAM,), _UAS_SENSORS, ground_field=GroundField("grass", (240.0, 170.0), 0.02, centre_xy=(19.0, 19.0))),
+             (_DOWN_CAM,), _UAS_SENSORS, ground_field=GroundField("grass", (240.0, 170.0), 0.04, centre_xy=(19.0, 19.0))),
     Scenario("vofail-offroad-v1", "Off-road course: low and repetitive texture, grass, dark patches, buildings",
              "predicting-vo-failure-offroad",
              "A 200 m off-road track with regions that make VO fail, driven with a wide forward stereo camera at 15 Hz.",
