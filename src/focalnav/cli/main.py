@@ -1,4 +1,5 @@
-"""``focalnav`` command line: ``list``, ``reproduce``, ``report``, ``ppa kernels``, ``ppa run``.
+"""``focalnav`` command line: ``list``, ``reproduce``, ``report``, ``ppa kernels``, ``ppa run``,
+``world scenarios``, ``world render``.
 
 The CLI only parses arguments and prints; every command calls one library function. Errors a
 user can cause (:class:`~focalnav.core.errors.FocalnavError`, and ``OSError`` such as an
@@ -73,6 +74,19 @@ def _build_parser() -> argparse.ArgumentParser:
     run.add_argument("--seed", type=int, default=0, metavar="N", help="seed (default 0)")
     run.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                      help="kernel parameter (repeatable); see 'focalnav ppa kernels'")
+
+    world = sub.add_parser("world", help="the simulated world: scenarios and previews")
+    world_sub = world.add_subparsers(dest="world_command", metavar="WORLD_COMMAND", required=True)
+    world_sub.add_parser("scenarios", help="list the scenarios")
+    wr = world_sub.add_parser(
+        "render", help="render frames of a scenario and a contact sheet",
+        description="Drive a scenario's route and render its cameras: PNG frames and a"
+                    " contact-sheet PNG, so a person can look at it.")
+    wr.add_argument("scenario", metavar="SCENARIO")
+    wr.add_argument("--frames", type=int, default=8, metavar="N", help="frames per camera (default 8)")
+    wr.add_argument("--out", type=Path, metavar="DIR",
+                    help="output folder (default: runs/world-<SCENARIO>-<UTC timestamp>)")
+    wr.add_argument("--seed", type=int, default=0, metavar="N", help="scene seed (default 0)")
     return parser
 
 
@@ -150,6 +164,26 @@ def _cmd_ppa_run(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_world_scenarios(args: argparse.Namespace) -> int:
+    from focalnav.world.scenarios import list_scenarios
+
+    for s in list_scenarios():
+        print(f"{s.id:28s} {s.vehicle:14s} {s.title}")
+    return EXIT_OK
+
+
+def _cmd_world_render(args: argparse.Namespace) -> int:
+    from focalnav.world.preview import render_preview
+
+    out = args.out
+    if out is None:
+        out = Path("runs") / f"world-{args.scenario}-{datetime.now(UTC):%Y%m%dT%H%M%SZ}"
+    result = render_preview(args.scenario, out, frames=args.frames, seed=args.seed)
+    print(f"{len(result.frame_paths)} frames in {result.out_dir}")
+    print(f"contact sheet: {result.contact_sheet}")
+    return EXIT_OK
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``focalnav`` command line with ``argv`` (default ``sys.argv[1:]``).
 
@@ -173,6 +207,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             if args.ppa_command == "kernels":
                 return _cmd_ppa_kernels(args)
             return _cmd_ppa_run(args)
+        if args.command == "world":
+            if args.world_command == "scenarios":
+                return _cmd_world_scenarios(args)
+            return _cmd_world_render(args)
     except (FocalnavError, OSError) as exc:
         message = " ".join(str(exc).split()) or type(exc).__name__
         print(f"focalnav: error: {message}", file=sys.stderr)
