@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -131,7 +132,7 @@ class Scenario:
 
     def scene(self, seed: int = 0, t: float = 0.0) -> Scene:
         """The scene at time ``t`` (s): the static scene of ``seed`` plus the moving boxes."""
-        static = self.build(seed)
+        static = _built(self.build, int(seed))
         if not self.moving:
             return static
         return static.with_primitives(*(m.at(t) for m in self.moving))
@@ -142,6 +143,12 @@ class Scenario:
         if self.loop_route:
             pts = np.vstack([pts, pts[:1]])
         return float(np.linalg.norm(np.diff(pts[:, :2], axis=0), axis=1).sum())
+
+
+@lru_cache(maxsize=64)
+def _built(build: Callable[[int], Scene], seed: int) -> Scene:
+    """Static scenes are deterministic in the seed: build each once."""
+    return build(seed)
 
 
 # ---------------------------------------------------------------------------- building blocks
