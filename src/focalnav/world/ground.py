@@ -224,13 +224,19 @@ def render_ground(ground: GroundImage, camera: Camera, cam2world: Pose, *,
         irr = np.where(valid, irr, np.float32(lighting.sky * lighting.brightness *
                                               camera.exposure)).astype(np.float32)
     if ground.targets:
-        dx = (R[0, 0] * xn)[None, :] + (R[0, 1] * yn + R[0, 2])[:, None]
-        dy = (R[1, 0] * xn)[None, :] + (R[1, 1] * yn + R[1, 2])[:, None]
-        zs = np.where(valid, depth, 0.0)
-        X = o[0] + zs * dx
-        Y = o[1] + zs * dy
+        from focalnav.world.render import _rects_of
         for t in ground.targets:
-            inside = valid & ((X - t.center_xy[0]) ** 2 + (Y - t.center_xy[1]) ** 2
-                              <= (t.diameter_m / 2) ** 2)
-            ids[inside] = t.object_id
+            rad = t.diameter_m / 2
+            corners = np.array([[t.center_xy[0] + a, t.center_xy[1] + b, ground.height]
+                                for a in (-rad, rad) for b in (-rad, rad)])
+            r0, r1, c0, c1 = _rects_of(((corners - o) @ R)[None], f, *camera.principal_point,
+                                       W, H)[0]
+            if r0 >= r1 or c0 >= c1:
+                continue
+            xs, ys = xn[c0:c1][None, :], yn[r0:r1][:, None]
+            zs = np.where(valid[r0:r1, c0:c1], depth[r0:r1, c0:c1], 0.0)
+            X = o[0] + zs * (R[0, 0] * xs + (R[0, 1] * ys + R[0, 2])) - t.center_xy[0]
+            Y = o[1] + zs * (R[1, 0] * xs + (R[1, 1] * ys + R[1, 2])) - t.center_xy[1]
+            inside = valid[r0:r1, c0:c1] & (X * X + Y * Y <= rad * rad)
+            ids[r0:r1, c0:c1][inside] = t.object_id
     return Frame(irradiance=irr.astype(np.float32, copy=False), depth=depth, object_id=ids)

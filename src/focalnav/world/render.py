@@ -645,54 +645,84 @@ def _shade_cylinder_sides(prep, ff, z, o, R, xn, yn, f, W, lighting, tex, shade,
     return px, nds
 
 
+def _occluder_corners(prim) -> np.ndarray:
+    """(8, 3) corners of a box or of a cylinder's bounding square prism (world frame)."""
+    if isinstance(prim, Box):
+        cc, ss = math.cos(prim.yaw), math.sin(prim.yaw)
+        hx, hy, hz = (v / 2 for v in prim.size)
+        return np.array([[prim.center[0] + cc * a - ss * b, prim.center[1] + ss * a + cc * b,
+                          prim.center[2] + zz] for a in (-hx, hx) for b in (-hy, hy)
+                         for zz in (-hz, hz)])
+    r = prim.radius
+    return np.array([[prim.center_xy[0] + a, prim.center_xy[1] + b, zz]
+                     for a in (-r, r) for b in (-r, r) for zz in (prim.z_min, prim.z_max)])
+
+
 def _shadow_mask(scene, prep, faces, nf, ff, z, ndots, o, R, xn, yn, H, W, lighting):
-    """(H*W,) float32 1 = lit, 0 = in the shadow of a box or cylinder; None if nothing is."""
+    """(H*W,) float32 1 = lit, 0 = in the shadow of a box or cylinder; None if nothing is.
+
+    Each occluder is tested only inside the screen rectangle of its shadow volume (the
+    occluder swept away from the sun down to the lowest point of the scene), and there only
+    on pixels facing the sun whose projection along the sun direction falls on the occluder's
+    projection; those get an exact shadow ray (:func:`focalnav.world.raycast.intersect`)."""
     s = lighting.sun_unit
     e1 = np.cross(s, [1.0, 0.0, 0.0] if abs(s[0]) < 0.9 else [0.0, 1.0, 0.0])
     e1 /= np.linalg.norm(e1)
     e2 = np.cross(s, e1)
-    candidates = np.flatnonzero(ndots > 1e-6)
-    if not candidates.size:
+    f = float((W - 1) / 2 / xn[-1]) if W > 1 else 1.0
+    cx, cy = (W - 1) / 2, (H - 1) / 2
+    zz = z.reshape(H, W)
+    sunny = (ndots > 1e-6).reshape(H, W)
+    if not sunny.any():
         return None
-    rows, cols = np.divmod(candidates, W)
-    zc = z[candidates].astype(np.float64)
-    xs = xn[cols].astype(np.float64)
-    ys = yn[rows].astype(np.float64)
-    P = np.empty((candidates.size, 3))
-    for i in range(3):
-        P[:, i] = o[i] + zc * (R[i, 0] * xs + R[i, 1] * ys + R[i, 2])
-    p1, p2, p3 = P @ e1, P @ e2, P @ s
     prim_tab = np.array(list(faces.prim) + [k for k, _ in prep.cylinders] + [-1], np.intp)
-    owner = prim_tab[ff[candidates]]
-    shadowed = np.zeros(candidates.size, bool)
+    owner = np.take(prim_tab, ff).reshape(H, W)
+    lows = [p.height for _, p in prep.planes] + [b.z_range[0] for _, b in prep.boxes] + \
+        [c.z_min for _, c in prep.cylinders]
+    z_low = min(lows) if lows else 0.0
+    ec = [(R.T @ e).astype(np.float32) for e in (e1, e2, s)]
+    shadowed = np.zeros((H, W), bool)
+    # every pixel's world point in the sun frame: p_e = o . e + z (R^T e) . (xn, yn, 1)
+    proj = []
+    for e, evec in zip((e1, e2, s), ec, strict=True):
+        p = (evec[0] * xn)[None, :] + (evec[1] * yn + evec[2])[:, None]
+        p *= zz
+        p += np.float32(o @ e)
+        proj.append(p)
     occluders = [(k, b) for k, b in prep.boxes] + [(k, c) for k, c in prep.cylinders]
-    for k, prim in occluders:
-        if isinstance(prim, Box):
-            cc, ss = math.cos(prim.yaw), math.sin(prim.yaw)
-            hx, hy, hz = (v / 2 for v in prim.size)
-            pts = np.array([[prim.center[0] + cc * a - ss * b, prim.center[1] + ss * a + cc * b,
-                             prim.center[2] + zz] for a in (-hx, hx) for b in (-hy, hy)
-                            for zz in (-hz, hz)])
-        else:
-            r = prim.radius
-            pts = np.array([[prim.center_xy[0] + a, prim.center_xy[1] + b, zz]
-                            for a in (-r, r) for b in (-r, r) for zz in (prim.z_min, prim.z_max)])
-        q1, q2, q3 = pts @ e1, pts @ e2, pts @ s
-        sel = ((p1 >= q1.min()) & (p1 <= q1.max()) & (p2 >= q2.min()) & (p2 <= q2.max())
-               & (p3 < q3.max()) & (owner != k) & ~shadowed)
-        idx = np.flatnonzero(sel)
-        if not idx.size:
+    corners = np.array([_occluder_corners(prim) for _, prim in occluders])  # (N, 8, 3)
+    if s[2] > 0.02:
+        swept = corners - ((corners[..., 2] - z_low) / s[2])[..., None] * s
+        rects = _rects_of((np.concatenate([corners, swept], axis=1) - o) @ R, f, cx, cy, W, H)
+    else:
+        rects = np.tile(np.array([0, H, 0, W], np.intp), (len(occluders), 1))
+    for (k, prim), pts, (r0, r1, c0, c1) in zip(occluders, corners, rects, strict=True):
+        if r0 >= r1 or c0 >= c1:
             continue
-        op = P[idx]
-        ones = np.ones(idx.size)
-        t, _, _, _ = rc.intersect(prim, op[:, 0], op[:, 1], op[:, 2], s[0] * ones,
-                                  s[1] * ones, s[2] * ones)
-        shadowed[idx[np.isfinite(t)]] = True
+        cand = sunny[r0:r1, c0:c1] & (owner[r0:r1, c0:c1] != k) & ~shadowed[r0:r1, c0:c1]
+        if not cand.any():
+            continue
+        zr = zz[r0:r1, c0:c1]
+        pad = np.float32(1e-3)
+        for j, e in enumerate((e1, e2)):
+            q = pts @ e
+            p = proj[j][r0:r1, c0:c1]
+            cand &= (p >= np.float32(q.min()) - pad) & (p <= np.float32(q.max()) + pad)
+        cand &= proj[2][r0:r1, c0:c1] < np.float32((pts @ s).max()) + pad
+        rr, cc = np.nonzero(cand)
+        if not rr.size:
+            continue
+        zc = zr[rr, cc].astype(np.float64)
+        xsc = xn[c0 + cc].astype(np.float64)
+        ysc = yn[r0 + rr].astype(np.float64)
+        P = [o[i] + zc * (R[i, 0] * xsc + R[i, 1] * ysc + R[i, 2]) for i in range(3)]
+        ones = np.ones(rr.size)
+        t, _, _, _ = rc.intersect(prim, P[0], P[1], P[2], s[0] * ones, s[1] * ones, s[2] * ones)
+        hit = np.isfinite(t)
+        shadowed[r0 + rr[hit], c0 + cc[hit]] = True
     if not shadowed.any():
         return None
-    lit = np.ones(H * W, np.float32)
-    lit[candidates[shadowed]] = 0.0
-    return lit
+    return np.where(shadowed.ravel(), np.float32(0.0), np.float32(1.0))
 
 
 def render_stereo(scene: Scene, rig: StereoRig, left_cam2world: Pose, **kw) -> tuple[Frame, Frame]:
