@@ -156,7 +156,7 @@ def _prepare(scene: Scene) -> _Prepared:
         return hit[1]
     if not isinstance(scene, Scene):
         raise ConfigError(f"render needs a Scene, got {type(scene).__name__}")
-    names = tuple(sorted({p.material.texture for p in scene.primitives}))
+    names = tuple(sorted({p.material.texture for p in scene.primitives})) or ("flat",)
     atlas, bases = _atlas(names)
     boxes = tuple((k, p) for k, p in enumerate(scene.primitives) if isinstance(p, Box))
     fc, fn, feu, fev, fh, fb, fa, fs, fp, fm = ([] for _ in range(10))
@@ -231,6 +231,8 @@ class _Faces:
         return cls([], [], [], [], [], [], [], [], [])
 
     def add(self, normal, dist, center, eu, ev, half, mat, prim, disc=0.0) -> None:
+        if not dist > 1e-12:  # the camera lies in the face's plane: it is seen edge-on
+            return
         self.normal.append(normal)
         self.dist.append(dist)
         self.center.append(center)
