@@ -4,9 +4,9 @@
 rays, which suits a camera's 65 536 rays. A range sensor casts 1-13 rays per step, where that
 loop's per-primitive overhead dominates; :class:`RangeCaster` instead stacks every box,
 cylinder and ground plane of a scene into arrays once and intersects all (ray, primitive)
-pairs in one pass. It uses the same formulas as :mod:`focalnav.world.raycast` (slabs for
-yawed boxes, quadratic plus caps for vertical cylinders; a ray starting inside a primitive
-hits its inside face) and returns distances only; the tests check it against ``raycast``.
+pairs in one pass, with the same broadcasting kernels as :mod:`focalnav.world.raycast`
+(``box_hits``, ``cylinder_hits``, ``plane_hits``), returning distances only; the tests check
+it against ``raycast``.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from focalnav.core.errors import InputError
-from focalnav.world.raycast import EPS
+from focalnav.world.raycast import box_hits, cylinder_hits, plane_hits
 from focalnav.world.scene import Box, Cylinder, GroundPlane, Scene
 
 
@@ -68,8 +68,7 @@ class RangeCaster:
             if len(self._cc):
                 best = np.minimum(best, self._cylinders(o, d, skip_ir_dark))
             if len(self._ph) and not skip_ground:
-                t = (self._ph[None, :] - o[:, 2:3]) / d[:, 2:3]
-                t = np.where(np.isfinite(t) & (t > EPS), t, np.inf)
+                t = plane_hits(o[:, 2:3], d[:, 2:3], self._ph[None, :], normals=False)
                 if skip_ir_dark:
                     t[:, self._pdark] = np.inf
                 best = np.minimum(best, t.min(axis=1))
@@ -77,57 +76,20 @@ class RangeCaster:
         return best
 
     def _boxes(self, o: np.ndarray, d: np.ndarray, skip_dark: bool) -> np.ndarray:
-        c, s = self._bcos[None, :], self._bsin[None, :]
-        px = o[:, 0:1] - self._bc[None, :, 0]
-        py = o[:, 1:2] - self._bc[None, :, 1]
-        pz = o[:, 2:3] - self._bc[None, :, 2]
-        lo = (c * px + s * py, -s * px + c * py, np.broadcast_to(pz, px.shape))
-        ld = (c * d[:, 0:1] + s * d[:, 1:2], -s * d[:, 0:1] + c * d[:, 1:2],
-              np.broadcast_to(d[:, 2:3], px.shape))
-        t_near = np.full(px.shape, -np.inf)
-        t_far = np.full(px.shape, np.inf)
-        for axis in range(3):
-            oa, da, h = lo[axis], ld[axis], self._bh[None, :, axis]
-            t1 = (-h - oa) / da
-            t2 = (h - oa) / da
-            near = np.fmin(t1, t2)
-            far = np.fmax(t1, t2)
-            parallel = da == 0
-            inside = np.abs(oa) <= h
-            near = np.where(parallel, np.where(inside, -np.inf, np.inf), near)
-            far = np.where(parallel, np.where(inside, np.inf, -np.inf), far)
-            t_near = np.maximum(t_near, near)
-            t_far = np.minimum(t_far, far)
-        hit = (t_far >= t_near) & (t_far > EPS)
-        t = np.where(hit, np.where(t_near > EPS, t_near, t_far), np.inf)
+        rays = [v[:, None] for v in (*o.T, *d.T)]
+        prims = [v[None, :] for v in (*self._bc.T, *self._bh.T, self._bcos, self._bsin)]
+        t = box_hits(*rays, *prims, normals=False)
         if skip_dark:
             t[:, self._bdark] = np.inf
         return t.min(axis=1)
 
     def _cylinders(self, o: np.ndarray, d: np.ndarray, skip_dark: bool) -> np.ndarray:
-        px = o[:, 0:1] - self._cc[None, :, 0]
-        py = o[:, 1:2] - self._cc[None, :, 1]
-        dx, dy, dz, oz = d[:, 0:1], d[:, 1:2], d[:, 2:3], o[:, 2:3]
-        r = self._cr[None, :]
-        zmin, zmax = self._cz[None, :, 0], self._cz[None, :, 1]
-        a = dx * dx + dy * dy
-        b = 2 * (px * dx + py * dy)
-        cc = px * px + py * py - r * r
-        disc = b * b - 4 * a * cc
-        root = np.sqrt(np.where(disc >= 0, disc, np.nan))
-        best = np.full(px.shape, np.inf)
-        for cand in ((-b + root) / (2 * a), (-b - root) / (2 * a)):
-            z = oz + cand * dz
-            ok = np.isfinite(cand) & (cand > EPS) & (z >= zmin) & (z <= zmax) & (a > 0)
-            best = np.where(ok, cand, best)
-        for z_cap in (zmax, zmin):
-            tc = (z_cap - oz) / dz
-            qx, qy = px + tc * dx, py + tc * dy
-            ok = np.isfinite(tc) & (tc > EPS) & (qx * qx + qy * qy <= r * r)
-            best = np.where(ok & (tc < best), tc, best)
+        rays = [v[:, None] for v in (*o.T, *d.T)]
+        prims = [v[None, :] for v in (*self._cc.T, self._cr, *self._cz.T)]
+        t = cylinder_hits(*rays, *prims, normals=False)
         if skip_dark:
-            best[:, self._cdark] = np.inf
-        return best.min(axis=1)
+            t[:, self._cdark] = np.inf
+        return t.min(axis=1)
 
 
 __all__ = ["RangeCaster"]

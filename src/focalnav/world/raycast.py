@@ -26,30 +26,35 @@ EPS = 1e-9
 Hit = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]  # t, nx, ny, nz
 
 
-def intersect_plane(ox, oy, oz, dx, dy, dz, plane: GroundPlane) -> Hit:
-    """Hit of rays with the horizontal plane z = ``plane.height``."""
+def plane_hits(oz, dz, height, *, normals: bool = True) -> Hit | np.ndarray:
+    """Hits with horizontal planes z = ``height``; every argument broadcasts (e.g. rays as
+    (N, 1) against planes as (1, P)). Returns ``t`` alone with ``normals=False``."""
     with np.errstate(divide="ignore", invalid="ignore"):
-        t = (plane.height - oz) / dz
+        t = (height - oz) / dz
     t = np.where(np.isfinite(t) & (t > EPS), t, np.inf)
-    nz = np.where(oz >= plane.height, 1.0, -1.0)
+    if not normals:
+        return t
     zeros = np.zeros_like(t)
-    return t, zeros, zeros.copy(), nz * np.ones_like(t)
+    return t, zeros, zeros.copy(), np.where(oz >= height, 1.0, -1.0) * np.ones_like(t)
 
 
-def intersect_box(ox, oy, oz, dx, dy, dz, box: Box) -> Hit:
-    """Hit of rays with a (possibly yawed) box, by the slab method in the box's own frame."""
-    c, s = np.cos(box.yaw), np.sin(box.yaw)
-    px, py, pz = ox - box.center[0], oy - box.center[1], oz - box.center[2]
+def box_hits(ox, oy, oz, dx, dy, dz, cx, cy, cz, hx, hy, hz, cos_yaw, sin_yaw, *,
+             normals: bool = True) -> Hit | np.ndarray:
+    """Hits with boxes of centre (cx, cy, cz), half extents (hx, hy, hz) and yaw (as cos, sin),
+    by the slab method in each box's frame. Every argument broadcasts (rays (N, 1) against
+    boxes (1, P) gives (N, P)). Returns ``t`` alone with ``normals=False``."""
+    c, s = cos_yaw, sin_yaw
+    px, py, pz = ox - cx, oy - cy, oz - cz
     local_o = (c * px + s * py, -s * px + c * py, pz)
     local_d = (c * dx + s * dy, -s * dx + c * dy, dz)
-    half = (box.size[0] / 2, box.size[1] / 2, box.size[2] / 2)
-    t_near = np.full(np.shape(ox), -np.inf)
-    t_far = np.full(np.shape(ox), np.inf)
-    near_axis = np.zeros(np.shape(ox), np.int8)
-    far_axis = np.zeros(np.shape(ox), np.int8)
+    shape = np.broadcast_shapes(*(np.shape(v) for v in (*local_o, *local_d, hx, hy, hz)))
+    t_near = np.full(shape, -np.inf)
+    t_far = np.full(shape, np.inf)
+    near_axis = np.zeros(shape, np.int8)
+    far_axis = np.zeros(shape, np.int8)
     with np.errstate(divide="ignore", invalid="ignore"):
-        for axis in range(3):
-            o, d, h = local_o[axis], local_d[axis], half[axis]
+        for axis, h in enumerate((hx, hy, hz)):
+            o, d = local_o[axis], local_d[axis]
             t1 = (-h - o) / d
             t2 = (h - o) / d
             lo = np.fmin(t1, t2)
@@ -59,65 +64,83 @@ def intersect_box(ox, oy, oz, dx, dy, dz, box: Box) -> Hit:
             lo = np.where(parallel, np.where(inside, -np.inf, np.inf), lo)
             hi = np.where(parallel, np.where(inside, np.inf, -np.inf), hi)
             closer = lo > t_near
-            near_axis = np.where(closer, axis, near_axis)
-            t_near = np.where(closer, lo, t_near)
             sooner = hi < t_far
-            far_axis = np.where(sooner, axis, far_axis)
+            if normals:
+                near_axis = np.where(closer, axis, near_axis)
+                far_axis = np.where(sooner, axis, far_axis)
+            t_near = np.where(closer, lo, t_near)
             t_far = np.where(sooner, hi, t_far)
     hit = (t_far >= t_near) & (t_far > EPS)
     from_outside = t_near > EPS
     t = np.where(hit, np.where(from_outside, t_near, t_far), np.inf)
+    if not normals:
+        return t
     axis = np.where(from_outside, near_axis, far_axis)
-    d_axis = np.choose(axis, local_d)
-    sign = -np.sign(d_axis)  # the face's normal on the side the ray comes from
+    d_axis = np.choose(axis, [np.broadcast_to(v, shape) for v in local_d])
+    sign = np.where(hit, -np.sign(d_axis), 0.0)  # the face's normal on the ray's side
     lnx = np.where(axis == 0, sign, 0.0)
     lny = np.where(axis == 1, sign, 0.0)
     lnz = np.where(axis == 2, sign, 0.0)
-    nx = c * lnx - s * lny
-    ny = s * lnx + c * lny
-    miss = ~hit
-    for n in (nx, ny, lnz):
-        n[miss] = 0.0
-    return t, nx, ny, lnz
+    return t, c * lnx - s * lny, s * lnx + c * lny, lnz
 
 
-def intersect_cylinder(ox, oy, oz, dx, dy, dz, cyl: Cylinder) -> Hit:
-    """Hit of rays with a vertical cylinder: its side and its top and bottom caps."""
-    px, py = ox - cyl.center_xy[0], oy - cyl.center_xy[1]
+def cylinder_hits(ox, oy, oz, dx, dy, dz, cx, cy, radius, z_min, z_max, *,
+                  normals: bool = True) -> Hit | np.ndarray:
+    """Hits with vertical cylinders (axis at (cx, cy), side and both caps); every argument
+    broadcasts. Returns ``t`` alone with ``normals=False``."""
+    px, py = ox - cx, oy - cy
     a = dx * dx + dy * dy
     b = 2 * (px * dx + py * dy)
-    cc = px * px + py * py - cyl.radius ** 2
+    cc = px * px + py * py - radius * radius
     disc = b * b - 4 * a * cc
     with np.errstate(divide="ignore", invalid="ignore"):
         root = np.sqrt(np.where(disc >= 0, disc, np.nan))
         t0 = (-b - root) / (2 * a)
         t1 = (-b + root) / (2 * a)
-    side = np.full(np.shape(ox), np.inf)
+    shape = np.shape(disc)
+    side = np.full(shape, np.inf)
     for cand in (t1, t0):  # t0 (entry) wins where both are valid
         z = oz + cand * dz
-        ok = np.isfinite(cand) & (cand > EPS) & (z >= cyl.z_min) & (z <= cyl.z_max) & (a > 0)
+        ok = np.isfinite(cand) & (cand > EPS) & (z >= z_min) & (z <= z_max) & (a > 0)
         side = np.where(ok, cand, side)
-    with np.errstate(invalid="ignore"):
-        snx = (px + side * dx) / cyl.radius
-        sny = (py + side * dy) / cyl.radius
-    inside_xy = cc < 0
-    flip = np.where(inside_xy, -1.0, 1.0)  # from inside the normal faces the axis
-    best_t, nx, ny, nz = side, snx * flip, sny * flip, np.zeros(np.shape(ox))
-    for z_cap in (cyl.z_max, cyl.z_min):
+    best_t = side
+    if normals:
+        with np.errstate(invalid="ignore"):
+            flip = np.where(cc < 0, -1.0, 1.0)  # from inside the normal faces the axis
+            nx = (px + side * dx) / radius * flip
+            ny = (py + side * dy) / radius * flip
+        nz = np.zeros(shape)
+    for z_cap in (z_max, z_min):
         with np.errstate(divide="ignore", invalid="ignore"):
             tc = (z_cap - oz) / dz
             qx, qy = px + tc * dx, py + tc * dy
-        ok = np.isfinite(tc) & (tc > EPS) & (qx * qx + qy * qy <= cyl.radius ** 2)
+        ok = np.isfinite(tc) & (tc > EPS) & (qx * qx + qy * qy <= radius * radius)
         better = ok & (tc < best_t)
         best_t = np.where(better, tc, best_t)
-        cap_n = np.where(oz > z_cap, 1.0, -1.0)
-        nx = np.where(better, 0.0, nx)
-        ny = np.where(better, 0.0, ny)
-        nz = np.where(better, cap_n, nz)
+        if normals:
+            nx = np.where(better, 0.0, nx)
+            ny = np.where(better, 0.0, ny)
+            nz = np.where(better, np.where(oz > z_cap, 1.0, -1.0), nz)
+    if not normals:
+        return best_t
     miss = ~np.isfinite(best_t)
-    for n in (nx, ny, nz):
-        n[miss] = 0.0
-    return best_t, nx, ny, nz
+    return best_t, np.where(miss, 0.0, nx), np.where(miss, 0.0, ny), np.where(miss, 0.0, nz)
+
+
+def intersect_plane(ox, oy, oz, dx, dy, dz, plane: GroundPlane) -> Hit:
+    """Hit of rays with the horizontal plane z = ``plane.height``."""
+    return plane_hits(oz, dz, plane.height)
+
+
+def intersect_box(ox, oy, oz, dx, dy, dz, box: Box) -> Hit:
+    """Hit of rays with a (possibly yawed) box, by the slab method in the box's own frame."""
+    return box_hits(ox, oy, oz, dx, dy, dz, *box.center, *(v / 2 for v in box.size),
+                    np.cos(box.yaw), np.sin(box.yaw))
+
+
+def intersect_cylinder(ox, oy, oz, dx, dy, dz, cyl: Cylinder) -> Hit:
+    """Hit of rays with a vertical cylinder: its side and its top and bottom caps."""
+    return cylinder_hits(ox, oy, oz, dx, dy, dz, *cyl.center_xy, cyl.radius, cyl.z_min, cyl.z_max)
 
 
 def intersect(primitive, ox, oy, oz, dx, dy, dz) -> Hit:
