@@ -20,6 +20,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from focalnav.core.errors import InputError
+
 #: Maps ENU world vectors to NED (north, east, down).
 ENU_TO_NED = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 
@@ -118,9 +120,9 @@ class Pose:
         r = np.array(self.rotation, dtype=float)
         t = np.array(self.translation, dtype=float).reshape(-1)
         if r.shape != (3, 3) or t.shape != (3,):
-            raise ValueError(f"Pose needs a (3, 3) rotation and a (3,) translation, got {r.shape}, {t.shape}")
+            raise InputError(f"Pose needs a (3, 3) rotation and a (3,) translation, got {r.shape}, {t.shape}")
         if not (np.isfinite(r).all() and np.isfinite(t).all()):
-            raise ValueError("Pose contains NaN or infinite values")
+            raise InputError("Pose contains NaN or infinite values")
         r.flags.writeable = False
         t.flags.writeable = False
         object.__setattr__(self, "rotation", r)

@@ -145,6 +145,11 @@ class Scenario:
         return float(np.linalg.norm(np.diff(pts[:, :2], axis=0), axis=1).sum())
 
 
+def indoor_lighting(brightness: float = 1.0) -> Lighting:
+    """Ceiling lights: mostly diffuse, from above, so walls facing any way stay visible."""
+    return Lighting(ambient=0.6, sun=0.4, sun_direction=(0.25, 0.15, 0.95), brightness=brightness, sky=0.5)
+
+
 @lru_cache(maxsize=64)
 def _built(build: Callable[[int], Scene], seed: int) -> Scene:
     """Static scenes are deterministic in the seed: build each once."""
@@ -250,7 +255,7 @@ def _train_room(width: float, depth: float, wall_tex: str, floor_tex: str, n_box
                                keep_clear=(0.0, 0.0, 0.8), sizes=(0.3, 0.8),
                                textures=("brick", "gravel", "checker", "noise", "stripes"), first_id=20,
                                path=_loop_path(route), path_clearance=0.3)
-        return Scene(tuple(prims), Lighting(brightness=brightness, sky=0.6), name=f"room-{width}x{depth}")
+        return Scene(tuple(prims), indoor_lighting(brightness), name=f"room-{width}x{depth}")
     return build
 
 
@@ -262,7 +267,7 @@ def _test_room(seed: int) -> Scene:
     prims.append(Box((0.0, 0.0, 0.2), (0.5, 0.35, 0.4),
                      material=Material(texture="noise", texture_scale_m=0.5, albedo=0.35,
                                        color=(0.3, 0.35, 0.8), ir_dark=True), object_id=40))
-    return Scene(tuple(prims), Lighting(brightness=0.75, ambient=0.5, sun=0.5, sky=0.5), name="test-room")
+    return Scene(tuple(prims), indoor_lighting(0.75), name="test-room")
 
 
 def _free_roam(seed: int) -> Scene:
@@ -282,7 +287,7 @@ def _free_roam(seed: int) -> Scene:
         if np.hypot(x, y) > 1.2 and _distance_to_path(x, y, route) > 0.8:
             prims.append(Box((float(x), float(y), 0.03), (0.8, 0.3, 0.06), yaw=float(rng.uniform(0, np.pi)),
                              material=Material(texture="flat", albedo=0.6), object_id=60 + k))
-    return Scene(tuple(prims), Lighting(brightness=0.9, sky=0.6), name="free-roam")
+    return Scene(tuple(prims), indoor_lighting(0.9), name="free-roam")
 
 
 def _laser_course(brightness: float) -> Callable[[int], Scene]:
@@ -293,7 +298,7 @@ def _laser_course(brightness: float) -> Callable[[int], Scene]:
         prims += scatter_boxes(rng, 6, (-2.5, 2.5, -2.5, 2.5), keep_clear=(-1.8, 0.0, 0.6),
                                sizes=(0.25, 0.6), textures=("flat", "noise", "checker"), first_id=20,
                                path=_loop_path(_ROUTE_LASER, (-1.8, 0.0)), path_clearance=0.35)
-        return Scene(tuple(prims), Lighting(brightness=brightness, ambient=0.5, sun=0.5, sky=0.5),
+        return Scene(tuple(prims), indoor_lighting(brightness),
                      name=f"laser-course-{brightness}")
     return build
 

@@ -31,7 +31,8 @@ class Material:
     albedo : float
         Reflectance multiplier (0..1) applied to the texture's grey level.
     color : tuple of 3 floats
-        RGB tint (0..1) for colour output; grey images use the luma of albedo x texture.
+        RGB tint (0..1) for colour output only: the grey/irradiance image is albedo x texture
+        x lighting, and RGB is that times ``color``.
     ir_dark : bool
         Invisible to IR proximity sensors (the proximity paper's container).
     """
@@ -164,6 +165,7 @@ class Scene:
 
     @property
     def ground(self) -> GroundPlane | None:
+        """The first ground plane (the renderer and ray caster use all of them)."""
         for p in self.primitives:
             if isinstance(p, GroundPlane):
                 return p
