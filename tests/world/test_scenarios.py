@@ -117,3 +117,19 @@ def test_test_room_route_meets_the_container() -> None:
     checker = CollisionChecker(s.scene(0), make_vehicle(s.vehicle).footprint)
     hits = [checker.check(p) for p in route_poses(s, np.linspace(0, 4.5, 40))]
     assert any(h.collided and h.object_id == 40 for h in hits)
+
+
+def test_road_obstacles_enter_and_leave_each_sub_region() -> None:
+    from focalnav.world.preview import render_views
+
+    s = get_scenario("stereo-road-v1")
+    mount = s.cameras[0]
+    times = np.arange(0.0, 16.0, 0.5)
+    seen = []
+    for t, pose in zip(times, route_poses(s, times), strict=True):
+        ids = render_views(s, mount, pose, float(t))["stereo-left"].object_id[120:, :]
+        thirds = np.array_split(ids, 3, axis=1)  # left-front, front, right-front
+        seen.append([bool((part >= 400).any()) for part in thirds])
+    seen_arr = np.array(seen)
+    assert seen_arr.any(axis=0).all(), "an obstacle enters every sub-region"
+    assert (~seen_arr).any(axis=0).all(), "and every sub-region is clear at times"
