@@ -407,6 +407,15 @@ def _stereo_mount(name: str, width: int, height: int, fov: float, baseline: floa
                        rate, baseline_m=baseline)
 
 
+def _laser_scenario(scenario_id: str, title: str, summary: str, brightness: float) -> Scenario:
+    """The laser paper's robot (webcam, two pointers, side and rear sonar) on its course."""
+    webcam = CameraMount("webcam", 320, 240, 60.0, Pose(FORWARD_CAM2BODY, [0.08, 0.0, 0.15]), 15.0)
+    return Scenario(scenario_id, title, "laser-pointer-monocular-navigation", summary,
+                    _laser_course(brightness), "diff-rover", (-1.8, 0.0, 0.0, 0.0), _ROUTE_LASER,
+                    0.3, 15.0, 40.0, (webcam,), (*_ROVER_SONARS, SensorMount("mocap", "mocap", rate_hz=15.0)),
+                    _LASERS, loop_route=True)
+
+
 SCENARIOS: dict[str, Scenario] = {s.id: s for s in (
     Scenario("proximity-train-room-a-v1", "Proximity training room A (6 x 5 m, 7 boxes)",
              "proximity-estimation-on-sensor-features",
@@ -430,18 +439,12 @@ SCENARIOS: dict[str, Scenario] = {s.id: s for s in (
              "Uncontrolled environment of section IV-C: boxes, chairs with thin legs, low steps.",
              _free_roam, "diff-rover", (0.0, 0.0, 0.0, 0.0), _ROUTE_ROAM,
              0.7, 50.0, 40.0, _CAR_CAMS, _CAR_SENSORS, loop_route=True),
-    Scenario("laser-course-v1", "Laser robot obstacle course, normal lighting",
-             "laser-pointer-monocular-navigation",
-             "A 5 x 5 m room with coloured obstacles; a tracked robot with a webcam and two red laser pointers.",
-             _laser_course(1.0), "diff-rover", (-1.8, 0.0, 0.0, 0.0), _ROUTE_LASER, 0.3, 15.0, 40.0,
-             (CameraMount("webcam", 320, 240, 60.0, Pose(FORWARD_CAM2BODY, [0.08, 0.0, 0.15]), 15.0),),
-             (*_ROVER_SONARS, SensorMount("mocap", "mocap", rate_hz=15.0)), _LASERS, loop_route=True),
-    Scenario("laser-course-dark-v1", "Laser robot obstacle course, bad lighting",
-             "laser-pointer-monocular-navigation",
-             "The same course at a third of the light, to test the dot detector in bad lighting.",
-             _laser_course(0.35), "diff-rover", (-1.8, 0.0, 0.0, 0.0), _ROUTE_LASER, 0.3, 15.0, 40.0,
-             (CameraMount("webcam", 320, 240, 60.0, Pose(FORWARD_CAM2BODY, [0.08, 0.0, 0.15]), 15.0),),
-             (*_ROVER_SONARS, SensorMount("mocap", "mocap", rate_hz=15.0)), _LASERS, loop_route=True),
+    _laser_scenario("laser-course-v1", "Laser robot obstacle course, normal lighting",
+                    "A 5 x 5 m room with coloured obstacles; a tracked robot with a webcam and two red laser pointers.",
+                    1.0),
+    _laser_scenario("laser-course-dark-v1", "Laser robot obstacle course, bad lighting",
+                    "The same course at a third of the light, to test the dot detector in bad lighting.",
+                    0.35),
     Scenario("odometry-rectangle-v1", "Multirotor 50 x 25 m rectangle at 5 m over a field, ring target",
              "ppa-visual-odometry-uas",
              "Rectangular waypoint path at 5 m AGL and 3 m/s, yawing 90 deg at each corner; a ~1 m ring target by one corner.",
