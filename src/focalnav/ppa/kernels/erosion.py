@@ -58,16 +58,32 @@ def motion_mask(ppa: PPA, threshold: int, *, current: str = "A", previous: str =
 def erosion_steps(ppa: PPA, config: ErosionConfig = ErosionConfig(), *, current: str = "A",
                   previous: str = "B", tmp: str = "C",
                   dregs: tuple[str, str, str, str] = ("R5", "R6", "R7", "R8")) -> np.ndarray:
-    """Erosion step count per grid window of the motion mask of two frames.
+    """Erosion step count per grid window of the motion mask of two frames (Algorithm 1):
+    :func:`motion_mask` into ``dregs[0]``, then :func:`window_erosion_steps`.
 
     Returns
     -------
     steps : ndarray of shape (grid_rows, grid_cols) or (B, grid_rows, grid_cols), int64
         Steps until the window's motion mask is eroded away (0 for no motion).
     """
-    ra, rw_b, rc, rd = dregs
-    motion_mask(ppa, config.threshold, current=current, previous=previous, dst=ra, tmp=tmp)
+    motion_mask(ppa, config.threshold, current=current, previous=previous, dst=dregs[0], tmp=tmp)
     windows = grid_windows(ppa.config.height, ppa.config.width, config.grid_rows, config.grid_cols)
+    steps = window_erosion_steps(ppa, windows, dregs=dregs)
+    shape = (config.grid_rows, config.grid_cols)
+    return steps.reshape(shape) if ppa.batch is None else steps.reshape(-1, *shape)
+
+
+def window_erosion_steps(ppa: PPA, windows, *,
+                         dregs: tuple[str, str, str, str] = ("R5", "R6", "R7", "R8")) -> np.ndarray:
+    """Algorithm 1's loop (lines 8-20) for each window: ``R_b = R_a AND R_w``, then erode with
+    alternating S|W and N|E steps until ``GlobalOr`` is false. ``dregs`` = (R_a: the motion
+    mask, read only; R_b, R_c, R_d: temporaries).
+
+    Returns
+    -------
+    steps : ndarray (n_windows,) or (B, n_windows), int64
+    """
+    ra, rw_b, rc, rd = dregs
     n_chips = 1 if ppa.batch is None else ppa.batch
     steps = np.zeros((n_chips, len(windows)), np.int64)
     for k, (r0, c0, r1, c1) in enumerate(windows):
@@ -88,8 +104,7 @@ def erosion_steps(ppa: PPA, config: ErosionConfig = ErosionConfig(), *, current:
             ppa.AND_NOT(rw_b, rw_b, rd)
             count += 1
             steps[~done, k] += 1
-    shape = (config.grid_rows, config.grid_cols)
-    return steps[0].reshape(shape) if ppa.batch is None else steps.reshape(n_chips, *shape)
+    return steps[0] if ppa.batch is None else steps
 
 
 def _window_steps_fused(ppa: PPA, ra: str, rb: str, rc: str, rd: str,
