@@ -312,7 +312,7 @@ def test_capture_hdr(kind: str, batch: int | None, fused: bool, exposures: tuple
     irr = _data(kind, batch)["irradiance"] * np.float32(3)
     ppa = _chip(kind, batch, fused=fused)
     ppa.capture_hdr("D", irr, exposures=exposures)
-    ordered = sorted(exposures, reverse=True)
+    ordered = sorted(exposures)  # shortest first: the longest weighs most
     expected = _capture_ref(irr, ordered[0], False)
     for e in ordered[1:]:
         expected = (expected + _capture_ref(irr, e, False)) / 2

@@ -407,13 +407,14 @@ class PPA:
 
     def capture_hdr(self, dst: str, irradiance: np.ndarray, *,
                     exposures: Sequence[float] = (1.0, 0.25, 1.0 / 16)) -> None:
-        """HDR capture into ``dst``: capture with each exposure (longest first) and fold each
-        new frame in by halving, ``dst = (dst + PIX) / 2``. Bright regions saturated in the long
-        exposures keep the contrast of the short ones (a compressive, piecewise-linear
-        response), using only add and div2 as on the chip."""
+        """HDR capture into ``dst``: capture with each exposure, shortest first, and fold each
+        longer one in by halving, ``dst = (dst + PIX) / 2``. The longest exposure weighs 1/2,
+        the next 1/4, ...: dark regions keep the long exposure's contrast and regions it
+        saturates keep the short ones' (a compressive, piecewise-linear response), using only
+        add and div2 as on the chip."""
         if not exposures:
             raise InputError("exposures must not be empty")
-        ordered = sorted((float(e) for e in exposures), reverse=True)
+        ordered = sorted(float(e) for e in exposures)
         self.capture(irradiance, exposure=ordered[0])
         self.mov(dst, "PIX")
         for exp in ordered[1:]:
