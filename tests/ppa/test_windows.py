@@ -1,0 +1,120 @@
+"""Per-window event counts and fill rates: fused vs program (results, registers, counts), vs a
+numpy reference, event caps and bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from focalnav.core.errors import InputError
+from focalnav.ppa import PPA, ChipConfig
+from focalnav.ppa.kernels.erosion import grid_windows
+from focalnav.ppa.kernels.windows import window_counts, window_counts_reference, window_fill_rates
+
+SHAPE = (40, 100)  # 100 columns: two words per row, the second one partial
+
+
+def _masks(kind: str, batch: int | None, seed: int = 0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    shape = SHAPE if batch is None else (batch, *SHAPE)
+    if kind == "sparse":
+        return rng.random(shape) < 0.02
+    if kind == "dense":
+        return rng.random(shape) < 0.6
+    if kind == "empty":
+        return np.zeros(shape, bool)
+    if kind == "full":
+        return np.ones(shape, bool)
+    raise AssertionError(kind)
+
+
+WINDOWS = [*grid_windows(*SHAPE, 2, 5), (0, 0, 39, 99), (5, 60, 5, 99), (3, 63, 20, 64), (39, 99, 39, 99)]
+
+
+def _run(fused: bool, masks: np.ndarray, batch, **kw):
+    ppa = PPA(ChipConfig(*SHAPE), batch=batch, fused=fused)
+    ppa.load_digital("R3", masks)
+    ppa.load_digital("R11", ~masks)
+    out = window_counts(ppa, "R3", WINDOWS, **kw)
+    return out, ppa
+
+
+@pytest.mark.parametrize("batch", [None, 2])
+@pytest.mark.parametrize("kind", ["sparse", "dense", "empty", "full"])
+@pytest.mark.parametrize("kw", [{}, {"use_events": False}, {"event_limit": 7}, {"tmp": "R0"}],
+                         ids=["events", "count", "capped", "tmp-R0"])
+def test_window_counts_fused_equals_program(kind: str, batch, kw) -> None:
+    masks = _masks(kind, batch)
+    (fast, pf), (slow, ps) = (_run(f, masks, batch, **kw) for f in (True, False))
+    assert fast.dtype == np.int64
+    assert fast.shape == ((len(WINDOWS),) if batch is None else (batch, len(WINDOWS)))
+    np.testing.assert_array_equal(fast, slow)
+    for reg in ("R3", kw.get("tmp", "R11"), "FLAG"):
+        np.testing.assert_array_equal(pf.peek(reg), ps.peek(reg), err_msg=reg)
+    assert pf.counts() == ps.counts()
+    np.testing.assert_array_equal(pf.peek("R3"), masks)  # src untouched
+    limit = kw.get("event_limit", 4000) if kw.get("use_events", True) else None
+    for b, m in enumerate(masks if batch is not None else [masks]):
+        got = fast if batch is None else fast[b]
+        np.testing.assert_array_equal(got, window_counts_reference(m, WINDOWS, limit=limit))
+    counts = pf.counts().by_name
+    n = len(WINDOWS)
+    assert counts["set"] == n and counts["digital"] == n
+    if kw.get("use_events", True):
+        assert counts.get("event", 0) == fast.sum()  # read-out cost per event
+        assert counts["global_or"] == n
+    else:
+        assert counts["global_count"] == n
+
+
+def test_event_cost_scales_with_events() -> None:
+    for fused in (True, False):
+        ppa = PPA(ChipConfig(*SHAPE), fused=fused)
+        ppa.load_digital("R3", _masks("dense", None))
+        before = ppa.counts()
+        window_counts(ppa, "R3", WINDOWS[:1], use_events=True)
+        t_events = ppa.counter.since(before).chip_time_s
+        assert t_events == pytest.approx(ppa.counter.model.event_s * ppa.counts().by_name["event"]
+                                         + ppa.counter.model.global_or_s + 3 / ppa.counter.model.clock_hz)  # set, AND, OR
+
+
+@pytest.mark.parametrize("fused", [True, False])
+def test_fill_rates(fused: bool) -> None:
+    masks = _masks("dense", 2, seed=3)
+    ppa = PPA(ChipConfig(*SHAPE), batch=2, fused=fused)
+    ppa.load_digital("R4", masks)
+    rates = window_fill_rates(ppa, "R4", WINDOWS, tmp="R5")
+    assert rates.dtype == np.float64 and rates.shape == (2, len(WINDOWS))
+    area = np.array([(r1 - r0 + 1) * (c1 - c0 + 1) for r0, c0, r1, c1 in WINDOWS])
+    for b in range(2):
+        np.testing.assert_allclose(rates[b], window_counts_reference(masks[b], WINDOWS) / area)
+    ppa.load_digital("R4", np.ones((2, *SHAPE), bool))
+    np.testing.assert_array_equal(window_fill_rates(ppa, "R4", WINDOWS, tmp="R5"), 1.0)
+    assert "event" not in ppa.counts().by_name
+
+
+def test_no_windows() -> None:
+    ppa = PPA(ChipConfig(*SHAPE), batch=2)
+    assert window_counts(ppa, "R1", []).shape == (2, 0)
+    assert window_fill_rates(ppa, "R1", []).shape == (2, 0)
+    assert ppa.counts().total == 0
+
+
+@pytest.mark.parametrize("fused", [True, False])
+def test_bad_input(fused: bool) -> None:
+    ppa = PPA(ChipConfig(*SHAPE), fused=fused)
+    with pytest.raises(InputError, match="not inside"):
+        window_counts(ppa, "R1", [(0, 0, 40, 10)])
+    with pytest.raises(InputError, match="not inside"):
+        window_counts(ppa, "R1", [(5, 5, 4, 10)])
+    with pytest.raises(InputError, match="window 0"):
+        window_counts(ppa, "R1", [(0, 0, 1)])
+    with pytest.raises(InputError, match="distinct"):
+        window_counts(ppa, "R1", WINDOWS, tmp="R1")
+    with pytest.raises(InputError, match="unknown"):
+        window_counts(ppa, "R13", WINDOWS)
+    with pytest.raises(InputError, match="FLAG"):
+        window_counts(ppa, "R1", WINDOWS, tmp="FLAG")
+    with pytest.raises(InputError, match="event_limit"):
+        window_counts(ppa, "R1", WINDOWS, event_limit=-1)
+    assert ppa.counts().total == 0
