@@ -61,7 +61,9 @@ def test_window_counts_fused_equals_program(kind: str, batch, kw) -> None:
     n = len(WINDOWS)
     assert counts["set"] == n and counts["digital"] == n
     if kw.get("use_events", True):
-        assert counts.get("event", 0) == fast.sum()  # read-out cost per event
+        # read-out cost per event; chips of a batch read out in parallel (the longest counts)
+        longest = fast if batch is None else np.asarray(fast).max(axis=0)
+        assert counts.get("event", 0) == longest.sum()
         assert counts["global_or"] == n
     else:
         assert counts["global_count"] == n

@@ -52,6 +52,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -105,6 +106,16 @@ def shift_analog(x: np.ndarray, direction: str, boundary: float, out: np.ndarray
         out[..., :, 1:] = x[..., :, :-1]
         out[..., :, 0] = boundary
     return out
+
+
+@lru_cache(maxsize=256)
+def _rect_words(height: int, width: int, row0: int, col0: int, row1: int, col1: int) -> np.ndarray:
+    """Packed words of a rectangle mask (cached: receptive fields are loaded every frame)."""
+    plane = np.zeros((height, width), bool)
+    plane[row0:row1 + 1, col0:col1 + 1] = True
+    words = bits.pack(plane)
+    words.flags.writeable = False
+    return words
 
 
 class PPA:
@@ -627,9 +638,7 @@ class PPA:
         h, w = self.config.height, self.config.width
         if not (0 <= row0 <= row1 < h and 0 <= col0 <= col1 < w):
             raise InputError(f"rectangle ({row0}, {col0}, {row1}, {col1}) is not inside the {h} x {w} array")
-        plane = np.zeros(self._shape[1:], bool)
-        plane[row0:row1 + 1, col0:col1 + 1] = True
-        words = np.broadcast_to(bits.pack(plane), self._words_shape).copy()
+        words = np.broadcast_to(_rect_words(h, w, row0, col0, row1, col1), self._words_shape).copy()
         self.counter.add("set")
         self._dwrite(dst, words)
 
@@ -723,7 +732,7 @@ class PPA:
         self.counter.add("dnews")
         self._dwrite(dst, res)
 
-    def dilate(self, dst: str, src: str, *, steps: int = 1, tmp: str = "R12",
+    def dilate(self, dst: str, src: str, *, steps: int = 1, tmp: str = "R11",
                boundary: bool = False) -> None:
         """4-connected binary dilation of ``src`` into ``dst``, ``steps`` times; per step
         ``dnews(tmp, x)`` and ``OR(dst, x, tmp)`` (2 instructions). Beyond the array edge
@@ -740,7 +749,7 @@ class PPA:
             self.OR(dst, current, tmp)
             current = dst
 
-    def erode(self, dst: str, src: str, *, steps: int = 1, tmp: str = "R12",
+    def erode(self, dst: str, src: str, *, steps: int = 1, tmp: str = "R11",
               boundary: bool = False) -> None:
         """4-connected binary erosion of ``src`` into ``dst``, ``steps`` times: a PE stays set
         only if it and its four neighbours are set; beyond the edge ``src`` is taken as
@@ -842,11 +851,9 @@ class PPA:
         if limit < 0:
             raise InputError(f"limit must be >= 0, got {limit}")
         plane = bits.unpack(words, self.config.width)
-        out = []
-        for b in range(self._shape[0]):
-            rc = np.argwhere(plane[b])[:limit].astype(np.int32)
-            self.counter.add("event", len(rc))
-            out.append(rc)
+        out = [np.argwhere(plane[b])[:limit].astype(np.int32) for b in range(self._shape[0])]
+        # chips in a batch read out in parallel: the stream waits for the longest read-out
+        self.counter.add("event", max(len(rc) for rc in out))
         self.counter.add("global_or")
         return out[0] if self.batch is None else out
 

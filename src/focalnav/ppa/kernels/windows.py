@@ -124,7 +124,7 @@ def _counts_fused(ppa: PPA, src: str, wins: tuple[Window, ...], tmp: str, use_ev
     ppa.counter.add("digital", n)
     if use_events:
         np.minimum(counts, limit, out=counts)
-        ppa.counter.add("event", int(counts.sum()))
+        ppa.counter.add("event", int(counts.max(axis=0).sum()))  # per window, the longest read-out
         ppa.counter.add("global_or", n)
     else:
         ppa.counter.add("global_count", n)
