@@ -75,6 +75,23 @@ def _build_parser() -> argparse.ArgumentParser:
     run.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                      help="kernel parameter (repeatable); see 'focalnav ppa kernels'")
 
+    prox = sub.add_parser("proximity", help="the proximity system: on-sensor features, latency")
+    prox_sub = prox.add_subparsers(dest="proximity_command", metavar="PROXIMITY_COMMAND", required=True)
+    lat = prox_sub.add_parser("latency", help="per-stage chip time of the 40-feature pipeline vs the paper's Table I")
+    lat.add_argument("--frames", type=int, default=10, metavar="N", help="rendered frames to average over (default 10)")
+    lat.add_argument("--scenario", default="proximity-train-room-a-v1", metavar="ID",
+                     help="world scenario that renders the frames")
+    lat.add_argument("--noise", type=int, default=0, metavar="LEVEL", help="PPA error level 0-3")
+    feats = prox_sub.add_parser("features", help="40 features per frame of your own image sequence",
+                                description="Run the on-sensor feature pipeline on an ordered list of"
+                                            " images (or a folder); writes a (T, 40) float32 .npy and"
+                                            " <stem>.egomotion.npy (T, 2).")
+    feats.add_argument("frames", nargs="+", type=Path, metavar="FRAMES")
+    feats.add_argument("--out", type=Path, required=True, metavar="FILE.npy")
+    feats.add_argument("--noise", type=int, default=0, metavar="LEVEL", help="PPA error level 0-3")
+    feats.add_argument("--seed", type=int, default=0, metavar="N")
+    feats.add_argument("--baseline", action="store_true", help="the conventional OpenCV version instead of the PPA")
+
     world = sub.add_parser("world", help="the simulated world: scenarios and previews")
     world_sub = world.add_subparsers(dest="world_command", metavar="WORLD_COMMAND", required=True)
     world_sub.add_parser("scenarios", help="list the scenarios")
@@ -164,6 +181,29 @@ def _cmd_ppa_run(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_proximity_latency(args: argparse.Namespace) -> int:
+    from focalnav.systems.proximity import format_latency_table, latency_table, scenario_frames
+
+    if args.frames < 2:
+        raise FocalnavError("--frames must be at least 2 (the first frame has no previous one)")
+    if args.noise not in (0, 1, 2, 3):
+        raise FocalnavError(f"--noise must be 0, 1, 2 or 3, got {args.noise}")
+    frames = scenario_frames(args.scenario, args.frames)
+    print(format_latency_table(latency_table(frames, error=args.noise)))
+    return EXIT_OK
+
+
+def _cmd_proximity_features(args: argparse.Namespace) -> int:
+    from focalnav.systems.proximity import features_from_files
+
+    if args.noise not in (0, 1, 2, 3):
+        raise FocalnavError(f"--noise must be 0, 1, 2 or 3, got {args.noise}")
+    out = features_from_files(args.frames, args.out, error=args.noise, seed=args.seed,
+                              baseline=args.baseline)
+    print(out)
+    return EXIT_OK
+
+
 def _cmd_world_scenarios(args: argparse.Namespace) -> int:
     from focalnav.world.scenarios import list_scenarios
 
@@ -207,6 +247,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             if args.ppa_command == "kernels":
                 return _cmd_ppa_kernels(args)
             return _cmd_ppa_run(args)
+        if args.command == "proximity":
+            if args.proximity_command == "latency":
+                return _cmd_proximity_latency(args)
+            return _cmd_proximity_features(args)
         if args.command == "world":
             if args.world_command == "scenarios":
                 return _cmd_world_scenarios(args)
