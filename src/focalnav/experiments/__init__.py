@@ -6,4 +6,8 @@ An experiment module builds an :class:`~focalnav.experiments.registry.Experiment
 """
 
 #: Modules that register experiments, imported (in this order) when the registry is first used.
-EXPERIMENT_MODULES: tuple[str, ...] = ("focalnav.experiments.ppa_kernels", "focalnav.experiments.proximity_latency")
+EXPERIMENT_MODULES: tuple[str, ...] = (
+    "focalnav.experiments.ppa_kernels",
+    "focalnav.experiments.proximity_latency",
+    "focalnav.experiments.proximity_stages",
+)
