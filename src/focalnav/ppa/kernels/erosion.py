@@ -85,11 +85,11 @@ def window_erosion_steps(ppa: PPA, windows, *,
     """
     ra, rw_b, rc, rd = dregs
     n_chips = 1 if ppa.batch is None else ppa.batch
+    if ppa.fused_exact and windows:
+        steps = _all_windows_fused(ppa, [tuple(w) for w in windows], ra, rw_b, rc, rd)
+        return steps[0] if ppa.batch is None else steps
     steps = np.zeros((n_chips, len(windows)), np.int64)
     for k, (r0, c0, r1, c1) in enumerate(windows):
-        if ppa.fused_exact:
-            steps[:, k] = _window_steps_fused(ppa, ra, rw_b, rc, rd, (r0, c0, r1, c1))
-            continue
         ppa.load_rect(rw_b, r0, c0, r1, c1)
         ppa.AND(rw_b, ra, rw_b)
         done = np.zeros(n_chips, bool)
@@ -107,8 +107,53 @@ def window_erosion_steps(ppa: PPA, windows, *,
     return steps[0] if ppa.batch is None else steps
 
 
+def _all_windows_fused(ppa: PPA, windows: list[tuple[int, int, int, int]], ra: str, rb: str,
+                       rc: str, rd: str) -> np.ndarray:
+    """Every window's loop at once: the windows' bits stacked (zero-padded to the largest
+    window, which erodes like the zeros outside a window) and eroded together. Same steps,
+    counts and final registers as the program, which runs the windows one after another.
+
+    Returns steps (B, n_windows) int64."""
+    width = ppa.config.width
+    plane = bits.unpack(ppa.words[ra], width)
+    n_chips, k_win = plane.shape[0], len(windows)
+    hm = max(r1 - r0 + 1 for r0, _, r1, _ in windows)
+    wm = max(c1 - c0 + 1 for _, c0, _, c1 in windows)
+    stack = np.zeros((k_win, n_chips, hm, wm), bool)
+    for k, (r0, c0, r1, c1) in enumerate(windows):
+        stack[k, :, :r1 - r0 + 1, :c1 - c0 + 1] = plane[:, r0:r1 + 1, c0:c1 + 1]
+    sub = bits.pack(stack.reshape(k_win * n_chips, hm, wm))
+    steps = np.zeros(k_win * n_chips, np.int64)
+    iterations = np.zeros(k_win, np.int64)  # each window's lock-step loop count
+    tail = bits.tail_mask(wm)
+    count = 0
+    while True:
+        alive = sub.reshape(k_win * n_chips, -1).any(axis=1)
+        if not alive.any():
+            break
+        steps[alive] += 1
+        iterations += alive.reshape(k_win, n_chips).any(axis=1)
+        comp = ~sub
+        comp[..., -1, :] &= tail
+        sub &= ~bits.neighbour_or(comp, wm, _erosion_directions(count), True)
+        count += 1
+    ppa.counter.add("set", k_win)
+    ppa.counter.add("digital", int(k_win + 2 * iterations.sum()))
+    ppa.counter.add("dnews", int(iterations.sum()))
+    ppa.counter.add("global_or", int(iterations.sum() + k_win))
+    # final registers: those of the last window that eroded anything (later ones leave
+    # R_c and R_d alone and R_b empty)
+    busy = np.flatnonzero(iterations)
+    if busy.size:
+        _window_steps_fused(ppa, ra, rb, rc, rd, windows[int(busy[-1])], count_instructions=False)
+    else:
+        ppa.store_digital_words(rb, np.zeros_like(ppa.words[ra]))
+    return steps.reshape(k_win, n_chips).T.copy()
+
+
 def _window_steps_fused(ppa: PPA, ra: str, rb: str, rc: str, rd: str,
-                        window: tuple[int, int, int, int]) -> np.ndarray:
+                        window: tuple[int, int, int, int], *,
+                        count_instructions: bool = True) -> np.ndarray:
     """The window loop as array code on the window's bits only; same result and counts."""
     r0, c0, r1, c1 = window
     width = ppa.config.width
@@ -136,6 +181,8 @@ def _window_steps_fused(ppa: PPA, ra: str, rb: str, rc: str, rd: str,
     if last_c is not None:
         ppa.store_digital_words(rc, _embed(ppa, bits.unpack(last_c, sub_w), window, fill=True))
         ppa.store_digital_words(rd, _embed_window_dnews(ppa, rc, count - 1))
+    if not count_instructions:
+        return steps
     ppa.counter.add("set")
     ppa.counter.add("digital", 1 + 2 * count)
     ppa.counter.add("dnews", count)
