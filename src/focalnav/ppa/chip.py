@@ -398,11 +398,18 @@ class PPA:
         full_range : bool
             Store -128..127 instead of the half range 0..127.
         """
+        self._expose(self._irradiance(irradiance), exposure, full_range)
+
+    def _irradiance(self, irradiance: np.ndarray) -> np.ndarray:
+        arr = self._as_planes(irradiance, "irradiance")
+        if arr.min() < 0:
+            raise InputError("irradiance must be >= 0")
+        return arr
+
+    def _expose(self, arr: np.ndarray, exposure: float, full_range: bool) -> None:
+        """Capture of checked irradiance ``arr`` (B, H, W) into PIX."""
         if not exposure > 0:
             raise InputError(f"exposure must be > 0, got {exposure!r}")
-        arr = self._as_planes(irradiance, "irradiance")
-        if (arr < 0).any():
-            raise InputError("irradiance must be >= 0")
         scale = 255.0 if full_range else 127.0
         pix = np.multiply(arr, np.float32(scale * exposure), dtype=np.float32)
         if self._pixel_gain is not None:
@@ -426,10 +433,11 @@ class PPA:
         if not exposures:
             raise InputError("exposures must not be empty")
         ordered = sorted(float(e) for e in exposures)
-        self.capture(irradiance, exposure=ordered[0])
+        arr = self._irradiance(irradiance)  # checked once for all exposures
+        self._expose(arr, ordered[0], False)
         self.mov(dst, "PIX")
         for exp in ordered[1:]:
-            self.capture(irradiance, exposure=exp)
+            self._expose(arr, exp, False)
             self.add(dst, dst, "PIX")
             self.div2(dst, dst)
 
