@@ -336,9 +336,11 @@ def test_ppa_run_real_kernels(tmp_path: Path, images: list[Path],
     listing = capsys.readouterr().out
     for name in names:
         assert name in listing
+    # the 8 x 10 test images are smaller than egomotion's default evaluation margin
+    extra = {"egomotion": ["--param", "margin=2", "--param", "max_shift_x=2", "--param", "max_shift_y=1"]}
     for name, spec in names.items():
         out = tmp_path / name
-        assert main(["ppa", "run", name, *map(str, images), "--out", str(out)]) == 0, name
+        assert main(["ppa", "run", name, *map(str, images), "--out", str(out), *extra.get(name, [])]) == 0, name
         summary = json.loads((out / "summary.json").read_text())
         assert len(summary["inputs"]) == len(images) - spec.n_frames + 1
         assert summary["inputs"][0]["counts"]["total"] > 0

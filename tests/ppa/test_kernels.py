@@ -314,7 +314,8 @@ def test_flood_invert_batch() -> None:
 # ---------------------------------------------------------------- registry and run_kernel
 def test_registry() -> None:
     names = [k.name for k in list_kernels()]
-    assert names == sorted(names) == ["edges", "erosion-steps", "flood-invert"]
+    assert names == sorted(names) == ["bandpass", "edges", "egomotion", "erosion-steps", "fast16",
+                                      "flood-invert"]
     spec = get_kernel("erosion-steps")
     assert spec.n_frames == 2
     assert [p[0] for p in spec.parameters()] == ["threshold", "grid_rows", "grid_cols"]

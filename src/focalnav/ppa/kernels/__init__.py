@@ -107,6 +107,37 @@ def _run_flood(ppa: PPA, frames: Sequence[np.ndarray], config: FloodInvertConfig
     return {"mask": mask, "bbox": box, "vanish_op": vanish}
 
 
+def _run_fast(ppa: PPA, frames: Sequence[np.ndarray], config) -> dict[str, np.ndarray]:
+    from focalnav.ppa.kernels.fast import fast16
+
+    _capture(ppa, frames[0], "A")
+    fast16(ppa, config, src="A", dst="R12")
+    corners = ppa.peek("R12")
+    return {"corners": corners, "events": ppa.events("R12")}
+
+
+def _run_bandpass(ppa: PPA, frames: Sequence[np.ndarray], config) -> dict[str, np.ndarray]:
+    from focalnav.ppa.kernels.bandpass import uniform_areas
+
+    _capture(ppa, frames[0], "A")
+    uniform_areas(ppa, config, src="A", dst="R10")
+    return {"uniform": ppa.peek("R10")}
+
+
+def _run_egomotion(ppa: PPA, frames: Sequence[np.ndarray], config) -> dict[str, np.ndarray]:
+    from focalnav.ppa.kernels.egomotion import egomotion
+
+    _capture(ppa, frames[0], "D")
+    _capture(ppa, frames[1], "A")
+    return {"shift": np.asarray(egomotion(ppa, config, current="A", previous="D"), np.int64)}
+
+
+def _lazy_config(module: str, name: str) -> type:
+    import importlib
+
+    return getattr(importlib.import_module(f"focalnav.ppa.kernels.{module}"), name)
+
+
 KERNELS: dict[str, KernelSpec] = {
     spec.name: spec for spec in (
         KernelSpec("edges", "binary edge image: |dx| + |dy| > threshold, isolated points removed",
@@ -123,6 +154,16 @@ KERNELS: dict[str, KernelSpec] = {
                    {"mask": "bool (H, W) survivors", "bbox": "int32 (4,) row0, col0, row1, col1 (-1: none)",
                     "vanish_op": "int16 (H, W) operation at which each survivor vanished"},
                    _run_flood),
+        KernelSpec("fast16", "FAST-16 corners on the chip's 5 x 5 perimeter (proximity paper, Chen's SCAMP-5 FAST)",
+                   1, _lazy_config("fast", "FastConfig"),
+                   {"corners": "bool (H, W) corner mask", "events": "int32 (N, 2) corner (row, col) read out as events"},
+                   _run_fast),
+        KernelSpec("bandpass", "uniform areas: |Blur(3) - Blur(0)| <= t, inverted, opened, smoothed (proximity Fig. 4)",
+                   1, _lazy_config("bandpass", "BandpassConfig"),
+                   {"uniform": "bool (H, W) uniform-area mask"}, _run_bandpass),
+        KernelSpec("egomotion", "global shift (dx, dy) of the previous frame minimising the SAD, by GlobalSum",
+                   2, _lazy_config("egomotion", "EgomotionConfig"),
+                   {"shift": "int64 (2,) dx, dy: current(r, c) ~ previous(r - dy, c - dx)"}, _run_egomotion),
     )
 }
 
