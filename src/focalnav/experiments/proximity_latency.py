@@ -54,6 +54,12 @@ def _run(trial: Trial) -> list[Metric]:
                                    + ("" if exact else f", {row.paper_low_us:.0f}-{row.paper_high_us:.0f} us")))
         metrics.append(Metric(f"{row.stage}/instructions", row.instructions, "instructions"))
         metrics.append(Metric(f"{row.stage}/sim_time", row.wall_us, "us", note="simulator, one core"))
+    # cycles per instruction that would make the instruction-bound stages match Table I
+    bound = [r for r in rows if r.stage in ("fast", "parallax", "bandpass") and r.instructions]
+    fit = [r.paper_low_us * 1e-6 * 10e6 / r.instructions for r in bound]
+    metrics.append(Metric("implied_cycles_per_instruction", float(np.median(fit)), "cycles",
+                          note="median over FAST, parallax, band-pass of Table I time x 10 MHz / our "
+                               "instruction count; our cost model assumes 1"))
     total_chip = sum(r.chip_us for r in rows)
     metrics.append(Metric("total/chip_time", total_chip, "us", paper=(PAPER_TOTAL_US[0] + PAPER_TOTAL_US[1]) / 2,
                           note="Table I total 2500-3500 us (paper value shown: the middle)"))
