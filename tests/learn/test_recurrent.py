@@ -114,25 +114,25 @@ def test_save_load_round_trip_exact(tmp_path, suffix):
 
 def test_load_errors_name_the_file(tmp_path):
     missing = tmp_path / "nope.json"
-    with pytest.raises(InputError, match="nope.json"):
+    with pytest.raises(InputError, match=r"nope\.json"):
         LayerRecurrentNet.load(missing)
     bad = tmp_path / "bad.json"
     bad.write_text("{not json", encoding="utf-8")
-    with pytest.raises(InputError, match="bad.json"):
+    with pytest.raises(InputError, match=r"bad\.json"):
         LayerRecurrentNet.load(bad)
     wrong = tmp_path / "wrong.json"
     wrong.write_text(json.dumps({"format": "other"}), encoding="utf-8")
-    with pytest.raises(InputError, match="wrong.json"):
+    with pytest.raises(InputError, match=r"wrong\.json"):
         LayerRecurrentNet.load(wrong)
     badnpz = tmp_path / "bad.npz"
     badnpz.write_bytes(b"garbage")
-    with pytest.raises(InputError, match="bad.npz"):
+    with pytest.raises(InputError, match=r"bad\.npz"):
         LayerRecurrentNet.load(badnpz)
     d = LayerRecurrentNet.create(2, 2, 1, rng=0).to_dict()
     d["params"] = d["params"][:-1]
     short = tmp_path / "short.json"
     short.write_text(json.dumps(d), encoding="utf-8")
-    with pytest.raises(InputError, match="short.json"):
+    with pytest.raises(InputError, match=r"short\.json"):
         LayerRecurrentNet.load(short)
     with pytest.raises(InputError):
         LayerRecurrentNet.create(2, 2, 1).save(tmp_path / "net.pkl")

@@ -1,7 +1,13 @@
 """focalnav.learn: small networks and their trainers (layrecnet-style recurrent nets, trainbr, Adam)."""
 
 from focalnav.learn.adam import AdamResult, train_adam
-from focalnav.learn.recurrent import LayerRecurrentNet, n_params_for, nguyen_widrow, phase_lead, trim_inputs
+from focalnav.learn.recurrent import (
+    LayerRecurrentNet,
+    n_params_for,
+    nguyen_widrow,
+    phase_lead,
+    trim_inputs,
+)
 from focalnav.learn.trainbr import (
     LinearBRResult,
     TrainResult,

@@ -294,7 +294,7 @@ class LayerRecurrentNet:
         if self._state is None or self._state.shape[:-1] != x.shape[:-1]:
             if self._state is not None:
                 raise InputError(f"step input batch shape changed from {self._state.shape[:-1]} to {x.shape[:-1]}; call reset()")
-            self._state = np.zeros(x.shape[:-1] + (self.n_hidden,))
+            self._state = np.zeros((*x.shape[:-1], self.n_hidden))
         a = np.tanh(self.scale_inputs(x) @ iw.T + b1 + self._state @ lw.T)
         self._state = a
         return self.unscale_targets(a @ lw2.T + b2)
