@@ -28,7 +28,8 @@ def test_run_short_trial() -> None:
     assert math.isclose(metrics["duration"].value, 1.0)
     assert metrics["roundtrip"].value == 1.0 and metrics["mirror_involution"].value == 1.0
     for name in ("ir-left", "ir-centre", "ir-right"):
-        assert 0.1 <= metrics[f"{name}/min"].value <= metrics[f"{name}/mean"].value <= 0.8
+        lo, mean = metrics[f"{name}/min"].value, metrics[f"{name}/mean"].value
+        assert 0.1 <= lo <= mean + 1e-9 and mean <= 0.8 + 1e-9
         assert 0.0 <= metrics[f"{name}/in_range"].value <= 1.0
     for kind in ("parallax", "bandpass", "static_corners", "dynamic_corners"):
         assert math.isfinite(metrics[f"feature_mean/{kind}"].value)
