@@ -10,4 +10,5 @@ EXPERIMENT_MODULES: tuple[str, ...] = (
     "focalnav.experiments.ppa_kernels",
     "focalnav.experiments.proximity_latency",
     "focalnav.experiments.proximity_stages",
+    "focalnav.experiments.proximity_dataset",
 )
