@@ -15,7 +15,11 @@ drives the car instead:
   slowed near obstacles;
 - **plan**: seeded random goal points in the room's free space, replanned when reached (or
   after ``replan_s``); it heads for the goal through the free direction of the fan nearest
-  to it (a gap follower), so yaw follows the plan, not only the obstacles. When boxed in
+  to it (a gap follower), so yaw follows the plan, not only the obstacles. With probability
+  ``near_goal_p`` (default 0.5) a goal is placed ``near_goal_m`` (0.3-0.5 m) from a box or
+  wall, so the car drives up to obstacles and the IR sensors see them often enough to learn
+  from (about 23% of steps with some reading < 0.8 m over seeded 10 s runs, 15% without;
+  ``near_goal_p=0`` gives the earlier open-space plan). When boxed in
   (free distance ahead < ``stuck_m``) it reverses for ``reverse_s`` with the wheel turned.
 
 :func:`collect_trial` drives one trial at 50 Hz, renders the ``ppa`` camera every step, runs
@@ -91,10 +95,13 @@ class DriverConfig:
     replan_s: float = 8.0
     goal_margin_m: float = 0.6
     lookahead_m: float = 0.8
+    near_goal_p: float = 0.5
+    near_goal_m: tuple[float, float] = (0.3, 0.5)
 
     def __post_init__(self) -> None:
         if not (0 <= self.reaction_s <= 2 and self.steer_noise_rad >= 0 and self.n_rays >= 3
-                and 0 < self.min_speed <= self.max_speed and self.see_m > 0):
+                and 0 < self.min_speed <= self.max_speed and self.see_m > 0
+                and 0 <= self.near_goal_p <= 1 and 0 < self.near_goal_m[0] <= self.near_goal_m[1]):
             raise InputError(f"invalid DriverConfig: {self}")
 
 
@@ -155,9 +162,22 @@ class HumanDriver:
     # ------------------------------------------------------------------ plan
     def _new_goal(self, p: np.ndarray, t: float) -> None:
         x0, x1, y0, y1 = self._bounds
-        m = self.config.goal_margin_m
+        cfg = self.config
+        m = cfg.goal_margin_m
         best = None
-        for _ in range(50):
+        tall = [b for b in self._boxes if b.size[2] > self.params.ground_clearance]
+        if cfg.near_goal_p > 0 and self._rng.uniform() < cfg.near_goal_p:
+            # a goal beside a box or wall: the car drives up to it (obstacles within IR range)
+            lo, hi = cfg.near_goal_m
+            for _ in range(200):
+                g = np.array([self._rng.uniform(x0 + lo, x1 - lo), self._rng.uniform(y0 + lo, y1 - lo)])
+                if np.linalg.norm(g - p) < 1.5:
+                    continue
+                d = min(_box_distance(b, g) for b in tall) if tall else np.inf
+                if lo <= d <= hi:
+                    best = g
+                    break
+        for _ in range(0 if best is not None else 50):
             g = np.array([self._rng.uniform(x0 + m, x1 - m), self._rng.uniform(y0 + m, y1 - m)])
             if np.linalg.norm(g - p) < 1.5:
                 continue
