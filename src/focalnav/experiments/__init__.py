@@ -11,4 +11,5 @@ EXPERIMENT_MODULES: tuple[str, ...] = (
     "focalnav.experiments.proximity_latency",
     "focalnav.experiments.proximity_stages",
     "focalnav.experiments.proximity_dataset",
+    "focalnav.experiments.proximity_mn",
 )
