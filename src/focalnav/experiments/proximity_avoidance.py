@@ -1,0 +1,148 @@
+"""``proximity-avoidance-v1``: closed-loop obstacle avoidance (proximity paper IV-B, Fig. 9).
+
+Each trial runs :func:`focalnav.systems.proximity_avoid.run_avoidance_trial`: the RC car or the
+differential rover starts at (-2.5, 0) in ``proximity-test-room-v1`` with a seeded y / heading
+jitter and drives at the IR-dark container, the state-less reactive controller fed either by
+the three proximity networks (mask 1111) or by the true IR sensors (the oracle, which cannot
+see the container). Metrics: collided (0/1; the paper's 2/30 for the car and 0/30 for the rover
+as a rate), min/max/mean speed in the measured zone x in (-1, 1) m.
+
+Profiles
+--------
+- ``quick``: networks (N = 4, trainbr 10 epochs) trained on a tiny data set (2 trials of 3 s,
+  both for training; collected once per process); 3 trials per vehicle and mode; car runs
+  2.5 s, rover 3.5 s (about 40-60 s in all on 2 cores). The networks are far too poorly
+  trained to avoid anything: a smoke test, not a replication.
+- ``full``: networks (N = 12, trainbr 1000 epochs) trained on the full proximity data set
+  (:data:`proximity_mn.FULL_SPEC`; hours); 30 trials per vehicle and mode, car 6 s, rover 8 s.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Sequence
+from pathlib import Path
+
+from focalnav.experiments.figures import new_figure, save_png
+from focalnav.experiments.proximity_mn import FULL_SPEC, _spec_from, _spec_params, dataset
+from focalnav.experiments.registry import Experiment, Metric, Trial, register
+from focalnav.systems.proximity_avoid import (
+    AvoidanceTrial,
+    run_avoidance_trial,
+    train_avoidance_nets,
+)
+from focalnav.systems.proximity_data import DatasetSpec
+
+QUICK_SPEC = DatasetSpec(n_trials=2, n_train=2, min_duration_s=3.0, max_duration_s=3.0)
+PROFILES = {
+    "quick": {"spec": QUICK_SPEC, "n_hidden": 4, "epochs": 10, "trials": 3,
+              "duration": {"car": 2.5, "rover": 3.5}},
+    "full": {"spec": FULL_SPEC, "n_hidden": 12, "epochs": 1000, "trials": 30,
+             "duration": {"car": 6.0, "rover": 8.0}},
+}
+#: Paper Fig. 9 (collisions as a rate per trial; speeds in m/s in x in (-1, 1)).
+PAPER = {"car": {"collided": 2 / 30, "min_speed": 0.90, "max_speed": 1.87, "mean_speed": 1.15},
+         "rover": {"collided": 0.0, "min_speed": 0.64, "max_speed": 0.74, "mean_speed": 0.71}}
+
+
+def _trials(profile: str) -> Sequence[Trial]:
+    prof = PROFILES["quick" if profile == "quick" else "full"]
+    out = []
+    for vehicle in ("car", "rover"):
+        for mode in ("networks", "oracle"):
+            for k in range(prof["trials"]):
+                out.append(Trial(key=f"{vehicle}/{mode}/{k:02d}", seed=k,
+                                 params={"vehicle": vehicle, "mode": mode, "duration_s": prof["duration"][vehicle],
+                                         "n_hidden": prof["n_hidden"], "epochs": prof["epochs"],
+                                         **_spec_params(prof["spec"])}))
+    return out
+
+
+@functools.lru_cache(maxsize=4)
+def _nets(spec: DatasetSpec, n_hidden: int, epochs: int):
+    return train_avoidance_nets(dataset(spec), n_hidden=n_hidden, epochs=epochs)
+
+
+@functools.lru_cache(maxsize=256)
+def _run(vehicle: str, mode: str, seed: int, duration_s: float, spec: DatasetSpec, n_hidden: int,
+         epochs: int) -> AvoidanceTrial:
+    models = "oracle" if mode == "oracle" else _nets(spec, n_hidden, epochs)
+    return run_avoidance_trial(vehicle, models, seed=seed, duration_s=duration_s)
+
+
+def _key(trial_params, seed: int) -> tuple:
+    p = trial_params
+    return (str(p["vehicle"]), str(p["mode"]), int(seed), float(p["duration_s"]), _spec_from(p),
+            int(p["n_hidden"]), int(p["epochs"]))
+
+
+def _run_trial(trial: Trial) -> list[Metric]:
+    a = _run(*_key(trial.params, trial.seed))
+    paper = PAPER[a.vehicle] if a.mode == "networks" else {}
+    src = "paper Fig. 9 (networks in the loop)"
+    return [
+        Metric("collided", float(a.collided), "", paper=paper.get("collided"),
+               note=f"1 = collision; paper {'2/30' if a.vehicle == 'car' else '0/30'} as a rate" if paper else
+               "IR oracle: the container is IR-dark"),
+        Metric("min_speed", a.min_speed, "m/s", paper=paper.get("min_speed"), note=src if paper else ""),
+        Metric("max_speed", a.max_speed, "m/s", paper=paper.get("max_speed"), note=src if paper else ""),
+        Metric("mean_speed", a.mean_speed, "m/s", paper=paper.get("mean_speed"), note=src if paper else ""),
+        Metric("passed", float(a.passed), "", note="reached x >= 1 m"),
+    ]
+
+
+def _figures(rows, out_dir: Path) -> list[Path]:
+    trials = {(r.trial_key, r.seed): r.params for r in rows if r.metric == "collided"}
+    if not trials:
+        return []
+    fig = new_figure(8.0, 3.6)
+    axes = [fig.add_subplot(1, 2, i + 1) for i in range(2)]
+    colors = {"networks": "tab:blue", "oracle": "tab:gray"}
+    for ax, vehicle in zip(axes, ("car", "rover"), strict=True):
+        labelled = set()
+        for (_, seed), params in sorted(trials.items()):
+            if params["vehicle"] != vehicle:
+                continue
+            a = _run(*_key(params, seed))  # cached in the process that ran the trials; else rerun
+            lab = None if a.mode in labelled else a.mode
+            labelled.add(a.mode)
+            ax.plot(a.trajectory[:, 0], a.trajectory[:, 1], color=colors[a.mode], lw=0.8, label=lab)
+            if a.collided:
+                ax.plot(a.trajectory[-1, 0], a.trajectory[-1, 1], "x", color="tab:red", ms=5)
+        ax.fill([-0.25, 0.25, 0.25, -0.25], [-0.175, -0.175, 0.175, 0.175], color="k", alpha=0.7)
+        for x in (-1.0, 1.0):
+            ax.axvline(x, color="k", ls=":", lw=0.6)
+        ax.set_xlim(-3.0, 3.0)
+        ax.set_ylim(-2.0, 2.0)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+        ax.set_title(f"{vehicle}: trajectories (x = collision)", fontsize=8)
+        if labelled:
+            ax.legend(fontsize=6)
+    return [save_png(fig, out_dir / "proximity-avoidance-fig9.png")]
+
+
+EXPERIMENT = register(Experiment(
+    id="proximity-avoidance-v1",
+    title="Proximity networks in the loop: reactive obstacle avoidance (paper IV-B, Fig. 9)",
+    summary=("The RC car (manual throttle profile, ~0.9-1.9 m/s) and the differential rover "
+             "(0.64-0.74 m/s) drive at an IR-dark container in the test room; a state-less "
+             "reactive controller uses the three proximity networks' outputs as IR readings. "
+             "Paper: car 2/30 collisions, rover 0/30 (speeds in x in (-1, 1) m: car 0.90/1.87/1.15, "
+             "rover 0.64/0.74/0.71 m/s min/max/mean). The true-IR oracle is a baseline that "
+             "cannot see the container."),
+    paper="proximity-estimation-on-sensor-features",
+    trials=_trials,
+    run_trial=_run_trial,
+    figures=_figures,
+    departures=(
+        "The quick profile trains N = 4 networks for 10 trainbr epochs on 6 s of data: they "
+        "do not avoid the container; only the full profile's networks are meant to.",
+        "Controller gains, thresholds and the car's throttle profile are ours (the paper "
+        "gives none).",
+        "Starts are jittered (y +-0.3 m, heading +-0.15 rad) from the seed; quick runs are short "
+        "(car 2.5 s, rover 3.5 s).",
+        "No optic-flow balance baseline, free-roaming run or latency table yet.",
+    ),
+))
