@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import secrets
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -148,11 +149,19 @@ def save_npz(path: str | os.PathLike[str], /, **arrays: np.ndarray) -> Path:
         if name in ("file", "allow_pickle"):
             raise InputError(f"{path}: {name!r} cannot be used as an array name")
         plain[name] = arr
-    # a uniquely named sibling opened exclusively (respects the umask, unlike mkstemp)
+    return write_npz(path, plain)
+
+
+def write_npz(path: str | os.PathLike[str], arrays: Mapping[str, np.ndarray], *,
+              compress: bool = False) -> Path:
+    """Write ``arrays`` to ``path`` as NPZ atomically: a uniquely named sibling opened
+    exclusively (it respects the umask, unlike mkstemp), then :func:`os.replace`, so a reader
+    never sees a half-written file and an interrupted write leaves the old file intact."""
+    path = Path(path)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
     try:
         with open(tmp, "xb") as fh:
-            np.savez(fh, **plain)  # no object arrays, so the file never needs pickle
+            (np.savez_compressed if compress else np.savez)(fh, **arrays)
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)

@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from focalnav.core.errors import InputError
+from focalnav.core.imageio import write_npz
 from focalnav.core.rng import RngLike, as_generator
 
 FORMAT = "focalnav.LayerRecurrentNet"
@@ -343,9 +344,7 @@ class LayerRecurrentNet:
             path.write_text(self.to_json(), encoding="utf-8")
         elif suffix == ".npz":
             d = self.to_dict()
-            arrays = {k: np.asarray(v) for k, v in d.items()}
-            with open(path, "wb") as fh:
-                np.savez(fh, **arrays)
+            write_npz(path, {k: np.asarray(v) for k, v in d.items()})
         else:
             raise InputError(f"{path}: network files must end in .json or .npz")
         return path

@@ -53,6 +53,7 @@ import numpy as np
 
 from focalnav.core.errors import InputError
 from focalnav.core.geometry import wrap_angle
+from focalnav.core.imageio import write_npz
 from focalnav.systems.proximity import FEATURE_TYPES, ProximityFeatures, mirror
 from focalnav.world.rangecast import RangeCaster
 from focalnav.world.scenarios import get_scenario
@@ -464,16 +465,7 @@ def save_trial(path: str | Path, trial: ProximityTrial) -> Path:
     arrays["metadata_json"] = np.array(json.dumps(meta, sort_keys=True))
     if not path.parent.is_dir():
         raise InputError(f"cannot write trial {path}: folder {path.parent} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    return write_npz(path, arrays)
 
 
 def load_trial(path: str | Path) -> ProximityTrial:

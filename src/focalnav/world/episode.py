@@ -10,8 +10,6 @@ atomic: a temporary file in the same folder, then :func:`os.replace`.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import zipfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -22,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from focalnav.core.errors import InputError
+from focalnav.core.imageio import write_npz
 
 FORMAT = "focalnav-episode"
 FORMAT_VERSION = 1
@@ -162,16 +161,7 @@ def save_episode(path: str | Path, episode: Episode, *, compress: bool = False) 
     arrays["metadata_json"] = np.array(json.dumps(meta, sort_keys=True))
     if not path.parent.exists():
         raise InputError(f"cannot write episode {path}: folder {path.parent} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            (np.savez_compressed if compress else np.savez)(fh, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    return write_npz(path, arrays, compress=compress)
 
 
 def load_episode(path: str | Path) -> Episode:
