@@ -12,4 +12,5 @@ EXPERIMENT_MODULES: tuple[str, ...] = (
     "focalnav.experiments.proximity_stages",
     "focalnav.experiments.proximity_dataset",
     "focalnav.experiments.proximity_mn",
+    "focalnav.experiments.proximity_avoidance",
 )
