@@ -11,7 +11,7 @@ Profiles
 --------
 - ``quick``: networks (N = 4, trainbr 10 epochs) trained on a tiny data set (2 trials of 3 s,
   both for training; collected once per process); 3 trials per vehicle and mode; car runs
-  2.5 s, rover 3.5 s (about 40-60 s in all on 2 cores). The networks are far too poorly
+  4 s, rover 6 s, long enough to get past the container (about 60-80 s in all on 2 cores). The networks are far too poorly
   trained to avoid anything: a smoke test, not a replication.
 - ``full``: networks (N = 12, trainbr 1000 epochs) trained on the full proximity data set
   (:data:`proximity_mn.FULL_SPEC`; hours); 30 trials per vehicle and mode, car 6 s, rover 8 s.
@@ -36,7 +36,7 @@ from focalnav.systems.proximity_data import DatasetSpec
 QUICK_SPEC = DatasetSpec(n_trials=2, n_train=2, min_duration_s=3.0, max_duration_s=3.0)
 PROFILES = {
     "quick": {"spec": QUICK_SPEC, "n_hidden": 4, "epochs": 10, "trials": 3,
-              "duration": {"car": 2.5, "rover": 3.5}},
+              "duration": {"car": 4.0, "rover": 6.0}},
     "full": {"spec": FULL_SPEC, "n_hidden": 12, "epochs": 1000, "trials": 30,
              "duration": {"car": 6.0, "rover": 8.0}},
 }
@@ -141,8 +141,8 @@ EXPERIMENT = register(Experiment(
         "do not avoid the container; only the full profile's networks are meant to.",
         "Controller gains, thresholds and the car's throttle profile are ours (the paper "
         "gives none).",
-        "Starts are jittered (y +-0.3 m, heading +-0.15 rad) from the seed; quick runs are short "
-        "(car 2.5 s, rover 3.5 s).",
+        "Starts are jittered (y +-0.3 m, heading +-0.15 rad) from the seed; quick runs are "
+        "short (car 4 s, rover 6 s) and 3 per vehicle and mode.",
         "No optic-flow balance baseline, free-roaming run or latency table yet.",
     ),
 ))
