@@ -254,7 +254,9 @@ def _solve_eig(V: np.ndarray, lam: np.ndarray, rhs: np.ndarray, beta: float, shi
 
 
 @dataclass(frozen=True)
-class _Core:
+class LinearBRResult:
+    """Outcome of :func:`bayesian_linear_regression` (history arrays as in :class:`TrainResult`)."""
+
     w: np.ndarray
     F: np.ndarray
     E_D: np.ndarray
@@ -271,7 +273,7 @@ class _Core:
 def _trainbr_core(w0: np.ndarray, n_err: int, normal: Callable[[np.ndarray], tuple],
                   sse: Callable[[np.ndarray], float], *, epochs: int, mu: float, mu_dec: float,
                   mu_inc: float, mu_max: float, min_grad: float,
-                  callback: Callable[..., Any] | None) -> _Core:
+                  callback: Callable[..., Any] | None) -> LinearBRResult:
     w = np.array(w0, dtype=np.float64, copy=True)
     JtJ, Jte, E_D = normal(w)
     E_W = float(w @ w)
@@ -332,7 +334,7 @@ def _trainbr_core(w0: np.ndarray, n_err: int, normal: Callable[[np.ndarray], tup
     for v in arrays.values():
         v.setflags(write=False)
     w.setflags(write=False)
-    return _Core(w=w, stop_reason=reason, epochs=done, **arrays)
+    return LinearBRResult(w=w, stop_reason=reason, epochs=done, **arrays)
 
 
 def _check_options(epochs: Any, mu: float, mu_dec: float, mu_inc: float, mu_max: float,
@@ -437,23 +439,6 @@ def trainbr(net: LayerRecurrentNet, X: np.ndarray, Y: np.ndarray, *, epochs: int
                        epochs=core.epochs, n_err=n_err)
 
 
-@dataclass(frozen=True)
-class LinearBRResult:
-    """Outcome of :func:`bayesian_linear_regression` (history arrays as in :class:`TrainResult`)."""
-
-    w: np.ndarray
-    F: np.ndarray
-    E_D: np.ndarray
-    E_W: np.ndarray
-    alpha: np.ndarray
-    beta: np.ndarray
-    gamma: np.ndarray
-    mu: np.ndarray
-    gradient: np.ndarray
-    stop_reason: str
-    epochs: int
-
-
 def bayesian_linear_regression(A: np.ndarray, y: np.ndarray, *, w0: np.ndarray | None = None,
                                epochs: int = 1000, mu: float = 0.005, mu_dec: float = 0.1,
                                mu_inc: float = 10.0, mu_max: float = 1e10, min_grad: float = 1e-7,
@@ -491,6 +476,4 @@ def bayesian_linear_regression(A: np.ndarray, y: np.ndarray, *, w0: np.ndarray |
 
     core = _trainbr_core(w0, A.shape[0], normal, sse, epochs=int(epochs), mu=mu, mu_dec=mu_dec,
                          mu_inc=mu_inc, mu_max=mu_max, min_grad=min_grad, callback=None)
-    return LinearBRResult(w=core.w, F=core.F, E_D=core.E_D, E_W=core.E_W, alpha=core.alpha,
-                          beta=core.beta, gamma=core.gamma, mu=core.mu, gradient=core.gradient,
-                          stop_reason=core.stop_reason, epochs=core.epochs)
+    return core
