@@ -745,17 +745,11 @@ class PPA:
         """4-connected binary dilation of ``src`` into ``dst``, ``steps`` times; per step
         ``dnews(tmp, x)`` and ``OR(dst, x, tmp)`` (2 instructions). Beyond the array edge
         ``src`` is taken as ``boundary``. ``tmp`` is overwritten."""
-        if steps < 0:
-            raise InputError(f"steps must be >= 0, got {steps}")
-        if tmp in (dst, src):
-            raise InputError("dilate needs a temporary register distinct from dst and src")
-        current = src
-        if steps == 0:
-            self.copy(dst, src)
-        for _ in range(steps):
-            self.dnews(tmp, current, boundary=boundary)
-            self.OR(dst, current, tmp)
-            current = dst
+        def one_step(x: str) -> None:
+            self.dnews(tmp, x, boundary=boundary)
+            self.OR(dst, x, tmp)
+
+        self._repeat_morphology("dilate", dst, src, steps, tmp, one_step)
 
     def erode(self, dst: str, src: str, *, steps: int = 1, tmp: str = "R11",
               boundary: bool = False) -> None:
@@ -763,17 +757,25 @@ class PPA:
         only if it and its four neighbours are set; beyond the edge ``src`` is taken as
         ``boundary`` (False: edge PEs erode, like scipy's ``border_value=0``). Per step
         ``NOT(tmp, x)``, ``dnews(tmp, tmp)``, ``AND_NOT(dst, x, tmp)`` (3 instructions)."""
+        def one_step(x: str) -> None:
+            self.NOT(tmp, x)
+            self.dnews(tmp, tmp, boundary=not boundary)
+            self.AND_NOT(dst, x, tmp)
+
+        self._repeat_morphology("erode", dst, src, steps, tmp, one_step)
+
+    def _repeat_morphology(self, name: str, dst: str, src: str, steps: int, tmp: str,
+                           one_step) -> None:
+        """``steps`` applications of ``one_step(x)`` writing ``dst``, from ``src`` then ``dst``."""
         if steps < 0:
             raise InputError(f"steps must be >= 0, got {steps}")
         if tmp in (dst, src):
-            raise InputError("erode needs a temporary register distinct from dst and src")
-        current = src
+            raise InputError(f"{name} needs a temporary register distinct from dst and src")
         if steps == 0:
             self.copy(dst, src)
+        current = src
         for _ in range(steps):
-            self.NOT(tmp, current)
-            self.dnews(tmp, tmp, boundary=not boundary)
-            self.AND_NOT(dst, current, tmp)
+            one_step(current)
             current = dst
 
     def flood(self, dst: str, seeds: str, mask: str, *, boundary_as_source: bool = False,
