@@ -22,7 +22,7 @@ import numpy as np
 from focalnav.core.errors import InputError
 from focalnav.core.rng import RngLike, as_generator
 from focalnav.learn.recurrent import LayerRecurrentNet
-from focalnav.learn.trainbr import _prepare, _rtrl, _sse
+from focalnav.learn.trainbr import _rtrl, _sse, _training_setup
 
 __all__ = ["AdamResult", "train_adam"]
 
@@ -80,12 +80,7 @@ def train_adam(net: LayerRecurrentNet, X: np.ndarray, Y: np.ndarray, *, epochs: 
         raise InputError(f"weight_decay must be >= 0, got {weight_decay!r}")
     if not (0 <= beta1 < 1 and 0 <= beta2 < 1 and eps > 0 and init_noise >= 0):
         raise InputError("need 0 <= beta1, beta2 < 1, eps > 0 and init_noise >= 0")
-    if not isinstance(net, LayerRecurrentNet):
-        raise InputError(f"net must be a LayerRecurrentNet, got {type(net).__name__}")
-    if configure:
-        net = net.configure(X, Y, lengths=lengths)
-    Xs, Ts, valid = _prepare(net, X, Y, lengths)
-    n_err = int(valid.sum()) * net.n_out
+    net, Xs, Ts, valid, n_err = _training_setup(net, X, Y, lengths, configure)
     gen = as_generator(rng)
     w = np.array(net.params, dtype=np.float64, copy=True)
     if init_noise > 0:

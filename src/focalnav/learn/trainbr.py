@@ -249,6 +249,17 @@ def lm_step(JtJ: np.ndarray, Jte: np.ndarray, w: np.ndarray, alpha: float, beta:
     return -np.linalg.solve(A, beta * Jte + alpha * w)
 
 
+def _training_setup(net, X, Y, lengths, configure: bool):
+    """Shared by the trainers: check the net, fit its scaling if asked, scale and mask the data;
+    returns (net, scaled inputs, scaled targets, valid-step mask, number of error terms)."""
+    if not isinstance(net, LayerRecurrentNet):
+        raise InputError(f"net must be a LayerRecurrentNet, got {type(net).__name__}")
+    if configure:
+        net = net.configure(X, Y, lengths=lengths)
+    Xs, Ts, valid = _prepare(net, X, Y, lengths)
+    return net, Xs, Ts, valid, int(valid.sum()) * net.n_out
+
+
 def _solve_eig(V: np.ndarray, lam: np.ndarray, rhs: np.ndarray, beta: float, shift: float) -> np.ndarray:
     return -(V @ ((V.T @ rhs) / (beta * lam + shift)))
 
@@ -419,12 +430,7 @@ def trainbr(net: LayerRecurrentNet, X: np.ndarray, Y: np.ndarray, *, epochs: int
     TrainResult
     """
     _check_options(epochs, mu, mu_dec, mu_inc, mu_max, min_grad)
-    if not isinstance(net, LayerRecurrentNet):
-        raise InputError(f"net must be a LayerRecurrentNet, got {type(net).__name__}")
-    if configure:
-        net = net.configure(X, Y, lengths=lengths)
-    Xs, Ts, valid = _prepare(net, X, Y, lengths)
-    n_err = int(valid.sum()) * net.n_out
+    net, Xs, Ts, valid, n_err = _training_setup(net, X, Y, lengths, configure)
 
     def normal(w: np.ndarray) -> tuple:
         out = _rtrl(net, w, Xs, Ts, valid, "normal", chunk)
