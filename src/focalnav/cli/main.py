@@ -24,6 +24,12 @@ EXIT_FAILED = 1  # the run finished but some trials or figures failed
 EXIT_ERROR = 2  # bad input, bad files, usage errors
 EXIT_INTERRUPTED = 130
 
+#: Modules that add a system's commands: each defines ``add_commands(sub)``, which adds its
+#: parsers to the top-level subparsers and sets ``handler=<function(args) -> exit status>``
+#: on each leaf parser with ``set_defaults``. Errors they raise are handled as everywhere else.
+SYSTEM_COMMAND_MODULES: tuple[str, ...] = (
+)
+
 
 def _default_run_dir() -> Path:
     return Path("runs") / datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
@@ -237,6 +243,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = _build_parser()
     args = parser.parse_args(argv)
     try:
+        handler = getattr(args, "handler", None)
+        if handler is not None:
+            return int(handler(args))
         if args.command == "list":
             return _cmd_list(args)
         if args.command == "reproduce":
