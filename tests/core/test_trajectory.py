@@ -1,0 +1,145 @@
+"""Trajectory I/O, Umeyama alignment and track metrics, against independent computations."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.linalg import orthogonal_procrustes
+from scipy.spatial.transform import Rotation
+
+from focalnav.core.errors import InputError
+from focalnav.core.trajectory import (
+    Trajectory,
+    align,
+    associate,
+    evaluate_files,
+    read_trajectory,
+    segment_drift,
+    track_errors,
+    umeyama,
+    write_trajectory,
+)
+
+
+def _random_traj(n=50, seed=0):
+    rng = np.random.default_rng(seed)
+    t = np.cumsum(rng.uniform(0.05, 0.15, n))
+    p = np.cumsum(rng.normal(size=(n, 3)), axis=0)
+    q = Rotation.random(n, random_state=seed).as_quat()  # x y z w
+    return Trajectory(t, p, q[:, [3, 0, 1, 2]])
+
+
+@pytest.mark.parametrize("fmt", ["tum", "kitti", "euroc"])
+def test_roundtrip(tmp_path, fmt):
+    tr = _random_traj()
+    path = write_trajectory(tmp_path / f"a.{fmt}", tr, fmt)
+    back = read_trajectory(path, fmt)
+    np.testing.assert_allclose(back.positions_xyz, tr.positions_xyz, atol=1e-12)
+    # quaternions are defined up to sign
+    dots = np.abs(np.sum(back.quat_wxyz * tr.quat_wxyz, axis=1))
+    np.testing.assert_allclose(dots, 1.0, atol=1e-9)
+    if fmt == "tum":
+        np.testing.assert_array_equal(back.timestamps, tr.timestamps)
+    if fmt == "euroc":
+        np.testing.assert_allclose(back.timestamps, tr.timestamps, atol=1e-9)
+
+
+def test_tum_column_order(tmp_path):
+    p = tmp_path / "x.tum"
+    p.write_text("# c\n1.0 1 2 3 0 0 0.7071067811865476 0.7071067811865476\n2.0 4 5 6 0 0 0 1\n")
+    tr = read_trajectory(p)
+    np.testing.assert_allclose(tr.quat_wxyz[0], [2 ** -0.5, 0, 0, 2 ** -0.5])
+    np.testing.assert_allclose(tr.positions_xyz[1], [4, 5, 6])
+
+
+@pytest.mark.parametrize(("text", "needle"), [
+    ("1 2 3\n", "8 numbers"), ("1 2 3 4 5 6 7 x\n", "not a number"), ("", "no poses"),
+    ("2 0 0 0 0 0 0 1\n1 0 0 0 0 0 0 1\n", "strictly increasing")])
+def test_bad_tum(tmp_path, text, needle):
+    p = tmp_path / "bad.tum"
+    p.write_text(text)
+    with pytest.raises(InputError, match=needle):
+        read_trajectory(p)
+
+
+def test_missing_file_and_format(tmp_path):
+    with pytest.raises(InputError, match="cannot read"):
+        read_trajectory(tmp_path / "nope.tum")
+    with pytest.raises(InputError, match="unknown trajectory format"):
+        read_trajectory(tmp_path / "nope.tum", "csv")
+
+
+@pytest.mark.parametrize("with_scale", [False, True])
+def test_umeyama_matches_procrustes(with_scale):
+    rng = np.random.default_rng(3)
+    x = rng.normal(size=(40, 3)) * [5, 3, 1]
+    r_true = Rotation.random(random_state=4).as_matrix()
+    c_true = 1.7 if with_scale else 1.0
+    y = c_true * x @ r_true.T + [1.0, -2.0, 0.5] + rng.normal(scale=0.05, size=x.shape)
+    r, t, c = umeyama(x, y, with_scale=with_scale)
+    # independent: scipy's orthogonal Procrustes on centred points, scale from the residual fit
+    xc, yc = x - x.mean(0), y - y.mean(0)
+    r_sp, _ = orthogonal_procrustes(xc, yc)  # xc @ r_sp ~ yc
+    np.testing.assert_allclose(r, r_sp.T, atol=1e-8)
+    if with_scale:
+        c_ref = np.sum(yc * (xc @ r_sp)) / np.sum(xc ** 2)
+        assert c == pytest.approx(c_ref, rel=1e-9)
+        assert c == pytest.approx(1.7, rel=0.01)
+    assert np.allclose(r, r_true, atol=0.01)
+    np.testing.assert_allclose(c * x @ r.T + t, y, atol=0.3)
+
+
+def test_umeyama_collinear_raises_and_align_falls_back():
+    x = np.column_stack([np.linspace(0, 10, 20), np.zeros(20), np.zeros(20)])
+    y = x + np.array([1.0, 2.0, 0.0])
+    with pytest.raises(InputError, match="degenerate"):
+        umeyama(x, y)
+    al = align(y, x, "se3")
+    assert al.method == "origin" and "degenerate" in al.note
+    np.testing.assert_allclose(al.apply(x), y)
+    with pytest.raises(InputError, match="degenerate"):
+        align(y, x, "sim3", fallback=False)
+
+
+def test_track_errors_against_hand_computation():
+    rng = np.random.default_rng(1)
+    ref = np.cumsum(rng.normal(size=(200, 2)), axis=0)
+    est = ref * 0.95 + rng.normal(scale=0.3, size=ref.shape)
+    e = track_errors(ref, est)
+    err = np.hypot(*(est - ref).T)
+    assert e.mean_abs_error_m == pytest.approx(err.mean())
+    assert e.rmse_m == pytest.approx(np.sqrt(np.mean(err ** 2)))
+    lr = np.sum(np.hypot(*np.diff(ref, axis=0).T))
+    le = np.sum(np.hypot(*np.diff(est, axis=0).T))
+    assert e.length_diff_pct == pytest.approx(100 * (le - lr) / lr)
+    assert e.end_point_m == pytest.approx(err[-1])
+    assert e.end_point_pct == pytest.approx(100 * err[-1] / lr)
+    # sim3 alignment recovers the 0.95 scale and lowers the error
+    s = track_errors(ref, est, align_method="sim3")
+    assert s.alignment.scale == pytest.approx(1 / 0.95, rel=0.01)
+    assert s.rmse_m < e.rmse_m
+
+
+def test_segment_drift_of_scaled_track_is_the_scale_error():
+    ref = np.column_stack([np.linspace(0, 1000, 1001), np.zeros(1001)])
+    assert segment_drift(ref, ref * 1.02) == pytest.approx(2.0, rel=1e-6)  # straight: exact
+    ref[:, 1] = 20 * np.sin(ref[:, 0] / 50)  # curved: displacement < path length
+    assert 1.8 < segment_drift(ref, ref * 1.02) < 2.0
+    assert np.isnan(segment_drift(ref[:50], ref[:50]))
+
+
+def test_associate_and_evaluate_files(tmp_path):
+    ref = _random_traj(100, 5)
+    est = Trajectory(ref.timestamps[::2] + 0.001, ref.positions_xyz[::2] + 0.1, ref.quat_wxyz[::2])
+    ri, ei = associate(ref, est)
+    np.testing.assert_array_equal(ei, np.arange(50))
+    np.testing.assert_array_equal(ri, np.arange(0, 100, 2))
+    write_trajectory(tmp_path / "r.tum", ref)
+    write_trajectory(tmp_path / "e.tum", est)
+    e = evaluate_files(tmp_path / "r.tum", tmp_path / "e.tum")
+    assert e.rmse_m == pytest.approx(np.sqrt(3 * 0.01))
+    e3 = evaluate_files(tmp_path / "r.tum", tmp_path / "e.tum", align_method="se3")
+    assert e3.rmse_m < 1e-9
+    far = Trajectory(ref.timestamps + 1000, ref.positions_xyz)
+    with pytest.raises(InputError, match="no timestamps"):
+        associate(ref, far)
