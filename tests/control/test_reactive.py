@@ -54,3 +54,32 @@ def test_speed_profile_and_validation() -> None:
         ReactiveConfig(stop_m=0.9)
     with pytest.raises(InputError, match="react_m"):
         ReactiveConfig(react_m=-1.0)
+
+
+# --------------------------------------------------------------------------- optic-flow balance
+def test_flow_balance_turns_away_from_the_larger_flow() -> None:
+    from focalnav.control.reactive import FLOW_DEFAULT, flow_car_steer, flow_rover_twist, flow_turn
+
+    balance, front = flow_turn([2.0, 0.0, 1.0])
+    assert balance == pytest.approx((1.0 - 2.0) / 3.0) and front == 0.0  # left nearer: turn right
+    assert flow_car_steer([2.0, 0.0, 1.0]) < 0 < flow_car_steer([1.0, 0.0, 2.0])
+    assert flow_turn([0.01, 0.0, 0.02]) == (0.0, 0.0)  # below min_nearness: no balance term
+    # time to contact 0.4 s < 0.8 s: half-strength front term towards the side with less flow
+    _, front = flow_turn([1.0, 2.5, 3.0])
+    assert front == pytest.approx(1.0 - 0.4 / FLOW_DEFAULT.tau_react_s)
+    assert flow_turn([3.0, 2.5, 1.0])[1] == pytest.approx(-front)
+    v, w = flow_rover_twist([1.0, 2.5, 3.0])
+    assert w > 0 and 0.64 <= v < 0.74
+    v, w = flow_rover_twist([1.0, 0.0, 1.0])
+    assert (v, w) == (pytest.approx(0.74), 0.0)
+
+
+def test_flow_balance_bad_input() -> None:
+    from focalnav.control.reactive import FlowBalanceConfig, flow_turn
+
+    with pytest.raises(InputError):
+        flow_turn([1.0, float("nan"), 1.0])
+    with pytest.raises(InputError):
+        flow_turn([1.0, 1.0])
+    with pytest.raises(InputError, match="tau_react_s"):
+        FlowBalanceConfig(tau_react_s=-1.0)

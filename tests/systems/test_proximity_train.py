@@ -102,3 +102,46 @@ def test_driver_sees_obstacles_within_ir_range() -> None:
             ir = np.stack([ep.readings[f"{k}.distance_m"] for k in pdm.IR_NAMES], axis=1)
             fractions.append(float(np.mean((ir < 0.8).any(axis=1))))
     assert np.mean(fractions) >= 0.2, fractions
+
+
+def test_trained_net_file_round_trip(data: Dataset, tmp_path) -> None:
+    from focalnav.systems.proximity_train import load_trained_net, save_trained_net
+
+    a = train_proximity_nets(data, mask="1100", n_hidden=3, epochs=4, sample=0, side="right")
+    path = save_trained_net(a, tmp_path / "net.json")
+    b = load_trained_net(path)
+    assert b.net.params.tobytes() == a.net.params.tobytes()
+    assert (b.side, b.mask, b.n_hidden, b.lead, b.trainer, b.epochs) == (a.side, a.mask, a.n_hidden, a.lead,
+                                                                        a.trainer, a.epochs)
+    assert b.test_mse == a.test_mse and b.train_mse == a.train_mse
+    np.testing.assert_array_equal(evaluate(b, data.test), evaluate(a, data.test))
+    assert list(tmp_path.iterdir()) == [path]  # no temporary file left behind
+    with pytest.raises(InputError, match="not found"):
+        load_trained_net(tmp_path / "missing.json")
+    (tmp_path / "bad.json").write_text("{not json")
+    with pytest.raises(InputError, match=r"bad\.json"):
+        load_trained_net(tmp_path / "bad.json")
+    (tmp_path / "other.json").write_text('{"format": "something-else", "version": 1}')
+    with pytest.raises(InputError, match="not a focalnav-trained-proximity-net"):
+        load_trained_net(tmp_path / "other.json")
+
+
+def test_cached_training_is_loaded_not_redone(monkeypatch: pytest.MonkeyPatch, tmp_path) -> None:
+    from focalnav.core.cache import CACHE_ENV
+    from focalnav.experiments import proximity_mn
+
+    spec = DatasetSpec(n_trials=2, n_train=1, min_duration_s=0.6, max_duration_s=0.6)
+    monkeypatch.setenv(CACHE_ENV, str(tmp_path))
+    proximity_mn.dataset.cache_clear()
+    proximity_mn.trained_net.cache_clear()
+    first = proximity_mn.trained_net(spec, "1111", 2, 0, "left", 2, "trainbr")
+    assert len(list((tmp_path / "proximity-net").glob("*/net.json"))) == 1
+    assert len(list((tmp_path / "proximity-dataset").glob("*/data/trial-*.npz"))) == 2
+    proximity_mn.trained_net.cache_clear()
+    proximity_mn.dataset.cache_clear()
+    calls = []
+    monkeypatch.setattr(proximity_mn, "train_proximity_nets", lambda *a, **k: calls.append(1))
+    again = proximity_mn.trained_net(spec, "1111", 2, 0, "left", 2, "trainbr")
+    assert calls == [] and again.net.params.tobytes() == first.net.params.tobytes()
+    proximity_mn.trained_net.cache_clear()
+    proximity_mn.dataset.cache_clear()

@@ -121,4 +121,80 @@ def rover_twist(readings, config: ReactiveConfig = DEFAULT) -> tuple[float, floa
     return float(v), omega
 
 
-__all__ = ["DEFAULT", "ReactiveConfig", "car_speed_profile", "car_steer", "rover_twist", "turn_terms"]
+# --------------------------------------------------------------------------- optic-flow balance
+@dataclass(frozen=True)
+class FlowBalanceConfig:
+    """Gains of the optic-flow balance controller (a baseline; the gains are ours).
+
+    The controller steers away from the side whose translational optic flow is larger (the
+    "centring" response of insects and of Srinivasan-style corridor robots) and turns harder
+    when the expansion ahead says the time to contact is short.
+
+    Attributes
+    ----------
+    k_balance_steer : float, rad, car steering per unit of imbalance (nl - nr) / (nl + nr)
+    k_balance_omega : float, rad/s, rover yaw rate per unit of imbalance
+    tau_react_s : float, s, time to contact below which the frontal term acts
+    k_front_steer : float, rad, car steering at zero time to contact (linear in tau)
+    k_front_omega : float, rad/s, rover yaw rate at zero time to contact
+    min_nearness : float, 1/s, below this summed side nearness the balance term is off (no flow)
+    """
+
+    k_balance_steer: float = 0.5
+    k_balance_omega: float = 2.0
+    tau_react_s: float = 0.8
+    k_front_steer: float = 0.44
+    k_front_omega: float = 3.0
+    min_nearness: float = 0.05
+
+    def __post_init__(self) -> None:
+        for f in ("k_balance_steer", "k_balance_omega", "tau_react_s", "k_front_steer", "k_front_omega",
+                  "min_nearness"):
+            v = getattr(self, f)
+            if not (np.isfinite(v) and v >= 0):
+                raise InputError(f"FlowBalanceConfig.{f} must be a finite number >= 0, got {v!r}")
+
+
+FLOW_DEFAULT = FlowBalanceConfig()
+
+
+def flow_turn(nearness, config: FlowBalanceConfig = FLOW_DEFAULT) -> tuple[float, float]:
+    """(balance, front) turn terms (+ turn left, both in [-1, 1]) from translational optic-flow
+    nearness (left, centre, right; 1/s, i.e. speed / distance: larger is nearer).
+
+    balance = (nr - nl) / (nl + nr) (turn away from the nearer side); front = +-(1 - tau /
+    tau_react) when the centre's time to contact tau = 1 / nc is below ``tau_react_s``, towards
+    the side with less flow.
+    """
+    n = np.asarray(nearness, dtype=float)
+    if n.shape != (3,) or not np.all(np.isfinite(n)):
+        raise InputError(f"nearness must be 3 finite values (left, centre, right) in 1/s, got {nearness!r}")
+    nl, nc, nr = (max(0.0, float(v)) for v in n)
+    total = nl + nr
+    balance = (nr - nl) / total if total > config.min_nearness else 0.0
+    front = 0.0
+    if nc > 0 and 1.0 / nc < config.tau_react_s:
+        front = 1.0 - (1.0 / nc) / config.tau_react_s
+        front = front if nl <= nr else -front
+    return balance, front
+
+
+def flow_car_steer(nearness, config: FlowBalanceConfig = FLOW_DEFAULT, *, max_steer: float = DEFAULT.max_steer) -> float:
+    """Car steering angle (rad, + left, within +-max_steer) from flow nearness (left, centre, right)."""
+    balance, front = flow_turn(nearness, config)
+    return float(np.clip(config.k_balance_steer * balance + config.k_front_steer * front, -max_steer, max_steer))
+
+
+def flow_rover_twist(nearness, config: FlowBalanceConfig = FLOW_DEFAULT, *,
+                     reactive: ReactiveConfig = DEFAULT) -> tuple[float, float]:
+    """(v m/s, omega rad/s + left) for the rover from flow nearness: yaw rate from the balance
+    and front terms, speed from rover_v_max down to rover_v_min as the front term grows."""
+    balance, front = flow_turn(nearness, config)
+    omega = float(np.clip(config.k_balance_omega * balance + config.k_front_omega * front,
+                          -reactive.max_omega, reactive.max_omega))
+    v = reactive.rover_v_max - abs(front) * (reactive.rover_v_max - reactive.rover_v_min)
+    return float(v), omega
+
+
+__all__ = ["DEFAULT", "FLOW_DEFAULT", "FlowBalanceConfig", "ReactiveConfig", "car_speed_profile", "car_steer",
+           "flow_car_steer", "flow_rover_twist", "flow_turn", "rover_twist", "turn_terms"]

@@ -13,4 +13,5 @@ EXPERIMENT_MODULES: tuple[str, ...] = (
     "focalnav.experiments.proximity_dataset",
     "focalnav.experiments.proximity_mn",
     "focalnav.experiments.proximity_avoidance",
+    "focalnav.experiments.proximity_control_latency",
 )

@@ -31,13 +31,16 @@ from pathlib import Path
 
 import numpy as np
 
+from focalnav.core.cache import cache_entry
 from focalnav.experiments.figures import new_figure, save_png
 from focalnav.experiments.registry import Experiment, Metric, Trial, register
 from focalnav.systems.proximity_data import Dataset, DatasetSpec, collect_dataset
 from focalnav.systems.proximity_train import (
     ALL_MASKS,
     TrainedProximityNet,
+    load_trained_net,
     predict,
+    save_trained_net,
     train_proximity_nets,
 )
 
@@ -51,9 +54,18 @@ PROFILES = {
 }
 
 
+#: Bumped when the collected data would change for the same spec (driver, renderer, features).
+DATASET_CACHE_VERSION = "proximity-dataset-1"
+
+
 @functools.lru_cache(maxsize=4)
 def dataset(spec: DatasetSpec) -> Dataset:
-    """The data set of ``spec``, collected once per process into a temporary folder."""
+    """The data set of ``spec``, collected once per process: into the on-disk cache when one
+    is set (:mod:`focalnav.core.cache`; collection resumes there trial by trial), else into a
+    temporary folder."""
+    entry = cache_entry("proximity-dataset", {"version": DATASET_CACHE_VERSION, "spec": spec.to_json()})
+    if entry is not None:
+        return collect_dataset(spec, entry / "data")
     with tempfile.TemporaryDirectory(prefix="proximity-mn-") as tmp:
         return collect_dataset(spec, Path(tmp))
 
@@ -84,11 +96,28 @@ def _trials(profile: str) -> Sequence[Trial]:
     return out
 
 
+#: Bumped when training would give another network for the same arguments.
+TRAINING_CACHE_VERSION = "proximity-training-1"
+
+
 @functools.lru_cache(maxsize=64)
-def _train(spec: DatasetSpec, mask: str, n_hidden: int, sample: int, side: str, epochs: int,
-           trainer: str) -> TrainedProximityNet:
-    return train_proximity_nets(dataset(spec), mask=mask, n_hidden=n_hidden, sample=sample, side=side,
-                                epochs=epochs, trainer=trainer)
+def trained_net(spec: DatasetSpec, mask: str, n_hidden: int, sample: int, side: str, epochs: int,
+                trainer: str) -> TrainedProximityNet:
+    """One trained proximity network, trained once per process; with the on-disk cache set
+    (:mod:`focalnav.core.cache`) a network trained before (in an interrupted run, or by
+    another experiment) is loaded instead of retrained."""
+    key = {"version": TRAINING_CACHE_VERSION, "data": DATASET_CACHE_VERSION, "spec": spec.to_json(),
+           "mask": mask, "n_hidden": n_hidden, "sample": sample, "side": side, "epochs": epochs,
+           "trainer": trainer}
+    entry = cache_entry("proximity-net", key)
+    if entry is not None and (entry / "net.json").exists():
+        return load_trained_net(entry / "net.json")
+    model = train_proximity_nets(dataset(spec), mask=mask, n_hidden=n_hidden, sample=sample, side=side,
+                                 epochs=epochs, trainer=trainer)
+    if entry is not None:
+        save_trained_net(model, entry / "net.json")
+    return model
+
 
 
 def _key(p) -> tuple:
@@ -97,7 +126,7 @@ def _key(p) -> tuple:
 
 
 def _run_trial(trial: Trial) -> list[Metric]:
-    m = _train(*_key(trial.params))
+    m = trained_net(*_key(trial.params))
     return [
         Metric("test_mse", m.mean_test_mse, "m^2", note="mean over the test sequences (with mirrored copies)"),
         Metric("test_mse_std", float(np.std(m.test_mse)), "m^2", note="std over the test sequences"),
@@ -141,7 +170,7 @@ def _figures(rows, out_dir: Path) -> list[Path]:
     fig = new_figure(8.0, 3.6)
     ax = fig.add_subplot()
     for k, r in enumerate(picks):
-        model = _train(*_key(r.params))  # cached in the process that ran the trials; else retrained
+        model = trained_net(*_key(r.params))  # cached in the process that ran the trials; else retrained
         seq = dataset(_spec_from(r.params)).test[0]
         t, sensor, est = predict(model, seq)
         if k == 0:

@@ -3,9 +3,11 @@
 from focalnav.learn.adam import AdamResult, train_adam
 from focalnav.learn.recurrent import (
     LayerRecurrentNet,
+    StepOperations,
     n_params_for,
     nguyen_widrow,
     phase_lead,
+    step_operations,
     trim_inputs,
 )
 from focalnav.learn.trainbr import (
@@ -21,6 +23,7 @@ __all__ = [
     "AdamResult",
     "LayerRecurrentNet",
     "LinearBRResult",
+    "StepOperations",
     "TrainResult",
     "bayesian_linear_regression",
     "jacobian_through_time",
@@ -28,6 +31,7 @@ __all__ = [
     "nguyen_widrow",
     "normal_equations",
     "phase_lead",
+    "step_operations",
     "train_adam",
     "trainbr",
     "trim_inputs",

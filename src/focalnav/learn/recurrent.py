@@ -29,6 +29,7 @@ Flat parameter vector (length ``n_params = N*n_in + N*N + N + n_out*N + n_out``;
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -115,6 +116,34 @@ def _readonly(a: np.ndarray) -> np.ndarray:
     a = np.array(a, dtype=np.float64, copy=True)
     a.setflags(write=False)
     return a
+
+
+@dataclass(frozen=True)
+class StepOperations:
+    """Arithmetic of one :meth:`LayerRecurrentNet.step` (what an MCU has to execute).
+
+    Attributes
+    ----------
+    macs : int, multiply-accumulates (input scaling, input and recurrent weights, output layer,
+        output unscaling)
+    adds : int, bias additions
+    tanh : int, hyperbolic tangents (one per hidden unit)
+    """
+
+    macs: int
+    adds: int
+    tanh: int
+
+
+def step_operations(n_in: int, n_hidden: int, n_out: int = 1) -> StepOperations:
+    """Operation counts of one step of a ``n_in``-``n_hidden``-``n_out`` layer-recurrent net."""
+    n_in, n_hidden, n_out = _check_sizes(n_in, n_hidden, n_out)
+    macs = (n_in                    # input mapminmax: one multiply-add per input
+            + n_hidden * n_in       # input weights
+            + n_hidden * n_hidden   # one-step recurrence
+            + n_out * n_hidden      # output layer
+            + n_out)                # output unscaling
+    return StepOperations(macs=macs, adds=n_hidden + n_out, tanh=n_hidden)
 
 
 class LayerRecurrentNet:

@@ -21,9 +21,13 @@ trainers are deterministic, so the same arguments give the same network bit for 
 
 from __future__ import annotations
 
+import json
+import os
+import tempfile
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
 
 import numpy as np
 
@@ -68,6 +72,48 @@ class TrainedProximityNet:
     epochs: int
     train_s: float
     n_train_sequences: int
+
+
+TRAINED_FORMAT = "focalnav-trained-proximity-net"
+
+
+def save_trained_net(model: TrainedProximityNet, path: str | Path) -> Path:
+    """Write ``model`` (network and how it was made, errors included) as one JSON file,
+    atomically: a reader never sees a half-written file."""
+    path = Path(path)
+    meta = {f.name: getattr(model, f.name) for f in fields(model) if f.name != "net"}
+    meta["test_mse"] = list(model.test_mse)
+    doc = {"format": TRAINED_FORMAT, "version": 1, "net": model.net.to_dict(), **meta}
+    text = json.dumps(doc)  # NaN allowed: mean_test_mse is NaN without test sequences
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    with os.fdopen(fd, "w", encoding="utf-8") as fh:
+        fh.write(text)
+    os.replace(tmp, path)
+    return path
+
+
+def load_trained_net(path: str | Path) -> TrainedProximityNet:
+    """Read a file written by :func:`save_trained_net`; a missing or corrupt file raises
+    InputError naming it."""
+    path = Path(path)
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InputError(f"{path}: trained network file not found") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(f"{path}: cannot read trained network ({exc})") from None
+    if not isinstance(doc, dict) or doc.get("format") != TRAINED_FORMAT or doc.get("version") != 1:
+        raise InputError(f"{path}: not a {TRAINED_FORMAT} file (version 1)")
+    net = LayerRecurrentNet.from_dict(doc.get("net"), source=str(path))
+    try:
+        return TrainedProximityNet(
+            net=net, side=str(doc["side"]), mask=str(doc["mask"]), n_hidden=int(doc["n_hidden"]),
+            sample=int(doc["sample"]), lead=int(doc["lead"]), trainer=str(doc["trainer"]),
+            train_mse=float(doc["train_mse"]), test_mse=tuple(float(v) for v in doc["test_mse"]),
+            mean_test_mse=float(doc["mean_test_mse"]), epochs=int(doc["epochs"]),
+            train_s=float(doc["train_s"]), n_train_sequences=int(doc["n_train_sequences"]))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputError(f"{path}: bad trained network data ({type(exc).__name__}: {exc})") from None
 
 
 def _side(side: str) -> int:
@@ -158,5 +204,5 @@ def train_proximity_nets(dataset: Dataset, *, mask: str = "1111", n_hidden: int 
     return model
 
 
-__all__ = ["ALL_MASKS", "SIDES", "TRAINERS", "TrainedProximityNet", "evaluate", "predict",
-           "sequences", "train_proximity_nets"]
+__all__ = ["ALL_MASKS", "SIDES", "TRAINERS", "TrainedProximityNet", "evaluate", "load_trained_net", "predict",
+           "save_trained_net", "sequences", "train_proximity_nets"]
