@@ -46,6 +46,7 @@ from __future__ import annotations
 from collections import OrderedDict
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
 
 from focalnav.core.arrays import check_real_array
@@ -276,8 +277,7 @@ class _Fused:
         self.ppa, self.config, self.cache = ppa, config, cache
         self.h, self.w = ppa.config.height, ppa.config.width
         self.key = np.zeros((self.h, self.w), bool)
-        self.rs = np.zeros(self.h * self.w + 1, bool)
-        self.warped = self.rs[:-1].reshape(self.h, self.w)
+        self.warped = np.zeros((self.h, self.w), bool)
         self.cand = np.zeros((self.h, self.w), bool)
         self.n: dict[str, int] = {}
 
@@ -285,23 +285,34 @@ class _Fused:
         self.n[name] = self.n.get(name, 0) + k
 
     def begin(self) -> None:
-        self.cur = np.zeros(self.h * self.w + 1, bool)
-        self.cur[:-1] = bits.unpack(self.ppa.words["R1"], self.w)[0].ravel()
+        self.cur = bits.unpack(self.ppa.words["R1"], self.w)[0].view(np.uint8)
         self.n = {}
 
     def warp(self, r: int, s: int) -> None:
+        if r == 0 and s == 0:
+            np.copyto(self.warped, self.cur.view(bool))
+            self._add("digital")
+            return
         key = (self.h, self.w, r, s, self.config.rotation_step, self.config.scale_step)
         entry = self.cache.get(key)
         if entry is None:
             plan = warp_plan(self.h, self.w, r, s, self.config)
-            entry = (_index_map(self.h, self.w, plan), len(plan))
+            imap = _index_map(self.h, self.w, plan).reshape(self.h, self.w)
+            outside = imap == self.h * self.w
+            rows, cols = np.divmod(imap, self.w)
+            mx = np.where(outside, -1, cols).astype(np.float32)
+            my = np.where(outside, -1, rows).astype(np.float32)
+            m1, m2 = cv2.convertMaps(mx, my, cv2.CV_16SC2, nninterpolation=True)
+            entry = (m1, m2, len(plan))
             self.cache[key] = entry
-            if len(self.cache) > 96:
+            if len(self.cache) > 256:
                 self.cache.popitem(last=False)
         else:
             self.cache.move_to_end(key)
-        imap, n_ops = entry
-        self.rs[:-1] = self.cur[imap]
+        m1, m2, n_ops = entry
+        # nearest-neighbour gather at integer coordinates, zeros outside: the plan's result
+        cv2.remap(self.cur, m1, m2, cv2.INTER_NEAREST, dst=self.warped.view(np.uint8),
+                  borderMode=cv2.BORDER_CONSTANT, borderValue=0)
         self._add("digital", 1 + n_ops)
         self._add("set", n_ops)
         self._add("dnews", n_ops)
@@ -314,7 +325,7 @@ class _Fused:
         return int(np.count_nonzero(self.cand & self.key))
 
     def make_key(self) -> int:
-        self.key[...] = self.cur[:-1].reshape(self.h, self.w)
+        np.copyto(self.key, self.cur.view(bool))
         self._add("digital")
         self._add("global_count")
         return int(np.count_nonzero(self.key))
@@ -328,7 +339,7 @@ class _Fused:
 
 
 # ---------------------------------------------------------------------------- the VO
-#: Index maps of recent (size, r, s, steps), shared by every fused VO (LRU, ~96 x 256 KB).
+#: Remap tables of recent (size, r, s, steps), shared by every fused VO (LRU, 256 x ~320 KB).
 _MAP_CACHE: OrderedDict = OrderedDict()
 
 
