@@ -180,6 +180,34 @@ def test_reproduce_interrupted(tmp_path: Path, register_fake: Callable[..., Expe
     assert "interrupted" in capsys.readouterr().err
 
 
+def test_reproduce_resume(tmp_path: Path, register_fake: Callable[..., Experiment],
+                          fake_factory: Callable[..., Experiment], capsys: pytest.CaptureFixture[str],
+                          monkeypatch: pytest.MonkeyPatch) -> None:
+    from focalnav.core.cache import CACHE_ENV
+    from focalnav.experiments import registry
+
+    register_fake(interrupt="t1")
+    run = tmp_path / "r"
+    assert main(["reproduce", "-q", "--only", "fake-exp-v1", "--out", str(run)]) == 130
+    assert f"--resume {run}" in capsys.readouterr().err
+    registry.unregister("fake-exp-v1")
+    registry.register(fake_factory())
+    monkeypatch.setenv(CACHE_ENV, "")  # restored after the test; --cache sets it
+    assert main(["reproduce", "-q", "--resume", str(run), "--cache", str(tmp_path / "cache")]) == 0
+    out = capsys.readouterr().out
+    assert "2 trials of 1 experiments" in out and "(1 already stored)" in out
+    import os
+
+    assert os.environ[CACHE_ENV] == str((tmp_path / "cache").resolve())
+    assert main(["reproduce", "-q", "--resume", str(tmp_path / "nothing")]) == 2
+    _one_line_error(capsys, "nothing to resume")
+    assert main(["reproduce", "-q", "--full", "--resume", str(run)]) == 2
+    _one_line_error(capsys, "cannot resume it as 'full'")
+    with pytest.raises(SystemExit) as info:
+        main(["reproduce", "--out", str(tmp_path / "x"), "--resume", str(run)])
+    assert info.value.code == 2
+
+
 def test_report_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["report", str(tmp_path)]) == 2
     _one_line_error(capsys, "not a run folder")

@@ -54,11 +54,17 @@ def _build_parser() -> argparse.ArgumentParser:
                       help="laptop scale, minutes (default)")
     prof.add_argument("--full", dest="profile", action="store_const", const="full",
                       help="paper scale")
-    rep.set_defaults(profile="quick")
+    rep.set_defaults(profile=None)
     rep.add_argument("--only", nargs="+", metavar="ID", action="extend",
                      help="run only these experiment ids")
-    rep.add_argument("--out", type=Path, metavar="DIR",
-                     help="run folder (default: runs/<UTC timestamp>); must not hold results")
+    where = rep.add_mutually_exclusive_group()
+    where.add_argument("--out", type=Path, metavar="DIR",
+                       help="run folder (default: runs/<UTC timestamp>); must not hold results")
+    where.add_argument("--resume", type=Path, metavar="RUN_DIR",
+                       help="continue an interrupted run: skip the trials stored there, run the rest")
+    rep.add_argument("--cache", type=Path, metavar="DIR",
+                     help="keep collected data sets and trained networks in DIR and reuse them"
+                          " (sets FOCALNAV_CACHE_DIR)")
     rep.add_argument("-q", "--quiet", action="store_true", help="no progress lines on stderr")
 
     rpt = sub.add_parser("report", help="rebuild report.html of a run folder from its store")
@@ -130,7 +136,15 @@ def _cmd_reproduce(args: argparse.Namespace, argv: Sequence[str]) -> int:
     from focalnav.experiments.runner import Progress, reproduce
     from focalnav.report.html import write_report
 
-    out = args.out if args.out is not None else _default_run_dir()
+    resume = args.resume is not None
+    out = args.resume if resume else (args.out if args.out is not None else _default_run_dir())
+    if args.cache is not None:
+        import os
+
+        from focalnav.core.cache import CACHE_ENV
+
+        args.cache.mkdir(parents=True, exist_ok=True)
+        os.environ[CACHE_ENV] = str(args.cache.resolve())
 
     def show(event: Progress) -> None:
         print(event.format(), file=sys.stderr, flush=True)
@@ -139,14 +153,15 @@ def _cmd_reproduce(args: argparse.Namespace, argv: Sequence[str]) -> int:
     try:
         summary = reproduce(out, profile=args.profile, only=args.only,
                             progress=None if args.quiet else show, report_writer=write_report,
-                            command=command)
+                            command=command, resume=resume)
     except KeyboardInterrupt:
         print(f"focalnav: interrupted; finished trials are kept in {out}"
-              f" (rebuild the report with: focalnav report {shlex.quote(str(out))})",
+              f" (continue with: focalnav reproduce --resume {shlex.quote(str(out))})",
               file=sys.stderr)
         return EXIT_INTERRUPTED
+    stored = f" ({summary.n_skipped} already stored)" if summary.n_skipped else ""
     print(f"{summary.n_trials} trials of {len(summary.experiment_ids)} experiments in"
-          f" {summary.elapsed_s:.1f} s; {summary.n_failed} failed")
+          f" {summary.elapsed_s:.1f} s; {summary.n_failed} failed{stored}")
     for line in summary.failures:
         print(f"failed: {line}", file=sys.stderr)
     for line in summary.figure_errors:

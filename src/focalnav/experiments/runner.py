@@ -41,7 +41,8 @@ class Progress:
     trial_key : str
         Key of the finished trial ("" when the experiment starts).
     status : str
-        ``"start"``, ``"ok"``, ``"failed"`` or ``"figures"``.
+        ``"start"``, ``"ok"``, ``"failed"``, ``"stored"`` (a resumed run found the trial
+        already stored and skipped it) or ``"figures"``.
     trial_s : float
         Wall time of the trial, s (0 for other events).
     elapsed_s : float
@@ -63,6 +64,8 @@ class Progress:
         head = f"[{self.experiment_index}/{self.n_experiments} {self.experiment_id}]"
         if self.status == "start":
             body = f"starting, {self.n_trials} trials"
+        elif self.status == "stored":
+            body = f"trial {self.trial_index}/{self.n_trials} already stored {self.trial_key}"
         elif self.status == "figures":
             body = "figures"
         else:
@@ -87,6 +90,8 @@ class RunSummary:
         Experiments run, in order.
     n_trials, n_failed : int
         Trials run, and how many of them raised (stored as failed).
+    n_skipped : int
+        Trials a resumed run found already stored and did not run again.
     failures : tuple of str
         ``"experiment/trial: message"`` for each failed trial.
     figure_errors : tuple of str
@@ -106,6 +111,7 @@ class RunSummary:
     failures: tuple[str, ...]
     figure_errors: tuple[str, ...]
     elapsed_s: float
+    n_skipped: int = 0
 
     @property
     def ok(self) -> bool:
@@ -149,10 +155,15 @@ class _Log:
         self.fh.flush()
 
 
-def reproduce(out_dir: str | Path, *, profile: str = "quick", only: Sequence[str] | None = None,
+#: Meta key under which a run folder records the experiment ids it was asked to run (JSON list).
+META_EXPERIMENTS = "experiment_ids"
+META_PROFILE = "profile"
+
+
+def reproduce(out_dir: str | Path, *, profile: str | None = None, only: Sequence[str] | None = None,
               progress: Callable[[Progress], None] | None = None,
               report_writer: Callable[[Path], Path] | None = None,
-              command: str | None = None) -> RunSummary:
+              command: str | None = None, resume: bool = False) -> RunSummary:
     """Run experiments and write a run folder.
 
     Trials run one after another; each is stored in ``results.sqlite`` in one transaction as it
@@ -161,20 +172,30 @@ def reproduce(out_dir: str | Path, *, profile: str = "quick", only: Sequence[str
     run goes on. Then each experiment's figure function writes PNGs into
     ``out_dir/figures/<experiment id>/``.
 
+    With ``resume=True`` the run folder must hold a store: the trials stored there as ``ok`` are
+    skipped (their stored parameters must equal the ones the experiment asks for now, else the
+    run refuses), failed and missing ones are run, figures are redrawn from all stored rows. So
+    an interrupted run, resumed, ends with the same tables as an uninterrupted one.
+
     Parameters
     ----------
     out_dir : str or Path
-        Run folder; created if missing. Must not hold a ``results.sqlite`` already.
-    profile : {"quick", "full"}
-        Passed to each experiment's ``trials``.
+        Run folder; created if missing. Must not hold a ``results.sqlite`` already (unless
+        resuming).
+    profile : {"quick", "full"}, optional
+        Passed to each experiment's ``trials``. Default ``"quick"``; when resuming, the
+        stored run's profile (another one is refused).
     only : sequence of str, optional
-        Experiment ids to run (in that order); all registered experiments by default.
+        Experiment ids to run (in that order); all registered experiments by default (when
+        resuming: the ones the stored run was asked for).
     progress : callable, optional
         Called with a :class:`Progress` when an experiment starts and after each trial.
     report_writer : callable, optional
         ``report_writer(out_dir) -> Path``, called at the end to write ``report.html``.
     command : str, optional
         The command line to record in the store (default: a description of this call).
+    resume : bool
+        Continue the run stored in ``out_dir`` (see above).
 
     Returns
     -------
@@ -183,35 +204,61 @@ def reproduce(out_dir: str | Path, *, profile: str = "quick", only: Sequence[str
     Raises
     ------
     FocalnavError
-        Unknown profile or experiment id, or ``out_dir`` already holds results.
+        Unknown profile or experiment id, ``out_dir`` already holds results (or, resuming,
+        holds none, or holds another profile's or other parameters' trials).
     """
-    if profile not in PROFILES:
+    import json
+
+    if profile is not None and profile not in PROFILES:
         raise FocalnavError(f"unknown profile {profile!r} (known: {', '.join(PROFILES)})")
-    experiments = select_experiments(only)
     out = Path(out_dir)
     store_path = out / STORE_NAME
-    if store_path.exists():
-        raise FocalnavError(f"{out} already holds results ({STORE_NAME}); refusing to overwrite"
-                            " them — choose another --out folder")
-    out.mkdir(parents=True, exist_ok=True)
+    if resume:
+        if not store_path.is_file():
+            raise FocalnavError(f"{out}: nothing to resume (no {STORE_NAME} there)")
+        store = ResultStore.open(store_path, readonly=False)
+        try:
+            meta = store.meta()
+            runs = store.runs()
+            stored_profile = meta.get(META_PROFILE) or (runs[0].profile if runs else "quick")
+            if profile is not None and profile != stored_profile:
+                raise FocalnavError(f"{out} holds a {stored_profile!r} run; cannot resume it as {profile!r}")
+            profile = stored_profile
+            if only is None and META_EXPERIMENTS in meta:
+                only = list(json.loads(meta[META_EXPERIMENTS]))
+            experiments = select_experiments(only)
+        except BaseException:
+            store.close()
+            raise
+    else:
+        profile = "quick" if profile is None else profile
+        experiments = select_experiments(only)
+        if store_path.exists():
+            raise FocalnavError(f"{out} already holds results ({STORE_NAME}); refusing to overwrite"
+                                " them — choose another --out folder, or --resume it")
+        out.mkdir(parents=True, exist_ok=True)
+        store = ResultStore.create(store_path)
+        store.set_meta(META_PROFILE, profile)
+        store.set_meta(META_EXPERIMENTS, json.dumps([e.id for e in experiments]))
     if command is None:
-        command = f"reproduce(profile={profile!r}, only={only!r})"
+        command = f"reproduce(profile={profile!r}, only={only!r}, resume={resume!r})"
     t_run = time.perf_counter()
-    store = ResultStore.create(store_path)
     failures: list[str] = []
     figure_errors: list[str] = []
     n_trials = 0
+    skipped: list[int] = []
     log_path = out / LOG_NAME
     with store, open(log_path, "a", encoding="utf-8") as log_fh:
         log = _Log(log_fh)
         store.begin_run(focalnav_version=__version__, profile=profile, command=command)
         log(f"focalnav {__version__}: {command}")
-        log(f"profile {profile}; experiments: {', '.join(e.id for e in experiments)}")
+        log(f"profile {profile}; experiments: {', '.join(e.id for e in experiments)}"
+            + ("; resuming" if resume else ""))
         status = "aborted"
         try:
             for i, exp in enumerate(experiments, start=1):
                 n_trials += _run_experiment(exp, i, len(experiments), profile, out, store, log,
-                                            progress, t_run, failures, figure_errors)
+                                            progress, t_run, failures, figure_errors, skipped)
             status = "finished"
         except KeyboardInterrupt:
             status = "interrupted"
@@ -231,13 +278,15 @@ def reproduce(out_dir: str | Path, *, profile: str = "quick", only: Sequence[str
     report_path = report_writer(out) if report_writer is not None else None
     return RunSummary(out, store_path, log_path, report_path, profile,
                       tuple(e.id for e in experiments), n_trials, len(failures),
-                      tuple(failures), tuple(figure_errors), elapsed)
+                      tuple(failures), tuple(figure_errors), elapsed, sum(skipped))
 
 
 def _run_experiment(exp: Experiment, index: int, n_exp: int, profile: str, out: Path,
                     store: ResultStore, log: _Log, progress: Callable[[Progress], None] | None,
-                    t_run: float, failures: list[str], figure_errors: list[str]) -> int:
-    """Run one experiment's trials and figures; returns the number of trials run."""
+                    t_run: float, failures: list[str], figure_errors: list[str],
+                    skipped: list[int]) -> int:
+    """Run one experiment's trials (skipping those already stored ``ok``) and figures;
+    returns the number of trials run."""
     def emit(j: int, n: int, key: str, status: str, trial_s: float = 0.0) -> None:
         if progress is not None:
             progress(Progress(index, n_exp, exp.id, j, n, key, status, trial_s,
@@ -254,9 +303,24 @@ def _run_experiment(exp: Experiment, index: int, n_exp: int, profile: str, out: 
         emit(1, 1, TRIALS_FAILED_KEY, "failed")
         return 1
     store.add_experiment(exp, len(trials))
-    log(f"{exp.id}: {exp.title} — {len(trials)} trials")
+    done = store.finished_trial_keys(exp.id)
+    if done:
+        stored = store.trial_params(exp.id)
+        for trial in trials:
+            if trial.key in done and stored[trial.key] != (trial.seed, _json_round_trip(trial.params)):
+                raise FocalnavError(
+                    f"{exp.id}/{trial.key}: the stored trial has other parameters or seed than this"
+                    f" version of the experiment asks for; start a new run folder")
+    log(f"{exp.id}: {exp.title} — {len(trials)} trials"
+        + (f", {len(done & {t.key for t in trials})} already stored" if done else ""))
     emit(0, len(trials), "", "start")
+    n_run = 0
     for j, trial in enumerate(trials, start=1):
+        if trial.key in done:
+            skipped.append(1)
+            emit(j, len(trials), trial.key, "stored")
+            continue
+        n_run += 1
         t0 = time.perf_counter()
         try:
             metrics = registry.check_metrics(exp, trial, exp.run_trial(trial))
@@ -280,7 +344,13 @@ def _run_experiment(exp: Experiment, index: int, n_exp: int, profile: str, out: 
             emit(len(trials), len(trials), "", "figures")
         else:
             log(f"{exp.id}: no results, no figures")
-    return len(trials)
+    return n_run
+
+
+def _json_round_trip(params) -> dict:
+    import json
+
+    return json.loads(json.dumps(dict(params), sort_keys=True))
 
 
 def _draw_figures(exp: Experiment, rows: Sequence[ResultRow], out: Path, store: ResultStore,

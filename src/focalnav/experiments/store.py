@@ -21,7 +21,10 @@ Tables
     Figure files (relative to the run folder) or the error a figure function raised.
 
 Every trial is written in one transaction when it finishes, so an interrupted run keeps every
-finished trial and never holds part of one. Rows are never updated or deleted.
+finished trial and never holds part of one. Result rows are never updated or deleted. Two
+things are replaced, each in one transaction: a *failed* trial's record when a resumed run
+(``focalnav reproduce --resume``) retries it and it finishes (its error stays in ``log.txt``),
+and an experiment's figure list when its figures are drawn again.
 """
 
 from __future__ import annotations
@@ -321,8 +324,18 @@ class ResultStore:
         self._write([("UPDATE runs SET finished = ?, status = ? WHERE run_id = ?",
                       [(utc_now(), status, self.run_id)])])
 
+    def set_meta(self, key: str, value: str) -> None:
+        """Record ``key -> value`` in the meta table (a new key only; existing ones are kept)."""
+        self._write([("INSERT OR IGNORE INTO meta VALUES (?, ?)", [(key, value)])])
+
+    def meta(self) -> dict[str, str]:
+        """The meta table as a dict."""
+        return {str(k): str(v) for k, v in self._query("SELECT key, value FROM meta")}
+
     def add_experiment(self, exp: Experiment, n_trials: int) -> None:
-        """Record an experiment's description (once per store)."""
+        """Record an experiment's description (once per store; a resumed run's repeat is a no-op)."""
+        if self._query("SELECT 1 FROM experiments WHERE experiment_id = ?", (exp.id,)):
+            return
         pos = self._conn.execute("SELECT COUNT(*) FROM experiments").fetchone()[0]
         self._write([("INSERT INTO experiments VALUES (?, ?, ?, ?, ?, ?, ?)",
                       [(exp.id, pos, exp.title, exp.summary, exp.paper,
@@ -330,7 +343,8 @@ class ResultStore:
 
     def record_trial(self, experiment_id: str, trial: Trial, metrics: Sequence[Metric], *,
                      elapsed_s: float) -> None:
-        """Store a finished trial and all its metrics in one transaction."""
+        """Store a finished trial and all its metrics in one transaction (replacing a stored
+        *failed* record of the same trial; an ``ok`` one is never overwritten)."""
         params = _params_json(trial.params)
         now = utc_now()
         rows = [(experiment_id, trial.key, m.name,
@@ -338,6 +352,8 @@ class ResultStore:
                  None if m.paper is None else float(m.paper), m.note, trial.seed, params,
                  float(elapsed_s), now) for m in metrics]
         self._write([
+            ("DELETE FROM trials WHERE experiment_id = ? AND trial_key = ? AND status = 'failed'",
+             [(experiment_id, trial.key)]),
             ("INSERT INTO trials VALUES (?, ?, ?, 'ok', NULL, ?, ?, ?, ?)",
              [(experiment_id, trial.key, self.run_id or 0, trial.seed, params,
                float(elapsed_s), now)]),
@@ -346,25 +362,27 @@ class ResultStore:
 
     def record_failure(self, experiment_id: str, trial: Trial, error: str, *,
                        elapsed_s: float) -> None:
-        """Store a trial that raised, with its error message (and no metrics)."""
+        """Store a trial that raised, with its error message (and no metrics); a failed record of
+        the same trial from an earlier run is replaced."""
         try:
             params = _params_json(trial.params)
         except (TypeError, ValueError):
             params = "{}"
-        self._write([("INSERT INTO trials VALUES (?, ?, ?, 'failed', ?, ?, ?, ?, ?)",
+        self._write([("DELETE FROM trials WHERE experiment_id = ? AND trial_key = ? AND status = 'failed'",
+                      [(experiment_id, trial.key)]),
+                     ("INSERT INTO trials VALUES (?, ?, ?, 'failed', ?, ?, ?, ?, ?)",
                       [(experiment_id, trial.key, self.run_id or 0, error, int(trial.seed),
                         params, float(elapsed_s), utc_now())])])
 
     def record_figures(self, experiment_id: str, paths: Sequence[str],
                        error: str | None = None) -> None:
-        """Store an experiment's figure paths (relative to the run folder) or its figure error."""
-        start = self._conn.execute("SELECT COUNT(*) FROM figures WHERE experiment_id = ?",
-                                   (experiment_id,)).fetchone()[0]
-        rows: list[tuple[Any, ...]] = [(experiment_id, start + i, p, None)
-                                       for i, p in enumerate(paths)]
+        """Store an experiment's figure paths (relative to the run folder) or its figure error,
+        replacing what an earlier drawing of its figures stored."""
+        rows: list[tuple[Any, ...]] = [(experiment_id, i, p, None) for i, p in enumerate(paths)]
         if error is not None:
-            rows.append((experiment_id, start + len(rows), None, error))
-        self._write([("INSERT INTO figures VALUES (?, ?, ?, ?)", rows)])
+            rows.append((experiment_id, len(rows), None, error))
+        self._write([("DELETE FROM figures WHERE experiment_id = ?", [(experiment_id,)]),
+                     ("INSERT INTO figures VALUES (?, ?, ?, ?)", rows)])
 
     # -- reading ---------------------------------------------------------------------------
     def _query(self, sql: str, args: Sequence[Any] = ()) -> list[tuple[Any, ...]]:
@@ -406,6 +424,11 @@ class ResultStore:
         if not include_failed:
             sql += " AND status = 'ok'"
         return frozenset(r[0] for r in self._query(sql, (experiment_id,)))
+
+    def trial_params(self, experiment_id: str) -> dict[str, tuple[int, dict[str, Any]]]:
+        """``trial_key -> (seed, params)`` of the stored trials of ``experiment_id``."""
+        return {k: (int(s), json.loads(pj)) for k, s, pj in self._query(
+            "SELECT trial_key, seed, params FROM trials WHERE experiment_id = ?", (experiment_id,))}
 
     def failed_trials(self, experiment_id: str | None = None) -> tuple[TrialRecord, ...]:
         return tuple(t for t in self.iter_trials(experiment_id) if t.status == "failed")
