@@ -100,16 +100,23 @@ def _trials(profile: str) -> Sequence[Trial]:
 TRAINING_CACHE_VERSION = "proximity-training-1"
 
 
+def trained_net_entry(spec: DatasetSpec, mask: str, n_hidden: int, sample: int, side: str, epochs: int,
+                      trainer: str) -> Path | None:
+    """The cache folder of one training (None when the cache is off); its ``net.json`` is
+    the trained network once it exists."""
+    key = {"version": TRAINING_CACHE_VERSION, "data": DATASET_CACHE_VERSION, "spec": spec.to_json(),
+           "mask": mask, "n_hidden": n_hidden, "sample": sample, "side": side, "epochs": epochs,
+           "trainer": trainer}
+    return cache_entry("proximity-net", key)
+
+
 @functools.lru_cache(maxsize=64)
 def trained_net(spec: DatasetSpec, mask: str, n_hidden: int, sample: int, side: str, epochs: int,
                 trainer: str) -> TrainedProximityNet:
     """One trained proximity network, trained once per process; with the on-disk cache set
     (:mod:`focalnav.core.cache`) a network trained before (in an interrupted run, or by
     another experiment) is loaded instead of retrained."""
-    key = {"version": TRAINING_CACHE_VERSION, "data": DATASET_CACHE_VERSION, "spec": spec.to_json(),
-           "mask": mask, "n_hidden": n_hidden, "sample": sample, "side": side, "epochs": epochs,
-           "trainer": trainer}
-    entry = cache_entry("proximity-net", key)
+    entry = trained_net_entry(spec, mask, n_hidden, sample, side, epochs, trainer)
     if entry is not None and (entry / "net.json").exists():
         return load_trained_net(entry / "net.json")
     model = train_proximity_nets(dataset(spec), mask=mask, n_hidden=n_hidden, sample=sample, side=side,

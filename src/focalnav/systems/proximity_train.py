@@ -170,9 +170,11 @@ def predict(model: TrainedProximityNet, trial: ProximityTrial) -> tuple[np.ndarr
 
 def train_proximity_nets(dataset: Dataset, *, mask: str = "1111", n_hidden: int = 12, sample: int = 0,
                          side: str = "left", epochs: int = 1000, trainer: str = "trainbr",
-                         augmented: bool = True, lead: int = 3) -> TrainedProximityNet:
+                         augmented: bool = True, lead: int = 3, callback=None) -> TrainedProximityNet:
     """Train one proximity network on ``dataset.train`` (+ mirrored copies when ``augmented``)
-    and test it on ``dataset.test`` (likewise). See the module docstring."""
+    and test it on ``dataset.test`` (likewise). See the module docstring.
+
+    ``callback(epoch, params, F) -> bool`` is passed to the trainer (progress; True stops)."""
     _side(side)
     if trainer not in TRAINERS:
         raise InputError(f"trainer must be one of {TRAINERS}, got {trainer!r}")
@@ -186,10 +188,10 @@ def train_proximity_nets(dataset: Dataset, *, mask: str = "1111", n_hidden: int 
     net = LayerRecurrentNet.create(X.shape[2], n_hidden, 1, rng=rng)
     start = time.perf_counter()
     if trainer == "trainbr":
-        res = trainbr(net, X, Y, epochs=epochs, lengths=lengths)
+        res = trainbr(net, X, Y, epochs=epochs, lengths=lengths, callback=callback)
         trained, taken = res.net, res.epochs
     else:
-        ares = train_adam(net, X, Y, epochs=epochs, lengths=lengths)
+        ares = train_adam(net, X, Y, epochs=epochs, lengths=lengths, callback=callback)
         trained, taken = ares.net, ares.epochs
     train_s = time.perf_counter() - start
     train_err = _per_sequence_mse(trained.forward(X), Y, lengths)
