@@ -364,7 +364,7 @@ def _road(seed: int) -> Scene:
         prims.append(Box((x, 7.5, 3.0), (4.0, 3.0, 6.0), material=Material(texture="brick", texture_scale_m=2.0,
                                                                            albedo=0.7), object_id=10 + k))
     return Scene(tuple(prims), Lighting(brightness=1.0, ambient=0.35, sun=0.65,
-                                        sun_direction=(0.2, -0.6, 0.45), shadows=True, sky=1.0), name="road")
+                                        sun_direction=(0.2, 0.6, 0.45), shadows=True, sky=1.0), name="road")
 
 
 def _road_obstacles() -> tuple[MovingBox, ...]:
