@@ -49,6 +49,9 @@ from focalnav.systems.proximity_data import DatasetSpec
 
 QUICK_SPEC = DatasetSpec(n_trials=2, n_train=2, min_duration_s=3.0, max_duration_s=3.0)
 FREE_ROAM = "proximity-free-roam-v1"
+#: Layout seed of the free-roam room every free-roaming trial drives: one with a chair (thin
+#: legs) and two low steps besides five boxes (the paper's failure cases; many seeds place none).
+FREE_ROAM_SCENE_SEED = 22
 PROFILES = {
     "quick": {"spec": QUICK_SPEC, "n_hidden": 4, "epochs": 10, "trials": 3,
               "duration": {"car": 4.0, "rover": 6.0}, "roam_trials": 1, "roam_s": 10.0},
@@ -90,7 +93,7 @@ def _run(vehicle: str, mode: str, seed: int, duration_s: float, spec: DatasetSpe
     models = mode if mode in ("oracle", "optic-flow") else avoidance_nets(spec, n_hidden, epochs)
     if scenario == FREE_ROAM:  # roam from the scenario's start, unjittered in y
         return run_avoidance_trial(vehicle, models, seed=seed, duration_s=duration_s, scenario=scenario,
-                                   y_jitter_m=0.0, yaw_jitter_rad=3.14159, scene_seed=0)
+                                   y_jitter_m=0.0, yaw_jitter_rad=3.14159, scene_seed=FREE_ROAM_SCENE_SEED)
     return run_avoidance_trial(vehicle, models, seed=seed, duration_s=duration_s, scenario=scenario)
 
 
@@ -162,16 +165,19 @@ def _figures(rows, out_dir: Path) -> list[Path]:
     paths = [save_png(fig, out_dir / "proximity-avoidance-fig9.png")]
     roams = {(r.trial_key, r.seed): r.params for r in rows if r.metric == "roam_collided"}
     if roams:
-        from matplotlib.patches import Circle
+        from matplotlib.patches import Circle, Rectangle
 
         from focalnav.world.scenarios import get_scenario
         from focalnav.world.scene import Box, Cylinder
 
         fig = new_figure(6.0, 4.6)
         ax = fig.add_subplot()
-        scene = get_scenario(FREE_ROAM).scene(0)
+        scene = get_scenario(FREE_ROAM).scene(FREE_ROAM_SCENE_SEED)
         for prim in scene.primitives:
-            if isinstance(prim, Cylinder) and prim.object_id >= 20:
+            if isinstance(prim, Box) and 10 <= prim.object_id < 20:  # walls
+                lo = np.asarray(prim.center[:2]) - np.asarray(prim.size[:2]) / 2
+                ax.add_patch(Rectangle(lo, prim.size[0], prim.size[1], color="k", alpha=0.8, lw=0))
+            elif isinstance(prim, Cylinder) and prim.object_id >= 20:
                 ax.add_patch(Circle(prim.center_xy, max(prim.radius, 0.03), color="tab:brown"))
             elif isinstance(prim, Box) and prim.object_id >= 20 and prim.z_range[0] < 0.3:
                 c, (sx, sy) = np.asarray(prim.center[:2]), np.asarray(prim.size[:2]) / 2
@@ -217,6 +223,7 @@ EXPERIMENT = register(Experiment(
         "64 x 64, gyro de-rotation, balance + time-to-contact terms) is ours; the paper names "
         "optic-flow methods only as related work.",
         "Free roaming starts at the free-roam room's centre with a random heading from the seed "
-        "and ends at the first collision; the paper reports its failures only qualitatively.",
+        "and ends at the first collision, always in the room of layout seed 22 (one chair, two "
+        "low steps, five boxes); the paper reports its failures only qualitatively.",
     ),
 ))
