@@ -636,6 +636,16 @@ class Calibration:
             return RangeEstimate(x, math.nan, "near" if d <= 0 else "far")
         return RangeEstimate(x, d, "ok")
 
+    def obstacle_distance(self, estimate: RangeEstimate) -> float:
+        """The distance (m) a decision should use for ``estimate``: its distance when ranged,
+        the nearest calibrated distance when ``"near"``, and ``inf`` (nothing in range) when
+        ``"far"`` or ``"missing"``."""
+        if estimate.ok:
+            return estimate.distance_m
+        if estimate.status == "near":
+            return float(self.distances_m.min())
+        return math.inf
+
     # ------------------------------------------------------------------ files
     def to_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {

@@ -1,0 +1,43 @@
+"""laser-avoidance-v1: trial lists, a short run trial, the pooled summary and the figures."""
+
+from __future__ import annotations
+
+import math
+
+from focalnav.experiments import laser_avoidance as la
+from focalnav.experiments.registry import Trial
+from focalnav.experiments.store import ResultRow
+
+
+def test_trial_lists() -> None:
+    quick, full = la._trials("quick"), la._trials("full")
+    runs = [t for t in full if "pipeline" in t.params]
+    assert len(runs) == 2 * 25 and sum(t.params["lighting"] == "dark" for t in runs) == 2 * 5
+    assert [t.key for t in full if "summary" in t.params] == ["summary/faithful", "summary/best"]
+    assert len(next(t for t in full if t.key == "summary/best").params["runs"]) == 25
+    assert len(quick) == 2 * 4 + 2 and any(t.params.get("lighting") == "dark" for t in quick)
+    assert len({t.key for t in full}) == len(full)
+
+
+def test_pooled_figures_of_no_runs() -> None:
+    s = la.pooled([])
+    assert s["runs"] == 0 and math.isnan(s["success_pct"]) and math.isnan(s["rms_pct"])
+
+
+def test_short_trial_summary_and_figures(tmp_path) -> None:
+    params = {"pipeline": "best", "lighting": "normal", "duration_s": 3.0}
+    trial = Trial("run/best/00", params, 1)
+    metrics = {m.name: m for m in la._run_trial(trial)}
+    assert metrics["success"].value == 1.0 and abs(metrics["driven_s"].value - 3.0) < 1e-9
+    summary = Trial("summary/best", {"summary": "best", "runs": [{"seed": 1, "lighting": "normal"}],
+                                     "duration_s": 3.0}, 0)
+    sm = {m.name: m for m in la._run_trial(summary)}
+    assert sm["success_pct_best"].value == 100.0 and sm["success_pct_best"].paper == 92.0
+    assert sm["rms_pct_best"].paper == 3.63 and sm["waypoints_best"].paper == 950
+    assert sm["waypoints_best"].value == metrics["waypoints"].value
+    rows = [ResultRow(experiment_id=la.EXPERIMENT.id, trial_key=trial.key, metric=m.name, value=m.value,
+                      unit=m.unit, paper=m.paper, note=m.note, seed=1, params=dict(params),
+                      elapsed_s=0.0, timestamp="") for m in metrics.values()]
+    figs = la._figures(rows, tmp_path)
+    assert [p.name for p in figs] == ["laser-avoidance-fig3.png", "laser-avoidance-fig4.png"]
+    assert all(p.stat().st_size > 1000 for p in figs)
