@@ -65,6 +65,14 @@ def _build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--cache", type=Path, metavar="DIR",
                      help="keep collected data sets and trained networks in DIR and reuse them"
                           " (sets FOCALNAV_CACHE_DIR)")
+    rep.add_argument("--backend", choices=("local", "ray"), default="local",
+                     help="where trials run: local processes (default) or a Ray cluster"
+                          ' (pip install "focalnav[ray]")')
+    rep.add_argument("--workers", type=int, default=None, metavar="N",
+                     help="local: worker processes (default 1: in this process);"
+                          " ray: CPUs of a local Ray instance")
+    rep.add_argument("--address", metavar="ADDR",
+                     help="Ray cluster to join (host:port, ray://host:port or auto); ray only")
     rep.add_argument("-q", "--quiet", action="store_true", help="no progress lines on stderr")
 
     rpt = sub.add_parser("report", help="rebuild report.html of a run folder from its store")
@@ -153,7 +161,8 @@ def _cmd_reproduce(args: argparse.Namespace, argv: Sequence[str]) -> int:
     try:
         summary = reproduce(out, profile=args.profile, only=args.only,
                             progress=None if args.quiet else show, report_writer=write_report,
-                            command=command, resume=resume)
+                            command=command, resume=resume, backend=args.backend,
+                            workers=args.workers, address=args.address)
     except KeyboardInterrupt:
         print(f"focalnav: interrupted; finished trials are kept in {out}"
               f" (continue with: focalnav reproduce --resume {shlex.quote(str(out))})",

@@ -17,6 +17,7 @@ from typing import TextIO
 from focalnav import __version__
 from focalnav.core.errors import FocalnavError
 from focalnav.experiments import registry
+from focalnav.experiments.backends import DEFAULT_MAX_RETRIES, Backend, make_backend
 from focalnav.experiments.registry import PROFILES, Experiment, Trial
 from focalnav.experiments.store import STORE_NAME, ResultRow, ResultStore, utc_now
 
@@ -92,6 +93,11 @@ class RunSummary:
         Trials run, and how many of them raised (stored as failed).
     n_skipped : int
         Trials a resumed run found already stored and did not run again.
+    backend : str
+        Where the trials ran, e.g. ``"local (2 workers)"``.
+    worker_deaths : tuple of str
+        ``"experiment/trial: description"`` for each worker that died running a trial (the
+        trial was retried, or stored as failed when its retries ran out).
     failures : tuple of str
         ``"experiment/trial: message"`` for each failed trial.
     figure_errors : tuple of str
@@ -112,6 +118,8 @@ class RunSummary:
     figure_errors: tuple[str, ...]
     elapsed_s: float
     n_skipped: int = 0
+    backend: str = "local (1 worker)"
+    worker_deaths: tuple[str, ...] = ()
 
     @property
     def ok(self) -> bool:
@@ -158,19 +166,43 @@ class _Log:
 #: Meta key under which a run folder records the experiment ids it was asked to run (JSON list).
 META_EXPERIMENTS = "experiment_ids"
 META_PROFILE = "profile"
+#: Meta key prefix (``trial_order:<experiment id>``) of each experiment's trial keys in trial
+#: order (JSON list): trials finish in any order on a pool, readers sort rows by this.
+META_TRIAL_ORDER = "trial_order:"
+
+
+def trial_order(store: ResultStore, experiment_id: str) -> dict[str, int]:
+    """``trial_key -> position`` of ``experiment_id``'s trials as the run recorded them
+    (empty for stores written before the order was recorded)."""
+    import json
+
+    text = store.meta().get(META_TRIAL_ORDER + experiment_id)
+    return {} if text is None else {k: i for i, k in enumerate(json.loads(text))}
+
+
+def sort_rows(rows: Sequence[ResultRow], order: dict[str, int]) -> list[ResultRow]:
+    """``rows`` in trial order (stable: a trial's metrics keep their order; unknown keys last)."""
+    return sorted(rows, key=lambda r: order.get(r.trial_key, len(order)))
 
 
 def reproduce(out_dir: str | Path, *, profile: str | None = None, only: Sequence[str] | None = None,
               progress: Callable[[Progress], None] | None = None,
               report_writer: Callable[[Path], Path] | None = None,
-              command: str | None = None, resume: bool = False) -> RunSummary:
+              command: str | None = None, resume: bool = False, backend: str | Backend = "local",
+              workers: int | None = None, address: str | None = None,
+              max_retries: int = DEFAULT_MAX_RETRIES) -> RunSummary:
     """Run experiments and write a run folder.
 
-    Trials run one after another; each is stored in ``results.sqlite`` in one transaction as it
+    Trials run on ``backend`` (:mod:`focalnav.experiments.backends`): by default one after
+    another in this process; with ``workers > 1`` in a local process pool; or on Ray. Only this
+    process writes the store: each trial is stored in ``results.sqlite`` in one transaction as it
     finishes, so an interrupted run (including ``KeyboardInterrupt``, which is re-raised) keeps
     every finished trial. A trial that raises is stored as failed with its error message and the
-    run goes on. Then each experiment's figure function writes PNGs into
-    ``out_dir/figures/<experiment id>/``.
+    run goes on; a trial whose worker process died is run again (at most ``max_retries`` more
+    times) and then stored as failed. The stored rows do not depend on the backend or on the
+    order in which trials finish (trials are pure functions of their seeds); rows handed to
+    figure functions and the report are in trial order. Then each experiment's figure function
+    writes PNGs into ``out_dir/figures/<experiment id>/``.
 
     With ``resume=True`` the run folder must hold a store: the trials stored there as ``ok`` are
     skipped (their stored parameters must equal the ones the experiment asks for now, else the
@@ -196,6 +228,16 @@ def reproduce(out_dir: str | Path, *, profile: str | None = None, only: Sequence
         The command line to record in the store (default: a description of this call).
     resume : bool
         Continue the run stored in ``out_dir`` (see above).
+    backend : {"local", "ray"} or Backend
+        Where trials run (a :class:`~focalnav.experiments.backends.Backend` instance is used
+        as given and not closed).
+    workers : int, optional
+        Local: worker processes (default 1, in this process). Ray: CPUs of a local Ray
+        instance started for the run.
+    address : str, optional
+        Ray cluster to join (``ray`` only).
+    max_retries : int
+        Extra attempts of a trial whose worker died.
 
     Returns
     -------
@@ -205,14 +247,77 @@ def reproduce(out_dir: str | Path, *, profile: str | None = None, only: Sequence
     ------
     FocalnavError
         Unknown profile or experiment id, ``out_dir`` already holds results (or, resuming,
-        holds none, or holds another profile's or other parameters' trials).
+        holds none, or holds another profile's or other parameters' trials); unknown backend,
+        Ray not installed or unreachable.
     """
-    import json
 
     if profile is not None and profile not in PROFILES:
         raise FocalnavError(f"unknown profile {profile!r} (known: {', '.join(PROFILES)})")
     out = Path(out_dir)
     store_path = out / STORE_NAME
+    if isinstance(backend, Backend):
+        executor, owns_executor = backend, False
+    else:
+        executor = make_backend(backend, workers=workers, address=address,
+                                max_retries=max_retries)
+        owns_executor = True
+    try:
+        store, profile, experiments = _open_store(out, store_path, profile, only, resume)
+    except BaseException:
+        if owns_executor:
+            executor.close()
+        raise
+    if command is None:
+        command = f"reproduce(profile={profile!r}, only={only!r}, resume={resume!r})"
+    t_run = time.perf_counter()
+    failures: list[str] = []
+    figure_errors: list[str] = []
+    n_trials = 0
+    skipped: list[int] = []
+    deaths: list[str] = []
+    log_path = out / LOG_NAME
+    with store, open(log_path, "a", encoding="utf-8") as log_fh:
+        log = _Log(log_fh)
+        store.begin_run(focalnav_version=__version__, profile=profile, command=command)
+        log(f"focalnav {__version__}: {command}")
+        log(f"profile {profile}; experiments: {', '.join(e.id for e in experiments)}"
+            + ("; resuming" if resume else "") + f"; backend {executor.describe()}")
+        status = "aborted"
+        try:
+            for i, exp in enumerate(experiments, start=1):
+                n_trials += _run_experiment(exp, i, len(experiments), profile, out, store, log,
+                                            progress, t_run, failures, figure_errors, skipped,
+                                            executor, deaths)
+            status = "finished"
+        except KeyboardInterrupt:
+            status = "interrupted"
+            log("interrupted; every finished trial is kept in the store")
+            raise
+        except BaseException as exc:
+            log(f"run aborted: {_error_line(exc)}")
+            raise
+        finally:
+            if owns_executor:
+                executor.close()
+            try:
+                store.end_run(status)
+            except FocalnavError as exc:  # pragma: no cover - store unwritable at the end
+                log(f"could not record the end of the run: {exc}")
+        elapsed = time.perf_counter() - t_run
+        log(f"done in {elapsed:.1f} s: {n_trials} trials, {len(failures)} failed,"
+            f" {len(figure_errors)} figure errors")
+    report_path = report_writer(out) if report_writer is not None else None
+    return RunSummary(out, store_path, log_path, report_path, profile,
+                      tuple(e.id for e in experiments), n_trials, len(failures),
+                      tuple(failures), tuple(figure_errors), elapsed, sum(skipped),
+                      executor.describe(), tuple(deaths))
+
+
+def _open_store(out: Path, store_path: Path, profile: str | None, only: Sequence[str] | None,
+                resume: bool) -> tuple[ResultStore, str, tuple[Experiment, ...]]:
+    """Open (resume) or create the run's store; returns it, the profile and the experiments."""
+    import json
+
     if resume:
         if not store_path.is_file():
             raise FocalnavError(f"{out}: nothing to resume (no {STORE_NAME} there)")
@@ -240,51 +345,13 @@ def reproduce(out_dir: str | Path, *, profile: str | None = None, only: Sequence
         store = ResultStore.create(store_path)
         store.set_meta(META_PROFILE, profile)
         store.set_meta(META_EXPERIMENTS, json.dumps([e.id for e in experiments]))
-    if command is None:
-        command = f"reproduce(profile={profile!r}, only={only!r}, resume={resume!r})"
-    t_run = time.perf_counter()
-    failures: list[str] = []
-    figure_errors: list[str] = []
-    n_trials = 0
-    skipped: list[int] = []
-    log_path = out / LOG_NAME
-    with store, open(log_path, "a", encoding="utf-8") as log_fh:
-        log = _Log(log_fh)
-        store.begin_run(focalnav_version=__version__, profile=profile, command=command)
-        log(f"focalnav {__version__}: {command}")
-        log(f"profile {profile}; experiments: {', '.join(e.id for e in experiments)}"
-            + ("; resuming" if resume else ""))
-        status = "aborted"
-        try:
-            for i, exp in enumerate(experiments, start=1):
-                n_trials += _run_experiment(exp, i, len(experiments), profile, out, store, log,
-                                            progress, t_run, failures, figure_errors, skipped)
-            status = "finished"
-        except KeyboardInterrupt:
-            status = "interrupted"
-            log("interrupted; every finished trial is kept in the store")
-            raise
-        except BaseException as exc:
-            log(f"run aborted: {_error_line(exc)}")
-            raise
-        finally:
-            try:
-                store.end_run(status)
-            except FocalnavError as exc:  # pragma: no cover - store unwritable at the end
-                log(f"could not record the end of the run: {exc}")
-        elapsed = time.perf_counter() - t_run
-        log(f"done in {elapsed:.1f} s: {n_trials} trials, {len(failures)} failed,"
-            f" {len(figure_errors)} figure errors")
-    report_path = report_writer(out) if report_writer is not None else None
-    return RunSummary(out, store_path, log_path, report_path, profile,
-                      tuple(e.id for e in experiments), n_trials, len(failures),
-                      tuple(failures), tuple(figure_errors), elapsed, sum(skipped))
+    return store, profile, experiments
 
 
 def _run_experiment(exp: Experiment, index: int, n_exp: int, profile: str, out: Path,
                     store: ResultStore, log: _Log, progress: Callable[[Progress], None] | None,
                     t_run: float, failures: list[str], figure_errors: list[str],
-                    skipped: list[int]) -> int:
+                    skipped: list[int], executor: Backend, deaths: list[str]) -> int:
     """Run one experiment's trials (skipping those already stored ``ok``) and figures;
     returns the number of trials run."""
     def emit(j: int, n: int, key: str, status: str, trial_s: float = 0.0) -> None:
@@ -303,6 +370,9 @@ def _run_experiment(exp: Experiment, index: int, n_exp: int, profile: str, out: 
         emit(1, 1, TRIALS_FAILED_KEY, "failed")
         return 1
     store.add_experiment(exp, len(trials))
+    import json
+
+    store.set_meta(META_TRIAL_ORDER + exp.id, json.dumps([t.key for t in trials]))
     done = store.finished_trial_keys(exp.id)
     if done:
         stored = store.trial_params(exp.id)
@@ -314,31 +384,41 @@ def _run_experiment(exp: Experiment, index: int, n_exp: int, profile: str, out: 
     log(f"{exp.id}: {exp.title} — {len(trials)} trials"
         + (f", {len(done & {t.key for t in trials})} already stored" if done else ""))
     emit(0, len(trials), "", "start")
-    n_run = 0
+    todo: list[tuple[int, Trial]] = []
     for j, trial in enumerate(trials, start=1):
         if trial.key in done:
             skipped.append(1)
             emit(j, len(trials), trial.key, "stored")
-            continue
-        n_run += 1
-        t0 = time.perf_counter()
-        try:
-            metrics = registry.check_metrics(exp, trial, exp.run_trial(trial))
-        except Exception as exc:
-            dt = time.perf_counter() - t0
-            msg = _error_line(exc)
+        else:
+            todo.append((j, trial))
+    exp_failures: list[tuple[int, str]] = []
+    for res in executor.run(exp, [t for _, t in todo]):
+        j, trial = todo[res.index]
+        dt = res.elapsed_s
+        for death in res.worker_deaths:
+            deaths.append(f"{exp.id}/{trial.key}: {death}")
+            log(f"{exp.id}/{trial.key}: {death}")
+        if res.attempts > 1:
+            log(f"{exp.id}/{trial.key}: {res.attempts} attempts")
+        msg, tb = res.error, res.traceback
+        if res.status == "ok":
+            try:
+                metrics = registry.check_metrics(exp, trial, res.metrics)
+            except Exception as exc:
+                msg, tb = _error_line(exc), traceback.format_exc()
+        if msg is not None:
             store.record_failure(exp.id, trial, msg, elapsed_s=dt)
-            failures.append(f"{exp.id}/{trial.key}: {msg}")
-            log(f"{exp.id}/{trial.key}: FAILED after {dt:.3f} s: {msg}\n"
-                f"{traceback.format_exc()}")
+            exp_failures.append((j, f"{exp.id}/{trial.key}: {msg}"))
+            log(f"{exp.id}/{trial.key}: FAILED after {dt:.3f} s: {msg}\n{tb}")
             emit(j, len(trials), trial.key, "failed", dt)
             continue
-        dt = time.perf_counter() - t0
         store.record_trial(exp.id, trial, metrics, elapsed_s=dt)
         log(f"{exp.id}/{trial.key}: ok in {dt:.3f} s, {len(metrics)} metrics")
         emit(j, len(trials), trial.key, "ok", dt)
+    failures.extend(m for _, m in sorted(exp_failures))
+    n_run = len(todo)
     if exp.figures is not None:
-        rows = store.rows(exp.id)
+        rows = sort_rows(store.rows(exp.id), {t.key: i for i, t in enumerate(trials)})
         if rows:
             _draw_figures(exp, rows, out, store, log, figure_errors)
             emit(len(trials), len(trials), "", "figures")

@@ -1,0 +1,193 @@
+"""Backends: in-process, a local process pool and Ray store the same tables; a trial that raises
+is recorded and the run goes on; a worker killed mid-trial is retried, and recorded as failed
+when its retries run out; bad backends and unreachable Ray addresses are clear errors."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import sys
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import pytest
+
+from focalnav.cli.main import main
+from focalnav.core.errors import FocalnavError
+from focalnav.experiments import registry
+from focalnav.experiments.backends import LocalPoolBackend, make_backend
+from focalnav.experiments.registry import Experiment, Metric, Trial
+from focalnav.experiments.runner import reproduce, sort_rows, trial_order
+from focalnav.experiments.store import ResultStore
+
+REAL_ID = "ppa-kernels-v1"  # a real experiment: 24 quick trials of about 0.1 s
+
+
+def _rows(out: Path) -> list[tuple]:
+    """Stored rows in trial order, without times (what must not depend on the backend).
+
+    Metrics that measure this machine's wall-clock time (note "host time ...") differ between
+    any two runs, on any backend: their values are left out, their rows kept."""
+    with ResultStore.open(out / "results.sqlite") as store:
+        rows = []
+        for exp in store.experiments():
+            order = trial_order(store, exp.experiment_id)
+            assert order, "the run records its trial order"
+            rows += [(r.experiment_id, r.trial_key, r.metric,
+                      None if r.note.startswith("host time") else r.value, r.unit, r.paper, r.note,
+                      r.seed, tuple(sorted(r.params.items())))
+                     for r in sort_rows(store.rows(exp.experiment_id), order)]
+        return rows
+
+
+def _trials(out: Path) -> list[tuple]:
+    with ResultStore.open(out / "results.sqlite") as store:
+        return sorted((t.experiment_id, t.trial_key, t.status, t.error, t.seed)
+                      for t in store.iter_trials())
+
+
+@pytest.fixture
+def ray_local() -> Iterator[object]:
+    ray = pytest.importorskip("ray", reason='Ray is not installed (pip install "focalnav[ray]")')
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    try:
+        yield ray
+    finally:
+        ray.shutdown()
+
+
+def test_local_pool_and_ray_store_the_same_tables_as_in_process(tmp_path: Path, ray_local) -> None:
+    seq = reproduce(tmp_path / "seq", only=[REAL_ID])
+    pool = reproduce(tmp_path / "pool", only=[REAL_ID], workers=2)
+    on_ray = reproduce(tmp_path / "ray", only=[REAL_ID], backend="ray")
+    assert seq.ok and pool.ok and on_ray.ok, (seq.failures, pool.failures, on_ray.failures)
+    assert seq.n_trials == pool.n_trials == on_ray.n_trials == 24
+    assert pool.backend == "local (2 workers)" and on_ray.backend.startswith("ray")
+    whole = _rows(tmp_path / "seq")
+    assert len(whole) > 24 and sum(r[3] is None for r in whole) <= len(whole) // 5
+    assert _rows(tmp_path / "pool") == whole
+    assert _rows(tmp_path / "ray") == whole
+    assert _trials(tmp_path / "ray") == _trials(tmp_path / "seq")
+
+
+def _fake(exp_id: str, run: Callable[[Trial], list[Metric]], n: int = 4) -> Experiment:
+    return Experiment(id=exp_id, title="fake", summary="a fake experiment for backends",
+                      paper=None, trials=lambda p: [Trial(f"t{i}", {"x": i}, seed=i) for i in range(n)],
+                      run_trial=run)
+
+
+@pytest.fixture
+def registered() -> Iterator[Callable[[Experiment], Experiment]]:
+    made: list[str] = []
+
+    def _reg(exp: Experiment) -> Experiment:
+        made.append(exp.id)
+        return registry.register(exp)
+
+    yield _reg
+    for exp_id in made:
+        registry.unregister(exp_id)
+
+
+def test_pool_records_a_trial_that_raises_and_goes_on(tmp_path: Path, registered) -> None:
+    def run(trial: Trial) -> list[Metric]:
+        if trial.key == "t1":
+            raise ValueError("bad x")
+        return [Metric("x", float(trial.params["x"]))]
+
+    registered(_fake("raising-exp-v1", run))
+    summary = reproduce(tmp_path / "r", only=["raising-exp-v1"], workers=2)
+    assert summary.n_trials == 4 and summary.n_failed == 1
+    assert summary.failures == ("raising-exp-v1/t1: ValueError: bad x",)
+    assert summary.worker_deaths == ()  # a trial that raises is not a dead worker, no retry
+    with ResultStore.open(tmp_path / "r" / "results.sqlite") as store:
+        assert store.finished_trial_keys("raising-exp-v1") == {"t0", "t2", "t3"}
+        assert [(t.trial_key, t.error) for t in store.failed_trials()] == [("t1", "ValueError: bad x")]
+    assert "bad x" in (tmp_path / "r" / "log.txt").read_text()
+    # resumed on the pool once the bug is fixed, it ends like an uninterrupted run
+    registry.unregister("raising-exp-v1")
+    registry.register(_fake("raising-exp-v1", lambda t: [Metric("x", float(t.params["x"]))]))
+    again = reproduce(tmp_path / "r", resume=True, workers=2)
+    assert again.n_trials == 1 and again.n_skipped == 3 and again.ok
+    assert _rows(tmp_path / "r") == [("raising-exp-v1", f"t{i}", "x", float(i), "", None, "", i,
+                                      (("x", i),)) for i in range(4)]
+
+
+def test_a_worker_killed_mid_trial_is_retried_and_then_recorded(tmp_path: Path, registered) -> None:
+    marker = tmp_path / "t1-was-killed-once"
+
+    def run(trial: Trial) -> list[Metric]:
+        if trial.key == "t1" and not marker.exists():
+            marker.touch()
+            os.kill(os.getpid(), signal.SIGKILL)  # dies once, mid-trial
+        if trial.key == "t2":
+            os.kill(os.getpid(), signal.SIGKILL)  # dies every time
+        return [Metric("x", float(trial.params["x"]))]
+
+    registered(_fake("dying-exp-v1", run))
+    summary = reproduce(tmp_path / "r", only=["dying-exp-v1"], workers=2, max_retries=1)
+    assert summary.n_trials == 4 and summary.n_failed == 1
+    assert len(summary.worker_deaths) == 3  # t1 once, t2 on both of its attempts
+    assert sum(d.startswith("dying-exp-v1/t1:") for d in summary.worker_deaths) == 1
+    assert all("exit code -9" in d for d in summary.worker_deaths)
+    with ResultStore.open(tmp_path / "r" / "results.sqlite") as store:
+        assert store.finished_trial_keys("dying-exp-v1") == {"t0", "t1", "t3"}
+        (failed,) = store.failed_trials()
+        assert failed.trial_key == "t2" and failed.error.startswith(
+            "WorkerDied: the worker died on each of 2 attempts")
+        assert [r.value for r in store.rows()] and len(store.rows()) == 3  # no partial rows
+    log = (tmp_path / "r" / "log.txt").read_text()
+    assert "dying-exp-v1/t1: 2 attempts" in log
+
+
+def test_pool_backend_is_reusable_across_experiments_and_closes(registered) -> None:
+    exp = registered(_fake("square-exp-v1", lambda t: [Metric("sq", float(t.params["x"]) ** 2)], n=6))
+    trials = list(exp.trials("quick"))
+    with LocalPoolBackend(2) as pool:
+        first = sorted((r.index, r.metrics[0].value) for r in pool.run(exp, trials))
+        second = sorted((r.index, r.metrics[0].value) for r in pool.run(exp, trials[:2]))
+        workers = [w.proc for w in pool._idle]
+    assert first == [(i, float(i * i)) for i in range(6)] and second == first[:2]
+    assert len(workers) == 2 and not any(p.is_alive() for p in workers)
+
+
+def _closed_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_bad_backends_are_clear_errors(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                       register_fake, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(FocalnavError, match="unknown backend 'dask'"):
+        make_backend("dask")
+    with pytest.raises(FocalnavError, match="workers must be a positive integer"):
+        make_backend("local", workers=0)
+    with pytest.raises(FocalnavError, match="ray backend only"):
+        make_backend("local", address="127.0.0.1:6379")
+    register_fake(n=2)
+    with pytest.raises(FocalnavError, match="unknown backend"):
+        reproduce(tmp_path / "x", only=["fake-exp-v1"], backend="dask")
+    assert not (tmp_path / "x").exists()  # refused before the run folder was made
+    port = _closed_port()
+    if "ray" in sys.modules or _has_ray():
+        with pytest.raises(FocalnavError, match=f"cannot reach a Ray cluster at 127.0.0.1:{port}"):
+            make_backend("ray", address=f"127.0.0.1:{port}")
+        code = main(["reproduce", "--only", "fake-exp-v1", "--out", str(tmp_path / "y"),
+                     "--backend", "ray", "--address", f"127.0.0.1:{port}"])
+        err = capsys.readouterr().err.strip().splitlines()
+        assert code == 2 and len(err) == 1 and err[0].startswith("focalnav: error: cannot reach")
+    code = main(["reproduce", "--only", "fake-exp-v1", "--out", str(tmp_path / "z"),
+                 "--workers", "0"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and err == ["focalnav: error: workers must be a positive integer, got 0"]
+    monkeypatch.setitem(sys.modules, "ray", None)  # as if Ray were not installed
+    with pytest.raises(FocalnavError, match=r'needs Ray: pip install "focalnav\[ray\]"'):
+        make_backend("ray")
+
+
+def _has_ray() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("ray") is not None
