@@ -155,3 +155,26 @@ def test_bad_input():
         AlignmentVO(noise_level=5)
     with pytest.raises(InputError, match="differ in shape"):
         align_pair(np.zeros((8, 8)), np.zeros((9, 9)))
+
+
+@pytest.mark.parametrize(("r", "s"), [(7, 0), (-4, 3), (0, -5), (12, -9)])
+def test_fused_warp_equals_program_warp(r, s):
+    """Large rotations and scales: the cached remap table equals the masked-shift program."""
+    from focalnav.ppa.kernels.alignment import _MAP_CACHE, _Fused, _Program
+
+    rng = np.random.default_rng(abs(r * 100 + s))
+    edges_img = rng.uniform(size=(48, 40)) < 0.3
+    results = []
+    for cls in (_Program, _Fused):
+        vo = AlignmentVO(AlignmentConfig(rotation_step=1 / 40, scale_step=1 / 40), height=48, width=40)
+        vo.ppa.load_digital("R1", edges_img)
+        ex = cls(vo.ppa, vo.config) if cls is _Program else cls(vo.ppa, vo.config, _MAP_CACHE)
+        ex.begin()
+        ex.make_key()
+        ex.warp(r, s)
+        n = ex.score(2, -1)
+        ex.end()
+        results.append((n, vo.ppa.peek("R6").copy(), vo.ppa.counts()))
+    assert results[0][0] == results[1][0]
+    np.testing.assert_array_equal(results[0][1], results[1][1])
+    assert results[0][2] == results[1][2]

@@ -70,8 +70,8 @@ class AlignmentConfig:
     rotation_step: float = param(1.0 / 128.0, "rotation per step (rad); 1/128: one PE at radius 128", gt=0, le=0.1)
     scale_step: float = param(1.0 / 128.0, "relative scale change per step; 1/128: one PE at radius 128",
                               gt=0, le=0.1)
-    iterations: int = param(2, "alignment iterations per frame at most (the paper: usually one)", ge=1, le=64)
-    min_strength: float = param(0.5, "take a new key-frame when the strength falls below this", ge=0, le=1)
+    iterations: int = param(6, "alignment iterations per frame at most (stops when no pair improves; the paper: usually one)", ge=1, le=64)
+    min_strength: float = param(0.25, "take a new key-frame when the strength falls below this", ge=0, le=1)
     max_shift: int = param(30, "take a new key-frame when |tx| or |ty| exceeds this (PE)", ge=1, le=2048)
     max_rotation_steps: int = param(30, "take a new key-frame when |r| exceeds this", ge=0, le=1024)
     max_scale_steps: int = param(16, "take a new key-frame when |s| exceeds this", ge=0, le=1024)
@@ -214,8 +214,34 @@ def _index_map(height: int, width: int, plan: tuple) -> np.ndarray:
     outside = np.int32(height * width)
     for op in plan:
         r0, c0, r1, c1 = _op_rect(op, height, width)
-        shifted = _shift_plane(idx, op[3], outside)
-        idx[r0:r1 + 1, c0:c1 + 1] = shifted[r0:r1 + 1, c0:c1 + 1]
+        read = op[3]
+        if read in ("west", "east"):  # a row band (all columns) shifted along x
+            band = idx[r0:r1 + 1, c0:c1 + 1]
+            if c0 == 0 and c1 == width - 1:
+                band[:] = _shift_plane(band, read, outside)
+            else:  # a column band shifted along x: reads one column beyond it
+                lo, hi = max(c0 - 1, 0), min(c1 + 1, width - 1)
+                src = idx[r0:r1 + 1, lo:hi + 1]
+                sh = _shift_plane(src, read, outside)
+                band[:] = sh[:, c0 - lo:c0 - lo + (c1 - c0 + 1)]
+                if read == "west" and c0 == 0:
+                    band[:, 0] = outside
+                if read == "east" and c1 == width - 1:
+                    band[:, -1] = outside
+        else:  # shifted along y
+            if r0 == 0 and r1 == height - 1:
+                band = idx[:, c0:c1 + 1]
+                band[:] = _shift_plane(band, read, outside)
+            else:
+                lo, hi = max(r0 - 1, 0), min(r1 + 1, height - 1)
+                src = idx[lo:hi + 1, c0:c1 + 1]
+                sh = _shift_plane(src, read, outside)
+                band = idx[r0:r1 + 1, c0:c1 + 1]
+                band[:] = sh[r0 - lo:r0 - lo + (r1 - r0 + 1)]
+                if read == "north" and r0 == 0:
+                    band[0] = outside
+                if read == "south" and r1 == height - 1:
+                    band[-1] = outside
     return idx.ravel()
 
 
@@ -287,11 +313,21 @@ class _Fused:
     def begin(self) -> None:
         self.cur = bits.unpack(self.ppa.words["R1"], self.w)[0].view(np.uint8)
         self.n = {}
+        self.frame_warps: dict[tuple[int, int], np.ndarray] = {}  # this frame's warps by (r, s)
+        self.frame_warps_ops: dict[tuple[int, int], int] = {}
 
     def warp(self, r: int, s: int) -> None:
         if r == 0 and s == 0:
             np.copyto(self.warped, self.cur.view(bool))
             self._add("digital")
+            return
+        done = self.frame_warps.get((r, s))
+        if done is not None:  # the chip warps again; the result is the same
+            np.copyto(self.warped, done)
+            n_ops = self.frame_warps_ops[(r, s)]
+            self._add("digital", 1 + n_ops)
+            self._add("set", n_ops)
+            self._add("dnews", n_ops)
             return
         key = (self.h, self.w, r, s, self.config.rotation_step, self.config.scale_step)
         entry = self.cache.get(key)
@@ -313,6 +349,8 @@ class _Fused:
         # nearest-neighbour gather at integer coordinates, zeros outside: the plan's result
         cv2.remap(self.cur, m1, m2, cv2.INTER_NEAREST, dst=self.warped.view(np.uint8),
                   borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        self.frame_warps[(r, s)] = self.warped.copy()
+        self.frame_warps_ops[(r, s)] = n_ops
         self._add("digital", 1 + n_ops)
         self._add("set", n_ops)
         self._add("dnews", n_ops)
