@@ -289,29 +289,39 @@ def detect_robust(rgb: Any, *, config: RobustDetectorConfig | None = None,
         return DotDetection("robust", W, H, nan, nan)
     from scipy import ndimage
 
-    # seeds: the saturated cores, and blobs without a core (dim dots); every mask pixel
-    # belongs to its nearest seed, so dots whose halos touch stay apart
+    # split each blob between the saturated cores it holds (each pixel to its nearest core),
+    # so dots whose halos touch stay apart; blobs without a core are dim dots (or not dots)
     blobs, n_blobs = _label(mask)
-    cores, n_cores = _label(white)
-    seeds = cores.copy()
-    has_core = np.zeros(n_blobs + 1, bool)
-    has_core[np.unique(blobs[white])] = True
-    coreless = ~has_core[blobs] & mask
-    if cfg.require_core:
-        mask = mask & ~coreless
-    else:
-        seeds[coreless] = blobs[coreless] + n_cores
-    if n_cores:
+    cores, _ = _label(white)
+    blob_area = np.bincount(blobs.ravel(), minlength=n_blobs + 1)[1:]
+    labels = np.zeros_like(blobs)
+    n = 0
+    for j, sl in enumerate(ndimage.find_objects(blobs)):
+        if sl is None or blob_area[j] < cfg.min_area:
+            continue
+        in_blob = blobs[sl] == j + 1
+        local = cores[sl]
+        core_ids = np.unique(local[in_blob & (local > 0)])
+        view = labels[sl]
+        if core_ids.size == 0 and cfg.require_core:
+            continue
+        if core_ids.size <= 1:
+            n += 1
+            view[in_blob] = n
+            continue
+        seeds = np.where(in_blob & (local > 0), local, 0)
         _, (ir, ic) = ndimage.distance_transform_edt(seeds == 0, return_indices=True)
-        labels = np.where(mask, seeds[ir, ic], 0)
-    else:
-        labels = seeds
-    labels = np.where(mask, labels, 0)
-    n = n_cores + n_blobs
-    idx = np.arange(1, n + 1)
+        nearest = seeds[ir, ic]
+        for cid in core_ids:
+            n += 1
+            view[in_blob & (nearest == cid)] = n
+    if n == 0:
+        return DotDetection("robust", W, H, nan, nan)
+    mask = labels > 0
     objects = ndimage.find_objects(labels, max_label=n)
-    area = ndimage.sum_labels(np.ones_like(labels), labels, idx)
-    fringe = ndimage.sum_labels(red, labels, idx)
+    flat = labels.ravel()
+    area = np.bincount(flat, minlength=n + 1)[1:]
+    fringe = np.bincount(flat, weights=red.ravel(), minlength=n + 1)[1:]
     bright = r + g + b
     hs, ws = labels.shape
     cands = []
