@@ -4,13 +4,18 @@ For each experiment the report shows its title, id, paper and summary; a table o
 with our value next to the paper's (and the gap ``ours - paper``, absolute and relative, where
 the paper gives a value); the list of departures from the paper; the figures (embedded as
 base64 PNG, so the file can be mailed on its own); and any failed trials with their errors.
-Plain HTML and CSS, no JavaScript.
+In the paper-vs-ours table the gap is coloured by its size relative to the paper's value
+(:func:`gap_class`). The report links the raw results: ``results.sqlite`` and
+``results.csv``, a CSV export of the store's results table that :func:`write_report` writes
+next to it (:func:`write_results_csv`). Plain HTML and CSS, no JavaScript.
 """
 
 from __future__ import annotations
 
 import base64
+import csv
 import html
+import io
 import json
 import math
 import os
@@ -19,6 +24,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from focalnav.core.errors import FocalnavError
+from focalnav.experiments.runner import sort_rows, trial_order
 from focalnav.experiments.store import (
     STORE_NAME,
     ExperimentRecord,
@@ -30,6 +36,14 @@ from focalnav.experiments.store import (
 
 #: Name of the report file inside a run folder.
 REPORT_NAME = "report.html"
+#: Name of the CSV export of the results table, next to ``results.sqlite``.
+CSV_NAME = "results.csv"
+#: Columns of :data:`CSV_NAME`.
+CSV_COLUMNS = ("experiment_id", "trial_key", "metric", "value", "unit", "paper", "gap", "note",
+               "seed", "params", "elapsed_s", "timestamp")
+#: Relative gap ``|ours - paper| / |paper|`` up to which a gap is "small", and up to which
+#: it is "medium" (above: "large").
+GAP_SMALL, GAP_MEDIUM = 0.10, 0.50
 
 _MIME = {".png": "image/png", ".jpg": "image/jpeg", ".jpeg": "image/jpeg",
          ".svg": "image/svg+xml", ".gif": "image/gif"}
@@ -57,6 +71,11 @@ div.scroll { overflow-x: auto; }
 table.pivot td code { white-space: nowrap; }
 summary { cursor: pointer; color: #335; }
 table.paper td.gap { font-weight: 600; color: #8a4b00; }
+tr[data-gap="small"] td.gap, span[data-gap="small"] { background: #e3f4e1; color: #1d5e17; }
+tr[data-gap="medium"] td.gap, span[data-gap="medium"] { background: #fff1d6; color: #8a4b00; }
+tr[data-gap="large"] td.gap, span[data-gap="large"] { background: #fde0de; color: #a00; }
+span.legend { padding: 0 .4em; border-radius: 3px; }
+nav.raw a { margin-right: 1em; }
 """
 
 
@@ -84,6 +103,19 @@ def format_gap(row: ResultRow) -> str:
     if row.paper:
         text += f" ({100.0 * gap / abs(row.paper):+.1f}%)"
     return text
+
+
+def gap_class(mean: float, paper: float) -> str:
+    """Size class of a gap (its table row's ``data-gap``): ``"small"`` (within :data:`GAP_SMALL` of
+    the paper's value), ``"medium"`` (within :data:`GAP_MEDIUM`), ``"large"``; ``""`` when ours
+    is NaN. A paper value of 0 is matched only by 0 (small) and otherwise counts as large."""
+    if math.isnan(mean):
+        return ""
+    gap = abs(mean - paper)
+    if paper == 0:
+        return "small" if gap == 0 else "large"
+    rel = gap / abs(paper)
+    return "small" if rel <= GAP_SMALL else "medium" if rel <= GAP_MEDIUM else "large"
 
 
 def _params_text(params: object) -> str:
@@ -120,7 +152,11 @@ def _paper_table(rows: Sequence[ResultRow]) -> str:
         notes.setdefault(key, r.note)
     if not groups:
         return ""
-    out = ['<h3>Paper vs ours</h3><table class="paper"><thead><tr><th>metric</th><th>paper</th>'
+    out = ['<h3>Paper vs ours</h3><p class="muted">Gap: '
+           f'<span class="legend" data-gap="small">within {GAP_SMALL:.0%}</span> '
+           f'<span class="legend" data-gap="medium">within {GAP_MEDIUM:.0%}</span> '
+           f'<span class="legend" data-gap="large">more than {GAP_MEDIUM:.0%}</span>'
+           ' of the paper&#39;s value.</p><table class="paper"><thead><tr><th>metric</th><th>paper</th>'
            "<th>ours (mean)</th><th>ours (min &ndash; max)</th><th>trials</th>"
            "<th>gap (mean &minus; paper)</th><th>unit</th><th>source</th></tr></thead><tbody>"]
     for (metric, paper, unit), values in groups.items():
@@ -132,9 +168,11 @@ def _paper_table(rows: Sequence[ResultRow]) -> str:
         gap_text = "" if math.isnan(gap) else ("+" if gap > 0 else "") + format_value(gap)
         if paper and not math.isnan(gap):
             gap_text += f" ({100.0 * gap / abs(paper):+.1f}%)"
-        out.append(f"<tr><td>{_e(metric)}</td><td class=\"num\">{_e(format_value(paper))}</td>"
+        out.append(f"<tr data-gap=\"{gap_class(mean, paper)}\"><td>{_e(metric)}</td>"
+                   f"<td class=\"num\">{_e(format_value(paper))}</td>"
                    f"<td class=\"num\">{_e(format_value(mean))}</td><td class=\"num\">{span}</td>"
-                   f"<td class=\"num\">{len(values)}</td><td class=\"num gap\">{_e(gap_text)}</td>"
+                   f"<td class=\"num\">{len(values)}</td>"
+                   f"<td class=\"num gap\">{_e(gap_text)}</td>"
                    f"<td>{_e(unit)}</td><td>{_e(notes[(metric, paper, unit)])}</td></tr>")
     out.append("</tbody></table>")
     return "".join(out)
@@ -189,7 +227,7 @@ def _failed_table(failed: Sequence[TrialRecord]) -> str:
 
 
 def _experiment_section(run_dir: Path, store: ResultStore, exp: ExperimentRecord) -> str:
-    rows = store.rows(exp.experiment_id)
+    rows = sort_rows(store.rows(exp.experiment_id), trial_order(store, exp.experiment_id))
     trials = list(store.iter_trials(exp.experiment_id))
     failed = [t for t in trials if t.status == "failed"]
     n_ok = len(trials) - len(failed)
@@ -230,7 +268,9 @@ def render_report(run_dir: str | Path) -> str:
     with ResultStore.open(store_path, readonly=True) as store:
         runs = store.runs()
         exps = store.experiments()
-        body = [f"<h1>focalnav run report</h1><p class=\"muted\">{_e(run_dir.resolve())}</p>"]
+        body = [f"<h1>focalnav run report</h1><p class=\"muted\">{_e(run_dir.resolve())}</p>",
+                f'<nav class="raw">Raw results: <a href="{STORE_NAME}">{STORE_NAME}</a>'
+                f' <a href="{CSV_NAME}">{CSV_NAME}</a> (every stored metric row)</nav>']
         if runs:
             body.append("<table><thead><tr><th>run</th><th>focalnav</th><th>profile</th>"
                         "<th>command</th><th>started (UTC)</th><th>finished (UTC)</th>"
@@ -263,8 +303,52 @@ def render_report(run_dir: str | Path) -> str:
             "<body>\n" + "\n".join(body) + "\n</body></html>\n")
 
 
+def results_csv_text(run_dir: str | Path) -> str:
+    """The results table of ``run_dir``'s store as CSV text (:data:`CSV_COLUMNS`), experiments
+    in run order and each one's rows in trial order; NaN and missing values are empty."""
+    run_dir = Path(run_dir)
+    store_path = run_dir / STORE_NAME
+    if not store_path.is_file():
+        raise FocalnavError(f"{run_dir}: not a run folder (no {STORE_NAME})")
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(CSV_COLUMNS)
+
+    def num(v: float | None) -> str:
+        return "" if v is None or math.isnan(v) else repr(float(v))
+
+    with ResultStore.open(store_path, readonly=True) as store:
+        ids = [e.experiment_id for e in store.experiments()]
+        ids += sorted({r.experiment_id for r in store.rows()} - set(ids))
+        for exp_id in ids:
+            for r in sort_rows(store.rows(exp_id), trial_order(store, exp_id)):
+                writer.writerow([r.experiment_id, r.trial_key, r.metric, num(r.value), r.unit,
+                                 num(r.paper), num(r.gap), r.note, r.seed,
+                                 json.dumps(r.params, sort_keys=True), repr(r.elapsed_s),
+                                 r.timestamp])
+    return buf.getvalue()
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def write_results_csv(run_dir: str | Path) -> Path:
+    """Write :func:`results_csv_text` to ``run_dir / "results.csv"`` (atomically); returns it."""
+    path = Path(run_dir) / CSV_NAME
+    _write_atomic(path, results_csv_text(run_dir))
+    return path
+
+
 def write_report(run_dir: str | Path) -> Path:
-    """Build ``report.html`` in ``run_dir`` from its ``results.sqlite`` (written atomically).
+    """Build ``report.html`` (and ``results.csv``, which it links) in ``run_dir`` from its
+    ``results.sqlite`` (both written atomically).
 
     Parameters
     ----------
@@ -283,12 +367,7 @@ def write_report(run_dir: str | Path) -> Path:
     """
     run_dir = Path(run_dir)
     text = render_report(run_dir)
+    write_results_csv(run_dir)
     path = run_dir / REPORT_NAME
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    _write_atomic(path, text)
     return path
