@@ -228,3 +228,21 @@ def test_spec_validation() -> None:
         DatasetSpec(scenarios=("no-such-room-v1",))
     with pytest.raises(InputError):
         collect_trial("proximity-free-roam-v1", seed=0, duration_s=0.1)
+
+
+def test_spec_with_a_driver_config(tmp_path) -> None:
+    from focalnav.systems.proximity_data import DriverConfig, load_dataset
+
+    slow = DriverConfig(max_speed=1.0, near_goal_m=(0.35, 0.45))
+    spec = DatasetSpec(n_trials=1, n_train=1, min_duration_s=0.6, max_duration_s=0.6, driver=slow)
+    assert DatasetSpec.from_json(spec.to_json()) == spec
+    assert "driver" not in DatasetSpec().to_json()  # default: the same JSON (and cache key) as before
+    ds = collect_dataset(spec, tmp_path / "slow")
+    default = collect_dataset(DatasetSpec(n_trials=1, n_train=1, min_duration_s=0.6, max_duration_s=0.6),
+                              tmp_path / "default")
+    assert ds.train[0].speed.max() <= 1.0 + 1e-9 < default.train[0].speed.max()
+    assert load_dataset(tmp_path / "slow").spec == spec
+    with pytest.raises(InputError, match="DriverConfig"):
+        DatasetSpec(driver={"max_speed": 1.0})
+    with pytest.raises(InputError, match="invalid spec"):
+        DatasetSpec.from_json({"scenarios": ["proximity-train-room-a-v1"], "driver": {"bogus": 1}})

@@ -496,7 +496,8 @@ class DatasetSpec:
     """What to collect. Trial i drives ``scenarios[i % len(scenarios)]`` with seed
     ``SeedSequence(seed, spawn_key=(i,))`` for a duration drawn uniformly from
     [min_duration_s, max_duration_s] (rounded to 0.1 s); trials 0 .. n_train-1 are the
-    training set, the rest the test set (both rooms in both sets)."""
+    training set, the rest the test set (both rooms in both sets). ``driver`` configures the
+    scripted driver (default: :class:`DriverConfig`'s defaults)."""
 
     scenarios: tuple[str, ...] = SCENARIOS
     n_trials: int = 50
@@ -506,9 +507,12 @@ class DatasetSpec:
     rate_hz: float = 50.0
     error: int = 0
     seed: int = 0
+    driver: DriverConfig | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "scenarios", tuple(self.scenarios))
+        if self.driver is not None and not isinstance(self.driver, DriverConfig):
+            raise InputError(f"DatasetSpec.driver must be a DriverConfig or None, got {type(self.driver).__name__}")
         if not self.scenarios:
             raise InputError("DatasetSpec.scenarios is empty")
         for s in self.scenarios:
@@ -521,7 +525,23 @@ class DatasetSpec:
     def to_json(self) -> dict[str, Any]:
         d = asdict(self)
         d["scenarios"] = list(self.scenarios)
+        if self.driver is None:
+            del d["driver"]  # the default driver: the same JSON as before the field existed
+        else:
+            d["driver"] = {k: list(v) if isinstance(v, tuple) else v for k, v in d["driver"].items()}
         return d
+
+    @classmethod
+    def from_json(cls, d: Any, *, source: str = "data set spec") -> DatasetSpec:
+        """Inverse of :meth:`to_json`; bad data raises InputError naming ``source``."""
+        try:
+            d = dict(d)
+            driver = d.pop("driver", None)
+            if driver is not None:
+                driver = DriverConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in dict(driver).items()})
+            return cls(**{**d, "scenarios": tuple(d["scenarios"]), "driver": driver})
+        except (TypeError, ValueError, KeyError) as exc:
+            raise InputError(f"invalid spec in {source}: {exc}") from None
 
 
 @dataclass(frozen=True)
@@ -630,7 +650,7 @@ def collect_dataset(spec: DatasetSpec, out_dir: str | Path, *, progress: Progres
             status = "loaded"
         else:
             trial = collect_trial(plan.scenario_id, seed=plan.seed, duration_s=plan.duration_s,
-                                  rate_hz=spec.rate_hz, error=spec.error)
+                                  rate_hz=spec.rate_hz, error=spec.error, driver_config=spec.driver)
             save_trial(path, trial)
             status = "collected"
         (train if plan.split == "train" else test).append(trial)
@@ -644,10 +664,7 @@ def load_dataset(out_dir: str | Path) -> Dataset:
     InputError naming them (rerun collect_dataset to finish an interrupted one)."""
     out = Path(out_dir)
     manifest = _read_manifest(out)
-    try:
-        spec = DatasetSpec(**{**manifest["spec"], "scenarios": tuple(manifest["spec"]["scenarios"])})
-    except TypeError as exc:
-        raise InputError(f"invalid spec in {out / MANIFEST}: {exc}") from None
+    spec = DatasetSpec.from_json(manifest["spec"], source=str(out / MANIFEST))
     plans = trial_plan(spec)
     missing = [p.file_name for p in plans if not (out / p.file_name).exists()]
     if missing:
