@@ -20,9 +20,11 @@ Profiles
   4 s, rover 6 s, long enough to get past the container; one 10 s free-roaming run per
   vehicle (about 90 s in all on 2 cores). The networks are far too poorly trained to avoid
   anything: a smoke test, not a replication.
-- ``full``: networks (N = 12, trainbr 1000 epochs) trained on the full proximity data set
-  (:data:`proximity_mn.FULL_SPEC`; hours); 30 trials per vehicle and mode, car 6 s, rover 8 s;
-  5 free-roaming runs of 60 s per vehicle.
+- ``full``: networks (N = 12, trainbr 60 epochs) trained on the full proximity data set
+  (:data:`proximity_mn.FULL_SPEC`: 50 trials of 10-50 s; collecting it takes ~15 min on one
+  core, each network ~10-25 min); 30 trials per vehicle and mode, car 6 s, rover 8 s; 5
+  free-roaming runs of 60 s per vehicle. 60 epochs, not MATLAB's default maximum of 1000: an
+  epoch of Levenberg-Marquardt on 50 sequences of up to 2500 steps costs 10-25 s here.
 
 Set ``FOCALNAV_CACHE_DIR`` (``focalnav reproduce --cache DIR``) to keep the data set and the
 trained networks between runs (:mod:`focalnav.core.cache`).
@@ -55,7 +57,7 @@ FREE_ROAM_SCENE_SEED = 22
 PROFILES = {
     "quick": {"spec": QUICK_SPEC, "n_hidden": 4, "epochs": 10, "trials": 3,
               "duration": {"car": 4.0, "rover": 6.0}, "roam_trials": 1, "roam_s": 10.0},
-    "full": {"spec": FULL_SPEC, "n_hidden": 12, "epochs": 1000, "trials": 30,
+    "full": {"spec": FULL_SPEC, "n_hidden": 12, "epochs": 60, "trials": 30,
              "duration": {"car": 6.0, "rover": 8.0}, "roam_trials": 5, "roam_s": 60.0},
 }
 #: Paper Fig. 9 (collisions as a rate per trial; speeds in m/s in x in (-1, 1)).
@@ -217,6 +219,8 @@ EXPERIMENT = register(Experiment(
         "do not avoid the container; only the full profile's networks are meant to.",
         "Controller gains, thresholds and the car's throttle profile are ours (the paper "
         "gives none).",
+        "The full profile trains its networks for 60 trainbr epochs (MATLAB's default maximum "
+        "is 1000; the paper does not say how many it took).",
         "Starts are jittered (y +-0.3 m, heading +-0.15 rad) from the seed; quick runs are "
         "short (car 4 s, rover 6 s) and 3 per vehicle and mode.",
         "The optic-flow balance baseline (Farneback flow on the 256 x 256 camera downsampled to "
