@@ -171,8 +171,9 @@ class MLP:
     def forward_scaled(self, Xs: np.ndarray, params: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(outputs (S, n_out), hidden activations (S, n_hidden)) in the scaled space."""
         w1, b1, w2, b2 = self.unpack(params)
-        a = np.tanh(Xs @ w1.T + b1)
-        return a @ w2.T + b2, a
+        # contiguous transposes: NumPy's matmul is ~20x slower on a strided (4, 2) operand
+        a = np.tanh(Xs @ np.ascontiguousarray(w1.T) + b1)
+        return a @ np.ascontiguousarray(w2.T) + b2, a
 
     def forward(self, X: np.ndarray) -> np.ndarray:
         """Outputs in target units for inputs ``X`` of shape (S, n_in) (or (n_in,)) in input units."""
@@ -194,7 +195,7 @@ class MLP:
         _, a = self.forward_scaled(self.scale_inputs(X))
         g = 1.0 - a * a  # (S, n)
         # dy_s/dx_s = W2 diag(g) W1; units: dy = dy_s / go, dx_s = gi dx
-        js = np.einsum("on,sn,nk->sok", w2, g, w1)
+        js = np.stack([(g * w2[o]) @ w1 for o in range(self.n_out)], axis=1)
         return js * gi[None, None, :] / go[None, :, None]
 
     # ---------------------------------------------------------------- I/O

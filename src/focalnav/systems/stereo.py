@@ -81,6 +81,8 @@ class StereoConfig:
     outlier_px: float = param(3.0, "matches off the first fit by more than this are dropped, then refit (px; 0: off)", ge=0)
     loo_max: int = param(40, "leave-one-out up to this many points, 10-fold beyond", ge=2)
     threshold: float = param(0.95, "NProd threshold T: R < T means an obstacle (paper: 0.95)", gt=0, le=1)
+    remap_backend: str = param("opencv", "per-frame remap: opencv (cv2.remap of the LUT) or numpy (exact bilinear)",
+                               choices=("opencv", "numpy"))
     front_action: str = param("stop", "decision for an obstacle in front: stop or turn (to the clearer side)",
                               choices=("stop", "turn"))
     keep_learning: bool = param(False, "refine the network on frames judged obstacle-free")
@@ -522,6 +524,8 @@ class RemapTable:
     index : ndarray (h, w, 4), int64, flat left-image indices of the 4 bilinear neighbours
     weight : ndarray (h, w, 4), float32, their weights (0 where not valid)
     image_shape : (H, W)
+    cv_maps : (map1, map2), the same table in OpenCV's fixed-point form (``cv2.convertMaps``,
+        CV_16SC2: positions quantised to 1/32 px) for the fast ``cv2.remap`` path
     """
 
     roi: Roi
@@ -530,6 +534,7 @@ class RemapTable:
     index: np.ndarray
     weight: np.ndarray
     image_shape: tuple[int, int]
+    cv_maps: tuple[np.ndarray, np.ndarray]
 
 
 def invert_mapping(mapping: Any, targets: np.ndarray, *, iterations: int = 12,
@@ -544,6 +549,8 @@ def invert_mapping(mapping: Any, targets: np.ndarray, *, iterations: int = 12,
     p = q - (net(q) - q).mean(axis=0)
     for _ in range(iterations):
         r = net(p) - q
+        if np.abs(r).max() < 1e-6:
+            break
         J = net.jacobian(p)
         det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
         det = np.where(np.abs(det) < 1e-12, 1e-12, det)
@@ -567,10 +574,15 @@ def table_from_source(source: np.ndarray, valid: np.ndarray, roi: Roi, image_sha
     index = np.stack([v0 * W + u0, v0 * W + u0 + 1, (v0 + 1) * W + u0, (v0 + 1) * W + u0 + 1], axis=-1)
     weight = np.stack([(1 - fu) * (1 - fv), fu * (1 - fv), (1 - fu) * fv, fu * fv], axis=-1)
     weight = np.where(inside[..., None], weight, 0.0).astype(np.float32)
+    import cv2
+
     src = np.asarray(source, np.float32).copy()
-    for a in (src, inside, index, weight):
+    sx = np.where(inside, src[..., 0], -10.0).astype(np.float32)
+    sy = np.where(inside, src[..., 1], -10.0).astype(np.float32)
+    maps = cv2.convertMaps(sx, sy, cv2.CV_16SC2)
+    for a in (src, inside, index, weight, *maps):
         a.setflags(write=False)
-    return RemapTable(roi, src, inside, index, weight, (H, W))
+    return RemapTable(roi, src, inside, index, weight, (H, W), maps)
 
 
 def build_remap_table(mapping: Any, roi: Roi, image_shape: tuple[int, int]) -> RemapTable:
@@ -584,12 +596,21 @@ def build_remap_table(mapping: Any, roi: Roi, image_shape: tuple[int, int]) -> R
     return table_from_source(p.reshape(h, w, 2), ok.reshape(h, w), roi, tuple(image_shape))  # type: ignore[arg-type]
 
 
-def remap(image: Any, table: RemapTable) -> np.ndarray:
+def remap(image: Any, table: RemapTable, *, backend: str = "numpy") -> np.ndarray:
     """The left image resampled through ``table``: (h, w) float32 over the table's ROI, 0 where
-    the table is not valid."""
+    the table is not valid. ``backend="numpy"``: the table's bilinear indices and weights
+    (exact); ``"opencv"``: ``cv2.remap`` of its fixed-point maps (1/32 px steps, faster)."""
     img = as_grey(image, "left image")
     if img.shape != table.image_shape:
         raise InputError(f"image is {img.shape}, the remap table was built for {table.image_shape}")
+    if backend == "opencv":
+        import cv2
+
+        out = cv2.remap(img, table.cv_maps[0], table.cv_maps[1], cv2.INTER_LINEAR,
+                        borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+        return np.where(table.valid, out, np.float32(0.0))
+    if backend != "numpy":
+        raise InputError(f"remap backend must be numpy or opencv, got {backend!r}")
     flat = img.ravel()
     return np.einsum("hwk,hwk->hw", flat[table.index], table.weight, dtype=np.float32)
 
@@ -673,7 +694,7 @@ def detect(left: Any, right: Any, table: RemapTable, config: StereoConfig = Ster
     """R per sub-region, obstacles (R < T) and the decision for one pair (module docstring)."""
     left, right = check_pair(left, right)
     start = time.perf_counter()
-    x = remap(left, table)
+    x = remap(left, table, backend=config.remap_backend)
     x0, y0, x1, y1 = table.roi
     y = right[y0:y1, x0:x1]
     r = _region_scores(x, y, table.valid, table.roi)
@@ -688,8 +709,9 @@ def detect(left: Any, right: Any, table: RemapTable, config: StereoConfig = Ster
 class StereoDetector:
     """Stateful detector: ``reset(seed=...)`` then ``step(left, right) -> StereoDetection``.
 
-    With ``config.keep_learning`` the matches of every frame judged obstacle-free are pooled
-    (at most ``learn_pool``, oldest dropped) and every ``learn_every`` such frames the network
+    With ``config.keep_learning`` the matches of every frame judged obstacle-free that lie
+    within ``outlier_px`` of the current mapping are pooled (at most ``learn_pool``, oldest
+    dropped) and every ``learn_every`` such frames the network
     is refined for ``learn_epochs`` from its current weights and the table rebuilt."""
 
     mapping: StereoMapping
@@ -718,9 +740,13 @@ class StereoDetector:
         det = detect(left, right, self.table, self.config, images=images)
         if self.config.keep_learning and not det.obstacle.any():
             m = match_corners(left, right, self.roi, self.config)
+            # only matches that follow the current mapping: an obstacle the frame missed must
+            # not teach the network to map it as road
+            ok = np.linalg.norm(self._net(m.left) - m.right, axis=1) <= max(self.config.outlier_px, 1.0) \
+                if len(m) else np.zeros(0, bool)
             cap = self.config.learn_pool
-            self._pool_l = np.concatenate([self._pool_l, m.left])[-cap:]
-            self._pool_r = np.concatenate([self._pool_r, m.right])[-cap:]
+            self._pool_l = np.concatenate([self._pool_l, m.left[ok]])[-cap:]
+            self._pool_r = np.concatenate([self._pool_r, m.right[ok]])[-cap:]
             self._clear += 1
             if self._clear % self.config.learn_every == 0 and len(self._pool_l) >= self.config.min_matches:
                 res = train_mlp(self._net, self._pool_l, self._pool_r, method=self.config.method,
@@ -789,3 +815,13 @@ def paper_table1() -> tuple[np.ndarray, np.ndarray]:
 
     text = files("focalnav").joinpath("data/stereo/table1.csv").read_text(encoding="utf-8")
     return parse_points_csv(text, source="Table 1 data")
+
+
+def calibrate_threshold(scores: Any, *, margin: float = 0.005) -> float:
+    """A threshold T from the scores (any shape) of obstacle-free frames: their minimum less
+    ``margin`` (so every obstacle-free frame it was set on passes), clipped to (0, 1]."""
+    s = np.asarray(scores, dtype=np.float64).ravel()
+    s = s[np.isfinite(s)]
+    if s.size == 0:
+        raise InputError("need the scores of at least one obstacle-free frame to set the threshold")
+    return float(np.clip(s.min() - margin, 1e-6, 1.0))

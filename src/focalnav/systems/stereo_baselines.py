@@ -165,8 +165,8 @@ def fit_road_line(vdisp: np.ndarray, rows: np.ndarray, inlier_px: float = 1.5,
     if len(v) < 2:
         raise InputError("v-disparity: too few rows with disparities to fit the road line")
     i, j = np.triu_indices(len(v), 1)
-    if len(i) > 20000:  # keep it bounded: every k-th pair
-        step = len(i) // 20000 + 1
+    if len(i) > 3000:  # keep it bounded: every k-th pair
+        step = len(i) // 3000 + 1
         i, j = i[::step], j[::step]
     dv = v[j] - v[i]
     a = np.where(dv != 0, (d[j] - d[i]) / np.where(dv != 0, dv, 1), 0.0)
@@ -222,8 +222,7 @@ class VDisparityDetector:
         valid_band = np.isfinite(band)
         rows_idx = np.nonzero(valid_band)[0]
         bins = np.clip(band[valid_band].astype(int), 0, n - 1)
-        vdisp = np.zeros((y1 - y0, n), np.int64)
-        np.add.at(vdisp, (rows_idx, bins), 1)
+        vdisp = np.bincount(rows_idx * n + bins, minlength=(y1 - y0) * n).reshape(y1 - y0, n)
         a, b = fit_road_line(vdisp, np.arange(y0, y1), self.config.inlier_px)
         road = a * np.arange(y0, y1, dtype=np.float32)[:, None] + b
         sub = band[:, x0:x1]

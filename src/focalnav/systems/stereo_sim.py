@@ -145,3 +145,69 @@ def cached_sequence(times: tuple[float, ...], seed: int, noise_sigma: float = 2.
                     width: int | None = None, height: int | None = None) -> StereoSequence:
     """:func:`road_sequence` cached per process (experiments share a sequence across trials)."""
     return road_sequence(np.array(times), seed=seed, noise_sigma=noise_sigma, width=width, height=height)
+
+
+@dataclass(frozen=True)
+class RegionScores:
+    """Detection quality of one sub-region over a sequence.
+
+    Attributes
+    ----------
+    precision, recall, f1 : float (NaN where undefined: no detection / no positive)
+    tp, fp, fn, tn : int, counted on scored frames
+    excluded : int, frames with 0 < obstacle fraction < ``min_fraction`` (not scored)
+    shadow_frames : int, scored obstacle-free frames with at least ``shadow_min`` shadow
+    shadow_fp : int, of those, frames flagged as obstacle
+    """
+
+    precision: float
+    recall: float
+    f1: float
+    tp: int
+    fp: int
+    fn: int
+    tn: int
+    excluded: int
+    shadow_frames: int
+    shadow_fp: int
+
+
+def score_regions(flagged: np.ndarray, obstacle_fraction: np.ndarray, shadow_fraction: np.ndarray, *,
+                  min_fraction: float = 0.10, shadow_min: float = 0.05) -> tuple[RegionScores, ...]:
+    """Per sub-region scores of detections ``flagged`` (F, 3) bool against the truth.
+
+    A frame is positive for a sub-region when an obstacle covers at least ``min_fraction`` of
+    it, negative when none is in it at all, and not scored in between (an obstacle just
+    entering or leaving)."""
+    flagged = np.asarray(flagged, bool)
+    out = []
+    for k in range(flagged.shape[1]):
+        f, o, s = flagged[:, k], obstacle_fraction[:, k], shadow_fraction[:, k]
+        pos, neg = o >= min_fraction, o == 0
+        tp, fp = int((f & pos).sum()), int((f & neg).sum())
+        fn, tn = int((~f & pos).sum()), int((~f & neg).sum())
+        prec = tp / (tp + fp) if tp + fp else float("nan")
+        rec = tp / (tp + fn) if tp + fn else float("nan")
+        f1 = 2 * tp / (2 * tp + fp + fn) if tp + fp + fn else float("nan")
+        shadowed = neg & (s >= shadow_min)
+        out.append(RegionScores(prec, rec, f1, tp, fp, fn, tn, int((~pos & ~neg).sum()),
+                                int(shadowed.sum()), int((f & shadowed).sum())))
+    return tuple(out)
+
+
+@dataclass(frozen=True, eq=False)
+class SequenceRun:
+    """A detector over a sequence: ``r`` (F, 3) scores, ``flagged`` (F, 3) bool, ``decisions``
+    (F,) str, ``times_s`` (F,) wall time per frame (s)."""
+
+    r: np.ndarray
+    flagged: np.ndarray
+    decisions: tuple[str, ...]
+    times_s: np.ndarray
+
+
+def run_on_sequence(detector, left: np.ndarray, right: np.ndarray) -> SequenceRun:
+    """``detector.step(left[k], right[k])`` for every frame (any detector with ``step``)."""
+    dets = [detector.step(a, b) for a, b in zip(left, right, strict=True)]
+    return SequenceRun(np.array([d.r for d in dets]), np.array([d.obstacle for d in dets]),
+                       tuple(d.decision for d in dets), np.array([d.time_s for d in dets]))
