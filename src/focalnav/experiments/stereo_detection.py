@@ -1,0 +1,235 @@
+"""``stereo-detection-v1``: obstacle detection on the simulated stereo road (paper Fig. 10 analogue).
+
+The sequence: 80 stereo pairs of ``stereo-road-v1`` (320 x 240, t = 0, 0.2, ..., 15.8 s: the
+car at 5 m/s, three boxes crossing into the left-front, front and right-front sub-regions,
+roadside blocks casting shadows across the road), with sensor noise (2 grey levels). The ROI is
+the road about 3 to 14 m ahead (:func:`~focalnav.systems.stereo_sim.default_roi`), split into
+column thirds.
+
+Methods (one trial each per seed):
+
+- ``nn``: the paper's system: the 2-4-2 net trained on SSD-matched corners of three
+  obstacle-free pairs driven later on the same road (t = 16.4, 17.4, 18.4 s), the remap LUT,
+  NProd per sub-region, T = 0.95.
+- ``nn-auto``: the same with T set from ten obstacle-free pairs (t = 16.0 ... 19.6 s): their
+  lowest R less 0.005 (:func:`~focalnav.systems.stereo.calibrate_threshold`).
+- ``nn-learn``: ``nn`` that keeps learning on frames it judges obstacle-free.
+- ``ipm`` / ``ipm-auto``: stereo IPM with the true calibration, NProd of the two bird's-eye
+  images per sub-region, T = 0.95 / T from the same obstacle-free pairs.
+- ``vdisp-sgbm`` / ``vdisp-bm``: v-disparity with OpenCV StereoSGBM (3-way) / StereoBM.
+
+Truth (right view): a sub-region holds an obstacle in a frame when obstacle pixels cover at
+least 10 % of it, is clear when none are in it, and is not scored in between. Metrics per
+sub-region: precision, recall, F1, detections in shadow-only frames (shadow on >= 5 % of a
+clear sub-region), frames flagged; per method: the decision agreement with the truth's
+decision, time per frame. A ``timing`` trial times every method per frame at 640 x 480.
+"""
+
+from __future__ import annotations
+
+import functools
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from focalnav.experiments.figures import new_figure, save_png
+from focalnav.experiments.registry import Experiment, Metric, Trial, register
+from focalnav.systems.stereo import (
+    SUBREGIONS,
+    StereoConfig,
+    StereoDetector,
+    build_remap_table,
+    calibrate_threshold,
+    decide,
+    fit_from_pairs,
+)
+from focalnav.systems.stereo_baselines import (
+    IpmConfig,
+    IpmDetector,
+    VDisparityConfig,
+    VDisparityDetector,
+)
+from focalnav.systems.stereo_sim import cached_sequence, run_on_sequence, score_regions
+
+METHODS = ("nn", "nn-auto", "nn-learn", "ipm", "ipm-auto", "vdisp-sgbm", "vdisp-bm")
+FRAME_TIMES = tuple(round(0.2 * k, 6) for k in range(80))
+TRAIN_TIMES = (16.4, 17.4, 18.4)
+CALIB_TIMES = tuple(round(16.0 + 0.4 * k, 6) for k in range(10))
+MIN_FRACTION = 0.10
+#: Paper Fig. 10 (its own 80-frame Auckland sequence): frames with R < T per sub-region.
+PAPER_FRAMES = {"left-front": 26, "front": 6, "right-front": 6}
+PROFILES = {"quick": {"seeds": (0,)}, "full": {"seeds": (0, 1, 2, 3, 4)}}
+
+
+def _trials(profile: str) -> Sequence[Trial]:
+    prof = PROFILES["quick" if profile == "quick" else "full"]
+    out = [Trial(f"{m}/seed{s}", {"method": m}, seed=s) for s in prof["seeds"] for m in METHODS]
+    out.append(Trial("timing/640x480", {"method": "timing", "width": 640, "height": 480,
+                                        "frames": 5 if profile == "quick" else 20}, seed=0))
+    return out
+
+
+@functools.lru_cache(maxsize=8)
+def _mapping(seed: int, width: int | None = None, height: int | None = None):
+    train = cached_sequence(TRAIN_TIMES, seed, 2.0, width, height)
+    if (train.obstacle_fraction > 0).any():  # pragma: no cover - a scenario change would show here
+        raise RuntimeError("the training pairs are not obstacle-free")
+    return fit_from_pairs(list(zip(train.left, train.right, strict=True)), train.roi, StereoConfig(), rng=seed)
+
+
+def _detector(method: str, seed: int, seq):
+    shape = seq.left.shape[1:]
+    if method.startswith("vdisp"):
+        return VDisparityDetector(seq.roi, shape, VDisparityConfig(matcher=method.split("-")[1]))
+    def calib():
+        return cached_sequence(CALIB_TIMES, seed, 2.0, shape[1], shape[0])
+
+    if method.startswith("ipm"):
+        det = IpmDetector(seq.calibration, seq.roi, shape)
+        if method == "ipm-auto":
+            t = calibrate_threshold(run_on_sequence(det, calib().left, calib().right).r)
+            det = IpmDetector(seq.calibration, seq.roi, shape, IpmConfig(threshold=t))
+        return det
+    mapping, _ = _mapping(seed, shape[1], shape[0])
+    config = StereoConfig(keep_learning=method == "nn-learn")
+    if method == "nn-auto":
+        probe = StereoDetector(mapping, seq.roi, shape, StereoConfig())
+        config = StereoConfig(threshold=calibrate_threshold(run_on_sequence(probe, calib().left, calib().right).r))
+    return StereoDetector(mapping, seq.roi, shape, config)
+
+
+@functools.lru_cache(maxsize=64)
+def _run(method: str, seed: int):
+    seq = cached_sequence(FRAME_TIMES, seed, 2.0, 320, 240)
+    det = _detector(method, seed, seq)
+    return seq, det, run_on_sequence(det, seq.left, seq.right)
+
+
+def _truth_decisions(obstacle_fraction: np.ndarray) -> list[str | None]:
+    out: list[str | None] = []
+    for f in obstacle_fraction:
+        if ((f > 0) & (f < MIN_FRACTION)).any():
+            out.append(None)
+        else:
+            out.append(decide(f >= MIN_FRACTION))
+    return out
+
+
+def _timing(trial: Trial) -> list[Metric]:
+    w, h, n = int(trial.params["width"]), int(trial.params["height"]), int(trial.params["frames"])
+    times = tuple(round(0.2 * k, 6) for k in range(30, 30 + n))
+    seq = cached_sequence(times, trial.seed, 2.0, w, h)
+    refs = {"nn": "REFERENCE.md: remap ~0.7 ms; per-pixel net ~93 ms", "ipm": "two warpPerspective",
+            "vdisp-sgbm": "REFERENCE.md: SGBM 3-way ~30 ms at 640 x 480", "vdisp-bm": "REFERENCE.md: StereoBM ~10 ms"}
+    out = []
+    for method in ("nn", "ipm", "vdisp-sgbm", "vdisp-bm"):
+        det = _detector(method, trial.seed, seq)
+        det.step(seq.left[0], seq.right[0])  # warm-up
+        run = run_on_sequence(det, seq.left, seq.right)
+        out.append(Metric(f"{method}/time", float(np.median(run.times_s)) * 1e3, "ms",
+                          note=f"median per frame, {w} x {h}, one core; {refs[method]}"))
+    mapping, _ = _mapping(trial.seed, w, h)
+    start = time.perf_counter()
+    build_remap_table(mapping, seq.roi, (h, w))
+    out.append(Metric("nn/lut_build", (time.perf_counter() - start) * 1e3, "ms",
+                      note="network inverted once per ROI pixel (done once, not per frame)"))
+    return out
+
+
+def _run_trial(trial: Trial) -> list[Metric]:
+    method = str(trial.params["method"])
+    if method == "timing":
+        return _timing(trial)
+    seq, det, run = _run(method, trial.seed)
+    scores = score_regions(run.flagged, seq.obstacle_fraction, seq.shadow_fraction, min_fraction=MIN_FRACTION)
+    out = []
+    for name, s in zip(SUBREGIONS, scores, strict=True):
+        out += [Metric(f"{name}/precision", s.precision, "", note=f"tp {s.tp}, fp {s.fp}"),
+                Metric(f"{name}/recall", s.recall, "", note=f"fn {s.fn}; {s.excluded} partial frames not scored"),
+                Metric(f"{name}/f1", s.f1, "", note="issue target >= 0.9 for the NN method"),
+                Metric(f"{name}/shadow_fp", float(s.shadow_fp), "frames",
+                       note=f"flagged of {s.shadow_frames} shadow-only frames"),
+                Metric(f"{name}/frames_flagged", float(run.flagged[:, SUBREGIONS.index(name)].sum()), "frames",
+                       note=f"of 80; paper Fig. 10, its own sequence: {PAPER_FRAMES[name]}")]
+    truth = _truth_decisions(seq.obstacle_fraction)
+    scored = [(d, t) for d, t in zip(run.decisions, truth, strict=True) if t is not None]
+    out.append(Metric("decision_agreement", float(np.mean([d == t for d, t in scored])), "",
+                      note=f"decision = truth's decision, {len(scored)} fully scored frames"))
+    out.append(Metric("time", float(np.median(run.times_s)) * 1e3, "ms", note="median per frame, 320 x 240"))
+    thr = getattr(det.config, "threshold", None)
+    if thr is not None:
+        out.append(Metric("threshold", float(thr), "", paper=0.95, note="T"))
+    if method.startswith("nn"):
+        mapping, matches = _mapping(trial.seed, 320, 240)
+        out += [Metric("fit_rms", mapping.rms_px, "px", note=f"{len(matches)} SSD matches, 3 obstacle-free pairs"),
+                Metric("fit_loo", mapping.loo_px, "px", note="10-fold cross-validation")]
+        if method == "nn-learn":
+            out.append(Metric("updates", float(det.updates), "", note="network refinements during the run"))
+    return out
+
+
+def _figures(rows, out_dir: Path) -> list[Path]:
+    seeds = sorted({r.seed for r in rows if r.metric == "decision_agreement"})
+    if not seeds:
+        return []
+    seed = seeds[0]
+    panels = [("nn", "NN remap, NProd (T = 0.95)"), ("ipm", "IPM, true calibration, NProd"),
+              ("vdisp-sgbm", "v-disparity (SGBM): 1 - obstacle fraction")]
+    fig = new_figure(8.0, 8.0)
+    colors = ("tab:blue", "tab:green", "tab:red")
+    for i, (method, title) in enumerate(panels):
+        ax = fig.add_subplot(len(panels), 1, i + 1)
+        seq, det, run = _run(method, seed)
+        frames = np.arange(1, len(run.r) + 1)
+        for k, (name, c) in enumerate(zip(SUBREGIONS, colors, strict=True)):
+            ax.plot(frames, run.r[:, k], color=c, lw=1.2, label=name)
+            pos = seq.obstacle_fraction[:, k] >= MIN_FRACTION
+            ax.fill_between(frames, 0, 1, where=pos, color=c, alpha=0.12, step="mid", transform=ax.get_xaxis_transform())
+        thr = getattr(det.config, "threshold", None)
+        if thr is not None:
+            ax.axhline(thr, color="k", ls="--", lw=0.8, label=f"T = {thr:.3f}")
+        else:
+            ax.axhline(1 - det.config.min_fraction, color="k", ls="--", lw=0.8, label="flag line")
+        ax.set_xlim(1, len(frames))
+        lo = np.nanmin(run.r)
+        ax.set_ylim(max(0.0, min(lo, 0.9) - 0.02), 1.005)
+        ax.set_ylabel("R")
+        ax.set_title(f"{title}; shaded: obstacle covers >= 10 % (truth), seed {seed}", fontsize=8)
+        ax.legend(fontsize=6, loc="lower left", ncol=4)
+    ax.set_xlabel("frame")
+    return [save_png(fig, out_dir / "stereo-detection-fig10.png")]
+
+
+EXPERIMENT = register(Experiment(
+    id="stereo-detection-v1",
+    title="Stereo: NN remap + NProd obstacle detection vs IPM and v-disparity (paper Fig. 10 analogue)",
+    summary=("80 simulated stereo pairs of a flat road with boxes crossing the left-front, front "
+             "and right-front sub-regions and block shadows across the road. The paper's method "
+             "(2-4-2 net learned on obstacle-free frames, remap LUT, NProd per sub-region, "
+             "T = 0.95) against stereo IPM with the true calibration and v-disparity "
+             "(OpenCV SGBM/BM): R per sub-region over frames (Fig. 10), precision/recall/F1 per "
+             "sub-region, shadow-only false alarms, decisions, time per frame. The paper reports "
+             "Fig. 10 on its own Auckland sequence (obstacles left-front in frames 34-54 and "
+             "70-74, front 35-40, right-front 32-37) and no accuracy figures."),
+    paper="nn-stereo-obstacle-detection",
+    trials=_trials,
+    run_trial=_run_trial,
+    figures=_figures,
+    departures=(
+        "A simulated road (stereo-road-v1, 320 x 240, rectified rig) stands in for the "
+        "Auckland stereo sequences; the frame counts of Fig. 10 are for another sequence.",
+        "The ROI (road ~3-14 m ahead) and the truth rule (obstacle on >= 10 % of a sub-region; "
+        "0-10 % not scored) are ours; the paper gives neither.",
+        "The remapped left image is sampled on the right image's grid: the network is "
+        "inverted by Newton's method once per ROI pixel into the LUT (the paper does not say "
+        "how it resamples).",
+        "Mismatched corners are dropped (neighbour-consistency, then 3 px off a first fit) "
+        "before the final fit; the paper mentions no outlier handling.",
+        "nn-auto / ipm-auto set T from 10 obstacle-free frames of the same road; the paper "
+        "quotes T = 0.95 as an example value.",
+        "Frames are taken along the scripted route kinematically (a straight road), not from "
+        "the car model.",
+    ),
+))

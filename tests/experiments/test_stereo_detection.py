@@ -1,0 +1,36 @@
+"""stereo-detection-v1: trial lists, the NN and v-disparity trials on the quick sequence, the figure."""
+
+from __future__ import annotations
+
+from focalnav.experiments import stereo_detection as sd
+from focalnav.experiments.store import ResultRow
+
+
+def test_trial_lists() -> None:
+    quick, full = sd._trials("quick"), sd._trials("full")
+    assert len(quick) == len(sd.METHODS) + 1 and quick[-1].params["method"] == "timing"
+    assert len(full) == 5 * len(sd.METHODS) + 1 and len({t.key for t in full}) == len(full)
+    assert len(sd.FRAME_TIMES) == 80
+
+
+def test_nn_and_vdisparity_trials_and_figure(tmp_path) -> None:
+    rows = []
+    for key in ("nn/seed0", "vdisp-sgbm/seed0", "ipm/seed0"):
+        trial = next(t for t in sd._trials("quick") if t.key == key)
+        metrics = {m.name: m for m in sd._run_trial(trial)}
+        rows += [ResultRow(experiment_id=sd.EXPERIMENT.id, trial_key=trial.key, metric=m.name, value=m.value,
+                           unit=m.unit, paper=m.paper, note=m.note, seed=0, params=dict(trial.params),
+                           elapsed_s=0.0, timestamp="") for m in metrics.values()]
+        for region in sd.SUBREGIONS:
+            assert f"{region}/f1" in metrics
+            assert metrics[f"{region}/shadow_fp"].value == 0  # shadows are not obstacles
+        assert 0.5 < metrics["decision_agreement"].value <= 1.0
+        if key.startswith("nn"):
+            assert metrics["threshold"].value == 0.95 and metrics["threshold"].paper == 0.95
+            assert metrics["fit_rms"].value < 1.0 and metrics["fit_loo"].value < 1.0
+            # precise at the paper's T: nothing flagged on clear road
+            assert all(metrics[f"{r}/precision"].value == 1.0 for r in sd.SUBREGIONS)
+        if key.startswith("vdisp"):
+            assert metrics["front/f1"].value >= 0.9
+    figs = sd._figures(rows, tmp_path)
+    assert [p.name for p in figs] == ["stereo-detection-fig10.png"] and figs[0].stat().st_size > 5000
