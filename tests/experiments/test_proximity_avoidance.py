@@ -25,8 +25,9 @@ def test_oracle_trial_and_figure(tmp_path) -> None:
     trial = next(t for t in pa._trials("quick") if t.key == "rover/oracle/00")
     trial = type(trial)(key=trial.key, seed=0, params={**trial.params, "duration_s": 1.0})
     metrics = {m.name: m for m in pa._run_trial(trial)}
-    assert set(metrics) == {"collided", "min_speed", "max_speed", "mean_speed", "passed"}
-    assert metrics["collided"].value in (0.0, 1.0) and metrics["collided"].paper is None
+    assert set(metrics) == {"oracle_collided", "min_speed", "max_speed", "mean_speed", "passed"}
+    assert metrics["oracle_collided"].value in (0.0, 1.0) and metrics["oracle_collided"].paper == 0.0
+    assert metrics["mean_speed"].paper is None and "rover" in metrics["oracle_collided"].note
     rows = [ResultRow(experiment_id=pa.EXPERIMENT.id, trial_key=trial.key, metric=m.name, value=m.value,
                       unit=m.unit, paper=m.paper, note=m.note, seed=0, params=dict(trial.params),
                       elapsed_s=0.0, timestamp="") for m in metrics.values()]
@@ -40,7 +41,8 @@ def test_optic_flow_and_free_roam_trials(tmp_path) -> None:
     flow = quick["car/optic-flow/00"]
     flow = type(flow)(key=flow.key, seed=0, params={**flow.params, "duration_s": 1.0})
     metrics = {m.name: m for m in pa._run_trial(flow)}
-    assert metrics["collided"].note == "optic-flow balance baseline" and metrics["collided"].paper is None
+    assert "optic-flow balance" in metrics["flow_collided"].note
+    assert metrics["flow_collided"].paper == 2 / 30 and metrics["max_speed"].paper is None
     roam = quick["free-roam/rover/00"]
     roam = type(roam)(key=roam.key, seed=0, params={**roam.params, "mode": "oracle", "duration_s": 1.0})
     rm = {m.name: m for m in pa._run_trial(roam)}

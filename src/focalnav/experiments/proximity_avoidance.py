@@ -118,25 +118,37 @@ def _free_roam_metrics(a: AvoidanceTrial) -> list[Metric]:
     ]
 
 
+#: Metric-name prefix of each mode: the baselines' collision metrics get names of their own so
+#: that the report's paper-vs-ours table shows them beside the networks' row.
+MODE_PREFIX = {"networks": "", "oracle": "oracle_", "optic-flow": "flow_"}
+COLLIDED_METRICS = tuple(f"{p}collided" for p in MODE_PREFIX.values())
+
+
 def _run_trial(trial: Trial) -> list[Metric]:
     a = _run(*_key(trial.params, trial.seed))
     if a.scenario == FREE_ROAM:
         return _free_roam_metrics(a)
-    paper = PAPER[a.vehicle] if a.mode == "networks" else {}
-    src = "paper Fig. 9 (networks in the loop)"
+    paper = PAPER[a.vehicle]
+    rate = "2/30" if a.vehicle == "car" else "0/30"
+    if a.mode == "networks":
+        what = f"{a.vehicle}, networks in the loop: 1 = collision; paper {rate} (Fig. 9) as a rate"
+        speed_note, speed_paper = f"{a.vehicle}, networks; paper Fig. 9", paper
+    else:
+        base = "true IR sensors (the container is IR-dark)" if a.mode == "oracle" else "optic-flow balance"
+        what = f"{a.vehicle}, baseline: {base}; the paper value is the networks' {rate}"
+        speed_note, speed_paper = f"{a.vehicle}, {a.mode} baseline", {}
+    prefix = MODE_PREFIX[a.mode]
     return [
-        Metric("collided", float(a.collided), "", paper=paper.get("collided"),
-               note=f"1 = collision; paper {'2/30' if a.vehicle == 'car' else '0/30'} as a rate" if paper else
-               ("IR oracle: the container is IR-dark" if a.mode == "oracle" else "optic-flow balance baseline")),
-        Metric("min_speed", a.min_speed, "m/s", paper=paper.get("min_speed"), note=src if paper else ""),
-        Metric("max_speed", a.max_speed, "m/s", paper=paper.get("max_speed"), note=src if paper else ""),
-        Metric("mean_speed", a.mean_speed, "m/s", paper=paper.get("mean_speed"), note=src if paper else ""),
+        Metric(f"{prefix}collided", float(a.collided), "", paper=paper["collided"], note=what),
+        Metric("min_speed", a.min_speed, "m/s", paper=speed_paper.get("min_speed"), note=speed_note),
+        Metric("max_speed", a.max_speed, "m/s", paper=speed_paper.get("max_speed"), note=speed_note),
+        Metric("mean_speed", a.mean_speed, "m/s", paper=speed_paper.get("mean_speed"), note=speed_note),
         Metric("passed", float(a.passed), "", note="reached x >= 1 m"),
     ]
 
 
 def _figures(rows, out_dir: Path) -> list[Path]:
-    trials = {(r.trial_key, r.seed): r.params for r in rows if r.metric == "collided"}
+    trials = {(r.trial_key, r.seed): r.params for r in rows if r.metric in COLLIDED_METRICS}
     if not trials:
         return []
     fig = new_figure(8.0, 3.6)
