@@ -67,16 +67,17 @@ def _trials(profile: str) -> Sequence[Trial]:
     prof = PROFILES["quick" if profile == "quick" else "full"]
     out = [Trial(f"{m}/seed{s}", {"method": m}, seed=s) for s in prof["seeds"] for m in METHODS]
     out.append(Trial("timing/640x480", {"method": "timing", "width": 640, "height": 480,
-                                        "frames": 5 if profile == "quick" else 20}, seed=0))
+                                        "frames": 3 if profile == "quick" else 20}, seed=0))
     return out
 
 
 @functools.lru_cache(maxsize=8)
-def _mapping(seed: int, width: int | None = None, height: int | None = None):
+def _mapping(seed: int, width: int | None = None, height: int | None = None, cv: bool = True):
     train = cached_sequence(TRAIN_TIMES, seed, 2.0, width, height)
     if (train.obstacle_fraction > 0).any():  # pragma: no cover - a scenario change would show here
         raise RuntimeError("the training pairs are not obstacle-free")
-    return fit_from_pairs(list(zip(train.left, train.right, strict=True)), train.roi, StereoConfig(), rng=seed)
+    return fit_from_pairs(list(zip(train.left, train.right, strict=True)), train.roi, StereoConfig(), rng=seed,
+                          cross_validation=cv)
 
 
 def _detector(method: str, seed: int, seq):
@@ -92,7 +93,7 @@ def _detector(method: str, seed: int, seq):
             t = calibrate_threshold(run_on_sequence(det, calib().left, calib().right).r)
             det = IpmDetector(seq.calibration, seq.roi, shape, IpmConfig(threshold=t))
         return det
-    mapping, _ = _mapping(seed, shape[1], shape[0])
+    mapping, _ = _mapping(seed, shape[1], shape[0], tuple(shape) == (240, 320))
     config = StereoConfig(keep_learning=method == "nn-learn")
     if method == "nn-auto":
         probe = StereoDetector(mapping, seq.roi, shape, StereoConfig())
@@ -130,7 +131,7 @@ def _timing(trial: Trial) -> list[Metric]:
         run = run_on_sequence(det, seq.left, seq.right)
         out.append(Metric(f"{method}/time", float(np.median(run.times_s)) * 1e3, "ms",
                           note=f"median per frame, {w} x {h}, one core; {refs[method]}"))
-    mapping, _ = _mapping(trial.seed, w, h)
+    mapping, _ = _mapping(trial.seed, w, h, False)
     start = time.perf_counter()
     build_remap_table(mapping, seq.roi, (h, w))
     out.append(Metric("nn/lut_build", (time.perf_counter() - start) * 1e3, "ms",

@@ -10,7 +10,7 @@ and epochs to reach an RMS of 2 px. Two classical fits are the reference: an aff
 parameters) and a homography (8, normalised DLT). The paper gives no error figures; it says
 the trainers differ little in quality and much in time, and picks back-propagation.
 
-Profiles: ``quick`` one seed, bp/rprop 5000 epochs, lm 100; ``full`` 5 seeds, bp/rprop 20000
+Profiles: ``quick`` one seed, bp/rprop 3000 epochs, lm 100; ``full`` 5 seeds, bp/rprop 20000
 epochs, lm 300. Each net fit keeps the best of 3 initialisations.
 """
 
@@ -34,7 +34,7 @@ from focalnav.systems.stereo import (
     paper_table1,
 )
 
-PROFILES = {"quick": {"seeds": 1, "epochs": {"bp": 5000, "rprop": 5000, "lm": 100}},
+PROFILES = {"quick": {"seeds": 1, "epochs": {"bp": 3000, "rprop": 3000, "lm": 100}},
             "full": {"seeds": 5, "epochs": {"bp": 20000, "rprop": 20000, "lm": 300}}}
 GOAL_PX = 2.0
 

@@ -88,6 +88,7 @@ class StereoConfig:
     keep_learning: bool = param(False, "refine the network on frames judged obstacle-free")
     learn_epochs: int = param(20, "epochs per refinement while keep_learning", ge=1)
     learn_every: int = param(5, "refine every this many obstacle-free frames", ge=1)
+    learn_tol_px: float = param(1.0, "keep_learning pools only matches this close to the current mapping (px)", gt=0)
     learn_pool: int = param(2000, "most training points kept while keep_learning", ge=10)
 
     def __post_init__(self) -> None:
@@ -710,7 +711,7 @@ class StereoDetector:
     """Stateful detector: ``reset(seed=...)`` then ``step(left, right) -> StereoDetection``.
 
     With ``config.keep_learning`` the matches of every frame judged obstacle-free that lie
-    within ``outlier_px`` of the current mapping are pooled (at most ``learn_pool``, oldest
+    within ``learn_tol_px`` of the current mapping are pooled (at most ``learn_pool``, oldest
     dropped) and every ``learn_every`` such frames the network
     is refined for ``learn_epochs`` from its current weights and the table rebuilt."""
 
@@ -742,7 +743,7 @@ class StereoDetector:
             m = match_corners(left, right, self.roi, self.config)
             # only matches that follow the current mapping: an obstacle the frame missed must
             # not teach the network to map it as road
-            ok = np.linalg.norm(self._net(m.left) - m.right, axis=1) <= max(self.config.outlier_px, 1.0) \
+            ok = np.linalg.norm(self._net(m.left) - m.right, axis=1) <= self.config.learn_tol_px \
                 if len(m) else np.zeros(0, bool)
             cap = self.config.learn_pool
             self._pool_l = np.concatenate([self._pool_l, m.left[ok]])[-cap:]

@@ -135,7 +135,7 @@ class VDisparityConfig:
 
     matcher: str = param("sgbm", "OpenCV matcher: sgbm (3-way) or bm", choices=("sgbm", "bm"))
     num_disparities: int = param(64, "disparity search range (multiple of 16)", ge=16, le=512)
-    block_size: int = param(5, "matching block (odd)", ge=3, le=51)
+    block_size: int = param(5, "matching block (odd); BM uses max(9, this + 4)", ge=3, le=51)
     margin_px: float = param(2.0, "disparity above the road line that marks an obstacle (px)", gt=0)
     min_fraction: float = param(0.05, "obstacle pixels (of valid ones) that flag a sub-region", gt=0, le=1)
     inlier_px: float = param(1.5, "RANSAC inlier distance of a row's peak to the road line (px)", gt=0)
@@ -198,7 +198,14 @@ class VDisparityDetector:
                                                   uniquenessRatio=10, speckleWindowSize=100,
                                                   speckleRange=2, mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
         else:
-            self._matcher = cv2.StereoBM.create(numDisparities=n, blockSize=max(5, bs))
+            # BM's usual post-filters (uniqueness 15, speckle window 100 / range 2, texture 10);
+            # without them it returns many spurious large disparities on road texture
+            bm = cv2.StereoBM.create(numDisparities=n, blockSize=max(9, bs + 4))
+            bm.setUniquenessRatio(15)
+            bm.setSpeckleWindowSize(100)
+            bm.setSpeckleRange(2)
+            bm.setTextureThreshold(10)
+            self._matcher = bm
 
     def disparity(self, left: np.ndarray, right: np.ndarray) -> np.ndarray:
         """(H, W) float32 disparity of the right image (px; NaN where none)."""
