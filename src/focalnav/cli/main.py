@@ -28,6 +28,7 @@ EXIT_INTERRUPTED = 130
 #: parsers to the top-level subparsers and sets ``handler=<function(args) -> exit status>``
 #: on each leaf parser with ``set_defaults``. Errors they raise are handled as everywhere else.
 SYSTEM_COMMAND_MODULES: tuple[str, ...] = (
+    "focalnav.cli.export",
 )
 
 
@@ -124,6 +125,10 @@ def _build_parser() -> argparse.ArgumentParser:
     wr.add_argument("--out", type=Path, metavar="DIR",
                     help="output folder (default: runs/world-<SCENARIO>-<UTC timestamp>)")
     wr.add_argument("--seed", type=int, default=0, metavar="N", help="scene seed (default 0)")
+    import importlib
+
+    for module in SYSTEM_COMMAND_MODULES:
+        importlib.import_module(module).add_commands(sub)
     return parser
 
 

@@ -1,0 +1,62 @@
+"""``focalnav export``: episodes and run folders to the formats robotics tools read.
+
+- ``focalnav export EPISODE.npz --mcap out.mcap [--no-frames]``: poses, camera frames, sensor
+  readings and ground truth as MCAP (open it in Foxglove);
+- ``focalnav export EPISODE.npz --tum out.txt | --kitti out.txt | --euroc out.csv``: the true
+  trajectory (several outputs may be given at once);
+- ``focalnav export RUN_DIR --mcap out.mcap``: a run folder's log and stored trials as MCAP.
+
+Each output calls one library function of :mod:`focalnav.export`.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from focalnav.core.errors import InputError
+
+_TRAJ = ("tum", "kitti", "euroc")
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    src: Path = args.source
+    outputs = {fmt: getattr(args, fmt) for fmt in ("mcap", *_TRAJ) if getattr(args, fmt)}
+    if not outputs:
+        raise InputError("nothing to export: give --mcap, --tum, --kitti and/or --euroc")
+    if src.is_dir():
+        if set(outputs) != {"mcap"}:
+            raise InputError(f"{src} is a run folder: only --mcap applies to it")
+        from focalnav.export.mcap_log import write_run_mcap
+
+        print(write_run_mcap(src, outputs["mcap"]))
+        return 0
+    from focalnav.world.episode import load_episode
+
+    episode = load_episode(src)
+    if "mcap" in outputs:
+        from focalnav.export.mcap_log import write_episode_mcap
+
+        print(write_episode_mcap(episode, outputs["mcap"], frames=not args.no_frames))
+    for fmt in _TRAJ:
+        if fmt in outputs:
+            from focalnav.export.trajectories import write_episode_trajectory
+
+            print(write_episode_trajectory(episode, outputs[fmt], fmt))
+    return 0
+
+
+def add_commands(sub: argparse._SubParsersAction) -> None:
+    """Add ``export`` to the top-level subparsers."""
+    ex = sub.add_parser(
+        "export", help="export an episode (.npz) or a run folder to MCAP / TUM / KITTI / EuRoC",
+        description="Export an episode file written by focalnav (NPZ) to MCAP (Foxglove) and"
+                    " trajectory files, or a run folder's log and results to MCAP.")
+    ex.add_argument("source", type=Path, metavar="EPISODE.npz|RUN_DIR")
+    ex.add_argument("--mcap", type=Path, metavar="OUT.mcap",
+                    help='MCAP file (needs pip install "focalnav[mcap]")')
+    ex.add_argument("--tum", type=Path, metavar="OUT.txt", help="TUM trajectory (t x y z qx qy qz qw)")
+    ex.add_argument("--kitti", type=Path, metavar="OUT.txt", help="KITTI poses (3x4 per line)")
+    ex.add_argument("--euroc", type=Path, metavar="OUT.csv", help="EuRoC CSV (t[ns], p, q_wxyz)")
+    ex.add_argument("--no-frames", action="store_true", help="MCAP without the camera frames")
+    ex.set_defaults(handler=_cmd_export)
