@@ -37,6 +37,7 @@ import numpy as np
 from focalnav.experiments.figures import new_figure, save_png
 from focalnav.experiments.registry import Experiment, Metric, Trial, register
 from focalnav.systems.stereo import (
+    DECISIONS,
     SUBREGIONS,
     StereoConfig,
     StereoDetector,
@@ -178,10 +179,11 @@ def _figures(rows, out_dir: Path) -> list[Path]:
     seed = seeds[0]
     panels = [("nn", "NN remap, NProd (T = 0.95)"), ("ipm", "IPM, true calibration, NProd"),
               ("vdisp-sgbm", "v-disparity (SGBM): 1 - obstacle fraction")]
-    fig = new_figure(8.0, 8.0)
+    fig = new_figure(8.0, 9.5)
     colors = ("tab:blue", "tab:green", "tab:red")
+    grid = fig.add_gridspec(len(panels) + 1, 1, height_ratios=[3] * len(panels) + [1.2])
     for i, (method, title) in enumerate(panels):
-        ax = fig.add_subplot(len(panels), 1, i + 1)
+        ax = fig.add_subplot(grid[i])
         seq, det, run = _run(method, seed)
         frames = np.arange(1, len(run.r) + 1)
         for k, (name, c) in enumerate(zip(SUBREGIONS, colors, strict=True)):
@@ -199,6 +201,18 @@ def _figures(rows, out_dir: Path) -> list[Path]:
         ax.set_ylabel("R")
         ax.set_title(f"{title}; shaded: obstacle covers >= 10 % (truth), seed {seed}", fontsize=8)
         ax.legend(fontsize=6, loc="lower left", ncol=4)
+    ax = fig.add_subplot(grid[len(panels)])
+    seq, _, run = _run("nn", seed)
+    frames = np.arange(1, len(run.r) + 1)
+    truth = _truth_decisions(seq.obstacle_fraction)
+    level = {d: i for i, d in enumerate(DECISIONS)}
+    ax.plot(frames, [level[d] for d in run.decisions], "o", ms=3, color="tab:blue", label="NN (T = 0.95)")
+    tf = [(f, level[t]) for f, t in zip(frames, truth, strict=True) if t is not None]
+    ax.plot([f for f, _ in tf], [v for _, v in tf], "x", ms=3, color="k", label="truth (partial frames left out)")
+    ax.set_yticks(range(len(DECISIONS)), DECISIONS, fontsize=6)
+    ax.set_xlim(1, len(frames))
+    ax.set_title("decisions per frame", fontsize=8)
+    ax.legend(fontsize=6, loc="upper left", ncol=2)
     ax.set_xlabel("frame")
     return [save_png(fig, out_dir / "stereo-detection-fig10.png")]
 

@@ -55,6 +55,15 @@ def n_mlp_params(n_in: int, n_hidden: int, n_out: int) -> int:
     return n_hidden * (n_in + 1) + n_out * (n_hidden + 1)
 
 
+def check_format(d: Any, fmt: str, version: int, source: str) -> None:
+    """InputError naming ``source`` unless ``d`` is a dict with ``format`` ``fmt`` and
+    ``format_version`` ``version`` (the JSON files of focalnav.learn.mlp and systems.stereo)."""
+    if not isinstance(d, dict) or d.get("format") != fmt:
+        raise InputError(f"{source}: not a {fmt} file")
+    if d.get("format_version") != version:
+        raise InputError(f"{source}: unsupported format_version {d.get('format_version')!r}")
+
+
 def _positive_int(name: str, v: Any) -> int:
     if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
         raise InputError(f"{name} must be a positive integer, got {v!r}")
@@ -208,10 +217,7 @@ class MLP:
     @classmethod
     def from_dict(cls, d: Any, *, source: str = "network data") -> MLP:
         """Inverse of :meth:`to_dict`; a foreign or malformed mapping raises InputError naming ``source``."""
-        if not isinstance(d, dict) or d.get("format") != FORMAT:
-            raise InputError(f"{source}: not a {FORMAT} network")
-        if d.get("format_version") != FORMAT_VERSION:
-            raise InputError(f"{source}: unsupported format_version {d.get('format_version')!r}")
+        check_format(d, FORMAT, FORMAT_VERSION, source)
         try:
             return cls(d["n_in"], d["n_hidden"], d["n_out"], d["params"], d["in_min"], d["in_max"],
                        d["out_min"], d["out_max"])
@@ -294,6 +300,15 @@ def _jacobian(net: MLP, w: np.ndarray, Xs: np.ndarray, Ts: np.ndarray) -> tuple[
     return (y - Ts).ravel(), J.reshape(S * o, -1)
 
 
+def _stop_reason(loss: float, grad: np.ndarray, goal: float, min_grad: float) -> str | None:
+    """"goal" or "min_grad" when training should stop before the next epoch, else None."""
+    if loss <= goal:
+        return "goal"
+    if np.linalg.norm(grad) < min_grad:
+        return "min_grad"
+    return None
+
+
 def train_mlp(net: MLP, X: np.ndarray, Y: np.ndarray, *, method: str = "bp", epochs: int = 5000,
               goal: float = 0.0, min_grad: float = 1e-10, lr: float = 0.01, momentum: float = 0.9,
               lr_inc: float = 1.05, lr_dec: float = 0.7, max_perf_inc: float = 1.04,
@@ -334,11 +349,9 @@ def train_mlp(net: MLP, X: np.ndarray, Y: np.ndarray, *, method: str = "bp", epo
         step = np.zeros_like(w)
         rate = float(lr)
         for epoch in range(1, int(epochs) + 1):
-            if loss <= goal:
-                reason = "goal"
-                break
-            if np.linalg.norm(g) < min_grad:
-                reason = "min_grad"
+            stop = _stop_reason(loss, g, goal, min_grad)
+            if stop:
+                reason = stop
                 break
             step = momentum * step - (1.0 - momentum) * rate * g if epoch > 1 else -rate * g
             w_new = w + step
@@ -355,11 +368,9 @@ def train_mlp(net: MLP, X: np.ndarray, Y: np.ndarray, *, method: str = "bp", epo
     elif method == "lm":
         mu = 1e-3
         for epoch in range(1, int(epochs) + 1):
-            if loss <= goal:
-                reason = "goal"
-                break
-            if np.linalg.norm(g) < min_grad:
-                reason = "min_grad"
+            stop = _stop_reason(loss, g, goal, min_grad)
+            if stop:
+                reason = stop
                 break
             e, J = _jacobian(net, w, Xs, Ts)
             JtJ, Jte = J.T @ J, J.T @ e
@@ -383,11 +394,9 @@ def train_mlp(net: MLP, X: np.ndarray, Y: np.ndarray, *, method: str = "bp", epo
         delta = np.full_like(w, float(delta0))
         g_prev = np.zeros_like(w)
         for epoch in range(1, int(epochs) + 1):
-            if loss <= goal:
-                reason = "goal"
-                break
-            if np.linalg.norm(g) < min_grad:
-                reason = "min_grad"
+            stop = _stop_reason(loss, g, goal, min_grad)
+            if stop:
+                reason = stop
                 break
             s = g * g_prev
             delta = np.where(s > 0, np.minimum(delta * delta_inc, delta_max),

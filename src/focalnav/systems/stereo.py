@@ -47,9 +47,9 @@ import numpy as np
 
 from focalnav.core.arrays import check_real_array
 from focalnav.core.config import from_mapping, param, to_mapping, validate
-from focalnav.core.errors import InputError
+from focalnav.core.errors import ConfigError, InputError
 from focalnav.core.rng import RngLike, as_generator
-from focalnav.learn.mlp import MLP, train_mlp
+from focalnav.learn.mlp import MLP, check_format, train_mlp
 
 SUBREGIONS = ("left-front", "front", "right-front")
 DECISIONS = ("go", "turn-right", "turn-left", "stop")
@@ -94,7 +94,6 @@ class StereoConfig:
     def __post_init__(self) -> None:
         validate(self)
         if self.max_disparity < self.min_disparity:
-            from focalnav.core.errors import ConfigError
             raise ConfigError(f"max_disparity ({self.max_disparity}) must be >= min_disparity"
                               f" ({self.min_disparity})")
 
@@ -397,10 +396,7 @@ class StereoMapping:
 
     @classmethod
     def from_dict(cls, d: Any, *, source: str = "mapping") -> StereoMapping:
-        if not isinstance(d, dict) or d.get("format") != MAPPING_FORMAT:
-            raise InputError(f"{source}: not a {MAPPING_FORMAT} file")
-        if d.get("format_version") != MAPPING_VERSION:
-            raise InputError(f"{source}: unsupported format_version {d.get('format_version')!r}")
+        check_format(d, MAPPING_FORMAT, MAPPING_VERSION, source)
         try:
             net = MLP.from_dict(d["net"], source=f"{source}: net")
             if net.n_in != 2 or net.n_out != 2:

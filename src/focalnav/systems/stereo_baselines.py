@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from focalnav.core.config import param, validate
-from focalnav.core.errors import InputError
+from focalnav.core.errors import ConfigError, InputError
 from focalnav.systems.stereo import (
     Roi,
     StereoDetection,
@@ -144,10 +144,8 @@ class VDisparityConfig:
     def __post_init__(self) -> None:
         validate(self)
         if self.num_disparities % 16:
-            from focalnav.core.errors import ConfigError
             raise ConfigError(f"num_disparities must be a multiple of 16, got {self.num_disparities}")
         if self.block_size % 2 == 0:
-            from focalnav.core.errors import ConfigError
             raise ConfigError(f"block_size must be odd, got {self.block_size}")
 
 
