@@ -191,3 +191,95 @@ def _has_ray() -> bool:
     import importlib.util
 
     return importlib.util.find_spec("ray") is not None
+
+
+def test_interrupted_pool_run_resumes_to_the_same_tables(tmp_path: Path, registered) -> None:
+    import multiprocessing
+
+    registered(_fake("square-exp-v1", lambda t: [Metric("sq", float(t.params["x"]) ** 2)], n=8))
+    reproduce(tmp_path / "whole", only=["square-exp-v1"])
+
+    stored: list[str] = []
+
+    def stop_after_three(event) -> None:  # Ctrl-C in the parent once 3 trials are stored
+        if event.status == "ok":
+            stored.append(event.trial_key)
+            if len(stored) == 3:
+                raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        reproduce(tmp_path / "cut", only=["square-exp-v1"], workers=2, progress=stop_after_three)
+    assert multiprocessing.active_children() == []  # the pool's workers were stopped
+    with ResultStore.open(tmp_path / "cut" / "results.sqlite") as store:
+        assert len(store.finished_trial_keys("square-exp-v1")) == 3
+        assert store.runs()[-1].status == "interrupted"
+    again = reproduce(tmp_path / "cut", resume=True, workers=2)
+    assert again.n_trials == 5 and again.n_skipped == 3 and again.ok
+    assert _rows(tmp_path / "cut") == _rows(tmp_path / "whole")
+
+
+_KILL_SCRIPT = """
+import os, sys, time
+from focalnav.experiments.registry import Experiment, Metric, Trial, register
+from focalnav.experiments.runner import reproduce
+
+def trials(profile):
+    return [Trial(f"t{i}", {"x": i}, seed=i) for i in range(8)]
+
+def run_trial(trial):
+    if trial.key == "t2" and sys.argv[2] == "hang":
+        with open(sys.argv[3] + ".tmp", "w") as fh:
+            fh.write(str(os.getpid()))
+        os.replace(sys.argv[3] + ".tmp", sys.argv[3])  # tell the test which worker hangs
+        time.sleep(60)
+    return [Metric("cube", float(trial.params["x"]) ** 3, "m^3")]
+
+register(Experiment(id="cube-exp-v1", title="cube", summary="cubes on a pool", paper=None,
+                    trials=trials, run_trial=run_trial))
+reproduce(sys.argv[1], only=["cube-exp-v1"], resume=sys.argv[2] == "resume", workers=2)
+"""
+
+
+def test_killed_pool_run_resumes_to_the_same_tables(tmp_path: Path) -> None:
+    import subprocess
+    import textwrap
+    import time
+
+    script = tmp_path / "cube.py"
+    script.write_text(textwrap.dedent(_KILL_SCRIPT))
+    flag = tmp_path / "hanging-worker-pid"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
+    proc = subprocess.Popen([sys.executable, str(script), str(tmp_path / "run"), "hang", str(flag)], env=env)
+    worker_pid = None
+    try:
+        deadline = time.monotonic() + 60
+        while not flag.exists():
+            assert proc.poll() is None and time.monotonic() < deadline, "the run did not get to t2"
+            time.sleep(0.05)
+        worker_pid = int(flag.read_text())
+        # let the other worker finish the rest (every trial but t2), then kill the parent
+        while time.monotonic() < deadline:
+            with ResultStore.open(tmp_path / "run" / "results.sqlite") as store:
+                if len(store.finished_trial_keys("cube-exp-v1")) == 7:
+                    break
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        if worker_pid is not None:
+            try:
+                os.kill(worker_pid, signal.SIGKILL)  # the orphaned worker of this test
+            except ProcessLookupError:
+                pass
+    with ResultStore.open(tmp_path / "run" / "results.sqlite") as store:
+        assert store.finished_trial_keys("cube-exp-v1", include_failed=True) == {
+            f"t{i}" for i in range(8) if i != 2}
+        assert len(store.rows()) == 7  # one row per finished trial, none of t2
+        assert store.runs()[0].status == "running"  # killed: it never recorded its end
+    subprocess.run([sys.executable, str(script), str(tmp_path / "run"), "resume", ""], env=env, check=True,
+                   timeout=120)
+    subprocess.run([sys.executable, str(script), str(tmp_path / "whole"), "plain", ""], env=env, check=True,
+                   timeout=120)
+    assert _rows(tmp_path / "run") == _rows(tmp_path / "whole")

@@ -180,6 +180,8 @@ def _cmd_reproduce(args: argparse.Namespace, argv: Sequence[str]) -> int:
         print(f"failed: {line}", file=sys.stderr)
     for line in summary.figure_errors:
         print(f"figure failed: {line}", file=sys.stderr)
+    for line in summary.worker_deaths:
+        print(f"worker died: {line}", file=sys.stderr)
     print(f"report: {summary.report_path}")
     return EXIT_OK if summary.ok else EXIT_FAILED
 
