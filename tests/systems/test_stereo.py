@@ -218,3 +218,21 @@ def test_bad_input_names_the_problem() -> None:
         st.parse_points_csv("u_left,v_left,u_right\n1,2,3\n")
     with pytest.raises(InputError, match="non-number"):
         st.parse_points_csv("u_left,v_left,u_right,v_right\n1,2,x,4\n")
+
+
+def test_detector_keeps_learning_on_clear_frames_only() -> None:
+    from focalnav.systems.stereo_sim import road_sequence
+
+    seq = road_sequence(np.array([16.4, 17.4, 18.4, 13.4]), seed=0, truth=False)
+    mapping, _ = st.fit_from_pairs([(seq.left[k], seq.right[k]) for k in (0, 1)], seq.roi,
+                                   cross_validation=False)
+    config = st.StereoConfig(keep_learning=True, learn_every=1, learn_epochs=5)
+    det = st.StereoDetector(mapping, seq.roi, seq.left.shape[1:], config)
+    first = det.step(seq.left[2], seq.right[2])
+    assert not first.obstacle.any() and det.updates == 1 and det.net is not mapping.net
+    blocked = det.step(seq.left[3], seq.right[3])  # a box close in front: no learning from it
+    assert blocked.obstacle.any() and det.updates == 1
+    det.reset()
+    assert det.updates == 0 and det.net is mapping.net
+    with pytest.raises(InputError, match="remap table was built for"):
+        st.remap(seq.left[0][:-1], det.table)
