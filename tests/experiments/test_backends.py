@@ -147,8 +147,14 @@ def test_pool_backend_is_reusable_across_experiments_and_closes(registered) -> N
     with LocalPoolBackend(2) as pool:
         first = sorted((r.index, r.metrics[0].value) for r in pool.run(exp, trials))
         second = sorted((r.index, r.metrics[0].value) for r in pool.run(exp, trials[:2]))
+        stopped = pool.run(exp, trials)
+        next(stopped)
+        stopped.close()  # the caller stops early: the worker still busy is stopped
+        assert len(pool._busy) == 0 and len(pool._idle) >= 1
+        third = sorted((r.index, r.metrics[0].value) for r in pool.run(exp, trials[3:]))
         workers = [w.proc for w in pool._idle]
     assert first == [(i, float(i * i)) for i in range(6)] and second == first[:2]
+    assert third == [(i, float((i + 3) ** 2)) for i in range(3)]
     assert len(workers) == 2 and not any(p.is_alive() for p in workers)
 
 

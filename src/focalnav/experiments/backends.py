@@ -268,46 +268,53 @@ class LocalPoolBackend(Backend):
         attempts = [0] * len(trials)
         deaths: list[list[str]] = [[] for _ in trials]
         busy = self._busy
-        while queue or busy:
-            while queue and len(busy) < self.workers:
-                i = queue.popleft()
-                worker = self._take_worker()
-                attempts[i] += 1
-                try:
-                    worker.conn.send((i, exp.id, trials[i], env))
-                except (OSError, ValueError):  # died while idle: replace it, keep the attempt
-                    attempts[i] -= 1
-                    queue.appendleft(i)
-                    worker.kill()
-                    continue
-                busy[worker] = i
-            ready = set(wait([w.conn for w in busy] + [w.proc.sentinel for w in busy]))
-            for worker, i in list(busy.items()):
-                if worker.conn not in ready and worker.proc.sentinel not in ready:
-                    continue
-                got = None
-                if worker.conn in ready or worker.conn.poll():
+        try:
+            while queue or busy:
+                while queue and len(busy) < self.workers:
+                    i = queue.popleft()
+                    worker = self._take_worker()
+                    attempts[i] += 1
                     try:
-                        got = worker.conn.recv()
-                    except (EOFError, OSError):
-                        got = None
-                del busy[worker]
-                if got is not None:
-                    self._idle.append(worker)
-                    status, metrics, error, tb, dt = got[1]
-                    yield TaskResult(i, trials[i], status, tuple(metrics), error, tb, dt,
-                                     attempts[i], tuple(deaths[i]))
-                    continue
-                pid = worker.proc.pid
+                        worker.conn.send((i, exp.id, trials[i], env))
+                    except (OSError, ValueError):  # died while idle: replace it, keep the attempt
+                        attempts[i] -= 1
+                        queue.appendleft(i)
+                        worker.kill()
+                        continue
+                    busy[worker] = i
+                ready = set(wait([w.conn for w in busy] + [w.proc.sentinel for w in busy]))
+                for worker, i in list(busy.items()):
+                    if worker.conn not in ready and worker.proc.sentinel not in ready:
+                        continue
+                    got = None
+                    if worker.conn in ready or worker.conn.poll():
+                        try:
+                            got = worker.conn.recv()
+                        except (EOFError, OSError):
+                            got = None
+                    del busy[worker]
+                    if got is not None:
+                        self._idle.append(worker)
+                        status, metrics, error, tb, dt = got[1]
+                        yield TaskResult(i, trials[i], status, tuple(metrics), error, tb, dt,
+                                         attempts[i], tuple(deaths[i]))
+                        continue
+                    pid = worker.proc.pid
+                    worker.kill()
+                    deaths[i].append(f"worker pid {pid} died (exit code {worker.proc.exitcode})")
+                    if attempts[i] <= self.max_retries:
+                        queue.appendleft(i)
+                    else:
+                        yield TaskResult(
+                            i, trials[i], "failed", (),
+                            f"WorkerDied: the worker died on each of {attempts[i]} attempts"
+                            f" ({'; '.join(deaths[i])})", "", 0.0, attempts[i], tuple(deaths[i]))
+        finally:
+            # stopped early (the caller raised, or was interrupted): the busy workers run trials
+            # nobody waits for any more, so stop them; the idle ones stay for the next run
+            for worker in list(busy):
                 worker.kill()
-                deaths[i].append(f"worker pid {pid} died (exit code {worker.proc.exitcode})")
-                if attempts[i] <= self.max_retries:
-                    queue.appendleft(i)
-                else:
-                    yield TaskResult(
-                        i, trials[i], "failed", (),
-                        f"WorkerDied: the worker died on each of {attempts[i]} attempts"
-                        f" ({'; '.join(deaths[i])})", "", 0.0, attempts[i], tuple(deaths[i]))
+            busy.clear()
 
     def close(self) -> None:
         for worker in list(self._busy):
