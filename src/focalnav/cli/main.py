@@ -28,6 +28,9 @@ EXIT_INTERRUPTED = 130
 #: parsers to the top-level subparsers and sets ``handler=<function(args) -> exit status>``
 #: on each leaf parser with ``set_defaults``. Errors they raise are handled as everywhere else.
 SYSTEM_COMMAND_MODULES: tuple[str, ...] = (
+    "focalnav.cli.odometry",
+    "focalnav.cli.laser",
+    "focalnav.cli.stereo",
     "focalnav.cli.export",
 )
 

@@ -13,5 +13,11 @@ EXPERIMENT_MODULES: tuple[str, ...] = (
     "focalnav.experiments.proximity_dataset",
     "focalnav.experiments.proximity_mn",
     "focalnav.experiments.proximity_avoidance",
+    "focalnav.experiments.laser_calibration",
+    "focalnav.experiments.laser_avoidance",
     "focalnav.experiments.proximity_control_latency",
+    "focalnav.experiments.stereo_mapping",
+    "focalnav.experiments.stereo_detection",
+    "focalnav.experiments.odometry_circuits",
+    "focalnav.experiments.odometry_comparison",
 )
