@@ -70,6 +70,29 @@ def test_eq1_removes_rotation_induced_motion():
     assert np.linalg.norm(fixed[-1]) < 0.05
 
 
+def test_world_correction_during_yaw_with_constant_tilt():
+    """Hovering tilted 5 deg towards the north while yawing 90 deg: the view centre stays put,
+    an ideal VO sees nothing, and the world-frame correction keeps the position; the literal
+    body-frame eqs. (1), (3) see the tilt turn in the body and drift."""
+    n = 50
+    yaw = np.linspace(0, np.pi / 2, n)
+    tilt = math.radians(5)
+    # a view-centre offset of h tan(tilt) to the north, seen in the turning body frame
+    pitch = -np.arctan(np.tan(tilt) * np.sin(yaw))
+    roll = np.arctan(np.tan(tilt) * np.cos(yaw))
+    rpy = np.column_stack([roll, pitch, yaw])
+    h = np.full(n, 5.0)
+    still = od.integrate_track(np.zeros((n, 2)), rpy, h, (0, 0), imu_correction="none")
+    world = od.integrate_track(np.zeros((n, 2)), rpy, h, (0, 0), imu_correction="world")
+    paper = od.integrate_track(np.zeros((n, 2)), rpy, h, (0, 0), imu_correction="paper")
+    assert np.abs(still).max() == 0 and np.abs(world).max() < 1e-9
+    assert np.linalg.norm(paper[-1]) > 0.3
+    from focalnav.core.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="imu_correction"):
+        od.integrate_track(np.zeros((n, 2)), rpy, h, (0, 0), imu_correction="bogus")
+
+
 def test_scale_function_fit_and_clamp():
     f = od.ScaleFunction.fit([3, 5, 7], [0.9, 1.0, 1.2])
     np.testing.assert_allclose(f(np.array([3.0, 5.0, 7.0])), [0.9, 1.0, 1.2], atol=1e-12)

@@ -96,6 +96,11 @@ def _run_trial(trial: Trial) -> list[Metric]:
         out += _metrics(f"circuit{k}", e, PAPER.get(str(k)), f"Table 1, circuit {k}")
     e = od.evaluate(flight, trk["vo"])
     out += _metrics("combined", e, PAPER["combined"], "Table 1, circuits combined")
+    e1 = od.evaluate(flight, trk["vo-eq1"])
+    out += [Metric("combined.eq1_literal.mean_abs_error_m", e1.vs_gps.mean_abs_error_m, "m", PAPER["combined"][1],
+                   "eqs. (1), (3) applied literally in the body frame (wrong during the corner yaw turns)"),
+            Metric("combined.eq1_literal.end_point_pct", e1.vs_gps.end_point_pct, "%", PAPER["combined"][3],
+                   "eqs. (1), (3) applied literally in the body frame")]
     chip = meas.vo_chip_time_s[1:]
     out += [
         Metric("track_length_m", e.vs_gps.ref_length_m, "m", 620.0 if len(od.circuit_spans(flight)) == 4 else None,
@@ -158,7 +163,7 @@ def _figures(rows, out_dir: Path) -> list[Path]:
         stem = key.replace("/", "-")
         write_tracks(flight, trk, out_dir, stem)
         out.append(plot_tracks(flight, trk, out_dir / f"odometry-circuits-{stem}.png",
-                               f"{params['laps']} circuits, on-sensor VO vs GPS (Fig. 8)"))
+                               f"{params['laps']} circuits, on-sensor VO vs GPS (Fig. 8)", ("vo", "vo-eq1")))
     return out
 
 
@@ -181,6 +186,10 @@ EXPERIMENT = register(Experiment(
         "1.5 m/s^2; a flat field textured with scikit-image grass rendered by homography; ideal pinhole lens.",
         "GPS: simulated consumer receiver, 0.8 m per axis Gauss-Markov error with a 60 s correlation time at "
         "5 Hz (the paper's GPS quality is not stated). Metrics are given against GPS (as the paper) and the truth.",
+        "The attitude correction of eq. (1) is applied as the change of the view-centre offset in the "
+        "world frame (identical to eqs. 1, 3 while the yaw is constant); the literal body-frame form, "
+        "which mistakes the tilt turning with the body during the corner yaw turns for motion, is "
+        "reported as combined.eq1_literal.",
         "f(h) is fitted automatically (least squares against GPS on straight calibration legs) instead of "
         "by hand; one f(h) for both image axes.",
         "Each circuit is re-anchored at the known start corner; lengths are compared at the 5 Hz GPS "

@@ -18,7 +18,10 @@ Post-processing (per frame k, :func:`integrate_track`)
   ``omega = (-h (tan theta_k - tan theta_{k-1}), h (tan phi_k - tan phi_{k-1}))`` (forward,
   left; pitch theta positive nose down, roll phi positive right side down);
 - eq. (3): ``d_VIO = d_O - omega``; eq. (4): rotation into the world by the IMU yaw; eq. (5):
-  the sum, from the known start.
+  the sum, from the known start. By default (``imu_correction="world"``) omega is taken as the
+  change of the view-centre offset rotated into the world, which equals eqs. (1), (3) while the
+  yaw is constant and stays right during the yaw turns at the corners (the literal form,
+  ``"paper"``, mistakes the tilt turning with the body for motion there).
 
 Target correction: when the flood-and-invert extraction leaves a region of plausible size, the
 position is reset to the one implied by the target's known location and its pixel position (the
@@ -115,8 +118,11 @@ def body_to_world(d_body: np.ndarray, yaw: np.ndarray) -> np.ndarray:
     return np.stack([c * d[:, 0] - s * d[:, 1], s * d[:, 0] + c * d[:, 1]], axis=1)
 
 
+CORRECTIONS = ("world", "paper", "none")
+
+
 def integrate_track(motion_px: np.ndarray, rpy: np.ndarray, height_m: np.ndarray, start_xy, *,
-                    f_of_h: Callable | None = None, imu_correction: bool = True, fov_deg: float = FOV_DEG,
+                    f_of_h: Callable | None = None, imu_correction: str | bool = "world", fov_deg: float = FOV_DEG,
                     width_px: int = WIDTH_PX, resets: dict[int, np.ndarray] | None = None) -> np.ndarray:
     """Equations (1)-(5): positions (F, 2) (east, north) m from per-frame image motion.
 
@@ -127,9 +133,16 @@ def integrate_track(motion_px: np.ndarray, rpy: np.ndarray, height_m: np.ndarray
     height_m : (F,) rangefinder height (m)
     start_xy : (2,) position at frame 0 (m)
     f_of_h : the scaling function f(h) (default 1)
-    imu_correction : apply eqs. (1) and (3)
+    imu_correction : ``"paper"`` (or True): eqs. (1) and (3) literally, the attitude change
+        subtracted in the body frame; ``"world"`` (default): the change of the view-centre offset
+        ``h (-tan theta, tan phi)`` rotated into the world by the yaw -- the same as eq. (1) while
+        the yaw is constant, and still right during the corner yaw turns, where the literal form
+        mistakes the tilt turning with the body for motion; ``"none"`` (or False)
     resets : {frame index: (2,) position}: target corrections, the position is set there
     """
+    corr = {True: "paper", False: "none"}.get(imu_correction, imu_correction)
+    if corr not in CORRECTIONS:
+        raise ConfigError(f"imu_correction must be one of {', '.join(CORRECTIONS)}, got {imu_correction!r}")
     u = check_real_array(motion_px, "motion_px", ndim=2)
     n = len(u)
     rpy = check_real_array(rpy, "rpy", shape=(n, 3))
@@ -137,9 +150,15 @@ def integrate_track(motion_px: np.ndarray, rpy: np.ndarray, height_m: np.ndarray
     if (h <= 0).any():
         raise InputError("height_m: heights must be > 0 m")
     d = image_motion_to_body(u, metres_per_pixel(h, fov_deg=fov_deg, width_px=width_px, f_of_h=f_of_h))
-    if imu_correction:
+    if corr == "world":
+        # the view-centre offset in the world, differenced: exact when the yaw changes too
+        off = body_to_world(np.stack([-h * np.tan(rpy[:, 1]), h * np.tan(rpy[:, 0])], axis=1), rpy[:, 2])
+        dw = body_to_world(d, rpy[:, 2]) - np.diff(off, axis=0, prepend=off[:1])
+    elif corr == "paper":
         d = d - rotation_motion(rpy[:, 0], rpy[:, 1], h)
-    dw = body_to_world(d, rpy[:, 2])
+        dw = body_to_world(d, rpy[:, 2])
+    else:
+        dw = body_to_world(d, rpy[:, 2])
     dw[0] = 0.0
     pos = np.asarray(start_xy, float) + np.cumsum(dw, axis=0)
     if resets:
@@ -305,7 +324,8 @@ class OdometryConfig:
     target_max_px: int = param(90, "largest plausible target survivor box side (px)", ge=1)
     noise_level: int = param(0, "chip error-model level 0-3", ge=0, le=3)
     fov_deg: float = param(FOV_DEG, "horizontal field of view of the PPA lens (deg)", gt=0, lt=180)
-    imu_correction: bool = param(True, "apply eqs. (1) and (3)")
+    imu_correction: str = param("world", "attitude correction: world (eq. 1 in the world frame), paper (eqs. 1, 3 "
+                                "literally) or none", choices=CORRECTIONS)
 
     def __post_init__(self) -> None:
         validate(self)
@@ -420,7 +440,8 @@ def target_resets(flight: Flight, meas: Measurements, target_xy, *, f_of_h: Call
     return out
 
 
-def vo_track(flight: Flight, meas: Measurements, *, f_of_h: Callable | None = None, imu_correction: bool = True,
+def vo_track(flight: Flight, meas: Measurements, *, f_of_h: Callable | None = None,
+             imu_correction: str | bool = "world",
              resets: dict[int, np.ndarray] | None = None, fov_deg: float = FOV_DEG) -> np.ndarray:
     """On-sensor VO track (F, 2) by eqs. (1)-(5)."""
     rpy, h = frame_inputs(flight)

@@ -58,10 +58,12 @@ def calibrate(heights: tuple[float, ...] = (3.0, 4.0, 5.0, 6.0, 7.0), *, frame_r
 
 def tracks(flight: od.Flight, meas: od.Measurements, cal: Calibration, *,
            target_xy: tuple[float, float] | None = None) -> dict[str, np.ndarray]:
-    """Every system's track (F, 2) on one flight: ``vo`` (on-sensor, eqs. 1-5 with f(h)),
+    """Every system's track (F, 2) on one flight: ``vo`` (on-sensor, eqs. 1-5 with f(h), the
+    attitude correction in the world frame), ``vo-eq1`` (eqs. 1 and 3 literally),
     ``vo-target`` (with target resets, when ``target_xy`` and detections), ``px4flow`` and
     ``opencv`` (when measured), ``truth``."""
-    out = {"vo": od.vo_track(flight, meas, f_of_h=cal.f_of_h)}
+    out = {"vo": od.vo_track(flight, meas, f_of_h=cal.f_of_h),
+           "vo-eq1": od.vo_track(flight, meas, f_of_h=cal.f_of_h, imu_correction="paper")}
     if target_xy is not None and (meas.target_bbox[:, 0] >= 0).any():
         resets = od.target_resets(flight, meas, target_xy, f_of_h=cal.f_of_h)
         out["vo-target"] = od.vo_track(flight, meas, f_of_h=cal.f_of_h, resets=resets)
@@ -210,7 +212,7 @@ def run_frames(frames, out, *, imu_csv=None, height_csv=None, height_m: float | 
         motion[k] = st.motion_px
         keys += st.new_key
         chip.append(st.counts.chip_time_s)
-    xy = od.integrate_track(motion, rpy, heights, (0.0, 0.0), f_of_h=f_of_h, imu_correction=imu_csv is not None,
+    xy = od.integrate_track(motion, rpy, heights, (0.0, 0.0), f_of_h=f_of_h, imu_correction="world" if imu_csv is not None else "none",
                             fov_deg=fov_deg, width_px=w)
     quats = np.array([quat_wxyz_from_matrix(rot_z(a)) for a in rpy[:, 2]])
     traj = Trajectory(times, np.column_stack([xy, heights]), quats)

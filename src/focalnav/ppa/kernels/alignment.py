@@ -64,7 +64,10 @@ _READ = {"east": "west", "west": "east", "south": "north", "north": "south"}  # 
 class AlignmentConfig:
     """Parameters of :class:`AlignmentVO`."""
 
-    edge_threshold: int = param(12, "edge threshold on |dx| + |dy| of the HDR image (LSB)", ge=-128, le=127)
+    edge_threshold: int = param(12, "edge threshold on |dx| + |dy| of the HDR image (LSB; the start value "
+                                "when edge_fraction > 0)", ge=1, le=127)
+    edge_fraction: float = param(0.07, "keep the key-frame edge fraction near this by moving the threshold "
+                                 "1 LSB per key-frame when the count is off by more than 2x (0: fixed threshold)", ge=0, le=0.5)
     hdr: bool = param(True, "HDR capture (exposures 1, 1/4, 1/16 folded by halving) instead of one exposure")
     exposure: float = param(1.0, "exposure multiplier of the capture(s)", gt=0)
     rotation_step: float = param(1.0 / 128.0, "rotation per step (rad); 1/128: one PE at radius 128", gt=0, le=0.1)
@@ -82,6 +85,9 @@ class AlignmentConfig:
     @property
     def edges(self) -> EdgesConfig:
         return EdgesConfig(threshold=self.edge_threshold)
+
+    def edges_at(self, threshold: int) -> EdgesConfig:
+        return EdgesConfig(threshold=int(threshold))
 
 
 @dataclass(frozen=True)
@@ -267,7 +273,7 @@ class _Program:
         self.ppa, self.config = ppa, config
         self.h, self.w = ppa.config.height, ppa.config.width
 
-    def begin(self) -> None:
+    def begin(self, reset: bool = True) -> None:
         pass
 
     def warp(self, r: int, s: int) -> None:
@@ -310,9 +316,10 @@ class _Fused:
     def _add(self, name: str, k: int = 1) -> None:
         self.n[name] = self.n.get(name, 0) + k
 
-    def begin(self) -> None:
+    def begin(self, reset: bool = True) -> None:
         self.cur = bits.unpack(self.ppa.words["R1"], self.w)[0].view(np.uint8)
-        self.n = {}
+        if reset:
+            self.n = {}
         self.frame_warps: dict[tuple[int, int], np.ndarray] = {}  # this frame's warps by (r, s)
         self.frame_warps_ops: dict[tuple[int, int], int] = {}
 
@@ -416,6 +423,7 @@ class AlignmentVO:
         self.ppa = PPA(ChipConfig(height=self.height, width=self.width), error=self.noise_level, rng=seed,
                        fused=self.fused)
         self._state = _State()
+        self.threshold = self.config.edge_threshold
         self._exec = _Fused(self.ppa, self.config, _MAP_CACHE) if self.fused else _Program(self.ppa, self.config)
 
     def capture(self, irradiance: np.ndarray) -> None:
@@ -429,7 +437,7 @@ class AlignmentVO:
         else:
             self.ppa.capture(img, exposure=cfg.exposure)
             self.ppa.mov("A", "PIX")
-        edges(self.ppa, cfg.edges, src="A", dst="R1")
+        edges(self.ppa, cfg.edges_at(self.threshold), src="A", dst="R1")
 
     def step(self, irradiance: np.ndarray) -> AlignmentStep:
         """Capture one frame (linear irradiance (H, W), 1 = saturation at exposure 1), align it
@@ -438,13 +446,44 @@ class AlignmentVO:
         self.capture(irradiance)
         return self._align(before)
 
+    def _band(self) -> tuple[float, float]:
+        n = self.height * self.width
+        f = self.config.edge_fraction
+        return f / 2 * n, f * 2 * n
+
+    def _adapt(self, key_edges: int) -> bool:
+        """The controller's threshold rule: 1 LSB down (up) when the key-frame has too few (too
+        many) edges; True if it changed."""
+        if not self.config.edge_fraction:
+            return False
+        lo, hi = self._band()
+        if key_edges < lo and self.threshold > 1:
+            self.threshold -= 1
+            return True
+        if key_edges > hi and self.threshold < 127:
+            self.threshold += 1
+            return True
+        return False
+
+    def _first_key(self, ex) -> int:
+        """The first key-frame: recompute the edges of A until their count is in the band (at
+        most 40 threshold steps)."""
+        n = ex.make_key()
+        for _ in range(40):
+            if not self._adapt(n):
+                break
+            edges(self.ppa, self.config.edges_at(self.threshold), src="A", dst="R1")
+            ex.begin(reset=False)
+            n = ex.make_key()
+        return n
+
     def _align(self, before) -> AlignmentStep:
         cfg, st, ex = self.config, self._state, self._exec
         ex.begin()
         prev = list(st.t)
         iters = 0
         if not st.has_key:
-            st.key_edges = ex.make_key()
+            st.key_edges = self._first_key(ex)
             st.has_key = True
             st.t = [0, 0, 0, 0]
             strength = 1.0 if st.key_edges else 0.0
@@ -483,6 +522,7 @@ class AlignmentVO:
         t_final = list(st.t)
         if new_key and iters:
             st.key_edges = ex.make_key()
+            self._adapt(st.key_edges)
         ex.end()
         motion = np.array([-(t_final[0] - prev[0]), -(t_final[1] - prev[1])], float) if iters else np.zeros(2)
         dr = (t_final[2] - prev[2]) * cfg.rotation_step if iters else 0.0

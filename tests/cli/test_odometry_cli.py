@@ -1,0 +1,105 @@
+"""``focalnav odometry run`` and ``focalnav eval traj``: results, and one-line errors with exit 2."""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+from skimage import data
+
+from focalnav.cli.main import main
+from focalnav.core.trajectory import Trajectory, read_trajectory, write_trajectory
+
+
+@pytest.fixture(scope="module")
+def frames(tmp_path_factory):
+    """12 downward frames of gravel moving 1 px a frame down the image (forward flight)."""
+    d = tmp_path_factory.mktemp("frames")
+    img = cv2.resize(data.gravel(), (512, 512))
+    paths = []
+    for k in range(12):
+        p = d / f"f{k:02d}.npy"
+        np.save(p, img[100 - k:228 - k, 100:228].astype(np.float32))
+        paths.append(str(p))
+    return paths
+
+
+def test_odometry_run_writes_tum(frames, tmp_path, capsys):
+    out = tmp_path / "track.tum"
+    assert main(["odometry", "run", *frames, "--height-m", "5", "--fps", "100", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "12 frames" in text and "no IMU" in text
+    tr = read_trajectory(out)
+    m = 5.0 / 64 * np.tan(np.radians(25))  # 128 px wide frames
+    np.testing.assert_allclose(tr.positions_xyz[-1, :2], [11 * m, 0.0], atol=1e-9)
+    np.testing.assert_allclose(tr.timestamps[1], 0.01)
+
+
+def test_odometry_run_with_imu_and_height_files(frames, tmp_path, capsys):
+    imu = tmp_path / "imu.csv"
+    imu.write_text("t,roll,pitch,yaw\n0,0,0,1.5707963267948966\n0.2,0,0,1.5707963267948966\n")
+    h = tmp_path / "h.csv"
+    h.write_text("t,height_m\n0,5\n0.2,5\n")
+    out = tmp_path / "t.tum"
+    assert main(["odometry", "run", *frames, "--imu", str(imu), "--height", str(h), "--fps", "100",
+                 "--out", str(out)]) == 0
+    tr = read_trajectory(out)
+    assert tr.positions_xyz[-1, 1] > 0.1 and abs(tr.positions_xyz[-1, 0]) < 1e-9  # yaw 90 deg: north
+
+
+@pytest.mark.parametrize(("extra", "needle"), [
+    ([], "height above ground is needed"),
+    (["--height-m", "5", "--imu", "IMU_SHORT"], "timestamps do not match"),
+    (["--height-m", "5", "--imu", "IMU_BADCOLS"], "lacks column"),
+    (["--height-m", "5", "--fps", "-1"], "--fps must be > 0"),
+    (["--height-m", "5", "--noise", "7"], "--noise must be"),
+])
+def test_odometry_run_bad_input(frames, tmp_path, capsys, extra, needle):
+    short = tmp_path / "short.csv"
+    short.write_text("t,roll,pitch,yaw\n0,0,0,0\n0.05,0,0,0\n")
+    bad = tmp_path / "bad.csv"
+    bad.write_text("time,r,p,y\n0,0,0,0\n")
+    extra = [str(short) if e == "IMU_SHORT" else str(bad) if e == "IMU_BADCOLS" else e for e in extra]
+    assert main(["odometry", "run", *frames, "--fps", "100", "--out", str(tmp_path / "x.tum"), *extra]) == 2
+    err = capsys.readouterr().err.strip()
+    assert needle in err and len(err.splitlines()) == 1
+
+
+def test_odometry_run_missing_frame(tmp_path, capsys):
+    assert main(["odometry", "run", str(tmp_path / "a.png"), str(tmp_path / "b.png"), "--height-m", "5",
+                 "--out", str(tmp_path / "x.tum")]) == 2
+    assert "no such file" in capsys.readouterr().err
+
+
+def _pair(tmp_path):
+    rng = np.random.default_rng(0)
+    t = np.arange(200) * 0.1
+    p = np.column_stack([np.cumsum(rng.normal(size=200)), np.cumsum(rng.normal(size=200)), np.zeros(200)])
+    write_trajectory(tmp_path / "ref.tum", Trajectory(t, p))
+    write_trajectory(tmp_path / "est.tum", Trajectory(t, p * 1.05 + 0.2))
+    return tmp_path / "ref.tum", tmp_path / "est.tum"
+
+
+def test_eval_traj_text_and_json(tmp_path, capsys):
+    ref, est = _pair(tmp_path)
+    assert main(["eval", "traj", "--ref", str(ref), "--est", str(est)]) == 0
+    text = capsys.readouterr().out
+    assert "RMSE (APE)" in text and "end-point distance" in text
+    assert main(["eval", "traj", "--ref", str(ref), "--est", str(est), "--align", "sim3", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["alignment"] == "sim3" and d["rmse_m"] < 1e-6 and d["n"] == 200
+
+
+def test_eval_traj_errors(tmp_path, capsys):
+    ref, _ = _pair(tmp_path)
+    bad = tmp_path / "bad.tum"
+    bad.write_text("0 1 2\n")
+    assert main(["eval", "traj", "--ref", str(ref), "--est", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "8 numbers" in err and len(err.strip().splitlines()) == 1
+    line = tmp_path / "line.tum"
+    write_trajectory(line, Trajectory(np.arange(200) * 0.1, np.column_stack([np.arange(200.0), np.zeros(200), np.zeros(200)])))
+    assert main(["eval", "traj", "--ref", str(line), "--est", str(line), "--align", "se3"]) == 0
+    assert "degenerate" in capsys.readouterr().out
