@@ -59,7 +59,7 @@ def _run(laps: int, rate: float, heights: tuple[float, ...], leg: float, noise_l
     from focalnav.systems.odometry_eval import tracks
     from focalnav.world.vehicles import rectangle_waypoints
 
-    cal = calibration(heights, rate, leg, noise_level)
+    cal = calibration(heights, rate, leg, noise_level, baselines=noise_level == 0)  # shared with comparison-v1
     wp = rectangle_waypoints(laps=laps)
     flight = od.fly(waypoints=wp, start=(0.0, 0.0, 5.0, 0.0), frame_rate_hz=rate, seed=seed)
     meas = od.measure(flight, od.OdometryConfig(noise_level=noise_level))
