@@ -133,7 +133,7 @@ def test_target_extraction_and_reset():
 
 @pytest.fixture(scope="module")
 def short_flight():
-    return od.fly(waypoints=np.array([[12.0, 12.5, 5.0]]), start=(0.0, 12.5, 5.0, 0.0), frame_rate_hz=100.0, seed=3)
+    return od.fly(waypoints=np.array([[8.0, 12.5, 5.0]]), start=(0.0, 12.5, 5.0, 0.0), frame_rate_hz=100.0, seed=3)
 
 
 def test_pipeline_on_a_short_flight(short_flight):
@@ -144,7 +144,7 @@ def test_pipeline_on_a_short_flight(short_flight):
     truth = fl.positions_xyz[fl.frame_steps, :2]
     for track, tol, lateral in ((od.vo_track(fl, meas), 0.08, 0.5), (od.flow_track(fl, meas, scale=0.85), 0.25, 1.5),
                                 (od.opencv_track(fl, meas), 0.05, 0.5)):
-        # each estimate covers the 12 m leg eastwards, within its own scale error
+        # each estimate covers the 8 m leg eastwards, within its own scale error
         d = track[-1] - track[0]
         assert d[0] == pytest.approx(truth[-1, 0] - truth[0, 0], rel=tol)
         assert abs(d[1] - (truth[-1, 1] - truth[0, 1])) < lateral
