@@ -96,14 +96,15 @@ def test_recovers_shift_like_opencv(texture, level):
 
 
 @pytest.mark.parametrize("texture", ["grass", "gravel"])
-def test_recovers_rotation_and_scale(texture):
+@pytest.mark.parametrize("level", [0, 3])
+def test_recovers_rotation_and_scale(texture, level):
     """Rotation within 1.5 steps (~0.012 rad) and scale within 1.5 steps of the applied
     transform; cross-checked by OpenCV's 4-DOF fit of ORB matches."""
     img = _texture(texture)
     key = _view(img)
     for angle, scale in ((0.04, 1.0), (0.0, 1.04), (-0.025, 0.97)):
         cur = _view(img, 0.0, 0.0, angle, scale)
-        st = align_pair(key, cur)
+        st = align_pair(key, cur, noise_level=level, seed=2)
         # our transform undoes the motion: rotation -angle, scale 1 / scale
         assert abs(st.rotation_rad + angle) <= 1.5 / 128
         assert abs(st.scale - 1 / scale) <= 1.5 / 128
