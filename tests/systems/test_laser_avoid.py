@@ -98,3 +98,35 @@ def test_short_run_records_waypoints() -> None:
     assert run.trajectory[-1, 0] > run.trajectory[0, 0] + 0.8  # it drove along the route
     with pytest.raises(InputError, match="lighting"):
         A.run_laser_trial(pipe, lighting="dim")
+
+
+def test_vanished_dot_is_held_and_turns_go_on_until_clear() -> None:
+    d = {"v": (0.35, 0.8)}
+    cruise = lambda t, st, r: TwistCommand(0.3, 0.0)  # noqa: E731
+    ctrl = LaserAvoidController(cruise, lambda: d["v"], lambda v, w: TwistCommand(v, w))
+    assert ctrl.distances(0.0) == (0.35, 0.8)
+    d["v"] = (math.inf, math.inf)
+    assert ctrl.distances(0.3) == (0.35, math.inf)  # near dot lost: held; far one not
+    assert ctrl.distances(0.9) == (math.inf, math.inf)  # held for hold_s only
+    ctrl.reset()
+    d["v"] = (0.25, 0.4)  # obstacle nearer on the left: turn right
+    ctrl(0.0, _state(), {})
+    assert ctrl.mode == "turn" and ctrl.turn_sign < 0
+    first = ctrl.target_yaw
+    d["v"] = (0.42, 0.6)  # done turning but a dot is still within clear_m: turn on
+    cmd = ctrl(1.0, _state(yaw=first), {})
+    assert ctrl.mode == "turn" and cmd.omega < 0 and ctrl.target_yaw < first
+    d["v"] = (1.0, 1.0)
+    ctrl(2.0, _state(yaw=ctrl.target_yaw), {})
+    assert ctrl.mode == "escape"
+
+
+def test_beam_layouts() -> None:
+    from focalnav.systems.laser_sim import rig
+
+    _, wide = rig()
+    _, scen = rig(beams="scenario")
+    assert wide[0].direction[1] > 0.1 > scen[0].direction[1]  # left beam turned outwards
+    assert np.allclose([p.origin for p in wide], [p.origin for p in scen])
+    with pytest.raises(InputError, match="beams"):
+        rig(beams="narrow")

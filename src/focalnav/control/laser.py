@@ -22,7 +22,11 @@ heading; ``reverse`` at ``reverse_speed`` for ``reverse_m`` (stopped early when 
 reads less than ``rear_stop_m``), then a turn whose side is random unless a side sonar reads
 less than ``side_clear_m`` (then away from it: the paper's side and rear sonars "detect and
 avoid obstacles that are not in view of the camera ... when the robot is backing up"); then
-``escape``: straight ahead for ``escape_m`` with the lasers still watched, then ``cruise``.
+``escape``: straight ahead for ``escape_m`` with the lasers still watched, then ``cruise``. A turn that ends with a dot
+still nearer than ``clear_m`` goes on by ``extra_turn_deg`` (at most ``max_extra_turns``
+times): the paper turns "to a particular direction" and drives on; turning until the dots
+are clear is ours, and so is holding a dot's last distance below ``clear_m`` for ``hold_s``
+when it vanishes (dots leave the picture at very close range).
 While cruising, a side sonar below ``side_clear_m`` vetoes turns towards its side, and one below
 ``side_stop_m`` steers away.
 """
@@ -54,7 +58,11 @@ class LaserDecisionConfig:
     turn_rate: float = param(1.5, "in-place turn rate (rad/s)", gt=0, le=10)
     reverse_m: float = param(0.15, "how far to back up", ge=0)
     reverse_speed: float = param(0.15, "backing-up speed", gt=0)
-    escape_m: float = param(0.2, "straight drive after a turn before cruising again", ge=0)
+    escape_m: float = param(0.25, "drive after a turn before cruising again", ge=0)
+    clear_m: float = param(0.45, "after a turn, both distances must exceed this, else turn on", ge=0)
+    extra_turn_deg: float = param(20.0, "each further turn when not clear", gt=0, le=180)
+    max_extra_turns: int = param(8, "further turns at most", ge=0)
+    hold_s: float = param(0.5, "a vanished dot keeps its last distance below clear_m this long (s)", ge=0)
     cruise_speed: float = param(0.3, "forward speed when escaping", gt=0)
     rear_stop_m: float = param(0.12, "rear sonar reading that stops backing up", ge=0)
     side_clear_m: float = param(0.3, "side sonar reading that picks the turn side when backing up and vetoes cruise turns towards it", ge=0)
@@ -154,7 +162,10 @@ class LaserAvoidController:
         self.mode = "cruise"
         self.target_yaw = 0.0
         self.pending_turn = 0.0
+        self.turn_sign = 1.0
+        self.extra_turns = 0
         self.start_xy = (0.0, 0.0)
+        self._held = [(-math.inf, math.inf), (-math.inf, math.inf)]
         self.decisions: list[tuple[float, str, float]] = []  # (t, action, turn_rad)
         if hasattr(self.cruise, "reset"):
             self.cruise.reset()
@@ -162,14 +173,31 @@ class LaserAvoidController:
     def _travelled(self, state: Any) -> float:
         return math.hypot(state.position[0] - self.start_xy[0], state.position[1] - self.start_xy[1])
 
-    def _begin_turn(self, state: Any, angle: float) -> None:
+    def _begin_turn(self, state: Any, angle: float, *, keep: bool = False) -> None:
         self.mode = "turn"
         self.target_yaw = float(wrap_angle(state.yaw + angle))
+        self.turn_sign = math.copysign(1.0, angle) if angle else 1.0
+        if not keep:
+            self.extra_turns = 0
+
+    def distances(self, t: float) -> tuple[float, float]:
+        """The latest two distances, a vanished dot keeping its last distance below
+        ``clear_m`` for ``hold_s`` (a dot lost at close range is not a clear way)."""
+        out = []
+        for k, d in enumerate(self.laser()):
+            d = float(d)
+            last_t, last_d = self._held[k]
+            if math.isfinite(d):
+                self._held[k] = (t, d)
+            elif last_d < self.config.clear_m and t - last_t <= self.config.hold_s:
+                d = last_d
+            out.append(d)
+        return out[0], out[1]
 
     def __call__(self, t: float, state: Any, readings: Mapping[str, Any]) -> Any:
         cfg = self.config
+        dl, dr = self.distances(float(t))
         if self.mode in ("cruise", "escape"):
-            dl, dr = self.laser()
             dec = decide(dl, dr, cfg, rng=self.rng)
             if dec.action != "forward":
                 self.decisions.append((float(t), dec.action, dec.turn_rad))
@@ -194,15 +222,21 @@ class LaserAvoidController:
         if self.mode == "turn":
             err = float(wrap_angle(self.target_yaw - state.yaw))
             if abs(err) > math.radians(3.0):
-                return self.make_command(0.0, math.copysign(cfg.turn_rate, err))
+                self.turn_sign = math.copysign(1.0, err)
+                return self.make_command(0.0, self.turn_sign * cfg.turn_rate)
+            if min(dl, dr) < cfg.clear_m and self.extra_turns < cfg.max_extra_turns:
+                # not clear yet: keep turning the same way
+                self.extra_turns += 1
+                self._begin_turn(state, self.turn_sign * math.radians(cfg.extra_turn_deg), keep=True)
+                return self.make_command(0.0, self.turn_sign * cfg.turn_rate)
             self.mode = "escape"
             self.start_xy = (state.position[0], state.position[1])
+        left, right = _sonar(readings, "sonar-left"), _sonar(readings, "sonar-right")
         if self.mode == "escape":
             if self._travelled(state) < cfg.escape_m:
                 return self.make_command(cfg.cruise_speed, 0.0)
             self.mode = "cruise"
         cmd = self.cruise(t, state, readings)
-        left, right = _sonar(readings, "sonar-left"), _sonar(readings, "sonar-right")
         if min(left, right) < cfg.side_stop_m:
             return self.make_command(float(cmd.v), cfg.turn_rate * (-1.0 if left < right else 1.0))
         omega = float(cmd.omega)

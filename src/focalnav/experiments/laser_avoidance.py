@@ -215,8 +215,13 @@ EXPERIMENT = register(Experiment(
         "The course, the robot's geometry and the webcam are simulated stand-ins (see "
         "laser-calibration-v1); three seeded obstacles are put on the route of each run, "
         "since the scenario's own boxes keep clear of it.",
+        "The robot's two pointers are turned outwards (the 'wide' layout of "
+        "focalnav.systems.laser_sim.BEAMS): the scenario's beams converge within +-6 cm of the "
+        "axis of a 26 cm wide robot, which leaves its front corners blind (about half the runs "
+        "then end on a corner).",
         "Turn angles, back-up distance and speeds are ours: the paper gives only the 0.3 m "
-        "threshold and the rules.",
+        "threshold and the rules; turning on until both dots are clear of 0.45 m and holding a "
+        "near dot's distance for 0.5 s when it vanishes are our additions.",
         "A waypoint is taken every second of a run when a dot lands within the calibrated "
         "distances; 'miscalculated' means a dot not ranged or more than 10 % off (the paper "
         "does not define it). The rms error is relative, over the dots of all waypoints.",

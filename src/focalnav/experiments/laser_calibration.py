@@ -195,7 +195,9 @@ EXPERIMENT = register(Experiment(
     figures=_figures,
     departures=(
         "The simulated robot is not the paper's: its table has Table 1's distances but its own "
-        "pixel positions (the paper's rig geometry is not given).",
+        "pixel positions (the paper's rig geometry is not given); with its outward-turned "
+        "beams the dots leave the picture below about 0.064 m, so Table 1's 0.06 m point is "
+        "missing from the simulated table (11 points).",
         "The webcam (bloom, gamma 2.2, noise, converged auto-exposure) is our model; the "
         "renderer's dots alone have halos too thin for Algorithm 1's neighbour test.",
         "Held-out errors are per dot on static walls; the paper's 3.63 % is over waypoints of "

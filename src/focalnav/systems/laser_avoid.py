@@ -59,11 +59,13 @@ class Pipeline:
     name : str, e.g. ``"faithful"`` or ``"best"``
     detector : "faithful" or "robust"
     calibration : Calibration
+    beams : the robot's laser layout it was calibrated with (:data:`laser_sim.BEAMS`)
     """
 
     name: str
     detector: str
     calibration: Calibration
+    beams: str = "wide"
 
     def distances(self, rgb: np.ndarray) -> tuple[tuple[float, float], tuple[str, str], tuple[float, float]]:
         """((d_left, d_right) m with inf for no obstacle in range, (status_l, status_r),
@@ -74,10 +76,11 @@ class Pipeline:
         return (out[0], out[1]), (ests[0].status, ests[1].status), (ests[0].distance_m, ests[1].distance_m)
 
 
-def make_pipeline(name: str, detector: str, method: str, *, rng: int = 2024) -> Pipeline:
-    """A pipeline calibrated on the simulated rig by the paper's procedure with ``detector``."""
-    pos, dist = measure_table(detector, n_frames=3, rng=rng)
-    return Pipeline(name, detector, Calibration.fit(pos, dist, method))
+def make_pipeline(name: str, detector: str, method: str, *, rng: int = 2024, beams: str = "wide") -> Pipeline:
+    """A pipeline calibrated on the simulated rig (``beams``) by the paper's procedure with
+    ``detector``."""
+    pos, dist = measure_table(detector, n_frames=3, rng=rng, beams=beams)
+    return Pipeline(name, detector, Calibration.fit(pos, dist, method), beams)
 
 
 def course_objects(seed: int, n: int = N_OBJECTS) -> tuple[Box, ...]:
@@ -197,7 +200,7 @@ def run_laser_trial(pipeline: Pipeline, *, lighting: str = "normal", seed: int =
     scene: Scene = sc.scene(seed).with_primitives(*objects)
     webcam = webcam or WebcamConfig()
     gain = webcam.gain(scene.lighting.brightness)
-    mount, pointers = rig(sc)
+    mount, pointers = rig(sc, beams=pipeline.beams)
     veh = make_vehicle(sc.vehicle)
     start_rng = component_seed(seed, 41)
     x0, y0, _, yaw0 = sc.start

@@ -32,6 +32,7 @@ is the median over a few frames with noise.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -47,7 +48,7 @@ from focalnav.world.camera import Camera
 from focalnav.world.laser import LaserDot, LaserPointer, cast_laser_dots, draw_laser_dots
 from focalnav.world.preview import laser_pointers
 from focalnav.world.render import render
-from focalnav.world.scenarios import CameraMount, Scenario, get_scenario
+from focalnav.world.scenarios import CameraMount, LaserMount, Scenario, get_scenario
 from focalnav.world.scene import Box, GroundPlane, Lighting, Material, Scene
 
 SCENARIOS = {"normal": "laser-course-v1", "dark": "laser-course-dark-v1"}
@@ -157,12 +158,29 @@ def render_laser_frame(scene: Scene, mount: CameraMount, pointers: Sequence[Lase
         true_cols=np.array(cols), object_ids=np.array([d.object_id for d in dots], np.int64))
 
 
-def rig(scenario: str | Scenario = "laser-course-v1") -> tuple[CameraMount, tuple[LaserPointer, ...]]:
-    """The laser robot's webcam mount and its two pointers (left, right)."""
+#: Laser beam layouts of the robot: ``"scenario"`` keeps the scenario's mounts (beams from
+#: y = +-6 cm converging to cross 3 m ahead, so within +-6 cm of the axis over the range that
+#: matters, on a 26 cm wide robot); ``"wide"`` (default) turns the same pointers outwards by
+#: +-0.15 rad of lateral slope, so at the 0.3 m stop distance the dots are +-11 cm apart and
+#: cover most of the robot's width (the paper's Fig. 2 shows its dots well apart).
+BEAMS = {"scenario": None, "wide": 0.15}
+
+
+def rig(scenario: str | Scenario = "laser-course-v1", *, beams: str = "wide"
+        ) -> tuple[CameraMount, tuple[LaserPointer, ...]]:
+    """The laser robot's webcam mount and its two pointers (left, right); see :data:`BEAMS`."""
     sc = get_scenario(scenario) if isinstance(scenario, str) else scenario
+    if beams not in BEAMS:
+        raise InputError(f"beams must be one of {sorted(BEAMS)}, got {beams!r}")
     cams = [m for m in sc.cameras if m.name == "webcam"]
     if not cams or len(sc.lasers) != 2:
         raise InputError(f"scenario {sc.id} has no webcam and two lasers")
+    slope = BEAMS[beams]
+    if slope is not None:
+        left, right = sorted(sc.lasers, key=lambda m: -m.origin_body[1])
+        sc = dataclasses.replace(sc, lasers=(
+            LaserMount(left.name, left.origin_body, (1.0, slope, 0.0)),
+            LaserMount(right.name, right.origin_body, (1.0, -slope, 0.0))))
     return cams[0], laser_pointers(sc)
 
 
@@ -184,12 +202,12 @@ def wall_scene(front_distance_m: float, *, yaw: float = 0.0, lateral_m: float = 
 
 def wall_detections(front_distance_m: float, detector: str, *, n_frames: int = 3, rng: RngLike = 0,
                     webcam: WebcamConfig | None = None, brightness: float = 1.0, yaw: float = 0.0,
-                    texture: str = "flat", robust: RobustDetectorConfig | None = None
-                    ) -> tuple[list[DotDetection], SimFrame]:
+                    texture: str = "flat", robust: RobustDetectorConfig | None = None,
+                    beams: str = "wide") -> tuple[list[DotDetection], SimFrame]:
     """Detections of ``n_frames`` noisy frames of a wall at ``front_distance_m``."""
     gen = as_generator(rng)
     webcam = webcam or WebcamConfig()
-    mount, pointers = rig()
+    mount, pointers = rig(beams=beams)
     scene = wall_scene(front_distance_m, yaw=yaw, brightness=brightness, texture=texture)
     body = Pose()
     out = []
@@ -204,24 +222,34 @@ def wall_detections(front_distance_m: float, detector: str, *, n_frames: int = 3
 
 
 def measure_table(detector: str, *, distances_m: Sequence[float] | None = None, n_frames: int = 3,
-                  rng: RngLike = 0, webcam: WebcamConfig | None = None) -> tuple[np.ndarray, np.ndarray]:
+                  rng: RngLike = 0, webcam: WebcamConfig | None = None,
+                  beams: str = "wide") -> tuple[np.ndarray, np.ndarray]:
     """The paper's calibration on the simulated rig: the dots' position (median of
     ``n_frames``, over both dots, the right one mirrored) at a wall at each distance (default: Table 1's distances).
 
-    Returns ``(positions px, distances m)``; a distance where the dot was never found is
-    left out."""
+    Returns ``(positions px, distances m)``; a distance where the dot was never found, was
+    clipped by the image edge, or was not further out than at the previous distance is left
+    out (so positions strictly increase)."""
     gen = as_generator(rng)
     dist = paper_table()[1] if distances_m is None else np.asarray(distances_m, float)
-    pos, kept = [], []
+    pos: list[float] = []
+    kept: list[float] = []
     for d in dist:
-        dets, _ = wall_detections(float(d), detector, n_frames=n_frames, rng=gen, webcam=webcam)
+        dets, _ = wall_detections(float(d), detector, n_frames=n_frames, rng=gen, webcam=webcam,
+                                  beams=beams)
         p = np.array([x for det in dets for x in det.positions], float)
         p = p[np.isfinite(p)]
-        if p.size:
-            pos.append(float(np.median(p)))
-            kept.append(float(d))
+        if not p.size:
+            continue
+        m = float(np.median(p))
+        # a dot clipped by the image edge (position <= 1 px) or not further out than the
+        # previous, nearer distance's is not a usable table entry
+        if m <= 1.0 or (pos and m <= pos[-1]):
+            continue
+        pos.append(m)
+        kept.append(float(d))
     return np.array(pos), np.array(kept)
 
 
-__all__ = ["FRONT_X", "SCENARIOS", "SimFrame", "WebcamConfig", "front_distance", "measure_table",
+__all__ = ["BEAMS", "FRONT_X", "SCENARIOS", "SimFrame", "WebcamConfig", "front_distance", "measure_table",
            "render_laser_frame", "rig", "wall_detections", "wall_scene", "webcam_image"]
