@@ -559,6 +559,16 @@ def _check_table(positions: Any, distances: Any) -> tuple[np.ndarray, np.ndarray
     return p, d
 
 
+def _read_text(path: Path, what: str) -> str:
+    """A UTF-8 text file's contents; InputError naming the file when it cannot be read."""
+    try:
+        return path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such {what} file") from None
+    except (UnicodeDecodeError, IsADirectoryError) as exc:
+        raise InputError(f"{path}: cannot read {what} ({exc})") from None
+
+
 @dataclass(frozen=True, eq=False)
 class Calibration:
     """A fitted pixel-position -> distance map (see the module docstring).
@@ -708,12 +718,7 @@ class Calibration:
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> Calibration:
         path = Path(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except FileNotFoundError:
-            raise InputError(f"{path}: no such calibration file") from None
-        except (UnicodeDecodeError, IsADirectoryError) as exc:
-            raise InputError(f"{path}: cannot read calibration ({exc})") from None
+        text = _read_text(path, "calibration")
         try:
             data = json.loads(text)
         except json.JSONDecodeError as exc:
@@ -757,13 +762,7 @@ def parse_table_csv(text: str, *, where: str = "table") -> tuple[np.ndarray, np.
 def read_table(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarray]:
     """Read a calibration table CSV (see :func:`parse_table_csv`)."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such table file") from None
-    except (UnicodeDecodeError, IsADirectoryError) as exc:
-        raise InputError(f"{path}: cannot read table ({exc})") from None
-    p, d = parse_table_csv(text, where=str(path))
+    p, d = parse_table_csv(_read_text(path, "table"), where=str(path))
     _check_table(p, d)  # errors name the problem (duplicates, too few points)
     return p, d
 
@@ -813,22 +812,15 @@ def range_frame(rgb: Any, calibration: Calibration, *, detector: str = "faithful
 def read_rgb(path: str | os.PathLike[str]) -> np.ndarray:
     """Read a colour image (PNG/JPEG via Pillow, or an (H, W, 3) uint8 .npy) as (H, W, 3)
     uint8; raises InputError naming the file for a missing, corrupt or grey image."""
-    path = Path(path)
-    if not path.exists():
-        raise InputError(f"{path}: no such file")
-    if path.suffix.lower() == ".npy":
-        try:
-            arr = np.load(path, allow_pickle=False)
-        except (ValueError, OSError, EOFError) as exc:
-            raise InputError(f"{path}: corrupt or unreadable .npy file ({exc})") from None
-    else:
-        from PIL import Image, UnidentifiedImageError
+    from focalnav.core.imageio import IMAGE_SUFFIXES, _load_npy, _load_pillow
 
-        try:
-            with Image.open(path) as img:
-                arr = np.asarray(img.convert("RGB"))
-        except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as exc:
-            raise InputError(f"{path}: corrupt or undecodable image ({exc})") from None
+    path = Path(path)
+    if path.suffix.lower() not in IMAGE_SUFFIXES:
+        raise InputError(f"{path}: unsupported image type {path.suffix or '(no suffix)'!r}"
+                         f" (supported: {', '.join(IMAGE_SUFFIXES)})")
+    if not path.is_file():
+        raise InputError(f"{path}: no such file")
+    arr = _load_npy(path) if path.suffix.lower() == ".npy" else _load_pillow(path)
     if arr.ndim != 3 or arr.shape[2] not in (3, 4):
         raise InputError(f"{path}: expected a colour image (H, W, 3), got shape {arr.shape}")
     if arr.dtype != np.uint8:
