@@ -187,9 +187,17 @@ def test_bad_tables(positions, distances, match) -> None:
         L.Calibration.fit(positions, distances, "lagrange")
 
 
-def test_unknown_method() -> None:
+def test_unknown_method_and_bad_configs() -> None:
     with pytest.raises(ConfigError, match="method must be one of"):
         L.Calibration.fit([1, 2], [1, 2], "spline")
+    with pytest.raises(ConfigError, match="red_dominance"):
+        L.RobustDetectorConfig(red_dominance=0)
+    with pytest.raises(ConfigError, match="r_min"):
+        L.ColorRange(r_min=300)
+    from focalnav.core.config import from_mapping
+
+    with pytest.raises(ConfigError, match="unknown config key colour"):
+        from_mapping(L.RobustDetectorConfig, {"colour": 1})
 
 
 # ------------------------------------------------------------------------------ files

@@ -122,6 +122,11 @@ class RobustDetectorConfig:
     min_contrast: float = param(40.0, "mean brightness above the surrounding ring (0..765 scale)", ge=0)
     require_core: bool = param(True, "a dot must have a saturated core (laser dots over-expose)")
 
+    def __post_init__(self) -> None:
+        validate(self)
+        if self.min_area > self.max_area:
+            raise ConfigError("RobustDetectorConfig: min_area must not exceed max_area")
+
 
 @dataclass(frozen=True)
 class DotDetection:
