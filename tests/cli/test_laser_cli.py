@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib
 import json
 from pathlib import Path
 
@@ -10,25 +9,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from focalnav.cli import main as cli_main
 from focalnav.cli.main import main
-
-
-@pytest.fixture(autouse=True)
-def _laser_commands(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Make sure main's parser has the system command modules' subcommands (a no-op once
-    ``_build_parser`` adds SYSTEM_COMMAND_MODULES itself)."""
-    original = cli_main._build_parser
-
-    def build():
-        parser = original()
-        sub = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
-        if "laser" not in sub.choices:
-            for name in cli_main.SYSTEM_COMMAND_MODULES:
-                importlib.import_module(name).add_commands(sub)
-        return parser
-
-    monkeypatch.setattr(cli_main, "_build_parser", build)
 
 
 def _table(tmp_path: Path) -> Path:
