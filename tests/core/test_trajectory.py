@@ -143,3 +143,27 @@ def test_associate_and_evaluate_files(tmp_path):
     far = Trajectory(ref.timestamps + 1000, ref.positions_xyz)
     with pytest.raises(InputError, match="no timestamps"):
         associate(ref, far)
+
+
+def test_agrees_with_evo_when_installed():
+    """evo (GPL, test-only oracle; skipped when not installed): Umeyama and APE RMSE."""
+    evo_geometry = pytest.importorskip("evo.core.geometry")
+    evo_metrics = pytest.importorskip("evo.core.metrics")
+    evo_trajectory = pytest.importorskip("evo.core.trajectory")
+    ref = _random_traj(80, 8)
+    rng = np.random.default_rng(9)
+    est_p = 1.3 * ref.positions_xyz @ Rotation.random(random_state=2).as_matrix().T + rng.normal(scale=0.1, size=(80, 3))
+    r, t, c = evo_geometry.umeyama_alignment(est_p.T, ref.positions_xyz.T, True)
+    r2, t2, c2 = umeyama(est_p, ref.positions_xyz)
+    np.testing.assert_allclose(r2, r, atol=1e-9)
+    np.testing.assert_allclose(t2, t, atol=1e-9)
+    assert c2 == pytest.approx(c, rel=1e-9)
+    traj_ref = evo_trajectory.PoseTrajectory3D(positions_xyz=ref.positions_xyz, orientations_quat_wxyz=ref.quat_wxyz,
+                                               timestamps=ref.timestamps)
+    traj_est = evo_trajectory.PoseTrajectory3D(positions_xyz=est_p, orientations_quat_wxyz=ref.quat_wxyz,
+                                               timestamps=ref.timestamps)
+    traj_est.align(traj_ref, correct_scale=True)
+    ape = evo_metrics.APE(evo_metrics.PoseRelation.translation_part)
+    ape.process_data((traj_ref, traj_est))
+    ours = track_errors(ref.positions_xyz, est_p, align_method="sim3")
+    assert ours.rmse_m == pytest.approx(ape.get_statistic(evo_metrics.StatisticsType.rmse), rel=1e-9)
