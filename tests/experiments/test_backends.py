@@ -50,7 +50,10 @@ def _trials(out: Path) -> list[tuple]:
 @pytest.fixture
 def ray_local() -> Iterator[object]:
     ray = pytest.importorskip("ray", reason='Ray is not installed (pip install "focalnav[ray]")')
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    try:
+        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    except Exception as exc:  # this machine cannot run Ray at all (not focalnav's fault)
+        pytest.skip(f"cannot start a local Ray instance here: {type(exc).__name__}: {exc}")
     try:
         yield ray
     finally:
@@ -69,6 +72,18 @@ def test_local_pool_and_ray_store_the_same_tables_as_in_process(tmp_path: Path, 
     assert _rows(tmp_path / "pool") == whole
     assert _rows(tmp_path / "ray") == whole
     assert _trials(tmp_path / "ray") == _trials(tmp_path / "seq")
+    # on Ray too, a trial that raises comes back as failed with its error, the others as ok
+    exp = registry.get(REAL_ID)
+    good = exp.trials("quick")[0]
+    bad = Trial("bad", {**good.params, "kernel": "no-such-kernel"}, seed=0)
+    with make_backend("ray") as backend:
+        got = sorted(backend.run(exp, [good, bad, good]), key=lambda r: r.index)
+    assert [r.status for r in got] == ["ok", "failed", "ok"]
+    assert got[1].error.startswith("InputError: unknown kernel 'no-such-kernel'")
+    def untimed(r):
+        return [m for m in r.metrics if not m.note.startswith("host time")]
+
+    assert untimed(got[0]) == untimed(got[2]) and untimed(got[0])  # same trial, same metrics
 
 
 def _fake(exp_id: str, run: Callable[[Trial], list[Metric]], n: int = 4) -> Experiment:
