@@ -15,6 +15,7 @@ import hashlib
 import json
 import os
 import re
+import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -59,9 +60,10 @@ def cache_entry(kind: str, key: Mapping[str, Any]) -> Path | None:
     entry = root / kind / cache_key_digest(key)
     entry.mkdir(parents=True, exist_ok=True)
     key_file = entry / "key.json"
-    if not key_file.exists():
-        tmp = entry / ".key.json.tmp"
-        tmp.write_text(json.dumps(dict(key), sort_keys=True, indent=1))
+    if not key_file.exists():  # a unique temporary name: workers may create one entry at once
+        fd, tmp = tempfile.mkstemp(prefix=".key.json.", suffix=".tmp", dir=entry)
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(json.dumps(dict(key), sort_keys=True, indent=1))
         os.replace(tmp, key_file)
     return entry
 
