@@ -12,9 +12,9 @@ Trials
   known location implies.
 - ``complex``: ``odometry-complex-v1``'s ~790 m path, on-sensor VO only.
 
-Profiles: ``quick`` flies one circuit at 100 Hz and the first two legs of the complex path
-(~130 m) at 100 Hz; ``full`` flies two circuits (the paper's Table 2 flight is ~316 m) and the
-whole complex path, at 200 Hz.
+Profiles: ``quick`` flies one circuit at 100 Hz (OpenCV VO on every 8th frame) and the first
+leg of the complex path (~76 m) at 100 Hz; ``full`` flies two circuits (the paper's Table 2
+flight is ~316 m) and the whole complex path, at 200 Hz (OpenCV VO on every 4th frame).
 """
 
 from __future__ import annotations
@@ -29,8 +29,9 @@ from focalnav.experiments.odometry_circuits import calibration, plot_tracks, wri
 from focalnav.experiments.registry import Experiment, Metric, Trial, register
 
 PROFILES = {
-    "quick": {"laps": 1, "rate": 100.0, "complex_legs": 2, "heights": (4.0, 6.0), "leg": 20.0},
-    "full": {"laps": 2, "rate": 200.0, "complex_legs": 0, "heights": (3.0, 4.0, 5.0, 6.0, 7.0), "leg": 40.0},
+    "quick": {"laps": 1, "rate": 100.0, "complex_legs": 1, "heights": (4.0, 6.0), "leg": 20.0, "cv_every": 8},
+    "full": {"laps": 2, "rate": 200.0, "complex_legs": 0, "heights": (3.0, 4.0, 5.0, 6.0, 7.0), "leg": 40.0,
+             "cv_every": 4},
 }
 #: Table 2: system -> (track length diff %, mean error m, end m, end %).
 PAPER = {"vo": (-3.79, 1.27, 0.98, 0.31), "px4flow": (-1.76, 1.54, 2.10, 0.67), "vo-target": (-2.58, 1.57, 1.59, 0.51)}
@@ -44,18 +45,20 @@ LABELS = {"vo": "SCAMP-5 (on-sensor VO)", "px4flow": "PX4FLOW-style", "vo-target
 def _trials(profile: str) -> Sequence[Trial]:
     p = PROFILES["quick" if profile == "quick" else "full"]
     common = {"frame_rate_hz": p["rate"], "calibration_heights_m": list(p["heights"]), "calibration_leg_m": p["leg"]}
-    return [Trial(key="rectangle-target", seed=10, params={**common, "laps": p["laps"]}),
+    return [Trial(key="rectangle-target", seed=10, params={**common, "laps": p["laps"], "opencv_every": p["cv_every"]}),
             Trial(key="complex", seed=11, params={**common, "complex_legs": p["complex_legs"]})]
 
 
 def _key(trial: Trial) -> tuple:
     p = trial.params
     return (trial.key, float(p["frame_rate_hz"]), tuple(float(h) for h in p["calibration_heights_m"]),
-            float(p["calibration_leg_m"]), int(p.get("laps", 0)), int(p.get("complex_legs", 0)), int(trial.seed))
+            float(p["calibration_leg_m"]), int(p.get("laps", 0)), int(p.get("complex_legs", 0)),
+            int(p.get("opencv_every", 4)), int(trial.seed))
 
 
 @functools.lru_cache(maxsize=4)
-def _run(key: str, rate: float, heights: tuple[float, ...], leg: float, laps: int, complex_legs: int, seed: int):
+def _run(key: str, rate: float, heights: tuple[float, ...], leg: float, laps: int, complex_legs: int,
+         opencv_every: int, seed: int):
     from focalnav.systems import odometry as od
     from focalnav.systems.odometry_eval import tracks
     from focalnav.world.scenarios import get_scenario
@@ -66,7 +69,7 @@ def _run(key: str, rate: float, heights: tuple[float, ...], leg: float, laps: in
         sc = get_scenario("odometry-rectangle-v1")
         flight = od.fly(sc.id, waypoints=rectangle_waypoints(laps=laps), start=(0.0, 0.0, 5.0, 0.0),
                         frame_rate_hz=rate, seed=seed)
-        meas = od.measure(flight, target=True, px4flow=True, opencv_every=4)
+        meas = od.measure(flight, target=True, px4flow=True, opencv_every=opencv_every)
         return flight, meas, tracks(flight, meas, cal, target_xy=sc.ground_field.target_xy)
     sc = get_scenario("odometry-complex-v1")
     wp = np.array(sc.waypoints)[:complex_legs] if complex_legs else None
@@ -154,11 +157,11 @@ EXPERIMENT = register(Experiment(
         "Target correction resets the position to the one implied by the target's known location and its "
         "pixel position (the paper assumed zero error at detection); detections must leave a survivor box "
         "of 6-90 px.",
-        "The OpenCV VO runs on every 4th frame (50 Hz in the full profile, 25 Hz quick) with its own constant "
+        "The OpenCV VO runs on every 4th frame (50 Hz) in the full profile, every 8th (12.5 Hz) quick, with its own constant "
         "scale factor; not in the paper.",
         "Baseline scale factors and f(h) come from the calibration flights (seeds 1000+), as in "
         "odometry-circuits-v1; GPS and flight simulation as there.",
-        "Quick profile: one circuit and the first two legs (~130 m) of the complex path at 100 Hz; full: "
+        "Quick profile: one circuit and the first leg (~76 m) of the complex path at 100 Hz; full: "
         "two circuits and the whole ~790 m path at 200 Hz.",
     ),
 ))
