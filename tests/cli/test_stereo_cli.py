@@ -55,6 +55,11 @@ def test_fit_and_detect_on_images(pairs: list[Path], tmp_path: Path, capsys: pyt
     assert _both(["detect", str(pairs[0]), str(pairs[1]), "--mapping", str(out), "--json"]) == 0
     clear = json.loads(capsys.readouterr().out)
     assert clear["decision"] == "go" and all(r > 0.95 for r in clear["r"].values())
+    assert clear["score"] == "nprod" and clear["thresholds"] == {"left-front": 0.95, "front": 0.95, "right-front": 0.95}
+    cfg = tmp_path / "match.toml"
+    cfg.write_text('score = "match"\nregion_thresholds = [0.97, 0.96, 0.95]\n')
+    assert _both(["detect", str(pairs[0]), str(pairs[1]), "--mapping", str(out), "--config", str(cfg)]) == 0
+    assert "(match, T = 0.97/0.96/0.95); decision go" in capsys.readouterr().out
     dbg = tmp_path / "dbg"
     assert _both(["detect", str(pairs[4]), str(pairs[5]), "--mapping", str(out), "--debug", str(dbg)]) == 0
     text = capsys.readouterr().out

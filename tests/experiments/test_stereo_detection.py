@@ -10,12 +10,14 @@ def test_trial_lists() -> None:
     quick, full = sd._trials("quick"), sd._trials("full")
     assert len(quick) == len(sd.METHODS) + 1 and quick[-1].params["method"] == "timing"
     assert len(full) == 5 * len(sd.METHODS) + 1 and len({t.key for t in full}) == len(full)
-    assert len(sd.FRAME_TIMES) == 80
+    assert len(sd.FRAME_TIMES) == 80 and sd.frame_times(0.2) == sd.FRAME_TIMES
+    assert len(sd.frame_times(0.1)) == 160 and {t.params.get("step") for t in full[:-1]} == {0.1}
+    assert {t.params["step"] for t in quick if t.params["method"] != "timing"} == {0.2}
 
 
 def test_nn_and_vdisparity_trials_and_figure(tmp_path) -> None:
     rows = []
-    for key in ("nn/seed0", "vdisp-sgbm/seed0", "ipm/seed0"):
+    for key in ("nn/seed0", "nn-match/seed0", "vdisp-sgbm/seed0", "ipm/seed0"):
         trial = next(t for t in sd._trials("quick") if t.key == key)
         metrics = {m.name: m for m in sd._run_trial(trial)}
         rows += [ResultRow(experiment_id=sd.EXPERIMENT.id, trial_key=trial.key, metric=m.name, value=m.value,
@@ -25,7 +27,14 @@ def test_nn_and_vdisparity_trials_and_figure(tmp_path) -> None:
             assert f"{region}/f1" in metrics
             assert metrics[f"{region}/shadow_fp"].value == 0  # shadows are not obstacles
         assert 0.5 < metrics["decision_agreement"].value <= 1.0
-        if key.startswith("nn"):
+        if key == "nn-match/seed0":
+            # focalnav's variant: T per sub-region from held-out obstacle-free pairs, below 1
+            ts = [metrics[f"{r}/threshold"].value for r in sd.SUBREGIONS]
+            assert all(0.9 < t < 1.0 for t in ts) and "threshold" not in metrics
+            assert metrics["left-front/f1"].value >= 0.9 and metrics["front/f1"].value >= 0.9
+            assert metrics["right-front/f1"].value >= 0.85  # one ghost frame (docs/stereo.md)
+            assert all(metrics[f"{r}/recall"].value == 1.0 for r in sd.SUBREGIONS)
+        elif key.startswith("nn"):
             assert metrics["threshold"].value == 0.95 and metrics["threshold"].paper == 0.95
             assert metrics["fit_rms"].value < 1.0 and metrics["fit_loo"].value < 1.0
             # precise at the paper's T: nothing flagged on clear road

@@ -178,6 +178,94 @@ def test_detect_flags_a_sub_region_that_does_not_follow_the_mapping() -> None:
     assert hit.remapped.shape == hit.difference.shape == (70, 140)
 
 
+def _match_reference(x, y, valid, roi, grey):
+    """Independent reference of st.match_scores without smoothing: scipy.ndimage min/max filters
+    and explicit loops over the sub-regions' pixels."""
+    from scipy.ndimage import binary_erosion, maximum_filter, minimum_filter
+
+    x, y = np.asarray(x, np.float64), np.asarray(y, np.float64)
+    def dist(a, b):
+        hi, lo = maximum_filter(b, 3, mode="nearest"), minimum_filter(b, 3, mode="nearest")
+        return np.clip(a - hi, 0, None) + np.clip(lo - a, 0, None)
+    bad = np.minimum(dist(x, y), dist(y, x)) > grey
+    ok = binary_erosion(valid, np.ones((3, 3), bool), border_value=1)
+    out = []
+    for a, _, b, _ in st.subregions(roi):
+        cols = slice(a - roi[0], b - roi[0])
+        n = ok[:, cols].sum()
+        out.append(1.0 - bad[:, cols][ok[:, cols]].sum() / n)
+    return np.array(out)
+
+
+def test_match_score_equals_an_independent_implementation() -> None:
+    rng = np.random.default_rng(5)
+    roi = (3, 2, 63, 42)
+    y = _smooth_image((40, 60), seed=7)
+    x = y + rng.normal(0, 3, y.shape).astype(np.float32)
+    x[5:20, 45:58] += 40.0  # a patch that disagrees, right-front third
+    valid = np.ones(y.shape, bool)
+    valid[:, :4] = False
+    ref = _match_reference(x, y, valid, roi, 4.0)
+    got = st.match_scores(x, y, valid, roi, sigma=0.0, grey=4.0)
+    np.testing.assert_allclose(got, ref, atol=1e-12)
+    assert got[2] < got[0] - 0.05 and got[2] < got[1] - 0.05
+    # hand-made: identical views agree everywhere; flat views 10 grey levels apart nowhere,
+    # 3 apart everywhere (grey = 4)
+    assert st.match_scores(y, y, valid, roi).tolist() == [1.0, 1.0, 1.0]
+    flat = np.full(y.shape, 100.0)
+    np.testing.assert_array_equal(st.match_scores(flat + 10, flat, valid, roi, sigma=0.0, grey=4.0), 0.0)
+    np.testing.assert_array_equal(st.match_scores(flat + 3, flat, valid, roi, sigma=0.0, grey=4.0), 1.0)
+    assert np.isnan(st.match_scores(x, y, np.zeros_like(valid), roi)).all()
+
+
+def test_match_score_tolerates_a_one_pixel_misplacement_nprod_less_so() -> None:
+    """Shadow-like sharp edges shifted by 1 px (a mapping error) still agree under the match
+    score; the same edges displaced by 6 px (what an obstacle does) do not."""
+    roi = (0, 0, 90, 30)
+    base = np.full((30, 90), 120.0, np.float32)
+    edges = base.copy()
+    edges[:, 10:25] = edges[:, 40:55] = edges[:, 70:85] = 40.0  # dark bands, one per third
+    valid = np.ones(base.shape, bool)
+    one = np.roll(edges, 1, axis=1)
+    six = np.roll(edges, 6, axis=1)
+    assert (st.match_scores(one, edges, valid, roi, sigma=0.0) == 1.0).all()
+    assert (st.match_scores(six, edges, valid, roi, sigma=0.0) < 0.8).all()
+    assert (st.match_scores(one, edges, valid, roi, sigma=1.0) == 1.0).all()
+
+
+def test_detect_with_the_match_score_and_region_thresholds() -> None:
+    left, right = _road_points(80)
+    mapping = st.fit_mapping(left, right, st.StereoConfig(min_matches=8), rng=0, cross_validation=False)
+    shape, roi = (120, 160), (10, 40, 150, 110)
+    table = st.build_remap_table(mapping, roi, shape)
+    limg = _smooth_image(shape, seed=4) + 60
+    src = np.stack(np.mgrid[0:120, 0:160][::-1], -1).reshape(-1, 2).astype(np.float64)
+    flat_src, _ = st.invert_mapping(mapping.net, src)
+    rimg = map_coordinates(limg.astype(np.float64), [flat_src[:, 1], flat_src[:, 0]], order=1,
+                           mode="nearest").reshape(shape)
+    cfg = st.StereoConfig(score="match")
+    assert (st.detect(limg, rimg, table, cfg).r > 0.99).all()
+    rimg2 = rimg.copy()
+    rimg2[60:90, 25:50] = 5.0  # left-front third
+    hit = st.detect(limg, rimg2, table, cfg)
+    assert hit.obstacle.tolist() == [True, False, False] and hit.decision == "turn-right"
+    # a T per sub-region: a loose left-front T lets the same frame pass there
+    loose = st.StereoConfig(score="match", region_thresholds=(float(hit.r[0]) - 0.01, 0.95, 0.95))
+    assert st.detect(limg, rimg2, table, loose).obstacle.tolist() == [False, False, False]
+    np.testing.assert_allclose(loose.thresholds, [hit.r[0] - 0.01, 0.95, 0.95])
+    assert st.StereoConfig(threshold=0.9).thresholds.tolist() == [0.9, 0.9, 0.9]
+    scores = np.array([[0.99, 0.98, 0.97], [0.985, 0.99, 0.995]])
+    assert st.calibrate_region_thresholds(scores, margin=0.02) == pytest.approx((0.965, 0.96, 0.95))
+    with pytest.raises(ConfigError, match="region_thresholds"):
+        st.StereoConfig(region_thresholds=(0.9, 0.9))
+    with pytest.raises(ConfigError, match="region_thresholds"):
+        st.StereoConfig(region_thresholds=(0.9, 0.9, 1.5))
+    with pytest.raises(ConfigError):
+        st.StereoConfig(score="zncc")
+    with pytest.raises(InputError, match="frames, 3"):
+        st.calibrate_region_thresholds(np.ones(3))
+
+
 # ----------------------------------------------------------------------------- I/O and bad input
 def test_mapping_round_trip_and_corrupt_files(tmp_path: Path) -> None:
     left, right = _road_points()

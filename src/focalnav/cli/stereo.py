@@ -26,7 +26,7 @@ def _num(v: float) -> float | None:
 def _config(args: argparse.Namespace):
     from focalnav.systems.stereo_files import read_config
 
-    return read_config(args.config, threshold=getattr(args, "threshold", None))
+    return read_config(args.config, threshold=getattr(args, "threshold", None), score=getattr(args, "score", None))
 
 
 def _cmd_fit(args: argparse.Namespace) -> int:
@@ -67,11 +67,15 @@ def _cmd_detect(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps({"r": {n: _num(r) for n, r in zip(SUBREGIONS, det.r, strict=True)},
                           "obstacle": {n: bool(o) for n, o in zip(SUBREGIONS, det.obstacle, strict=True)},
-                          "threshold": config.threshold, "decision": det.decision,
+                          "threshold": config.threshold, "score": config.score,
+                          "thresholds": {n: float(t) for n, t in zip(SUBREGIONS, config.thresholds, strict=True)},
+                          "decision": det.decision,
                           "time_ms": round(det.time_s * 1e3, 3)}, indent=2))
         return 0
     parts = [f"{n} R={r:.4f}{' obstacle' if o else ''}" for n, r, o in zip(SUBREGIONS, det.r, det.obstacle, strict=True)]
-    print(f"{'; '.join(parts)} (T = {config.threshold:g}); decision {det.decision}")
+    ts = config.thresholds
+    tt = f"T = {ts[0]:g}" if len(set(ts.tolist())) == 1 else "T = " + "/".join(f"{t:g}" for t in ts)
+    print(f"{'; '.join(parts)} ({config.score}, {tt}); decision {det.decision}")
     if args.debug is not None:
         print(f"debug images in {args.debug}")
     return 0
@@ -103,7 +107,10 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     det.add_argument("right", type=Path, metavar="RIGHT")
     det.add_argument("--mapping", type=Path, required=True, metavar="mapping.json")
     det.add_argument("--roi", metavar="x0,y0,x1,y1", help="ROI (default: the one the mapping was fitted in)")
-    det.add_argument("--threshold", type=float, metavar="T", help="NProd threshold (default 0.95)")
+    det.add_argument("--threshold", type=float, metavar="T", help="threshold T for all sub-regions (default 0.95)")
+    det.add_argument("--score", choices=("nprod", "match"),
+                     help="nprod: the paper's correlation (default); match: focalnav's misplacement-tolerant"
+                          " agreement score (set T, or region_thresholds in --config, on obstacle-free pairs)")
     det.add_argument("--config", type=Path, metavar="FILE", help="StereoConfig settings (TOML or JSON)")
     det.add_argument("--debug", type=Path, metavar="DIR", help="write the remapped and difference images here")
     det.add_argument("--json", action="store_true", help="print JSON")

@@ -22,7 +22,10 @@ The pipeline of ``nn-stereo-obstacle-detection`` (no stereo calibration):
    column thirds) the normalised product correlation
    ``R = sum(X Y) / sqrt(sum(X^2) sum(Y^2))`` of the remapped left image ``X`` and the right
    image ``Y`` (raw grey levels, pixels the table maps from inside the left image only);
-   ``R < T`` (T = 0.95) means an obstacle. Decisions (:func:`decide`): left-front -> turn
+   ``R < T`` (T = 0.95) means an obstacle. ``score="match"`` (focalnav's variant, not the
+   paper's) scores instead the fraction of pixels the two views agree on up to a 1 px
+   misplacement (:func:`match_scores`), usually with a T per sub-region set on obstacle-free
+   frames (:func:`calibrate_region_thresholds`). Decisions (:func:`decide`): left-front -> turn
    right, right-front -> turn left, front -> stop (or turn to the clearer side).
 
 :class:`StereoDetector` is the stateful ``reset``/``step`` form; with ``keep_learning`` it adds
@@ -81,6 +84,14 @@ class StereoConfig:
     outlier_px: float = param(3.0, "matches off the first fit by more than this are dropped, then refit (px; 0: off)", ge=0)
     loo_max: int = param(40, "leave-one-out up to this many points, 10-fold beyond", ge=2)
     threshold: float = param(0.95, "NProd threshold T: R < T means an obstacle (paper: 0.95)", gt=0, le=1)
+    score: str = param("nprod", "per-sub-region score: nprod (the paper: NProd of raw grey levels) or match"
+                       " (1 - fraction of pixels the other view's 3 x 3 neighbourhood does not explain)",
+                       choices=("nprod", "match"))
+    region_thresholds: tuple[float, ...] = param((), "T per sub-region (left-front, front, right-front);"
+                                                 " empty: threshold for all three")
+    match_sigma: float = param(1.0, "match score: Gaussian smoothing of both views first (px; 0: none)", ge=0, le=10)
+    match_grey: float = param(4.0, "match score: grey levels a pixel may lie outside the other view's 3 x 3 range",
+                              gt=0)
     remap_backend: str = param("opencv", "per-frame remap: opencv (cv2.remap of the LUT) or numpy (exact bilinear)",
                                choices=("opencv", "numpy"))
     front_action: str = param("stop", "decision for an obstacle in front: stop or turn (to the clearer side)",
@@ -93,6 +104,9 @@ class StereoConfig:
 
     def __post_init__(self) -> None:
         validate(self)
+        if len(self.region_thresholds) not in (0, 3) or not all(0 < t <= 1 for t in self.region_thresholds):
+            raise ConfigError(f"region_thresholds must be empty or three values in (0, 1], got"
+                              f" {list(self.region_thresholds)}")
         if self.max_disparity < self.min_disparity:
             raise ConfigError(f"max_disparity ({self.max_disparity}) must be >= min_disparity"
                               f" ({self.min_disparity})")
@@ -100,6 +114,11 @@ class StereoConfig:
     @classmethod
     def from_dict(cls, data: Any) -> StereoConfig:
         return from_mapping(cls, data)
+
+    @property
+    def thresholds(self) -> np.ndarray:
+        """T per sub-region (3,): ``region_thresholds`` if given, else ``threshold`` thrice."""
+        return np.array(self.region_thresholds if self.region_thresholds else (self.threshold,) * 3, float)
 
 
 # ----------------------------------------------------------------------------- inputs, ROI
@@ -634,6 +653,45 @@ def nprod(x: Any, y: Any, mask: np.ndarray | None = None) -> float:
     return float((x * y).sum() / np.sqrt(sxx * syy))
 
 
+def match_scores(x: Any, y: Any, valid: np.ndarray, roi: Roi, *, sigma: float = 1.0,
+                 grey: float = 4.0) -> np.ndarray:
+    """focalnav's robust score per sub-region (``score="match"``): 1 - the fraction of pixels
+    where the remapped left ``x`` and the right ``y`` (both (h, w) over ``roi``) disagree.
+
+    Both views are smoothed (Gaussian, ``sigma`` px; OpenCV), then a pixel disagrees when
+    ``min(d(x, y), d(y, x)) > grey``, with ``d(a, b)(p)`` the distance of ``a(p)`` to the range
+    ``[min, max]`` of ``b`` over the 3 x 3 neighbourhood of ``p`` (Birchfield-Tomasi's
+    sampling-insensitive dissimilarity, in 2-D): road texture and shadow edges that the learned
+    mapping misplaces by up to a pixel still agree, while an obstacle (which does not follow
+    the road mapping) disagrees over its area. Pixels count where the table is valid on the
+    whole smoothing + 3 x 3 support. A sub-region without such pixels scores NaN."""
+    import cv2
+
+    xf = np.ascontiguousarray(check_real_array(x, "X"), np.float32)
+    yf = np.ascontiguousarray(check_real_array(y, "Y"), np.float32)
+    valid = np.asarray(valid, bool)
+    if xf.shape != yf.shape or valid.shape != xf.shape:
+        raise InputError(f"match score needs X, Y and the mask of one shape, got {xf.shape}, {yf.shape},"
+                         f" {valid.shape}")
+    if sigma > 0:
+        xf = cv2.GaussianBlur(xf, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
+        yf = cv2.GaussianBlur(yf, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
+    k3 = np.ones((3, 3), np.uint8)
+    d_xy = np.maximum(xf - cv2.dilate(yf, k3), cv2.erode(yf, k3) - xf)
+    d_yx = np.maximum(yf - cv2.dilate(xf, k3), cv2.erode(xf, k3) - yf)
+    bad = np.minimum(d_xy, d_yx) > grey
+    rad = 1 + (int(np.ceil(3 * sigma)) if sigma > 0 else 0)
+    ok = cv2.erode(valid.astype(np.uint8), np.ones((2 * rad + 1, 2 * rad + 1), np.uint8),
+                   borderType=cv2.BORDER_CONSTANT, borderValue=1).astype(bool)
+    x0 = roi[0]
+    out = []
+    for a, _, b, _ in subregions(roi):
+        m = ok[:, a - x0:b - x0]
+        n = int(m.sum())
+        out.append(float("nan") if n == 0 else 1.0 - float(bad[:, a - x0:b - x0][m].sum()) / n)
+    return np.array(out)
+
+
 def decide(obstacles: Sequence[bool], r: Sequence[float] | None = None, front_action: str = "stop") -> str:
     """The paper's avoidance rule for obstacles in (left-front, front, right-front).
 
@@ -664,8 +722,8 @@ class StereoDetection:
 
     Attributes
     ----------
-    r : ndarray (3,), float64, NProd per sub-region (left-front, front, right-front)
-    obstacle : ndarray (3,), bool, r < T
+    r : ndarray (3,), float64, score per sub-region (left-front, front, right-front): NProd, or the match score
+    obstacle : ndarray (3,), bool, r < T (the sub-region's T)
     decision : one of :data:`DECISIONS`
     time_s : float, wall time of remap + NProd + decision (s)
     remapped : ndarray (h, w) float32 over the ROI, or None
@@ -694,8 +752,11 @@ def detect(left: Any, right: Any, table: RemapTable, config: StereoConfig = Ster
     x = remap(left, table, backend=config.remap_backend)
     x0, y0, x1, y1 = table.roi
     y = right[y0:y1, x0:x1]
-    r = _region_scores(x, y, table.valid, table.roi)
-    obstacle = ~(r >= config.threshold)  # NaN (no valid pixel) counts as an obstacle
+    if config.score == "match":
+        r = match_scores(x, y, table.valid, table.roi, sigma=config.match_sigma, grey=config.match_grey)
+    else:
+        r = _region_scores(x, y, table.valid, table.roi)
+    obstacle = ~(r >= config.thresholds)  # NaN (no valid pixel) counts as an obstacle
     decision = decide(obstacle, r, config.front_action)
     elapsed = time.perf_counter() - start
     diff = np.where(table.valid, np.abs(x - y), 0.0).astype(np.float32) if images else None
@@ -822,3 +883,12 @@ def calibrate_threshold(scores: Any, *, margin: float = 0.005) -> float:
     if s.size == 0:
         raise InputError("need the scores of at least one obstacle-free frame to set the threshold")
     return float(np.clip(s.min() - margin, 1e-6, 1.0))
+
+
+def calibrate_region_thresholds(scores: Any, *, margin: float = 0.02) -> tuple[float, float, float]:
+    """T per sub-region from the scores (F, 3) of obstacle-free frames: each column's minimum
+    less ``margin`` (:func:`calibrate_threshold` per sub-region)."""
+    s = np.asarray(scores, dtype=np.float64)
+    if s.ndim != 2 or s.shape[1] != 3:
+        raise InputError(f"need scores of shape (frames, 3), got {s.shape}")
+    return tuple(calibrate_threshold(s[:, k], margin=margin) for k in range(3))  # type: ignore[return-value]
