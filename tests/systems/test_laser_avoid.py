@@ -117,16 +117,8 @@ def test_vanished_dot_is_held_and_turns_go_on_until_clear() -> None:
     cmd = ctrl(1.0, _state(yaw=first), {})
     assert ctrl.mode == "turn" and cmd.omega < 0 and ctrl.target_yaw < first
     d["v"] = (1.0, 1.0)
-    before = ctrl.target_yaw
-    ctrl(2.0, _state(yaw=before), {})  # clear, after turning on: a margin more
-    assert ctrl.mode == "turn" and ctrl.target_yaw == pytest.approx(before - math.radians(15.0))
-    ctrl(3.0, _state(yaw=ctrl.target_yaw), {})
+    ctrl(2.0, _state(yaw=ctrl.target_yaw), {})
     assert ctrl.mode == "escape"
-    # a decided turn towards a side whose sonar sees something goes the other way
-    ctrl.reset()
-    d["v"] = (0.25, 0.4)
-    ctrl(0.0, _state(), {"sonar-left": RangeReading(3.0, True), "sonar-right": RangeReading(0.15, True)})
-    assert ctrl.mode == "turn" and ctrl.turn_sign > 0
 
 
 def test_beam_layouts() -> None:

@@ -28,8 +28,7 @@ times): the paper turns "to a particular direction" and drives on; turning until
 are clear is ours, and so is holding a dot's last distance below ``clear_m`` for ``hold_s``
 when it vanishes (dots leave the picture at very close range).
 While cruising, a side sonar below ``side_clear_m`` vetoes turns towards its side, and one below
-``side_stop_m`` steers away; a decided turn towards a side whose sonar reads below
-``side_clear_m`` (and less than the other side's) goes the other way.
+``side_stop_m`` steers away.
 """
 
 from __future__ import annotations
@@ -63,12 +62,11 @@ class LaserDecisionConfig:
     clear_m: float = param(0.45, "after a turn, both distances must exceed this, else turn on", ge=0)
     extra_turn_deg: float = param(20.0, "each further turn when not clear", gt=0, le=180)
     max_extra_turns: int = param(8, "further turns at most", ge=0)
-    margin_deg: float = param(15.0, "after turning on until clear, turn this much more", ge=0, le=90)
     hold_s: float = param(0.5, "a vanished dot keeps its last distance below clear_m this long (s)", ge=0)
     cruise_speed: float = param(0.3, "forward speed when escaping", gt=0)
     rear_stop_m: float = param(0.12, "rear sonar reading that stops backing up", ge=0)
     side_clear_m: float = param(0.3, "side sonar reading that picks the turn side when backing up and vetoes cruise turns towards it", ge=0)
-    side_stop_m: float = param(0.2, "side sonar reading that steers away while cruising", ge=0)
+    side_stop_m: float = param(0.1, "side sonar reading that steers away while cruising", ge=0)
 
     def __post_init__(self) -> None:
         validate(self)
@@ -166,7 +164,6 @@ class LaserAvoidController:
         self.pending_turn = 0.0
         self.turn_sign = 1.0
         self.extra_turns = 0
-        self.margin_done = False
         self.start_xy = (0.0, 0.0)
         self._held = [(-math.inf, math.inf), (-math.inf, math.inf)]
         self.decisions: list[tuple[float, str, float]] = []  # (t, action, turn_rad)
@@ -182,7 +179,6 @@ class LaserAvoidController:
         self.turn_sign = math.copysign(1.0, angle) if angle else 1.0
         if not keep:
             self.extra_turns = 0
-            self.margin_done = False
 
     def distances(self, t: float) -> tuple[float, float]:
         """The latest two distances, a vanished dot keeping its last distance below
@@ -210,13 +206,7 @@ class LaserAvoidController:
                     self.pending_turn = dec.turn_rad
                     self.start_xy = (state.position[0], state.position[1])
                 else:
-                    angle = dec.turn_rad
-                    left, right = _sonar(readings, "sonar-left"), _sonar(readings, "sonar-right")
-                    toward = left if angle > 0 else right
-                    away = right if angle > 0 else left
-                    if toward < cfg.side_clear_m and away > toward:
-                        angle = -angle  # the side sonar sees something where the dots say turn
-                    self._begin_turn(state, angle)
+                    self._begin_turn(state, dec.turn_rad)
         if self.mode == "reverse":
             done = self._travelled(state) >= cfg.reverse_m
             if done or _sonar(readings, "sonar-rear") < cfg.rear_stop_m:
@@ -238,12 +228,6 @@ class LaserAvoidController:
                 # not clear yet: keep turning the same way
                 self.extra_turns += 1
                 self._begin_turn(state, self.turn_sign * math.radians(cfg.extra_turn_deg), keep=True)
-                return self.make_command(0.0, self.turn_sign * cfg.turn_rate)
-            if self.extra_turns and not self.margin_done and cfg.margin_deg > 0:
-                # clear only after turning on: a little more, so the obstacle leaves the front
-                # corner the beams do not see
-                self.margin_done = True
-                self._begin_turn(state, self.turn_sign * math.radians(cfg.margin_deg), keep=True)
                 return self.make_command(0.0, self.turn_sign * cfg.turn_rate)
             self.mode = "escape"
             self.start_xy = (state.position[0], state.position[1])
