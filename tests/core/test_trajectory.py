@@ -167,3 +167,36 @@ def test_agrees_with_evo_when_installed():
     ape.process_data((traj_ref, traj_est))
     ours = track_errors(ref.positions_xyz, est_p, align_method="sim3")
     assert ours.rmse_m == pytest.approx(ape.get_statistic(evo_metrics.StatisticsType.rmse), rel=1e-9)
+
+
+def test_agrees_with_evo_on_the_same_files(tmp_path):
+    """Our TUM file read by evo's reader, and SE(3)-aligned APE RMSE, against evo (test-only)."""
+    evo_interface = pytest.importorskip("evo.tools.file_interface")
+    evo_metrics = pytest.importorskip("evo.core.metrics")
+    ref = _random_traj(60, 3)
+    rng = np.random.default_rng(4)
+    moved = ref.positions_xyz @ Rotation.random(random_state=5).as_matrix().T + [2.0, -1.0, 0.5]
+    est = Trajectory(ref.timestamps, moved + rng.normal(scale=0.05, size=moved.shape), ref.quat_wxyz)
+    write_trajectory(tmp_path / "ref.tum", ref)
+    write_trajectory(tmp_path / "est.tum", est)
+    evo_ref = evo_interface.read_tum_trajectory_file(str(tmp_path / "ref.tum"))
+    evo_est = evo_interface.read_tum_trajectory_file(str(tmp_path / "est.tum"))
+    np.testing.assert_array_equal(evo_ref.positions_xyz, ref.positions_xyz)
+    np.testing.assert_array_equal(evo_ref.timestamps, ref.timestamps)
+    np.testing.assert_allclose(evo_ref.orientations_quat_wxyz, ref.quat_wxyz, rtol=0, atol=1e-15)
+    evo_est.align(evo_ref, correct_scale=False)
+    ape = evo_metrics.APE(evo_metrics.PoseRelation.translation_part)
+    ape.process_data((evo_ref, evo_est))
+    ours = track_errors(read_trajectory(tmp_path / "ref.tum").positions_xyz,
+                        read_trajectory(tmp_path / "est.tum").positions_xyz, align_method="se3")
+    assert ours.rmse_m == pytest.approx(ape.get_statistic(evo_metrics.StatisticsType.rmse), rel=1e-9)
+
+
+def test_unit_quaternions_survive_a_file_bit_for_bit(tmp_path):
+    ref = _random_traj(50, 12)
+    for fmt in ("tum", "euroc"):
+        back = read_trajectory(write_trajectory(tmp_path / f"t.{fmt}", ref, fmt), fmt)
+        assert np.array_equal(back.quat_wxyz, ref.quat_wxyz) and np.array_equal(back.positions_xyz, ref.positions_xyz)
+    # a quaternion that is not unit is still normalised
+    t = Trajectory(np.arange(2.0), np.zeros((2, 3)), np.array([[2.0, 0, 0, 0], [0, 0, 0, 0.5]]))
+    np.testing.assert_allclose(t.quat_wxyz, [[1, 0, 0, 0], [0, 0, 0, 1]])

@@ -1,5 +1,6 @@
-"""Trajectory files of episodes: TUM and EuRoC round trips are exact (positions and times bit for
-bit; quaternions to 1e-15, since reading re-normalises them), KITTI positions exact and rotations to 1e-12; the export CLI writes them (and MCAP) and fails clearly on bad input."""
+"""Trajectory files of episodes: TUM and EuRoC round trips are exact (positions, times and unit
+quaternions bit for bit), KITTI positions exact and rotations to 1e-12 (the file holds matrices,
+focalnav quaternions); the export CLI writes them (and MCAP) and fails clearly on bad input."""
 
 from __future__ import annotations
 
@@ -31,7 +32,7 @@ def test_tum_and_euroc_round_trips_are_exact(tmp_path: Path) -> None:
     for fmt, name in (("tum", "ep.txt"), ("euroc", "ep.csv")):
         back = read_trajectory(write_episode_trajectory(ep, tmp_path / name, fmt), fmt)
         assert np.array_equal(back.positions_xyz, ep.positions_xyz)
-        np.testing.assert_allclose(back.quat_wxyz, traj.quat_wxyz, rtol=0, atol=1e-15)
+        assert np.array_equal(back.quat_wxyz, traj.quat_wxyz)
         if fmt == "tum":
             assert np.array_equal(back.timestamps, ep.timestamps)
         else:  # EuRoC stores integer nanoseconds

@@ -63,7 +63,10 @@ class Trajectory:
             norms = np.linalg.norm(q, axis=1)
             if n and (norms < 1e-9).any():
                 raise InputError("quat_wxyz: zero-length quaternion")
-            q = q / norms[:, None]
+            # quaternions already unit to rounding are kept bit for bit, so that writing and
+            # reading a trajectory file is exact; others are normalised
+            off = np.abs(norms - 1.0) > 1e-12
+            q[off] = q[off] / norms[off, None]
         if n > 1 and not (np.diff(t) > 0).all():
             k = int(np.flatnonzero(np.diff(t) <= 0)[0])
             raise InputError(f"timestamps must be strictly increasing (row {k + 1}: {t[k + 1]} after {t[k]})")
