@@ -107,9 +107,15 @@ def error_line(exc: BaseException) -> str:
 
 
 def _compute(run_trial: Any, trial: Trial) -> tuple[str, tuple[Metric, ...], str | None, str, float]:
+    # One BLAS/OpenMP thread per trial on every backend: a matrix product's summation order
+    # depends on the thread count, and Ray workers run single-threaded, so without this the
+    # same seed gave results that differed in the last bits (then more, through training).
+    from threadpoolctl import threadpool_limits
+
     t0 = time.perf_counter()
     try:
-        metrics = tuple(run_trial(trial))
+        with threadpool_limits(limits=1):
+            metrics = tuple(run_trial(trial))
     except Exception as exc:
         return "failed", (), error_line(exc), traceback.format_exc(), time.perf_counter() - t0
     return "ok", metrics, None, "", time.perf_counter() - t0
