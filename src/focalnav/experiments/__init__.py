@@ -20,4 +20,5 @@ EXPERIMENT_MODULES: tuple[str, ...] = (
     "focalnav.experiments.stereo_detection",
     "focalnav.experiments.odometry_circuits",
     "focalnav.experiments.odometry_comparison",
+    "focalnav.experiments.vofail_dataset",
 )
