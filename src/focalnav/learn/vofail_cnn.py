@@ -1,0 +1,322 @@
+"""Patch classifiers for predicting VO failure: a small ResNeXt-style CNN (PyTorch, optional
+extra ``focalnav[torch]``) and two baselines (majority class; texture statistics + logistic
+regression, NumPy only).
+
+The CNN follows the VO-failure paper's Table I where it can on a CPU: ResNeXt split-transform-
+merge blocks (1x1 reduce, grouped 3x3, 1x1 expand, residual), global average pooling, dropout
+after the convolutions, label smoothing 0.1, Adam (lr 1e-4, weight decay 1e-4), and oversampling
+of the minority class with added Gaussian noise. Inputs are grey uint8 patches (P, h, w);
+labels are bool (True = good tracking). Models save as NPZ (``allow_pickle=False``).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from focalnav.core.config import param, validate
+from focalnav.core.errors import FocalnavError, InputError
+from focalnav.core.rng import as_generator
+
+
+def _torch() -> Any:
+    try:
+        import torch
+    except ImportError:
+        raise FocalnavError("the VO-failure CNN needs PyTorch: pip install 'focalnav[torch]'") from None
+    return torch
+
+
+def _patches(x: object, what: str) -> np.ndarray:
+    a = np.asarray(x)
+    if a.ndim != 3 or min(a.shape[1:]) < 4:
+        raise InputError(f"{what} must be patches of shape (P, h >= 4, w >= 4), got {a.shape}")
+    if not np.issubdtype(a.dtype, np.number) or not np.isfinite(a).all():
+        raise InputError(f"{what} must hold finite grey levels, got dtype {a.dtype} or NaN/inf")
+    return a.astype(np.float32)
+
+
+def _labels(y: object, n: int, what: str) -> np.ndarray:
+    a = np.asarray(y)
+    if a.shape != (n,) or not (a.dtype == bool or np.isin(a, (0, 1)).all()):
+        raise InputError(f"{what} must be ({n},) booleans, got shape {a.shape} dtype {a.dtype}")
+    return a.astype(bool)
+
+
+# ------------------------------------------------------------------------------- baselines
+def majority_predict(y_train: np.ndarray, n: int) -> np.ndarray:
+    """The majority training label for ``n`` inputs: (n,) bool."""
+    y = np.asarray(y_train, bool)
+    if y.size == 0:
+        raise InputError("majority_predict needs at least one training label")
+    return np.full(n, bool(y.mean() >= 0.5))
+
+
+def texture_features(patches: np.ndarray) -> np.ndarray:
+    """Texture statistics (P, 6) of grey patches (P, h, w): mean, std, mean |d/dx|, mean |d/dy|,
+    fraction of gradients above 10 grey levels, mean 3x3-block standard deviation."""
+    x = _patches(patches, "patches")
+    gx = np.abs(np.diff(x, axis=2))
+    gy = np.abs(np.diff(x, axis=1))
+    h3, w3 = (x.shape[1] // 3) * 3, (x.shape[2] // 3) * 3
+    blocks = x[:, :h3, :w3].reshape(len(x), h3 // 3, 3, w3 // 3, 3).std(axis=(2, 4))
+    return np.column_stack([x.mean(axis=(1, 2)), x.std(axis=(1, 2)), gx.mean(axis=(1, 2)), gy.mean(axis=(1, 2)),
+                            ((gx[:, :-1, :] + gy[:, :, :-1]) > 10).mean(axis=(1, 2)), blocks.mean(axis=(1, 2))])
+
+
+@dataclass(frozen=True)
+class LogisticModel:
+    """Logistic regression on standardised features: ``mean``, ``scale`` (F,), ``weights``
+    (F,), ``bias``; p(good) = sigmoid(w . (f - mean) / scale + b)."""
+
+    mean: np.ndarray
+    scale: np.ndarray
+    weights: np.ndarray
+    bias: float
+
+    def predict_proba(self, features: np.ndarray) -> np.ndarray:
+        z = ((np.asarray(features, float) - self.mean) / self.scale) @ self.weights + self.bias
+        return 1.0 / (1.0 + np.exp(-z))
+
+
+def fit_logistic(features: np.ndarray, y: np.ndarray, *, l2: float = 1e-3, iterations: int = 50,
+                 balanced: bool = True) -> LogisticModel:
+    """L2-regularised logistic regression by Newton's method (IRLS); ``balanced`` weights the
+    classes equally. ``features`` (N, F), ``y`` (N,) bool."""
+    f = np.asarray(features, float)
+    if f.ndim != 2 or not np.isfinite(f).all():
+        raise InputError(f"features must be finite, shape (N, F), got {f.shape}")
+    yy = _labels(y, len(f), "y").astype(float)
+    mean, scale = f.mean(axis=0), f.std(axis=0) + 1e-9
+    z = np.column_stack([(f - mean) / scale, np.ones(len(f))])
+    p1 = yy.mean()
+    sw = np.where(yy > 0, 0.5 / max(p1, 1e-9), 0.5 / max(1 - p1, 1e-9)) if balanced else np.ones(len(f))
+    w = np.zeros(z.shape[1])
+    reg = l2 * len(f) * np.eye(z.shape[1])
+    reg[-1, -1] = 0.0
+    for _ in range(iterations):
+        p = 1.0 / (1.0 + np.exp(-z @ w))
+        g = z.T @ (sw * (p - yy)) + reg @ w
+        hess = (z * (sw * p * (1 - p))[:, None]).T @ z + reg + 1e-9 * np.eye(len(w))
+        step = np.linalg.solve(hess, g)
+        w -= step
+        if np.abs(step).max() < 1e-10:
+            break
+    return LogisticModel(mean, scale, w[:-1], float(w[-1]))
+
+
+# ------------------------------------------------------------------------------- the CNN
+@dataclass(frozen=True)
+class CNNConfig:
+    """The CNN and its training (paper Table I where given)."""
+
+    width: int = param(32, "channels after the stem", ge=4, le=512)
+    cardinality: int = param(8, "groups of the grouped 3x3 convolutions", ge=1, le=64)
+    blocks: int = param(2, "ResNeXt blocks (each halves the resolution, doubles the width)", ge=1, le=5)
+    dropout: float = param(0.2, "dropout after the convolutions and before the classifier", ge=0, lt=1)
+    label_smoothing: float = param(0.1, "label smoothing (paper 0.1)", ge=0, lt=1)
+    lr: float = param(1e-4, "Adam learning rate (paper 1e-4)", gt=0)
+    weight_decay: float = param(1e-4, "Adam weight decay (paper 1e-4)", ge=0)
+    epochs: int = param(10, "training epochs", ge=1, le=10000)
+    batch_size: int = param(64, "mini-batch size", ge=1, le=65536)
+    oversample_noise: float = param(4.0, "Gaussian noise on oversampled minority patches (grey levels)", ge=0)
+    seed: int = param(0, "initialisation, shuffling and noise seed", ge=0)
+
+    def __post_init__(self) -> None:
+        validate(self)
+        if self.width % self.cardinality:
+            raise InputError(f"CNNConfig.width ({self.width}) must be a multiple of cardinality ({self.cardinality})")
+
+
+def _build(cfg: CNNConfig) -> Any:
+    torch = _torch()
+    nn = torch.nn
+
+    class Block(nn.Module):
+        def __init__(self, cin: int, cout: int) -> None:
+            super().__init__()
+            mid = cout // 2
+            groups = max(1, min(cfg.cardinality, mid))
+            while mid % groups:
+                groups -= 1
+            self.body = nn.Sequential(
+                nn.Conv2d(cin, mid, 1, bias=False), nn.BatchNorm2d(mid), nn.ReLU(),
+                nn.Conv2d(mid, mid, 3, stride=2, padding=1, groups=groups, bias=False), nn.BatchNorm2d(mid), nn.ReLU(),
+                nn.Conv2d(mid, cout, 1, bias=False), nn.BatchNorm2d(cout))
+            self.skip = nn.Sequential(nn.Conv2d(cin, cout, 1, stride=2, bias=False), nn.BatchNorm2d(cout))
+            self.drop = nn.Dropout2d(cfg.dropout)
+
+        def forward(self, x: Any) -> Any:
+            return self.drop(torch.relu(self.body(x) + self.skip(x)))
+
+    layers: list = [nn.Conv2d(1, cfg.width, 3, padding=1, bias=False), nn.BatchNorm2d(cfg.width), nn.ReLU()]
+    c = cfg.width
+    for _ in range(cfg.blocks):
+        layers.append(Block(c, 2 * c))
+        c *= 2
+    layers += [nn.AdaptiveAvgPool2d(1), nn.Flatten(), nn.Dropout(cfg.dropout), nn.Linear(c, 2)]
+    return nn.Sequential(*layers)
+
+
+@dataclass(frozen=True)
+class TrainedCNN:
+    """A trained CNN: ``config``, ``state`` (name -> float32 array), ``patch_shape`` (h, w),
+    and the training curve ``train_loss`` / ``val_accuracy`` per epoch (NaN without validation)."""
+
+    config: CNNConfig
+    state: dict
+    patch_shape: tuple[int, int]
+    train_loss: tuple[float, ...]
+    val_accuracy: tuple[float, ...]
+
+    def module(self) -> Any:
+        torch = _torch()
+        net = _build(self.config)
+        net.load_state_dict({k: torch.from_numpy(np.array(v)) for k, v in self.state.items()})
+        net.eval()
+        return net
+
+    def predict_proba(self, patches: np.ndarray, *, batch_size: int = 512) -> np.ndarray:
+        """p(good) (P,) of grey patches (P, h, w) of the training patch shape."""
+        torch = _torch()
+        x = _patches(patches, "patches")
+        if x.shape[1:] != self.patch_shape:
+            raise InputError(f"patches must be {self.patch_shape}, got {x.shape[1:]}")
+        net = self.module()
+        out = []
+        with torch.no_grad():
+            for i in range(0, len(x), batch_size):
+                xb = torch.from_numpy((x[i:i + batch_size] - 128.0) / 64.0)[:, None]
+                out.append(torch.softmax(net(xb), dim=1)[:, 1].numpy())
+        return np.concatenate(out) if out else np.zeros(0)
+
+    def save(self, path: str | Path) -> Path:
+        """Write an NPZ file (no pickle): the weights and a JSON header."""
+        path = Path(path)
+        header = json.dumps({"format": "focalnav-vofail-cnn-1", "config": asdict(self.config),
+                             "patch_shape": list(self.patch_shape), "train_loss": list(self.train_loss),
+                             "val_accuracy": [None if np.isnan(v) else v for v in self.val_accuracy]})
+        arrays = {f"w:{k}": np.asarray(v) for k, v in self.state.items()}
+        with path.open("wb") as fh:
+            np.savez(fh, __header__=np.frombuffer(header.encode(), np.uint8), **arrays)
+        return path
+
+
+def load_cnn(path: str | Path) -> TrainedCNN:
+    """Read a model written by :meth:`TrainedCNN.save`; a missing, corrupt or foreign file
+    raises InputError naming the file."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"model file {path} does not exist")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            header = json.loads(bytes(z["__header__"]).decode())
+            state = {k[2:]: np.array(z[k]) for k in z.files if k.startswith("w:")}
+        if header.get("format") != "focalnav-vofail-cnn-1":
+            raise ValueError("not a focalnav VO-failure CNN")
+        cfg = CNNConfig(**header["config"])
+        model = TrainedCNN(cfg, state, tuple(header["patch_shape"]), tuple(header["train_loss"]),
+                           tuple(np.nan if v is None else v for v in header["val_accuracy"]))
+        model.module()  # the weights must fit the architecture
+    except FocalnavError:
+        raise
+    except Exception as exc:  # zip, JSON, key or shape errors: all mean a corrupt file
+        raise InputError(f"model file {path} is corrupt or not a focalnav VO-failure CNN: {exc}") from None
+    return model
+
+
+def oversample(x: np.ndarray, y: np.ndarray, rng: np.random.Generator, noise: float) -> tuple[np.ndarray, np.ndarray]:
+    """Balance classes by drawing minority patches again (with replacement) plus Gaussian noise
+    of ``noise`` grey levels. ``x`` (N, h, w) float32, ``y`` (N,) bool."""
+    n1 = int(y.sum())
+    n0 = len(y) - n1
+    if n0 == 0 or n1 == 0 or n0 == n1:
+        return x, y
+    minority = n1 < n0
+    idx = np.flatnonzero(y == minority)
+    extra = rng.choice(idx, abs(n0 - n1), replace=True)
+    xe = x[extra] + rng.normal(0.0, noise, x[extra].shape).astype(np.float32)
+    return np.concatenate([x, np.clip(xe, 0, 255)]), np.concatenate([y, y[extra]])
+
+
+def train_cnn(x_train: np.ndarray, y_train: np.ndarray, x_val: np.ndarray | None = None,
+              y_val: np.ndarray | None = None, config: CNNConfig | None = None) -> TrainedCNN:
+    """Train the CNN on patches ``x_train`` (N, h, w) grey levels with labels ``y_train`` (N,)
+    bool (True = good), validating on ``x_val``/``y_val`` each epoch if given. One thread."""
+    torch = _torch()
+    cfg = config or CNNConfig()
+    x = _patches(x_train, "x_train")
+    y = _labels(y_train, len(x), "y_train")
+    if len(x) < 2:
+        raise InputError(f"x_train needs at least 2 patches, got {len(x)}")
+    xv = yv = None
+    if x_val is not None:
+        xv = _patches(x_val, "x_val")
+        yv = _labels(y_val, len(xv), "y_val")
+        if xv.shape[1:] != x.shape[1:]:
+            raise InputError(f"x_val patches {xv.shape[1:]} differ from x_train's {x.shape[1:]}")
+    rng = as_generator(cfg.seed)
+    x, y = oversample(x, y, rng, cfg.oversample_noise)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    losses, accs = [], []
+    try:
+        with torch.random.fork_rng():
+            torch.manual_seed(cfg.seed)
+            net = _build(cfg)
+            opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+            lossf = torch.nn.CrossEntropyLoss(label_smoothing=cfg.label_smoothing)
+            xt = torch.from_numpy((x - 128.0) / 64.0)[:, None]
+            yt = torch.from_numpy(y.astype(np.int64))
+            for _ in range(cfg.epochs):
+                net.train()
+                order = torch.from_numpy(rng.permutation(len(x)))
+                total = 0.0
+                for i in range(0, len(x), cfg.batch_size):
+                    b = order[i:i + cfg.batch_size]
+                    if len(b) < 2:
+                        continue
+                    opt.zero_grad()
+                    loss = lossf(net(xt[b]), yt[b])
+                    loss.backward()
+                    opt.step()
+                    total += float(loss.detach()) * len(b)
+                losses.append(total / len(x))
+                state = {k: v.detach().numpy().copy() for k, v in net.state_dict().items()}
+                if xv is not None:
+                    model = TrainedCNN(cfg, state, x.shape[1:], (), ())
+                    accs.append(float(((model.predict_proba(xv) >= 0.5) == yv).mean()))
+                else:
+                    accs.append(float("nan"))
+    finally:
+        torch.set_num_threads(threads)
+    return TrainedCNN(cfg, state, tuple(x.shape[1:]), tuple(losses), tuple(accs))
+
+
+def classification_metrics(y_true: np.ndarray, p_good: np.ndarray) -> dict[str, float]:
+    """accuracy, balanced_accuracy, roc_auc (NaN with one class) and the confusion counts
+    tp, fn, fp, tn (positive = good) of probabilities ``p_good`` (N,) against ``y_true`` (N,)."""
+    y = np.asarray(y_true, bool)
+    p = np.asarray(p_good, float)
+    if p.shape != y.shape or not np.isfinite(p).all():
+        raise InputError(f"p_good must be finite with shape {y.shape}, got {p.shape}")
+    pred = p >= 0.5
+    tp, fn = int((pred & y).sum()), int((~pred & y).sum())
+    fp, tn = int((pred & ~y).sum()), int((~pred & ~y).sum())
+    tpr = tp / (tp + fn) if tp + fn else np.nan
+    tnr = tn / (tn + fp) if tn + fp else np.nan
+    npos, nneg = int(y.sum()), int((~y).sum())
+    if npos and nneg:
+        from scipy.stats import rankdata
+
+        r = rankdata(p)
+        auc = (r[y].sum() - npos * (npos + 1) / 2) / (npos * nneg)
+    else:
+        auc = np.nan
+    return {"accuracy": float((pred == y).mean()) if len(y) else np.nan,
+            "balanced_accuracy": float(np.nanmean([tpr, tnr])), "roc_auc": float(auc),
+            "tp": tp, "fn": fn, "fp": fp, "tn": tn}

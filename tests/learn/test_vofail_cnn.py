@@ -1,0 +1,97 @@
+"""VO-failure patch classifiers: CNN (PyTorch extra), baselines, metrics, model files."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from focalnav.core.errors import ConfigError, InputError
+from focalnav.learn.vofail_cnn import (
+    CNNConfig,
+    classification_metrics,
+    fit_logistic,
+    load_cnn,
+    majority_predict,
+    oversample,
+    texture_features,
+    train_cnn,
+)
+
+
+def _synthetic(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Good = textured (noise around 128), poor = flat (dark or bright, tiny noise)."""
+    rng = np.random.default_rng(seed)
+    y = rng.random(n) < 0.3  # unbalanced, like the real data
+    flat = rng.choice([40.0, 200.0], n)[:, None, None] + rng.normal(0, 1.5, (n, 8, 24))
+    textured = 128 + rng.normal(0, 40, (n, 8, 24))
+    x = np.where(y[:, None, None], textured, flat)
+    return np.clip(x, 0, 255).astype(np.uint8), y
+
+
+def test_cnn_learns_texture_and_round_trips(tmp_path):
+    pytest.importorskip("torch")
+    x, y = _synthetic(160, 0)
+    xt, yt = _synthetic(100, 1)
+    cfg = CNNConfig(width=8, cardinality=2, blocks=1, epochs=12, lr=3e-3, batch_size=32, seed=0)
+    model = train_cnn(x, y, xt, yt, cfg)
+    assert len(model.train_loss) == 12 and model.train_loss[-1] < model.train_loss[0]
+    p = model.predict_proba(xt)
+    m = classification_metrics(yt, p)
+    assert m["accuracy"] > 0.9 and m["balanced_accuracy"] > 0.9
+    again = train_cnn(x, y, xt, yt, cfg)  # seeded: same weights bit for bit
+    np.testing.assert_array_equal(again.predict_proba(xt), p)
+    path = model.save(tmp_path / "m.npz")
+    loaded = load_cnn(path)
+    np.testing.assert_array_equal(loaded.predict_proba(xt), p)
+    assert loaded.config == cfg and loaded.patch_shape == (8, 24)
+    with pytest.raises(InputError, match="patches must be"):
+        model.predict_proba(np.zeros((2, 9, 24)))
+
+
+def test_corrupt_or_missing_model_file(tmp_path):
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"not a zip")
+    with pytest.raises(InputError, match="corrupt"):
+        load_cnn(bad)
+    with pytest.raises(InputError, match="does not exist"):
+        load_cnn(tmp_path / "none.npz")
+    other = tmp_path / "other.npz"
+    np.savez(other, a=np.zeros(3))
+    with pytest.raises(InputError, match="corrupt"):
+        load_cnn(other)
+
+
+def test_baselines_and_metrics():
+    x, y = _synthetic(200, 2)
+    xt, yt = _synthetic(200, 3)
+    lm = fit_logistic(texture_features(x), y)
+    m = classification_metrics(yt, lm.predict_proba(texture_features(xt)))
+    assert m["balanced_accuracy"] > 0.95
+    maj = majority_predict(y, len(yt))
+    assert not maj.any()  # 30 % good: the majority says poor
+    mm = classification_metrics(yt, maj.astype(float))
+    assert mm["balanced_accuracy"] == 0.5 and mm["accuracy"] == pytest.approx(1 - yt.mean())
+    assert mm["tp"] == 0 and mm["tn"] == int((~yt).sum())
+    perfect = classification_metrics(np.array([True, False, True]), np.array([0.9, 0.1, 0.8]))
+    assert perfect["roc_auc"] == 1.0 and perfect["accuracy"] == 1.0
+    with pytest.raises(InputError, match="p_good"):
+        classification_metrics(yt, np.full(len(yt), np.nan))
+    with pytest.raises(InputError, match="patches"):
+        texture_features(np.zeros((3, 8)))
+
+
+def test_oversampling_balances_with_noise():
+    x, y = _synthetic(100, 4)
+    xo, yo = oversample(x.astype(np.float32), y, np.random.default_rng(0), 4.0)
+    assert yo.sum() == (~yo).sum() == (~y).sum()
+    extra = xo[len(x):]
+    assert not any(np.array_equal(e, xi) for e in extra[:5] for xi in x.astype(np.float32))
+
+
+def test_config_and_input_checks():
+    with pytest.raises(ConfigError, match="lr"):
+        CNNConfig(lr=0.0)
+    with pytest.raises(InputError, match="multiple of cardinality"):
+        CNNConfig(width=10, cardinality=4)
+    with pytest.raises(InputError, match="y_train"):
+        train_cnn(np.zeros((4, 8, 8)), np.zeros(3, bool))
