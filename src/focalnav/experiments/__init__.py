@@ -21,4 +21,5 @@ EXPERIMENT_MODULES: tuple[str, ...] = (
     "focalnav.experiments.odometry_circuits",
     "focalnav.experiments.odometry_comparison",
     "focalnav.experiments.vofail_dataset",
+    "focalnav.experiments.vofail_prediction",
 )
