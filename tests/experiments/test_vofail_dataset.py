@@ -19,6 +19,7 @@ def test_trials_and_short_run():
     assert sum(metrics[f"split.{s}.patches"].value for s in ("train", "val", "test")) == n
     assert 0.0 <= metrics["patches.good_fraction"].value <= 1.0
     assert metrics["region.gravel.frames"].value == 23
+    assert math.isfinite(metrics["region.gravel.error_growth"].value)
     assert all(math.isfinite(m.value) or m.name.startswith(("distance_before_error.median", "split."))
                for m in metrics.values())
     vd.run_dataset.cache_clear()

@@ -6,8 +6,8 @@ baseline, 15 Hz), runs the feature-based OpenCV stereo VO (the stated substitute
 Sim(3) calibration after 3 m and restarts from ground truth at 5 m error, and cuts patches of
 later positions back-projected into earlier images (every 10 cm, 30 cm apart, up to 10 m back),
 labelled good when the VO error there is below 1 m. Metrics: sub-trajectories, distance before
-error, VO error and tracked fraction per ground region, patch counts, label balance and the
-place-disjoint split sizes.
+error, VO error, its growth per metre and tracked fraction per ground region, patch counts,
+label balance and the place-disjoint split sizes.
 
 Profiles
 --------
@@ -62,6 +62,10 @@ def _run_trial(trial: Trial) -> list[Metric]:
         Metric("vo_rate_fps", len(log.times_s) / max(run.seconds, 1e-9), "frames/s", note="stereo VO, this machine"),
     ]
     regions = np.array(log.regions)
+    # error growth per metre driven, frame to frame within a sub-trajectory (restarts excluded)
+    step_m = np.diff(log.path_m)
+    same = rr.sub_id[1:] == rr.sub_id[:-1]
+    growth = np.where(same & (step_m > 0), np.diff(rr.errors_m) / np.maximum(step_m, 1e-9), np.nan)
     for g in REGIONS:
         m = regions == g
         key = g.replace(" ", "_")
@@ -70,6 +74,9 @@ def _run_trial(trial: Trial) -> list[Metric]:
             out.append(Metric(f"region.{key}.vo_error_m", float(rr.errors_m[m].mean()), "m", note="mean VO error"))
             out.append(Metric(f"region.{key}.tracked", float(run.tracked[m].mean()), "",
                               note="fraction of frames PnP tracked"))
+            gm = growth[m[1:] & np.isfinite(growth)]
+            out.append(Metric(f"region.{key}.error_growth", float(gm.mean()) if len(gm) else float("nan"), "m/m",
+                              note="mean VO error growth per metre driven over this ground"))
     out += [
         Metric("patches", float(len(ps)), "", 600000.0, "paper: ~600,000 patches from many real drives"),
         Metric("patches.good_fraction", float(ps.good.mean()) if len(ps) else float("nan"), "",
