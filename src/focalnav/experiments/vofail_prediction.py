@@ -63,14 +63,27 @@ def run_prediction(distance_m: float, seeds: tuple[int, ...], n_train: int, n_ev
                          f"labels in training ({len(tr)}/{len(va)}/{len(te)} patches); drive farther")
     rng = np.random.default_rng(seed)
     tr, va, te = _subset(tr, n_train, rng), _subset(va, n_eval, rng), _subset(te, n_eval, rng)
-    ccfg = vc.CNNConfig(width=16, cardinality=4, blocks=2, epochs=epochs, lr=lr, seed=seed)
-    model = vc.train_cnn(x[tr], y[tr], x[va], y[va], ccfg)
     f = vc.texture_features(x)
     logit = vc.fit_logistic(f[tr], y[tr])
-    preds = {"cnn": model.predict_proba(x[te]), "logistic": logit.predict_proba(f[te]),
-             "majority": vc.majority_predict(y[tr], len(te)).astype(float)}
-    extra = {"cnn.train": model.predict_proba(x[tr]), "cnn.val": model.predict_proba(x[va])}
+    preds = {"logistic": logit.predict_proba(f[te]), "majority": vc.majority_predict(y[tr], len(te)).astype(float)}
+    extra: dict[str, np.ndarray] = {}
+    model = None
+    if have_torch():  # without PyTorch (an extra) the baselines still run; the CNN rows say why not
+        ccfg = vc.CNNConfig(width=16, cardinality=4, blocks=2, epochs=epochs, lr=lr, seed=seed)
+        model = vc.train_cnn(x[tr], y[tr], x[va], y[va], ccfg)
+        preds["cnn"] = model.predict_proba(x[te])
+        extra = {"cnn.train": model.predict_proba(x[tr]), "cnn.val": model.predict_proba(x[va])}
     return x, y, (tr, va, te), model, preds, extra
+
+
+def have_torch() -> bool:
+    """Whether PyTorch (``pip install 'focalnav[torch]'``) is importable."""
+    import importlib.util
+
+    return importlib.util.find_spec("torch") is not None
+
+
+NO_TORCH = "not run: PyTorch is not installed (pip install 'focalnav[torch]')"
 
 
 def _key(trial: Trial) -> tuple:
@@ -86,7 +99,14 @@ def _run_trial(trial: Trial) -> list[Metric]:
     out = [Metric("patches.train", float(len(tr)), "", note="place-disjoint 20 m blocks (subset)"),
            Metric("patches.val", float(len(va)), ""), Metric("patches.test", float(len(te)), ""),
            Metric("test.good_fraction", float(y[te].mean()), "", note="label balance of the test places")]
+    if model is None:
+        nan = float("nan")
+        out += [Metric("cnn.test.accuracy", nan, "", PAPER_TEST_ACCURACY, NO_TORCH),
+                Metric("cnn.test.balanced_accuracy", nan, "", note=NO_TORCH),
+                Metric("cnn.test.roc_auc", nan, "", note=NO_TORCH)]
     for name in ("cnn", "logistic", "majority"):
+        if name not in preds:
+            continue
         m = classification_metrics(y[te], preds[name])
         paper = PAPER_TEST_ACCURACY if name == "cnn" else None
         out += [Metric(f"{name}.test.accuracy", m["accuracy"], "", paper, "paper: 86 % test accuracy (CNN)"),
@@ -95,6 +115,8 @@ def _run_trial(trial: Trial) -> list[Metric]:
         if name == "cnn":
             out += [Metric(f"cnn.test.{k}", float(m[k]), "", note="confusion matrix, positive = good")
                     for k in ("tp", "fn", "fp", "tn")]
+    if model is None:
+        return out
     for split, idx in (("train", tr), ("val", va)):
         out.append(Metric(f"cnn.{split}.accuracy", classification_metrics(y[idx], extra[f"cnn.{split}"])["accuracy"], ""))
     out.append(Metric("cnn.final_train_loss", model.train_loss[-1], "", note="label-smoothed cross-entropy"))
@@ -108,6 +130,8 @@ def _figures(rows, out_dir: Path) -> list[Path]:
     out: list[Path] = []
     for (key, seed), params in sorted(trials.items()):
         x, y, (_tr, _va, te), model, preds, _extra = run_prediction(*_key(Trial(key=key, params=params, seed=seed)))
+        if model is None:  # no PyTorch: no CNN to draw
+            continue
         fig = new_figure(5.0, 3.2)
         ax = fig.add_subplot(1, 1, 1)
         ep = np.arange(1, len(model.train_loss) + 1)
