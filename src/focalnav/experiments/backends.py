@@ -191,8 +191,14 @@ class InProcessBackend(Backend):
 def _pool_worker(conn: Connection) -> None:  # pragma: no cover - runs in the child
     """A pool worker: receive ``(index, experiment_id, trial, env)``, send back the outcome."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's; it stops us
+    parent = os.getppid()
     while True:
         try:
+            # A killed parent does not always give EOF here (forked siblings hold copies of its
+            # pipe ends), so also stop when we have been re-parented.
+            while not conn.poll(1.0):
+                if os.getppid() != parent:
+                    return
             msg = conn.recv()
         except (EOFError, OSError):
             return
