@@ -15,12 +15,12 @@ import hashlib
 import json
 import os
 import re
-import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 from focalnav.core.errors import InputError
+from focalnav.core.imageio import write_text_atomic
 
 #: Environment variable naming the cache folder; unset or empty means no cache.
 CACHE_ENV = "FOCALNAV_CACHE_DIR"
@@ -60,11 +60,8 @@ def cache_entry(kind: str, key: Mapping[str, Any]) -> Path | None:
     entry = root / kind / cache_key_digest(key)
     entry.mkdir(parents=True, exist_ok=True)
     key_file = entry / "key.json"
-    if not key_file.exists():  # a unique temporary name: workers may create one entry at once
-        fd, tmp = tempfile.mkstemp(prefix=".key.json.", suffix=".tmp", dir=entry)
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(json.dumps(dict(key), sort_keys=True, indent=1))
-        os.replace(tmp, key_file)
+    if not key_file.exists():  # atomic: workers may create one entry at once
+        write_text_atomic(key_file, json.dumps(dict(key), sort_keys=True, indent=1))
     return entry
 
 

@@ -8,8 +8,9 @@ from __future__ import annotations
 
 import os
 import secrets
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 
@@ -152,18 +153,30 @@ def save_npz(path: str | os.PathLike[str], /, **arrays: np.ndarray) -> Path:
     return write_npz(path, plain)
 
 
-def write_npz(path: str | os.PathLike[str], arrays: Mapping[str, np.ndarray], *,
-              compress: bool = False) -> Path:
-    """Write ``arrays`` to ``path`` as NPZ atomically: a uniquely named sibling opened
-    exclusively (it respects the umask, unlike mkstemp), then :func:`os.replace`, so a reader
-    never sees a half-written file and an interrupted write leaves the old file intact."""
+def write_atomic(path: str | os.PathLike[str], write: Callable[[BinaryIO], object]) -> Path:
+    """Write ``path`` atomically: ``write(fh)`` fills a uniquely named sibling opened
+    exclusively (it respects the umask, unlike mkstemp), then :func:`os.replace` puts it in
+    place, so a reader never sees a half-written file, an interrupted write leaves the old file
+    intact, and processes writing the same path at once do not collide."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
     try:
         with open(tmp, "xb") as fh:
-            (np.savez_compressed if compress else np.savez)(fh, **arrays)
+            write(fh)
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
     return path
+
+
+def write_text_atomic(path: str | os.PathLike[str], text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically (see :func:`write_atomic`)."""
+    data = text.encode("utf-8")
+    return write_atomic(path, lambda fh: fh.write(data))
+
+
+def write_npz(path: str | os.PathLike[str], arrays: Mapping[str, np.ndarray], *,
+              compress: bool = False) -> Path:
+    """Write ``arrays`` to ``path`` as NPZ atomically (see :func:`write_atomic`)."""
+    return write_atomic(path, lambda fh: (np.savez_compressed if compress else np.savez)(fh, **arrays))

@@ -7,6 +7,7 @@ the report layer, so it does not import it: the caller passes ``report_writer`` 
 
 from __future__ import annotations
 
+import json
 import time
 import traceback
 from collections.abc import Callable, Sequence
@@ -19,7 +20,7 @@ from focalnav.core.errors import FocalnavError
 from focalnav.experiments import registry
 from focalnav.experiments.backends import DEFAULT_MAX_RETRIES, Backend, make_backend
 from focalnav.experiments.registry import PROFILES, Experiment, Trial
-from focalnav.experiments.store import STORE_NAME, ResultRow, ResultStore, utc_now
+from focalnav.experiments.store import STORE_NAME, ResultRow, ResultStore, params_json, utc_now
 
 #: Trial key under which a failure of an experiment's ``trials(profile)`` call is stored.
 TRIALS_FAILED_KEY = "(trials)"
@@ -174,8 +175,6 @@ META_TRIAL_ORDER = "trial_order:"
 def trial_order(store: ResultStore, experiment_id: str) -> dict[str, int]:
     """``trial_key -> position`` of ``experiment_id``'s trials as the run recorded them
     (empty for stores written before the order was recorded)."""
-    import json
-
     text = store.meta().get(META_TRIAL_ORDER + experiment_id)
     return {} if text is None else {k: i for i, k in enumerate(json.loads(text))}
 
@@ -316,8 +315,6 @@ def reproduce(out_dir: str | Path, *, profile: str | None = None, only: Sequence
 def _open_store(out: Path, store_path: Path, profile: str | None, only: Sequence[str] | None,
                 resume: bool) -> tuple[ResultStore, str, tuple[Experiment, ...]]:
     """Open (resume) or create the run's store; returns it, the profile and the experiments."""
-    import json
-
     if resume:
         if not store_path.is_file():
             raise FocalnavError(f"{out}: nothing to resume (no {STORE_NAME} there)")
@@ -370,14 +367,12 @@ def _run_experiment(exp: Experiment, index: int, n_exp: int, profile: str, out: 
         emit(1, 1, TRIALS_FAILED_KEY, "failed")
         return 1
     store.add_experiment(exp, len(trials))
-    import json
-
     store.set_meta(META_TRIAL_ORDER + exp.id, json.dumps([t.key for t in trials]))
     done = store.finished_trial_keys(exp.id)
     if done:
         stored = store.trial_params(exp.id)
         for trial in trials:
-            if trial.key in done and stored[trial.key] != (trial.seed, _json_round_trip(trial.params)):
+            if trial.key in done and stored[trial.key] != (trial.seed, json.loads(params_json(trial.params))):
                 raise FocalnavError(
                     f"{exp.id}/{trial.key}: the stored trial has other parameters or seed than this"
                     f" version of the experiment asks for; start a new run folder")
@@ -425,12 +420,6 @@ def _run_experiment(exp: Experiment, index: int, n_exp: int, profile: str, out: 
         else:
             log(f"{exp.id}: no results, no figures")
     return n_run
-
-
-def _json_round_trip(params) -> dict:
-    import json
-
-    return json.loads(json.dumps(dict(params), sort_keys=True))
 
 
 def _draw_figures(exp: Experiment, rows: Sequence[ResultRow], out: Path, store: ResultStore,

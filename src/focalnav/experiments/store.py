@@ -198,7 +198,8 @@ class RunRecord:
     status: str
 
 
-def _params_json(params: Mapping[str, Any]) -> str:
+def params_json(params: Mapping[str, Any]) -> str:
+    """Trial parameters as the store writes them (sorted keys, no NaN)."""
     return json.dumps(dict(params), sort_keys=True, allow_nan=False)
 
 
@@ -345,7 +346,7 @@ class ResultStore:
                      elapsed_s: float) -> None:
         """Store a finished trial and all its metrics in one transaction (replacing a stored
         *failed* record of the same trial; an ``ok`` one is never overwritten)."""
-        params = _params_json(trial.params)
+        params = params_json(trial.params)
         now = utc_now()
         rows = [(experiment_id, trial.key, m.name,
                  None if math.isnan(m.value) else float(m.value), m.unit,
@@ -365,7 +366,7 @@ class ResultStore:
         """Store a trial that raised, with its error message (and no metrics); a failed record of
         the same trial from an earlier run is replaced."""
         try:
-            params = _params_json(trial.params)
+            params = params_json(trial.params)
         except (TypeError, ValueError):
             params = "{}"
         self._write([("DELETE FROM trials WHERE experiment_id = ? AND trial_key = ? AND status = 'failed'",

@@ -18,12 +18,11 @@ import html
 import io
 import json
 import math
-import os
-import secrets
 from collections.abc import Sequence
 from pathlib import Path
 
 from focalnav.core.errors import FocalnavError
+from focalnav.core.imageio import write_text_atomic
 from focalnav.experiments.runner import sort_rows, trial_order
 from focalnav.experiments.store import (
     STORE_NAME,
@@ -329,20 +328,10 @@ def results_csv_text(run_dir: str | Path) -> str:
     return buf.getvalue()
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-
-
 def write_results_csv(run_dir: str | Path) -> Path:
     """Write :func:`results_csv_text` to ``run_dir / "results.csv"`` (atomically); returns it."""
     path = Path(run_dir) / CSV_NAME
-    _write_atomic(path, results_csv_text(run_dir))
+    write_text_atomic(path, results_csv_text(run_dir))
     return path
 
 
@@ -369,5 +358,5 @@ def write_report(run_dir: str | Path) -> Path:
     text = render_report(run_dir)
     write_results_csv(run_dir)
     path = run_dir / REPORT_NAME
-    _write_atomic(path, text)
+    write_text_atomic(path, text)
     return path

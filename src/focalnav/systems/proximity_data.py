@@ -39,8 +39,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 import time
 import zipfile
 from collections import deque
@@ -53,7 +51,7 @@ import numpy as np
 
 from focalnav.core.errors import InputError
 from focalnav.core.geometry import wrap_angle
-from focalnav.core.imageio import write_npz
+from focalnav.core.imageio import write_npz, write_text_atomic
 from focalnav.systems.proximity import FEATURE_TYPES, ProximityFeatures, mirror
 from focalnav.world.rangecast import RangeCaster
 from focalnav.world.scenarios import get_scenario
@@ -613,10 +611,7 @@ def _write_manifest(out_dir: Path, spec: DatasetSpec, plans: Sequence[TrialPlan]
     manifest = {"format": "focalnav-proximity-dataset", "format_version": 1, "spec": spec.to_json(),
                 "ir_columns": list(IR_NAMES),
                 "trials": [{**asdict(p), "file": p.file_name} for p in plans]}
-    fd, tmp = tempfile.mkstemp(prefix=f".{MANIFEST}.", suffix=".tmp", dir=out_dir)
-    with os.fdopen(fd, "w") as fh:
-        json.dump(manifest, fh, indent=1, sort_keys=True)
-    os.replace(tmp, out_dir / MANIFEST)
+    write_text_atomic(out_dir / MANIFEST, json.dumps(manifest, indent=1, sort_keys=True))
 
 
 Progress = Callable[[int, int, TrialPlan, str], None]

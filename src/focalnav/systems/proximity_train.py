@@ -22,8 +22,6 @@ trainers are deterministic, so the same arguments give the same network bit for 
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, fields, replace
@@ -32,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from focalnav.core.errors import InputError
+from focalnav.core.imageio import write_text_atomic
 from focalnav.learn import LayerRecurrentNet, phase_lead, train_adam, trainbr, trim_inputs
 from focalnav.systems.proximity import mask_features
 from focalnav.systems.proximity_data import Dataset, ProximityTrial
@@ -84,12 +83,8 @@ def save_trained_net(model: TrainedProximityNet, path: str | Path) -> Path:
     meta = {f.name: getattr(model, f.name) for f in fields(model) if f.name != "net"}
     meta["test_mse"] = list(model.test_mse)
     doc = {"format": TRAINED_FORMAT, "version": 1, "net": model.net.to_dict(), **meta}
-    text = json.dumps(doc)  # NaN allowed: mean_test_mse is NaN without test sequences
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    with os.fdopen(fd, "w", encoding="utf-8") as fh:
-        fh.write(text)
-    os.replace(tmp, path)
-    return path
+    # NaN allowed: mean_test_mse is NaN without test sequences
+    return write_text_atomic(path, json.dumps(doc))
 
 
 def load_trained_net(path: str | Path) -> TrainedProximityNet:
