@@ -67,3 +67,19 @@ def register_fake() -> Iterator[Callable[..., Experiment]]:
 def fake_factory() -> Callable[..., Experiment]:
     """:func:`make_fake` itself, for tests that build (but do not register) fake experiments."""
     return make_fake
+
+
+@pytest.fixture
+def result_rows() -> Callable[..., list]:
+    """``result_rows(exp_id, trial_key, metrics, seed=0, params={})``: the
+    :class:`~focalnav.experiments.store.ResultRow` s the store would hold for a trial's metrics,
+    for calling figure functions without a run."""
+    from focalnav.experiments.store import ResultRow
+
+    def _rows(exp_id: str, trial_key: str, metrics: object, *, seed: int = 0,
+              params: object = None) -> list[ResultRow]:
+        return [ResultRow(experiment_id=exp_id, trial_key=trial_key, metric=m.name, value=m.value,
+                          unit=m.unit, paper=m.paper, note=m.note, seed=seed, params=dict(params or {}),
+                          elapsed_s=0.0, timestamp="") for m in metrics]  # type: ignore[attr-defined]
+
+    return _rows

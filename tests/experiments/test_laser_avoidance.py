@@ -6,7 +6,6 @@ import math
 
 from focalnav.experiments import laser_avoidance as la
 from focalnav.experiments.registry import Trial
-from focalnav.experiments.store import ResultRow
 
 
 def test_trial_lists() -> None:
@@ -24,7 +23,7 @@ def test_pooled_figures_of_no_runs() -> None:
     assert s["runs"] == 0 and math.isnan(s["success_pct"]) and math.isnan(s["rms_pct"])
 
 
-def test_short_trial_summary_and_figures(tmp_path) -> None:
+def test_short_trial_summary_and_figures(result_rows, tmp_path) -> None:
     params = {"pipeline": "best", "lighting": "normal", "duration_s": 3.0}
     trial = Trial("run/best/00", params, 1)
     metrics = {m.name: m for m in la._run_trial(trial)}
@@ -35,9 +34,7 @@ def test_short_trial_summary_and_figures(tmp_path) -> None:
     assert sm["success_pct_best"].value == 100.0 and sm["success_pct_best"].paper == 92.0
     assert sm["rms_pct_best"].paper == 3.63 and sm["waypoints_best"].paper == 950
     assert sm["waypoints_best"].value == metrics["waypoints"].value
-    rows = [ResultRow(experiment_id=la.EXPERIMENT.id, trial_key=trial.key, metric=m.name, value=m.value,
-                      unit=m.unit, paper=m.paper, note=m.note, seed=1, params=dict(params),
-                      elapsed_s=0.0, timestamp="") for m in metrics.values()]
+    rows = result_rows(la.EXPERIMENT.id, trial.key, metrics.values(), seed=1, params=params)
     figs = la._figures(rows, tmp_path)
     assert [p.name for p in figs] == ["laser-avoidance-fig3.png", "laser-avoidance-fig4.png"]
     assert all(p.stat().st_size > 1000 for p in figs)

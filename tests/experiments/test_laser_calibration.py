@@ -6,7 +6,6 @@ import numpy as np
 
 from focalnav.experiments import laser_calibration as lc
 from focalnav.experiments.registry import Trial
-from focalnav.experiments.store import ResultRow
 
 
 def test_trial_lists() -> None:
@@ -25,15 +24,13 @@ def test_table1_trials() -> None:
     assert got["pchip"]["overshoot"] == 0.0 < got["lagrange"]["overshoot"]
 
 
-def test_sim_trial_and_figure(tmp_path) -> None:
+def test_sim_trial_and_figure(result_rows, tmp_path) -> None:
     trial = Trial("sim/robust/normal", {"detector": "robust", "lighting": "normal", "walls": 4, "frames": 1}, 3)
     metrics = {m.name: m for m in lc._run_trial(trial)}
     assert metrics["rms_pct_lagrange"].paper == lc.PAPER_RMS_PCT
     assert metrics["detected_pct"].value == 100.0
     assert metrics["rms_pct_pchip"].value < 5.0
     assert all(np.isfinite(metrics[f"ranged_{m}"].value) for m in lc.METHODS)
-    rows = [ResultRow(experiment_id=lc.EXPERIMENT.id, trial_key=trial.key, metric=m.name, value=m.value,
-                      unit=m.unit, paper=m.paper, note=m.note, seed=3, params=dict(trial.params),
-                      elapsed_s=0.0, timestamp="") for m in metrics.values()]
+    rows = result_rows(lc.EXPERIMENT.id, trial.key, metrics.values(), seed=3, params=trial.params)
     figs = lc._figures(rows, tmp_path)
     assert [p.name for p in figs] == ["laser-calibration-table1.png"] and figs[0].stat().st_size > 1000

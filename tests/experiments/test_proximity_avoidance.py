@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from focalnav.experiments import proximity_avoidance as pa
-from focalnav.experiments.store import ResultRow
 
 
 def test_trial_lists() -> None:
@@ -21,22 +20,20 @@ def test_trial_lists() -> None:
                and t.params["scenario"] != pa.FREE_ROAM for t in full) == 30
 
 
-def test_oracle_trial_and_figure(tmp_path) -> None:
+def test_oracle_trial_and_figure(result_rows, tmp_path) -> None:
     trial = next(t for t in pa._trials("quick") if t.key == "rover/oracle/00")
     trial = type(trial)(key=trial.key, seed=0, params={**trial.params, "duration_s": 1.0})
     metrics = {m.name: m for m in pa._run_trial(trial)}
     assert set(metrics) == {"oracle_collided", "min_speed", "max_speed", "mean_speed", "passed"}
     assert metrics["oracle_collided"].value in (0.0, 1.0) and metrics["oracle_collided"].paper == 0.0
     assert metrics["mean_speed"].paper is None and "rover" in metrics["oracle_collided"].note
-    rows = [ResultRow(experiment_id=pa.EXPERIMENT.id, trial_key=trial.key, metric=m.name, value=m.value,
-                      unit=m.unit, paper=m.paper, note=m.note, seed=0, params=dict(trial.params),
-                      elapsed_s=0.0, timestamp="") for m in metrics.values()]
+    rows = result_rows(pa.EXPERIMENT.id, trial.key, metrics.values(), seed=0, params=trial.params)
     figs = pa._figures(rows, tmp_path)
     assert [p.name for p in figs] == ["proximity-avoidance-fig9.png"] and figs[0].stat().st_size > 1000
     assert np.isnan(metrics["mean_speed"].value) or metrics["mean_speed"].value > 0
 
 
-def test_optic_flow_and_free_roam_trials(tmp_path) -> None:
+def test_optic_flow_and_free_roam_trials(result_rows, tmp_path) -> None:
     quick = {t.key: t for t in pa._trials("quick")}
     flow = quick["car/optic-flow/00"]
     flow = type(flow)(key=flow.key, seed=0, params={**flow.params, "duration_s": 1.0})
@@ -48,10 +45,8 @@ def test_optic_flow_and_free_roam_trials(tmp_path) -> None:
     rm = {m.name: m for m in pa._run_trial(roam)}
     assert set(rm) == {"roam_collided", "roam_distance", "roam_time", "roam_hit_chair_leg", "roam_hit_low_step"}
     assert 0.0 < rm["roam_distance"].value < 1.0 and rm["roam_time"].value == pytest.approx(1.0, abs=0.03)
-    rows = [ResultRow(experiment_id=pa.EXPERIMENT.id, trial_key=t.key, metric=m.name, value=m.value,
-                      unit=m.unit, paper=m.paper, note=m.note, seed=0, params=dict(t.params),
-                      elapsed_s=0.0, timestamp="")
-            for t, ms in ((flow, metrics), (roam, rm)) for m in ms.values()]
+    rows = [row for t, ms in ((flow, metrics), (roam, rm))
+            for row in result_rows(pa.EXPERIMENT.id, t.key, ms.values(), seed=0, params=t.params)]
     figs = pa._figures(rows, tmp_path)
     assert [p.name for p in figs] == ["proximity-avoidance-fig9.png", "proximity-free-roam.png"]
 

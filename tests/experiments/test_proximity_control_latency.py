@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 from focalnav.experiments import proximity_control_latency as pcl
-from focalnav.experiments.store import ResultRow
 
 
-def test_quick_trial_and_figure(tmp_path) -> None:
+def test_quick_trial_and_figure(result_rows, tmp_path) -> None:
     assert [t.key for t in pcl._trials("quick")] == ["N12"]
     assert [t.params["n_hidden"] for t in pcl._trials("full")] == [4, 8, 12, 16]
     trial = pcl._trials("quick")[0]
@@ -16,8 +15,6 @@ def test_quick_trial_and_figure(tmp_path) -> None:
     assert m["control_latency"].value == m["chip_time"].value + m["networks_mcu_time"].value / 1e3
     assert m["under_4ms"].value == float(m["control_latency"].value < 4.0)
     assert m["network_params"].value == 649.0
-    rows = [ResultRow(experiment_id=pcl.EXPERIMENT.id, trial_key=trial.key, metric=x.name, value=x.value,
-                      unit=x.unit, paper=x.paper, note=x.note, seed=0, params=dict(trial.params),
-                      elapsed_s=0.0, timestamp="") for x in m.values()]
+    rows = result_rows(pcl.EXPERIMENT.id, trial.key, m.values(), seed=0, params=trial.params)
     figs = pcl._figures(rows, tmp_path)
     assert [p.name for p in figs] == ["proximity-control-latency.png"] and figs[0].stat().st_size > 1000

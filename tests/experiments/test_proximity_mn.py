@@ -6,7 +6,6 @@ import numpy as np
 
 from focalnav.experiments import proximity_mn as pm
 from focalnav.experiments.registry import Trial
-from focalnav.experiments.store import ResultRow
 from focalnav.systems.proximity_data import DatasetSpec
 
 
@@ -21,7 +20,7 @@ def test_quick_and_full_trials() -> None:
     assert {t.params["n_hidden"] for t in full} == set(range(4, 17, 2))
 
 
-def test_one_tiny_trial_end_to_end(tmp_path) -> None:
+def test_one_tiny_trial_end_to_end(result_rows, tmp_path) -> None:
     spec = DatasetSpec(n_trials=2, n_train=1, min_duration_s=1.5, max_duration_s=2.0)
     rows = []
     for mask in ("1000", "1111"):
@@ -31,9 +30,7 @@ def test_one_tiny_trial_end_to_end(tmp_path) -> None:
         assert set(metrics) == {"test_mse", "test_mse_std", "train_mse", "epochs", "train_time"}
         assert np.isfinite(metrics["test_mse"].value) and metrics["test_mse"].unit == "m^2"
         assert metrics["epochs"].value <= 3
-        rows += [ResultRow(experiment_id=pm.EXPERIMENT.id, trial_key=trial.key, metric=m.name, value=m.value,
-                           unit=m.unit, paper=m.paper, note=m.note, seed=0, params=dict(trial.params),
-                           elapsed_s=0.0, timestamp="") for m in metrics.values()]
+        rows += result_rows(pm.EXPERIMENT.id, trial.key, metrics.values(), seed=0, params=trial.params)
     figs = pm._figures(rows, tmp_path)
     assert [p.name for p in figs] == ["proximity-mn-fig7.png", "proximity-mn-fig8.png"]
     assert all(p.stat().st_size > 1000 for p in figs)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from focalnav.experiments import stereo_detection as sd
-from focalnav.experiments.store import ResultRow
 
 
 def test_trial_lists() -> None:
@@ -15,14 +14,12 @@ def test_trial_lists() -> None:
     assert {t.params["step"] for t in quick if t.params["method"] != "timing"} == {0.2}
 
 
-def test_nn_and_vdisparity_trials_and_figure(tmp_path) -> None:
+def test_nn_and_vdisparity_trials_and_figure(result_rows, tmp_path) -> None:
     rows = []
     for key in ("nn/seed0", "nn-match/seed0", "vdisp-sgbm/seed0", "ipm/seed0"):
         trial = next(t for t in sd._trials("quick") if t.key == key)
         metrics = {m.name: m for m in sd._run_trial(trial)}
-        rows += [ResultRow(experiment_id=sd.EXPERIMENT.id, trial_key=trial.key, metric=m.name, value=m.value,
-                           unit=m.unit, paper=m.paper, note=m.note, seed=0, params=dict(trial.params),
-                           elapsed_s=0.0, timestamp="") for m in metrics.values()]
+        rows += result_rows(sd.EXPERIMENT.id, trial.key, metrics.values(), seed=0, params=trial.params)
         for region in sd.SUBREGIONS:
             assert f"{region}/f1" in metrics
             assert metrics[f"{region}/shadow_fp"].value == 0  # shadows are not obstacles

@@ -46,7 +46,7 @@ def test_profiles():
     assert q["lr"] == 1e-3 and f["lr"] == 1e-4 and f["seeds"] == [0, 1, 2]
 
 
-def test_without_pytorch_the_baselines_still_run(monkeypatch, tmp_path):
+def test_without_pytorch_the_baselines_still_run(result_rows, monkeypatch, tmp_path):
     monkeypatch.setattr(vd, "run_dataset", _fake_dataset)
     monkeypatch.setattr(vp, "have_torch", lambda: False)
     vp.run_prediction.cache_clear()
@@ -56,11 +56,8 @@ def test_without_pytorch_the_baselines_still_run(monkeypatch, tmp_path):
         assert np.isnan(m["cnn.test.accuracy"].value) and "focalnav[torch]" in m["cnn.test.accuracy"].note
         assert m["cnn.test.accuracy"].paper == 0.86
         assert m["logistic.test.balanced_accuracy"].value > 0.9 and "cnn.final_train_loss" not in m
-        from focalnav.experiments.store import ResultRow
 
-        rows = [ResultRow(experiment_id=vp.EXPERIMENT.id, trial_key="cnn", metric=x.name, value=x.value,
-                          unit=x.unit, paper=x.paper, note=x.note, seed=0, params=params, elapsed_s=0.0,
-                          timestamp="") for x in m.values()]
+        rows = result_rows(vp.EXPERIMENT.id, "cnn", m.values(), seed=0, params=params)
         assert vp._figures(rows, tmp_path) == []  # no CNN, no CNN figures; nothing raises
     finally:
         vp.run_prediction.cache_clear()
