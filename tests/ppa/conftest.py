@@ -43,3 +43,30 @@ def real_name(request: pytest.FixtureRequest) -> str:
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(12345)
+
+
+def synthetic_image(kind: str, shape: tuple[int, int], seed: int = 0) -> np.ndarray:
+    """Grey test image 0..255 (float32): ``random``, ``blocks`` (8 x 8), ``flat`` (120),
+    ``half`` (left flat, right noise), ``empty``, ``full``, ``one`` (a single lit pixel), or a
+    real texture by name (:func:`real_image`)."""
+    h, w = shape
+    rng = np.random.default_rng(seed)
+    if kind == "random":
+        return rng.uniform(0, 255, shape).astype(np.float32)
+    if kind == "blocks":
+        return np.kron(rng.uniform(0, 255, (h // 8 + 1, w // 8 + 1)), np.ones((8, 8)))[:h, :w].astype(np.float32)
+    if kind == "flat":
+        return np.full(shape, 120, np.float32)
+    if kind == "half":
+        out = np.full(shape, 100, np.float32)
+        out[:, w // 2:] = rng.uniform(0, 255, (h, w - w // 2))
+        return out
+    if kind == "empty":
+        return np.zeros(shape, np.float32)
+    if kind == "full":
+        return np.full(shape, 255, np.float32)
+    if kind == "one":
+        out = np.zeros(shape, np.float32)
+        out[h // 3, w // 2] = 255
+        return out
+    return real_image(kind, shape)

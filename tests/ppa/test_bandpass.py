@@ -20,7 +20,7 @@ from focalnav.ppa.kernels.bandpass import (
 )
 from focalnav.ppa.kernels.erosion import grid_windows
 
-from .conftest import real_image
+from .conftest import real_image, synthetic_image
 
 SHAPE = (48, 100)
 CONFIGS = {
@@ -33,20 +33,7 @@ CONFIGS = {
 
 
 def _image(kind: str, shape=SHAPE, seed: int = 0) -> np.ndarray:
-    """Grey image 0..255, float32."""
-    h, w = shape
-    rng = np.random.default_rng(seed)
-    if kind == "random":
-        return rng.uniform(0, 255, shape).astype(np.float32)
-    if kind == "blocks":
-        return np.kron(rng.uniform(0, 255, (h // 8 + 1, w // 8 + 1)), np.ones((8, 8)))[:h, :w].astype(np.float32)
-    if kind == "flat":
-        return np.full(shape, 120, np.float32)
-    if kind == "half":  # left half flat, right half noise
-        out = np.full(shape, 100, np.float32)
-        out[:, w // 2:] = rng.uniform(0, 255, (h, w - w // 2))
-        return out
-    return real_image(kind, shape)
+    return synthetic_image(kind, shape, seed)
 
 
 KINDS = ("random", "blocks", "flat", "half", "camera", "brick", "grass", "gravel")

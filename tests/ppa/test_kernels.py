@@ -25,28 +25,13 @@ from focalnav.ppa.kernels import (
     targets_by_ring_count,
 )
 
-from .conftest import real_image
+from .conftest import synthetic_image
 
 SHAPE = (48, 100)
 
 
 def _image(kind: str, shape=SHAPE, seed: int = 0) -> np.ndarray:
-    """Grey image 0..255 (float32)."""
-    h, w = shape
-    rng = np.random.default_rng(seed)
-    if kind == "random":
-        return rng.uniform(0, 255, shape).astype(np.float32)
-    if kind == "blocks":
-        return np.kron(rng.uniform(0, 255, (h // 8 + 1, w // 8 + 1)), np.ones((8, 8)))[:h, :w].astype(np.float32)
-    if kind == "empty":
-        return np.zeros(shape, np.float32)
-    if kind == "full":
-        return np.full(shape, 255, np.float32)
-    if kind == "one":
-        out = np.zeros(shape, np.float32)
-        out[h // 3, w // 2] = 255
-        return out
-    return real_image(kind, shape)
+    return synthetic_image(kind, shape, seed)
 
 
 IMAGE_KINDS = ("random", "blocks", "empty", "full", "one", "camera", "brick", "grass", "gravel")
