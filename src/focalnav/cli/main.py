@@ -32,6 +32,7 @@ SYSTEM_COMMAND_MODULES: tuple[str, ...] = (
     "focalnav.cli.laser",
     "focalnav.cli.stereo",
     "focalnav.cli.export",
+    "focalnav.cli.vofail",
 )
 
 

@@ -1,0 +1,153 @@
+"""``focalnav vofail``: the VO-failure CNN on a user's own images.
+
+- ``focalnav vofail predict IMAGE... --model MODEL.npz [--stride R[,C]] [--scale S]
+  [--threshold T] [--grid] [--out DIR] [--json]``
+
+Prints, per image, p(good) (predicted probability that VO tracking stays good) of a grid of
+patches of the model's patch shape (:mod:`focalnav.systems.vofail_predict` documents the
+grid); ``--grid`` also draws each image with its patches coloured red (poor) to green (good)
+into ``<stem>-vofail.png`` in ``--out`` (default ``runs/vofail-predict-<UTC timestamp>``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from datetime import UTC, datetime
+from pathlib import Path
+
+from focalnav.core.errors import ConfigError, InputError
+
+
+def _stride(text: str) -> tuple[int, int]:
+    parts = text.split(",")
+    try:
+        values = [int(p) for p in parts]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected R or R,C (positive integers), got {text!r}") from None
+    if len(values) not in (1, 2) or min(values) < 1:
+        raise argparse.ArgumentTypeError(f"expected R or R,C (positive integers), got {text!r}")
+    return (values[0], values[-1])
+
+
+def _span(a: int, b: int) -> str:
+    return f"{a}-{b - 1}"
+
+
+def _table(path: Path, pred, overlay: Path | None) -> str:
+    h, w = pred.image_hw
+    fh, fw = pred.footprint_hw
+    sh, sw = pred.stride_hw
+    n_good = int(pred.good.sum())
+    size = f"{fh} x {fw} px" if (fh, fw) == tuple(pred.patch_hw) else \
+        f"{fh} x {fw} px resized to {pred.patch_hw[0]} x {pred.patch_hw[1]}"
+    lines = [f"{path}: {h} x {w} px, {len(pred)} patches of {size}, stride {sh} x {sw}:"
+             f" {n_good} good, {len(pred) - n_good} poor (p_good >= {pred.threshold:g})"]
+    nr, nc = pred.grid_hw
+    boxes = pred.boxes.reshape(nr, nc, 4)
+    cols = [_span(int(b[1]), int(b[3])) for b in boxes[0]]
+    rows = [_span(int(b[0]), int(b[2])) for b in boxes[:, 0]]
+    cw = max(7, *(len(c) for c in cols))
+    rw = max(len("rows"), *(len(r) for r in rows))
+    lines.append(f"  {'rows':>{rw}}  " + " ".join(f"{c:>{cw}}" for c in cols))
+    grid = pred.p_grid()
+    for i, r in enumerate(rows):
+        lines.append(f"  {r:>{rw}}  " + " ".join(f"{grid[i, j]:>{cw}.3f}" for j in range(nc)))
+    if overlay is not None:
+        lines.append(f"  overlay: {overlay}")
+    return "\n".join(lines)
+
+
+def _record(path: Path, pred, overlay: Path | None) -> dict:
+    return {"image": str(path), "height_px": pred.image_hw[0], "width_px": pred.image_hw[1],
+            "patch_hw": list(pred.patch_hw), "footprint_hw": list(pred.footprint_hw),
+            "stride_hw": list(pred.stride_hw), "grid_hw": list(pred.grid_hw), "threshold": pred.threshold,
+            "n_good": int(pred.good.sum()), "n_poor": int((~pred.good).sum()),
+            "overlay": None if overlay is None else str(overlay),
+            "patches": [{"row0": int(b[0]), "col0": int(b[1]), "row1": int(b[2]), "col1": int(b[3]),
+                         "p_good": round(float(p), 6), "label": lab}
+                        for b, p, lab in zip(pred.boxes, pred.p_good, pred.labels, strict=True)]}
+
+
+def _cmd_predict(args: argparse.Namespace) -> int:
+    from focalnav.core.imageio import load_image
+    from focalnav.systems.vofail_predict import (
+        PatchGrid,
+        load_model,
+        predict_patches,
+        write_overlay,
+    )
+
+    try:
+        grid = PatchGrid(*(args.stride or (0, 0)), scale=args.scale)
+    except ConfigError as exc:
+        raise InputError(f"--stride/--scale: {exc}") from None
+    draw = args.grid or args.out is not None
+    names = {}
+    for path in args.images:
+        name = f"{path.stem}-vofail.png"
+        if draw and name in names and names[name] != path:
+            raise InputError(f"{names[name]} and {path} would both draw {name}; give images different names")
+        names[name] = path
+    model = load_model(args.model)
+    results = []
+    for path in args.images:
+        image = load_image(path)
+        results.append((path, image, predict_patches(image, model, grid, threshold=args.threshold, what=str(path))))
+    out = args.out
+    if draw and out is None:
+        out = Path("runs") / f"vofail-predict-{datetime.now(UTC):%Y%m%dT%H%M%SZ}"
+    overlays: list[Path | None] = []
+    if draw:
+        out.mkdir(parents=True, exist_ok=True)
+        overlays = [write_overlay(out / f"{p.stem}-vofail.png", img, pred) for p, img, pred in results]
+    else:
+        overlays = [None] * len(results)
+    if args.json:
+        print(json.dumps([_record(p, pred, ov) for (p, _, pred), ov in zip(results, overlays, strict=True)],
+                         indent=2))
+        return 0
+    print("\n".join(_table(p, pred, ov) for (p, _, pred), ov in zip(results, overlays, strict=True)))
+    return 0
+
+
+def _probability(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number in (0, 1), got {text!r}") from None
+    if not 0 < v < 1:
+        raise argparse.ArgumentTypeError(f"expected a number in (0, 1), got {text!r}")
+    return v
+
+
+def add_commands(sub: argparse._SubParsersAction) -> None:
+    """Add ``vofail predict`` to the top-level subparsers."""
+    vf = sub.add_parser("vofail", help="the VO-failure CNN: predicted tracking quality of your own images")
+    vsub = vf.add_subparsers(dest="vofail_command", metavar="VOFAIL_COMMAND", required=True)
+    pr = vsub.add_parser(
+        "predict", help="p(good tracking) for a grid of patches of each image",
+        description="Cut a grid of patches of the model's patch shape over each image (non-overlapping"
+                    " tiles from the top-left, plus a row/column flush with the bottom/right edge where"
+                    " the stride leaves a margin) and print the CNN's probability of good VO tracking"
+                    " per patch. Needs PyTorch (pip install 'focalnav[torch]').")
+    pr.add_argument("images", nargs="+", type=Path, metavar="IMAGE", help="PNG, JPEG or .npy (grey or RGB)")
+    pr.add_argument("--model", type=Path, required=True, metavar="MODEL.npz",
+                    help="a VO-failure CNN saved by TrainedCNN.save (NPZ, no pickle)")
+    pr.add_argument("--stride", type=_stride, metavar="R[,C]",
+                    help="image px between patch tops (R) and lefts (C) (default: the patch footprint)")
+    pr.add_argument("--scale", type=float, default=1.0, metavar="S",
+                    help="model px per image px: a patch covers (h/S) x (w/S) image px, resized to the"
+                         " model's shape (default 1; e.g. 320/W for a model trained on 320-px-wide images)")
+    pr.add_argument("--threshold", type=_probability, default=0.5, metavar="T",
+                    help="a patch is good when p_good >= T (default 0.5)")
+    pr.add_argument("--grid", action="store_true",
+                    help="also draw each image with its patches coloured by p_good: <stem>-vofail.png in --out")
+    pr.add_argument("--out", type=Path, metavar="DIR",
+                    help="folder for the --grid drawings (implies --grid;"
+                         " default runs/vofail-predict-<UTC timestamp>)")
+    pr.add_argument("--json", action="store_true", help="print JSON (every patch's box, p_good and label)")
+    pr.set_defaults(handler=_cmd_predict)
+
+
+__all__ = ["add_commands"]

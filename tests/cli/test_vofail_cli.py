@@ -1,0 +1,156 @@
+"""``focalnav vofail predict`` through ``focalnav.cli.main.main``."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from focalnav.cli.main import main
+
+PATCH_HW = (8, 24)
+
+
+def _synthetic(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Good = textured (noise around 128), poor = flat (dark or bright, tiny noise)."""
+    rng = np.random.default_rng(seed)
+    y = rng.random(n) < 0.5
+    flat = rng.choice([40.0, 200.0], n)[:, None, None] + rng.normal(0, 1.5, (n, *PATCH_HW))
+    textured = 128 + rng.normal(0, 40, (n, *PATCH_HW))
+    return np.clip(np.where(y[:, None, None], textured, flat), 0, 255).astype(np.uint8), y
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """A tiny trained model, a 48 x 108 RGB PNG textured in columns 0-47 and flat beyond, and its
+    mirror image as a grey .npy."""
+    pytest.importorskip("torch")
+    from focalnav.learn.vofail_cnn import CNNConfig, train_cnn
+
+    d = tmp_path_factory.mktemp("vofail-cli")
+    x, y = _synthetic(160, 0)
+    model = train_cnn(x, y, config=CNNConfig(width=8, cardinality=2, blocks=1, epochs=12, lr=3e-3,
+                                             batch_size=32, seed=0))
+    grey = np.full((48, 108), 200.0)
+    grey[:, :48] = 128 + np.random.default_rng(3).normal(0, 40, (48, 48))
+    grey = np.clip(grey, 0, 255).astype(np.uint8)
+    Image.fromarray(np.dstack([grey] * 3)).save(d / "half.png")
+    np.save(d / "mirror.npy", grey[:, ::-1].copy())
+    return {"model": model.save(d / "model.npz"), "png": d / "half.png", "npy": d / "mirror.npy", "dir": d}
+
+
+def test_predict_json_and_table(files, capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["vofail", "predict", str(files["png"]), str(files["npy"]), "--model", str(files["model"])]
+    assert main([*argv, "--json"]) == 0
+    got = json.loads(capsys.readouterr().out)
+    assert [g["image"] for g in got] == [str(files["png"]), str(files["npy"])]
+    for rec, textured_left in zip(got, (True, False), strict=True):
+        assert (rec["height_px"], rec["width_px"]) == (48, 108) and rec["grid_hw"] == [6, 5]
+        assert rec["patch_hw"] == rec["footprint_hw"] == rec["stride_hw"] == [8, 24] and rec["overlay"] is None
+        boxes = np.array([[p["row0"], p["col0"], p["row1"], p["col1"]] for p in rec["patches"]])
+        assert len(boxes) == 30 and rec["n_good"] + rec["n_poor"] == 30
+        cover = np.zeros((48, 108), int)
+        for r0, c0, r1, c1 in boxes:
+            cover[r0:r1, c0:c1] += 1
+        assert cover.min() == 1 and sorted(set(boxes[:, 1])) == [0, 24, 48, 72, 84]  # last flush right
+        textured = boxes[:, 3] <= 48 if textured_left else boxes[:, 1] >= 60
+        flat = boxes[:, 1] >= 48 if textured_left else boxes[:, 3] <= 60
+        p = np.array([q["p_good"] for q in rec["patches"]])
+        assert p[textured].min() > 0.8 and p[flat].max() < 0.2
+        assert all(q["label"] == ("good" if q["p_good"] >= 0.5 else "poor") for q in rec["patches"])
+    assert got[0]["n_good"] == 12
+    assert main([*argv, "--stride", "4,12", "--threshold", "0.9", "--json"]) == 0
+    dense = json.loads(capsys.readouterr().out)[0]
+    assert dense["stride_hw"] == [4, 12] and dense["grid_hw"] == [11, 8] and dense["threshold"] == 0.9
+    assert main(argv) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0] == f"{files['png']}: 48 x 108 px, 30 patches of 8 x 24 px, stride 8 x 24: 12 good, 18 poor (p_good >= 0.5)"
+    assert out[1].split() == ["rows", "0-23", "24-47", "48-71", "72-95", "84-107"]
+    row = out[2].split()
+    assert row[0] == "0-7" and float(row[1]) > 0.8 and float(row[5]) < 0.2 and len(out) == 2 * 8
+
+
+def test_grid_writes_overlays(files, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch) -> None:
+    out = tmp_path / "over"
+    argv = ["vofail", "predict", str(files["png"]), str(files["npy"]), "--model", str(files["model"])]
+    assert main([*argv, "--grid", "--out", str(out), "--json"]) == 0
+    got = json.loads(capsys.readouterr().out)
+    assert [g["overlay"] for g in got] == [str(out / "half-vofail.png"), str(out / "mirror-vofail.png")]
+    for name, good_left in (("half", True), ("mirror", False)):
+        with Image.open(out / f"{name}-vofail.png") as im:
+            assert im.size == (108, 48) and im.mode == "RGB"
+            a = np.asarray(im).astype(int)
+        greener = (a[..., 1] > a[..., 0]).mean(axis=0)  # fraction of green-dominated pixels per column
+        left, right = greener[:40].mean(), greener[76:].mean()  # wholly textured or flat patches
+        assert (left > 0.9 and right < 0.1) if good_left else (left < 0.1 and right > 0.9)
+    # --out alone draws too; --grid alone draws into runs/vofail-predict-<timestamp>
+    assert main([*argv[:3], "--model", str(files["model"]), "--out", str(tmp_path / "o2")]) == 0
+    assert "overlay: " in capsys.readouterr().out and (tmp_path / "o2" / "half-vofail.png").is_file()
+    monkeypatch.chdir(tmp_path)
+    assert main([*argv[:3], "--model", str(files["model"]), "--grid"]) == 0
+    capsys.readouterr()
+    assert len(list((tmp_path / "runs").glob("vofail-predict-*/half-vofail.png"))) == 1
+    # --scale 2: footprints of 4 x 12 image px, enlarged to the model's 8 x 24
+    assert main([*argv[:3], "--model", str(files["model"]), "--scale", "2", "--json"]) == 0
+    rec = json.loads(capsys.readouterr().out)[0]
+    assert rec["footprint_hw"] == [4, 12] and rec["patch_hw"] == [8, 24] and rec["grid_hw"] == [12, 9]
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["{missing_png}", "--model", "{model}"], "nope.png: no such file"),
+    (["{junk_png}", "--model", "{model}"], "junk.png: corrupt or undecodable image"),
+    (["{png}", "--model", "{missing_model}"], "model file {missing_model} does not exist"),
+    (["{png}", "--model", "{junk_model}"], "model.safetensors is not an NPZ archive"),
+    (["{png}", "--model", "{json_model}"], "cal.json is not an NPZ archive"),
+    (["{png}", "--model", "{other_npz}"], "other.npz is corrupt or not a focalnav VO-failure CNN"),
+    (["{png}", "--model", "{cut_npz}"], "cut.npz"),
+    (["{png}", "--model", "{dir}"], "is a folder"),
+    (["{small}", "--model", "{model}"], "small.png: image of 6 x 108 px is smaller than one patch of 8 x 24 px"),
+    (["{png}", "--model", "{model}", "--scale", "0.1"], "smaller than one patch of 80 x 240 px"),
+    (["{png}", "{png2}", "--model", "{model}", "--grid", "--out", "{dir}"], "would both draw half-vofail.png"),
+    (["{png}", "--model", "{model}", "--scale", "-1"], "scale"),
+])
+def test_bad_input_is_one_line(files, tmp_path: Path, capsys: pytest.CaptureFixture[str], argv, message) -> None:
+    paths = {k: str(v) for k, v in files.items()}
+    paths["missing_png"] = str(tmp_path / "nope.png")
+    (tmp_path / "junk.png").write_bytes(b"not a png")
+    paths["junk_png"] = str(tmp_path / "junk.png")
+    paths["missing_model"] = str(tmp_path / "none.npz")
+    (tmp_path / "model.safetensors").write_bytes(b"\x08\x00\x00\x00\x00\x00\x00\x00{}      ")
+    paths["junk_model"] = str(tmp_path / "model.safetensors")
+    (tmp_path / "cal.json").write_text('{"method": "pchip"}', encoding="utf-8")
+    paths["json_model"] = str(tmp_path / "cal.json")
+    np.savez(tmp_path / "other.npz", a=np.zeros(3))
+    paths["other_npz"] = str(tmp_path / "other.npz")
+    (tmp_path / "cut.npz").write_bytes(files["model"].read_bytes()[:-200])
+    paths["cut_npz"] = str(tmp_path / "cut.npz")
+    Image.fromarray(np.zeros((6, 108), np.uint8)).save(tmp_path / "small.png")
+    paths["small"] = str(tmp_path / "small.png")
+    (tmp_path / "b").mkdir()
+    (tmp_path / "b" / "half.png").write_bytes(files["png"].read_bytes())
+    paths["png2"] = str(tmp_path / "b" / "half.png")
+    paths["dir"] = str(tmp_path)
+    status = main(["vofail", "predict", *(a.format(**paths) for a in argv)])
+    cap = capsys.readouterr()
+    err = cap.err.strip().splitlines()
+    assert status == 2 and len(err) == 1 and err[0].startswith("focalnav: error: ") and cap.out == ""
+    assert message.format(**paths) in err[0], err
+    assert not (tmp_path / "half-vofail.png").exists()  # nothing drawn before the error
+
+
+@pytest.mark.parametrize("extra", [["--stride", "0"], ["--stride", "a,b"], ["--threshold", "1.5"]])
+def test_bad_options_are_usage_errors(files, capsys: pytest.CaptureFixture[str], extra) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["vofail", "predict", str(files["png"]), "--model", str(files["model"]), *extra])
+    assert exc.value.code == 2 and "Traceback" not in capsys.readouterr().err
+
+
+def test_without_torch_names_the_extra(files, capsys: pytest.CaptureFixture[str], monkeypatch) -> None:
+    monkeypatch.setitem(sys.modules, "torch", None)  # import torch now raises ImportError
+    status = main(["vofail", "predict", str(files["png"]), "--model", str(files["model"])])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert status == 2 and len(err) == 1 and "pip install 'focalnav[torch]'" in err[0], err
