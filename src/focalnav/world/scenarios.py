@@ -348,6 +348,95 @@ def _offroad_grass() -> tuple[MovingBox, ...]:
     return tuple(tufts)
 
 
+#: Ground regions of ``vofail-offroad-v2`` (the VO-failure paper's causes, and buildings).
+OFFROAD_V2_REGIONS = ("gravel", "low texture", "repetitive", "grass", "dark", "buildings")
+_OFFROAD_V2_LENGTH_M = 400.0
+
+
+@lru_cache(maxsize=1)
+def offroad_v2_layout() -> tuple[tuple[str, float, float], ...]:
+    """The regions of ``vofail-offroad-v2`` along the route: ``(region, x0, x1)`` in metres.
+
+    A 10 m gravel lead-in, then rounds of all six regions in shuffled order (each round a
+    fresh permutation, never the same region twice in a row), each 18-24 m long, up to 400 m.
+    The layout is one fixed draw (seed 2026): the moving grass of a scenario cannot depend on
+    the scene seed, so every seed shares it (seeds vary camera noise and RANSAC draws)."""
+    rng = as_generator(2026)
+    segs = [("gravel", 0.0, 10.0)]
+    x = 10.0
+    while x < _OFFROAD_V2_LENGTH_M:
+        order = [OFFROAD_V2_REGIONS[i] for i in rng.permutation(len(OFFROAD_V2_REGIONS))]
+        if order[0] == segs[-1][0]:
+            order = order[1:] + order[:1]
+        for name in order:
+            length = float(rng.uniform(18.0, 24.0))
+            x1 = min(x + length, _OFFROAD_V2_LENGTH_M + 10.0)
+            segs.append((name, x, x1))
+            x = x1
+            if x >= _OFFROAD_V2_LENGTH_M:
+                break
+    return tuple(segs)
+
+
+_V2_GRAVEL = Material(texture="gravel", texture_scale_m=6.0, albedo=0.55)
+_V2_GROUND = {"gravel": _V2_GRAVEL, "buildings": _V2_GRAVEL,
+              "low texture": Material(texture="flat", albedo=0.6),
+              "repetitive": Material(texture="checker", texture_scale_m=8.0, albedo=0.7),
+              "grass": Material(texture="grass", texture_scale_m=2.0, albedo=0.7),
+              "dark": Material(texture="gravel", texture_scale_m=6.0, albedo=0.35)}
+
+
+def _offroad_v2(seed: int) -> Scene:
+    """``vofail-offroad-v2``: contiguous 18-24 m regions (:func:`offroad_v2_layout`) across a
+    40 m wide course; "buildings" stretches have gravel ground and rows of high-contrast
+    facades 4 m either side of the track; the swaying grass is in :func:`_offroad_v2_grass`."""
+    del seed  # one fixed layout (see offroad_v2_layout)
+    rng = as_generator(2027)
+    prims: list = [GroundPlane(material=_V2_GRAVEL)]
+    facade = Material(texture="noise", texture_scale_m=1.5, albedo=0.9)
+    j = 0
+    for k, (name, x0, x1) in enumerate(offroad_v2_layout()):
+        prims.append(Box(((x0 + x1) / 2, 0.0, 0.005), (x1 - x0, 40.0, 0.01), material=_V2_GROUND[name],
+                         object_id=100 + k))
+        if name != "buildings":
+            continue
+        for side in (-1.0, 1.0):
+            bx = x0
+            while bx < x1 - 2.0:
+                length = float(rng.uniform(5.0, 8.0))
+                prims.append(Box((bx + length / 2, side * 7.0, 3.0), (length, 6.0, 6.0), material=facade,
+                                 object_id=200 + j))
+                j += 1
+                bx += length + 1.0
+    return Scene(tuple(prims), Lighting(brightness=1.0, shadows=False, sky=1.0), name="offroad-v2")
+
+
+def _offroad_v2_grass() -> tuple[MovingBox, ...]:
+    """Wind-moved grass of the ``grass`` regions of ``vofail-offroad-v2``: overlapping 1.3 m
+    strips of grass covering the ground, swaying 0.5 m along the track at 1.5 Hz with random
+    phases, and 4 tall tufts per metre (0.5 x 0.5 x 0.9 m, 0.8-6 m beside the track) swaying
+    0.4 m at 0.7-1.5 Hz."""
+    rng = as_generator(2028)
+    out: list[MovingBox] = []
+    strip = Material(texture="grass", texture_scale_m=2.0, albedo=0.7)
+    tuft = Material(texture="grass", texture_scale_m=0.5, albedo=0.6)
+    for name, x0, x1 in offroad_v2_layout():
+        if name != "grass":
+            continue
+        for i in range(int(x1 - x0)):
+            box = Box((x0 + 0.5 + i, 0.0, 0.012 + 0.002 * (i % 3)), (1.3, 40.0, 0.004), material=strip,
+                      object_id=300 + len(out))
+            out.append(MovingBox(box, sway_m=0.5, sway_hz=1.5, phase=float(rng.uniform(0, 2 * np.pi))))
+        for _ in range(int(4 * (x1 - x0))):
+            x = float(rng.uniform(x0, x1))
+            y = float(rng.choice([-1.0, 1.0]) * rng.uniform(0.8, 6.0))
+            box = Box((x, y, 0.45), (0.5, 0.5, 0.9), yaw=float(rng.uniform(0, np.pi)), material=tuft,
+                      object_id=300 + len(out))
+            out.append(MovingBox(box, sway_m=0.4, sway_hz=float(rng.uniform(0.7, 1.5)),
+                                 phase=float(rng.uniform(0, 2 * np.pi))))
+    return tuple(out)
+
+
 def _road(seed: int) -> Scene:
     """A flat road with verges, lane stripes and roadside blocks that cast shadows across it."""
     rng = as_generator(seed)
@@ -465,6 +554,16 @@ SCENARIOS: dict[str, Scenario] = {s.id: s for s in (
              (_stereo_mount("stereo", 320, 240, 90.0, 0.24, 1.4, np.deg2rad(8.0), 15.0),),
              (SensorMount("imu", "imu", rate_hz=100.0), SensorMount("gps", "gps-rtk", rate_hz=10.0)),
              moving=_offroad_grass()),
+    Scenario("vofail-offroad-v2", "Off-road course v2: shuffled 18-24 m regions, swaying grass, buildings",
+             "predicting-vo-failure-offroad",
+             "A 400 m off-road course of contiguous regions (gravel, low texture, repetitive texture, wind-moved "
+             "grass, dark ground, gravel with building facades) in shuffled rounds, driven with a wide forward "
+             "stereo camera at 15 Hz.",
+             _offroad_v2, "offroad-car", (0.0, 0.0, 0.0, 0.0), ((_OFFROAD_V2_LENGTH_M + 5.0, 0.0, 0.0),), 4.0, 15.0,
+             (_OFFROAD_V2_LENGTH_M + 5.0) / 4.0,
+             (_stereo_mount("stereo", 320, 240, 90.0, 0.24, 1.4, np.deg2rad(8.0), 15.0),),
+             (SensorMount("imu", "imu", rate_hz=100.0), SensorMount("gps", "gps-rtk", rate_hz=10.0)),
+             moving=_offroad_v2_grass()),
     Scenario("stereo-road-v1", "Stereo car on a flat road: obstacles crossing, shadows",
              "nn-stereo-obstacle-detection",
              "A flat road; obstacles enter and leave the left-front, front and right-front sub-regions; roadside blocks cast shadows across the road.",
