@@ -381,7 +381,7 @@ def offroad_v2_layout() -> tuple[tuple[str, float, float], ...]:
 _V2_GRAVEL = Material(texture="gravel", texture_scale_m=6.0, albedo=0.55)
 _V2_GROUND = {"gravel": _V2_GRAVEL, "buildings": _V2_GRAVEL,
               "low texture": Material(texture="flat", albedo=0.6),
-              "repetitive": Material(texture="checker", texture_scale_m=8.0, albedo=0.7),
+              "repetitive": Material(texture="checker", texture_scale_m=2.0, albedo=0.7),
               "grass": Material(texture="grass", texture_scale_m=2.0, albedo=0.7),
               "dark": Material(texture="gravel", texture_scale_m=6.0, albedo=0.35)}
 
@@ -389,7 +389,7 @@ _V2_GROUND = {"gravel": _V2_GRAVEL, "buildings": _V2_GRAVEL,
 def _offroad_v2(seed: int) -> Scene:
     """``vofail-offroad-v2``: contiguous 18-24 m regions (:func:`offroad_v2_layout`) across a
     40 m wide course; "buildings" stretches have gravel ground and rows of high-contrast
-    facades 4 m either side of the track; the swaying grass is in :func:`_offroad_v2_grass`."""
+    facades 3.5 m either side of the track; the swaying grass is in :func:`_offroad_v2_grass`."""
     del seed  # one fixed layout (see offroad_v2_layout)
     rng = as_generator(2027)
     prims: list = [GroundPlane(material=_V2_GRAVEL)]
@@ -404,7 +404,7 @@ def _offroad_v2(seed: int) -> Scene:
             bx = x0
             while bx < x1 - 2.0:
                 length = float(rng.uniform(5.0, 8.0))
-                prims.append(Box((bx + length / 2, side * 7.0, 3.0), (length, 6.0, 6.0), material=facade,
+                prims.append(Box((bx + length / 2, side * 6.5, 3.0), (length, 6.0, 6.0), material=facade,
                                  object_id=200 + j))
                 j += 1
                 bx += length + 1.0
