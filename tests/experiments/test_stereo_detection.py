@@ -1,4 +1,4 @@
-"""stereo-detection-v1: trial lists, the NN and v-disparity trials on the quick sequence, the figure."""
+"""stereo-detection-v2: trial lists, the NN and v-disparity trials on the quick sequence, the figure."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ def test_trial_lists() -> None:
 
 def test_nn_and_vdisparity_trials_and_figure(result_rows, tmp_path) -> None:
     rows = []
-    for key in ("nn/seed0", "nn-match/seed0", "vdisp-sgbm/seed0", "ipm/seed0"):
+    for key in ("nn/seed0", "nn-match/seed0", "nn-lr/seed0", "vdisp-sgbm/seed0", "ipm/seed0"):
         trial = next(t for t in sd._trials("quick") if t.key == key)
         metrics = {m.name: m for m in sd._run_trial(trial)}
         rows += result_rows(sd.EXPERIMENT.id, trial.key, metrics.values(), seed=0, params=trial.params)
@@ -24,12 +24,12 @@ def test_nn_and_vdisparity_trials_and_figure(result_rows, tmp_path) -> None:
             assert f"{region}/f1" in metrics
             assert metrics[f"{region}/shadow_fp"].value == 0  # shadows are not obstacles
         assert 0.5 < metrics["decision_agreement"].value <= 1.0
-        if key == "nn-match/seed0":
-            # focalnav's variant: T per sub-region from held-out obstacle-free pairs, below 1
+        if key in ("nn-match/seed0", "nn-lr/seed0"):
+            # focalnav's variants: T per sub-region from held-out obstacle-free pairs, below 1
             ts = [metrics[f"{r}/threshold"].value for r in sd.SUBREGIONS]
             assert all(0.9 < t < 1.0 for t in ts) and "threshold" not in metrics
-            assert metrics["left-front/f1"].value >= 0.9 and metrics["front/f1"].value >= 0.9
-            assert metrics["right-front/f1"].value >= 0.85  # one ghost frame (docs/stereo.md)
+            # the issue's target: F1 >= 0.9 in every sub-region (shadow-only frames checked above)
+            assert all(metrics[f"{r}/f1"].value >= 0.9 for r in sd.SUBREGIONS)
             assert all(metrics[f"{r}/recall"].value == 1.0 for r in sd.SUBREGIONS)
         elif key.startswith("nn"):
             assert metrics["threshold"].value == 0.95 and metrics["threshold"].paper == 0.95

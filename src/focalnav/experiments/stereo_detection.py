@@ -1,4 +1,4 @@
-"""``stereo-detection-v1``: obstacle detection on the simulated stereo road (paper Fig. 10 analogue).
+"""``stereo-detection-v2``: obstacle detection on the simulated stereo road (paper Fig. 10 analogue).
 
 The sequence (quick profile): 80 stereo pairs of ``stereo-road-v1`` (320 x 240, t = 0, 0.2, ..., 15.8 s: the
 car at 5 m/s, three boxes crossing into the left-front, front and right-front sub-regions,
@@ -10,9 +10,9 @@ column thirds.
 
 Methods (one trial each per seed):
 
-- ``nn``: the paper's system: the 2-4-2 net trained on SSD-matched corners of three
-  obstacle-free pairs driven later on the same road (t = 16.4, 17.4, 18.4 s), the remap LUT,
-  NProd per sub-region, T = 0.95.
+- ``nn``: the paper's system: the 2-4-2 net trained on SSD-matched corners of six
+  obstacle-free pairs driven later on the same road (t = 16.1, 16.7, ..., 19.1 s), the remap
+  LUT, NProd per sub-region, T = 0.95.
 - ``nn-auto``: the same with T set from ten obstacle-free pairs (t = 16.0 ... 19.6 s): their
   lowest R less 0.005 (:func:`~focalnav.systems.stereo.calibrate_threshold`).
 - ``nn-learn``: ``nn`` that keeps learning on frames it judges obstacle-free.
@@ -22,6 +22,14 @@ Methods (one trial each per seed):
   sigma 1 px, 4 grey levels), with a T per sub-region set on the ten held-out obstacle-free
   pairs (lowest score less 0.02). Those constants were chosen on the 80-frame sequences of
   seeds 1-4 (a sweep of 4/6/8 grey levels and margins 0.005/0.01/0.02), not on seed 0.
+- ``nn-lr``: focalnav's second variant (not the paper's): ``nn-match`` counting only the flagged
+  pixels that a disparity check confirms as above the road
+  (:func:`~focalnav.systems.stereo.disparity_check`: SAD 7 x 7 over disparities up to twice the
+  road's beyond the road's own, left-right consistency within 1 px, at least 2 px beyond the
+  road), with a T per sub-region from the same ten pairs (lowest score less 0.015). It drops
+  the "ghosts" of the remap: road beside an obstacle that the left camera cannot see, which
+  the remap paints with the obstacle. The margin 0.015 was chosen on seeds 5-9 (not reported);
+  seeds 0-4 were not used to choose any of its constants.
 - ``ipm`` / ``ipm-auto``: stereo IPM with the true calibration, NProd of the two bird's-eye
   images per sub-region, T = 0.95 / T from the same obstacle-free pairs.
 - ``vdisp-sgbm`` / ``vdisp-bm``: v-disparity with OpenCV StereoSGBM (3-way) / StereoBM.
@@ -63,13 +71,17 @@ from focalnav.systems.stereo_baselines import (
 )
 from focalnav.systems.stereo_sim import cached_sequence, run_on_sequence, score_regions
 
-METHODS = ("nn", "nn-auto", "nn-learn", "nn-match", "ipm", "ipm-auto", "vdisp-sgbm", "vdisp-bm")
+METHODS = ("nn", "nn-auto", "nn-learn", "nn-match", "nn-lr", "ipm", "ipm-auto", "vdisp-sgbm", "vdisp-bm")
 FRAME_TIMES = tuple(round(0.2 * k, 6) for k in range(80))
 #: frame spacing (s) per profile: quick 0.2 s (80 frames, as the paper), full 0.1 s (160 frames)
 STEPS = {"quick": 0.2, "full": 0.1}
 #: nn-match: T per sub-region = lowest score of the obstacle-free calibration pairs less this
 MATCH_MARGIN = 0.02
-TRAIN_TIMES = (16.4, 17.4, 18.4)
+#: nn-lr: the same for the disparity-checked score (chosen on seeds 5-9: the middle of the gap
+#: between the highest score of an obstacle frame, 0.977, and the lowest of a clear one, 0.993)
+LR_MARGIN = 0.015
+#: obstacle-free training pairs (s): six, at times none of the calibration pairs uses
+TRAIN_TIMES = tuple(round(16.1 + 0.6 * k, 6) for k in range(6))
 CALIB_TIMES = tuple(round(16.0 + 0.4 * k, 6) for k in range(10))
 MIN_FRACTION = 0.10
 #: Paper Fig. 10 (its own 80-frame Auckland sequence): frames with R < T per sub-region.
@@ -115,10 +127,12 @@ def _detector(method: str, seed: int, seq):
         return det
     mapping, _ = _mapping(seed, shape[1], shape[0], tuple(shape) == (240, 320))
     config = StereoConfig(keep_learning=method == "nn-learn")
-    if method == "nn-match":
-        probe = StereoDetector(mapping, seq.roi, shape, StereoConfig(score="match"))
-        t = calibrate_region_thresholds(run_on_sequence(probe, calib().left, calib().right).r, margin=MATCH_MARGIN)
-        return StereoDetector(mapping, seq.roi, shape, StereoConfig(score="match", region_thresholds=t))
+    if method in ("nn-match", "nn-lr"):
+        score = "match" if method == "nn-match" else "match-lr"
+        probe = StereoDetector(mapping, seq.roi, shape, StereoConfig(score=score))
+        t = calibrate_region_thresholds(run_on_sequence(probe, calib().left, calib().right).r,
+                                        margin=MATCH_MARGIN if method == "nn-match" else LR_MARGIN)
+        return StereoDetector(mapping, seq.roi, shape, StereoConfig(score=score, region_thresholds=t))
     if method == "nn-auto":
         probe = StereoDetector(mapping, seq.roi, shape, StereoConfig())
         config = StereoConfig(threshold=calibrate_threshold(run_on_sequence(probe, calib().left, calib().right).r))
@@ -148,6 +162,7 @@ def _timing(trial: Trial) -> list[Metric]:
     seq = cached_sequence(times, trial.seed, 2.0, w, h)
     refs = {"nn": "REFERENCE.md: remap ~0.7 ms; per-pixel net ~93 ms", "ipm": "two warpPerspective",
             "nn-match": "remap + smoothing + 3 x 3 min/max",
+            "nn-lr": "match score + disparity check of the flagged pixels (frames with obstacles)",
             "vdisp-sgbm": "REFERENCE.md: SGBM 3-way ~30 ms at 640 x 480", "vdisp-bm": "REFERENCE.md: StereoBM ~10 ms"}
     import cv2
 
@@ -155,7 +170,7 @@ def _timing(trial: Trial) -> list[Metric]:
     threads = cv2.getNumThreads()
     cv2.setNumThreads(1)  # one core, as the note says (and as REFERENCE.md's figures)
     try:
-        for method in ("nn", "nn-match", "ipm", "vdisp-sgbm", "vdisp-bm"):
+        for method in ("nn", "nn-match", "nn-lr", "ipm", "vdisp-sgbm", "vdisp-bm"):
             det = _detector(method, trial.seed, seq)
             det.step(seq.left[0], seq.right[0])  # warm-up
             run = run_on_sequence(det, seq.left, seq.right)
@@ -195,14 +210,16 @@ def _run_trial(trial: Trial) -> list[Metric]:
     out.append(Metric("time", float(np.median(run.times_s)) * 1e3, "ms", note="median per frame, 320 x 240"))
     thr = getattr(det.config, "threshold", None)
     if getattr(det.config, "region_thresholds", ()):
+        margin = MATCH_MARGIN if method == "nn-match" else LR_MARGIN
         for name, t in zip(SUBREGIONS, det.config.region_thresholds, strict=True):
             out.append(Metric(f"{name}/threshold", float(t), "",
-                              note=f"T from 10 held-out obstacle-free pairs: lowest score less {MATCH_MARGIN}"))
+                              note=f"T from 10 held-out obstacle-free pairs: lowest score less {margin}"))
     elif thr is not None:
         out.append(Metric("threshold", float(thr), "", paper=0.95, note="T"))
     if method.startswith("nn"):
         mapping, matches = _mapping(trial.seed, 320, 240, True)
-        out += [Metric("fit_rms", mapping.rms_px, "px", note=f"{len(matches)} SSD matches, 3 obstacle-free pairs"),
+        out += [Metric("fit_rms", mapping.rms_px, "px",
+                       note=f"{len(matches)} SSD matches, {len(TRAIN_TIMES)} obstacle-free pairs"),
                 Metric("fit_loo", mapping.loo_px, "px", note="10-fold cross-validation")]
         if method == "nn-learn":
             out.append(Metric("updates", float(det.updates), "", note="network refinements during the run"))
@@ -217,9 +234,10 @@ def _figures(rows, out_dir: Path) -> list[Path]:
     step = next((float(r.params.get("step", 0.2)) for r in rows if r.metric == "decision_agreement"), 0.2)
     panels = [("nn", "NN remap, NProd (T = 0.95, the paper)"),
               ("nn-match", "NN remap, match score (focalnav), T per sub-region from obstacle-free pairs"),
+              ("nn-lr", "NN remap, match score + disparity check (focalnav), T per sub-region"),
               ("ipm", "IPM, true calibration, NProd"),
               ("vdisp-sgbm", "v-disparity (SGBM): 1 - obstacle fraction")]
-    fig = new_figure(8.0, 12.0)
+    fig = new_figure(8.0, 14.5)
     colors = ("tab:blue", "tab:green", "tab:red")
     grid = fig.add_gridspec(len(panels) + 1, 1, height_ratios=[3] * len(panels) + [1.2])
     for i, (method, title) in enumerate(panels):
@@ -254,9 +272,9 @@ def _figures(rows, out_dir: Path) -> list[Path]:
     truth = _truth_decisions(seq.obstacle_fraction)
     level = {d: i for i, d in enumerate(DECISIONS)}
     ax.plot(frames, [level[d] for d in run.decisions], "o", ms=3, color="tab:blue", label="NN (T = 0.95)")
-    _, _, run_m = _run("nn-match", seed, step)
+    _, _, run_m = _run("nn-lr", seed, step)
     ax.plot(frames, [level[d] + 0.15 for d in run_m.decisions], "s", ms=2, color="tab:orange",
-            label="NN match score (offset +0.15)")
+            label="NN match + disparity check (offset +0.15)")
     tf = [(f, level[t]) for f, t in zip(frames, truth, strict=True) if t is not None]
     ax.plot([f for f, _ in tf], [v for _, v in tf], "x", ms=3, color="k", label="truth (partial frames left out)")
     ax.set_yticks(range(len(DECISIONS)), DECISIONS, fontsize=6)
@@ -268,13 +286,15 @@ def _figures(rows, out_dir: Path) -> list[Path]:
 
 
 EXPERIMENT = register(Experiment(
-    id="stereo-detection-v1",
+    id="stereo-detection-v2",
     title="Stereo: NN remap + NProd obstacle detection vs IPM and v-disparity (paper Fig. 10 analogue)",
     summary=("80 simulated stereo pairs of a flat road with boxes crossing the left-front, front "
              "and right-front sub-regions and block shadows across the road. The paper's method "
              "(2-4-2 net learned on obstacle-free frames, remap LUT, NProd per sub-region, "
-             "T = 0.95), focalnav's improved variant of it (misplacement-tolerant agreement "
-             "score, T per sub-region from held-out obstacle-free frames) against stereo IPM with the true calibration and v-disparity "
+             "T = 0.95), focalnav's improved variants of it (misplacement-tolerant agreement "
+             "score, T per sub-region from held-out obstacle-free frames; the same with a "
+             "disparity check that drops the remap's ghosts) against stereo IPM with the true "
+             "calibration and v-disparity "
              "(OpenCV SGBM/BM): R per sub-region over frames (Fig. 10), precision/recall/F1 per "
              "sub-region, shadow-only false alarms, decisions, time per frame. The paper reports "
              "Fig. 10 on its own Auckland sequence (obstacles left-front in frames 34-54 and "
@@ -307,5 +327,19 @@ EXPERIMENT = register(Experiment(
         "method (nn, T = 0.95) is reported unchanged beside it.",
         "The full profile samples the same 16 s every 0.1 s (160 frames) so that F1 rests on "
         "5 / 16 / 6 scored obstacle frames per sub-region instead of 3 / 8 / 3.",
+        "v2 (changed from stereo-detection-v1): the mapping is trained on six obstacle-free pairs "
+        "(t = 16.1-19.1 s, not three) with a corner quality level of 0.001 (not 0.01): with "
+        "three pairs at 0.01 the far road (its texture is fainter) got 4 of ~225 matches in "
+        "the ROI's upper 40 rows, the net extrapolated there by up to 20 px and nn-match's "
+        "thresholds and false alarms came from that; now ~750 matches cover the ROI and the "
+        "mapping is within 0.2-0.5 px of the true road mapping on average. All NN methods "
+        "(the paper's nn included) use this mapping; the paper trains on one pair.",
+        "v2: nn-lr is ours, not the paper's: nn-match's flagged pixels are kept only when a "
+        "disparity search (SAD 7 x 7 over 0..2x the road's largest disparity beyond the road's, "
+        "left-right consistency within 1 px) matches them at least 2 px beyond the road's "
+        "disparity; pixels explained as occluded road (ghosts) are dropped, and unexplained "
+        "pixels whose search leaves the left image count. It assumes a roughly rectified rig "
+        "(the SSD matching does too) and uses no calibration. T per sub-region = lowest score of "
+        "the 10 obstacle-free pairs less 0.015 (chosen on seeds 5-9, which are not reported).",
     ),
 ))

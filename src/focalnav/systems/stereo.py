@@ -25,7 +25,10 @@ The pipeline of ``nn-stereo-obstacle-detection`` (no stereo calibration):
    ``R < T`` (T = 0.95) means an obstacle. ``score="match"`` (focalnav's variant, not the
    paper's) scores instead the fraction of pixels the two views agree on up to a 1 px
    misplacement (:func:`match_scores`), usually with a T per sub-region set on obstacle-free
-   frames (:func:`calibrate_region_thresholds`). Decisions (:func:`decide`): left-front -> turn
+   frames (:func:`calibrate_region_thresholds`). ``score="match-lr"`` (also ours) counts only
+   the flagged pixels that a disparity check (:func:`disparity_check`) confirms as lying above
+   the road: it drops "ghosts", road the left camera cannot see behind an obstacle, which the
+   remap paints with the obstacle. Decisions (:func:`decide`): left-front -> turn
    right, right-front -> turn left, front -> stop (or turn to the clearer side).
 
 :class:`StereoDetector` is the stateful ``reset``/``step`` form; with ``keep_learning`` it adds
@@ -45,6 +48,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+from weakref import WeakKeyDictionary
 
 import numpy as np
 
@@ -56,6 +60,7 @@ from focalnav.learn.mlp import MLP, check_format, train_mlp
 
 SUBREGIONS = ("left-front", "front", "right-front")
 DECISIONS = ("go", "turn-right", "turn-left", "stop")
+SCORES = ("nprod", "match", "match-lr")
 MAPPING_FORMAT = "focalnav.StereoMapping"
 MAPPING_VERSION = 1
 
@@ -67,7 +72,8 @@ class StereoConfig:
     """Settings of the stereo pipeline (defaults: the paper's where it gives them)."""
 
     max_corners: int = param(400, "corners per image (goodFeaturesToTrack)", ge=4, le=20000)
-    corner_quality: float = param(0.01, "corner quality level (fraction of the best)", gt=0, lt=1)
+    corner_quality: float = param(0.001, "corner quality level (fraction of the best; 0.01 finds next to no"
+                                  " corners on a far, fainter road texture)", gt=0, lt=1)
     corner_distance: float = param(5.0, "minimum distance between corners (px)", ge=1)
     ssd_half: int = param(5, "SSD window half-size (window 2 h + 1 px square)", ge=1, le=30)
     min_disparity: float = param(-8.0, "smallest u_left - u_right searched (px)")
@@ -84,14 +90,21 @@ class StereoConfig:
     outlier_px: float = param(3.0, "matches off the first fit by more than this are dropped, then refit (px; 0: off)", ge=0)
     loo_max: int = param(40, "leave-one-out up to this many points, 10-fold beyond", ge=2)
     threshold: float = param(0.95, "NProd threshold T: R < T means an obstacle (paper: 0.95)", gt=0, le=1)
-    score: str = param("nprod", "per-sub-region score: nprod (the paper: NProd of raw grey levels) or match"
-                       " (1 - fraction of pixels the other view's 3 x 3 neighbourhood does not explain)",
-                       choices=("nprod", "match"))
+    score: str = param("nprod", "per-sub-region score: nprod (the paper: NProd of raw grey levels), match"
+                       " (1 - fraction of pixels the other view's 3 x 3 neighbourhood does not explain) or"
+                       " match-lr (match, counting only flagged pixels a disparity check confirms)",
+                       choices=SCORES)
     region_thresholds: tuple[float, ...] = param((), "T per sub-region (left-front, front, right-front);"
                                                  " empty: threshold for all three")
     match_sigma: float = param(1.0, "match score: Gaussian smoothing of both views first (px; 0: none)", ge=0, le=10)
     match_grey: float = param(4.0, "match score: grey levels a pixel may lie outside the other view's 3 x 3 range",
                               gt=0)
+    lr_window: int = param(7, "match-lr: SAD window of the disparity check (px, odd)", ge=1, le=31)
+    lr_min_disparity: int = param(2, "match-lr: a flagged pixel is an obstacle when it matches this many px or more"
+                                  " beyond the road's disparity", ge=1, le=64)
+    lr_range: int = param(0, "match-lr: disparities searched beyond the road's (px); 0: twice the table's largest"
+                          " road disparity (99th percentile)", ge=0, le=2048)
+    lr_tolerance: int = param(1, "match-lr: left-right consistency tolerance (px)", ge=0, le=8)
     remap_backend: str = param("opencv", "per-frame remap: opencv (cv2.remap of the LUT) or numpy (exact bilinear)",
                                choices=("opencv", "numpy"))
     front_action: str = param("stop", "decision for an obstacle in front: stop or turn (to the clearer side)",
@@ -107,6 +120,8 @@ class StereoConfig:
         if len(self.region_thresholds) not in (0, 3) or not all(0 < t <= 1 for t in self.region_thresholds):
             raise ConfigError(f"region_thresholds must be empty or three values in (0, 1], got"
                               f" {list(self.region_thresholds)}")
+        if self.lr_window % 2 == 0:
+            raise ConfigError(f"lr_window must be odd, got {self.lr_window}")
         if self.max_disparity < self.min_disparity:
             raise ConfigError(f"max_disparity ({self.max_disparity}) must be >= min_disparity"
                               f" ({self.min_disparity})")
@@ -653,18 +668,8 @@ def nprod(x: Any, y: Any, mask: np.ndarray | None = None) -> float:
     return float((x * y).sum() / np.sqrt(sxx * syy))
 
 
-def match_scores(x: Any, y: Any, valid: np.ndarray, roi: Roi, *, sigma: float = 1.0,
-                 grey: float = 4.0) -> np.ndarray:
-    """focalnav's robust score per sub-region (``score="match"``): 1 - the fraction of pixels
-    where the remapped left ``x`` and the right ``y`` (both (h, w) over ``roi``) disagree.
-
-    Both views are smoothed (Gaussian, ``sigma`` px; OpenCV), then a pixel disagrees when
-    ``min(d(x, y), d(y, x)) > grey``, with ``d(a, b)(p)`` the distance of ``a(p)`` to the range
-    ``[min, max]`` of ``b`` over the 3 x 3 neighbourhood of ``p`` (Birchfield-Tomasi's
-    sampling-insensitive dissimilarity, in 2-D): road texture and shadow edges that the learned
-    mapping misplaces by up to a pixel still agree, while an obstacle (which does not follow
-    the road mapping) disagrees over its area. Pixels count where the table is valid on the
-    whole smoothing + 3 x 3 support. A sub-region without such pixels scores NaN."""
+def _disagreement(x: Any, y: Any, valid: np.ndarray, *, sigma: float, grey: float) -> tuple[np.ndarray, np.ndarray]:
+    """(disagreeing (h, w) bool, counted (h, w) bool) of the match score (:func:`match_scores`)."""
     import cv2
 
     xf = np.ascontiguousarray(check_real_array(x, "X"), np.float32)
@@ -679,17 +684,238 @@ def match_scores(x: Any, y: Any, valid: np.ndarray, roi: Roi, *, sigma: float = 
     k3 = np.ones((3, 3), np.uint8)
     d_xy = np.maximum(xf - cv2.dilate(yf, k3), cv2.erode(yf, k3) - xf)
     d_yx = np.maximum(yf - cv2.dilate(xf, k3), cv2.erode(xf, k3) - yf)
-    bad = np.minimum(d_xy, d_yx) > grey
     rad = 1 + (int(np.ceil(3 * sigma)) if sigma > 0 else 0)
     ok = cv2.erode(valid.astype(np.uint8), np.ones((2 * rad + 1, 2 * rad + 1), np.uint8),
                    borderType=cv2.BORDER_CONSTANT, borderValue=1).astype(bool)
+    return (np.minimum(d_xy, d_yx) > grey) & ok, ok
+
+
+def _fractions(mask: np.ndarray, ok: np.ndarray, roi: Roi) -> np.ndarray:
+    """1 - the fraction of ``ok`` pixels set in ``mask`` per sub-region (NaN without ok pixels)."""
     x0 = roi[0]
     out = []
     for a, _, b, _ in subregions(roi):
         m = ok[:, a - x0:b - x0]
         n = int(m.sum())
-        out.append(float("nan") if n == 0 else 1.0 - float(bad[:, a - x0:b - x0][m].sum()) / n)
+        out.append(float("nan") if n == 0 else 1.0 - float(mask[:, a - x0:b - x0][m].sum()) / n)
     return np.array(out)
+
+
+def match_scores(x: Any, y: Any, valid: np.ndarray, roi: Roi, *, sigma: float = 1.0,
+                 grey: float = 4.0) -> np.ndarray:
+    """focalnav's robust score per sub-region (``score="match"``): 1 - the fraction of pixels
+    where the remapped left ``x`` and the right ``y`` (both (h, w) over ``roi``) disagree.
+
+    Both views are smoothed (Gaussian, ``sigma`` px; OpenCV), then a pixel disagrees when
+    ``min(d(x, y), d(y, x)) > grey``, with ``d(a, b)(p)`` the distance of ``a(p)`` to the range
+    ``[min, max]`` of ``b`` over the 3 x 3 neighbourhood of ``p`` (Birchfield-Tomasi's
+    sampling-insensitive dissimilarity, in 2-D): road texture and shadow edges that the learned
+    mapping misplaces by up to a pixel still agree, while an obstacle (which does not follow
+    the road mapping) disagrees over its area. Pixels count where the table is valid on the
+    whole smoothing + 3 x 3 support. A sub-region without such pixels scores NaN."""
+    bad, ok = _disagreement(x, y, valid, sigma=sigma, grey=grey)
+    return _fractions(bad, ok, roi)
+
+
+# ----------------------------------------------------------------------------- disparity check
+@dataclass(frozen=True, eq=False)
+class _SearchBand:
+    """What :func:`disparity_check` precomputes once per table and search range (right-image
+    rows of the ROI, columns ``bx0:bx1`` = the ROI widened by the range on both sides)."""
+
+    sign: float                 # +1: the left view sees the road to the right (u_left > u_right)
+    max_disparity: int          # D, disparities searched beyond the road's: 0..D
+    bx0: int
+    bx1: int
+    su: np.ndarray              # (h, bw) float32, left u of the road at each band pixel
+    sv: np.ndarray              # (h, bw) float32, left v
+    lo: np.ndarray              # (h, bw) int, smallest d whose whole SAD window lies in the left image
+    hi: np.ndarray              # (h, bw) int, largest such d (-1: none)
+    trunc_right: np.ndarray     # (h, w) bool, ROI: the right pixel's search leaves the left image
+    trunc_left: np.ndarray      # (h, w) bool, ROI: the left pixel's search leaves the right image
+
+
+def _search_band(table: RemapTable, max_disparity: int, window: int) -> _SearchBand:
+    import cv2
+
+    H, W = table.image_shape
+    x0, y0, x1, y1 = table.roi
+    u = np.arange(x0, x1, dtype=np.float64)[None, :]
+    disp = table.source[..., 0].astype(np.float64) - u
+    if not table.valid.any():
+        raise InputError("the remap table has no valid pixel: the mapping sends the ROI outside the left image")
+    sign = 1.0 if np.median(disp[table.valid]) >= 0 else -1.0
+    D = int(max_disparity) if max_disparity > 0 else \
+        int(np.ceil(2.0 * np.percentile(np.abs(disp[table.valid]), 99)))
+    D = max(D, 1)
+    bx0, bx1 = max(0, x0 - D), min(W, x1 + D)
+    cols = np.arange(bx0, bx1)
+    ci = np.clip(cols - x0, 0, x1 - x0 - 1)
+    # outside the ROI's columns the road's disparity is carried along the row (row-constant)
+    su = table.source[:, ci, 0].astype(np.float64) + (cols - (ci + x0))[None, :]
+    sv = table.source[:, ci, 1].astype(np.float64)
+    ok = table.valid[:, ci] & (sv >= 0) & (sv <= H - 1)
+    if sign > 0:
+        lo, hi = np.ceil(-su), np.floor(W - 1 - su)
+    else:
+        lo, hi = np.ceil(su - (W - 1)), np.floor(su)
+    lo = np.where(ok, np.clip(lo, 0, D + 1), D + 1)
+    hi = np.where(ok, np.clip(hi, -1, D), -1)
+    k = np.ones((window, window), np.uint8)
+    lo_w = cv2.dilate(lo.astype(np.float32), k, borderType=cv2.BORDER_REPLICATE).astype(np.int64)
+    hi_w = cv2.erode(hi.astype(np.float32), k, borderType=cv2.BORDER_REPLICATE).astype(np.int64)
+    off, w, half = x0 - bx0, x1 - x0, window // 2
+    trunc_right = hi_w[:, off:off + w] < D
+    ur = np.arange(x0, x1) - sign * D
+    trunc_left = np.broadcast_to((ur - half < 0) | (ur + half > W - 1), (y1 - y0, w)).copy()
+    arrays = [su.astype(np.float32), sv.astype(np.float32), lo_w, hi_w, trunc_right, trunc_left]
+    for a in arrays:
+        a.setflags(write=False)
+    return _SearchBand(sign, D, bx0, bx1, *arrays)
+
+
+_BANDS: WeakKeyDictionary = WeakKeyDictionary()
+
+
+def search_band(table: RemapTable, max_disparity: int = 0, window: int = 7) -> _SearchBand:
+    """The disparity search set-up of ``table`` (cached per table, range and window)."""
+    per_table = _BANDS.setdefault(table, {})
+    key = (int(max_disparity), int(window))
+    if key not in per_table:
+        per_table[key] = _search_band(table, *key)
+    return per_table[key]
+
+
+@dataclass(frozen=True, eq=False)
+class DisparityCheck:
+    """The disparity check of one pair (:func:`disparity_check`); masks are (h, w) bool over the ROI.
+
+    Attributes
+    ----------
+    disagree : pixels the match score flags (remapped left and right disagree under the road mapping)
+    obstacle : flagged pixels whose right-view content matches the left image at a disparity at
+        least ``min_disparity`` beyond the road's, left-right consistently: something above the road
+    occluded : flagged pixels explained as road hidden from the left camera: the left pixel the
+        road mapping points to matches (consistently) a right pixel at a larger disparity ("ghosts")
+    beyond : flagged pixels neither confirmed nor explained whose search ran out of the left image
+        (their match may lie beyond it) while the left pixel's did not run out of the right one
+    disparity : (h, w) int, best disparity beyond the road's of each flagged pixel (-1 elsewhere)
+    max_disparity : int, D: disparities 0..D beyond the road's were searched
+    """
+
+    disagree: np.ndarray
+    obstacle: np.ndarray
+    occluded: np.ndarray
+    beyond: np.ndarray
+    disparity: np.ndarray
+    max_disparity: int
+
+    @property
+    def counted(self) -> np.ndarray:
+        """Pixels counted as obstacle: ``obstacle | beyond``."""
+        return self.obstacle | self.beyond
+
+
+def disparity_check(left: Any, right: Any, table: RemapTable, *, sigma: float = 1.0, grey: float = 4.0,
+                    window: int = 7, min_disparity: int = 2, tolerance: int = 1,
+                    max_disparity: int = 0, max_cost: float | None = None,
+                    remapped: np.ndarray | None = None) -> tuple[DisparityCheck, np.ndarray]:
+    """focalnav's disparity check of the pixels the match score flags (``score="match-lr"``).
+
+    Calibration-free: it uses the images and the learned road mapping only, plus the
+    assumption the SSD matching already makes, that the rig is roughly rectified (a point above
+    the road shifts along the image row). For a right pixel ``p`` whose road point is
+    ``s(p)`` in the left image, the cost of disparity ``d`` beyond the road's is
+    ``C(p, d)`` = mean over a ``window`` x ``window`` square of ``|R(p') - L(s(p') + d e)|``
+    (both images Gaussian-smoothed by ``sigma``; ``e`` the row direction in which the road's
+    disparity grows), ``d = 0..D`` (``max_disparity``; 0: twice the 99th percentile of the
+    table's road disparity). Winner-take-all gives ``dR(p)`` (the right pixel's match) and
+    ``dL(q) = argmin_d C(q - d e, d)`` (the match of the left pixel at ``s(q)``); a match needs
+    a cost of at most ``max_cost`` (default ``grey``: the windows differ by no more, on
+    average, than two pixels may under the match score). A flagged pixel
+
+    - is an **obstacle** when ``dR(p) >= min_disparity`` and ``|dL(p + dR(p) e) - dR(p)| <=
+      tolerance`` (left-right consistent);
+    - else is **occluded** (a ghost: road the left camera cannot see) when ``dL(p) >=
+      min_disparity`` and ``|dR(p - dL(p) e) - dL(p)| <= tolerance``;
+    - else counts as an obstacle (**beyond**) only when its own search was cut by the left
+      image's border and the left pixel's search was not cut by the right image's: near the
+      image edge the left camera sees least of what the right one sees.
+
+    Returns the check and the scores per sub-region: 1 - the fraction of counted pixels
+    (``obstacle | beyond``) among the pixels the match score counts."""
+    import cv2
+
+    left, right = check_pair(left, right)
+    if left.shape != table.image_shape:
+        raise InputError(f"images are {left.shape}, the remap table was built for {table.image_shape}")
+    if window < 1 or window % 2 == 0:
+        raise InputError(f"the disparity window must be an odd number of pixels, got {window}")
+    max_cost = grey if max_cost is None else float(max_cost)
+    x0, y0, x1, y1 = table.roi
+    h, w = y1 - y0, x1 - x0
+    x = remap(left, table, backend="opencv") if remapped is None else remapped
+    bad, ok = _disagreement(x, right[y0:y1, x0:x1], table.valid, sigma=sigma, grey=grey)
+    band = search_band(table, max_disparity, window)
+    D, sgn = band.max_disparity, int(band.sign)
+    none = np.zeros((h, w), bool)
+    disparity = np.full((h, w), -1, np.int64)
+    if not bad.any():
+        return DisparityCheck(bad, none, none, none, disparity, D), _fractions(none, ok, table.roi)
+    half = window // 2
+    rows, cols = np.nonzero(bad)
+    r0, r1 = max(0, rows.min() - half), min(h, rows.max() + half + 1)
+    off = x0 - band.bx0
+    c0 = max(0, off + cols.min() - D - half)
+    c1 = min(band.bx1 - band.bx0, off + cols.max() + D + half + 1)
+    ls = cv2.GaussianBlur(left, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE) if sigma > 0 else left
+    rs = cv2.GaussianBlur(right, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE) if sigma > 0 else right
+    yc = np.ascontiguousarray(rs[y0 + r0:y0 + r1, band.bx0 + c0:band.bx0 + c1])
+    su = np.ascontiguousarray(band.su[r0:r1, c0:c1])
+    sv = np.ascontiguousarray(band.sv[r0:r1, c0:c1])
+    lo, hi = band.lo[r0:r1, c0:c1], band.hi[r0:r1, c0:c1]
+    shape = yc.shape
+    best_r = np.full(shape, np.inf, np.float32)
+    best_l = np.full(shape, np.inf, np.float32)
+    d_r = np.zeros(shape, np.int64)
+    d_l = np.zeros(shape, np.int64)
+    shifted = np.empty(shape, np.float32)
+    for d in range(D + 1):
+        xd = cv2.remap(ls, su + np.float32(sgn * d), sv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        c = cv2.blur(cv2.absdiff(yc, xd), (window, window), borderType=cv2.BORDER_REFLECT)
+        c[(d < lo) | (d > hi)] = np.inf
+        better = c < best_r
+        best_r[better] = c[better]
+        d_r[better] = d
+        # the left pixel at column q meets the right pixel at q - sgn d
+        shifted.fill(np.inf)
+        n = shape[1] - d
+        if n > 0:
+            if sgn > 0:
+                shifted[:, d:] = c[:, :n]
+            else:
+                shifted[:, :n] = c[:, d:]
+        better = shifted < best_l
+        best_l[better] = shifted[better]
+        d_l[better] = d
+    ri, ci = rows - r0, cols + off - c0
+    dr, dl = d_r[ri, ci], d_l[ri, ci]
+    q = ci + sgn * dr
+    inside = (q >= 0) & (q < shape[1])
+    cons_r = inside & (np.abs(d_l[ri, np.clip(q, 0, shape[1] - 1)] - dr) <= tolerance)
+    is_obstacle = (best_r[ri, ci] <= max_cost) & (dr >= min_disparity) & cons_r
+    p = ci - sgn * dl
+    inside = (p >= 0) & (p < shape[1])
+    cons_l = inside & (np.abs(d_r[ri, np.clip(p, 0, shape[1] - 1)] - dl) <= tolerance)
+    is_ghost = ~is_obstacle & (best_l[ri, ci] <= max_cost) & (dl >= min_disparity) & cons_l
+    is_beyond = ~is_obstacle & ~is_ghost & band.trunc_right[rows, cols] & ~band.trunc_left[rows, cols]
+    obstacle, occluded, beyond = none.copy(), none.copy(), none.copy()
+    obstacle[rows, cols] = is_obstacle
+    occluded[rows, cols] = is_ghost
+    beyond[rows, cols] = is_beyond
+    disparity[rows, cols] = np.where(np.isfinite(best_r[ri, ci]), dr, -1)
+    check = DisparityCheck(bad, obstacle, occluded, beyond, disparity, D)
+    return check, _fractions(check.counted, ok, table.roi)
 
 
 def decide(obstacles: Sequence[bool], r: Sequence[float] | None = None, front_action: str = "stop") -> str:
@@ -728,6 +954,7 @@ class StereoDetection:
     time_s : float, wall time of remap + NProd + decision (s)
     remapped : ndarray (h, w) float32 over the ROI, or None
     difference : ndarray (h, w) float32, |remapped - right| over the ROI (0 where not valid), or None
+    check : DisparityCheck or None, the per-pixel disparity check (``score="match-lr"`` with images)
     """
 
     r: np.ndarray
@@ -736,6 +963,7 @@ class StereoDetection:
     time_s: float
     remapped: np.ndarray | None = None
     difference: np.ndarray | None = None
+    check: DisparityCheck | None = None
 
 
 def _region_scores(x: np.ndarray, y: np.ndarray, valid: np.ndarray, roi: Roi) -> np.ndarray:
@@ -752,15 +980,21 @@ def detect(left: Any, right: Any, table: RemapTable, config: StereoConfig = Ster
     x = remap(left, table, backend=config.remap_backend)
     x0, y0, x1, y1 = table.roi
     y = right[y0:y1, x0:x1]
+    check = None
     if config.score == "match":
         r = match_scores(x, y, table.valid, table.roi, sigma=config.match_sigma, grey=config.match_grey)
+    elif config.score == "match-lr":
+        check, r = disparity_check(left, right, table, sigma=config.match_sigma, grey=config.match_grey,
+                                   window=config.lr_window, min_disparity=config.lr_min_disparity,
+                                   tolerance=config.lr_tolerance, max_disparity=config.lr_range, remapped=x)
     else:
         r = _region_scores(x, y, table.valid, table.roi)
     obstacle = ~(r >= config.thresholds)  # NaN (no valid pixel) counts as an obstacle
     decision = decide(obstacle, r, config.front_action)
     elapsed = time.perf_counter() - start
     diff = np.where(table.valid, np.abs(x - y), 0.0).astype(np.float32) if images else None
-    return StereoDetection(r, obstacle, decision, elapsed, x if images else None, diff)
+    return StereoDetection(r, obstacle, decision, elapsed, x if images else None, diff,
+                           check if images else None)
 
 
 @dataclass
