@@ -484,6 +484,11 @@ _UAS_SENSORS = (SensorMount("imu", "imu", rate_hz=200.0), SensorMount("rangefind
                 Pose.from_xyz_rpy(0, 0, -0.05, pitch=np.pi / 2), 50.0), SensorMount("gps", "gps", rate_hz=5.0))
 _LASERS = (LaserMount("left", (0.1, 0.06, 0.12), (1.0, -0.02, 0.0)),
            LaserMount("right", (0.1, -0.06, 0.12), (1.0, 0.02, 0.0)))
+#: laser-course-v2's pointers: the same mounts turned outwards (lateral slope +-0.15), so the
+#: dots are +-11 cm apart at the 0.3 m stop distance and cover most of the 26 cm wide robot
+#: (v1's beams converge within +-6 cm of its axis and leave the front corners blind).
+_LASERS_WIDE = (LaserMount("left", (0.1, 0.06, 0.12), (1.0, 0.15, 0.0)),
+                LaserMount("right", (0.1, -0.06, 0.12), (1.0, -0.15, 0.0)))
 _ROVER_SONARS = (SensorMount("sonar-left", "sonar", Pose.from_xyz_rpy(0, 0.1, 0.1, yaw=np.pi / 2), 10.0),
                  SensorMount("sonar-right", "sonar", Pose.from_xyz_rpy(0, -0.1, 0.1, yaw=-np.pi / 2), 10.0),
                  SensorMount("sonar-rear", "sonar", Pose.from_xyz_rpy(-0.12, 0, 0.1, yaw=np.pi), 10.0))
@@ -496,13 +501,14 @@ def _stereo_mount(name: str, width: int, height: int, fov: float, baseline: floa
                        rate, baseline_m=baseline)
 
 
-def _laser_scenario(scenario_id: str, title: str, summary: str, brightness: float) -> Scenario:
+def _laser_scenario(scenario_id: str, title: str, summary: str, brightness: float,
+                    lasers: tuple[LaserMount, ...] = _LASERS) -> Scenario:
     """The laser paper's robot (webcam, two pointers, side and rear sonar) on its course."""
     webcam = CameraMount("webcam", 320, 240, 60.0, Pose(FORWARD_CAM2BODY, [0.08, 0.0, 0.15]), 15.0)
     return Scenario(scenario_id, title, "laser-pointer-monocular-navigation", summary,
                     _laser_course(brightness), "diff-rover", (-1.8, 0.0, 0.0, 0.0), _ROUTE_LASER,
                     0.3, 15.0, 40.0, (webcam,), (*_ROVER_SONARS, SensorMount("mocap", "mocap", rate_hz=15.0)),
-                    _LASERS, loop_route=True)
+                    lasers, loop_route=True)
 
 
 SCENARIOS: dict[str, Scenario] = {s.id: s for s in (
@@ -534,6 +540,11 @@ SCENARIOS: dict[str, Scenario] = {s.id: s for s in (
     _laser_scenario("laser-course-dark-v1", "Laser robot obstacle course, bad lighting",
                     "The same course at a third of the light, to test the dot detector in bad lighting.",
                     0.35),
+    _laser_scenario("laser-course-v2", "Laser robot obstacle course, normal lighting, outward beams",
+                    "laser-course-v1 with the two pointers turned outwards (+-0.15 lateral slope) so the dots "
+                    "cover the robot's width.", 1.0, _LASERS_WIDE),
+    _laser_scenario("laser-course-dark-v2", "Laser robot obstacle course, bad lighting, outward beams",
+                    "laser-course-dark-v1 with laser-course-v2's outward beams.", 0.35, _LASERS_WIDE),
     Scenario("odometry-rectangle-v1", "Multirotor 50 x 25 m rectangle at 5 m over a field, ring target",
              "ppa-visual-odometry-uas",
              "Rectangular waypoint path at 5 m AGL and 3 m/s, yawing 90 deg at each corner; a ~1 m ring target by one corner.",
