@@ -389,11 +389,11 @@ _V2_GROUND = {"gravel": _V2_GRAVEL, "buildings": _V2_GRAVEL,
 def _offroad_v2(seed: int) -> Scene:
     """``vofail-offroad-v2``: contiguous 18-24 m regions (:func:`offroad_v2_layout`) across a
     40 m wide course; "buildings" stretches have gravel ground and rows of high-contrast
-    facades 3.5 m either side of the track; the swaying grass is in :func:`_offroad_v2_grass`."""
+    facades 2.5 m either side of the track; the swaying grass is in :func:`_offroad_v2_grass`."""
     del seed  # one fixed layout (see offroad_v2_layout)
     rng = as_generator(2027)
     prims: list = [GroundPlane(material=_V2_GRAVEL)]
-    facade = Material(texture="noise", texture_scale_m=1.5, albedo=0.9)
+    facade = Material(texture="noise", texture_scale_m=0.8, albedo=0.9)
     j = 0
     for k, (name, x0, x1) in enumerate(offroad_v2_layout()):
         prims.append(Box(((x0 + x1) / 2, 0.0, 0.005), (x1 - x0, 40.0, 0.01), material=_V2_GROUND[name],
@@ -404,7 +404,7 @@ def _offroad_v2(seed: int) -> Scene:
             bx = x0
             while bx < x1 - 2.0:
                 length = float(rng.uniform(5.0, 8.0))
-                prims.append(Box((bx + length / 2, side * 6.5, 3.0), (length, 6.0, 6.0), material=facade,
+                prims.append(Box((bx + length / 2, side * 5.5, 3.0), (length, 6.0, 6.0), material=facade,
                                  object_id=200 + j))
                 j += 1
                 bx += length + 1.0
