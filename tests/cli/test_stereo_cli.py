@@ -60,6 +60,20 @@ def test_fit_and_detect_on_images(pairs: list[Path], tmp_path: Path, capsys: pyt
     cfg.write_text('score = "match"\nregion_thresholds = [0.97, 0.96, 0.95]\n')
     assert _both(["detect", str(pairs[0]), str(pairs[1]), "--mapping", str(out), "--config", str(cfg)]) == 0
     assert "(match, T = 0.97/0.96/0.95); decision go" in capsys.readouterr().out
+    # match-lr: the disparity check's pixel counts come along; the obstacle pair stops the car
+    lr = ["--mapping", str(out), "--score", "match-lr", "--threshold", "0.985", "--json"]
+    assert _both(["detect", str(pairs[0]), str(pairs[1]), *lr]) == 0
+    clear = json.loads(capsys.readouterr().out)
+    assert clear["score"] == "match-lr" and clear["decision"] == "go" and clear["pixels"]["obstacle"] == 0
+    assert _both(["detect", str(pairs[4]), str(pairs[5]), *lr]) == 0
+    hit = json.loads(capsys.readouterr().out)
+    assert hit["decision"] == "stop" and hit["obstacle"]["front"] and hit["obstacle"]["right-front"]
+    px = hit["pixels"]
+    assert px["obstacle"] > 500 and px["flagged"] >= px["obstacle"] + px["occluded"] + px["beyond"]
+    dbg_lr = tmp_path / "dbg-lr"
+    assert _both(["detect", str(pairs[4]), str(pairs[5]), *lr[:-1], "--debug", str(dbg_lr)]) == 0
+    assert "confirmed above the road" in capsys.readouterr().out
+    assert (dbg_lr / "pixels.png").is_file()
     dbg = tmp_path / "dbg"
     assert _both(["detect", str(pairs[4]), str(pairs[5]), "--mapping", str(out), "--debug", str(dbg)]) == 0
     text = capsys.readouterr().out
@@ -68,6 +82,13 @@ def test_fit_and_detect_on_images(pairs: list[Path], tmp_path: Path, capsys: pyt
     # never overwrites
     assert _both(["fit", *map(str, pairs[:2]), "--roi", ROI, "--out", str(out)]) == 2
     assert "exists" in capsys.readouterr().err
+
+
+def test_cli_offers_every_score() -> None:
+    from focalnav.cli.stereo import SCORES
+    from focalnav.systems.stereo import SCORES as LIBRARY_SCORES
+
+    assert SCORES == LIBRARY_SCORES
 
 
 def test_fit_from_points(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

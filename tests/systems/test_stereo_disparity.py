@@ -43,6 +43,10 @@ def _scene(seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     left[15:45, 0:12] = _texture(rng, (30, 12))
     # seen by the right camera only (its left-view position is right of the image)
     right[15:45, W - 14:W] = _texture(rng, (30, 14))
+    # a second box at the top of the ROI (its SAD windows reach above the ROI's rows)
+    tex = _texture(rng, (8, 14))
+    right[0:8, 100:114] = tex
+    left[0:8, 100 + D0 + E:114 + D0 + E] = tex
     return left, right
 
 
@@ -128,14 +132,18 @@ def test_disparity_check_on_a_hand_made_scene() -> None:
     road = np.ones(flagged.shape, bool)
     road[:, a - 3 - x0:b + E + 3 - x0] = False
     road[:, :12 - x0] = road[:, W - 16 - x0:] = False
+    road[:8, 97 - x0:114 + E + 3 - x0] = False
     assert not flagged[road].any()
+    # the box at the ROI's top rows: confirmed there too
+    top = (slice(0, 8 - 3 - y0), slice(103 - x0, 111 - x0))  # windows clear of its lower edge
+    assert flagged[top].mean() > 0.3 and check.obstacle[top][flagged[top]].all()
     assert not (check.obstacle & check.occluded).any() and not (check.counted & ~flagged).any()
     # scores: 1 - the counted fraction per sub-region
     ok = binary_erosion(_table().valid, np.ones((3, 3), bool), border_value=1)  # the 3 x 3 test's support
     third = [(s[0] - x0, s[2] - x0) for s in st.subregions(ROI)]
     want = [1 - check.counted[:, i:j].sum() / ok[:, i:j].sum() for i, j in third]
     np.testing.assert_allclose(r, want)
-    assert check.max_disparity == 20 and r[0] == 1.0 and r[1] < 0.95 and r[2] < 0.99
+    assert check.max_disparity == 20 and r[0] == 1.0 and r[1] < 0.95 and r[2] < 0.98
     # match-lr without the check (the match score) counts every flagged pixel, the left ghost too
     plain = st.match_scores(st.remap(left, _table()), right[y0:ROI[3], x0:ROI[2]], _table().valid, ROI, sigma=0.0)
     assert plain[0] < 0.995

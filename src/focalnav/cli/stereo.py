@@ -2,7 +2,8 @@
 
 - ``focalnav stereo fit LEFT RIGHT [LEFT RIGHT ...] --roi x0,y0,x1,y1 --out mapping.json``
 - ``focalnav stereo fit --points POINTS.csv --out mapping.json``
-- ``focalnav stereo detect LEFT RIGHT --mapping mapping.json [--roi ...] [--json] [--debug DIR]``
+- ``focalnav stereo detect LEFT RIGHT --mapping mapping.json [--roi ...] [--score nprod|match|match-lr]
+  [--json] [--debug DIR]``
 
 Each command calls one library function of :mod:`focalnav.systems.stereo_files` and prints.
 """
@@ -17,6 +18,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from focalnav.core.errors import FocalnavError, InputError
+
+SCORES = ("nprod", "match", "match-lr")  # focalnav.systems.stereo.SCORES (not imported: the CLI loads lazily)
 
 
 def _num(v: float) -> float | None:
@@ -64,18 +67,30 @@ def _cmd_detect(args: argparse.Namespace) -> int:
     config = _config(args)
     roi = parse_roi(args.roi) if args.roi is not None else None
     det = detect_files(args.left, args.right, args.mapping, roi=roi, config=config, debug_dir=args.debug)
+    pixels = None
+    if det.check is not None:
+        c = det.check
+        pixels = {"flagged": int(c.disagree.sum()), "obstacle": int(c.obstacle.sum()),
+                  "occluded": int(c.occluded.sum()), "beyond": int(c.beyond.sum()),
+                  "max_disparity": c.max_disparity}
     if args.json:
-        print(json.dumps({"r": {n: _num(r) for n, r in zip(SUBREGIONS, det.r, strict=True)},
-                          "obstacle": {n: bool(o) for n, o in zip(SUBREGIONS, det.obstacle, strict=True)},
-                          "threshold": config.threshold, "score": config.score,
-                          "thresholds": {n: float(t) for n, t in zip(SUBREGIONS, config.thresholds, strict=True)},
-                          "decision": det.decision,
-                          "time_ms": round(det.time_s * 1e3, 3)}, indent=2))
+        out = {"r": {n: _num(r) for n, r in zip(SUBREGIONS, det.r, strict=True)},
+               "obstacle": {n: bool(o) for n, o in zip(SUBREGIONS, det.obstacle, strict=True)},
+               "threshold": config.threshold, "score": config.score,
+               "thresholds": {n: float(t) for n, t in zip(SUBREGIONS, config.thresholds, strict=True)},
+               "decision": det.decision,
+               "time_ms": round(det.time_s * 1e3, 3)}
+        if pixels is not None:
+            out["pixels"] = pixels
+        print(json.dumps(out, indent=2))
         return 0
     parts = [f"{n} R={r:.4f}{' obstacle' if o else ''}" for n, r, o in zip(SUBREGIONS, det.r, det.obstacle, strict=True)]
     ts = config.thresholds
     tt = f"T = {ts[0]:g}" if len(set(ts.tolist())) == 1 else "T = " + "/".join(f"{t:g}" for t in ts)
     print(f"{'; '.join(parts)} ({config.score}, {tt}); decision {det.decision}")
+    if pixels is not None:
+        print(f"disparity check: {pixels['flagged']} flagged pixels, {pixels['obstacle']} confirmed above the road,"
+              f" {pixels['beyond']} beyond the left image (counted), {pixels['occluded']} occluded road (dropped)")
     if args.debug is not None:
         print(f"debug images in {args.debug}")
     return 0
@@ -108,9 +123,11 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     det.add_argument("--mapping", type=Path, required=True, metavar="mapping.json")
     det.add_argument("--roi", metavar="x0,y0,x1,y1", help="ROI (default: the one the mapping was fitted in)")
     det.add_argument("--threshold", type=float, metavar="T", help="threshold T for all sub-regions (default 0.95)")
-    det.add_argument("--score", choices=("nprod", "match"),
+    det.add_argument("--score", choices=SCORES,
                      help="nprod: the paper's correlation (default); match: focalnav's misplacement-tolerant"
-                          " agreement score (set T, or region_thresholds in --config, on obstacle-free pairs)")
+                          " agreement score; match-lr: match, counting only the flagged pixels a disparity"
+                          " check confirms above the road (drops the remap's ghosts). For match and match-lr"
+                          " set T, or region_thresholds in --config, on obstacle-free pairs")
     det.add_argument("--config", type=Path, metavar="FILE", help="StereoConfig settings (TOML or JSON)")
     det.add_argument("--debug", type=Path, metavar="DIR", help="write the remapped and difference images here")
     det.add_argument("--json", action="store_true", help="print JSON")

@@ -38,7 +38,8 @@ Truth (right view): a sub-region holds an obstacle in a frame when obstacle pixe
 least 10 % of it, is clear when none are in it, and is not scored in between. Metrics per
 sub-region: precision, recall, F1, detections in shadow-only frames (shadow on >= 5 % of a
 clear sub-region), frames flagged; per method: the decision agreement with the truth's
-decision, time per frame. A ``timing`` trial times every method per frame at 640 x 480.
+decision, time per frame. A ``timing`` trial times every method per frame at 640 x 480 on
+frames with obstacles in the ROI (t = 7.8-8.6 and 12.6-13.6 s; the first 3 in the quick profile).
 """
 
 from __future__ import annotations
@@ -84,6 +85,8 @@ LR_MARGIN = 0.015
 TRAIN_TIMES = tuple(round(16.1 + 0.6 * k, 6) for k in range(6))
 CALIB_TIMES = tuple(round(16.0 + 0.4 * k, 6) for k in range(10))
 MIN_FRACTION = 0.10
+#: frames of the timing trial (s): obstacles in the ROI in every one (v1 timed 6.0-9.8 s, mostly clear road)
+TIMING_TIMES = tuple(round(7.8 + 0.1 * k, 6) for k in range(9)) + tuple(round(12.6 + 0.1 * k, 6) for k in range(11))
 #: Paper Fig. 10 (its own 80-frame Auckland sequence): frames with R < T per sub-region.
 PAPER_FRAMES = {"left-front": 26, "front": 6, "right-front": 6}
 PROFILES = {"quick": {"seeds": (0,), "step": 0.2}, "full": {"seeds": (0, 1, 2, 3, 4), "step": 0.1}}
@@ -158,7 +161,7 @@ def _truth_decisions(obstacle_fraction: np.ndarray) -> list[str | None]:
 
 def _timing(trial: Trial) -> list[Metric]:
     w, h, n = int(trial.params["width"]), int(trial.params["height"]), int(trial.params["frames"])
-    times = tuple(round(0.2 * k, 6) for k in range(30, 30 + n))
+    times = TIMING_TIMES[:n]
     seq = cached_sequence(times, trial.seed, 2.0, w, h)
     refs = {"nn": "REFERENCE.md: remap ~0.7 ms; per-pixel net ~93 ms", "ipm": "two warpPerspective",
             "nn-match": "remap + smoothing + 3 x 3 min/max",
@@ -334,6 +337,8 @@ EXPERIMENT = register(Experiment(
         "thresholds and false alarms came from that; now ~750 matches cover the ROI and the "
         "mapping is within 0.2-0.5 px of the true road mapping on average. All NN methods "
         "(the paper's nn included) use this mapping; the paper trains on one pair.",
+        "v2: the timing trial uses frames with obstacles in the ROI (t = 7.8-8.6, 12.6-13.6 s; "
+        "v1 timed t = 6.0-9.8 s, mostly clear road), since nn-lr's check runs on flagged pixels.",
         "v2: nn-lr is ours, not the paper's: nn-match's flagged pixels are kept only when a "
         "disparity search (SAD 7 x 7 over 0..2x the road's largest disparity beyond the road's, "
         "left-right consistency within 1 px) matches them at least 2 px beyond the road's "

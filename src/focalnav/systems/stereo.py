@@ -720,19 +720,20 @@ def match_scores(x: Any, y: Any, valid: np.ndarray, roi: Roi, *, sigma: float = 
 # ----------------------------------------------------------------------------- disparity check
 @dataclass(frozen=True, eq=False)
 class _SearchBand:
-    """What :func:`disparity_check` precomputes once per table and search range (right-image
-    rows of the ROI, columns ``bx0:bx1`` = the ROI widened by the range on both sides)."""
+    """What :func:`disparity_check` precomputes once per table and search range: the road
+    mapping over a band of right-image rows of the ROI and columns ``bx0:bx1`` (the ROI
+    widened by the range on both sides), stored *mirrored* when the road's disparity is
+    negative so that the search always runs towards larger columns."""
 
     sign: float                 # +1: the left view sees the road to the right (u_left > u_right)
     max_disparity: int          # D, disparities searched beyond the road's: 0..D
     bx0: int
     bx1: int
-    su: np.ndarray              # (h, bw) float32, left u of the road at each band pixel
+    su: np.ndarray              # (h, bw) float32, left u of the road at each band pixel (far outside: invalid)
     sv: np.ndarray              # (h, bw) float32, left v
-    lo: np.ndarray              # (h, bw) int, smallest d whose whole SAD window lies in the left image
-    hi: np.ndarray              # (h, bw) int, largest such d (-1: none)
-    trunc_right: np.ndarray     # (h, w) bool, ROI: the right pixel's search leaves the left image
-    trunc_left: np.ndarray      # (h, w) bool, ROI: the left pixel's search leaves the right image
+    invalid: np.ndarray         # (h, bw) bool, a SAD window centred here leaves the valid remap
+    trunc_right: np.ndarray     # (h, w) bool, ROI (unmirrored): the right pixel's search leaves the left image
+    trunc_left: np.ndarray      # (h, w) bool, ROI (unmirrored): the left pixel's search leaves the right image
 
 
 def _search_band(table: RemapTable, max_disparity: int, window: int) -> _SearchBand:
@@ -754,21 +755,27 @@ def _search_band(table: RemapTable, max_disparity: int, window: int) -> _SearchB
     # outside the ROI's columns the road's disparity is carried along the row (row-constant)
     su = table.source[:, ci, 0].astype(np.float64) + (cols - (ci + x0))[None, :]
     sv = table.source[:, ci, 1].astype(np.float64)
-    ok = table.valid[:, ci] & (sv >= 0) & (sv <= H - 1)
-    if sign > 0:
-        lo, hi = np.ceil(-su), np.floor(W - 1 - su)
-    else:
-        lo, hi = np.ceil(su - (W - 1)), np.floor(su)
-    lo = np.where(ok, np.clip(lo, 0, D + 1), D + 1)
-    hi = np.where(ok, np.clip(hi, -1, D), -1)
-    k = np.ones((window, window), np.uint8)
-    lo_w = cv2.dilate(lo.astype(np.float32), k, borderType=cv2.BORDER_REPLICATE).astype(np.int64)
-    hi_w = cv2.erode(hi.astype(np.float32), k, borderType=cv2.BORDER_REPLICATE).astype(np.int64)
+    ok = table.valid[:, ci] & (su >= 0) & (su <= W - 1) & (sv >= 0) & (sv <= H - 1)
+    su = np.where(ok, su, -1e6)
+    sv = np.where(ok, sv, -1e6)
+    # a window is valid where every pixel of it is; above and below the band the SAD (like the
+    # match score) reflects the band's rows, beside it lies no valid remap
+    vert = cv2.erode(ok.astype(np.uint8), np.ones((window, 1), np.uint8), borderType=cv2.BORDER_REPLICATE)
+    invalid = cv2.erode(vert, np.ones((1, window), np.uint8), borderType=cv2.BORDER_CONSTANT, borderValue=0) == 0
+    if sign < 0:
+        su, sv, invalid = su[:, ::-1], sv[:, ::-1], invalid[:, ::-1]
+    # cut: some disparity 0..D of the search from a pixel lands where the remap is not valid
+    pad = np.concatenate([invalid, np.ones((invalid.shape[0], D + 1), bool)], axis=1)
+    cs = np.concatenate([np.zeros((invalid.shape[0], 1), np.int64), np.cumsum(pad, axis=1)], axis=1)
+    cut = (cs[:, D + 1:D + 1 + invalid.shape[1]] - cs[:, :invalid.shape[1]]) > 0
+    if sign < 0:
+        cut = cut[:, ::-1]
     off, w, half = x0 - bx0, x1 - x0, window // 2
-    trunc_right = hi_w[:, off:off + w] < D
+    trunc_right = cut[:, off:off + w]
     ur = np.arange(x0, x1) - sign * D
     trunc_left = np.broadcast_to((ur - half < 0) | (ur + half > W - 1), (y1 - y0, w)).copy()
-    arrays = [su.astype(np.float32), sv.astype(np.float32), lo_w, hi_w, trunc_right, trunc_left]
+    arrays = [np.ascontiguousarray(su, np.float32), np.ascontiguousarray(sv, np.float32),
+              np.ascontiguousarray(invalid), np.ascontiguousarray(trunc_right), trunc_left]
     for a in arrays:
         a.setflags(write=False)
     return _SearchBand(sign, D, bx0, bx1, *arrays)
@@ -826,10 +833,11 @@ def disparity_check(left: Any, right: Any, table: RemapTable, *, sigma: float = 
     assumption the SSD matching already makes, that the rig is roughly rectified (a point above
     the road shifts along the image row). For a right pixel ``p`` whose road point is
     ``s(p)`` in the left image, the cost of disparity ``d`` beyond the road's is
-    ``C(p, d)`` = mean over a ``window`` x ``window`` square of ``|R(p') - L(s(p') + d e)|``
-    (both images Gaussian-smoothed by ``sigma``; ``e`` the row direction in which the road's
-    disparity grows), ``d = 0..D`` (``max_disparity``; 0: twice the 99th percentile of the
-    table's road disparity). Winner-take-all gives ``dR(p)`` (the right pixel's match) and
+    ``C(p, d)`` = mean over a ``window`` x ``window`` square of ``|R(p') - X(p' + d e)|``,
+    with ``X(p) = L(s(p))`` the left image remapped along the road (road-rectified; beyond the
+    ROI's columns the road's disparity carried along the row), both images Gaussian-smoothed
+    by ``sigma``, ``e`` the row direction in which the road's disparity grows and ``d = 0..D``
+    (``max_disparity``; 0: twice the 99th percentile of the table's road disparity). Winner-take-all gives ``dR(p)`` (the right pixel's match) and
     ``dL(q) = argmin_d C(q - d e, d)`` (the match of the left pixel at ``s(q)``); a match needs
     a cost of at most ``max_cost`` (default ``grey``: the windows differ by no more, on
     average, than two pixels may under the match score). A flagged pixel
@@ -863,50 +871,48 @@ def disparity_check(left: Any, right: Any, table: RemapTable, *, sigma: float = 
     if not bad.any():
         return DisparityCheck(bad, none, none, none, disparity, D), _fractions(none, ok, table.roi)
     half = window // 2
+    bw = band.bx1 - band.bx0
     rows, cols = np.nonzero(bad)
-    r0, r1 = max(0, rows.min() - half), min(h, rows.max() + half + 1)
     off = x0 - band.bx0
-    c0 = max(0, off + cols.min() - D - half)
-    c1 = min(band.bx1 - band.bx0, off + cols.max() + D + half + 1)
+    bcols = cols + off if sgn > 0 else bw - 1 - (cols + off)  # band columns, mirrored when sgn < 0
+    r0, r1 = max(0, rows.min() - half), min(h, rows.max() + half + 1)
+    c0 = max(0, bcols.min() - D - half)
+    c1 = min(bw, bcols.max() + D + half + 1)
     ls = cv2.GaussianBlur(left, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE) if sigma > 0 else left
     rs = cv2.GaussianBlur(right, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE) if sigma > 0 else right
-    yc = np.ascontiguousarray(rs[y0 + r0:y0 + r1, band.bx0 + c0:band.bx0 + c1])
-    su = np.ascontiguousarray(band.su[r0:r1, c0:c1])
-    sv = np.ascontiguousarray(band.sv[r0:r1, c0:c1])
-    lo, hi = band.lo[r0:r1, c0:c1], band.hi[r0:r1, c0:c1]
+    yb = rs[y0 + r0:y0 + r1, band.bx0:band.bx1]
+    yc = np.ascontiguousarray((yb if sgn > 0 else yb[:, ::-1])[:, c0:c1])
+    # the left image remapped along the road (road-rectified): an obstacle d px beyond the road's
+    # disparity sits d columns further on
+    xc = cv2.remap(ls, np.ascontiguousarray(band.su[r0:r1, c0:c1]), np.ascontiguousarray(band.sv[r0:r1, c0:c1]),
+                   cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+    invalid = band.invalid[r0:r1, c0:c1]
     shape = yc.shape
     best_r = np.full(shape, np.inf, np.float32)
     best_l = np.full(shape, np.inf, np.float32)
-    d_r = np.zeros(shape, np.int64)
-    d_l = np.zeros(shape, np.int64)
-    shifted = np.empty(shape, np.float32)
-    for d in range(D + 1):
-        xd = cv2.remap(ls, su + np.float32(sgn * d), sv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        c = cv2.blur(cv2.absdiff(yc, xd), (window, window), borderType=cv2.BORDER_REFLECT)
-        c[(d < lo) | (d > hi)] = np.inf
-        better = c < best_r
-        best_r[better] = c[better]
-        d_r[better] = d
-        # the left pixel at column q meets the right pixel at q - sgn d
-        shifted.fill(np.inf)
+    d_r = np.zeros(shape, np.int32)
+    d_l = np.zeros(shape, np.int32)
+    for d in range(min(D, shape[1] - 1) + 1):
         n = shape[1] - d
-        if n > 0:
-            if sgn > 0:
-                shifted[:, d:] = c[:, :n]
-            else:
-                shifted[:, :n] = c[:, d:]
-        better = shifted < best_l
-        best_l[better] = shifted[better]
-        d_l[better] = d
-    ri, ci = rows - r0, cols + off - c0
-    dr, dl = d_r[ri, ci], d_l[ri, ci]
-    q = ci + sgn * dr
-    inside = (q >= 0) & (q < shape[1])
-    cons_r = inside & (np.abs(d_l[ri, np.clip(q, 0, shape[1] - 1)] - dr) <= tolerance)
+        # C(p, d) = SAD of the right window at p and the road-rectified left one at p + d
+        c = cv2.blur(cv2.absdiff(yc[:, :n], xc[:, d:]), (window, window), borderType=cv2.BORDER_REFLECT)
+        np.putmask(c, invalid[:, d:], np.inf)
+        better = c < best_r[:, :n]
+        np.minimum(best_r[:, :n], c, out=best_r[:, :n])
+        np.putmask(d_r[:, :n], better, d)
+        # the left pixel at column q = p + d meets the right pixel p
+        better = c < best_l[:, d:]
+        np.minimum(best_l[:, d:], c, out=best_l[:, d:])
+        np.putmask(d_l[:, d:], better, d)
+    ri, ci = rows - r0, bcols - c0
+    dr, dl = d_r[ri, ci].astype(np.int64), d_l[ri, ci].astype(np.int64)
+    q = ci + dr
+    inside = q < shape[1]
+    cons_r = inside & (np.abs(d_l[ri, np.minimum(q, shape[1] - 1)] - dr) <= tolerance)
     is_obstacle = (best_r[ri, ci] <= max_cost) & (dr >= min_disparity) & cons_r
-    p = ci - sgn * dl
-    inside = (p >= 0) & (p < shape[1])
-    cons_l = inside & (np.abs(d_r[ri, np.clip(p, 0, shape[1] - 1)] - dl) <= tolerance)
+    p = ci - dl
+    inside = p >= 0
+    cons_l = inside & (np.abs(d_r[ri, np.maximum(p, 0)] - dl) <= tolerance)
     is_ghost = ~is_obstacle & (best_l[ri, ci] <= max_cost) & (dl >= min_disparity) & cons_l
     is_beyond = ~is_obstacle & ~is_ghost & band.trunc_right[rows, cols] & ~band.trunc_left[rows, cols]
     obstacle, occluded, beyond = none.copy(), none.copy(), none.copy()

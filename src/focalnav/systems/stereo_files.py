@@ -98,7 +98,9 @@ def detect_files(left: str | Path, right: str | Path, mapping_path: str | Path, 
                  config: StereoConfig = DEFAULT_CONFIG, debug_dir: str | Path | None = None) -> StereoDetection:
     """R per sub-region and the decision for one pair; ``debug_dir`` gets ``remapped.png``,
     ``right-roi.png`` and ``difference.png`` (grey levels clipped to 0..255) and the same as
-    float32 ``debug.npz``."""
+    float32 ``debug.npz``; with ``score="match-lr"`` also ``pixels.png`` (the disparity check:
+    255 counted as obstacle, 128 dropped as occluded road, 64 flagged but unexplained, 0 not
+    flagged). The result carries the check (``.check``) with that score."""
     mapping = StereoMapping.load(mapping_path)
     a, b = check_pair(*load_pair(left, right))
     if mapping.image_shape is not None and tuple(mapping.image_shape) != a.shape:
@@ -111,7 +113,7 @@ def detect_files(left: str | Path, right: str | Path, mapping_path: str | Path, 
     table = build_remap_table(mapping, roi, a.shape)
     if not table.valid.any():
         raise InputError("the mapping sends no pixel of the ROI inside the left image: wrong mapping or ROI?")
-    det = detect(a, b, table, config, images=debug_dir is not None)
+    det = detect(a, b, table, config, images=debug_dir is not None or config.score == "match-lr")
     if debug_dir is not None:
         write_debug(debug_dir, det, b, roi)
     return det
@@ -127,6 +129,9 @@ def write_debug(debug_dir: str | Path, det: StereoDetection, right: np.ndarray, 
     out.mkdir(parents=True, exist_ok=True)
     x0, y0, x1, y1 = roi
     images = {"remapped": det.remapped, "right-roi": right[y0:y1, x0:x1], "difference": det.difference}
+    if det.check is not None:
+        c = det.check
+        images["pixels"] = np.select([c.counted, c.occluded, c.disagree], [255.0, 128.0, 64.0], 0.0)
     paths = []
     for name, img in images.items():
         ok, data = cv2.imencode(".png", np.clip(np.rint(img), 0, 255).astype(np.uint8))
