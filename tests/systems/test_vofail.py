@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import cv2
 import numpy as np
 import pytest
@@ -13,13 +15,16 @@ from focalnav.systems.vofail import (
     VOFailConfig,
     cut_patch,
     cut_patches,
+    ground_regions,
     project_points,
     record_drive,
     run_vo,
     run_with_restarts,
     similarity_fit,
     split_by_place,
+    windowed_errors,
 )
+from focalnav.world.scenarios import offroad_v2_layout
 
 
 @pytest.fixture(scope="module")
@@ -136,7 +141,7 @@ def test_projection_matches_opencv():
 
 
 def test_patches_sit_on_back_projected_future_position(short_log):
-    cfg = VOFailConfig(distance_m=5.0)
+    cfg = VOFailConfig(distance_m=5.0, label="since-restart")
     n = len(short_log.times_s)
     errors = np.linspace(0.0, 2.0, n)
     ps = cut_patches(short_log, errors, np.zeros(n, int), cfg)
@@ -156,6 +161,14 @@ def test_patches_sit_on_back_projected_future_position(short_log):
     assert ps.good.any() and not ps.good.all()
     with pytest.raises(InputError, match="errors_m"):
         cut_patches(short_log, errors[:-1], np.zeros(n, int), cfg)
+    # the local label's threshold, and no patch for a target whose error is undefined (NaN)
+    local = VOFailConfig(distance_m=5.0)
+    assert local.label_good_m == 0.5
+    errors[short_log.path_m < 3.5] = np.nan
+    pl = cut_patches(short_log, errors, np.zeros(n, int), local)
+    assert 0 < len(pl) < len(ps) and np.isfinite(pl.error_m).all()
+    np.testing.assert_array_equal(pl.good, pl.error_m < 0.5)
+    assert (short_log.path_m[pl.target_frame] >= 3.5).all()
 
 
 def test_cut_patch_centre_and_padding():
@@ -179,3 +192,96 @@ def test_split_by_place_is_disjoint_and_complete():
         np.testing.assert_array_equal(a, b)
     with pytest.raises(InputError, match="fractions"):
         split_by_place(s, fractions=(0.5, 0.5, 0.5))
+
+
+def _straight(n, step=0.25):
+    poses = np.tile(np.eye(4), (n, 1, 1))
+    poses[:, 2, 3] = np.arange(n) * step  # camera z forward
+    return poses
+
+
+def test_windowed_errors_against_direct_composition():
+    n = 41
+    truth = _straight(n)
+    path = np.arange(n) * 0.25
+    # a VO that over-estimates each forward step by 10 % and yaws 0.01 rad per step
+    rng = np.random.default_rng(0)
+    est = np.empty_like(truth)
+    est[0] = truth[0]
+    incs = []
+    for k in range(1, n):
+        inc = np.eye(4)
+        inc[:3, :3] = euler_to_matrix(0.0, 0.01 * rng.standard_normal(), 0.0)
+        inc[2, 3] = 0.25 * 1.1
+        incs.append(inc)
+        est[k] = est[k - 1] @ inc
+    err = windowed_errors(est, truth, path, 2.0)
+    assert np.isnan(err[:8]).all() and np.isfinite(err[8:]).all()
+    # independent: compose the 8 increments of a 2 m window directly, compare with the 2 m truth
+    for k in (8, 20, 40):
+        rel = np.linalg.multi_dot(incs[k - 8:k])
+        assert err[k] == pytest.approx(np.linalg.norm(rel[:3, 3] - [0.0, 0.0, 2.0]), rel=1e-9)
+    # pure scale error on a straight line: 10 % of the window
+    scaled = truth.copy()
+    scaled[:, 2, 3] *= 1.1
+    np.testing.assert_allclose(windowed_errors(scaled, truth, path, 2.0)[8:], 0.2, rtol=1e-9)
+    np.testing.assert_allclose(windowed_errors(truth, truth, path, 2.0)[8:], 0.0, atol=1e-12)
+    # a restart at frame 20 (VO reset to the truth there): the jump into it is not VO motion
+    reset = scaled.copy()
+    reset[20:, 2, 3] = truth[20, 2, 3] + 1.1 * (truth[20:, 2, 3] - truth[20, 2, 3])
+    restarted = np.zeros(n, bool)
+    restarted[[0, 20]] = True
+    e = windowed_errors(reset, truth, path, 2.0, restarted)
+    assert e[21] == pytest.approx(0.1 * 7 * 0.25, rel=1e-9)  # 7 VO steps and one true step in the window
+    with pytest.raises(InputError, match="window_m"):
+        windowed_errors(truth, truth, path, 0.0)
+    with pytest.raises(InputError, match="non-decreasing"):
+        windowed_errors(truth, truth, path[::-1], 1.0)
+
+
+def test_v2_regions_follow_the_layout_and_config_checks_route():
+    layout = offroad_v2_layout()
+    assert {name for name, _a, _b in layout} == {"gravel", "low texture", "repetitive", "grass", "dark", "buildings"}
+    assert all(a[2] == b[1] for a, b in itertools.pairwise(layout))  # contiguous
+    assert all(a[0] != b[0] for a, b in itertools.pairwise(layout))  # never twice in a row
+    mid = np.array([(a + b) / 2 for _n, a, b in layout])
+    assert ground_regions(0, mid, "vofail-offroad-v2") == tuple(n for n, _a, _b in layout)
+    assert ground_regions(0, np.array([5.0]), "vofail-offroad-v1") == ("gravel",)
+    with pytest.raises(InputError, match="longer than"):
+        VOFailConfig(scenario="vofail-offroad-v1", distance_m=300.0)
+    with pytest.raises(ConfigError, match="label"):
+        VOFailConfig(label="paper")
+
+
+def test_vo_relocalises_after_a_wrong_motion_model(short_log):
+    from focalnav.core.geometry import Pose
+    from focalnav.systems.stereo_vo import StereoVOConfig
+
+    for relocalise in (True, False):
+        vo = StereoVO(short_log.focal_px, short_log.principal_point, short_log.baseline_m,
+                      StereoVOConfig(relocalise=relocalise))
+        vo.step(short_log.left[0], short_log.right[0])
+        vo._motion = Pose(cv2.Rodrigues(np.array([0.0, 1.0, 0.0]))[0], [0.0, 0.0, 0.27])  # wrong: 1 rad
+        step = vo.step(short_log.left[1], short_log.right[1])
+        assert step.tracked == relocalise
+
+
+def test_stratified_split_puts_every_region_in_test_and_guards_borders():
+    s = np.arange(0.0, 200.0, 0.1)
+    region = np.array(["a", "b", "c", "d"])[(s // 10).astype(int) % 4]  # 10 m stretches, 5 blocks each
+    tr, va, te = split_by_place(s, block_m=10.0, rng=3, strata=region)
+    assert len(tr) + len(va) + len(te) == len(s)
+    for idx in (tr, va, te):
+        assert set(region[idx]) == {"a", "b", "c", "d"}
+    assert {round(len(i) / len(s), 2) for i in (va, te)} == {0.2}
+    g_tr, g_va, g_te = split_by_place(s, block_m=10.0, rng=3, strata=region, guard_m=2.0)
+    np.testing.assert_array_equal(g_te, te)  # test keeps everything
+    assert set(g_tr) <= set(tr) and set(g_va) <= set(va)
+    # no training target within 2 m of a validation or test place, and none lost elsewhere
+    held = s[np.concatenate([va, te])]
+    near = np.abs(s[g_tr][:, None] - held[None, :]).min(axis=1)
+    assert near.min() >= 2.0 - 0.1 - 1e-9
+    lost = np.setdiff1d(tr, g_tr)
+    assert (np.abs(s[lost][:, None] - held[None, :]).min(axis=1) <= 2.0).all()
+    with pytest.raises(InputError, match="strata"):
+        split_by_place(s, strata=region[:-1])

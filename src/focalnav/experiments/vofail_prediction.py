@@ -1,18 +1,22 @@
-"""``vofail-prediction-v1``: predict good or poor VO tracking from distant image patches (the
+"""``vofail-prediction-v2``: predict good or poor VO tracking from distant image patches (the
 VO-failure paper's Sec. IV, Table I, Figs. 7-8): the ResNeXt-style CNN against a majority-class
 baseline and texture statistics + logistic regression, on places never seen in training.
 
-One trial builds the ``vofail-dataset-v1`` patches of one or more drives, splits them by whole
+One trial builds the ``vofail-dataset-v2`` patches of one or more drives, splits them by whole
 20 m road blocks (the same blocks for every seed, so no place leaks), trains the CNN on (a
 seeded subset of) the training patches, validates each epoch, and reports test accuracy,
-balanced accuracy, ROC AUC and the confusion matrix of all three classifiers.
+balanced accuracy, ROC AUC and the confusion matrix of all three classifiers. The labels are
+vofail-dataset-v2's local ones (VO error over the last 5 m before the place < 0.5 m); trial
+``cnn-paper-label`` (full profile) trains on the paper's label (error since restart < 1 m)
+instead, for comparison. The figures step writes the trained CNN as an NPZ model file
+(``vofail-prediction-<trial>-model.npz``, no pickle) for ``focalnav vofail predict``.
 
 Profiles
 --------
-- ``quick``: the first 100 m at seed 0; 1000 training patches, 5 epochs at lr 1e-3 (the paper's
-  1e-4 learns too little in 5 epochs); about 40 s on one core.
-- ``full``: the whole route at seeds 0, 1, 2; up to 40,000 training patches, 20 epochs at the
-  paper's lr 1e-4.
+- ``quick``: the first 120 m at seed 0 (a smoke test: few places, 5 m blocks, 2 m guard); 1500
+  training patches, 6 epochs at lr 1e-3 (the paper's 1e-4 learns too little in 6 epochs).
+- ``full``: the whole 400 m route at seeds 0, 1, 2 (10 m blocks, 5 m guard); 20,000 training
+  patches, 12 epochs at the paper's lr 1e-4; ``cnn-paper-label``: 10,000 patches, 6 epochs.
 """
 
 from __future__ import annotations
@@ -27,15 +31,22 @@ from focalnav.core.errors import InputError
 from focalnav.experiments.registry import Experiment, Metric, Trial, register
 
 PROFILES = {
-    "quick": {"distance_m": 100.0, "seeds": [0], "n_train": 1000, "n_eval": 2000, "epochs": 5, "lr": 1e-3},
-    "full": {"distance_m": 195.0, "seeds": [0, 1, 2], "n_train": 40000, "n_eval": 40000, "epochs": 20, "lr": 1e-4},
+    "quick": {"distance_m": 120.0, "seeds": [0], "n_train": 1500, "n_eval": 1500, "epochs": 6, "lr": 1e-3,
+              "label": "local", "block_m": 5.0, "guard_m": 2.0},
+    "full": {"distance_m": 400.0, "seeds": [0, 1, 2], "n_train": 20000, "n_eval": 10000, "epochs": 12, "lr": 1e-4,
+             "label": "local", "block_m": 10.0, "guard_m": 5.0},
 }
 PAPER_TEST_ACCURACY = 0.86
+LABELS = ("local", "since-restart")
 
 
 def _trials(profile: str) -> Sequence[Trial]:
     p = PROFILES["quick" if profile == "quick" else "full"]
-    return [Trial(key="cnn", seed=0, params=dict(p))]
+    trials = [Trial(key="cnn", seed=0, params=dict(p))]
+    if profile != "quick":
+        trials.append(Trial(key="cnn-paper-label", seed=0,
+                            params={**p, "label": "since-restart", "n_train": 10000, "epochs": 6}))
+    return trials
 
 
 def _subset(idx: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
@@ -44,35 +55,42 @@ def _subset(idx: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
 
 @functools.lru_cache(maxsize=2)
 def run_prediction(distance_m: float, seeds: tuple[int, ...], n_train: int, n_eval: int, epochs: int,
-                   lr: float, seed: int):
-    """(patches x, labels y, (train, val, test) indices, trained CNN, {name: p_good on test}) (cached)."""
+                   lr: float, seed: int, label: str = "local", block_m: float = 10.0, guard_m: float = 5.0):
+    """(patches x, labels y, (train, val, test) indices, trained CNN, {name: p_good on test},
+    {cnn.train, cnn.val: p_good}) (cached). ``label``: ``local`` (vofail-dataset-v2's) or
+    ``since-restart`` (the paper's: error since the last restart < 1 m)."""
     from focalnav.experiments.vofail_dataset import run_dataset
     from focalnav.learn import vofail_cnn as vc
     from focalnav.systems.vofail import split_by_place
 
-    xs, ys, ss = [], [], []
+    if label not in LABELS:
+        raise InputError(f"label must be one of {LABELS}, got {label!r}")
+    xs, ys, ss, rs = [], [], [], []
     for s in seeds:
-        cfg, _log, _run, ps, _splits = run_dataset(distance_m, s)
+        cfg, _log, run, _local, ps, _splits = run_dataset(distance_m, s)
         xs.append(ps.patches)
-        ys.append(ps.good)
+        ys.append(ps.good if label == "local" else run.restarts.errors_m[ps.target_frame] < cfg.good_m)
         ss.append(ps.target_path_m)
-    x, y, s_m = np.concatenate(xs), np.concatenate(ys), np.concatenate(ss)
-    tr, va, te = split_by_place(s_m, block_m=cfg.block_m, rng=0)  # same blocks for every seed
+        rs.append(np.array(ps.region))
+    x, y, s_m, region = np.concatenate(xs), np.concatenate(ys), np.concatenate(ss), np.concatenate(rs)
+    # the same blocks for every seed (the layout is shared), dealt per region, guarded
+    tr, va, te = split_by_place(s_m, block_m=block_m, rng=0, strata=region, guard_m=guard_m)
     if min(len(tr), len(va), len(te)) == 0 or y[tr].all() or not y[tr].any():
         raise InputError(f"a {distance_m:g} m drive gives too few places for train/val/test splits with both "
                          f"labels in training ({len(tr)}/{len(va)}/{len(te)} patches); drive farther")
     rng = np.random.default_rng(seed)
     tr, va, te = _subset(tr, n_train, rng), _subset(va, n_eval, rng), _subset(te, n_eval, rng)
-    f = vc.texture_features(x)
-    logit = vc.fit_logistic(f[tr], y[tr])
-    preds = {"logistic": logit.predict_proba(f[te]), "majority": vc.majority_predict(y[tr], len(te)).astype(float)}
+    logit = vc.fit_logistic(vc.texture_features(x[tr]), y[tr])
+    preds = {"logistic": logit.predict_proba(vc.texture_features(x[te])),
+             "majority": vc.majority_predict(y[tr], len(te)).astype(float)}
     extra: dict[str, np.ndarray] = {}
     model = None
     if have_torch():  # without PyTorch (an extra) the baselines still run; the CNN rows say why not
-        ccfg = vc.CNNConfig(width=16, cardinality=4, blocks=2, epochs=epochs, lr=lr, seed=seed)
+        ccfg = vc.CNNConfig(width=16, cardinality=4, blocks=2, epochs=epochs, lr=lr, seed=seed)  # CPU-sized
         model = vc.train_cnn(x[tr], y[tr], x[va], y[va], ccfg)
         preds["cnn"] = model.predict_proba(x[te])
         extra = {"cnn.train": model.predict_proba(x[tr]), "cnn.val": model.predict_proba(x[va])}
+    extra["region"] = region
     return x, y, (tr, va, te), model, preds, extra
 
 
@@ -89,14 +107,18 @@ NO_TORCH = "not run: PyTorch is not installed (pip install 'focalnav[torch]')"
 def _key(trial: Trial) -> tuple:
     p = trial.params
     return (float(p["distance_m"]), tuple(int(s) for s in p["seeds"]), int(p["n_train"]), int(p["n_eval"]),
-            int(p["epochs"]), float(p["lr"]), int(trial.seed))
+            int(p["epochs"]), float(p["lr"]), int(trial.seed), str(p.get("label", "local")),
+            float(p.get("block_m", 10.0)), float(p.get("guard_m", 5.0)))
 
 
 def _run_trial(trial: Trial) -> list[Metric]:
     from focalnav.learn.vofail_cnn import classification_metrics
 
     _x, y, (tr, va, te), model, preds, extra = run_prediction(*_key(trial))
-    out = [Metric("patches.train", float(len(tr)), "", note="place-disjoint 20 m blocks (subset)"),
+    p = trial.params
+    out = [Metric("patches.train", float(len(tr)), "",
+                  note=f"place-disjoint {p.get('block_m', 10.0):g} m blocks dealt by region, "
+                       f"{p.get('guard_m', 5.0):g} m guard (subset)"),
            Metric("patches.val", float(len(va)), ""), Metric("patches.test", float(len(te)), ""),
            Metric("test.good_fraction", float(y[te].mean()), "", note="label balance of the test places")]
     if model is None:
@@ -115,6 +137,16 @@ def _run_trial(trial: Trial) -> list[Metric]:
         if name == "cnn":
             out += [Metric(f"cnn.test.{k}", float(m[k]), "", note="confusion matrix, positive = good")
                     for k in ("tp", "fn", "fp", "tn")]
+    region = extra["region"][te]
+    for g in sorted(set(region.tolist())):
+        m = region == g
+        key = str(g).replace(" ", "_")
+        out += [Metric(f"region.{key}.test_patches", float(m.sum()), ""),
+                Metric(f"region.{key}.test_good_fraction", float(y[te][m].mean()), "")]
+        for name in ("cnn", "logistic"):
+            if name in preds:
+                out.append(Metric(f"region.{key}.{name}.accuracy", float(((preds[name][m] >= 0.5) == y[te][m]).mean()),
+                                  "", note="test accuracy on this region's places"))
     if model is None:
         return out
     for split, idx in (("train", tr), ("val", va)):
@@ -151,14 +183,16 @@ def _figures(rows, out_dir: Path) -> list[Path]:
                 ax.set_axis_off()
                 ax.set_title(f"{title} p={p[k]:.2f} label={'good' if y[te[k]] else 'poor'}", fontsize=6)
         out.append(save_png(fig, out_dir / f"vofail-prediction-{key}-examples.png"))
+        model.save(out_dir / f"vofail-prediction-{key}-model.npz")  # for focalnav vofail predict
     return out
 
 
 EXPERIMENT = register(Experiment(
-    id="vofail-prediction-v1",
+    id="vofail-prediction-v2",
     title="Predicting VO failure from distant patches: ResNeXt-style CNN vs baselines (VO-failure paper Sec. IV, Figs. 7-8)",
-    summary=("Patches of vofail-dataset-v1 (later vehicle positions back-projected into earlier images, "
-             "labelled good when the stereo VO error there was below 1 m) train a small ResNeXt-style "
+    summary=("Patches of vofail-dataset-v2 (later vehicle positions back-projected into earlier images, "
+             "labelled good when the stereo VO error over the last 5 m before the place was below 0.5 m) "
+             "train a small ResNeXt-style "
              "CNN (grouped convolutions, global average pooling, dropout, label smoothing 0.1, Adam with "
              "weight decay 1e-4, noisy minority oversampling). It is compared with the majority class and "
              "texture statistics + logistic regression on test places never seen in training. The paper "
@@ -168,12 +202,18 @@ EXPERIMENT = register(Experiment(
     run_trial=_run_trial,
     figures=_figures,
     departures=(
-        "Data: the simulated vofail-dataset-v1 (stereo ORB VO standing in for DSO), not the paper's "
+        "Data: the simulated vofail-dataset-v2 (stereo ORB VO standing in for DSO), not the paper's "
         "real off-road drives; far fewer patches.",
+        "Labels: the local VO error over the last 5 m driven before the place (< 0.5 m = good), not the "
+        "error since the last restart (< 1 m), which with our gradually drifting feature VO depends on "
+        "the history since the restart more than on the place; the full profile's trial "
+        "cnn-paper-label trains and tests on the paper's label for comparison.",
         "The CNN is a small ResNeXt-style net (16-channel stem, 2 blocks of cardinality 4) sized for a "
         "CPU, on 16 x 96 grey patches; the paper's network depth and input size are larger.",
-        "Quick profile: 1000 training patches, 5 epochs at lr 1e-3 (the paper's 1e-4 needs far more "
-        "epochs); the full profile uses lr 1e-4 for 20 epochs on up to 40,000 patches.",
+        "Quick profile: 1500 training patches, 6 epochs at lr 1e-3 (the paper's 1e-4 needs far more "
+        "epochs) on the first 120 m; the full profile uses the paper's lr 1e-4 for 12 epochs on 20,000 "
+        "patches of three drives (CPU time). Batch size 64 (paper 256) for more updates per epoch; "
+        "plain dropout (paper: concrete dropout); no pre-training (paper: SE-ResNeXt-50 ImageNet weights).",
         "The logistic baseline weights the classes equally (balanced); the majority baseline predicts "
         "the training majority.",
     ),

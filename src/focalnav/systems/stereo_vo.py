@@ -52,6 +52,8 @@ class StereoVOConfig:
     ransac_iterations: int = param(200, "PnP RANSAC iterations", ge=10, le=100000)
     min_inliers: int = param(15, "tracking is lost below this many PnP inliers", ge=4)
     max_step_m: float = param(2.0, "tracking is lost when one frame moves more than this (m)", gt=0)
+    relocalise: bool = param(True, "when the predicted window finds no pose, match against the whole image",
+                             choices=(True, False))
 
     def __post_init__(self) -> None:
         validate(self)
@@ -157,6 +159,47 @@ class StereoVO:
             pts.append(((pl[i, 0] - self.cx) * z / self.f, (pl[i, 1] - self.cy) * z / self.f, z))
         return pl, dl, np.array(idx, int), np.array(pts, float).reshape(-1, 3)
 
+    def _track(self, ppix: np.ndarray, pdesc: np.ndarray, p3d: np.ndarray, pl: np.ndarray, dl: np.ndarray, *,
+               windowed: bool) -> tuple[Pose | None, int, int]:
+        """PnP of the previous frame's points against the current keypoints: (prev2cur or None
+        when lost, matches tried, inliers). ``windowed`` restricts matches to ``search_px``
+        around the constant-velocity prediction; otherwise any keypoint may match."""
+        c = self.config
+        if len(p3d) < 4 or len(pl) < 4:
+            return None, 0, 0
+        mask = None
+        if windowed:
+            pc = p3d @ self._motion.rotation.T + self._motion.translation
+            z = np.maximum(pc[:, 2:3], 1e-3)
+            pred = np.where(pc[:, 2:3] > 1e-3, pc[:, :2] / z * self.f + [self.cx, self.cy], ppix)
+            mask = (np.abs(pred[:, None, :] - pl[None, :, :]).max(axis=2) <= c.search_px).astype(np.uint8)
+        cand = self._matcher.knnMatch(pdesc, dl, k=2, mask=mask) if mask is not None else \
+            self._matcher.knnMatch(pdesc, dl, k=2)
+        obj, img = [], []
+        for m in cand:
+            if not m or m[0].distance > c.max_hamming:
+                continue
+            if len(m) > 1 and m[0].distance > c.ratio * m[1].distance:
+                continue
+            obj.append(p3d[m[0].queryIdx])
+            img.append(pl[m[0].trainIdx])
+        n_matches = len(obj)
+        if n_matches < max(c.min_inliers, 6):
+            return None, n_matches, 0
+        cv2.setRNGSeed(self._seed * 100003 + self._k)
+        obj_a, img_a = np.array(obj, np.float64), np.array(img, np.float64)
+        ok, rvec, tvec, inl = cv2.solvePnPRansac(
+            obj_a, img_a, self.K, None, iterationsCount=c.ransac_iterations,
+            reprojectionError=c.ransac_px, confidence=0.999, flags=cv2.SOLVEPNP_EPNP)
+        if not ok or inl is None or len(inl) < c.min_inliers:
+            return None, n_matches, 0 if inl is None else len(inl)
+        inl = inl.reshape(-1)
+        rvec, tvec = cv2.solvePnPRefineLM(obj_a[inl], img_a[inl], self.K, None, rvec, tvec)
+        prev2cur = Pose(cv2.Rodrigues(rvec)[0], tvec.reshape(3))
+        if not np.all(np.isfinite(prev2cur.translation)) or np.linalg.norm(prev2cur.translation) > c.max_step_m:
+            return None, n_matches, len(inl)
+        return prev2cur, n_matches, len(inl)
+
     def step(self, left: object, right: object) -> StereoVOStep:
         """Track one rectified stereo pair.
 
@@ -172,38 +215,15 @@ class StereoVO:
         tracked, n_matches, n_inliers = self._prev is None, 0, 0
         if self._prev is not None:
             ppix, pdesc, p3d = self._prev
-            if len(p3d) >= 4 and len(pl) >= 4:
-                # constant-velocity prediction of where the old points appear now
-                pc = p3d @ self._motion.rotation.T + self._motion.translation
-                z = np.maximum(pc[:, 2:3], 1e-3)
-                pred = np.where(pc[:, 2:3] > 1e-3, pc[:, :2] / z * self.f + [self.cx, self.cy], ppix)
-                near = (np.abs(pred[:, None, :] - pl[None, :, :]).max(axis=2) <= c.search_px).astype(np.uint8)
-                cand = self._matcher.knnMatch(pdesc, dl, k=2, mask=near)
-                obj, img = [], []
-                for m in cand:
-                    if not m or m[0].distance > c.max_hamming:
-                        continue
-                    if len(m) > 1 and m[0].distance > c.ratio * m[1].distance:
-                        continue
-                    obj.append(p3d[m[0].queryIdx])
-                    img.append(pl[m[0].trainIdx])
-                n_matches = len(obj)
-                if n_matches >= max(c.min_inliers, 6):
-                    cv2.setRNGSeed(self._seed * 100003 + self._k)
-                    obj_a, img_a = np.array(obj, np.float64), np.array(img, np.float64)
-                    ok, rvec, tvec, inl = cv2.solvePnPRansac(
-                        obj_a, img_a, self.K, None, iterationsCount=c.ransac_iterations,
-                        reprojectionError=c.ransac_px, confidence=0.999, flags=cv2.SOLVEPNP_EPNP)
-                    if ok and inl is not None and len(inl) >= c.min_inliers:
-                        inl = inl.reshape(-1)
-                        rvec, tvec = cv2.solvePnPRefineLM(obj_a[inl], img_a[inl], self.K, None, rvec, tvec)
-                        prev2cur = Pose(cv2.Rodrigues(rvec)[0], tvec.reshape(3))
-                        n_inliers = len(inl)
-                        if np.all(np.isfinite(prev2cur.translation)) and \
-                                np.linalg.norm(prev2cur.translation) <= c.max_step_m:
-                            self.cam2world = self.cam2world.compose(prev2cur.inverse())
-                            self._motion = prev2cur
-                            tracked = True
+            prev2cur, n_matches, n_inliers = self._track(ppix, pdesc, p3d, pl, dl, windowed=True)
+            if prev2cur is None and c.relocalise:
+                # lost in the predicted window (e.g. the last motion was wrong): match anywhere
+                prev2cur, n2, i2 = self._track(ppix, pdesc, p3d, pl, dl, windowed=False)
+                n_matches, n_inliers = max(n_matches, n2), max(n_inliers, i2)
+            if prev2cur is not None:
+                self.cam2world = self.cam2world.compose(prev2cur.inverse())
+                self._motion = prev2cur
+                tracked = True
         self._prev = (pl[sidx], dl[sidx], pts)
         self._k += 1
         return StereoVOStep(self.cam2world, bool(tracked), len(sidx), n_matches, n_inliers)

@@ -38,10 +38,15 @@ from focalnav.core.trajectory import umeyama
 from focalnav.systems.stereo_vo import StereoVO, StereoVOConfig
 from focalnav.world.camera import Camera
 from focalnav.world.preview import render_views
-from focalnav.world.scenarios import get_scenario, route_poses
+from focalnav.world.scenarios import get_scenario, offroad_v2_layout, route_poses
 from focalnav.world.scene import Box
 
-SCENARIO_ID = "vofail-offroad-v1"
+#: The off-road scenario the pipeline drives by default (``vofail-offroad-v1`` is kept).
+SCENARIO_ID = "vofail-offroad-v2"
+SCENARIOS = ("vofail-offroad-v1", "vofail-offroad-v2")
+#: Labels: ``local`` (VO error over the last ``local_window_m`` before the place) or the
+#: paper's ``since-restart`` (VO error since the last restart, at the time the place is reached).
+LABELS = ("local", "since-restart")
 
 #: Ground region of each patch texture of the off-road scene (texture, dark?) -> region name.
 _REGION = {"flat": "low texture", "stripes": "repetitive", "checker": "repetitive", "grass": "grass",
@@ -52,21 +57,35 @@ _REGION = {"flat": "low texture", "stripes": "repetitive", "checker": "repetitiv
 class VOFailConfig:
     """Parameters of the VO-failure pipeline (defaults: the paper's, scaled to the simulation)."""
 
-    seed: int = param(0, "scene layout and camera noise seed", ge=0)
-    distance_m: float = param(195.0, "distance driven along the route (m)", gt=1, le=195)
+    seed: int = param(0, "scene layout (v1) and camera noise seed", ge=0)
+    distance_m: float = param(400.0, "distance driven along the route (m; v1 has 195 m, v2 400 m)", gt=1, le=400)
+    scenario: str = param(SCENARIO_ID, "off-road scenario driven", choices=SCENARIOS)
     camera_noise: float = param(2.0, "camera read noise (grey levels, 1 sigma)", ge=0, le=50)
     threshold_m: float = param(5.0, "VO restarts from ground truth beyond this error (m)", gt=0)
     calib_m: float = param(3.0, "sub-trajectories are similarity-calibrated after this travel (m)", gt=0)
-    good_m: float = param(1.0, "a patch is good when the later VO error is below this (m)", gt=0)
+    good_m: float = param(1.0, "since-restart label: good when the later VO error is below this (m)", gt=0)
+    label: str = param("local", "patch label: local window error or the paper's error since restart",
+                       choices=LABELS)
+    local_window_m: float = param(5.0, "local label: VO error over this much driving before the place (m)", gt=0)
+    local_good_m: float = param(0.5, "local label: good when that windowed error is below this (m)", gt=0)
     sample_m: float = param(0.1, "true pose sampled every (m)", gt=0)
     back_step_m: float = param(0.3, "back-projection into images this far apart (m)", gt=0)
     back_max_m: float = param(10.0, "back-projection up to this far back (m)", gt=0)
     patch_h: int = param(16, "patch height (px); paper 100 on 600-row images", ge=2, le=240)
     patch_w: int = param(96, "patch width (px); paper 600 on 800-col images", ge=2, le=320)
-    block_m: float = param(20.0, "road blocks of this length go whole into one split (m)", gt=0)
+    block_m: float = param(10.0, "road blocks of this length go whole into one split (m)", gt=0)
+    guard_m: float = param(5.0, "training/validation patches this close to a held-out block are dropped (m)", ge=0)
 
     def __post_init__(self) -> None:
         validate(self)
+        route = get_scenario(self.scenario).route_length_m
+        if self.distance_m > route:
+            raise InputError(f"distance_m {self.distance_m:g} is longer than the {self.scenario} route ({route:g} m)")
+
+    @property
+    def label_good_m(self) -> float:
+        """The good/poor threshold of the chosen label (m)."""
+        return self.local_good_m if self.label == "local" else self.good_m
 
 
 @dataclass(frozen=True)
@@ -105,10 +124,16 @@ class DriveLog:
         return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(self.body_xyz, axis=0), axis=1))])
 
 
-def ground_regions(seed: int, x_m: np.ndarray) -> tuple[str, ...]:
+def ground_regions(seed: int, x_m: np.ndarray, scenario: str = SCENARIO_ID) -> tuple[str, ...]:
     """Ground region of the off-road scene at route positions ``x_m`` (N,) m: ``gravel``,
-    ``low texture``, ``repetitive``, ``grass`` or ``dark`` (albedo below 0.2)."""
-    scene = get_scenario(SCENARIO_ID).scene(seed, 0.0)
+    ``low texture``, ``repetitive``, ``grass``, ``dark`` (v1: albedo below 0.2) or, in v2,
+    ``buildings`` (gravel with facades beside the track)."""
+    if scenario == "vofail-offroad-v2":
+        layout = offroad_v2_layout()
+        edges = np.array([a for _n, a, _b in layout])
+        k = np.clip(np.searchsorted(edges, np.asarray(x_m, float), side="right") - 1, 0, len(layout) - 1)
+        return tuple(layout[i][0] for i in k)
+    scene = get_scenario(scenario).scene(seed, 0.0)
     patches = [p for p in scene.primitives if isinstance(p, Box) and 100 <= p.object_id < 200]
     out = []
     for x in np.asarray(x_m, float):
@@ -121,10 +146,10 @@ def ground_regions(seed: int, x_m: np.ndarray) -> tuple[str, ...]:
 
 
 def record_drive(config: VOFailConfig | None = None) -> DriveLog:
-    """Render the forward stereo camera of ``vofail-offroad-v1`` along its route, with seeded
+    """Render the forward stereo camera of ``config.scenario`` along its route, with seeded
     Gaussian read noise (``camera_noise`` grey levels) on each image."""
     c = config or VOFailConfig()
-    sc = get_scenario(SCENARIO_ID)
+    sc = get_scenario(c.scenario)
     mount = sc.cameras[0]
     camera = Camera(mount.width, mount.height, mount.fov_deg)
     n = int(np.floor(c.distance_m / sc.speed_mps * mount.rate_hz)) + 1
@@ -142,7 +167,7 @@ def record_drive(config: VOFailConfig | None = None) -> DriveLog:
         c2w.append(body2world.compose(mount.cam2body).compose(half).matrix)
     body = np.array([p.translation for p in poses])
     return DriveLog(times, body, np.array(c2w), np.array(left), np.array(right),
-                    ground_regions(c.seed, body[:, 0]), camera.focal_px, camera.principal_point,
+                    ground_regions(c.seed, body[:, 0], c.scenario), camera.focal_px, camera.principal_point,
                     mount.baseline_m)
 
 
@@ -258,12 +283,16 @@ def run_with_restarts(estimate: Callable[[int, bool], np.ndarray], truth_xyz: np
 @dataclass(frozen=True)
 class VORun:
     """VO over a drive: ``restarts`` (errors, sub-trajectories), per-frame ``tracked`` (N,)
-    bool and ``inliers`` (N,) int, and ``seconds`` of VO compute."""
+    bool and ``inliers`` (N,) int, ``seconds`` of VO compute, the raw VO left-camera poses
+    ``raw_cam2world`` (N, 4, 4) (each sub-trajectory starts at the true pose) and
+    ``restarted`` (N,) bool, True where the VO (re)started at that frame."""
 
     restarts: RestartRun
     tracked: np.ndarray
     inliers: np.ndarray
     seconds: float
+    raw_cam2world: np.ndarray
+    restarted: np.ndarray
 
 
 def run_vo(log: DriveLog, config: VOFailConfig | None = None, vo_config: StereoVOConfig | None = None) -> VORun:
@@ -275,6 +304,8 @@ def run_vo(log: DriveLog, config: VOFailConfig | None = None, vo_config: StereoV
     n = len(log.times_s)
     tracked = np.zeros(n, bool)
     inliers = np.zeros(n, int)
+    raw = np.zeros((n, 4, 4))
+    restarted = np.zeros(n, bool)
     restarts = [0]
 
     def estimate(k: int, restart: bool) -> np.ndarray:
@@ -282,13 +313,65 @@ def run_vo(log: DriveLog, config: VOFailConfig | None = None, vo_config: StereoV
             m = log.cam2world[k]
             vo.reset(Pose(m[:3, :3], m[:3, 3]), seed=c.seed * 1000 + restarts[0])
             restarts[0] += 1
+            restarted[k] = True
         s = vo.step(log.left[k], log.right[k])
         tracked[k], inliers[k] = s.tracked, s.n_inliers
+        raw[k] = s.cam2world.matrix
         return s.cam2world.translation
 
     t0 = time.perf_counter()
     run = run_with_restarts(estimate, log.cam2world[:, :3, 3], threshold_m=c.threshold_m, calib_m=c.calib_m)
-    return VORun(run, tracked, inliers, time.perf_counter() - t0)
+    return VORun(run, tracked, inliers, time.perf_counter() - t0, raw, restarted)
+
+
+def windowed_errors(est_cam2world: np.ndarray, true_cam2world: np.ndarray, path_m: np.ndarray,
+                    window_m: float, restarted: np.ndarray | None = None) -> np.ndarray:
+    """Local VO error: at each frame k, the position error of a VO started from the true pose
+    ``window_m`` of driving earlier (frame j, the last frame at least ``window_m`` back),
+    i.e. the translation of the relative pose error ``(Q_j^-1 Q_k)^-1 (P_j^-1 P_k)``, where the
+    VO motion ``P_j^-1 P_k`` is composed of its frame-to-frame increments (at a frame where
+    the VO restarted, the increment into it is unknown and taken from the truth).
+
+    Parameters
+    ----------
+    est_cam2world, true_cam2world : ndarray (N, 4, 4), VO and true camera poses
+    path_m : ndarray (N,), distance driven (m), non-decreasing
+    window_m : float, > 0 (m)
+    restarted : ndarray (N,) bool, optional; frames where the VO (re)started
+
+    Returns
+    -------
+    ndarray (N,), m; NaN for frames less than ``window_m`` from the start
+    """
+    P = check_real_array(est_cam2world, "est_cam2world", ndim=3).astype(float)
+    n = len(P)
+    Q = check_real_array(true_cam2world, "true_cam2world", shape=(n, 4, 4)).astype(float)
+    s = check_real_array(path_m, "path_m", shape=(n,)).astype(float)
+    if P.shape[1:] != (4, 4):
+        raise InputError(f"est_cam2world must have shape (N, 4, 4), got {P.shape}")
+    if not window_m > 0:
+        raise InputError(f"window_m must be > 0, got {window_m}")
+    if n and (np.diff(s) < 0).any():
+        raise InputError("path_m must be non-decreasing")
+    rs = np.zeros(n, bool) if restarted is None else np.asarray(restarted, bool)
+    if rs.shape != (n,):
+        raise InputError(f"restarted must have shape ({n},), got {rs.shape}")
+    # increments, truth where the VO restarted; cumulative products give a restart-free track
+    inc = np.linalg.inv(P[:-1]) @ P[1:]
+    true_inc = np.linalg.inv(Q[:-1]) @ Q[1:]
+    inc[rs[1:]] = true_inc[rs[1:]]
+    track = np.empty_like(P)
+    if n:
+        track[0] = Q[0]
+    for k in range(1, n):
+        track[k] = track[k - 1] @ inc[k - 1]
+    out = np.full(n, np.nan)
+    j = np.searchsorted(s, s - window_m, side="right") - 1  # last frame at least window_m back
+    for k in np.flatnonzero(j >= 0):
+        rel_est = np.linalg.inv(track[j[k]]) @ track[k]
+        rel_true = np.linalg.inv(Q[j[k]]) @ Q[k]
+        out[k] = float(np.linalg.norm((np.linalg.inv(rel_true) @ rel_est)[:3, 3]))
+    return out
 
 
 def project_points(points_world: np.ndarray, cam2world: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -361,17 +444,26 @@ def cut_patch(image: np.ndarray, center_uv: np.ndarray, h: int, w: int) -> np.nd
     return img[np.ix_(rows, cols)]
 
 
-def cut_patches(log: DriveLog, errors_m: np.ndarray, sub_id: np.ndarray, config: VOFailConfig | None = None) -> PatchSet:
+def cut_patches(log: DriveLog, errors_m: np.ndarray, sub_id: np.ndarray, config: VOFailConfig | None = None, *,
+                good_m: float | None = None) -> PatchSet:
     """Back-project true later positions into earlier left images and cut labelled patches.
 
     Parameters
     ----------
     log : DriveLog
-    errors_m : ndarray (N,), VO error per frame (m); sub_id : ndarray (N,), int
+    errors_m : ndarray (N,), VO error per frame (m), NaN where undefined (no patch is cut for
+        such a target); sub_id : ndarray (N,), int
+    good_m : float, a patch is good when the error at its target is below this (m);
+        default ``config.label_good_m``
     """
     c = config or VOFailConfig()
     n = len(log.times_s)
-    err = check_real_array(errors_m, "errors_m", shape=(n,)).astype(float)
+    err = np.asarray(errors_m, float)
+    if err.shape != (n,) or np.isinf(err).any():
+        raise InputError(f"errors_m must be ({n},) finite or NaN values, got shape {err.shape}")
+    thr = c.label_good_m if good_m is None else float(good_m)
+    if not thr > 0:
+        raise InputError(f"good_m must be > 0, got {good_m}")
     sub = np.asarray(sub_id)
     if sub.shape != (n,):
         raise InputError(f"sub_id must have shape ({n},), got {sub.shape}")
@@ -384,6 +476,8 @@ def cut_patches(log: DriveLog, errors_m: np.ndarray, sub_id: np.ndarray, config:
     target = np.clip(np.searchsorted(path, samples - 1e-9), 0, n - 1)
     out: dict[str, list] = {k: [] for k in ("patches", "uv", "src", "tgt", "s", "back")}
     for j, s in enumerate(samples):
+        if np.isnan(err[target[j]]):
+            continue
         src_s = s - backs
         ok = src_s >= 0
         src = np.clip(np.searchsorted(path, src_s[ok] - 1e-9), 0, n - 1)
@@ -402,16 +496,25 @@ def cut_patches(log: DriveLog, errors_m: np.ndarray, sub_id: np.ndarray, config:
     e = err[tgt]
     return PatchSet(np.array(out["patches"], np.uint8).reshape(-1, c.patch_h, c.patch_w),
                     np.array(out["uv"], float).reshape(-1, 2), np.array(out["src"], int), tgt,
-                    np.array(out["s"], float), np.array(out["back"], float), e, e < c.good_m,
+                    np.array(out["s"], float), np.array(out["back"], float), e, e < thr,
                     sub[tgt].astype(int), tuple(log.regions[t] for t in tgt))
 
 
 def split_by_place(target_path_m: np.ndarray, *, block_m: float = 20.0,
                    fractions: tuple[float, float, float] = (0.6, 0.2, 0.2),
-                   rng: np.random.Generator | int | None = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                   rng: np.random.Generator | int | None = 0, strata: np.ndarray | None = None,
+                   guard_m: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Train/validation/test indices by road block: each ``block_m`` block of target positions
-    goes whole into one split (blocks shuffled with ``rng``, then dealt by ``fractions``), so no
-    place is in two splits.
+    goes whole into one split, so no place is in two splits.
+
+    Without ``strata`` the blocks are shuffled with ``rng`` and dealt by ``fractions``. With
+    ``strata`` (P,) labels (e.g. the ground region of each patch) each block takes its most
+    common label and the blocks of each stratum are shuffled and dealt separately: at least
+    one block to test and (from three blocks on) one to validation where the stratum has them,
+    so every split sees every kind of place. ``guard_m`` drops training and validation patches
+    whose target is within that distance of a block of another split that is a test block (or,
+    for training, a validation block): patches seen from afar show the ground a few metres
+    either side of their target.
 
     Returns
     -------
@@ -423,9 +526,50 @@ def split_by_place(target_path_m: np.ndarray, *, block_m: float = 20.0,
         raise InputError(f"fractions must be 3 non-negative numbers summing to 1, got {fractions}")
     if not block_m > 0:
         raise InputError(f"block_m must be > 0, got {block_m}")
+    if not guard_m >= 0:
+        raise InputError(f"guard_m must be >= 0, got {guard_m}")
+    gen = as_generator(rng)
     block = np.floor(s / block_m).astype(int)
     blocks = np.unique(block)
-    order = as_generator(rng).permutation(blocks)
-    cuts = np.round(np.cumsum(f)[:2] * len(order)).astype(int)
-    parts = np.split(order, cuts)
-    return tuple(np.flatnonzero(np.isin(block, p)) for p in parts)  # type: ignore[return-value]
+    split_of: dict[int, int] = {}
+    if strata is None:
+        order = gen.permutation(blocks)
+        cuts = np.round(np.cumsum(f)[:2] * len(order)).astype(int)
+        for i, part in enumerate(np.split(order, cuts)):
+            split_of.update((int(b), i) for b in part)
+    else:
+        lab = np.asarray(strata)
+        if lab.shape != s.shape:
+            raise InputError(f"strata must have shape {s.shape}, got {lab.shape}")
+        major = {}
+        for b in blocks:
+            vals, counts = np.unique(lab[block == b], return_counts=True)
+            major[int(b)] = vals[np.argmax(counts)]
+        for name in sorted(set(major.values()), key=str):
+            mine = gen.permutation([b for b in major if major[b] == name])
+            n = len(mine)
+            n_test = max(1, round(float(f[2]) * n)) if f[2] > 0 else 0
+            n_val = max(1 if n >= 3 else 0, round(float(f[1]) * n)) if f[1] > 0 else 0
+            n_test, n_val = min(n_test, n), min(n_val, max(n - n_test, 0))
+            for i, b in enumerate(mine):
+                split_of[int(b)] = 2 if i < n_test else (1 if i < n_test + n_val else 0)
+    which = np.array([split_of[int(b)] for b in block], int)
+    if guard_m > 0:
+        keep = np.ones(len(s), bool)
+        for b, sp in split_of.items():
+            if sp == 0:
+                continue
+            lo, hi = b * block_m, (b + 1) * block_m
+            near = ((s >= lo - guard_m) & (s < lo)) | ((s >= hi) & (s < hi + guard_m))
+            keep &= ~(near & (which < sp))  # train loses patches near val and test, val near test
+        which = np.where(keep, which, -1)
+    return tuple(np.flatnonzero(which == i) for i in range(3))  # type: ignore[return-value]
+
+
+def label_errors(log: DriveLog, run: VORun, config: VOFailConfig | None = None) -> np.ndarray:
+    """The per-frame error (N,) m the patch labels use: :func:`windowed_errors` over
+    ``local_window_m`` for ``label="local"``, the error since the last restart otherwise."""
+    c = config or VOFailConfig()
+    if c.label == "since-restart":
+        return run.restarts.errors_m
+    return windowed_errors(run.raw_cam2world, log.cam2world, log.path_m, c.local_window_m, run.restarted)
