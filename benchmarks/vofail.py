@@ -36,7 +36,7 @@ def main(argv: list[str] | None = None) -> int:
         torch = None
     if torch is not None:
         torch.set_num_threads(1)
-    log = record_drive(VOFailConfig(distance_m=16.0))
+    log = record_drive(VOFailConfig(distance_m=16.0, scenario="vofail-offroad-v1"))  # well textured
     n = len(log.times_s)
 
     def run_vo() -> None:

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 
+import pytest
+
 from focalnav.experiments import vofail_dataset as vd
 from focalnav.experiments.registry import Trial
 
@@ -33,3 +35,39 @@ def test_trials_and_short_run():
     for k, v in again.items():
         if k != "vo_rate_fps":
             assert v == metrics[k].value or (math.isnan(v) and math.isnan(metrics[k].value)), k
+
+
+def test_region_growth_uses_interior_frames_of_each_region():
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from focalnav.systems.vofail import VOFailConfig
+    from focalnav.world.scenarios import offroad_v2_layout
+
+    cfg = VOFailConfig(distance_m=120.0)
+    x = np.arange(0.0, 200.0, 0.25)
+    layout = offroad_v2_layout()
+    names = [next(n for n, a, b in layout if a <= v < b) for v in x]
+    log = SimpleNamespace(body_xyz=np.column_stack([x, 0 * x, 0 * x]), regions=tuple(names),
+                          path_m=x)
+    rate = {"gravel": 0.01, "low texture": 0.3, "repetitive": 0.1, "grass": 0.4, "dark": 0.1, "buildings": 0.005}
+    local = np.array([5.0 * rate[n] for n in names])
+    local[x < 5.0] = np.nan  # no 5 m window behind yet
+    local[39] = 99.0  # 9.75 m: gravel, but low texture 0.25 m ahead -- not an interior frame
+    n = len(x)
+    run = SimpleNamespace(restarts=SimpleNamespace(errors_m=0.02 * x, sub_id=np.zeros(n, int)),
+                          tracked=np.ones(n, bool))
+    g = vd.region_growth(cfg, log, run, local)
+    for name, r in rate.items():
+        assert g[name]["local_growth"] == pytest.approx(r), name
+        assert g[name]["restart_growth"] == pytest.approx(0.02)
+    # interior frames: [x - 5, x + 8] inside the frame's own segment (within the 0.5 m probe step)
+    inner = vd.interior(cfg, log)
+    for (name, a, b) in layout:
+        m = (x >= a) & (x < b)
+        if not m.any():
+            continue
+        expect = m & (x - 5.0 >= a) & (x + 8.0 < b)
+        assert (inner[m] == expect[m]).mean() > 0.9, name
+        assert not inner[m & ~((x - 5.5 >= a) & (x + 8.5 < b)) & ~expect].any()

@@ -70,7 +70,7 @@ def interior(cfg, log) -> np.ndarray:
 
     x = log.body_xyz[:, 0]
     here = np.array(log.regions)
-    ok = np.ones(len(x), bool)
+    ok = np.asarray(log.path_m) >= cfg.local_window_m  # a whole window behind
     for d in np.arange(-cfg.local_window_m, LOOKAHEAD_M + 1e-9, 0.5):
         ok &= np.array(ground_regions(cfg.seed, x + d, cfg.scenario)) == here
     return ok

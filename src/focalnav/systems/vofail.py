@@ -3,8 +3,9 @@ error, and cut labelled patches of distant places by the VO error met there late
 
 Follows ``predicting-vo-failure-offroad`` (Sec. III):
 
-- :func:`record_drive` renders the forward stereo camera of ``vofail-offroad-v1`` along the
-  scripted route (kinematic route poses, 15 Hz; the route is straight), with seeded camera noise.
+- :func:`record_drive` renders the forward stereo camera of ``vofail-offroad-v2`` (default;
+  ``vofail-offroad-v1`` is kept) along the scripted route (kinematic route poses, 15 Hz; the
+  route is straight), with seeded camera noise.
 - :func:`run_vo` runs :class:`~focalnav.systems.stereo_vo.StereoVO` (the stated substitute for
   DSO) over it through :func:`run_with_restarts`: after ``calib_m`` of travel each
   sub-trajectory is calibrated to ground truth by a similarity fit (Umeyama, rotation,
@@ -15,9 +16,17 @@ Follows ``predicting-vo-failure-offroad`` (Sec. III):
   position into the left images ``back_step_m`` apart up to ``back_max_m`` back, cuts a
   ``patch_hw`` patch centred there (the paper's 100 x 600 px on 800 x 600 images scaled to our
   320 x 240, read as rows x cols: a band of ground around the future position), and labels it
-  good when the VO error at the later time is below ``good_m``.
+  good when the VO error at the later time is below the label's threshold.
+- Labels (:func:`label_errors`): ``local`` (default, a stated departure) is
+  :func:`windowed_errors`, the error of a VO started from the truth ``local_window_m`` (5 m)
+  before the place, composed of the VO's own frame-to-frame motion, good below
+  ``local_good_m`` (0.5 m); ``since-restart`` is the paper's, the error since the last
+  restart, good below ``good_m`` (1 m). Our feature VO drifts gradually instead of failing
+  outright like DSO, so its error since a restart depends mostly on how far it has come since
+  then, not on the place.
 - :func:`split_by_place` puts whole blocks of road (by the patch's target position) into
-  train, validation and test, so no place is in two splits.
+  train, validation and test, so no place is in two splits (optionally dealt per region, with
+  a guard band around held-out blocks).
 
 Frames: world (x forward along the route, z up), camera (x right, y down, z forward), metres.
 """
