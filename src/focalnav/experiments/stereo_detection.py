@@ -236,8 +236,8 @@ def _figures(rows, out_dir: Path) -> list[Path]:
     seed = seeds[0]
     step = next((float(r.params.get("step", 0.2)) for r in rows if r.metric == "decision_agreement"), 0.2)
     panels = [("nn", "NN remap, NProd (T = 0.95, the paper)"),
-              ("nn-match", "NN remap, match score (focalnav), T per sub-region from obstacle-free pairs"),
-              ("nn-lr", "NN remap, match score + disparity check (focalnav), T per sub-region"),
+              ("nn-match", "NN remap, match score (focalnav), own T per sub-region"),
+              ("nn-lr", "NN remap, match + disparity check (focalnav), own T"),
               ("ipm", "IPM, true calibration, NProd"),
               ("vdisp-sgbm", "v-disparity (SGBM): 1 - obstacle fraction")]
     fig = new_figure(8.0, 14.5)
@@ -267,7 +267,7 @@ def _figures(rows, out_dir: Path) -> list[Path]:
         ax.set_ylim(bottom, 1.005)
         ax.set_ylabel("R")
         clip = f" (axis cut at {bottom:g}; dips to {lo:.2f})" if lo < bottom else ""
-        ax.set_title(f"{title}; shaded: obstacle covers >= 10 % (truth), seed {seed}{clip}", fontsize=8)
+        ax.set_title(f"{title}; shaded: obstacle on >= 10 % (truth), seed {seed}{clip}", fontsize=7)
         ax.legend(fontsize=6, loc="lower left", ncol=4)
     ax = fig.add_subplot(grid[len(panels)])
     seq, _, run = _run("nn", seed, step)

@@ -785,7 +785,9 @@ _BANDS: WeakKeyDictionary = WeakKeyDictionary()
 
 
 def search_band(table: RemapTable, max_disparity: int = 0, window: int = 7) -> _SearchBand:
-    """The disparity search set-up of ``table`` (cached per table, range and window)."""
+    """The disparity search set-up of ``table`` for :func:`disparity_check` (cached per table,
+    range and window; ``.max_disparity`` is the range D it searches, ``max_disparity=0``:
+    automatic)."""
     per_table = _BANDS.setdefault(table, {})
     key = (int(max_disparity), int(window))
     if key not in per_table:
@@ -837,8 +839,9 @@ def disparity_check(left: Any, right: Any, table: RemapTable, *, sigma: float = 
     with ``X(p) = L(s(p))`` the left image remapped along the road (road-rectified; beyond the
     ROI's columns the road's disparity carried along the row), both images Gaussian-smoothed
     by ``sigma``, ``e`` the row direction in which the road's disparity grows and ``d = 0..D``
-    (``max_disparity``; 0: twice the 99th percentile of the table's road disparity). Winner-take-all gives ``dR(p)`` (the right pixel's match) and
-    ``dL(q) = argmin_d C(q - d e, d)`` (the match of the left pixel at ``s(q)``); a match needs
+    (``max_disparity``; 0: twice the 99th percentile of the table's road disparity).
+    Winner-take-all gives ``dR(p)`` (the right pixel's match) and ``dL(q) = argmin_d C(q - d e,
+    d)`` (the match of the left pixel at ``s(q)``); a match needs
     a cost of at most ``max_cost`` (default ``grey``: the windows differ by no more, on
     average, than two pixels may under the match score). A flagged pixel
 
