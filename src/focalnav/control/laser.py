@@ -29,14 +29,33 @@ are clear is ours, and so is holding a dot's last distance below ``clear_m`` for
 when it vanishes (dots leave the picture at very close range).
 While cruising, a side sonar below ``side_clear_m`` vetoes turns towards its side, and one below
 ``side_stop_m`` steers away.
+
+Obstacle memory (ours; off unless ``memory_s > 0``)
+---------------------------------------------------
+The two beams see only two points ahead and the side sonars only abeam, so an obstacle at a
+front corner (about +-45 deg off the heading) is seen by neither once the robot has turned
+past it. The paper's robot records "the current Cartesian location at which it detects an
+obstacle" with its own location, for its map; the memory keeps those locations for
+``memory_s`` and lets the decisions use them. Each step, every ranged dot (its estimated front
+distance put on its beam, :class:`Beam`) and every side-sonar echo nearer than
+``memory_sonar_m`` (put on the sonar's axis) is stored as a world point, from the robot's pose
+at that step (``state.position``, ``state.yaw``: the robot's odometry). A remembered point
+that now lies in the robot's path -- body y within ``body_half_width_m + memory_margin_m``,
+at a front distance ``x - body_front_m >= -memory_margin_m`` -- counts as a reading of the
+left (y > 0) or right dot at that front distance (the nearer of it and the dot's own), so
+the paper's rules decide on what the beams see now and what they saw a moment ago: the robot
+does not drive or turn back into an obstacle it has just ranged or passed.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections import deque
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
+
+import numpy as np
 
 from focalnav.core.config import param, validate
 from focalnav.core.errors import InputError
@@ -67,6 +86,13 @@ class LaserDecisionConfig:
     rear_stop_m: float = param(0.12, "rear sonar reading that stops backing up", ge=0)
     side_clear_m: float = param(0.3, "side sonar reading that picks the turn side when backing up and vetoes cruise turns towards it", ge=0)
     side_stop_m: float = param(0.1, "side sonar reading that steers away while cruising", ge=0)
+    memory_s: float = param(0.0, "how long ranged obstacle points are remembered (s); 0: no memory (the paper)", ge=0)
+    memory_sonar_m: float = param(0.6, "side-sonar echoes nearer than this go into the memory", ge=0)
+    memory_margin_m: float = param(0.05, "clearance beyond the body's half width a remembered point must keep", ge=0)
+    body_half_width_m: float = param(0.13, "half the robot's width (memory)", gt=0)
+    body_front_m: float = param(0.15, "body x of the robot's front, where the dots' distances start (memory)", gt=0)
+    sweep_margin_m: float = param(0.03, "an in-place turn must keep remembered points this far off the body; < 0: no check", le=0.5)
+    max_reverses: int = param(2, "backing-ups in a row that a blocked turn may start", ge=0)
 
     def __post_init__(self) -> None:
         validate(self)
@@ -87,6 +113,26 @@ class Decision:
 
     action: str
     turn_rad: float
+
+
+@dataclass(frozen=True)
+class Beam:
+    """A laser beam in the body frame's horizontal plane (m): it starts at ``origin_xy`` and
+    points along ``direction_xy`` (forward component > 0)."""
+
+    origin_xy: tuple[float, float]
+    direction_xy: tuple[float, float]
+
+    def __post_init__(self) -> None:
+        vals = (*self.origin_xy, *self.direction_xy)
+        if len(vals) != 4 or not all(math.isfinite(float(v)) for v in vals) or self.direction_xy[0] <= 0:
+            raise InputError(f"a beam needs a finite origin and a forward direction, got {self}")
+
+    def point(self, front_distance_m: float, front_x: float) -> tuple[float, float]:
+        """The body-frame point of the beam at front distance ``front_distance_m``."""
+        x = front_x + front_distance_m
+        s = (x - self.origin_xy[0]) / self.direction_xy[0]
+        return x, self.origin_xy[1] + s * self.direction_xy[1]
 
 
 def _distance(value: Any, what: str) -> float:
@@ -145,15 +191,24 @@ class LaserAvoidController:
     make_command : callable ``(v, omega) -> command``
     config : LaserDecisionConfig
     rng : seed or Generator of the random turn sides
+    beams : (left, right) :class:`Beam`, needed when ``config.memory_s > 0``
+    sonar_mounts : mapping of ``sonar-left`` / ``sonar-right`` to their body-frame
+        ``(x, y, yaw)`` (m, rad); their echoes go into the memory (none if not given)
     """
 
     def __init__(self, cruise: Callable, laser: Callable[[], tuple[float, float]],
                  make_command: Callable[[float, float], Any], config: LaserDecisionConfig | None = None,
-                 *, rng: RngLike = None) -> None:
+                 *, rng: RngLike = None, beams: Sequence[Beam] | None = None,
+                 sonar_mounts: Mapping[str, tuple[float, float, float]] | None = None) -> None:
         self.cruise = cruise
         self.laser = laser
         self.make_command = make_command
         self.config = config or LaserDecisionConfig()
+        if self.config.memory_s > 0 and (beams is None or len(beams) != 2):
+            raise InputError("the obstacle memory (memory_s > 0) needs the two beams (left, right)")
+        self.beams = tuple(beams) if beams is not None else None
+        self.sonar_mounts = {k: tuple(float(v) for v in m) for k, m in (sonar_mounts or {}).items()
+                             if k in ("sonar-left", "sonar-right")}
         self._seed = rng
         self.reset()
 
@@ -166,6 +221,9 @@ class LaserAvoidController:
         self.extra_turns = 0
         self.start_xy = (0.0, 0.0)
         self._held = [(-math.inf, math.inf), (-math.inf, math.inf)]
+        self._raw = (math.inf, math.inf)
+        self.memory: deque[tuple[float, float, float]] = deque()  # (t, x, y) world frame
+        self.reverses = 0
         self.decisions: list[tuple[float, str, float]] = []  # (t, action, turn_rad)
         if hasattr(self.cruise, "reset"):
             self.cruise.reset()
@@ -184,7 +242,8 @@ class LaserAvoidController:
         """The latest two distances, a vanished dot keeping its last distance below
         ``clear_m`` for ``hold_s`` (a dot lost at close range is not a clear way)."""
         out = []
-        for k, d in enumerate(self.laser()):
+        self._raw = tuple(float(d) for d in self.laser())
+        for k, d in enumerate(self._raw):
             d = float(d)
             last_t, last_d = self._held[k]
             if math.isfinite(d):
@@ -194,35 +253,138 @@ class LaserAvoidController:
             out.append(d)
         return out[0], out[1]
 
+    def remember(self, t: float, state: Any, readings: Mapping[str, Any]) -> None:
+        """Store this step's ranged dots and near side-sonar echoes as world points and forget
+        those older than ``memory_s``."""
+        cfg = self.config
+        while self.memory and t - self.memory[0][0] > cfg.memory_s:
+            self.memory.popleft()
+        pts = []
+        if self.beams is not None:
+            for beam, d in zip(self.beams, self._raw, strict=True):
+                if math.isfinite(d):
+                    pts.append(beam.point(d, cfg.body_front_m))
+        for name, (sx, sy, syaw) in self.sonar_mounts.items():
+            r = _sonar(readings, name)
+            if r < cfg.memory_sonar_m:
+                pts.append((sx + r * math.cos(syaw), sy + r * math.sin(syaw)))
+        if pts:
+            c, s = math.cos(state.yaw), math.sin(state.yaw)
+            x0, y0 = float(state.position[0]), float(state.position[1])
+            for bx, by in pts:
+                self.memory.append((t, x0 + c * bx - s * by, y0 + s * bx + c * by))
+
+    def memory_distances(self, state: Any) -> tuple[float, float]:
+        """(left, right) front distance (m) of the nearest remembered point in the robot's
+        path on each side (``inf``: none)."""
+        cfg = self.config
+        if not self.memory:
+            return math.inf, math.inf
+        m = np.array(self.memory, dtype=float)
+        c, s = math.cos(state.yaw), math.sin(state.yaw)
+        dx, dy = m[:, 1] - float(state.position[0]), m[:, 2] - float(state.position[1])
+        bx, by = c * dx + s * dy, -s * dx + c * dy
+        front = bx - cfg.body_front_m
+        inside = (front >= -cfg.memory_margin_m) & (np.abs(by) <= cfg.body_half_width_m + cfg.memory_margin_m)
+        out = []
+        for side in (by >= 0, by < 0):
+            sel = inside & side
+            out.append(float(max(front[sel].min(), 0.0)) if sel.any() else math.inf)
+        return out[0], out[1]
+
+    def turn_blocked(self, state: Any, angle: float) -> bool:
+        """Whether turning in place by ``angle`` (rad, + left) sweeps the body (grown by
+        ``sweep_margin_m``) deeper over a remembered point than it is now (never without
+        memory or with ``sweep_margin_m < 0``)."""
+        cfg = self.config
+        if cfg.memory_s <= 0 or cfg.sweep_margin_m < 0 or not self.memory or angle == 0:
+            return False
+        m = np.array(self.memory, dtype=float)
+        c, s = math.cos(state.yaw), math.sin(state.yaw)
+        dx, dy = m[:, 1] - float(state.position[0]), m[:, 2] - float(state.position[1])
+        bx, by = c * dx + s * dy, -s * dx + c * dy
+        hx = cfg.body_front_m + cfg.sweep_margin_m
+        hy = cfg.body_half_width_m + cfg.sweep_margin_m
+        near = np.hypot(bx, by) <= math.hypot(hx, hy)
+        if not near.any():
+            return False
+        bx, by = bx[near], by[near]
+        phis = np.linspace(0.0, angle, max(2, math.ceil(abs(angle) / math.radians(1.0)) + 1))
+        cp, sp = np.cos(phis)[:, None], np.sin(phis)[:, None]
+        x, y = cp * bx + sp * by, -sp * bx + cp * by  # the points in the turned body's frame
+        pen = np.minimum(hx - np.abs(x), hy - np.abs(y))  # > 0: inside the grown body
+        return bool(np.any((pen[1:].max(axis=0) > 0) & (pen[1:].max(axis=0) > np.maximum(pen[0], 0) + 1e-3)))
+
+    def rear_blocked(self, state: Any) -> bool:
+        """Whether a remembered point lies within ``sweep_margin_m`` + 5 cm behind the body
+        (backing up would run into it; never without memory or with ``sweep_margin_m < 0``)."""
+        cfg = self.config
+        if cfg.memory_s <= 0 or cfg.sweep_margin_m < 0 or not self.memory:
+            return False
+        m = np.array(self.memory, dtype=float)
+        c, s = math.cos(state.yaw), math.sin(state.yaw)
+        dx, dy = m[:, 1] - float(state.position[0]), m[:, 2] - float(state.position[1])
+        bx, by = c * dx + s * dy, -s * dx + c * dy
+        behind = (bx <= -cfg.body_front_m + 0.05) & (bx >= -cfg.body_front_m - cfg.sweep_margin_m - 0.05)
+        return bool(np.any(behind & (np.abs(by) <= cfg.body_half_width_m + cfg.sweep_margin_m)))
+
+    def _start_reverse(self, state: Any, turn: float) -> None:
+        self.mode = "reverse"
+        self.pending_turn = turn
+        self.reverses += 1
+        self.start_xy = (state.position[0], state.position[1])
+
+    def _free_turn(self, state: Any, angle: float) -> float | None:
+        """``angle``, else the same turn the other way when only that one keeps clear of the
+        remembered points, else None (both sweep into something)."""
+        if not self.turn_blocked(state, angle):
+            return angle
+        if not self.turn_blocked(state, -angle):
+            return -angle
+        return None
+
     def __call__(self, t: float, state: Any, readings: Mapping[str, Any]) -> Any:
         cfg = self.config
         dl, dr = self.distances(float(t))
+        if cfg.memory_s > 0:
+            self.remember(float(t), state, readings)
+            ml, mr = self.memory_distances(state)
+            dl, dr = min(dl, ml), min(dr, mr)
         if self.mode in ("cruise", "escape"):
             dec = decide(dl, dr, cfg, rng=self.rng)
             if dec.action != "forward":
                 self.decisions.append((float(t), dec.action, dec.turn_rad))
+                self.reverses = 0
                 if dec.action == "reverse":
-                    self.mode = "reverse"
-                    self.pending_turn = dec.turn_rad
-                    self.start_xy = (state.position[0], state.position[1])
+                    self._start_reverse(state, dec.turn_rad)
                 else:
-                    self._begin_turn(state, dec.turn_rad)
+                    angle = self._free_turn(state, dec.turn_rad)
+                    if angle is None and self.reverses < cfg.max_reverses:
+                        self._start_reverse(state, dec.turn_rad)
+                    else:
+                        self._begin_turn(state, dec.turn_rad if angle is None else angle)
         if self.mode == "reverse":
             done = self._travelled(state) >= cfg.reverse_m
-            if done or _sonar(readings, "sonar-rear") < cfg.rear_stop_m:
+            if done or _sonar(readings, "sonar-rear") < cfg.rear_stop_m or self.rear_blocked(state):
                 left, right = _sonar(readings, "sonar-left"), _sonar(readings, "sonar-right")
                 angle = abs(self.pending_turn)
                 if min(left, right) < cfg.side_clear_m and left != right:
                     angle = angle if left > right else -angle
                 else:
                     angle = math.copysign(angle, self.pending_turn)
-                self._begin_turn(state, angle)
+                free = self._free_turn(state, angle)
+                self._begin_turn(state, angle if free is None else free)
             else:
                 return self.make_command(-cfg.reverse_speed, 0.0)
         if self.mode == "turn":
             err = float(wrap_angle(self.target_yaw - state.yaw))
             if abs(err) > math.radians(3.0):
                 self.turn_sign = math.copysign(1.0, err)
+                step = self.turn_sign * min(abs(err), math.radians(15.0))
+                if self.reverses < cfg.max_reverses and self.turn_blocked(state, step):
+                    # the turn would sweep into a remembered point: back up first
+                    self._start_reverse(state, err)
+                    return self.make_command(-cfg.reverse_speed, 0.0)
                 return self.make_command(0.0, self.turn_sign * cfg.turn_rate)
             if min(dl, dr) < cfg.clear_m and self.extra_turns < cfg.max_extra_turns:
                 # not clear yet: keep turning the same way
@@ -245,4 +407,4 @@ class LaserAvoidController:
         return cmd
 
 
-__all__ = ["ACTIONS", "Decision", "LaserAvoidController", "LaserDecisionConfig", "decide", "turn_angle"]
+__all__ = ["ACTIONS", "Beam", "Decision", "LaserAvoidController", "LaserDecisionConfig", "decide", "turn_angle"]

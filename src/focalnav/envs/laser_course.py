@@ -1,7 +1,7 @@
 """``focalnav/LaserCourse-v1``: drive the laser paper's robot round its obstacle course.
 
 The set-up of :mod:`focalnav.systems.laser_avoid`: the tracked robot (``diff-rover``) starts at
-``laser-course-v1``'s start with a seeded jitter, in a seeded course with
+``laser-course-v2``'s start with a seeded jitter, in a seeded course with
 :data:`~focalnav.systems.laser_avoid.N_OBJECTS` extra obstacles placed on its route. Each step
 (15 Hz, the course's rate) the webcam frame with the two red laser dots is rendered through the
 webcam model, the dots are detected and ranged by the paper's calibrated pipeline (robust
@@ -71,7 +71,8 @@ class LaserCourseEnv(gym.Env):
     ----------
     observation : {"ranges", "image", "both"}
     lighting : {"normal", "dark"}
-        ``laser-course-v1`` or ``laser-course-dark-v1``.
+        ``laser-course-v2`` or ``laser-course-dark-v2`` (v1's course with its pointers
+        turned outwards: the beams this environment always used).
     duration_s : float
         Episode length before truncation (s).
     max_speed_mps, max_yaw_rate : float

@@ -1,14 +1,15 @@
 """Laser system, closed loop: the paper's robot on its obstacle course (section 4.2, Fig. 3-4).
 
-A run drives the diff-rover of ``laser-course-v1`` (normal lighting) or
-``laser-course-dark-v1`` (a third of the light) around the course's looping route at
-0.3 m/s, with :data:`N_OBJECTS` extra obstacles placed on the route itself (seeded; the
+A run drives the diff-rover of ``laser-course-v2`` (normal lighting) or
+``laser-course-dark-v2`` (a third of the light; both with the pointers turned outwards)
+around the course's looping route at 0.3 m/s, with :data:`N_OBJECTS` extra obstacles placed on the route itself (seeded; the
 scenario's own boxes keep clear of the route, so without them the robot would meet little but
 walls). At each 15 Hz step the webcam frame is rendered through the webcam model
 (:mod:`focalnav.systems.laser_sim`), the two dots are detected and ranged by a
 :class:`Pipeline` (detector + calibration), and :class:`~focalnav.control.laser.LaserAvoidController`
 decides (0.3 m stop threshold, turn from the two distances, back up on equal ones, side and
-rear sonar). The run ends at a collision or after ``duration_s``.
+rear sonar; with ``decision.memory_s > 0`` also from its memory of the obstacles ranged, given
+the beams and sonar mounts of the rig). The run ends at a collision or after ``duration_s``.
 
 Waypoints: every ``waypoint_every_s`` the true front distance of each visible dot whose hit
 point lies within the calibrated distances is recorded with the pipeline's estimate (the
@@ -23,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from focalnav.control.laser import LaserAvoidController, LaserDecisionConfig
+from focalnav.control.laser import Beam, LaserAvoidController, LaserDecisionConfig
 from focalnav.core.errors import InputError
 from focalnav.systems.laser import Calibration, detect_dots
 from focalnav.systems.laser_sim import (
@@ -65,7 +66,7 @@ class Pipeline:
     name: str
     detector: str
     calibration: Calibration
-    beams: str = "wide"
+    beams: str = "scenario"
 
     def distances(self, rgb: np.ndarray) -> tuple[tuple[float, float], tuple[str, str], tuple[float, float]]:
         """((d_left, d_right) m with inf for no obstacle in range, (status_l, status_r),
@@ -76,7 +77,7 @@ class Pipeline:
         return (out[0], out[1]), (ests[0].status, ests[1].status), (ests[0].distance_m, ests[1].distance_m)
 
 
-def make_pipeline(name: str, detector: str, method: str, *, rng: int = 2024, beams: str = "wide") -> Pipeline:
+def make_pipeline(name: str, detector: str, method: str, *, rng: int = 2024, beams: str = "scenario") -> Pipeline:
     """A pipeline calibrated on the simulated rig (``beams``) by the paper's procedure with
     ``detector``."""
     pos, dist = measure_table(detector, n_frames=3, rng=rng, beams=beams)
@@ -238,8 +239,14 @@ def run_laser_trial(pipeline: Pipeline, *, lighting: str = "normal", seed: int =
         return {}
 
     cruise = route_controller(sc, veh)
+    beams = [Beam((float(q.origin[0]), float(q.origin[1])), (float(q.direction[0]), float(q.direction[1])))
+             for q in pointers]
+    sonar_mounts = {m.name: (float(m.sensor2body.translation[0]), float(m.sensor2body.translation[1]),
+                             math.atan2(m.sensor2body.rotation[1, 0], m.sensor2body.rotation[0, 0]))
+                    for m in sc.sensors if m.kind == "sonar"}
     ctrl = LaserAvoidController(cruise, lambda: latest["d"], lambda v, w: TwistCommand(v=v, omega=w),
-                                decision, rng=component_seed(seed, 43))
+                                decision, rng=component_seed(seed, 43), beams=beams,
+                                sonar_mounts=sonar_mounts)
     ep = simulate(scene, veh, state, ctrl, rate_hz=sc.rate_hz, duration_s=duration_s, sensors=sensors,
                   seed=seed, frame_fn=frame_fn, frame_every=1, stop_on_collision=True,
                   metadata={"scenario": sc.id})

@@ -51,7 +51,7 @@ from focalnav.world.render import render
 from focalnav.world.scenarios import CameraMount, LaserMount, Scenario, get_scenario
 from focalnav.world.scene import Box, GroundPlane, Lighting, Material, Scene
 
-SCENARIOS = {"normal": "laser-course-v1", "dark": "laser-course-dark-v1"}
+SCENARIOS = {"normal": "laser-course-v2", "dark": "laser-course-dark-v2"}
 #: Body x of the robot's front (m): half the diff-rover's 0.30 m length.
 FRONT_X = 0.15
 
@@ -158,15 +158,17 @@ def render_laser_frame(scene: Scene, mount: CameraMount, pointers: Sequence[Lase
         true_cols=np.array(cols), object_ids=np.array([d.object_id for d in dots], np.int64))
 
 
-#: Laser beam layouts of the robot: ``"scenario"`` keeps the scenario's mounts (beams from
-#: y = +-6 cm converging to cross 3 m ahead, so within +-6 cm of the axis over the range that
-#: matters, on a 26 cm wide robot); ``"wide"`` (default) turns the same pointers outwards by
-#: +-0.15 rad of lateral slope, so at the 0.3 m stop distance the dots are +-11 cm apart and
-#: cover most of the robot's width (the paper's Fig. 2 shows its dots well apart).
+#: Laser beam layouts of the robot: ``"scenario"`` (default) keeps the scenario's mounts --
+#: ``laser-course-v2``'s pointers are turned outwards (lateral slope +-0.15), so at the 0.3 m
+#: stop distance the dots are +-11 cm apart and cover most of the 26 cm wide robot (the
+#: paper's Fig. 2 shows its dots well apart); ``"wide"`` turns any scenario's pointers
+#: outwards by that slope (``laser-course-v1``'s beams, from y = +-6 cm converging to cross
+#: 3 m ahead, stay within +-6 cm of the axis and leave the front corners blind; on v2 it
+#: changes nothing).
 BEAMS = {"scenario": None, "wide": 0.15}
 
 
-def rig(scenario: str | Scenario = "laser-course-v1", *, beams: str = "wide"
+def rig(scenario: str | Scenario = SCENARIOS["normal"], *, beams: str = "scenario"
         ) -> tuple[CameraMount, tuple[LaserPointer, ...]]:
     """The laser robot's webcam mount and its two pointers (left, right); see :data:`BEAMS`."""
     sc = get_scenario(scenario) if isinstance(scenario, str) else scenario
@@ -203,7 +205,7 @@ def wall_scene(front_distance_m: float, *, yaw: float = 0.0, lateral_m: float = 
 def wall_detections(front_distance_m: float, detector: str, *, n_frames: int = 3, rng: RngLike = 0,
                     webcam: WebcamConfig | None = None, brightness: float = 1.0, yaw: float = 0.0,
                     texture: str = "flat", robust: RobustDetectorConfig | None = None,
-                    beams: str = "wide") -> tuple[list[DotDetection], SimFrame]:
+                    beams: str = "scenario") -> tuple[list[DotDetection], SimFrame]:
     """Detections of ``n_frames`` noisy frames of a wall at ``front_distance_m``."""
     gen = as_generator(rng)
     webcam = webcam or WebcamConfig()
@@ -223,7 +225,7 @@ def wall_detections(front_distance_m: float, detector: str, *, n_frames: int = 3
 
 def measure_table(detector: str, *, distances_m: Sequence[float] | None = None, n_frames: int = 3,
                   rng: RngLike = 0, webcam: WebcamConfig | None = None,
-                  beams: str = "wide") -> tuple[np.ndarray, np.ndarray]:
+                  beams: str = "scenario") -> tuple[np.ndarray, np.ndarray]:
     """The paper's calibration on the simulated rig: the dots' position (median of
     ``n_frames``, over both dots, the right one mirrored) at a wall at each distance (default: Table 1's distances).
 
