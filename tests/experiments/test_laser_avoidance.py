@@ -1,4 +1,4 @@
-"""laser-avoidance-v1: trial lists, a short run trial, the pooled summary and the figures."""
+"""laser-avoidance-v2: trial lists, a short run trial, the pooled summary and the figures."""
 
 from __future__ import annotations
 
@@ -11,10 +11,16 @@ from focalnav.experiments.registry import Trial
 def test_trial_lists() -> None:
     quick, full = la._trials("quick"), la._trials("full")
     runs = [t for t in full if "pipeline" in t.params]
-    assert len(runs) == 2 * 25 and sum(t.params["lighting"] == "dark" for t in runs) == 2 * 5
-    assert [t.key for t in full if "summary" in t.params] == ["summary/faithful", "summary/best"]
+    assert len(runs) == 3 * 25 and sum(t.params["lighting"] == "dark" for t in runs) == 3 * 5
+    assert [t.key for t in full if "summary" in t.params] == [
+        "summary/faithful", "summary/best_no_memory", "summary/best"]
     assert len(next(t for t in full if t.key == "summary/best").params["runs"]) == 25
-    assert len(quick) == 2 * 4 + 2 and any(t.params.get("lighting") == "dark" for t in quick)
+    assert len(quick) == 3 * 4 + 3 and any(t.params.get("lighting") == "dark" for t in quick)
+    # only the best pipeline remembers obstacles; the other two decide as the paper does
+    assert {t.params["pipeline"]: t.params["memory_s"] for t in runs} == {
+        "faithful": 0.0, "best_no_memory": 0.0, "best": la.MEMORY_S}
+    assert la.MEMORY_S > 0 and la.decisions("best").memory_s == la.MEMORY_S
+    assert la.pipeline("best").calibration is la.pipeline("best_no_memory").calibration
     assert len({t.key for t in full}) == len(full)
 
 
@@ -24,7 +30,7 @@ def test_pooled_figures_of_no_runs() -> None:
 
 
 def test_short_trial_summary_and_figures(result_rows, tmp_path) -> None:
-    params = {"pipeline": "best", "lighting": "normal", "duration_s": 3.0}
+    params = {"pipeline": "best", "lighting": "normal", "duration_s": 3.0, "memory_s": la.MEMORY_S}
     trial = Trial("run/best/00", params, 1)
     metrics = {m.name: m for m in la._run_trial(trial)}
     assert metrics["success"].value == 1.0 and abs(metrics["driven_s"].value - 3.0) < 1e-9

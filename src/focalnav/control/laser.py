@@ -44,7 +44,12 @@ that now lies in the robot's path -- body y within ``body_half_width_m + memory_
 at a front distance ``x - body_front_m >= -memory_margin_m`` -- counts as a reading of the
 left (y > 0) or right dot at that front distance (the nearer of it and the dot's own), so
 the paper's rules decide on what the beams see now and what they saw a moment ago: the robot
-does not drive or turn back into an obstacle it has just ranged or passed.
+does not drive or turn back into an obstacle it has just ranged or passed. With the memory,
+an in-place turn that would sweep the body (grown by ``sweep_margin_m``) deeper over a
+remembered point (:meth:`LaserAvoidController.turn_blocked`, checked in 1 deg steps) goes the
+other way, or backs up first when both ways would (at most ``max_reverses`` times per
+decision; so does a turn that meets such a point on its way), and backing up stops before a
+remembered point behind the body (:meth:`LaserAvoidController.rear_blocked`).
 """
 
 from __future__ import annotations

@@ -1,15 +1,24 @@
-"""``laser-avoidance-v1``: the laser robot's obstacle-course runs (paper section 4.2, Table 2,
+"""``laser-avoidance-v2``: the laser robot's obstacle-course runs (paper section 4.2, Table 2,
 Fig. 3-4).
 
 Each ``run/<pipeline>/<k>`` trial is one :func:`focalnav.systems.laser_avoid.run_laser_trial`
-on the laser course with three seeded obstacles on the route, in normal lighting or (every
-fifth run) in bad lighting. Two pipelines, both calibrated on the simulated robot by the
-paper's procedure (Table 1's twelve distances):
+on the laser course (``laser-course-v2``: the pointers turned outwards) with three seeded
+obstacles on the route, in normal lighting or (every fifth run) in bad lighting. Three
+pipelines, all calibrated on the simulated robot by the paper's procedure (Table 1's twelve
+distances):
 
 - ``faithful``: Algorithms 1-2 (colour range test, ``lo_x`` / ``hi_x``) and the global
-  Lagrange polynomial;
-- ``best``: the robust detector (sub-pixel centroids) and monotone PCHIP, the most accurate
-  pairing in ``laser-calibration-v1``.
+  Lagrange polynomial; the paper's decisions;
+- ``best_no_memory``: the robust detector (sub-pixel centroids) and monotone PCHIP, the most
+  accurate pairing in ``laser-calibration-v1``; the paper's decisions (``laser-avoidance-v1``'s
+  ``best``);
+- ``best``: the same detector and PCHIP, the decisions also using the obstacle memory of
+  :mod:`focalnav.control.laser` (ranged dots and side-sonar echoes of the last
+  :data:`MEMORY_S` s; in-place turns and backing up checked against it). Ours, not the paper's.
+
+v1 -> v2: the course scenario is ``laser-course-v2`` (the same course; its pointers are the
+outward beams v1 already used, so those runs are unchanged), and the ``best`` row gained the
+obstacle memory; v1's ``best`` is kept as ``best_no_memory``.
 
 ``summary/<pipeline>`` pools that pipeline's runs (cached in the process; rerun otherwise)
 into the paper's figures: runs without a collision (paper: 23 of 25, 92 %), obstacles
@@ -23,18 +32,24 @@ pipeline (five dark), the paper's scale.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
+from focalnav.control.laser import LaserDecisionConfig
 from focalnav.experiments.figures import new_figure, save_png
 from focalnav.experiments.registry import Experiment, Metric, Trial, register
 from focalnav.systems.laser_avoid import LaserRun, Pipeline, make_pipeline, run_laser_trial
+from focalnav.systems.laser_sim import SCENARIOS
 
 PROFILES = {"quick": {"runs": 4, "duration_s": 15.0}, "full": {"runs": 25, "duration_s": 40.0}}
-PIPELINES = {"faithful": ("faithful", "lagrange"), "best": ("robust", "pchip")}
+#: name -> (detector, calibration method, obstacle memory s; 0 = the paper's decisions)
+PIPELINES = {"faithful": ("faithful", "lagrange", 0.0), "best_no_memory": ("robust", "pchip", 0.0),
+             "best": ("robust", "pchip", 8.0)}
+MEMORY_S = PIPELINES["best"][2]
 #: Paper Table 2 and section 4.2.
 PAPER = {"runs": 25, "success": 23, "objects": 14, "avoided": 13, "waypoints": 950,
          "miscalculated": 33, "rms_pct": 3.63, "rms_uncorrected_pct": 4.7}
@@ -52,7 +67,8 @@ def _trials(profile: str) -> Sequence[Trial]:
         for k in range(prof["runs"]):
             light = "dark" if (profile == "quick" and k == prof["runs"] - 1) else lighting_of(k)
             out.append(Trial(key=f"run/{name}/{k:02d}", seed=k,
-                             params={"pipeline": name, "lighting": light, "duration_s": prof["duration_s"]}))
+                             params={"pipeline": name, "lighting": light, "duration_s": prof["duration_s"],
+                                     "memory_s": PIPELINES[name][2]}))
     for name in PIPELINES:
         runs = [{"seed": t.seed, "lighting": t.params["lighting"]} for t in out
                 if t.params.get("pipeline") == name]
@@ -62,14 +78,24 @@ def _trials(profile: str) -> Sequence[Trial]:
 
 
 @functools.lru_cache(maxsize=4)
+def _calibrated(detector: str, method: str) -> Pipeline:
+    return make_pipeline(f"{detector}+{method}", detector, method)
+
+
 def pipeline(name: str) -> Pipeline:
-    detector, method = PIPELINES[name]
-    return make_pipeline(name, detector, method)
+    detector, method, _ = PIPELINES[name]
+    return dataclasses.replace(_calibrated(detector, method), name=name)
 
 
-@functools.lru_cache(maxsize=128)
+def decisions(name: str) -> LaserDecisionConfig:
+    """The decision settings of pipeline ``name`` (the defaults, with its memory)."""
+    return LaserDecisionConfig(memory_s=PIPELINES[name][2])
+
+
+@functools.lru_cache(maxsize=256)
 def run(name: str, lighting: str, seed: int, duration_s: float) -> LaserRun:
-    return run_laser_trial(pipeline(name), lighting=lighting, seed=seed, duration_s=duration_s)
+    return run_laser_trial(pipeline(name), lighting=lighting, seed=seed, duration_s=duration_s,
+                           decision=decisions(name))
 
 
 def pooled(runs: Sequence[LaserRun]) -> dict[str, float]:
@@ -148,7 +174,7 @@ def _figures(rows, out_dir: Path) -> list[Path]:
     paths = []
     # Fig. 3: the paths of the first three runs
     fig = new_figure(4.0 * len(names), 4.0)
-    sc = get_scenario("laser-course-v1")
+    sc = get_scenario(SCENARIOS["normal"])
     for i, n in enumerate(names):
         ax = fig.add_subplot(1, len(names), i + 1)
         for b in sc.scene(0).boxes:
@@ -199,14 +225,16 @@ def _figures(rows, out_dir: Path) -> list[Path]:
 
 
 EXPERIMENT = register(Experiment(
-    id="laser-avoidance-v1",
+    id="laser-avoidance-v2",
     title="Laser robot on its obstacle course: success, waypoints, distance error (Table 2, Fig. 3-4)",
     summary=("The tracked robot with a webcam and two red laser pointers drives around a 5 x 5 m "
              "course with obstacles on its route, in normal and bad lighting; it stops at 0.3 m "
              "and turns by the two dots' distances (backing up on equal ones, side and rear "
-             "sonar). The faithful pipeline (Algorithms 1-2 + global Lagrange) and the best one "
-             "(robust detector + PCHIP) run side by side. Paper: 23 of 25 runs succeeded, 13 of "
-             "14 objects avoided, 33 of 950 waypoints miscalculated, rms distance error 3.63 %."),
+             "sonar). Three pipelines side by side: faithful (Algorithms 1-2 + global Lagrange), "
+             "best_no_memory (robust detector + PCHIP) and best (robust + PCHIP, the decisions "
+             "also using a short memory of the obstacles ranged). Paper: 23 of 25 runs "
+             "succeeded, 13 of 14 objects avoided, 33 of 950 waypoints miscalculated, rms "
+             "distance error 3.63 %."),
     paper="laser-pointer-monocular-navigation",
     trials=_trials,
     run_trial=_run_trial,
@@ -215,13 +243,19 @@ EXPERIMENT = register(Experiment(
         "The course, the robot's geometry and the webcam are simulated stand-ins (see "
         "laser-calibration-v1); three seeded obstacles are put on the route of each run, "
         "since the scenario's own boxes keep clear of it.",
-        "The robot's two pointers are turned outwards (the 'wide' layout of "
-        "focalnav.systems.laser_sim.BEAMS): the scenario's beams converge within +-6 cm of the "
-        "axis of a 26 cm wide robot, which leaves its front corners blind (about half the runs "
-        "then end on a corner).",
+        "The robot's two pointers are turned outwards (laser-course-v2, lateral slope +-0.15): "
+        "laser-course-v1's beams converge within +-6 cm of the axis of a 26 cm wide robot, "
+        "which leaves its front corners blind (about half the runs then end on a corner).",
         "Turn angles, back-up distance and speeds are ours: the paper gives only the 0.3 m "
         "threshold and the rules; turning on until both dots are clear of 0.45 m and holding a "
         "near dot's distance for 0.5 s when it vanishes are our additions.",
+        "The best pipeline's obstacle memory is ours (the paper stores where it detects "
+        "obstacles only for its map): the ranged dots and near side-sonar echoes of the last "
+        f"{MEMORY_S:g} s, placed by the robot's pose (the simulator's, standing in for its "
+        "odometry), count as dot readings when they lie in the robot's path; an in-place "
+        "turn that would sweep the body over a remembered point goes the other way or backs "
+        "up first (at most twice), and backing up stops before a remembered point behind. "
+        "best_no_memory is the same pipeline without it (laser-avoidance-v1's best).",
         "A waypoint is taken every second of a run when a dot lands within the calibrated "
         "distances; 'miscalculated' means a dot not ranged or more than 10 % off (the paper "
         "does not define it). The rms error is relative, over the dots of all waypoints.",
