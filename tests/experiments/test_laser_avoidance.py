@@ -36,10 +36,16 @@ def test_short_trial_summary_and_figures(result_rows, tmp_path) -> None:
     assert metrics["success"].value == 1.0 and abs(metrics["driven_s"].value - 3.0) < 1e-9
     summary = Trial("summary/best", {"summary": "best", "runs": [{"seed": 1, "lighting": "normal"}],
                                      "duration_s": 3.0}, 0)
-    sm = {m.name: m for m in la._run_trial(summary)}
+    listed = la._run_trial(summary)
+    sm = {m.name: m for m in listed}
+    assert len(sm) == len(listed)  # names unique
     assert sm["success_pct_best"].value == 100.0 and sm["success_pct_best"].paper == 92.0
     assert sm["rms_pct_best"].paper == 3.63 and sm["waypoints_best"].paper == 950
     assert sm["waypoints_best"].value == metrics["waypoints"].value
+    # the one run is in normal lighting: the normal-lighting figures are the pooled ones
+    assert sm["success_normal_best"].value == 1.0 and sm["waypoints_normal_best"].value == metrics["waypoints"].value
+    assert sm["rms_pct_normal_best"].value == sm["rms_pct_best"].value
+    assert sm["success_dark_best"].value == 0.0 and math.isnan(sm["rms_pct_dark_best"].value)
     rows = result_rows(la.EXPERIMENT.id, trial.key, metrics.values(), seed=1, params=params)
     figs = la._figures(rows, tmp_path)
     assert [p.name for p in figs] == ["laser-avoidance-fig3.png", "laser-avoidance-fig4.png"]

@@ -115,13 +115,29 @@ def pooled(runs: Sequence[LaserRun]) -> dict[str, float]:
             "rms_pct": float(100 * np.sqrt(np.mean(rel ** 2))) if rel.size else float("nan")}
 
 
+def _by_lighting(runs: Sequence[LaserRun], sfx: str) -> list[Metric]:
+    """Success, obstacles, waypoints, miscalculated and rms of the normal- and the
+    bad-lighting runs apart."""
+    out = []
+    for light in ("normal", "dark"):
+        sub = [r for r in runs if r.lighting == light]
+        s = pooled(sub)
+        what = f"{light}-lighting runs"
+        out += [Metric(f"success_{light}{sfx}", s["success"], "", note=f"{what} without a collision, of {len(sub)}"),
+                Metric(f"avoided_{light}{sfx}", s["avoided"], "",
+                       note=f"obstacles avoided in {what}, of {int(s['objects'])} met"),
+                Metric(f"waypoints_{light}{sfx}", s["waypoints"], "", note=what),
+                Metric(f"miscalculated_{light}{sfx}", s["miscalculated"], "", note=what),
+                Metric(f"rms_pct_{light}{sfx}", s["rms_pct"], "%", note=what)]
+    return out
+
+
 def _run_trial(trial: Trial) -> list[Metric]:
     p = trial.params
     if "summary" in p:
         name = str(p["summary"])
         runs = [run(name, str(r["lighting"]), int(r["seed"]), float(p["duration_s"])) for r in p["runs"]]
         s = pooled(runs)
-        dark = pooled([r for r in runs if r.lighting == "dark"])
         n = int(s["runs"])
         scale = "" if n == PAPER["runs"] else f" (paper over {PAPER['runs']} runs; ours over {n})"
         sfx = f"_{name}"
@@ -137,7 +153,7 @@ def _run_trial(trial: Trial) -> list[Metric]:
                    paper=100 * PAPER["miscalculated"] / PAPER["waypoints"], note="paper 33/950"),
             Metric("rms_pct" + sfx, s["rms_pct"], "%", paper=PAPER["rms_pct"],
                    note="rms relative error of waypoint distances; paper 3.63 % (4.7 % before its table fix)"),
-            Metric("rms_pct_dark" + sfx, dark["rms_pct"], "%", note="bad-lighting runs only"),
+            *_by_lighting(runs, sfx),
         ]
     r = run(str(p["pipeline"]), str(p["lighting"]), int(trial.seed), float(p["duration_s"]))
     s = pooled([r])
