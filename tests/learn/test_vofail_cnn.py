@@ -50,9 +50,18 @@ def test_cnn_learns_texture_and_round_trips(tmp_path):
 
 def test_corrupt_or_missing_model_file(tmp_path):
     bad = tmp_path / "bad.npz"
-    bad.write_bytes(b"not a zip")
-    with pytest.raises(InputError, match="corrupt"):
-        load_cnn(bad)
+    for junk in (b"not a zip", b'{"format": "json"}', b"\x93NUMPY" + bytes(40)):
+        bad.write_bytes(junk)
+        with pytest.raises(InputError, match="not an NPZ model") as err:
+            load_cnn(bad)
+        assert "pickle" not in str(err.value)
+    with pytest.raises(InputError, match="is a directory"):
+        load_cnn(tmp_path)
+    truncated = tmp_path / "truncated.npz"
+    np.savez(truncated, a=np.zeros(300))
+    truncated.write_bytes(truncated.read_bytes()[:150])
+    with pytest.raises(InputError, match="model file"):
+        load_cnn(truncated)
     with pytest.raises(InputError, match="does not exist"):
         load_cnn(tmp_path / "none.npz")
     other = tmp_path / "other.npz"

@@ -12,6 +12,7 @@ labels are bool (True = good tracking). Models save as NPZ (``allow_pickle=False
 from __future__ import annotations
 
 import json
+import zipfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -20,6 +21,7 @@ import numpy as np
 
 from focalnav.core.config import param, validate
 from focalnav.core.errors import FocalnavError, InputError
+from focalnav.core.imageio import write_atomic
 from focalnav.core.rng import as_generator
 
 
@@ -196,22 +198,26 @@ class TrainedCNN:
 
     def save(self, path: str | Path) -> Path:
         """Write an NPZ file (no pickle): the weights and a JSON header."""
-        path = Path(path)
         header = json.dumps({"format": "focalnav-vofail-cnn-1", "config": asdict(self.config),
                              "patch_shape": list(self.patch_shape), "train_loss": list(self.train_loss),
                              "val_accuracy": [None if np.isnan(v) else v for v in self.val_accuracy]})
         arrays = {f"w:{k}": np.asarray(v) for k, v in self.state.items()}
-        with path.open("wb") as fh:
-            np.savez(fh, __header__=np.frombuffer(header.encode(), np.uint8), **arrays)
-        return path
+        # atomic: an interrupted save never leaves a half-written model where a good one was
+        return write_atomic(path, lambda fh: np.savez(fh, __header__=np.frombuffer(header.encode(), np.uint8),
+                                                      **arrays))
 
 
 def load_cnn(path: str | Path) -> TrainedCNN:
     """Read a model written by :meth:`TrainedCNN.save`; a missing, corrupt or foreign file
     raises InputError naming the file."""
     path = Path(path)
+    if path.is_dir():
+        raise InputError(f"model file {path} is a directory, not a model file")
     if not path.is_file():
         raise InputError(f"model file {path} does not exist")
+    # checked first: numpy reads any non-zip file as a raw .npy and blames pickling
+    if not zipfile.is_zipfile(path):
+        raise InputError(f"model file {path} is not an NPZ model written by focalnav (TrainedCNN.save)")
     try:
         with np.load(path, allow_pickle=False) as z:
             header = json.loads(bytes(z["__header__"]).decode())
