@@ -351,6 +351,7 @@ def _offroad_grass() -> tuple[MovingBox, ...]:
 #: Ground regions of ``vofail-offroad-v2`` (the VO-failure paper's causes, and buildings).
 OFFROAD_V2_REGIONS = ("gravel", "low texture", "repetitive", "grass", "dark", "buildings")
 _OFFROAD_V2_LENGTH_M = 400.0
+_OFFROAD_V2_BUFFER_M = 12.0  # plain gravel between buildings and any other region
 
 
 @lru_cache(maxsize=1)
@@ -359,8 +360,11 @@ def offroad_v2_layout() -> tuple[tuple[str, float, float], ...]:
 
     A 10 m gravel lead-in, then rounds of all six regions in shuffled order (each round a
     fresh permutation, never the same region twice in a row), each 18-24 m long, up to 400 m.
-    The layout is one fixed draw (seed 2026): the moving grass of a scenario cannot depend on
-    the scene seed, so every seed shares it (seeds vary camera noise and RANSAC draws)."""
+    A ``buildings`` stretch is always flanked by plain gravel: where its neighbour is another
+    region a 12 m gravel buffer is put between them, so that no other region's places are
+    tracked on facades ahead or behind (tall facades are seen from afar). The layout is one
+    fixed draw (seed 2026): the moving grass of a scenario cannot depend on the scene seed, so
+    every seed shares it (seeds vary camera noise and RANSAC draws)."""
     rng = as_generator(2026)
     segs = [("gravel", 0.0, 10.0)]
     x = 10.0
@@ -370,15 +374,21 @@ def offroad_v2_layout() -> tuple[tuple[str, float, float], ...]:
             order = order[1:] + order[:1]
         for name in order:
             length = float(rng.uniform(18.0, 24.0))
-            x1 = min(x + length, _OFFROAD_V2_LENGTH_M + 10.0)
-            segs.append((name, x, x1))
-            x = x1
+            for part, size in ((("gravel", _OFFROAD_V2_BUFFER_M),) if "buildings" in (name, segs[-1][0])
+                               and "gravel" not in (name, segs[-1][0]) else ()) + ((name, length),):
+                x1 = min(x + size, _OFFROAD_V2_LENGTH_M + 10.0)
+                segs.append((part, x, x1))
+                x = x1
+                if x >= _OFFROAD_V2_LENGTH_M:
+                    break
             if x >= _OFFROAD_V2_LENGTH_M:
                 break
     return tuple(segs)
 
 
-_V2_GRAVEL = Material(texture="gravel", texture_scale_m=6.0, albedo=0.55)
+#: Plain ground: fine gravel (4 m repeat, albedo 0.5) on which the VO tracks, but not perfectly
+#: (its fine grain blurs out a few metres ahead); buildings stretches have the same ground.
+_V2_GRAVEL = Material(texture="gravel", texture_scale_m=4.0, albedo=0.5)
 _V2_GROUND = {"gravel": _V2_GRAVEL, "buildings": _V2_GRAVEL,
               "low texture": Material(texture="flat", albedo=0.6),
               "repetitive": Material(texture="checker", texture_scale_m=2.0, albedo=0.7),
