@@ -16,6 +16,8 @@ from focalnav.systems.vofail import (
     cut_patch,
     cut_patches,
     ground_regions,
+    label_errors,
+    lead_errors,
     project_points,
     record_drive,
     run_vo,
@@ -244,6 +246,11 @@ def test_v2_regions_follow_the_layout_and_config_checks_route():
     assert {name for name, _a, _b in layout} == {"gravel", "low texture", "repetitive", "grass", "dark", "buildings"}
     assert all(a[2] == b[1] for a, b in itertools.pairwise(layout))  # contiguous
     assert all(a[0] != b[0] for a, b in itertools.pairwise(layout))  # never twice in a row
+    # buildings are flanked by plain gravel (a buffer), so no other region is tracked on facades
+    for (p, _a, _b), (n, _c, _d) in itertools.pairwise(layout):
+        if "buildings" in (p, n):
+            assert "gravel" in (p, n), (p, n)
+    assert sum(n == "buildings" for n, _a, _b in layout) >= 2
     mid = np.array([(a + b) / 2 for _n, a, b in layout])
     assert ground_regions(0, mid, "vofail-offroad-v2") == tuple(n for n, _a, _b in layout)
     assert ground_regions(0, np.array([5.0]), "vofail-offroad-v1") == ("gravel",)
@@ -285,3 +292,44 @@ def test_stratified_split_puts_every_region_in_test_and_guards_borders():
     assert (np.abs(s[lost][:, None] - held[None, :]).min(axis=1) <= 2.0).all()
     with pytest.raises(InputError, match="strata"):
         split_by_place(s, strata=region[:-1])
+
+
+def test_lead_errors_take_the_value_lead_metres_back():
+    path = np.array([0.0, 0.3, 0.6, 0.9, 1.2, 1.5, 1.5, 1.8, 2.1])
+    err = np.array([np.nan, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0])
+    out = lead_errors(err, path, 0.6)
+    # independent: for each frame, the last frame at most 0.6 m behind it
+    expect = []
+    for s in path:
+        j = [i for i in range(len(path)) if path[i] <= s - 0.6 + 1e-9]
+        expect.append(err[j[-1]] if j else np.nan)
+    np.testing.assert_array_equal(out, expect)
+    assert np.isnan(out[:2]).all() and out[2] != out[2]  # frame 2 takes frame 0's NaN
+    np.testing.assert_array_equal(lead_errors(err, path, 0.0), [np.nan, 1, 2, 3, 4, 6, 6, 7, 8])
+    with pytest.raises(InputError, match="lead_m"):
+        lead_errors(err, path, -1.0)
+    with pytest.raises(InputError, match="non-decreasing"):
+        lead_errors(err, path[::-1], 0.5)
+    with pytest.raises(InputError, match="errors_m"):
+        lead_errors(np.full(9, np.inf), path, 0.5)
+
+
+def test_local_label_is_the_window_ending_lead_before_the_place():
+    from types import SimpleNamespace
+
+    n = 41
+    truth = _straight(n)
+    path = np.arange(n) * 0.25
+    scaled = truth.copy()
+    scaled[:, 2, 3] *= 1.0 + 0.01 * path  # scale error growing along the route
+    log = SimpleNamespace(cam2world=truth, path_m=path)
+    restarted = np.zeros(n, bool)
+    restarted[0] = True
+    run = SimpleNamespace(raw_cam2world=scaled, restarted=restarted,
+                          restarts=SimpleNamespace(errors_m=np.arange(n) * 0.1))
+    cfg = VOFailConfig(local_window_m=2.0, local_lead_m=1.0)
+    w = windowed_errors(scaled, truth, path, 2.0, restarted)
+    lab = label_errors(log, run, cfg)
+    assert np.isnan(lab[:12]).all()  # needs 2 m of window and 1 m of lead
+    np.testing.assert_array_equal(lab[12:], w[8:-4])
+    np.testing.assert_array_equal(label_errors(log, run, VOFailConfig(label="since-restart")), np.arange(n) * 0.1)

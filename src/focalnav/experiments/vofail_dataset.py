@@ -9,21 +9,22 @@ truth at 5 m error, and cuts patches of later positions back-projected into earl
 (every 10 cm, 30 cm apart, up to 10 m back).
 
 Labels (a stated departure): a patch is good when the *local* VO error at its place -- the
-position error of the VO over the last 5 m driven before the vehicle reached it, composed of
-the VO's own frame-to-frame motion (metric, stereo) -- is below 0.5 m (10 % of the window). The
+position error of the VO over the 5 m driven while the place was 2.5-7.5 m ahead of the vehicle
+(the ground the camera was then tracking), composed of the VO's own frame-to-frame motion
+(metric, stereo) -- is below 0.5 m (10 % of the window). The
 paper's label (error since the last restart < 1 m) is kept as ``VOFailConfig(label=
 "since-restart")`` and its good fraction is reported beside ours: with a feature VO that drifts
 gradually rather than failing outright like DSO, the error since a restart depends mostly on
 how far the VO has driven since then, not on the place.
 
-Per-region error growth: the local error per metre driven (windowed error / 5 m), averaged
+Per-region error growth: the VO error over the last 5 m driven per metre (windowed error / 5 m), averaged
 over the frames whose whole neighbourhood -- the 5 m window behind and the 8 m ahead that the
 camera tracks -- lies in one region ("interior" frames), and the since-restart error growth per
 metre over all frames of the region.
 
 Profiles
 --------
-- ``quick``: the first 120 m at seed 0 (all six regions once; ~35 s on one core).
+- ``quick``: the first 120 m at seed 0 (gravel, low texture, buildings, grass, dark; ~35 s on one core).
 - ``full``: the whole 400 m route at seeds 0, 1, 2 (camera noise and RANSAC draws differ).
 """
 
@@ -51,14 +52,16 @@ def _trials(profile: str) -> Sequence[Trial]:
 
 @functools.lru_cache(maxsize=4)
 def run_dataset(distance_m: float, seed: int):
-    """(config, log, VO run, local errors (N,), patches, (train, val, test)) of one drive (cached)."""
+    """(config, log, VO run, local errors (N,), patches, (train, val, test)) of one drive (cached).
+    The local errors are the VO error over the last 5 m driven up to each frame; the patch
+    labels use them 2.5 m later (:func:`focalnav.systems.vofail.label_errors`)."""
     from focalnav.systems import vofail as vf
 
     cfg = vf.VOFailConfig(seed=seed, distance_m=distance_m)
     log = vf.record_drive(cfg)
     run = vf.run_vo(log, cfg)
-    local = vf.label_errors(log, run, cfg)
-    patches = vf.cut_patches(log, local, run.restarts.sub_id, cfg)
+    local = vf.windowed_errors(run.raw_cam2world, log.cam2world, log.path_m, cfg.local_window_m, run.restarted)
+    patches = vf.cut_patches(log, vf.label_errors(log, run, cfg), run.restarts.sub_id, cfg)
     splits = vf.split_by_place(patches.target_path_m, block_m=cfg.block_m, rng=seed, strata=np.array(patches.region),
                                guard_m=cfg.guard_m)
     return cfg, log, run, local, patches, splits
@@ -186,7 +189,8 @@ EXPERIMENT = register(Experiment(
              "growth is measured per region (the paper's premise: fastest on low texture and moving grass, "
              "slowest near buildings). Later true positions are back-projected into earlier images (every "
              "10 cm, 30 cm apart, up to 10 m back) and patches cut there are labelled good when the local VO "
-             "error (over the last 5 m driven) is below 0.5 m. The paper reports ~600,000 patches."),
+             "error (over the 5 m driven while the place was 2.5-7.5 m ahead) is below 0.5 m. The paper "
+             "reports ~600,000 patches."),
     paper="predicting-vo-failure-offroad",
     trials=_trials,
     run_trial=_run_trial,
@@ -196,11 +200,18 @@ EXPERIMENT = register(Experiment(
         "triangulation, frame-to-frame matching, solvePnPRansac + LM refinement, matching over the whole "
         "image when the predicted window fails) stands in; like a lost tracker it holds its pose when "
         "fewer than 15 PnP inliers remain.",
-        "Labels: good when the VO error over the last 5 m driven before the place (composed from the VO's "
-        "frame-to-frame motion, metric from stereo) is below 0.5 m, not when the error since the last "
-        "restart is below 1 m: that error depends mostly on the drift accumulated since the restart, not "
-        "on the place (our VO drifts gradually rather than diverging like DSO). The paper's label is "
-        "kept (VOFailConfig label='since-restart') and its good fraction reported.",
+        "Labels: good when the VO error over the 5 m driven while the place was 2.5-7.5 m ahead of the "
+        "vehicle (composed from the VO's frame-to-frame motion, metric from stereo) is below 0.5 m, not "
+        "when the error since the last restart at the time the place is reached is below 1 m: that error "
+        "depends mostly on the drift accumulated since the restart, not on the place (our VO drifts "
+        "gradually rather than diverging like DSO); and the window is the one in which the camera "
+        "tracked the ground around the place (it tracks ground ~2.5-10 m ahead), not the 5 m just "
+        "before it. The paper's label is kept (VOFailConfig label='since-restart') and its good "
+        "fraction reported.",
+        "Course: plain ground is a fine gravel on which the VO tracks but drifts a little (so facades "
+        "beside the track measurably help), and every buildings stretch is flanked by 12 m of plain "
+        "gravel, so that no low-texture or grass place is tracked on facades ahead of it that its "
+        "patches do not show.",
         "Simulated drive: kinematic route poses on a straight 400 m route at 4 m/s, rendered by the "
         "project's rasteriser with 2 grey levels of Gaussian read noise; ground truth is exact (the "
         "paper's RTK GPS is ~30 cm). One fixed layout of regions (the scenario's moving grass cannot "
@@ -213,7 +224,7 @@ EXPERIMENT = register(Experiment(
         "test, so no place is in two splits; blocks are dealt per ground region (every split sees every "
         "region) and training/validation patches within 5 m of a held-out block are dropped (a patch seen "
         "from afar shows a few metres of ground either side of its target).",
-        "Quick profile: the first 120 m (all six regions once) at one seed; full: the whole "
+        "Quick profile: the first 120 m (five regions; repetitive texture starts at 120.5 m) at one seed; full: the whole "
         "route at three seeds.",
     ),
 ))

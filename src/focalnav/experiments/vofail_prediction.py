@@ -3,10 +3,11 @@ VO-failure paper's Sec. IV, Table I, Figs. 7-8): the ResNeXt-style CNN against a
 baseline and texture statistics + logistic regression, on places never seen in training.
 
 One trial builds the ``vofail-dataset-v2`` patches of one or more drives, splits them by whole
-20 m road blocks (the same blocks for every seed, so no place leaks), trains the CNN on (a
+road blocks (10 m; the same blocks for every seed, so no place leaks), trains the CNN on (a
 seeded subset of) the training patches, validates each epoch, and reports test accuracy,
 balanced accuracy, ROC AUC and the confusion matrix of all three classifiers. The labels are
-vofail-dataset-v2's local ones (VO error over the last 5 m before the place < 0.5 m); trial
+vofail-dataset-v2's local ones (VO error over the 5 m driven while the place was 2.5-7.5 m
+ahead < 0.5 m); trial
 ``cnn-paper-label`` (full profile) trains on the paper's label (error since restart < 1 m)
 instead, for comparison. The figures step writes the trained CNN as an NPZ model file
 (``vofail-prediction-<trial>-model.npz``, no pickle) for ``focalnav vofail predict``.
@@ -191,7 +192,8 @@ EXPERIMENT = register(Experiment(
     id="vofail-prediction-v2",
     title="Predicting VO failure from distant patches: ResNeXt-style CNN vs baselines (VO-failure paper Sec. IV, Figs. 7-8)",
     summary=("Patches of vofail-dataset-v2 (later vehicle positions back-projected into earlier images, "
-             "labelled good when the stereo VO error over the last 5 m before the place was below 0.5 m) "
+             "labelled good when the stereo VO error over the 5 m driven while the place was 2.5-7.5 m ahead "
+             "was below 0.5 m) "
              "train a small ResNeXt-style "
              "CNN (grouped convolutions, global average pooling, dropout, label smoothing 0.1, Adam with "
              "weight decay 1e-4, noisy minority oversampling). It is compared with the majority class and "
@@ -204,7 +206,8 @@ EXPERIMENT = register(Experiment(
     departures=(
         "Data: the simulated vofail-dataset-v2 (stereo ORB VO standing in for DSO), not the paper's "
         "real off-road drives; far fewer patches.",
-        "Labels: the local VO error over the last 5 m driven before the place (< 0.5 m = good), not the "
+        "Labels: the local VO error over the 5 m driven while the place was 2.5-7.5 m ahead (< 0.5 m = "
+        "good), not the "
         "error since the last restart (< 1 m), which with our gradually drifting feature VO depends on "
         "the history since the restart more than on the place; the full profile's trial "
         "cnn-paper-label trains and tests on the paper's label for comparison.",

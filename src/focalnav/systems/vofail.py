@@ -18,9 +18,10 @@ Follows ``predicting-vo-failure-offroad`` (Sec. III):
   320 x 240, read as rows x cols: a band of ground around the future position), and labels it
   good when the VO error at the later time is below the label's threshold.
 - Labels (:func:`label_errors`): ``local`` (default, a stated departure) is
-  :func:`windowed_errors`, the error of a VO started from the truth ``local_window_m`` (5 m)
-  before the place, composed of the VO's own frame-to-frame motion, good below
-  ``local_good_m`` (0.5 m); ``since-restart`` is the paper's, the error since the last
+  :func:`windowed_errors`, the error of a VO started from the truth and run over the
+  ``local_window_m`` (5 m) of driving that ends ``local_lead_m`` (2.5 m) before the place --
+  while the camera was tracking the ground around it -- composed of the VO's own
+  frame-to-frame motion, good below ``local_good_m`` (0.5 m); ``since-restart`` is the paper's, the error since the last
   restart, good below ``good_m`` (1 m). Our feature VO drifts gradually instead of failing
   outright like DSO, so its error since a restart depends mostly on how far it has come since
   then, not on the place.
@@ -77,6 +78,8 @@ class VOFailConfig:
                        choices=LABELS)
     local_window_m: float = param(5.0, "local label: VO error over this much driving before the place (m)", gt=0)
     local_good_m: float = param(0.5, "local label: good when that windowed error is below this (m)", gt=0)
+    local_lead_m: float = param(2.5, "local label: the window ends this far before the place, where the VO "
+                                "was tracking the ground around it (m)", ge=0)
     sample_m: float = param(0.1, "true pose sampled every (m)", gt=0)
     back_step_m: float = param(0.3, "back-projection into images this far apart (m)", gt=0)
     back_max_m: float = param(10.0, "back-projection up to this far back (m)", gt=0)
@@ -575,10 +578,34 @@ def split_by_place(target_path_m: np.ndarray, *, block_m: float = 20.0,
     return tuple(np.flatnonzero(which == i) for i in range(3))  # type: ignore[return-value]
 
 
+def lead_errors(errors_m: np.ndarray, path_m: np.ndarray, lead_m: float) -> np.ndarray:
+    """Per-frame errors (N,) taken from the frame ``lead_m`` of driving earlier: at frame k the
+    value of the last frame j with ``path_m[j] <= path_m[k] - lead_m`` (NaN where there is none).
+
+    With :func:`windowed_errors` over ``w`` this labels a place by the VO error accumulated
+    while the vehicle drove from ``lead_m + w`` to ``lead_m`` before it, i.e. while the camera
+    was tracking the ground around the place (it tracks ground ~2.5-10 m ahead)."""
+    e = np.asarray(errors_m, float)
+    if e.ndim != 1 or np.isinf(e).any():
+        raise InputError(f"errors_m must be (N,) finite or NaN values, got shape {e.shape}")
+    s = check_real_array(path_m, "path_m", shape=e.shape).astype(float)
+    if not lead_m >= 0:
+        raise InputError(f"lead_m must be >= 0, got {lead_m}")
+    if len(s) and (np.diff(s) < 0).any():
+        raise InputError("path_m must be non-decreasing")
+    j = np.searchsorted(s, s - lead_m + 1e-9, side="right") - 1
+    out = np.full(len(e), np.nan)
+    ok = j >= 0
+    out[ok] = e[j[ok]]
+    return out
+
+
 def label_errors(log: DriveLog, run: VORun, config: VOFailConfig | None = None) -> np.ndarray:
-    """The per-frame error (N,) m the patch labels use: :func:`windowed_errors` over
-    ``local_window_m`` for ``label="local"``, the error since the last restart otherwise."""
+    """The per-frame error (N,) m the patch labels use. ``label="local"``: the
+    :func:`windowed_errors` over ``local_window_m`` ending ``local_lead_m`` before the frame
+    (:func:`lead_errors`); ``since-restart``: the error since the last restart at the frame."""
     c = config or VOFailConfig()
     if c.label == "since-restart":
         return run.restarts.errors_m
-    return windowed_errors(run.raw_cam2world, log.cam2world, log.path_m, c.local_window_m, run.restarted)
+    w = windowed_errors(run.raw_cam2world, log.cam2world, log.path_m, c.local_window_m, run.restarted)
+    return lead_errors(w, log.path_m, c.local_lead_m)
