@@ -7,7 +7,7 @@ Importing this package registers, when Gymnasium is installed:
     ``proximity-test-room-v1``; observations are the simulated PPA's 40 on-sensor features, the
     camera image, or both; reward is progress along the room (+x, m) without collision.
 ``focalnav/LaserCourse-v1`` (:class:`~focalnav.envs.laser_course.LaserCourseEnv`)
-    The laser paper's tracked robot ((v, omega)) on ``laser-course-v1`` with seeded obstacles on
+    The laser paper's tracked robot ((v, omega)) on ``laser-course-v2`` with seeded obstacles on
     its route; observations are the two laser-dot distances from the simulated webcam plus the
     three sonars, the webcam image, or both; reward is distance driven forward without
     collision.
