@@ -292,6 +292,12 @@ def test_stratified_split_puts_every_region_in_test_and_guards_borders():
     assert (np.abs(s[lost][:, None] - held[None, :]).min(axis=1) <= 2.0).all()
     with pytest.raises(InputError, match="strata"):
         split_by_place(s, strata=region[:-1])
+    # a trailing stub block (the route's last sample at 200 m) joins the block before it
+    # (alone, as its own stratum, it would be forced into test)
+    s2 = np.append(s, 200.0)
+    parts = split_by_place(s2, block_m=10.0, rng=0, strata=np.append(region, "z"))
+    where = [i for i, idx in enumerate(parts) if len(s2) - 1 in idx]
+    assert where == [i for i, idx in enumerate(parts) if len(s2) - 2 in idx] == [0]
 
 
 def test_lead_errors_take_the_value_lead_metres_back():

@@ -517,7 +517,9 @@ def split_by_place(target_path_m: np.ndarray, *, block_m: float = 20.0,
                    rng: np.random.Generator | int | None = 0, strata: np.ndarray | None = None,
                    guard_m: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Train/validation/test indices by road block: each ``block_m`` block of target positions
-    goes whole into one split, so no place is in two splits.
+    goes whole into one split, so no place is in two splits. A last block spanning less than
+    half a block (e.g. only the route's final sample) is merged into the one before it, so that
+    no stratum's held-out place is a stub.
 
     Without ``strata`` the blocks are shuffled with ``rng`` and dealt by ``fractions``. With
     ``strata`` (P,) labels (e.g. the ground region of each patch) each block takes its most
@@ -542,6 +544,8 @@ def split_by_place(target_path_m: np.ndarray, *, block_m: float = 20.0,
         raise InputError(f"guard_m must be >= 0, got {guard_m}")
     gen = as_generator(rng)
     block = np.floor(s / block_m).astype(int)
+    if len(s) and block.max() > block.min() and s.max() - block.max() * block_m < block_m / 2:
+        block[block == block.max()] -= 1  # a trailing stub (e.g. the route's last sample) joins its neighbour
     blocks = np.unique(block)
     split_of: dict[int, int] = {}
     if strata is None:
