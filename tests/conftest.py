@@ -1,16 +1,19 @@
-"""Shared fixtures: a small fake experiment registered for one test and removed after it."""
+"""Shared fixtures: a small fake experiment registered for one test and removed after it;
+synthetic VO-failure patches and a tiny CNN trained on them."""
 
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from focalnav.experiments import registry
 from focalnav.experiments.registry import Experiment, Metric, Trial
 
 FAKE_ID = "fake-exp-v1"
+VOFAIL_PATCH_HW = (8, 24)
 
 
 def _fake_figures(rows: Sequence[object], out_dir: Path) -> list[Path]:
@@ -83,3 +86,30 @@ def result_rows() -> Callable[..., list]:
                           elapsed_s=0.0, timestamp="") for m in metrics]  # type: ignore[attr-defined]
 
     return _rows
+
+
+def _vofail_patches(n: int, seed: int, good_fraction: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    y = rng.random(n) < good_fraction
+    flat = rng.choice([40.0, 200.0], n)[:, None, None] + rng.normal(0, 1.5, (n, *VOFAIL_PATCH_HW))
+    textured = 128 + rng.normal(0, 40, (n, *VOFAIL_PATCH_HW))
+    return np.clip(np.where(y[:, None, None], textured, flat), 0, 255).astype(np.uint8), y
+
+
+@pytest.fixture(scope="session")
+def vofail_patches() -> Callable[..., tuple[np.ndarray, np.ndarray]]:
+    """``vofail_patches(n, seed, good_fraction=0.5)``: synthetic VO-failure patches (n, 8, 24)
+    uint8 and labels (n,) bool -- good = textured (noise around 128), poor = flat (dark or
+    bright, tiny noise)."""
+    return _vofail_patches
+
+
+@pytest.fixture(scope="session")
+def tiny_vofail_cnn(vofail_patches):
+    """A tiny CNN trained (seeded, ~2 s) on ``vofail_patches(160, 0)``; skips without PyTorch."""
+    pytest.importorskip("torch")
+    from focalnav.learn.vofail_cnn import CNNConfig, train_cnn
+
+    x, y = vofail_patches(160, 0)
+    return train_cnn(x, y, config=CNNConfig(width=8, cardinality=2, blocks=1, epochs=12, lr=3e-3,
+                                            batch_size=32, seed=0))

@@ -12,29 +12,13 @@ from PIL import Image
 
 from focalnav.cli.main import main
 
-PATCH_HW = (8, 24)
-
-
-def _synthetic(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """Good = textured (noise around 128), poor = flat (dark or bright, tiny noise)."""
-    rng = np.random.default_rng(seed)
-    y = rng.random(n) < 0.5
-    flat = rng.choice([40.0, 200.0], n)[:, None, None] + rng.normal(0, 1.5, (n, *PATCH_HW))
-    textured = 128 + rng.normal(0, 40, (n, *PATCH_HW))
-    return np.clip(np.where(y[:, None, None], textured, flat), 0, 255).astype(np.uint8), y
-
 
 @pytest.fixture(scope="module")
-def files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    """A tiny trained model, a 48 x 108 RGB PNG textured in columns 0-47 and flat beyond, and its
+def files(tmp_path_factory: pytest.TempPathFactory, tiny_vofail_cnn) -> dict[str, Path]:
+    """The tiny trained model, a 48 x 108 RGB PNG textured in columns 0-47 and flat beyond, and its
     mirror image as a grey .npy."""
-    pytest.importorskip("torch")
-    from focalnav.learn.vofail_cnn import CNNConfig, train_cnn
-
+    model = tiny_vofail_cnn
     d = tmp_path_factory.mktemp("vofail-cli")
-    x, y = _synthetic(160, 0)
-    model = train_cnn(x, y, config=CNNConfig(width=8, cardinality=2, blocks=1, epochs=12, lr=3e-3,
-                                             batch_size=32, seed=0))
     grey = np.full((48, 108), 200.0)
     grey[:, :48] = 128 + np.random.default_rng(3).normal(0, 40, (48, 48))
     grey = np.clip(grey, 0, 255).astype(np.uint8)

@@ -18,20 +18,10 @@ from focalnav.learn.vofail_cnn import (
 )
 
 
-def _synthetic(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """Good = textured (noise around 128), poor = flat (dark or bright, tiny noise)."""
-    rng = np.random.default_rng(seed)
-    y = rng.random(n) < 0.3  # unbalanced, like the real data
-    flat = rng.choice([40.0, 200.0], n)[:, None, None] + rng.normal(0, 1.5, (n, 8, 24))
-    textured = 128 + rng.normal(0, 40, (n, 8, 24))
-    x = np.where(y[:, None, None], textured, flat)
-    return np.clip(x, 0, 255).astype(np.uint8), y
-
-
-def test_cnn_learns_texture_and_round_trips(tmp_path):
+def test_cnn_learns_texture_and_round_trips(tmp_path, vofail_patches):
     pytest.importorskip("torch")
-    x, y = _synthetic(160, 0)
-    xt, yt = _synthetic(100, 1)
+    x, y = vofail_patches(160, 0, 0.3)
+    xt, yt = vofail_patches(100, 1, 0.3)
     cfg = CNNConfig(width=8, cardinality=2, blocks=1, epochs=12, lr=3e-3, batch_size=32, seed=0)
     model = train_cnn(x, y, xt, yt, cfg)
     assert len(model.train_loss) == 12 and model.train_loss[-1] < model.train_loss[0]
@@ -70,9 +60,9 @@ def test_corrupt_or_missing_model_file(tmp_path):
         load_cnn(other)
 
 
-def test_baselines_and_metrics():
-    x, y = _synthetic(200, 2)
-    xt, yt = _synthetic(200, 3)
+def test_baselines_and_metrics(vofail_patches):
+    x, y = vofail_patches(200, 2, 0.3)
+    xt, yt = vofail_patches(200, 3, 0.3)
     lm = fit_logistic(texture_features(x), y)
     m = classification_metrics(yt, lm.predict_proba(texture_features(xt)))
     assert m["balanced_accuracy"] > 0.95
@@ -89,8 +79,8 @@ def test_baselines_and_metrics():
         texture_features(np.zeros((3, 8)))
 
 
-def test_oversampling_balances_with_noise():
-    x, y = _synthetic(100, 4)
+def test_oversampling_balances_with_noise(vofail_patches):
+    x, y = vofail_patches(100, 4, 0.3)
     xo, yo = oversample(x.astype(np.float32), y, np.random.default_rng(0), 4.0)
     assert yo.sum() == (~yo).sum() == (~y).sum()
     extra = xo[len(x):]

@@ -28,15 +28,6 @@ from focalnav.systems.vofail_predict import (
 PATCH_HW = (8, 24)
 
 
-def _synthetic(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """Good = textured (noise around 128), poor = flat (dark or bright, tiny noise)."""
-    rng = np.random.default_rng(seed)
-    y = rng.random(n) < 0.5
-    flat = rng.choice([40.0, 200.0], n)[:, None, None] + rng.normal(0, 1.5, (n, *PATCH_HW))
-    textured = 128 + rng.normal(0, 40, (n, *PATCH_HW))
-    return np.clip(np.where(y[:, None, None], textured, flat), 0, 255).astype(np.uint8), y
-
-
 def _half_image(h: int = 48, w: int = 108, split: int = 48, seed: int = 7) -> np.ndarray:
     """(h, w) uint8: columns < split textured, the rest flat."""
     img = np.full((h, w), 200.0)
@@ -45,13 +36,8 @@ def _half_image(h: int = 48, w: int = 108, split: int = 48, seed: int = 7) -> np
 
 
 @pytest.fixture(scope="module")
-def model():
-    pytest.importorskip("torch")
-    from focalnav.learn.vofail_cnn import CNNConfig, train_cnn
-
-    x, y = _synthetic(160, 0)
-    return train_cnn(x, y, config=CNNConfig(width=8, cardinality=2, blocks=1, epochs=12, lr=3e-3,
-                                            batch_size=32, seed=0))
+def model(tiny_vofail_cnn):
+    return tiny_vofail_cnn
 
 
 def _coverage(boxes: np.ndarray, hw: tuple[int, int]) -> np.ndarray:
