@@ -42,10 +42,10 @@ def test_corrupt_or_missing_model_file(tmp_path):
     bad = tmp_path / "bad.npz"
     for junk in (b"not a zip", b'{"format": "json"}', b"\x93NUMPY" + bytes(40)):
         bad.write_bytes(junk)
-        with pytest.raises(InputError, match="not an NPZ model") as err:
+        with pytest.raises(InputError, match="not an NPZ archive") as err:
             load_cnn(bad)
         assert "pickle" not in str(err.value)
-    with pytest.raises(InputError, match="is a directory"):
+    with pytest.raises(InputError, match="is a folder"):
         load_cnn(tmp_path)
     truncated = tmp_path / "truncated.npz"
     np.savez(truncated, a=np.zeros(300))

@@ -212,12 +212,13 @@ def load_cnn(path: str | Path) -> TrainedCNN:
     raises InputError naming the file."""
     path = Path(path)
     if path.is_dir():
-        raise InputError(f"model file {path} is a directory, not a model file")
+        raise InputError(f"model file {path} is a folder, not a model file")
     if not path.is_file():
         raise InputError(f"model file {path} does not exist")
     # checked first: numpy reads any non-zip file as a raw .npy and blames pickling
     if not zipfile.is_zipfile(path):
-        raise InputError(f"model file {path} is not an NPZ model written by focalnav (TrainedCNN.save)")
+        raise InputError(f"model file {path} is not an NPZ archive: expected a focalnav VO-failure CNN"
+                         " written by TrainedCNN.save (safetensors and other formats are not read)")
     try:
         with np.load(path, allow_pickle=False) as z:
             header = json.loads(bytes(z["__header__"]).decode())

@@ -26,7 +26,6 @@ luma (0.299 R + 0.587 G + 0.114 B) like :func:`focalnav.core.imageio.load_image`
 from __future__ import annotations
 
 import io
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -186,13 +185,7 @@ def load_model(path: str | Path) -> TrainedCNN:
     JSON or pickle file) or an NPZ that is not a focalnav VO-failure CNN.
     """
     _torch_check()
-    p = Path(path)
-    if p.is_dir():
-        raise InputError(f"model file {p} is a folder, not a model file")
-    if p.is_file() and not zipfile.is_zipfile(p):
-        raise InputError(f"model file {p} is not an NPZ archive: expected a focalnav VO-failure CNN"
-                         " written by TrainedCNN.save (safetensors and pickle files are not read)")
-    return load_cnn(p)
+    return load_cnn(path)
 
 
 def cut_grid(image: object, boxes: np.ndarray, patch_hw: tuple[int, int], *, what: str = "image") -> np.ndarray:
