@@ -1,7 +1,7 @@
 """Benchmark of the laser system's per-frame work on one core: dot detection + ranging.
 
 Run: ``python benchmarks/laser.py [--repeat N]``. Renders a few 640 x 480 webcam frames of a
-wall with the two laser dots (the simulated webcam of ``focalnav.systems.laser_sim``), then
+wall with the two laser dots (the simulated webcam of ``focalnav.systems.laser.sim``), then
 times, per frame, detection + ranging of both dots with
 
 - the faithful detector (the paper's Algorithms 1-2, vectorised) + the global Lagrange
@@ -23,8 +23,10 @@ import cv2
 import numpy as np
 
 from focalnav.core.geometry import FORWARD_CAM2BODY, Pose
-from focalnav.systems.laser import Calibration, detect_faithful_loop, paper_table, range_frame
-from focalnav.systems.laser_sim import WebcamConfig, render_laser_frame, rig, wall_scene
+from focalnav.systems.laser.calibration import Calibration, paper_table
+from focalnav.systems.laser.detect import detect_faithful_loop
+from focalnav.systems.laser.ranging import range_frame
+from focalnav.systems.laser.sim import WebcamConfig, render_laser_frame, rig, wall_scene
 from focalnav.world.scenarios import CameraMount
 
 

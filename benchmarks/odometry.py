@@ -23,15 +23,15 @@ import time
 import numpy as np
 
 from focalnav.ppa.kernels.alignment import AlignmentVO
-from focalnav.systems import odometry as od
-from focalnav.systems.odometry_opencv import OpenCVVO
-from focalnav.systems.px4flow import PX4Flow
+from focalnav.systems.odometry import mission
+from focalnav.systems.odometry.opencv_vo import OpenCVVO
+from focalnav.systems.odometry.px4flow import PX4Flow
 
 
 def frames(n: int) -> tuple[list[np.ndarray], list[np.ndarray]]:
-    flight = od.fly(waypoints=np.array([[8.0, 12.5, 5.0]]), start=(0.0, 12.5, 5.0, 0.0),
-                    frame_rate_hz=200, seed=1)
-    irr = [od.render_frame(flight, int(s)) for s in flight.frame_steps[:n]]
+    flight = mission.fly(waypoints=np.array([[8.0, 12.5, 5.0]]), start=(0.0, 12.5, 5.0, 0.0),
+                         frame_rate_hz=200, seed=1)
+    irr = [mission.render_frame(flight, int(s)) for s in flight.frame_steps[:n]]
     grey = [np.clip(np.round(f * 255), 0, 255).astype(np.uint8) for f in irr]
     return irr, grey
 

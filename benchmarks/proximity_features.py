@@ -17,8 +17,8 @@ import cv2
 import numpy as np
 
 from focalnav.ppa.chip import ChipConfig
-from focalnav.systems.proximity import ProximityFeatures, scenario_frames
-from focalnav.systems.proximity_baseline import baseline_features
+from focalnav.systems.proximity.baseline import baseline_features
+from focalnav.systems.proximity.features import ProximityFeatures, scenario_frames
 
 
 def per_frame(fn, n_frames: int, repeat: int, setup=None) -> float:

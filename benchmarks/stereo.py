@@ -31,10 +31,10 @@ import timeit
 import cv2
 import numpy as np
 
-from focalnav.experiments.stereo_detection import TIMING_TIMES, TRAIN_TIMES
+from focalnav.experiments.stereo.detection import TIMING_TIMES, TRAIN_TIMES
 from focalnav.systems.stereo import StereoConfig, StereoDetector, build_remap_table, fit_from_pairs
-from focalnav.systems.stereo_baselines import IpmDetector, VDisparityConfig, VDisparityDetector
-from focalnav.systems.stereo_sim import road_sequence
+from focalnav.systems.stereo.baselines import IpmDetector, VDisparityConfig, VDisparityDetector
+from focalnav.systems.stereo.sim import road_sequence
 
 W, H = 640, 480
 

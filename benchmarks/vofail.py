@@ -3,7 +3,7 @@
 Run: ``python benchmarks/vofail.py [--repeat N]``. Records 60 stereo pairs of the first 16 m
 of ``vofail-offroad-v1``, then times
 
-- the ORB stereo VO (``focalnav.systems.stereo_vo``) per frame, against stereo triangulation
+- the ORB stereo VO (``focalnav.systems.vofail.stereo_vo``) per frame, against stereo triangulation
   alone (detection + row-constrained matching: the baseline, measured in the same run),
 - the CNN (``focalnav.learn.vofail_cnn``, untrained weights of the experiment's size) per
   16 x 96 patch in batches of 256, against the texture-statistics features of the logistic
@@ -22,8 +22,8 @@ import timeit
 import numpy as np
 
 from focalnav.core.geometry import Pose
-from focalnav.systems.stereo_vo import StereoVO
-from focalnav.systems.vofail import VOFailConfig, record_drive
+from focalnav.systems.vofail.drive import VOFailConfig, record_drive
+from focalnav.systems.vofail.stereo_vo import StereoVO
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -23,11 +23,11 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from focalnav.experiments import proximity_mn as mn
+from focalnav.experiments.proximity import mn
 from focalnav.experiments.registry import Trial, register
 from focalnav.experiments.runner import reproduce
 from focalnav.report.html import write_report
-from focalnav.systems.proximity_data import DatasetSpec
+from focalnav.systems.proximity.data import DatasetSpec
 
 MEDIUM_SPEC = DatasetSpec(n_trials=20, n_train=10, min_duration_s=10.0, max_duration_s=20.0)
 MASKS = ("1000", "0100", "0010", "0001", "1111")

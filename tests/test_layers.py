@@ -1,4 +1,5 @@
-"""Imports go one way, down the layers of DESIGN.md; ppa and world never import each other."""
+"""Imports go one way, down the layers of DESIGN.md; ppa and world never import each other;
+no module reaches itself through a chain of focalnav imports (no import circle)."""
 
 from __future__ import annotations
 
@@ -90,6 +91,76 @@ def violations(source: str, module: str, is_package: bool, known: set[str]) -> l
             out.append(f"{module}:{line} ({src_pkg}) imports {target}: {src_pkg} and {dst_pkg}"
                        " must not know each other")
     return out
+
+
+def import_graph(modules: dict[str, Path]) -> dict[str, set[str]]:
+    """Module -> the focalnav modules it imports (lazy and TYPE_CHECKING imports included).
+
+    A target that is not a module itself (``from focalnav.x import SomeClass``) counts as its
+    nearest enclosing module.
+    """
+    known = set(modules)
+    graph: dict[str, set[str]] = {}
+    for name, path in modules.items():
+        _, is_package = module_name(path)
+        targets = set()
+        for _, target in imported_modules(path.read_text(encoding="utf-8"), name, is_package,
+                                          known):
+            while target not in known and "." in target:
+                target = target.rpartition(".")[0]
+            if target in known and target != name:
+                targets.add(target)
+        graph[name] = targets
+    return graph
+
+
+def import_circles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan), each sorted."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    circles: list[list[str]] = []
+    counter = 0
+
+    def visit(node: str) -> None:
+        nonlocal counter
+        index[node] = low[node] = counter
+        counter += 1
+        stack.append(node)
+        on_stack.add(node)
+        for nxt in sorted(graph.get(node, ())):
+            if nxt not in index:
+                visit(nxt)
+                low[node] = min(low[node], low[nxt])
+            elif nxt in on_stack:
+                low[node] = min(low[node], index[nxt])
+        if low[node] == index[node]:
+            component = []
+            while True:
+                member = stack.pop()
+                on_stack.discard(member)
+                component.append(member)
+                if member == node:
+                    break
+            if len(component) > 1:
+                circles.append(sorted(component))
+
+    for node in sorted(graph):
+        if node not in index:
+            visit(node)
+    return circles
+
+
+def test_no_import_circles() -> None:
+    circles = import_circles(import_graph(all_modules()))
+    assert not circles, "import circles:\n" + "\n".join(" <-> ".join(c) for c in circles)
+
+
+def test_circle_finder_finds_a_circle() -> None:
+    graph = {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}, "e": set()}
+    assert import_circles(graph) == [["a", "b", "c"]]
+    assert import_circles({"a": {"b"}, "b": set()}) == []
 
 
 def test_every_subpackage_has_a_layer() -> None:

@@ -11,7 +11,7 @@ from PIL import Image
 
 from focalnav.cli import main as cli_main
 from focalnav.cli.stereo import run
-from focalnav.systems.stereo_sim import road_sequence
+from focalnav.systems.stereo.sim import road_sequence
 
 ROI = "16,100,304,200"
 

@@ -34,7 +34,7 @@ def _text(e) -> str:
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
-    from focalnav.systems.laser import calibrate_file
+    from focalnav.systems.laser.calibration import calibrate_file
 
     cal = calibrate_file(args.table, args.out, method=args.method)
     lo, hi = cal.span
@@ -45,8 +45,9 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
 
 
 def _cmd_range(args: argparse.Namespace) -> int:
-    from focalnav.control.laser import decide
-    from focalnav.systems.laser import Calibration, range_frame, read_rgb
+    from focalnav.systems.laser.calibration import Calibration
+    from focalnav.systems.laser.controller import decide
+    from focalnav.systems.laser.ranging import range_frame, read_rgb
 
     cal = Calibration.load(args.calibration)
     rows = []
@@ -68,7 +69,7 @@ def _cmd_range(args: argparse.Namespace) -> int:
 
 
 def _cmd_distance(args: argparse.Namespace) -> int:
-    from focalnav.systems.laser import Calibration
+    from focalnav.systems.laser.calibration import Calibration
 
     cal = Calibration.load(args.calibration)
     values = []
@@ -91,7 +92,8 @@ def _cmd_distance(args: argparse.Namespace) -> int:
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
     """Add ``laser calibrate|range|distance`` to the top-level subparsers."""
-    from focalnav.systems.laser import DETECTORS, METHODS
+    from focalnav.systems.laser.calibration import METHODS
+    from focalnav.systems.laser.detect import DETECTORS
 
     laser = sub.add_parser("laser", help="the laser system: calibrate a table, range dots in your images")
     lsub = laser.add_subparsers(dest="laser_command", metavar="LASER_COMMAND", required=True)

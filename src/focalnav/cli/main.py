@@ -198,7 +198,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 
 def _cmd_ppa_kernels(args: argparse.Namespace) -> int:
-    from focalnav.experiments.ppa_files import kernel_specs
+    from focalnav.experiments.ppa.files import kernel_specs
 
     for spec in kernel_specs():
         frames = "1 frame" if spec.n_frames == 1 else f"{spec.n_frames} frames"
@@ -209,7 +209,7 @@ def _cmd_ppa_kernels(args: argparse.Namespace) -> int:
 
 
 def _cmd_ppa_run(args: argparse.Namespace) -> int:
-    from focalnav.experiments.ppa_files import parse_params, run_kernel_on_files
+    from focalnav.experiments.ppa.files import parse_params, run_kernel_on_files
 
     params = parse_params(args.param)
     out = args.out
@@ -223,7 +223,11 @@ def _cmd_ppa_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_proximity_latency(args: argparse.Namespace) -> int:
-    from focalnav.systems.proximity import format_latency_table, latency_table, scenario_frames
+    from focalnav.systems.proximity.features import (
+        format_latency_table,
+        latency_table,
+        scenario_frames,
+    )
 
     if args.frames < 2:
         raise FocalnavError("--frames must be at least 2 (the first frame has no previous one)")
@@ -235,7 +239,7 @@ def _cmd_proximity_latency(args: argparse.Namespace) -> int:
 
 
 def _cmd_proximity_features(args: argparse.Namespace) -> int:
-    from focalnav.systems.proximity import features_from_files
+    from focalnav.systems.proximity.files import features_from_files
 
     if args.noise not in (0, 1, 2, 3):
         raise FocalnavError(f"--noise must be 0, 1, 2 or 3, got {args.noise}")

@@ -18,7 +18,7 @@ import math
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from focalnav.systems.odometry_eval import run_frames
+    from focalnav.systems.odometry.evaluate import run_frames
 
     if args.noise not in (0, 1, 2, 3):
         from focalnav.core.errors import InputError

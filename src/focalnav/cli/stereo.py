@@ -5,7 +5,7 @@
 - ``focalnav stereo detect LEFT RIGHT --mapping mapping.json [--roi ...] [--score nprod|match|match-lr]
   [--json] [--debug DIR]``
 
-Each command calls one library function of :mod:`focalnav.systems.stereo_files` and prints.
+Each command calls one library function of :mod:`focalnav.systems.stereo.files` and prints.
 """
 
 from __future__ import annotations
@@ -27,14 +27,14 @@ def _num(v: float) -> float | None:
 
 
 def _config(args: argparse.Namespace):
-    from focalnav.systems.stereo_files import read_config
+    from focalnav.systems.stereo.files import read_config
 
     return read_config(args.config, threshold=getattr(args, "threshold", None), score=getattr(args, "score", None))
 
 
 def _cmd_fit(args: argparse.Namespace) -> int:
     from focalnav.systems.stereo import parse_roi
-    from focalnav.systems.stereo_files import fit_files, fit_points_file
+    from focalnav.systems.stereo.files import fit_files, fit_points_file
 
     config = _config(args)
     if args.points is not None:
@@ -62,7 +62,7 @@ def _cmd_fit(args: argparse.Namespace) -> int:
 
 def _cmd_detect(args: argparse.Namespace) -> int:
     from focalnav.systems.stereo import SUBREGIONS, parse_roi
-    from focalnav.systems.stereo_files import detect_files
+    from focalnav.systems.stereo.files import detect_files
 
     config = _config(args)
     roi = parse_roi(args.roi) if args.roi is not None else None

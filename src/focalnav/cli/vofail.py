@@ -4,7 +4,7 @@
   [--threshold T] [--grid] [--out DIR] [--json]``
 
 Prints, per image, p(good) (predicted probability that VO tracking stays good) of a grid of
-patches of the model's patch shape (:mod:`focalnav.systems.vofail_predict` documents the
+patches of the model's patch shape (:mod:`focalnav.systems.vofail.predict` documents the
 grid); ``--grid`` also draws each image with its patches coloured red (poor) to green (good)
 into ``<stem>-vofail.png`` in ``--out`` (default ``runs/vofail-predict-<UTC timestamp>``).
 """
@@ -71,7 +71,7 @@ def _record(path: Path, pred, overlay: Path | None) -> dict:
 
 def _cmd_predict(args: argparse.Namespace) -> int:
     from focalnav.core.imageio import load_image
-    from focalnav.systems.vofail_predict import (
+    from focalnav.systems.vofail.predict import (
         PatchGrid,
         load_model,
         predict_patches,

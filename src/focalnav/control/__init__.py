@@ -1,1 +1,3 @@
-"""focalnav.control (filled in by later issues)."""
+"""Reactive controllers shared by systems and environments (IR-threshold steering, optic-flow
+balance); a system's own controller lives in its package (e.g. :mod:`focalnav.systems.laser.controller`).
+"""

@@ -1,11 +1,11 @@
 """``focalnav/LaserCourse-v1``: drive the laser paper's robot round its obstacle course.
 
-The set-up of :mod:`focalnav.systems.laser_avoid`: the tracked robot (``diff-rover``) starts at
+The set-up of :mod:`focalnav.systems.laser.avoid`: the tracked robot (``diff-rover``) starts at
 ``laser-course-v2``'s start with a seeded jitter, in a seeded course with
-:data:`~focalnav.systems.laser_avoid.N_OBJECTS` extra obstacles placed on its route. Each step
+:data:`~focalnav.systems.laser.avoid.N_OBJECTS` extra obstacles placed on its route. Each step
 (15 Hz, the course's rate) the webcam frame with the two red laser dots is rendered through the
 webcam model, the dots are detected and ranged by the paper's calibrated pipeline (robust
-detector, PCHIP calibration: :func:`~focalnav.systems.laser_avoid.make_pipeline`, calibrated
+detector, PCHIP calibration: :func:`~focalnav.systems.laser.avoid.make_pipeline`, calibrated
 once per process on the simulated rig), and the three sonars are read.
 
 Observation (``observation=``)
@@ -46,8 +46,8 @@ from focalnav.envs._base import (
     spaces,
     unit_box,
 )
-from focalnav.systems.laser_avoid import Pipeline, course_objects, make_pipeline
-from focalnav.systems.laser_sim import SCENARIOS, WebcamConfig, render_laser_frame, rig
+from focalnav.systems.laser.avoid import Pipeline, course_objects, make_pipeline
+from focalnav.systems.laser.sim import SCENARIOS, WebcamConfig, render_laser_frame, rig
 from focalnav.world.collision import CollisionChecker
 from focalnav.world.scenarios import get_scenario
 from focalnav.world.sensors import make_sensor

@@ -1,15 +1,15 @@
 """``focalnav/ProximityRoom-v1``: learn collision avoidance from a simulated PPA's features.
 
-The proximity paper's set-up (:mod:`focalnav.systems.proximity_avoid`): a vehicle starts at
+The proximity paper's set-up (:mod:`focalnav.systems.proximity.avoid`): a vehicle starts at
 ``proximity-test-room-v1``'s start (-2.5, 0) facing +x with a seeded jitter of its lateral
 position and heading, in a seeded room, and has to get past the IR-dark container at the origin.
 Each step (50 Hz by default) the ``ppa`` camera (256 x 256) is rendered, the simulated SCAMP-5
-computes the 40 on-sensor features (:class:`~focalnav.systems.proximity.ProximityFeatures`), and
+computes the 40 on-sensor features (:class:`~focalnav.systems.proximity.features.ProximityFeatures`), and
 the vehicle applies the action for one step.
 
 Observation (``observation=``)
     ``"features"``: ndarray (40,) float32, the feature vector (order in
-    :mod:`focalnav.systems.proximity`; counts and fill rates, all >= 0, bounded by the pixel
+    :mod:`focalnav.systems.proximity.features`; counts and fill rates, all >= 0, bounded by the pixel
     count 65536); ``"image"``: ndarray (256, 256, 1) uint8, the camera's grey image (linear,
     ``255 * irradiance`` clipped); ``"both"``: a dict with both.
 Action
@@ -49,9 +49,9 @@ from focalnav.envs._base import (
     spaces,
     unit_box,
 )
-from focalnav.systems.proximity import ProximityFeatures
-from focalnav.systems.proximity_avoid import SCENARIO, VEHICLES, ZONE_X, start_pose
-from focalnav.systems.proximity_data import IR_NAMES
+from focalnav.systems.proximity.avoid import SCENARIO, VEHICLES, ZONE_X, start_pose
+from focalnav.systems.proximity.features import ProximityFeatures
+from focalnav.systems.proximity.trial import IR_NAMES
 from focalnav.world.camera import Camera
 from focalnav.world.collision import CollisionChecker
 from focalnav.world.render import render

@@ -1,4 +1,12 @@
-"""Experiments: one per paper table or figure, the registry, the runner and the results store.
+"""Experiments: one per paper table or figure, grouped per system, and the machinery that runs them.
+
+The machinery lives here, one module each, importing one way (``registry`` <- ``store`` <-
+``runner``/``backends``): :mod:`~focalnav.experiments.registry` (Experiment, Trial, Metric,
+ResultRow and the id registry), :mod:`~focalnav.experiments.store` (the SQLite results store),
+:mod:`~focalnav.experiments.runner` (``reproduce`` and resume), :mod:`~focalnav.experiments.backends`
+(sequential, process pool, Ray) and :mod:`~focalnav.experiments.figures` (shared plotting).
+The experiments themselves are in one subpackage per system (``proximity``, ``laser``, ``stereo``,
+``odometry``, ``vofail``, and ``ppa`` for the simulator's own kernels).
 
 An experiment module builds an :class:`~focalnav.experiments.registry.Experiment` and calls
 :func:`~focalnav.experiments.registry.register` at import time. The modules listed in
@@ -7,19 +15,19 @@ An experiment module builds an :class:`~focalnav.experiments.registry.Experiment
 
 #: Modules that register experiments, imported (in this order) when the registry is first used.
 EXPERIMENT_MODULES: tuple[str, ...] = (
-    "focalnav.experiments.ppa_kernels",
-    "focalnav.experiments.proximity_latency",
-    "focalnav.experiments.proximity_stages",
-    "focalnav.experiments.proximity_dataset",
-    "focalnav.experiments.proximity_mn",
-    "focalnav.experiments.proximity_avoidance",
-    "focalnav.experiments.laser_calibration",
-    "focalnav.experiments.laser_avoidance",
-    "focalnav.experiments.proximity_control_latency",
-    "focalnav.experiments.stereo_mapping",
-    "focalnav.experiments.stereo_detection",
-    "focalnav.experiments.odometry_circuits",
-    "focalnav.experiments.odometry_comparison",
-    "focalnav.experiments.vofail_dataset",
-    "focalnav.experiments.vofail_prediction",
+    "focalnav.experiments.ppa.kernels",
+    "focalnav.experiments.proximity.latency",
+    "focalnav.experiments.proximity.stages",
+    "focalnav.experiments.proximity.dataset",
+    "focalnav.experiments.proximity.mn",
+    "focalnav.experiments.proximity.avoidance",
+    "focalnav.experiments.laser.calibration",
+    "focalnav.experiments.laser.avoidance",
+    "focalnav.experiments.proximity.control_latency",
+    "focalnav.experiments.stereo.mapping",
+    "focalnav.experiments.stereo.detection",
+    "focalnav.experiments.odometry.circuits",
+    "focalnav.experiments.odometry.comparison",
+    "focalnav.experiments.vofail.dataset",
+    "focalnav.experiments.vofail.prediction",
 )

@@ -21,12 +21,9 @@ import sys
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from focalnav.core.errors import FocalnavError
-
-if TYPE_CHECKING:
-    from focalnav.experiments.store import ResultRow
 
 #: Pattern every experiment id must match: lower-case words joined by '-', then ``-v<N>``.
 ID_PATTERN = re.compile(r"^[a-z0-9]+(-[a-z0-9]+)*-v\d+$")
@@ -82,6 +79,50 @@ class Trial:
 
 
 @dataclass(frozen=True)
+class ResultRow:
+    """One stored metric of one trial.
+
+    Attributes
+    ----------
+    experiment_id, trial_key, metric : str
+        What the row is.
+    value : float
+        Our value in ``unit`` (NaN where the trial reported NaN).
+    unit : str
+        Unit of ``value`` and ``paper``.
+    paper : float or None
+        The paper's value, if it gives one.
+    note : str
+        Free text from the metric.
+    seed : int
+        The trial's seed.
+    params : Mapping[str, Any]
+        The trial's parameters (decoded from JSON).
+    elapsed_s : float
+        Wall time of the whole trial, s.
+    timestamp : str
+        When the trial finished (UTC, ISO 8601).
+    """
+
+    experiment_id: str
+    trial_key: str
+    metric: str
+    value: float
+    unit: str
+    paper: float | None
+    note: str
+    seed: int
+    params: Mapping[str, Any]
+    elapsed_s: float
+    timestamp: str
+
+    @property
+    def gap(self) -> float | None:
+        """``value - paper`` where the paper gives a value, else None."""
+        return None if self.paper is None else self.value - self.paper
+
+
+@dataclass(frozen=True)
 class Experiment:
     """A registered experiment.
 
@@ -102,7 +143,7 @@ class Experiment:
         ``trial.seed``).
     figures : callable or None
         ``figures(rows, out_dir) -> Sequence[Path]``: given the experiment's stored
-        :class:`~focalnav.experiments.store.ResultRow` s, write PNG files into ``out_dir``
+        :class:`ResultRow` s, write PNG files into ``out_dir``
         (which exists) and return their paths, in display order.
     departures : tuple of str
         Where and why the experiment departs from its paper (substitutions, assumed

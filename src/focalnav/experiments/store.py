@@ -39,7 +39,7 @@ from pathlib import Path
 from typing import Any
 
 from focalnav.core.errors import FocalnavError
-from focalnav.experiments.registry import Experiment, Metric, Trial
+from focalnav.experiments.registry import Experiment, Metric, ResultRow, Trial
 
 #: Name of the store file inside a run folder.
 STORE_NAME = "results.sqlite"
@@ -106,48 +106,6 @@ def utc_now() -> str:
     return datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
-@dataclass(frozen=True)
-class ResultRow:
-    """One stored metric of one trial.
-
-    Attributes
-    ----------
-    experiment_id, trial_key, metric : str
-        What the row is.
-    value : float
-        Our value in ``unit`` (NaN where the trial reported NaN).
-    unit : str
-        Unit of ``value`` and ``paper``.
-    paper : float or None
-        The paper's value, if it gives one.
-    note : str
-        Free text from the metric.
-    seed : int
-        The trial's seed.
-    params : Mapping[str, Any]
-        The trial's parameters (decoded from JSON).
-    elapsed_s : float
-        Wall time of the whole trial, s.
-    timestamp : str
-        When the trial finished (UTC, ISO 8601).
-    """
-
-    experiment_id: str
-    trial_key: str
-    metric: str
-    value: float
-    unit: str
-    paper: float | None
-    note: str
-    seed: int
-    params: Mapping[str, Any]
-    elapsed_s: float
-    timestamp: str
-
-    @property
-    def gap(self) -> float | None:
-        """``value - paper`` where the paper gives a value, else None."""
-        return None if self.paper is None else self.value - self.paper
 
 
 @dataclass(frozen=True)

@@ -1,1 +1,3 @@
-"""focalnav.report (filled in by later issues)."""
+"""The HTML report of a run folder: ``report.html`` (and ``results.csv``) built from its
+``results.sqlite`` alone, see :func:`focalnav.report.html.write_report`.
+"""

@@ -1,1 +1,3 @@
-"""focalnav.systems (filled in by later issues)."""
+"""The five navigation systems, one package each, wiring ``ppa``/``world``/``learn``/``control``:
+``proximity``, ``laser``, ``odometry``, ``vofail``, ``stereo`` (see docs/architecture.md).
+"""

@@ -1,0 +1,245 @@
+"""``proximity-avoidance-v1``: closed-loop obstacle avoidance (proximity paper IV-B, Fig. 9).
+
+Each trial runs :func:`focalnav.systems.proximity.avoid.run_avoidance_trial`: the RC car or the
+differential rover starts at (-2.5, 0) in ``proximity-test-room-v1`` with a seeded y / heading
+jitter and drives at the IR-dark container, the state-less reactive controller fed either by
+the three proximity networks (mask 1111), by the true IR sensors (the oracle, which cannot
+see the container), or -- a conventional baseline -- by the optic-flow balance controller on
+the same camera. Metrics: collided (0/1; the paper's 2/30 for the car and 0/30 for the rover
+as a rate), min/max/mean speed in the measured zone x in (-1, 1) m.
+
+Free roaming (paper IV-C): the vehicles also roam ``proximity-free-roam-v1`` (boxes, chairs with
+thin legs, low steps) with the networks in the loop until the first collision or the end of
+the run; each such trial reports the distance driven, the time to the first collision and,
+in its note, what it hit (the paper: chair legs and low steps are missed).
+
+Profiles
+--------
+- ``quick``: networks (N = 4, trainbr 10 epochs) trained on a tiny data set (2 trials of 3 s,
+  both for training; collected once per process); 3 trials per vehicle and mode; car runs
+  4 s, rover 6 s, long enough to get past the container; one 10 s free-roaming run per
+  vehicle (about 90 s in all on 2 cores). The networks are far too poorly trained to avoid
+  anything: a smoke test, not a replication.
+- ``full``: networks (N = 12, trainbr 60 epochs) trained on the full proximity data set
+  (:data:`proximity_mn.FULL_SPEC`: 50 trials of 10-50 s; collecting it takes ~15 min on one
+  core, each network ~10-25 min); 30 trials per vehicle and mode, car 6 s, rover 8 s; 5
+  free-roaming runs of 60 s per vehicle. 60 epochs, not MATLAB's default maximum of 1000: an
+  epoch of Levenberg-Marquardt on 50 sequences of up to 2500 steps costs 10-25 s here.
+
+Set ``FOCALNAV_CACHE_DIR`` (``focalnav reproduce --cache DIR``) to keep the data set and the
+trained networks between runs (:mod:`focalnav.core.cache`).
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from focalnav.experiments.figures import new_figure, save_png
+from focalnav.experiments.proximity.mn import FULL_SPEC, _spec_from, _spec_params, trained_net
+from focalnav.experiments.registry import Experiment, Metric, Trial, register
+from focalnav.systems.proximity.avoid import (
+    MODES,
+    AvoidanceTrial,
+    object_kind,
+    run_avoidance_trial,
+)
+from focalnav.systems.proximity.data import DatasetSpec
+
+QUICK_SPEC = DatasetSpec(n_trials=2, n_train=2, min_duration_s=3.0, max_duration_s=3.0)
+FREE_ROAM = "proximity-free-roam-v1"
+#: Layout seed of the free-roam room every free-roaming trial drives: one with a chair (thin
+#: legs) and two low steps besides five boxes (the paper's failure cases; many seeds place none).
+FREE_ROAM_SCENE_SEED = 22
+PROFILES = {
+    "quick": {"spec": QUICK_SPEC, "n_hidden": 4, "epochs": 10, "trials": 3,
+              "duration": {"car": 4.0, "rover": 6.0}, "roam_trials": 1, "roam_s": 10.0},
+    "full": {"spec": FULL_SPEC, "n_hidden": 12, "epochs": 60, "trials": 30,
+             "duration": {"car": 6.0, "rover": 8.0}, "roam_trials": 5, "roam_s": 60.0},
+}
+#: Paper Fig. 9 (collisions as a rate per trial; speeds in m/s in x in (-1, 1)).
+PAPER = {"car": {"collided": 2 / 30, "min_speed": 0.90, "max_speed": 1.87, "mean_speed": 1.15},
+         "rover": {"collided": 0.0, "min_speed": 0.64, "max_speed": 0.74, "mean_speed": 0.71}}
+
+
+def _trials(profile: str) -> Sequence[Trial]:
+    prof = PROFILES["quick" if profile == "quick" else "full"]
+    out = []
+    common = {"n_hidden": prof["n_hidden"], "epochs": prof["epochs"], **_spec_params(prof["spec"])}
+    for vehicle in ("car", "rover"):
+        for mode in MODES:
+            for k in range(prof["trials"]):
+                out.append(Trial(key=f"{vehicle}/{mode}/{k:02d}", seed=k,
+                                 params={"vehicle": vehicle, "mode": mode, "duration_s": prof["duration"][vehicle],
+                                         "scenario": "proximity-test-room-v1", **common}))
+    for vehicle in ("car", "rover"):
+        for k in range(prof["roam_trials"]):
+            out.append(Trial(key=f"free-roam/{vehicle}/{k:02d}", seed=k,
+                             params={"vehicle": vehicle, "mode": "networks", "duration_s": prof["roam_s"],
+                                     "scenario": FREE_ROAM, **common}))
+    return out
+
+
+def avoidance_nets(spec: DatasetSpec, n_hidden: int, epochs: int):
+    """The three networks (left, centre, right; mask 1111, sample 0, trainbr) of the experiment."""
+    return tuple(trained_net(spec, "1111", n_hidden, 0, side, epochs, "trainbr")
+                 for side in ("left", "centre", "right"))
+
+
+@functools.lru_cache(maxsize=256)
+def _run(vehicle: str, mode: str, seed: int, duration_s: float, spec: DatasetSpec, n_hidden: int,
+         epochs: int, scenario: str = "proximity-test-room-v1") -> AvoidanceTrial:
+    models = mode if mode in ("oracle", "optic-flow") else avoidance_nets(spec, n_hidden, epochs)
+    if scenario == FREE_ROAM:  # roam from the scenario's start, unjittered in y
+        return run_avoidance_trial(vehicle, models, seed=seed, duration_s=duration_s, scenario=scenario,
+                                   y_jitter_m=0.0, yaw_jitter_rad=3.14159, scene_seed=FREE_ROAM_SCENE_SEED)
+    return run_avoidance_trial(vehicle, models, seed=seed, duration_s=duration_s, scenario=scenario)
+
+
+def _key(trial_params, seed: int) -> tuple:
+    p = trial_params
+    return (str(p["vehicle"]), str(p["mode"]), int(seed), float(p["duration_s"]), _spec_from(p),
+            int(p["n_hidden"]), int(p["epochs"]), str(p.get("scenario", "proximity-test-room-v1")))
+
+
+def _free_roam_metrics(a: AvoidanceTrial) -> list[Metric]:
+    kind = object_kind(a.collision_object)
+    t_end = float(a.timestamps[-1]) if len(a.timestamps) else 0.0
+    return [
+        Metric("roam_collided", float(a.collided), "",
+               note=f"hit a {kind} at t = {t_end:.1f} s" if a.collided else "no collision"),
+        Metric("roam_distance", a.distance, "m", note="driven before the first collision or the end"),
+        Metric("roam_time", t_end, "s"),
+        Metric("roam_hit_chair_leg", float(kind == "chair leg"), "", note="paper IV-C: chair legs are missed"),
+        Metric("roam_hit_low_step", float(kind == "low step"), "", note="paper IV-C: low steps are missed"),
+    ]
+
+
+#: Metric-name prefix of each mode: the baselines' collision metrics get names of their own so
+#: that the report's paper-vs-ours table shows them beside the networks' row.
+MODE_PREFIX = {"networks": "", "oracle": "oracle_", "optic-flow": "flow_"}
+COLLIDED_METRICS = tuple(f"{p}collided" for p in MODE_PREFIX.values())
+
+
+def _run_trial(trial: Trial) -> list[Metric]:
+    a = _run(*_key(trial.params, trial.seed))
+    if a.scenario == FREE_ROAM:
+        return _free_roam_metrics(a)
+    paper = PAPER[a.vehicle]
+    rate = "2/30" if a.vehicle == "car" else "0/30"
+    if a.mode == "networks":
+        what = f"{a.vehicle}, networks in the loop: 1 = collision; paper {rate} (Fig. 9) as a rate"
+        speed_note, speed_paper = f"{a.vehicle}, networks; paper Fig. 9", paper
+    else:
+        base = "true IR sensors (the container is IR-dark)" if a.mode == "oracle" else "optic-flow balance"
+        what = f"{a.vehicle}, baseline: {base}; the paper value is the networks' {rate}"
+        speed_note, speed_paper = f"{a.vehicle}, {a.mode} baseline", {}
+    prefix = MODE_PREFIX[a.mode]
+    return [
+        Metric(f"{prefix}collided", float(a.collided), "", paper=paper["collided"], note=what),
+        Metric("min_speed", a.min_speed, "m/s", paper=speed_paper.get("min_speed"), note=speed_note),
+        Metric("max_speed", a.max_speed, "m/s", paper=speed_paper.get("max_speed"), note=speed_note),
+        Metric("mean_speed", a.mean_speed, "m/s", paper=speed_paper.get("mean_speed"), note=speed_note),
+        Metric("passed", float(a.passed), "", note="reached x >= 1 m"),
+    ]
+
+
+def _figures(rows, out_dir: Path) -> list[Path]:
+    trials = {(r.trial_key, r.seed): r.params for r in rows if r.metric in COLLIDED_METRICS}
+    if not trials:
+        return []
+    fig = new_figure(8.0, 3.6)
+    axes = [fig.add_subplot(1, 2, i + 1) for i in range(2)]
+    colors = {"networks": "tab:blue", "oracle": "tab:gray", "optic-flow": "tab:orange"}
+    for ax, vehicle in zip(axes, ("car", "rover"), strict=True):
+        labelled = set()
+        for (_, seed), params in sorted(trials.items()):
+            if params["vehicle"] != vehicle:
+                continue
+            a = _run(*_key(params, seed))  # cached in the process that ran the trials; else rerun
+            lab = None if a.mode in labelled else a.mode
+            labelled.add(a.mode)
+            ax.plot(a.trajectory[:, 0], a.trajectory[:, 1], color=colors[a.mode], lw=0.8, label=lab)
+            if a.collided:
+                ax.plot(a.trajectory[-1, 0], a.trajectory[-1, 1], "x", color="tab:red", ms=5)
+        ax.fill([-0.25, 0.25, 0.25, -0.25], [-0.175, -0.175, 0.175, 0.175], color="k", alpha=0.7)
+        for x in (-1.0, 1.0):
+            ax.axvline(x, color="k", ls=":", lw=0.6)
+        ax.set_xlim(-3.0, 3.0)
+        ax.set_ylim(-2.0, 2.0)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+        ax.set_title(f"{vehicle}: trajectories (x = collision)", fontsize=8)
+        if labelled:
+            ax.legend(fontsize=6)
+    paths = [save_png(fig, out_dir / "proximity-avoidance-fig9.png")]
+    roams = {(r.trial_key, r.seed): r.params for r in rows if r.metric == "roam_collided"}
+    if roams:
+        from matplotlib.patches import Circle, Rectangle
+
+        from focalnav.world.scenarios import get_scenario
+        from focalnav.world.scene import Box, Cylinder
+
+        fig = new_figure(6.0, 4.6)
+        ax = fig.add_subplot()
+        scene = get_scenario(FREE_ROAM).scene(FREE_ROAM_SCENE_SEED)
+        for prim in scene.primitives:
+            if isinstance(prim, Box) and 10 <= prim.object_id < 20:  # walls
+                lo = np.asarray(prim.center[:2]) - np.asarray(prim.size[:2]) / 2
+                ax.add_patch(Rectangle(lo, prim.size[0], prim.size[1], color="k", alpha=0.8, lw=0))
+            elif isinstance(prim, Cylinder) and prim.object_id >= 20:
+                ax.add_patch(Circle(prim.center_xy, max(prim.radius, 0.03), color="tab:brown"))
+            elif isinstance(prim, Box) and prim.object_id >= 20 and prim.z_range[0] < 0.3:
+                c, (sx, sy) = np.asarray(prim.center[:2]), np.asarray(prim.size[:2]) / 2
+                cy, sn = np.cos(prim.yaw), np.sin(prim.yaw)
+                corners = np.array([[-sx, -sy], [sx, -sy], [sx, sy], [-sx, sy]]) @ np.array([[cy, sn], [-sn, cy]]) + c
+                ax.fill(corners[:, 0], corners[:, 1], color="k", alpha=0.25 if prim.object_id >= 60 else 0.6, lw=0)
+        for (_, seed), params in sorted(roams.items()):
+            a = _run(*_key(params, seed))
+            ax.plot(a.trajectory[:, 0], a.trajectory[:, 1], lw=0.8, label=f"{a.vehicle} {seed}")
+            if a.collided:
+                ax.annotate(object_kind(a.collision_object), a.trajectory[-1, :2], fontsize=6, color="tab:red")
+                ax.plot(*a.trajectory[-1, :2], "x", color="tab:red", ms=5)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+        ax.set_title("free roaming with the networks (grey: low steps; x: first collision)", fontsize=8)
+        ax.legend(fontsize=6)
+        paths.append(save_png(fig, out_dir / "proximity-free-roam.png"))
+    return paths
+
+
+EXPERIMENT = register(Experiment(
+    id="proximity-avoidance-v1",
+    title="Proximity networks in the loop: reactive obstacle avoidance (paper IV-B, Fig. 9)",
+    summary=("The RC car (manual throttle profile, ~0.9-1.9 m/s) and the differential rover "
+             "(0.64-0.74 m/s) drive at an IR-dark container in the test room; a state-less "
+             "reactive controller uses the three proximity networks' outputs as IR readings. "
+             "Paper: car 2/30 collisions, rover 0/30 (speeds in x in (-1, 1) m: car 0.90/1.87/1.15, "
+             "rover 0.64/0.74/0.71 m/s min/max/mean). The true-IR oracle is a baseline that "
+             "cannot see the container."),
+    paper="proximity-estimation-on-sensor-features",
+    trials=_trials,
+    run_trial=_run_trial,
+    figures=_figures,
+    departures=(
+        "The quick profile trains N = 4 networks for 10 trainbr epochs on 6 s of data: they "
+        "do not avoid the container; only the full profile's networks are meant to.",
+        "Controller gains, thresholds and the car's throttle profile are ours (the paper "
+        "gives none).",
+        "The full profile trains its networks for 60 trainbr epochs (MATLAB's default maximum "
+        "is 1000; the paper does not say how many it took).",
+        "Starts are jittered (y +-0.3 m, heading +-0.15 rad) from the seed; quick runs are "
+        "short (car 4 s, rover 6 s) and 3 per vehicle and mode.",
+        "The optic-flow balance baseline (Farneback flow on the 256 x 256 camera downsampled to "
+        "64 x 64, gyro de-rotation, balance + time-to-contact terms) is ours; the paper names "
+        "optic-flow methods only as related work.",
+        "Free roaming starts at the free-roam room's centre with a random heading from the seed "
+        "and ends at the first collision, always in the room of layout seed 22 (one chair, two "
+        "low steps, five boxes); the paper reports its failures only qualitatively.",
+    ),
+))

@@ -1,0 +1,217 @@
+"""``proximity-mn-study-v1``: the proximity paper's M-N study (III-B, Fig. 7 and 8).
+
+Each trial trains one proximity network (:func:`focalnav.systems.proximity.train.train_proximity_nets`):
+feature mask M (which of parallax, band-pass, static corners, dynamic corners feed the
+network), N hidden units, a network-initialisation sample and a side (left or right IR
+sensor), on the training trials of the collected data set plus their mirrored copies, with the
+3-step phase lead; it reports the mean test MSE (m^2) over the (mirrored-augmented) test
+sequences, the train MSE, epochs and training time.
+
+The data set is collected once per process (cached by its :class:`DatasetSpec`, in a
+temporary folder).
+
+Profiles
+--------
+- ``quick``: 6 trials of 4-6 s (3 train, 3 test), masks 1000, 0100, 0010, 0001, 1111,
+  N in {4, 12}, 1 sample, left network, trainbr 30 epochs (10 trainings; about a minute on
+  2 cores including collection). Too little data to rank the masks reliably.
+- ``full``: the paper's design: 50 trials of 10-50 s (25 train, 25 test), all 15 masks,
+  N = 4, 6, ..., 16, 3 samples, left and right, trainbr 1000 epochs: 630 trainings. Expected
+  time: collection ~1500 s of driving at the simulator's rate (hours), and trainbr on 50
+  sequences of up to 2500 steps costs seconds to minutes per epoch at N = 16 -- days on one
+  core in all; run it sharded or on a cluster.
+"""
+
+from __future__ import annotations
+
+import functools
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from focalnav.core.cache import cache_entry
+from focalnav.experiments.figures import new_figure, save_png
+from focalnav.experiments.registry import Experiment, Metric, Trial, register
+from focalnav.systems.proximity.data import Dataset, DatasetSpec, collect_dataset
+from focalnav.systems.proximity.train import (
+    ALL_MASKS,
+    TrainedProximityNet,
+    load_trained_net,
+    predict,
+    save_trained_net,
+    train_proximity_nets,
+)
+
+QUICK_SPEC = DatasetSpec(n_trials=6, n_train=3, min_duration_s=4.0, max_duration_s=6.0)
+FULL_SPEC = DatasetSpec()
+PROFILES = {
+    "quick": {"spec": QUICK_SPEC, "masks": ("1000", "0100", "0010", "0001", "1111"), "hidden": (4, 12),
+              "samples": 1, "sides": ("left",), "epochs": 30, "trainer": "trainbr"},
+    "full": {"spec": FULL_SPEC, "masks": ALL_MASKS, "hidden": tuple(range(4, 17, 2)), "samples": 3,
+             "sides": ("left", "right"), "epochs": 1000, "trainer": "trainbr"},
+}
+
+
+#: Bumped when the collected data would change for the same spec (driver, renderer, features).
+DATASET_CACHE_VERSION = "proximity-dataset-1"
+
+
+@functools.lru_cache(maxsize=4)
+def dataset(spec: DatasetSpec) -> Dataset:
+    """The data set of ``spec``, collected once per process: into the on-disk cache when one
+    is set (:mod:`focalnav.core.cache`; collection resumes there trial by trial), else into a
+    temporary folder."""
+    entry = cache_entry("proximity-dataset", {"version": DATASET_CACHE_VERSION, "spec": spec.to_json()})
+    if entry is not None:
+        return collect_dataset(spec, entry / "data")
+    with tempfile.TemporaryDirectory(prefix="proximity-mn-") as tmp:
+        return collect_dataset(spec, Path(tmp))
+
+
+def _spec_params(spec: DatasetSpec) -> dict:
+    return {"n_trials": spec.n_trials, "n_train": spec.n_train, "min_duration_s": spec.min_duration_s,
+            "max_duration_s": spec.max_duration_s, "data_seed": spec.seed}
+
+
+def _spec_from(params) -> DatasetSpec:
+    return DatasetSpec(n_trials=int(params["n_trials"]), n_train=int(params["n_train"]),
+                       min_duration_s=float(params["min_duration_s"]), max_duration_s=float(params["max_duration_s"]),
+                       seed=int(params.get("data_seed", 0)))
+
+
+def _trials(profile: str) -> Sequence[Trial]:
+    prof = PROFILES["quick" if profile == "quick" else "full"]
+    out = []
+    for side in prof["sides"]:
+        for mask in prof["masks"]:
+            for n in prof["hidden"]:
+                for sample in range(prof["samples"]):
+                    out.append(Trial(key=f"{side}-M{mask}-N{n:02d}-s{sample}",
+                                     params={"mask": mask, "n_hidden": n, "sample": sample, "side": side,
+                                             "epochs": prof["epochs"], "trainer": prof["trainer"],
+                                             **_spec_params(prof["spec"])},
+                                     seed=sample))
+    return out
+
+
+#: Bumped when training would give another network for the same arguments.
+TRAINING_CACHE_VERSION = "proximity-training-1"
+
+
+def trained_net_entry(spec: DatasetSpec, mask: str, n_hidden: int, sample: int, side: str, epochs: int,
+                      trainer: str) -> Path | None:
+    """The cache folder of one training (None when the cache is off); its ``net.json`` is
+    the trained network once it exists."""
+    key = {"version": TRAINING_CACHE_VERSION, "data": DATASET_CACHE_VERSION, "spec": spec.to_json(),
+           "mask": mask, "n_hidden": n_hidden, "sample": sample, "side": side, "epochs": epochs,
+           "trainer": trainer}
+    return cache_entry("proximity-net", key)
+
+
+@functools.lru_cache(maxsize=64)
+def trained_net(spec: DatasetSpec, mask: str, n_hidden: int, sample: int, side: str, epochs: int,
+                trainer: str) -> TrainedProximityNet:
+    """One trained proximity network, trained once per process; with the on-disk cache set
+    (:mod:`focalnav.core.cache`) a network trained before (in an interrupted run, or by
+    another experiment) is loaded instead of retrained."""
+    entry = trained_net_entry(spec, mask, n_hidden, sample, side, epochs, trainer)
+    if entry is not None and (entry / "net.json").exists():
+        return load_trained_net(entry / "net.json")
+    model = train_proximity_nets(dataset(spec), mask=mask, n_hidden=n_hidden, sample=sample, side=side,
+                                 epochs=epochs, trainer=trainer)
+    if entry is not None:
+        save_trained_net(model, entry / "net.json")
+    return model
+
+
+
+def _key(p) -> tuple:
+    return (_spec_from(p), str(p["mask"]), int(p["n_hidden"]), int(p["sample"]), str(p["side"]),
+            int(p["epochs"]), str(p["trainer"]))
+
+
+def _run_trial(trial: Trial) -> list[Metric]:
+    m = trained_net(*_key(trial.params))
+    return [
+        Metric("test_mse", m.mean_test_mse, "m^2", note="mean over the test sequences (with mirrored copies)"),
+        Metric("test_mse_std", float(np.std(m.test_mse)), "m^2", note="std over the test sequences"),
+        Metric("train_mse", m.train_mse, "m^2"),
+        Metric("epochs", float(m.epochs), "epochs"),
+        Metric("train_time", m.train_s, "s", note="one core"),
+    ]
+
+
+def _figures(rows, out_dir: Path) -> list[Path]:
+    test = [r for r in rows if r.metric == "test_mse"]
+    if not test:
+        return []
+    masks = sorted({r.params["mask"] for r in test}, key=lambda s: (-s.count("1"), s))
+    hidden = sorted({int(r.params["n_hidden"]) for r in test})
+    fig = new_figure(8.0, 3.6)
+    ax = fig.add_subplot()
+    width = 0.8 / len(hidden)
+    for j, n in enumerate(hidden):
+        vals = [[r.value for r in test if r.params["mask"] == mk and int(r.params["n_hidden"]) == n] for mk in masks]
+        mean = [float(np.mean(v)) if v else np.nan for v in vals]
+        std = [float(np.std(v)) if v else 0.0 for v in vals]
+        ax.bar(np.arange(len(masks)) + (j - (len(hidden) - 1) / 2) * width, mean, width, yerr=std,
+               label=f"N = {n}", capsize=2)
+    ax.set_xticks(np.arange(len(masks)), masks, fontsize=7, rotation=90)
+    ax.set_xlabel("feature mask M (parallax, band-pass, static, dynamic corners)")
+    ax.set_ylabel("test MSE (m$^2$)")
+    ax.legend(fontsize=7, ncols=min(len(hidden), 4))
+    ax.set_title("proximity networks: test MSE per mask (cf. paper Fig. 7)")
+    paths = [save_png(fig, out_dir / "proximity-mn-fig7.png")]
+    # Fig. 8: sensor vs network for M = 1000 and 1111 at N = 12 (or what the profile has)
+    n_pick = 12 if 12 in hidden else hidden[-1]
+    picks = []
+    for mk in ("1000", "1111"):
+        cand = [r for r in test if r.params["mask"] == mk and int(r.params["n_hidden"]) == n_pick]
+        if not cand:
+            cand = [r for r in test if int(r.params["n_hidden"]) == n_pick and r.params["mask"] not in
+                    [c.params["mask"] for c in picks]][:1]
+        if cand:
+            picks.append(min(cand, key=lambda r: (r.params["side"] != "left", int(r.params["sample"]))))
+    fig = new_figure(8.0, 3.6)
+    ax = fig.add_subplot()
+    for k, r in enumerate(picks):
+        model = trained_net(*_key(r.params))  # cached in the process that ran the trials; else retrained
+        seq = dataset(_spec_from(r.params)).test[0]
+        t, sensor, est = predict(model, seq)
+        if k == 0:
+            ax.plot(t, sensor, color="k", lw=1.2, label=f"IR sensor ({model.side})")
+        ax.plot(t, est, lw=1.0, label=f"network M = {model.mask}, N = {model.n_hidden}")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("distance (m)")
+    ax.legend(fontsize=7)
+    ax.set_title("proximity estimate on a test sequence (cf. paper Fig. 8)")
+    paths.append(save_png(fig, out_dir / "proximity-mn-fig8.png"))
+    return paths
+
+
+EXPERIMENT = register(Experiment(
+    id="proximity-mn-study-v1",
+    title="Proximity networks: feature mask M x hidden units N (paper III-B, Fig. 7/8)",
+    summary=("Trains layer-recurrent proximity networks (trainbr, 3-step phase lead, mirrored "
+             "augmentation) on the collected proximity data set for each feature mask M and "
+             "hidden size N and reports the test MSE (m^2). The paper found the mask using all "
+             "four feature types (M = 1111) better than any single-feature mask, and larger N "
+             "did not help (it gives no MSE numbers in the text, so no paper values here). Our "
+             "ranking depends on the profile: the quick profile's tiny data set and few epochs "
+             "are a smoke test, not a replication; read the full profile's results for ours."),
+    paper="proximity-estimation-on-sensor-features",
+    trials=_trials,
+    run_trial=_run_trial,
+    figures=_figures,
+    departures=(
+        "Data come from the simulated rooms and the scripted driver (proximity-dataset-v1), "
+        "not the paper's recorded drives.",
+        "The quick profile uses 6 trials of 4-6 s, 5 masks, N in {4, 12}, 1 sample, the left "
+        "network and 30 trainbr epochs; only the full profile follows the paper's design.",
+        "Test MSE is averaged over the test sequences and their mirrored copies.",
+        "Fig. 8 is redrawn by retraining the chosen networks when the figures are made in "
+        "another process than the trials (deterministic, so the same networks).",
+    ),
+))

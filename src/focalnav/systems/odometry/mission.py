@@ -1,0 +1,153 @@
+"""Odometry system, the simulated mission: the multirotor flies the scenario's waypoints at 5 m over
+the field (stop-yaw-go, setpoints slew-limited, gusts), with IMU, rangefinder and GPS; the
+downward camera's frames are rendered on demand (:func:`render_frame`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from focalnav.core.errors import ConfigError
+from focalnav.core.geometry import Pose, matrix_from_quat_wxyz
+from focalnav.core.trajectory import path_length
+
+#: GPS of the comparison: a consumer receiver whose error wanders slowly (Gauss-Markov).
+GPS_CONFIG = {"horizontal_std_m": 0.8, "vertical_std_m": 1.5, "correlation_time_s": 60.0, "rate_hz": 5.0}
+GUST_ACCEL_STD = 0.3  # m/s^2: a breezy day, so that roll and pitch vary as outdoors
+SETPOINT_ACCEL = 1.5  # m/s^2: slew limit of the mission's velocity setpoints (as PX4's jerk-limited missions)
+
+
+class _SmoothSetpoints:
+    """Wrap a velocity-setpoint controller so that the horizontal setpoint changes by at most
+    ``accel`` m/s^2 (the bare controller steps from hover to full speed, which tilts the
+    vehicle by ~22 deg in 0.1 s; a mission planner ramps it)."""
+
+    def __init__(self, inner, accel: float) -> None:
+        self.inner, self.accel = inner, float(accel)
+        self._v = np.zeros(2)
+        self._t: float | None = None
+
+    def reset(self) -> None:
+        self.inner.reset()
+        self._v = np.zeros(2)
+        self._t = None
+
+    def __call__(self, t, state, readings=None):
+        from focalnav.world.vehicles import MultirotorCommand
+
+        cmd = self.inner(t, state, readings)
+        dt = 0.0 if self._t is None else float(t) - self._t
+        self._t = float(t)
+        want = np.array([cmd.vx, cmd.vy])
+        if float(want @ self._v) > 0 and float(want @ want) <= float(self._v @ self._v):
+            self._v = want  # slowing down along the same course: the controller ramps that itself
+            return MultirotorCommand(float(want[0]), float(want[1]), cmd.vz, cmd.yaw_rate)
+        step = want - self._v
+        lim = self.accel * dt
+        norm = float(np.hypot(*step))
+        self._v = want if norm <= lim else self._v + step * (lim / norm)
+        return MultirotorCommand(float(self._v[0]), float(self._v[1]), cmd.vz, cmd.yaw_rate)
+
+
+@dataclass(frozen=True, eq=False)
+class Flight:
+    """One simulated flight without images (frames are rendered on demand).
+
+    Attributes
+    ----------
+    scenario : str, scenario id (its field, camera and target); seed : int
+    times : (N,) s, the loop steps (200 Hz)
+    positions_xyz : (N, 3) m true positions; quat_wxyz : (N, 4) true body2world
+    rpy_true : (N, 3) rad; imu_rpy : (N, 3) rad IMU attitude; imu_gyro : (N, 3) rad/s body
+    range_m : (N,) rangefinder reading (m; held between its samples)
+    gps_times : (M,) s and gps_xyz : (M, 3) m, the fresh GPS fixes
+    frame_steps : (F,) int, the steps with a camera frame
+    waypoint_times : (K,) s, when each waypoint was reached
+    """
+
+    scenario: str
+    seed: int
+    times: np.ndarray
+    positions_xyz: np.ndarray
+    quat_wxyz: np.ndarray
+    rpy_true: np.ndarray
+    imu_rpy: np.ndarray
+    imu_gyro: np.ndarray
+    range_m: np.ndarray
+    gps_times: np.ndarray
+    gps_xyz: np.ndarray
+    frame_steps: np.ndarray
+    waypoint_times: np.ndarray
+
+    @property
+    def frame_times(self) -> np.ndarray:
+        return self.times[self.frame_steps]
+
+    @property
+    def frame_rate_hz(self) -> float:
+        return float(1.0 / np.median(np.diff(self.frame_times))) if len(self.frame_steps) > 1 else math.nan
+
+
+def fly(scenario: str = "odometry-rectangle-v1", *, seed: int = 0, waypoints: np.ndarray | None = None,
+        start: tuple[float, float, float, float] | None = None, frame_rate_hz: float = 200.0,
+        gust_accel_std: float = GUST_ACCEL_STD, gps: dict | None = None, speed_mps: float | None = None,
+        setpoint_accel: float = SETPOINT_ACCEL) -> Flight:
+    """Fly the scenario's multirotor mission (or ``waypoints`` (K, 3) from ``start`` (x, y, z,
+    yaw)) with the stop-yaw-go controller (setpoints slew-limited to ``setpoint_accel``
+    m/s^2) until the last waypoint is reached."""
+    from focalnav.world.scenarios import get_scenario
+    from focalnav.world.sensors import make_sensor
+    from focalnav.world.sim import simulate
+    from focalnav.world.vehicles import MultirotorWaypointController, VehicleState, make_vehicle
+
+    sc = get_scenario(scenario)
+    if sc.vehicle != "multirotor" or not sc.cameras:
+        raise ConfigError(f"scenario {scenario} is not a multirotor with a downward camera")
+    wp = np.asarray(sc.waypoints if waypoints is None else waypoints, float)
+    x, y, z, yaw = sc.start if start is None else start
+    speed = sc.speed_mps if speed_mps is None else float(speed_mps)
+    rate = sc.rate_hz
+    frame_every = round(rate / frame_rate_hz)
+    if frame_every < 1 or abs(rate / frame_every - frame_rate_hz) > 1e-6:
+        raise ConfigError(f"frame_rate_hz must divide the {rate:g} Hz loop rate, got {frame_rate_hz}")
+    ctrl = MultirotorWaypointController(wp, speed=speed)
+    smooth = _SmoothSetpoints(ctrl, setpoint_accel)
+    mounts = {m.kind: m for m in sc.sensors}
+    sensors = {"imu": make_sensor("imu"),
+               "rangefinder": make_sensor("rangefinder", sensor2body=mounts["rangefinder"].sensor2body,
+                                          rate_hz=mounts["rangefinder"].rate_hz),
+               "gps": make_sensor("gps", **(gps or GPS_CONFIG))}
+    pts = np.vstack([[x, y, z], wp])
+    duration = path_length(pts[:, :2]) / speed + 8.0 * len(wp) + 5.0
+    ep = simulate(sc.scene(seed), make_vehicle("multirotor", gust_accel_std=gust_accel_std),
+                  VehicleState(position=(x, y, z), yaw=yaw), smooth, rate_hz=rate, duration_s=duration,
+                  sensors=sensors, seed=seed, footprint=None)
+    reached = np.asarray(ctrl.reached_times, float)
+    if len(reached) < len(wp):
+        raise ConfigError(f"the mission did not finish in {duration:.0f} s ({len(reached)} of {len(wp)} waypoints)")
+    n = int(np.searchsorted(ep.timestamps, reached[-1] + 1.0)) + 1
+    n = min(n, len(ep))
+    r = ep.readings
+    fresh = np.asarray(r["gps.fresh"][:n], bool)
+    return Flight(scenario=sc.id, seed=int(seed), times=ep.timestamps[:n], positions_xyz=ep.positions_xyz[:n],
+                  quat_wxyz=ep.quat_wxyz[:n], rpy_true=ep.truth["rpy"][:n], imu_rpy=r["imu.rpy"][:n],
+                  imu_gyro=r["imu.gyro_body"][:n], range_m=r["rangefinder.range_m"][:n],
+                  gps_times=ep.timestamps[:n][fresh], gps_xyz=r["gps.position_xyz"][:n][fresh],
+                  frame_steps=np.arange(0, n, frame_every), waypoint_times=reached)
+
+
+def render_frame(flight: Flight, step: int) -> np.ndarray:
+    """The downward camera's irradiance (H, W) float32 at loop step ``step``."""
+    from focalnav.world.preview import render_views
+    from focalnav.world.scenarios import get_scenario
+
+    sc = get_scenario(flight.scenario)
+    mount = sc.cameras[0]
+    pose = Pose(matrix_from_quat_wxyz(flight.quat_wxyz[step]), flight.positions_xyz[step])
+    return render_views(sc, mount, pose, float(flight.times[step]), seed=flight.seed)[mount.name].irradiance
+
+
+__all__ = ["GPS_CONFIG", "GUST_ACCEL_STD", "SETPOINT_ACCEL", "Flight", "fly", "render_frame"]

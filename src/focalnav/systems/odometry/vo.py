@@ -1,0 +1,241 @@
+"""The odometry system (ppa-visual-odometry-uas): a multirotor at 5 m over a field with a
+downward 256 x 256 PPA camera running image-alignment VO and target extraction on the chip,
+corrected with IMU attitude and a laser rangefinder (the paper's equations 1-5), compared with
+GPS, a PX4FLOW-style flow sensor and a conventional OpenCV VO on the same frames.
+
+:func:`measure` runs the sensors on a flight's frames (:mod:`focalnav.systems.odometry.mission`);
+the tracks follow from the measurements by eqs. (1)-(5) (:mod:`focalnav.systems.odometry.geometry`)
+and are evaluated against GPS and the truth.
+
+Target correction: when the flood-and-invert extraction leaves a region of plausible size, the
+position is reset to the one implied by the target's known location and its pixel position (the
+paper reset to the target position, assuming zero error at detection).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from focalnav.core.config import param, validate
+from focalnav.core.errors import InputError
+from focalnav.core.geometry import DOWNWARD_CAM2BODY
+from focalnav.core.trajectory import TrackErrors, track_errors
+from focalnav.ppa.kernels.alignment import AlignmentConfig, AlignmentVO
+from focalnav.ppa.kernels.flood import FloodInvertConfig, flood_invert
+from focalnav.systems.odometry.geometry import (
+    CORRECTIONS,
+    FOV_DEG,
+    WIDTH_PX,
+    ScaleFunction,
+    body_to_world,
+    image_motion_to_body,
+    integrate_track,
+    metres_per_pixel,
+)
+from focalnav.systems.odometry.mission import Flight, render_frame
+
+
+# ---------------------------------------------------------------------------- measurement
+@dataclass(frozen=True)
+class OdometryConfig:
+    """Parameters of the on-sensor pipeline (VO + target extraction) and its post-processing."""
+
+    alignment: AlignmentConfig = field(default_factory=AlignmentConfig)
+    target: FloodInvertConfig = field(default_factory=lambda: FloodInvertConfig(threshold=32, operations=4))
+    target_min_px: int = param(6, "smallest plausible target survivor box side (px)", ge=1)
+    target_max_px: int = param(90, "largest plausible target survivor box side (px)", ge=1)
+    noise_level: int = param(0, "chip error-model level 0-3", ge=0, le=3)
+    fov_deg: float = param(FOV_DEG, "horizontal field of view of the PPA lens (deg)", gt=0, lt=180)
+    imu_correction: str = param("world", "attitude correction: world (eq. 1 in the world frame), paper (eqs. 1, 3 "
+                                "literally) or none", choices=CORRECTIONS)
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+
+@dataclass(frozen=True, eq=False)
+class Measurements:
+    """Per-frame outputs of the sensors run on one flight's frames (F frames).
+
+    Attributes
+    ----------
+    frame_times : (F,) s
+    vo_motion_px : (F, 2) on-sensor VO content motion since the previous frame (col, row)
+    vo_strength : (F,); vo_new_key : (F,) bool; vo_chip_time_s : (F,) estimated chip time
+    target_bbox : (F, 4) int (row0, col0, row1, col1), -1 when no plausible target
+    target_chip_time_s : (F,)
+    flow_px : (F, 2) PX4FLOW-style content motion in its own image px (NaN if not run)
+    flow_focal_px : float
+    cv_motion_px : (F, 2) OpenCV VO content motion since its previous frame (NaN where not run)
+    """
+
+    frame_times: np.ndarray
+    vo_motion_px: np.ndarray
+    vo_strength: np.ndarray
+    vo_new_key: np.ndarray
+    vo_chip_time_s: np.ndarray
+    target_bbox: np.ndarray
+    target_chip_time_s: np.ndarray
+    flow_px: np.ndarray
+    flow_focal_px: float
+    cv_motion_px: np.ndarray
+
+
+def measure(flight: Flight, config: OdometryConfig | None = None, *, target: bool = False,
+            px4flow: bool = False, opencv_every: int = 0, progress: Callable[[int, int], None] | None = None,
+            frames: Callable[[int], np.ndarray] | None = None) -> Measurements:
+    """Render every frame of ``flight`` and run the on-sensor VO (and, when asked, target
+    extraction on the same chip after the VO, the PX4FLOW-style sensor on the central 64 x 64
+    crop, and the OpenCV VO on every ``opencv_every``-th frame)."""
+    from focalnav.systems.odometry.opencv_vo import OpenCVVO
+    from focalnav.systems.odometry.px4flow import PX4Flow
+
+    cfg = config or OdometryConfig()
+    vo = AlignmentVO(cfg.alignment, noise_level=cfg.noise_level, seed=flight.seed)
+    f = WIDTH_PX / 2 / math.tan(math.radians(cfg.fov_deg) / 2)
+    flow = PX4Flow(focal_px=f) if px4flow else None
+    cv_vo = OpenCVVO() if opencv_every else None
+    n = len(flight.frame_steps)
+    out = {k: np.zeros(s) for k, s in (("motion", (n, 2)), ("strength", n), ("chip", n), ("tchip", n))}
+    new_key = np.zeros(n, bool)
+    bbox = np.full((n, 4), -1, np.int32)
+    flow_px = np.full((n, 2), np.nan)
+    cv_px = np.full((n, 2), np.nan)
+    cam2body = DOWNWARD_CAM2BODY
+    ft = flight.frame_times
+    for k, step in enumerate(flight.frame_steps):
+        img = frames(k) if frames is not None else render_frame(flight, int(step))
+        st = vo.step(img)
+        out["motion"][k] = st.motion_px
+        out["strength"][k] = st.strength
+        out["chip"][k] = st.counts.chip_time_s
+        new_key[k] = st.new_key
+        if target:
+            before = vo.ppa.counts()
+            _mask, box, _ = flood_invert(vo.ppa, cfg.target, src="A", image="R10", black="R11", filled="R12")
+            out["tchip"][k] = vo.ppa.counter.since(before).chip_time_s
+            if box is not None:
+                side = max(box[2] - box[0], box[3] - box[1]) + 1
+                if cfg.target_min_px <= side <= cfg.target_max_px:
+                    bbox[k] = box
+        if flow is not None or cv_vo is not None:
+            grey = np.clip(np.round(img * 255.0), 0, 255).astype(np.uint8)
+            if flow is not None:
+                dt = float(ft[k] - ft[k - 1]) if k else 0.0
+                gyro_cam = cam2body.T @ flight.imu_gyro[step]
+                flow_px[k] = flow.step(grey, gyro_cam, dt).flow_px
+            if cv_vo is not None and k % opencv_every == 0:
+                cv_px[k] = cv_vo.step(grey).motion_px
+        if progress is not None:
+            progress(k + 1, n)
+    return Measurements(frame_times=ft.copy(), vo_motion_px=out["motion"], vo_strength=out["strength"],
+                        vo_new_key=new_key, vo_chip_time_s=out["chip"], target_bbox=bbox,
+                        target_chip_time_s=out["tchip"], flow_px=flow_px, flow_focal_px=f, cv_motion_px=cv_px)
+
+
+# ---------------------------------------------------------------------------- tracks
+def frame_inputs(flight: Flight) -> tuple[np.ndarray, np.ndarray]:
+    """IMU attitude (F, 3) and rangefinder height (F,) at the frames."""
+    s = flight.frame_steps
+    return flight.imu_rpy[s], flight.range_m[s]
+
+
+def start_xy(flight: Flight) -> np.ndarray:
+    """The known take-off position (the true position at the first frame)."""
+    return flight.positions_xyz[flight.frame_steps[0], :2].copy()
+
+
+def target_resets(flight: Flight, meas: Measurements, target_xy, *, f_of_h: Callable | None = None,
+                  fov_deg: float = FOV_DEG) -> dict[int, np.ndarray]:
+    """{frame: position} implied by each detection: the target's known ``target_xy`` minus the
+    ground offset of the box centre from the image centre (by eq. (2) and the IMU yaw)."""
+    rpy, h = frame_inputs(flight)
+    out = {}
+    for k in np.flatnonzero(meas.target_bbox[:, 0] >= 0):
+        r0, c0, r1, c1 = meas.target_bbox[k]
+        du = np.array([[(c0 + c1) / 2 - (WIDTH_PX - 1) / 2, (r0 + r1) / 2 - (WIDTH_PX - 1) / 2]])
+        m = metres_per_pixel(h[k:k + 1], fov_deg=fov_deg, f_of_h=f_of_h)
+        # the target sits at cam (x, y) = du m from the view centre: forward = -du_row m, left = -du_col m
+        d_body = -image_motion_to_body(du, m)
+        d_body = d_body + np.array([[-h[k] * math.tan(rpy[k, 1]), h[k] * math.tan(rpy[k, 0])]])
+        out[int(k)] = np.asarray(target_xy, float) - body_to_world(d_body, rpy[k:k + 1, 2])[0]
+    return out
+
+
+def vo_track(flight: Flight, meas: Measurements, *, f_of_h: Callable | None = None,
+             imu_correction: str | bool = "world",
+             resets: dict[int, np.ndarray] | None = None, fov_deg: float = FOV_DEG) -> np.ndarray:
+    """On-sensor VO track (F, 2) by eqs. (1)-(5)."""
+    rpy, h = frame_inputs(flight)
+    return integrate_track(meas.vo_motion_px, rpy, h, start_xy(flight), f_of_h=f_of_h,
+                           imu_correction=imu_correction, resets=resets, fov_deg=fov_deg)
+
+
+def flow_track(flight: Flight, meas: Measurements, *, scale: float = 1.0) -> np.ndarray:
+    """PX4FLOW-style track (F, 2): flow x distance / focal length (its gyro compensation
+    replaces eqs. (1) and (3)), a constant scale factor, the IMU yaw, summed."""
+    rpy, h = frame_inputs(flight)
+    u = np.nan_to_num(meas.flow_px)
+    d = image_motion_to_body(u, h / meas.flow_focal_px * scale)
+    dw = body_to_world(d, rpy[:, 2])
+    dw[0] = 0.0
+    return start_xy(flight) + np.cumsum(dw, axis=0)
+
+
+def opencv_track(flight: Flight, meas: Measurements, *, scale: float = 1.0, fov_deg: float = FOV_DEG) -> np.ndarray:
+    """OpenCV VO track (F, 2) by eqs. (1)-(5) on the frames it ran on (held in between)."""
+    ran = np.flatnonzero(~np.isnan(meas.cv_motion_px[:, 0]))
+    rpy, h = frame_inputs(flight)
+    pos = integrate_track(meas.cv_motion_px[ran], rpy[ran], h[ran], start_xy(flight),
+                          f_of_h=ScaleFunction.constant(scale), fov_deg=fov_deg)
+    idx = np.searchsorted(ran, np.arange(len(meas.frame_times)), side="right") - 1
+    return pos[np.clip(idx, 0, len(ran) - 1)]
+
+
+# ---------------------------------------------------------------------------- evaluation
+@dataclass(frozen=True)
+class SegmentErrors:
+    """Errors of one track over one time span: against GPS (as the paper) and the truth."""
+
+    vs_gps: TrackErrors
+    vs_truth: TrackErrors
+
+
+def evaluate(flight: Flight, track_xy: np.ndarray, *, t0: float | None = None, t1: float | None = None,
+             reanchor: bool = False) -> SegmentErrors:
+    """Compare ``track_xy`` (F, 2) (at the frame times) with GPS and truth at the GPS fix
+    times in [t0, t1]. Lengths are those of the positions at the fix times (5 Hz) for all.
+    ``reanchor`` shifts the track so that it starts at the true position at t0 (a circuit
+    assessed on its own)."""
+    ft = flight.frame_times
+    t0 = float(ft[0]) if t0 is None else float(t0)
+    t1 = float(ft[-1]) if t1 is None else float(t1)
+    sel = (flight.gps_times >= t0) & (flight.gps_times <= t1)
+    if sel.sum() < 3:
+        raise InputError(f"fewer than 3 GPS fixes between {t0:.1f} and {t1:.1f} s")
+    tg = flight.gps_times[sel]
+    est = np.stack([np.interp(tg, ft, track_xy[:, i]) for i in range(2)], axis=1)
+    truth = np.stack([np.interp(tg, flight.times, flight.positions_xyz[:, i]) for i in range(2)], axis=1)
+    if reanchor:
+        est0 = np.array([np.interp(t0, ft, track_xy[:, i]) for i in range(2)])
+        true0 = np.array([np.interp(t0, flight.times, flight.positions_xyz[:, i]) for i in range(2)])
+        est = est - est0 + true0
+    gps = flight.gps_xyz[sel, :2]
+    return SegmentErrors(vs_gps=track_errors(gps, est), vs_truth=track_errors(truth, est))
+
+
+def circuit_spans(flight: Flight, corners_per_circuit: int = 4) -> list[tuple[float, float]]:
+    """(t0, t1) of each circuit of a mission whose waypoints start with the start corner
+    (:func:`~focalnav.world.vehicles.rectangle_waypoints`): from reaching corner ``4 k`` to
+    reaching corner ``4 k + 4``."""
+    wt = flight.waypoint_times
+    return [(float(wt[i]), float(wt[i + corners_per_circuit]))
+            for i in range(0, len(wt) - corners_per_circuit, corners_per_circuit)]
+
+
+__all__ = ["Measurements", "OdometryConfig", "SegmentErrors", "circuit_spans", "evaluate", "flow_track",
+           "frame_inputs", "measure", "opencv_track", "start_xy", "target_resets", "vo_track"]

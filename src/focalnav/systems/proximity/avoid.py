@@ -1,0 +1,248 @@
+"""Proximity system, part 3: closed-loop obstacle avoidance (paper IV-B, Fig. 9).
+
+A vehicle starts at ``proximity-test-room-v1``'s start (-2.5, 0) facing +x, with a seeded
+jitter of its lateral position and heading, and drives towards the IR-dark container at the
+origin. At each 50 Hz step:
+
+- ``"networks"`` mode: the ``ppa`` camera is rendered, :class:`ProximityFeatures` computes the
+  40 features, and the three proximity networks (left, centre, right; their own feature
+  masks) are stepped once each; their outputs (m) are the readings;
+- ``"oracle"`` mode: the true IR sensors' readings (m) are used instead (they cannot see the
+  IR-dark container, only the walls);
+- ``"optic-flow"`` mode (a conventional baseline): dense optic flow between consecutive
+  camera frames, de-rotated by the gyro, gives translational nearness left, ahead and right
+  (:mod:`focalnav.systems.proximity.flow`) and the optic-flow balance controller
+  (:func:`focalnav.control.reactive.flow_car_steer` / ``flow_rover_twist``) steers from it;
+
+and the state-less reactive controller (:mod:`focalnav.control.reactive`) turns them into a
+command: steering for the RC car (throttle from the manual speed profile), (v, omega) for the
+differential rover. The run stops at the first collision.
+
+:func:`run_avoidance_trial` also drives other scenarios from a given start (the free-roaming
+run of the paper's IV-C uses ``proximity-free-roam-v1``); :func:`object_kind` names what a
+collision hit there (wall, box, chair leg, low step, container).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from focalnav.control.reactive import (
+    DEFAULT,
+    FLOW_DEFAULT,
+    FlowBalanceConfig,
+    ReactiveConfig,
+    car_speed_profile,
+    car_steer,
+    flow_car_steer,
+    flow_rover_twist,
+    rover_twist,
+)
+from focalnav.core.errors import InputError
+from focalnav.systems.proximity.data import Dataset
+from focalnav.systems.proximity.features import ProximityFeatures, mask_features
+from focalnav.systems.proximity.train import TrainedProximityNet, train_proximity_nets
+from focalnav.systems.proximity.trial import IR_NAMES
+from focalnav.world.scenarios import get_scenario
+from focalnav.world.sensors import make_sensor
+from focalnav.world.sim import simulate
+from focalnav.world.vehicles import CarCommand, TwistCommand, VehicleState, make_vehicle
+
+SCENARIO = "proximity-test-room-v1"
+VEHICLES = {"car": "ackermann-car", "rover": "diff-rover"}
+#: The measured zone of the paper's Fig. 9 (x, m).
+ZONE_X = (-1.0, 1.0)
+MODES = ("networks", "oracle", "optic-flow")
+#: Object-id ranges of the scenarios (world.scenarios): what a collision hit.
+_OBJECT_KINDS = ((10, 20, "wall"), (20, 40, "box"), (40, 50, "container"), (50, 60, "chair leg"),
+                 (60, 70, "low step"))
+
+
+def object_kind(object_id: int) -> str:
+    """What the scene object ``object_id`` is ("wall", "box", "container", "chair leg",
+    "low step"; "none" for 0, "other" otherwise)."""
+    if object_id == 0:
+        return "none"
+    for lo, hi, kind in _OBJECT_KINDS:
+        if lo <= object_id < hi:
+            return kind
+    return "other"
+
+
+@dataclass(frozen=True, eq=False)
+class AvoidanceTrial:
+    """One avoidance run.
+
+    Attributes
+    ----------
+    vehicle : "car" or "rover"; mode : "networks", "oracle" or "optic-flow"; seed : int
+    collided : bool, the run ended in a collision; collision_object : int (0 if none)
+    min_speed, max_speed, mean_speed : float, m/s, over the steps with x in ZONE_X (NaN if none)
+    passed : bool, the vehicle reached x >= ZONE_X[1]
+    trajectory : ndarray (T, 3) float64, (x m, y m, yaw rad), world frame
+    timestamps : ndarray (T,) float64, s
+    readings : ndarray (T, 3) float64, what the controller saw (left, centre, right): distances
+        (m) in the networks and oracle modes, flow nearness (1/s) in the optic-flow mode
+    start : (x, y, yaw) of the start
+    scenario : str, the scenario driven
+    distance : float, m, path length driven
+    """
+
+    vehicle: str
+    mode: str
+    seed: int
+    collided: bool
+    collision_object: int
+    min_speed: float
+    max_speed: float
+    mean_speed: float
+    passed: bool
+    trajectory: np.ndarray
+    timestamps: np.ndarray
+    readings: np.ndarray
+    start: tuple[float, float, float]
+    scenario: str = SCENARIO
+    distance: float = float("nan")
+
+
+def train_avoidance_nets(dataset: Dataset, *, mask: str = "1111", n_hidden: int = 12, sample: int = 0,
+                         epochs: int = 1000, trainer: str = "trainbr") -> tuple[TrainedProximityNet, ...]:
+    """The three networks (left, centre, right) for :func:`run_avoidance_trial`."""
+    return tuple(train_proximity_nets(dataset, mask=mask, n_hidden=n_hidden, sample=sample, side=side,
+                                      epochs=epochs, trainer=trainer) for side in ("left", "centre", "right"))
+
+
+def start_pose(seed: int, *, y_jitter_m: float = 0.3, yaw_jitter_rad: float = 0.15,
+               scenario: str = SCENARIO) -> tuple[float, float, float]:
+    """Seeded start (x, y, yaw): the scenario's start plus uniform y and heading jitter."""
+    sc = get_scenario(scenario)
+    rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(31,)))
+    dy, dyaw = rng.uniform(-1.0, 1.0, size=2)
+    return float(sc.start[0]), float(sc.start[1] + y_jitter_m * dy), float(sc.start[3] + yaw_jitter_rad * dyaw)
+
+
+def run_avoidance_trial(vehicle: str, models: Sequence[TrainedProximityNet] | str, *, seed: int,
+                        duration_s: float = 6.0, y_jitter_m: float = 0.3, yaw_jitter_rad: float = 0.15,
+                        config: ReactiveConfig = DEFAULT, flow_config: FlowBalanceConfig = FLOW_DEFAULT,
+                        rate_hz: float = 50.0, scenario: str = SCENARIO, scene_seed: int | None = None
+                        ) -> AvoidanceTrial:
+    """Run one avoidance trial (see the module docstring).
+
+    Parameters
+    ----------
+    vehicle : "car" (RC car) or "rover" (differential rover)
+    models : "oracle", "optic-flow", or three TrainedProximityNet in the order left, centre, right
+    seed : non-negative int, the start jitter, chip noise and sensor noise
+    duration_s : s, the run's length (it stops earlier at a collision)
+    scenario : a scenario with the car's ``ppa`` camera and three IR sensors
+    scene_seed : seed of the scene's layout (default: ``seed``), so that several trials can
+        drive one room
+    """
+    if vehicle not in VEHICLES:
+        raise InputError(f"vehicle must be one of {sorted(VEHICLES)}, got {vehicle!r}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InputError(f"seed must be a non-negative integer, got {seed!r}")
+    seed = int(seed)
+    if isinstance(models, str):
+        if models not in ("oracle", "optic-flow"):
+            raise InputError(f"models must be 'oracle', 'optic-flow' or three networks, got {models!r}")
+        mode, nets = models, ()
+    else:
+        nets = tuple(models)
+        if len(nets) != 3 or [m.side for m in nets] != ["left", "centre", "right"]:
+            raise InputError("models must be three networks with sides left, centre, right")
+        mode = "networks"
+    sc = get_scenario(scenario)
+    scene_seed = seed if scene_seed is None else int(scene_seed)
+    scene = sc.scene(scene_seed)
+    veh = make_vehicle(VEHICLES[vehicle])
+    x0, y0, yaw0 = start_pose(seed, y_jitter_m=y_jitter_m, yaw_jitter_rad=yaw_jitter_rad, scenario=scenario)
+    state = VehicleState(position=(x0, y0, 0.0), yaw=yaw0)
+    mounts = {m.name: m for m in sc.sensors}
+    sensors = {n: make_sensor("ir", sensor2body=mounts[n].sensor2body, rate_hz=mounts[n].rate_hz) for n in IR_NAMES}
+    seen: list[np.ndarray] = []
+    latest = {"r": np.full(3, config.react_m + 0.1)}
+    frame_fn = None
+    if mode == "networks":
+        from focalnav.world.preview import render_views
+
+        cam = next(m for m in sc.cameras if m.name == "ppa")
+        pipeline = ProximityFeatures()
+        pipeline.reset(seed=seed)
+        for m in nets:
+            m.net.reset()
+
+        def frame_fn(t: float, st: VehicleState) -> dict[str, np.ndarray]:
+            irradiance = render_views(sc, cam, st.body2world, t, seed=scene_seed)[cam.name].irradiance
+            v = np.asarray(pipeline.step(irradiance).vector, dtype=np.float64)
+            latest["r"] = np.array([float(np.ravel(m.net.step(mask_features(v[None], m.mask)[0]))[0])
+                                    for m in nets])
+            return {}
+
+    elif mode == "optic-flow":
+        from focalnav.systems.proximity.flow import flow_nearness
+        from focalnav.world.preview import render_views
+
+        cam = next(m for m in sc.cameras if m.name == "ppa")
+        previous: dict[str, object] = {}
+        latest["n"] = np.zeros(3)
+
+        def frame_fn(t: float, st: VehicleState) -> dict[str, np.ndarray]:
+            irradiance = render_views(sc, cam, st.body2world, t, seed=scene_seed)[cam.name].irradiance
+            if "image" in previous:
+                dt = t - float(previous["t"])
+                if dt > 0:
+                    latest["n"] = flow_nearness(previous["image"], irradiance, dt=dt, yaw_rate=st.yaw_rate,
+                                                fov_deg=cam.fov_deg).nearness
+            previous["image"], previous["t"] = irradiance, t
+            return {}
+
+    def controller(t: float, st: VehicleState, readings) -> CarCommand | TwistCommand:
+        if mode == "optic-flow":
+            n = latest["n"]
+            seen.append(n)
+            if vehicle == "car":
+                return CarCommand(steer=flow_car_steer(n, flow_config, max_steer=config.max_steer),
+                                  speed=car_speed_profile(t, config))
+            v, w = flow_rover_twist(n, flow_config, reactive=config)
+            return TwistCommand(v=v, omega=w)
+        if mode == "oracle":
+            r = np.array([readings[n].distance_m for n in IR_NAMES], dtype=np.float64)
+        else:
+            r = np.nan_to_num(latest["r"], nan=config.react_m + 0.1)
+        seen.append(r)
+        if vehicle == "car":
+            return CarCommand(steer=car_steer(r, config), speed=car_speed_profile(t, config))
+        v, w = rover_twist(r, config)
+        return TwistCommand(v=v, omega=w)
+
+    ep = simulate(scene, veh, state, controller, rate_hz=rate_hz, duration_s=duration_s, sensors=sensors,
+                  seed=seed, frame_fn=frame_fn, stop_on_collision=True, metadata={"scenario": sc.id})
+    xy = np.asarray(ep.positions_xyz)[:, :2]
+    traj = np.column_stack([xy, np.asarray(ep.truth["rpy"])[:, 2]]).astype(np.float64)
+    speed = np.abs(np.asarray(ep.truth["speed"], dtype=np.float64))
+    hits = np.asarray(ep.truth["collision.collided"], dtype=bool)
+    objs = np.asarray(ep.truth["collision.object_id"])
+    in_zone = (traj[:, 0] > ZONE_X[0]) & (traj[:, 0] < ZONE_X[1])
+    zs = speed[in_zone]
+    rd = np.zeros((len(traj), 3))
+    n = min(len(seen), len(traj))
+    rd[:n] = np.asarray(seen[:n]).reshape(n, 3)
+    if n < len(traj):
+        rd[n:] = rd[n - 1] if n else np.nan
+    return AvoidanceTrial(
+        vehicle=vehicle, mode=mode, seed=seed, collided=bool(hits.any()),
+        collision_object=int(objs[hits][0]) if hits.any() else 0,
+        min_speed=float(zs.min()) if zs.size else float("nan"),
+        max_speed=float(zs.max()) if zs.size else float("nan"),
+        mean_speed=float(zs.mean()) if zs.size else float("nan"),
+        passed=bool(traj[:, 0].max() >= ZONE_X[1]), trajectory=traj,
+        timestamps=np.asarray(ep.timestamps, dtype=np.float64), readings=rd, start=(x0, y0, yaw0),
+        scenario=sc.id, distance=float(np.sum(np.hypot(*np.diff(xy, axis=0).T))) if len(xy) > 1 else 0.0)
+
+
+__all__ = ["MODES", "SCENARIO", "VEHICLES", "ZONE_X", "AvoidanceTrial", "object_kind", "run_avoidance_trial",
+           "start_pose", "train_avoidance_nets"]

@@ -1,0 +1,53 @@
+"""Features of a user's own image files (``focalnav proximity features``): the on-sensor
+pipeline (:mod:`focalnav.systems.proximity.features`) or its conventional version
+(:mod:`focalnav.systems.proximity.baseline`) over an ordered image sequence, saved as NPY.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from focalnav.core.errors import InputError
+from focalnav.systems.proximity.baseline import baseline_features
+from focalnav.systems.proximity.features import ProximityFeatureConfig, extract_features
+
+
+def features_from_files(paths: Sequence[str | Path], out: str | Path, *, error: int = 0,
+                        seed: int = 0, baseline: bool = False,
+                        config: ProximityFeatureConfig | None = None) -> Path:
+    """Features of an ordered image sequence (files, or one folder of PNG/JPEG/NPY files in
+    name order) into ``out`` (.npy, (T, 40) float32) and ``<out stem>.egomotion.npy`` (T, 2).
+    Grey values 0..255 are taken as irradiance / 255."""
+    from focalnav.core.imageio import load_image
+
+    files: list[Path] = []
+    for p in map(Path, paths):
+        if p.is_dir():
+            files += sorted(q for q in p.iterdir() if q.suffix.lower() in (".png", ".jpg", ".jpeg", ".npy"))
+        else:
+            files.append(p)
+    if len(files) < 2:
+        raise InputError(f"need at least 2 frames, got {len(files)}")
+    frames = [load_image(f) / np.float32(255.0) for f in files]
+    shapes = {f.shape for f in frames}
+    if len(shapes) != 1:
+        raise InputError(f"frames differ in size: {sorted(shapes)}")
+    if baseline:
+        vectors, ego = baseline_features(frames, config=config)
+    else:
+        seq = extract_features(frames, config=config, error=error, seed=seed)
+        vectors, ego = seq.vectors, seq.egomotion
+    out = Path(out)
+    if out.suffix != ".npy":
+        raise InputError(f"--out must end in .npy, got {out}")
+    if out.exists():
+        raise InputError(f"{out} exists; not overwriting")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    np.save(out, vectors.astype(np.float32), allow_pickle=False)
+    np.save(out.with_name(out.stem + ".egomotion.npy"), np.asarray(ego, np.int64), allow_pickle=False)
+    return out
+
+__all__ = ["features_from_files"]

@@ -1,0 +1,179 @@
+"""Detection and decisions: scores per sub-region -> obstacles -> turn or stop.
+
+:func:`detect` scores each sub-region (left-front, front, right-front: the ROI's column thirds)
+of one pair (:mod:`~focalnav.systems.stereo.scores`: NProd, the match score or the disparity
+check); ``R < T`` (T = 0.95, or a T per sub-region set on obstacle-free frames with
+:func:`calibrate_region_thresholds`) means an obstacle. Decisions (:func:`decide`): left-front
+-> turn right, right-front -> turn left, front -> stop (or turn to the clearer side).
+
+:class:`StereoDetector` is the stateful ``reset``/``step`` form; with ``keep_learning`` it adds
+the matches of frames it judged obstacle-free to its training set and refines the network
+(the paper's "keep learning the appearance of the ground during operation").
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from focalnav.core.errors import InputError
+from focalnav.learn.mlp import MLP, train_mlp
+from focalnav.systems.stereo.config import Roi, StereoConfig, check_pair, check_roi, subregions
+from focalnav.systems.stereo.mapping import StereoMapping
+from focalnav.systems.stereo.matching import match_corners
+from focalnav.systems.stereo.remap_table import RemapTable, build_remap_table, remap
+from focalnav.systems.stereo.scores import DisparityCheck, disparity_check, match_scores, nprod
+
+
+def decide(obstacles: Sequence[bool], r: Sequence[float] | None = None, front_action: str = "stop") -> str:
+    """The paper's avoidance rule for obstacles in (left-front, front, right-front).
+
+    Left-front only -> ``turn-right``; right-front only -> ``turn-left``; none, or both sides
+    with the front clear -> ``go``; front -> ``stop`` (``front_action="turn"``: turn to the
+    side whose sub-region is clear, the higher ``r`` if both are; ``stop`` if neither is)."""
+    left, front, right = (bool(o) for o in obstacles)
+    if not front:
+        if left and not right:
+            return "turn-right"
+        if right and not left:
+            return "turn-left"
+        return "go"
+    if front_action == "turn" and not (left and right):
+        if left:
+            return "turn-left"
+        if right:
+            return "turn-right"
+        if r is not None and r[0] > r[2]:
+            return "turn-left"
+        return "turn-right"
+    return "stop"
+
+
+@dataclass(frozen=True, eq=False)
+class StereoDetection:
+    """One frame's result.
+
+    Attributes
+    ----------
+    r : ndarray (3,), float64, score per sub-region (left-front, front, right-front): NProd, or the match score
+    obstacle : ndarray (3,), bool, r < T (the sub-region's T)
+    decision : one of :data:`DECISIONS`
+    time_s : float, wall time of remap + NProd + decision (s)
+    remapped : ndarray (h, w) float32 over the ROI, or None
+    difference : ndarray (h, w) float32, |remapped - right| over the ROI (0 where not valid), or None
+    check : DisparityCheck or None, the per-pixel disparity check (``score="match-lr"`` with images)
+    """
+
+    r: np.ndarray
+    obstacle: np.ndarray
+    decision: str
+    time_s: float
+    remapped: np.ndarray | None = None
+    difference: np.ndarray | None = None
+    check: DisparityCheck | None = None
+
+
+def _region_scores(x: np.ndarray, y: np.ndarray, valid: np.ndarray, roi: Roi) -> np.ndarray:
+    x0 = roi[0]
+    return np.array([nprod(x[:, a - x0:b - x0], y[:, a - x0:b - x0], valid[:, a - x0:b - x0])
+                     for a, _, b, _ in subregions(roi)])
+
+
+def detect(left: Any, right: Any, table: RemapTable, config: StereoConfig = StereoConfig(), *,  # noqa: B008
+           images: bool = False) -> StereoDetection:
+    """R per sub-region, obstacles (R < T) and the decision for one pair (module docstring)."""
+    left, right = check_pair(left, right)
+    start = time.perf_counter()
+    x = remap(left, table, backend=config.remap_backend)
+    x0, y0, x1, y1 = table.roi
+    y = right[y0:y1, x0:x1]
+    check = None
+    if config.score == "match":
+        r = match_scores(x, y, table.valid, table.roi, sigma=config.match_sigma, grey=config.match_grey)
+    elif config.score == "match-lr":
+        check, r = disparity_check(left, right, table, sigma=config.match_sigma, grey=config.match_grey,
+                                   window=config.lr_window, min_disparity=config.lr_min_disparity,
+                                   tolerance=config.lr_tolerance, max_disparity=config.lr_range, remapped=x)
+    else:
+        r = _region_scores(x, y, table.valid, table.roi)
+    obstacle = ~(r >= config.thresholds)  # NaN (no valid pixel) counts as an obstacle
+    decision = decide(obstacle, r, config.front_action)
+    elapsed = time.perf_counter() - start
+    diff = np.where(table.valid, np.abs(x - y), 0.0).astype(np.float32) if images else None
+    return StereoDetection(r, obstacle, decision, elapsed, x if images else None, diff,
+                           check if images else None)
+
+
+@dataclass
+class StereoDetector:
+    """Stateful detector: ``reset(seed=...)`` then ``step(left, right) -> StereoDetection``.
+
+    With ``config.keep_learning`` the matches of every frame judged obstacle-free that lie
+    within ``learn_tol_px`` of the current mapping are pooled (at most ``learn_pool``, oldest
+    dropped) and every ``learn_every`` such frames the network
+    is refined for ``learn_epochs`` from its current weights and the table rebuilt."""
+
+    mapping: StereoMapping
+    roi: Roi
+    image_shape: tuple[int, int]
+    config: StereoConfig = field(default_factory=StereoConfig)
+
+    def __post_init__(self) -> None:
+        self.roi = check_roi(self.roi, self.image_shape)
+        self.reset()
+
+    def reset(self, *, seed: int = 0) -> None:
+        self._net = self.mapping.net
+        self.table = build_remap_table(self._net, self.roi, self.image_shape)
+        self._pool_l = np.zeros((0, 2))
+        self._pool_r = np.zeros((0, 2))
+        self._clear = 0
+        self.updates = 0
+        self._seed = seed
+
+    @property
+    def net(self) -> MLP:
+        return self._net
+
+    def step(self, left: Any, right: Any, *, images: bool = False) -> StereoDetection:
+        det = detect(left, right, self.table, self.config, images=images)
+        if self.config.keep_learning and not det.obstacle.any():
+            m = match_corners(left, right, self.roi, self.config)
+            # only matches that follow the current mapping: an obstacle the frame missed must
+            # not teach the network to map it as road
+            ok = np.linalg.norm(self._net(m.left) - m.right, axis=1) <= self.config.learn_tol_px \
+                if len(m) else np.zeros(0, bool)
+            cap = self.config.learn_pool
+            self._pool_l = np.concatenate([self._pool_l, m.left[ok]])[-cap:]
+            self._pool_r = np.concatenate([self._pool_r, m.right[ok]])[-cap:]
+            self._clear += 1
+            if self._clear % self.config.learn_every == 0 and len(self._pool_l) >= self.config.min_matches:
+                res = train_mlp(self._net, self._pool_l, self._pool_r, method=self.config.method,
+                                epochs=self.config.learn_epochs, configure=False)
+                self._net = res.net
+                self.table = build_remap_table(self._net, self.roi, self.image_shape)
+                self.updates += 1
+        return det
+
+
+def calibrate_threshold(scores: Any, *, margin: float = 0.005) -> float:
+    """A threshold T from the scores (any shape) of obstacle-free frames: their minimum less
+    ``margin`` (so every obstacle-free frame it was set on passes), clipped to (0, 1]."""
+    s = np.asarray(scores, dtype=np.float64).ravel()
+    s = s[np.isfinite(s)]
+    if s.size == 0:
+        raise InputError("need the scores of at least one obstacle-free frame to set the threshold")
+    return float(np.clip(s.min() - margin, 1e-6, 1.0))
+
+
+def calibrate_region_thresholds(scores: Any, *, margin: float = 0.02) -> tuple[float, float, float]:
+    """T per sub-region from the scores (F, 3) of obstacle-free frames: each column's minimum
+    less ``margin`` (:func:`calibrate_threshold` per sub-region)."""
+    s = np.asarray(scores, dtype=np.float64)
+    if s.ndim != 2 or s.shape[1] != 3:
+        raise InputError(f"need scores of shape (frames, 3), got {s.shape}")
+    return tuple(calibrate_threshold(s[:, k], margin=margin) for k in range(3))  # type: ignore[return-value]

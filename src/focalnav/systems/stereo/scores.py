@@ -1,0 +1,304 @@
+"""Scores per sub-region of the remapped left image ``X`` against the right image ``Y``.
+
+- :func:`nprod` (``score="nprod"``, the paper's): the normalised product correlation
+  ``R = sum(X Y) / sqrt(sum(X^2) sum(Y^2))`` of raw grey levels.
+- :func:`match_scores` (``score="match"``, focalnav's variant): the fraction of pixels the two
+  views agree on up to a 1 px misplacement.
+- :func:`disparity_check` (``score="match-lr"``, also ours): counts only the flagged pixels that
+  a disparity search confirms as lying above the road; it drops "ghosts", road the left camera
+  cannot see behind an obstacle, which the remap paints with the obstacle.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+from weakref import WeakKeyDictionary
+
+import numpy as np
+
+from focalnav.core.arrays import check_real_array
+from focalnav.core.errors import InputError
+from focalnav.systems.stereo.config import Roi, check_pair, subregions
+from focalnav.systems.stereo.remap_table import RemapTable, remap
+
+
+def nprod(x: Any, y: Any, mask: np.ndarray | None = None) -> float:
+    """Normalised product correlation ``sum(X Y) / sqrt(sum(X^2) sum(Y^2))`` over ``mask``.
+
+    Two all-zero regions give 1.0 (identical); one all-zero region gives 0.0; an empty mask NaN."""
+    x = check_real_array(x, "X").astype(np.float64)
+    y = check_real_array(y, "Y").astype(np.float64)
+    if x.shape != y.shape:
+        raise InputError(f"NProd needs images of one shape, got {x.shape} and {y.shape}")
+    if mask is not None:
+        if np.shape(mask) != x.shape:
+            raise InputError(f"NProd mask shape {np.shape(mask)} differs from image shape {x.shape}")
+        x, y = x[mask], y[mask]
+    if x.size == 0:
+        return float("nan")
+    sxx, syy = float((x * x).sum()), float((y * y).sum())
+    if sxx == 0 and syy == 0:
+        return 1.0
+    if sxx == 0 or syy == 0:
+        return 0.0
+    return float((x * y).sum() / np.sqrt(sxx * syy))
+
+
+def _disagreement(x: Any, y: Any, valid: np.ndarray, *, sigma: float, grey: float) -> tuple[np.ndarray, np.ndarray]:
+    """(disagreeing (h, w) bool, counted (h, w) bool) of the match score (:func:`match_scores`)."""
+    import cv2
+
+    xf = np.ascontiguousarray(check_real_array(x, "X"), np.float32)
+    yf = np.ascontiguousarray(check_real_array(y, "Y"), np.float32)
+    valid = np.asarray(valid, bool)
+    if xf.shape != yf.shape or valid.shape != xf.shape:
+        raise InputError(f"match score needs X, Y and the mask of one shape, got {xf.shape}, {yf.shape},"
+                         f" {valid.shape}")
+    if sigma > 0:
+        xf = cv2.GaussianBlur(xf, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
+        yf = cv2.GaussianBlur(yf, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
+    k3 = np.ones((3, 3), np.uint8)
+    d_xy = np.maximum(xf - cv2.dilate(yf, k3), cv2.erode(yf, k3) - xf)
+    d_yx = np.maximum(yf - cv2.dilate(xf, k3), cv2.erode(xf, k3) - yf)
+    rad = 1 + (int(np.ceil(3 * sigma)) if sigma > 0 else 0)
+    ok = cv2.erode(valid.astype(np.uint8), np.ones((2 * rad + 1, 2 * rad + 1), np.uint8),
+                   borderType=cv2.BORDER_CONSTANT, borderValue=1).astype(bool)
+    return (np.minimum(d_xy, d_yx) > grey) & ok, ok
+
+
+def _fractions(mask: np.ndarray, ok: np.ndarray, roi: Roi) -> np.ndarray:
+    """1 - the fraction of ``ok`` pixels set in ``mask`` per sub-region (NaN without ok pixels)."""
+    x0 = roi[0]
+    out = []
+    for a, _, b, _ in subregions(roi):
+        m = ok[:, a - x0:b - x0]
+        n = int(m.sum())
+        out.append(float("nan") if n == 0 else 1.0 - float(mask[:, a - x0:b - x0][m].sum()) / n)
+    return np.array(out)
+
+
+def match_scores(x: Any, y: Any, valid: np.ndarray, roi: Roi, *, sigma: float = 1.0,
+                 grey: float = 4.0) -> np.ndarray:
+    """focalnav's robust score per sub-region (``score="match"``): 1 - the fraction of pixels
+    where the remapped left ``x`` and the right ``y`` (both (h, w) over ``roi``) disagree.
+
+    Both views are smoothed (Gaussian, ``sigma`` px; OpenCV), then a pixel disagrees when
+    ``min(d(x, y), d(y, x)) > grey``, with ``d(a, b)(p)`` the distance of ``a(p)`` to the range
+    ``[min, max]`` of ``b`` over the 3 x 3 neighbourhood of ``p`` (Birchfield-Tomasi's
+    sampling-insensitive dissimilarity, in 2-D): road texture and shadow edges that the learned
+    mapping misplaces by up to a pixel still agree, while an obstacle (which does not follow
+    the road mapping) disagrees over its area. Pixels count where the table is valid on the
+    whole smoothing + 3 x 3 support. A sub-region without such pixels scores NaN."""
+    bad, ok = _disagreement(x, y, valid, sigma=sigma, grey=grey)
+    return _fractions(bad, ok, roi)
+
+
+# ----------------------------------------------------------------------------- disparity check
+@dataclass(frozen=True, eq=False)
+class _SearchBand:
+    """What :func:`disparity_check` precomputes once per table and search range: the road
+    mapping over a band of right-image rows of the ROI and columns ``bx0:bx1`` (the ROI
+    widened by the range on both sides), stored *mirrored* when the road's disparity is
+    negative so that the search always runs towards larger columns."""
+
+    sign: float                 # +1: the left view sees the road to the right (u_left > u_right)
+    max_disparity: int          # D, disparities searched beyond the road's: 0..D
+    bx0: int
+    bx1: int
+    su: np.ndarray              # (h, bw) float32, left u of the road at each band pixel (far outside: invalid)
+    sv: np.ndarray              # (h, bw) float32, left v
+    invalid: np.ndarray         # (h, bw) bool, a SAD window centred here leaves the valid remap
+    trunc_right: np.ndarray     # (h, w) bool, ROI (unmirrored): the right pixel's search leaves the left image
+    trunc_left: np.ndarray      # (h, w) bool, ROI (unmirrored): the left pixel's search leaves the right image
+
+
+def _search_band(table: RemapTable, max_disparity: int, window: int) -> _SearchBand:
+    import cv2
+
+    H, W = table.image_shape
+    x0, y0, x1, y1 = table.roi
+    u = np.arange(x0, x1, dtype=np.float64)[None, :]
+    disp = table.source[..., 0].astype(np.float64) - u
+    if not table.valid.any():
+        raise InputError("the remap table has no valid pixel: the mapping sends the ROI outside the left image")
+    sign = 1.0 if np.median(disp[table.valid]) >= 0 else -1.0
+    D = int(max_disparity) if max_disparity > 0 else \
+        int(np.ceil(2.0 * np.percentile(np.abs(disp[table.valid]), 99)))
+    D = max(D, 1)
+    bx0, bx1 = max(0, x0 - D), min(W, x1 + D)
+    cols = np.arange(bx0, bx1)
+    ci = np.clip(cols - x0, 0, x1 - x0 - 1)
+    # outside the ROI's columns the road's disparity is carried along the row (row-constant)
+    su = table.source[:, ci, 0].astype(np.float64) + (cols - (ci + x0))[None, :]
+    sv = table.source[:, ci, 1].astype(np.float64)
+    ok = table.valid[:, ci] & (su >= 0) & (su <= W - 1) & (sv >= 0) & (sv <= H - 1)
+    su = np.where(ok, su, -1e6)
+    sv = np.where(ok, sv, -1e6)
+    # a window is valid where every pixel of it is; above and below the band the SAD (like the
+    # match score) reflects the band's rows, beside it lies no valid remap
+    vert = cv2.erode(ok.astype(np.uint8), np.ones((window, 1), np.uint8), borderType=cv2.BORDER_REPLICATE)
+    invalid = cv2.erode(vert, np.ones((1, window), np.uint8), borderType=cv2.BORDER_CONSTANT, borderValue=0) == 0
+    if sign < 0:
+        su, sv, invalid = su[:, ::-1], sv[:, ::-1], invalid[:, ::-1]
+    # cut: some disparity 0..D of the search from a pixel lands where the remap is not valid
+    pad = np.concatenate([invalid, np.ones((invalid.shape[0], D + 1), bool)], axis=1)
+    cs = np.concatenate([np.zeros((invalid.shape[0], 1), np.int64), np.cumsum(pad, axis=1)], axis=1)
+    cut = (cs[:, D + 1:D + 1 + invalid.shape[1]] - cs[:, :invalid.shape[1]]) > 0
+    if sign < 0:
+        cut = cut[:, ::-1]
+    off, w, half = x0 - bx0, x1 - x0, window // 2
+    trunc_right = cut[:, off:off + w]
+    ur = np.arange(x0, x1) - sign * D
+    trunc_left = np.broadcast_to((ur - half < 0) | (ur + half > W - 1), (y1 - y0, w)).copy()
+    arrays = [np.ascontiguousarray(su, np.float32), np.ascontiguousarray(sv, np.float32),
+              np.ascontiguousarray(invalid), np.ascontiguousarray(trunc_right), trunc_left]
+    for a in arrays:
+        a.setflags(write=False)
+    return _SearchBand(sign, D, bx0, bx1, *arrays)
+
+
+_BANDS: WeakKeyDictionary = WeakKeyDictionary()
+
+
+def search_band(table: RemapTable, max_disparity: int = 0, window: int = 7) -> _SearchBand:
+    """The disparity search set-up of ``table`` for :func:`disparity_check` (cached per table,
+    range and window; ``.max_disparity`` is the range D it searches, ``max_disparity=0``:
+    automatic)."""
+    per_table = _BANDS.setdefault(table, {})
+    key = (int(max_disparity), int(window))
+    if key not in per_table:
+        per_table[key] = _search_band(table, *key)
+    return per_table[key]
+
+
+@dataclass(frozen=True, eq=False)
+class DisparityCheck:
+    """The disparity check of one pair (:func:`disparity_check`); masks are (h, w) bool over the ROI.
+
+    Attributes
+    ----------
+    disagree : pixels the match score flags (remapped left and right disagree under the road mapping)
+    obstacle : flagged pixels whose right-view content matches the left image at a disparity at
+        least ``min_disparity`` beyond the road's, left-right consistently: something above the road
+    occluded : flagged pixels explained as road hidden from the left camera: the left pixel the
+        road mapping points to matches (consistently) a right pixel at a larger disparity ("ghosts")
+    beyond : flagged pixels neither confirmed nor explained whose search ran out of the left image
+        (their match may lie beyond it) while the left pixel's did not run out of the right one
+    disparity : (h, w) int, best disparity beyond the road's of each flagged pixel (-1 elsewhere)
+    max_disparity : int, D: disparities 0..D beyond the road's were searched
+    """
+
+    disagree: np.ndarray
+    obstacle: np.ndarray
+    occluded: np.ndarray
+    beyond: np.ndarray
+    disparity: np.ndarray
+    max_disparity: int
+
+    @property
+    def counted(self) -> np.ndarray:
+        """Pixels counted as obstacle: ``obstacle | beyond``."""
+        return self.obstacle | self.beyond
+
+
+def disparity_check(left: Any, right: Any, table: RemapTable, *, sigma: float = 1.0, grey: float = 4.0,
+                    window: int = 7, min_disparity: int = 2, tolerance: int = 1,
+                    max_disparity: int = 0, max_cost: float | None = None,
+                    remapped: np.ndarray | None = None) -> tuple[DisparityCheck, np.ndarray]:
+    """focalnav's disparity check of the pixels the match score flags (``score="match-lr"``).
+
+    Calibration-free: it uses the images and the learned road mapping only, plus the
+    assumption the SSD matching already makes, that the rig is roughly rectified (a point above
+    the road shifts along the image row). For a right pixel ``p`` whose road point is
+    ``s(p)`` in the left image, the cost of disparity ``d`` beyond the road's is
+    ``C(p, d)`` = mean over a ``window`` x ``window`` square of ``|R(p') - X(p' + d e)|``,
+    with ``X(p) = L(s(p))`` the left image remapped along the road (road-rectified; beyond the
+    ROI's columns the road's disparity carried along the row), both images Gaussian-smoothed
+    by ``sigma``, ``e`` the row direction in which the road's disparity grows and ``d = 0..D``
+    (``max_disparity``; 0: twice the 99th percentile of the table's road disparity).
+    Winner-take-all gives ``dR(p)`` (the right pixel's match) and ``dL(q) = argmin_d C(q - d e,
+    d)`` (the match of the left pixel at ``s(q)``); a match needs
+    a cost of at most ``max_cost`` (default ``grey``: the windows differ by no more, on
+    average, than two pixels may under the match score). A flagged pixel
+
+    - is an **obstacle** when ``dR(p) >= min_disparity`` and ``|dL(p + dR(p) e) - dR(p)| <=
+      tolerance`` (left-right consistent);
+    - else is **occluded** (a ghost: road the left camera cannot see) when ``dL(p) >=
+      min_disparity`` and ``|dR(p - dL(p) e) - dL(p)| <= tolerance``;
+    - else counts as an obstacle (**beyond**) only when its own search was cut by the left
+      image's border and the left pixel's search was not cut by the right image's: near the
+      image edge the left camera sees least of what the right one sees.
+
+    Returns the check and the scores per sub-region: 1 - the fraction of counted pixels
+    (``obstacle | beyond``) among the pixels the match score counts."""
+    import cv2
+
+    left, right = check_pair(left, right)
+    if left.shape != table.image_shape:
+        raise InputError(f"images are {left.shape}, the remap table was built for {table.image_shape}")
+    if window < 1 or window % 2 == 0:
+        raise InputError(f"the disparity window must be an odd number of pixels, got {window}")
+    max_cost = grey if max_cost is None else float(max_cost)
+    x0, y0, x1, y1 = table.roi
+    h, w = y1 - y0, x1 - x0
+    x = remap(left, table, backend="opencv") if remapped is None else remapped
+    bad, ok = _disagreement(x, right[y0:y1, x0:x1], table.valid, sigma=sigma, grey=grey)
+    band = search_band(table, max_disparity, window)
+    D, sgn = band.max_disparity, int(band.sign)
+    none = np.zeros((h, w), bool)
+    disparity = np.full((h, w), -1, np.int64)
+    if not bad.any():
+        return DisparityCheck(bad, none, none, none, disparity, D), _fractions(none, ok, table.roi)
+    half = window // 2
+    bw = band.bx1 - band.bx0
+    rows, cols = np.nonzero(bad)
+    off = x0 - band.bx0
+    bcols = cols + off if sgn > 0 else bw - 1 - (cols + off)  # band columns, mirrored when sgn < 0
+    r0, r1 = max(0, rows.min() - half), min(h, rows.max() + half + 1)
+    c0 = max(0, bcols.min() - D - half)
+    c1 = min(bw, bcols.max() + D + half + 1)
+    ls = cv2.GaussianBlur(left, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE) if sigma > 0 else left
+    rs = cv2.GaussianBlur(right, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE) if sigma > 0 else right
+    yb = rs[y0 + r0:y0 + r1, band.bx0:band.bx1]
+    yc = np.ascontiguousarray((yb if sgn > 0 else yb[:, ::-1])[:, c0:c1])
+    # the left image remapped along the road (road-rectified): an obstacle d px beyond the road's
+    # disparity sits d columns further on
+    xc = cv2.remap(ls, np.ascontiguousarray(band.su[r0:r1, c0:c1]), np.ascontiguousarray(band.sv[r0:r1, c0:c1]),
+                   cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+    invalid = band.invalid[r0:r1, c0:c1]
+    shape = yc.shape
+    best_r = np.full(shape, np.inf, np.float32)
+    best_l = np.full(shape, np.inf, np.float32)
+    d_r = np.zeros(shape, np.int32)
+    d_l = np.zeros(shape, np.int32)
+    for d in range(min(D, shape[1] - 1) + 1):
+        n = shape[1] - d
+        # C(p, d) = SAD of the right window at p and the road-rectified left one at p + d
+        c = cv2.blur(cv2.absdiff(yc[:, :n], xc[:, d:]), (window, window), borderType=cv2.BORDER_REFLECT)
+        np.putmask(c, invalid[:, d:], np.inf)
+        better = c < best_r[:, :n]
+        np.minimum(best_r[:, :n], c, out=best_r[:, :n])
+        np.putmask(d_r[:, :n], better, d)
+        # the left pixel at column q = p + d meets the right pixel p
+        better = c < best_l[:, d:]
+        np.minimum(best_l[:, d:], c, out=best_l[:, d:])
+        np.putmask(d_l[:, d:], better, d)
+    ri, ci = rows - r0, bcols - c0
+    dr, dl = d_r[ri, ci].astype(np.int64), d_l[ri, ci].astype(np.int64)
+    q = ci + dr
+    inside = q < shape[1]
+    cons_r = inside & (np.abs(d_l[ri, np.minimum(q, shape[1] - 1)] - dr) <= tolerance)
+    is_obstacle = (best_r[ri, ci] <= max_cost) & (dr >= min_disparity) & cons_r
+    p = ci - dl
+    inside = p >= 0
+    cons_l = inside & (np.abs(d_r[ri, np.maximum(p, 0)] - dl) <= tolerance)
+    is_ghost = ~is_obstacle & (best_l[ri, ci] <= max_cost) & (dl >= min_disparity) & cons_l
+    is_beyond = ~is_obstacle & ~is_ghost & band.trunc_right[rows, cols] & ~band.trunc_left[rows, cols]
+    obstacle, occluded, beyond = none.copy(), none.copy(), none.copy()
+    obstacle[rows, cols] = is_obstacle
+    occluded[rows, cols] = is_ghost
+    beyond[rows, cols] = is_beyond
+    disparity[rows, cols] = np.where(np.isfinite(best_r[ri, ci]), dr, -1)
+    check = DisparityCheck(bad, obstacle, occluded, beyond, disparity, D)
+    return check, _fractions(check.counted, ok, table.roi)
