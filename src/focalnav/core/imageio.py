@@ -7,13 +7,13 @@ numpy/scipy core) is imported when a PNG or JPEG is actually read.
 from __future__ import annotations
 
 import os
-import secrets
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import BinaryIO
 
 import numpy as np
 
+from focalnav.core import output as _output
 from focalnav.core.errors import InputError
 
 #: File suffixes :func:`load_image` reads (lower case).
@@ -154,26 +154,14 @@ def save_npz(path: str | os.PathLike[str], /, **arrays: np.ndarray) -> Path:
 
 
 def write_atomic(path: str | os.PathLike[str], write: Callable[[BinaryIO], object]) -> Path:
-    """Write ``path`` atomically: ``write(fh)`` fills a uniquely named sibling opened
-    exclusively (it respects the umask, unlike mkstemp), then :func:`os.replace` puts it in
-    place, so a reader never sees a half-written file, an interrupted write leaves the old file
-    intact, and processes writing the same path at once do not collide."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
-    try:
-        with open(tmp, "xb") as fh:
-            write(fh)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return path
+    """Write ``path`` atomically (exclusive temporary sibling, fsync, rename; removed on any
+    failure). Kept here for existing callers; the policy lives in :mod:`focalnav.core.output`."""
+    return _output.write_atomic(path, write)
 
 
 def write_text_atomic(path: str | os.PathLike[str], text: str) -> Path:
-    """Write ``text`` (UTF-8) to ``path`` atomically (see :func:`write_atomic`)."""
-    data = text.encode("utf-8")
-    return write_atomic(path, lambda fh: fh.write(data))
+    """Write ``text`` (UTF-8) to ``path`` atomically (see :func:`focalnav.core.output.write_atomic`)."""
+    return _output.write_text_atomic(path, text)
 
 
 def write_npz(path: str | os.PathLike[str], arrays: Mapping[str, np.ndarray], *,
