@@ -40,7 +40,7 @@ def test_existing_file_refused_and_kept(tmp_path):
     target.write_text("user data")
     with pytest.raises(OutputExistsError, match=r"t\.tum: already exists.*--overwrite"):
         check_targets([target])
-    with pytest.raises(OutputExistsError, match="t.tum"), Outputs(files=[target]) as out:
+    with pytest.raises(OutputExistsError, match=r"t\.tum"), Outputs(files=[target]) as out:
         out.write_text(target, "new")
     assert target.read_text() == "user data"
 
