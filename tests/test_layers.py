@@ -11,10 +11,10 @@ import pytest
 SRC = Path(__file__).resolve().parents[1] / "src"
 
 #: Layer of each subpackage of focalnav (higher may import lower or equal, never higher).
-LAYERS = {"core": 0, "ppa": 1, "world": 1, "learn": 2, "control": 2, "systems": 3,
+LAYERS = {"core": 0, "io": 1, "ppa": 1, "world": 1, "learn": 2, "control": 2, "systems": 3,
           "experiments": 4, "envs": 4, "report": 5, "export": 5, "cli": 5}
 TOP = 6  # focalnav/__init__.py and focalnav/__main__.py may import anything (e.g. cli)
-FORBIDDEN = {("ppa", "world"), ("world", "ppa")}
+FORBIDDEN = {("ppa", "world"), ("world", "ppa"), ("io", "ppa"), ("io", "world")}  # io: core only
 ROOT_NAMES = {"__version__"}  # attributes of the top-level package any layer may import
 
 

@@ -16,7 +16,7 @@ __version__ = "0.1.0"
 
 #: The subpackages, in layer order (lowest first).
 SUBPACKAGES: tuple[str, ...] = (
-    "core", "ppa", "world", "learn", "control", "systems", "experiments", "envs", "report",
+    "core", "io", "ppa", "world", "learn", "control", "systems", "experiments", "envs", "report",
     "export", "cli",
 )
 
