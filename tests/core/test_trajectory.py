@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 from scipy.linalg import orthogonal_procrustes
@@ -13,6 +16,7 @@ from focalnav.core.trajectory import (
     align,
     associate,
     evaluate_files,
+    kitti_segment_errors,
     read_trajectory,
     segment_drift,
     track_errors,
@@ -200,3 +204,134 @@ def test_unit_quaternions_survive_a_file_bit_for_bit(tmp_path):
     # a quaternion that is not unit is still normalised
     t = Trajectory(np.arange(2.0), np.zeros((2, 3)), np.array([[2.0, 0, 0, 0], [0, 0, 0, 0.5]]))
     np.testing.assert_allclose(t.quat_wxyz, [[1, 0, 0, 0], [0, 0, 0, 1]])
+
+
+# ---------------------------------------------------------------------------- evo on real files
+REAL = Path(__file__).resolve().parents[3] / "shared" / "data" / "real" / "trajectories"
+needs_real = pytest.mark.skipif(not REAL.is_dir(), reason=f"real trajectories not found at {REAL}")
+
+
+def _with_duplicates(src: Path, dst: Path, *, unsorted: bool = False) -> Path:
+    """A copy of a TUM file with pose lines 100 and 500 written twice (and with ``unsorted`` two
+    neighbouring poses swapped), as the TUM benchmark's own files have."""
+    lines = src.read_text().splitlines()
+    body = [i for i, ln in enumerate(lines) if ln.strip() and not ln.startswith("#")]
+    out = list(lines)
+    for i in sorted((body[100], body[500]), reverse=True):
+        out.insert(i + 1, lines[i])
+    if unsorted:
+        a, b = body[300] + 1, body[301] + 1  # shifted by the first insertion
+        out[a], out[b] = out[b], out[a]
+    dst.write_text("\n".join(out) + "\n")
+    return dst
+
+
+def _euroc_from_tum(src: Path, dst: Path) -> Path:
+    """The TUM file as an EuRoC ground-truth CSV (ns stamps, q_w first, extra velocity columns)."""
+    rows = [ln.split() for ln in src.read_text().splitlines() if ln.strip() and not ln.startswith("#")]
+    text = ["#timestamp, p_RS_R_x [m], p_RS_R_y [m], p_RS_R_z [m], q_RS_w [], q_RS_x [], q_RS_y [], q_RS_z [], v_x"]
+    for r in rows:
+        text.append(",".join([str(round(float(r[0]) * 1e9)), r[1], r[2], r[3], r[7], r[4], r[5], r[6], "0.0"]))
+    dst.write_text("\n".join(text) + "\n")
+    return dst
+
+
+def _evo_ape_rmse(ref_path, est_path, ref_fmt, est_fmt, align_method, planar, max_dt):
+    evo_interface = pytest.importorskip("evo.tools.file_interface")
+    evo_sync = pytest.importorskip("evo.core.sync")
+    evo_metrics = pytest.importorskip("evo.core.metrics")
+    evo_ape = pytest.importorskip("evo.main_ape")
+    from evo.core.trajectory import Plane
+
+    read = {"tum": evo_interface.read_tum_trajectory_file, "euroc": evo_interface.read_euroc_csv_trajectory}
+    ref = read[ref_fmt](str(ref_path))
+    est = read[est_fmt](str(est_path))
+    ref, est = evo_sync.associate_trajectories(ref, est, max_diff=max_dt)
+    res = evo_ape.ape(ref, est, evo_metrics.PoseRelation.translation_part, align=align_method != "none",
+                      correct_scale=align_method == "sim3", project_to_plane=Plane.XY if planar else None)
+    return res.stats["rmse"], ref.num_poses
+
+
+@needs_real
+@pytest.mark.parametrize("case", ["tum", "duplicates", "unsorted", "euroc"])
+@pytest.mark.parametrize("align_method", ["none", "se3", "sim3"])
+@pytest.mark.parametrize("planar", [False, True])
+def test_ape_equals_evo_on_real_tum_and_euroc_files(tmp_path, case, align_method, planar):
+    """APE RMSE equal to evo_ape (rel 1e-6) on TUM fr1/xyz ground truth vs RGB-D SLAM, also with
+    duplicate and unsorted stamps (evo keeps them) and with the reference in EuRoC format."""
+    ref = REAL / "freiburg1_xyz-groundtruth.txt"
+    est = REAL / "freiburg1_xyz-rgbdslam.txt"
+    ref_fmt = "tum"
+    if case in ("duplicates", "unsorted"):
+        ref = _with_duplicates(ref, tmp_path / "gt.txt", unsorted=case == "unsorted")
+        est = _with_duplicates(est, tmp_path / "est.txt")
+    elif case == "euroc":
+        ref, ref_fmt = _euroc_from_tum(ref, tmp_path / "data.csv"), "euroc"
+    max_dt = 0.01
+    want, n_evo = _evo_ape_rmse(ref, est, ref_fmt, "tum", align_method, planar, max_dt)
+    got = evaluate_files(ref, est, ref_format=ref_fmt, est_format="tum", align_method=align_method,
+                         max_dt=max_dt, planar=planar)
+    assert got.n == n_evo
+    assert got.rmse_m == pytest.approx(want, rel=1e-6)
+    if case in ("duplicates", "unsorted"):
+        assert any("duplicate timestamps: line" in w for w in got.notes)
+    if case == "unsorted":
+        assert any("back in time" in w for w in got.notes)
+
+
+def test_associate_nearest_not_earliest():
+    """A reference denser than the estimate: each estimate pose gets the nearest reference pose,
+    not the first one inside the tolerance (the TUM pairs' 1.5-117 % error of the old rule)."""
+    ref = Trajectory(np.arange(0, 1.0, 0.01), np.zeros((100, 3)))
+    est = Trajectory(np.array([0.104, 0.5, 0.796]), np.zeros((3, 3)))
+    ri, ei = associate(ref, est, max_dt=0.05)
+    np.testing.assert_array_equal(ri, [10, 50, 80])
+    np.testing.assert_array_equal(ei, [0, 1, 2])
+
+
+def _devkit_segment_errors(gt, res):
+    """The KITTI odometry devkit's calcSequenceErrors, line for line (evaluate_odometry.cpp)."""
+    dist = [0.0]
+    for i in range(1, len(gt)):
+        dist.append(dist[-1] + float(np.linalg.norm(gt[i][:3, 3] - gt[i - 1][:3, 3])))
+    errs = []
+    for first in range(0, len(gt), 10):
+        for length in (100, 200, 300, 400, 500, 600, 700, 800):
+            last = -1
+            for i in range(first, len(dist)):
+                if dist[i] > dist[first] + length:
+                    last = i
+                    break
+            if last == -1:
+                continue
+            d_gt = np.linalg.inv(gt[first]) @ gt[last]
+            d_res = np.linalg.inv(res[first]) @ res[last]
+            e = np.linalg.inv(d_res) @ d_gt
+            d = 0.5 * (e[0, 0] + e[1, 1] + e[2, 2] - 1.0)
+            errs.append((np.arccos(max(min(d, 1.0), -1.0)) / length, np.linalg.norm(e[:3, 3]) / length))
+    r, t = np.mean(errs, axis=0)
+    return 100 * t, np.degrees(r), len(errs)
+
+
+@needs_real
+def test_kitti_segments_equal_the_devkit_on_kitti_00(capsys):
+    from focalnav.cli.main import main
+
+    def load(name):
+        m = np.loadtxt(REAL / name).reshape(-1, 3, 4)
+        return np.concatenate([m, np.tile([0.0, 0, 0, 1], (len(m), 1, 1))], axis=1)
+
+    gt, orb = load("KITTI_00_gt.txt"), load("KITTI_00_ORB.txt")
+    t_want, r_want, n_want = _devkit_segment_errors(gt, orb)
+    e = evaluate_files(REAL / "KITTI_00_gt.txt", REAL / "KITTI_00_ORB.txt", fmt="kitti", kitti_segments=True)
+    assert e.kitti_segments == n_want
+    assert e.kitti_t_err_pct == pytest.approx(t_want, rel=1e-3)
+    assert e.kitti_r_err_deg_per_m == pytest.approx(r_want, rel=1e-3)
+    assert 0.5 < e.kitti_t_err_pct < 1.0  # ORB-SLAM2 on 00: ~0.7 %
+    # a track that does nothing (held at the start) is far worse: the metric can tell
+    still = np.tile(gt[:1], (len(gt), 1, 1))
+    assert kitti_segment_errors(gt, still)[0] > 50
+    assert main(["eval", "traj", "--ref", str(REAL / "KITTI_00_gt.txt"), "--est", str(REAL / "KITTI_00_ORB.txt"),
+                 "--format", "kitti", "--kitti-segments", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["kitti_t_err_pct"] == pytest.approx(t_want, rel=1e-3)

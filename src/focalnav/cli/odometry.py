@@ -3,9 +3,11 @@
 - ``focalnav odometry run FRAMES... --out track.tum [--imu IMU.csv] (--height H.csv | --height-m H)
   [--fps 200] [--fov-deg 50] [--noise 0..3]``: the simulated on-sensor alignment VO on a downward
   image sequence, post-processed by the paper's equations (1)-(5), written as TUM.
-- ``focalnav eval traj --ref REF --est EST [--format tum|kitti|euroc] [--align none|se3|sim3]
-  [--planar] [--json]``: track length difference, mean/RMSE absolute error, end-point distance
-  (m and %) and KITTI-style segment drift.
+- ``focalnav eval traj --ref REF --est EST [--format | --ref-format | --est-format tum|kitti|euroc]
+  [--align none|se3|sim3] [--max-dt S] [--planar] [--kitti-segments] [--json]``: as evo_ape
+  (nearest-stamp association, 3-D alignment then projection for ``--planar``): track length
+  difference, mean/RMSE absolute error, end-point distance (m and %), position-only segment
+  drift, and with ``--kitti-segments`` the KITTI devkit's segment errors.
 
 Each command calls one library function and prints.
 """
@@ -40,25 +42,37 @@ def _clean(v):
 
 
 def _cmd_eval(args: argparse.Namespace) -> int:
+    import sys
+
     from focalnav.core.trajectory import evaluate_files
 
-    e = evaluate_files(args.ref, args.est, fmt=args.format, align_method=args.align, max_dt=args.max_dt,
-                       planar=args.planar)
+    e = evaluate_files(args.ref, args.est, ref_format=args.ref_format or args.format,
+                       est_format=args.est_format or args.format, align_method=args.align, max_dt=args.max_dt,
+                       planar=args.planar, kitti_segments=args.kitti_segments)
+    for note in e.notes:
+        print(f"focalnav: warning: {note}", file=sys.stderr)
     d = e.as_dict()
     if args.json:
         print(json.dumps({k: _clean(v) for k, v in d.items()}, sort_keys=True))
         return 0
     print(f"poses compared        {e.n}")
     print(f"alignment             {e.alignment.method}" + (f" ({e.alignment.note})" if e.alignment.note else "")
-          + (f", scale {e.alignment.scale:.4f}" if e.alignment.method == "sim3" else ""))
+          + (f", scale {e.alignment.scale:.4f}" if e.alignment.method == "sim3" else "")
+          + (" (3-D, then projected onto x-y)" if args.planar else ""))
     print(f"reference length      {e.ref_length_m:.3f} m")
     print(f"estimate length       {e.est_length_m:.3f} m ({e.length_diff_pct:+.2f} %)")
     print(f"mean abs error        {e.mean_abs_error_m:.3f} m")
-    print(f"RMSE (APE)            {e.rmse_m:.3f} m")
+    print(f"RMSE (APE)            {e.rmse_m:.6g} m")
     print(f"max error             {e.max_error_m:.3f} m")
     print(f"end-point distance    {e.end_point_m:.3f} m ({e.end_point_pct:.2f} % of the track)")
     drift = "n/a (track shorter than 100 m)" if math.isnan(e.segment_drift_pct) else f"{e.segment_drift_pct:.2f} %"
-    print(f"segment drift (KITTI) {drift}")
+    print(f"segment drift (pos.)  {drift}")
+    if args.kitti_segments:
+        if e.kitti_segments:
+            print(f"KITTI segments        {e.kitti_t_err_pct:.4f} % translation, {e.kitti_r_err_deg_per_m:.6f} deg/m "
+                  f"rotation ({e.kitti_segments} segments of 100-800 m)")
+        else:
+            print("KITTI segments        n/a (track shorter than 100 m)")
     return 0
 
 
@@ -81,10 +95,15 @@ def add_commands(sub) -> None:
     tr = ev_sub.add_parser("traj", help="compare an estimated trajectory with a reference")
     tr.add_argument("--ref", required=True, help="reference trajectory file")
     tr.add_argument("--est", required=True, help="estimated trajectory file")
-    tr.add_argument("--format", choices=("tum", "kitti", "euroc"), default="tum")
+    tr.add_argument("--format", choices=("tum", "kitti", "euroc"), default="tum", help="format of both files")
+    tr.add_argument("--ref-format", choices=("tum", "kitti", "euroc"), help="format of --ref (default --format)")
+    tr.add_argument("--est-format", choices=("tum", "kitti", "euroc"), help="format of --est (default --format)")
     tr.add_argument("--align", choices=("none", "se3", "sim3"), default="none",
                     help="Umeyama alignment (a straight-line track falls back to aligning the start)")
-    tr.add_argument("--max-dt", type=float, default=0.02, help="timestamp association tolerance (s)")
-    tr.add_argument("--planar", action="store_true", help="compare x, y only")
+    tr.add_argument("--max-dt", type=float, default=0.02,
+                    help="pair each pose of the shorter trajectory with the nearest-in-time one within this (s)")
+    tr.add_argument("--planar", action="store_true", help="align in 3-D, then compare x, y only (evo's --project_to_plane xy)")
+    tr.add_argument("--kitti-segments", action="store_true",
+                    help="the KITTI devkit's segment errors (100..800 m, every 10th pose)")
     tr.add_argument("--json", action="store_true", help="print one JSON object")
     tr.set_defaults(handler=_cmd_eval)

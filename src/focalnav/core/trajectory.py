@@ -92,12 +92,16 @@ def path_length(positions: np.ndarray) -> float:
 
 
 # ---------------------------------------------------------------------------- file I/O
-def _rows(path: Path, what: str, delimiter: str | None, skip_header: bool) -> np.ndarray:
+def _rows(path: Path, what: str, delimiter: str | None, skip_header: bool) -> tuple[list[list[float]], list[int]]:
+    """The numeric rows of a text file and their 1-based line numbers (comments, blank lines and
+    with ``skip_header`` a first non-numeric line skipped)."""
     try:
         text = path.read_text()
     except OSError as exc:
         raise InputError(f"cannot read {what} file {path}: {exc.strerror or exc}") from None
-    rows = []
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: not a text {what} file") from None
+    rows, lines = [], []
     first = True
     for lineno, line in enumerate(text.splitlines(), start=1):
         s = line.strip()
@@ -112,43 +116,111 @@ def _rows(path: Path, what: str, delimiter: str | None, skip_header: bool) -> np
             rows.append([float(x) for x in parts if x.strip() != ""])
         except ValueError:
             raise InputError(f"{path}:{lineno}: not a number in {what} line {s[:60]!r}") from None
+        lines.append(lineno)
     if not rows:
         raise InputError(f"{path}: no poses in the {what} file")
-    return rows
+    return rows, lines
 
 
-def read_trajectory(path: str | Path, fmt: str = "tum") -> Trajectory:
-    """Read a trajectory file in ``fmt`` (``tum``, ``kitti``, ``euroc``; see the module doc).
+@dataclass(frozen=True, eq=False)
+class PoseFile:
+    """The poses of a trajectory file as they stand, in file order (duplicate or unsorted
+    timestamps kept, as evo keeps them), with the line each came from.
 
-    KITTI files have no timestamps: pose k gets timestamp k (s).
+    Attributes
+    ----------
+    path : Path; fmt : str
+    timestamps : (N,) s; positions_xyz : (N, 3) m; quat_wxyz : (N, 4) unit (w, x, y, z)
+    lines : (N,) int, 1-based file line of each pose
+    warnings : tuple of str, duplicate / unsorted timestamps, naming file lines
     """
+
+    path: Path
+    fmt: str
+    timestamps: np.ndarray
+    positions_xyz: np.ndarray
+    quat_wxyz: np.ndarray
+    lines: np.ndarray
+    warnings: tuple[str, ...] = ()
+
+    def __len__(self) -> int:
+        return len(self.timestamps)
+
+
+def _order_warnings(path: Path, t: np.ndarray, lines: np.ndarray) -> tuple[str, ...]:
+    """Warnings naming the file lines of duplicate and of decreasing timestamps."""
+    if len(t) < 2:
+        return ()
+    d = np.diff(t)
+    out = []
+    for mask, what in ((d == 0, "duplicate timestamps"), (d < 0, "timestamps going back in time")):
+        k = np.flatnonzero(mask)
+        if len(k):
+            shown = ", ".join(f"{lines[i + 1]} (after line {lines[i]}, t = {t[i + 1]!r})" for i in k[:3])
+            more = f" and {len(k) - 3} more" if len(k) > 3 else ""
+            out.append(f"{path}: {len(k)} {what}: line {shown}{more}; kept in file order as evo does "
+                       f"(each matched to the nearest stamp)")
+    return tuple(out)
+
+
+def read_poses(path: str | Path, fmt: str = "tum") -> PoseFile:
+    """Read a trajectory file in ``fmt`` (``tum``, ``kitti``, ``euroc``; see the module doc)
+    without requiring increasing timestamps (see :class:`PoseFile`). KITTI poses get
+    timestamp k (s) for pose k."""
     path = Path(path)
     if fmt not in FORMATS:
         raise InputError(f"unknown trajectory format {fmt!r} (known: {', '.join(FORMATS)})")
     if fmt == "tum":
-        rows = _rows(path, "TUM", None, False)
+        rows, lines = _rows(path, "TUM", None, False)
         bad = [i for i, r in enumerate(rows) if len(r) != 8]
         if bad:
-            raise InputError(f"{path}: TUM lines need 8 numbers (t tx ty tz qx qy qz qw); "
-                             f"pose {bad[0] + 1} has {len(rows[bad[0]])}")
+            raise InputError(f"{path}:{lines[bad[0]]}: TUM lines need 8 numbers (t tx ty tz qx qy qz qw), "
+                             f"this one has {len(rows[bad[0]])}")
         a = np.array(rows)
-        return Trajectory(a[:, 0], a[:, 1:4], a[:, [7, 4, 5, 6]])
-    if fmt == "kitti":
-        rows = _rows(path, "KITTI", None, False)
+        t, p, q = a[:, 0], a[:, 1:4], a[:, [7, 4, 5, 6]]
+    elif fmt == "kitti":
+        rows, lines = _rows(path, "KITTI", None, False)
         bad = [i for i, r in enumerate(rows) if len(r) != 12]
         if bad:
-            raise InputError(f"{path}: KITTI lines need 12 numbers (3 x 4 pose); "
-                             f"pose {bad[0] + 1} has {len(rows[bad[0]])}")
+            raise InputError(f"{path}:{lines[bad[0]]}: KITTI lines need 12 numbers (3 x 4 pose), "
+                             f"this one has {len(rows[bad[0]])}")
         m = np.array(rows).reshape(-1, 3, 4)
-        quats = np.array([quat_wxyz_from_matrix(_orthonormal(r)) for r in m[:, :, :3]])
-        return Trajectory(np.arange(len(m), dtype=float), m[:, :, 3], quats)
-    rows = _rows(path, "EuRoC", ",", True)
-    bad = [i for i, r in enumerate(rows) if len(r) < 8]
-    if bad:
-        raise InputError(f"{path}: EuRoC lines need at least 8 numbers (t[ns] px py pz qw qx qy qz); "
-                         f"pose {bad[0] + 1} has {len(rows[bad[0]])}")
-    a = np.array([r[:8] for r in rows])
-    return Trajectory(a[:, 0] * 1e-9, a[:, 1:4], a[:, 4:8])
+        t = np.arange(len(m), dtype=float)
+        p = m[:, :, 3]
+        q = np.array([quat_wxyz_from_matrix(_orthonormal(r)) for r in m[:, :, :3]])
+    else:
+        rows, lines = _rows(path, "EuRoC", ",", True)
+        bad = [i for i, r in enumerate(rows) if len(r) < 8]
+        if bad:
+            raise InputError(f"{path}:{lines[bad[0]]}: EuRoC lines need at least 8 numbers "
+                             f"(t[ns] px py pz qw qx qy qz), this one has {len(rows[bad[0]])}")
+        a = np.array([r[:8] for r in rows])
+        t, p, q = a[:, 0] * 1e-9, a[:, 1:4], a[:, 4:8]
+    ln = np.asarray(lines, int)
+    bad_rows = ~(np.isfinite(t) & np.isfinite(p).all(axis=1) & np.isfinite(q).all(axis=1))
+    if bad_rows.any():
+        raise InputError(f"{path}:{ln[np.flatnonzero(bad_rows)[0]]}: NaN or infinite value in the pose")
+    norms = np.linalg.norm(q, axis=1)
+    if (norms < 1e-9).any():
+        raise InputError(f"{path}:{ln[np.flatnonzero(norms < 1e-9)[0]]}: zero-length quaternion")
+    off = np.abs(norms - 1.0) > 1e-12
+    q = q.copy()
+    q[off] = q[off] / norms[off, None]
+    return PoseFile(path, fmt, t, p, q, ln, _order_warnings(path, t, ln))
+
+
+def read_trajectory(path: str | Path, fmt: str = "tum") -> Trajectory:
+    """Read a trajectory file in ``fmt`` (``tum``, ``kitti``, ``euroc``; see the module doc)
+    as a :class:`Trajectory`: timestamps must be strictly increasing (the error names the file
+    line; :func:`read_poses` keeps duplicates as evo does). KITTI pose k gets timestamp k (s).
+    """
+    pf = read_poses(path, fmt)
+    t = pf.timestamps
+    if len(t) > 1 and not (np.diff(t) > 0).all():
+        k = int(np.flatnonzero(np.diff(t) <= 0)[0])
+        raise InputError(f"{pf.path}:{pf.lines[k + 1]}: timestamps must be strictly increasing "
+                         f"({t[k + 1]!r} after {t[k]!r} on line {pf.lines[k]})")
+    return Trajectory(t, pf.positions_xyz, pf.quat_wxyz)
 
 
 def _orthonormal(r: np.ndarray) -> np.ndarray:
@@ -178,37 +250,51 @@ def write_trajectory(path: str | Path, traj: Trajectory, fmt: str = "tum") -> Pa
         lines.append("#timestamp [ns],p_x [m],p_y [m],p_z [m],q_w [],q_x [],q_y [],q_z []")
         for t, p, q in zip(traj.timestamps, traj.positions_xyz, traj.quat_wxyz, strict=True):
             lines.append(",".join([str(round(float(t) * 1e9)), *(repr(float(v)) for v in (*p, *q))]))
+    from focalnav.core.output import write_text_atomic
+
     try:
-        path.write_text("\n".join(lines) + "\n")
+        write_text_atomic(path, "\n".join(lines) + "\n")
     except OSError as exc:
         raise InputError(f"cannot write {path}: {exc.strerror or exc}") from None
     return path
 
 
 # ---------------------------------------------------------------------------- association
-def associate(ref: Trajectory, est: Trajectory, *, max_dt: float = 0.02) -> tuple[np.ndarray, np.ndarray]:
-    """Pair poses by timestamp: for each ``est`` pose the nearest ``ref`` pose within ``max_dt``
-    seconds. Returns index arrays (ref_idx, est_idx) of equal length (each ref pose used once
-    at most, ordered by est time). Raises when nothing matches."""
-    if len(ref) == 0 or len(est) == 0:
+def associate(ref, est, *, max_dt: float = 0.02) -> tuple[np.ndarray, np.ndarray]:
+    """Pair poses by timestamp as evo's ``associate_trajectories`` (nearest time) does: each pose
+    of the trajectory with fewer poses (``est`` when equal) is paired with the nearest-in-time
+    pose of the other if within ``max_dt`` s (a pose of the longer one may serve several; ties go
+    to the earlier stamp; when the longer one's stamps are unsorted, the first nearest in file
+    order). ``ref``, ``est``: anything with ``timestamps`` (:class:`Trajectory`,
+    :class:`PoseFile`). Returns index arrays (ref_idx, est_idx) in the shorter one's order.
+    Raises when nothing matches."""
+    if not (np.isfinite(max_dt) and max_dt >= 0):
+        raise InputError(f"max_dt must be a number >= 0 s, got {max_dt}")
+    rt = np.asarray(ref.timestamps, float)
+    et = np.asarray(est.timestamps, float)
+    if len(rt) == 0 or len(et) == 0:
         raise InputError("cannot associate an empty trajectory")
-    rt = ref.timestamps
-    j = np.clip(np.searchsorted(rt, est.timestamps), 1, len(rt) - 1) if len(rt) > 1 else np.zeros(len(est), int)
-    if len(rt) > 1:
-        left = rt[j - 1]
-        right = rt[j]
-        j = np.where(np.abs(est.timestamps - left) <= np.abs(right - est.timestamps), j - 1, j)
-    ok = np.abs(rt[j] - est.timestamps) <= max_dt
-    ei = np.flatnonzero(ok)
-    ri = j[ok]
-    _, first = np.unique(ri, return_index=True)
-    first.sort()
-    ri, ei = ri[first], ei[first]
-    if len(ri) == 0:
+    est_longer = len(et) > len(rt)
+    short, long_ = (rt, et) if est_longer else (et, rt)
+    if (np.diff(long_) >= 0).all():
+        j = np.searchsorted(long_, short, side="right")
+        j = np.minimum(j, len(long_) - 1)
+        diff_ub = long_[j] - short
+        diff_lb = np.where(j > 0, short - long_[np.maximum(j - 1, 0)], np.inf)
+        use_ub = (diff_ub <= max_dt) & (diff_ub < diff_lb)
+        use_lb = ~use_ub & (diff_lb <= max_dt) & (diff_lb <= diff_ub)
+        inside = (short >= long_[0] - max_dt) & (short <= long_[-1] + max_dt)
+        ok = inside & (use_ub | use_lb)
+        best = np.where(use_ub, j, j - 1)
+    else:
+        best = np.array([int(np.argmin(np.abs(long_ - s))) for s in short], int)
+        ok = np.abs(long_[best] - short) <= max_dt
+    si = np.flatnonzero(ok)
+    li = best[ok].astype(int)
+    if len(si) == 0:
         raise InputError(f"no timestamps of the two trajectories lie within {max_dt} s of each other "
-                         f"(ref {rt[0]:.3f}..{rt[-1]:.3f} s, est {est.timestamps[0]:.3f}.."
-                         f"{est.timestamps[-1]:.3f} s)")
-    return ri, ei
+                         f"(ref {rt.min():.3f}..{rt.max():.3f} s, est {et.min():.3f}..{et.max():.3f} s)")
+    return (si, li) if est_longer else (li, si)
 
 
 def interpolate_positions(traj: Trajectory, times: np.ndarray) -> np.ndarray:
@@ -320,10 +406,15 @@ class TrackErrors:
     max_error_m : float
     end_point_m : float, distance between the last positions (m)
     end_point_pct : float, ``end_point_m`` as % of the reference length
-    segment_drift_pct : float, KITTI-style mean translation error over segments (% of segment
-        length; NaN if the track is shorter than the shortest segment)
+    segment_drift_pct : float, position-only segment drift: the mean difference of the
+        displacements over segments, % of segment length (not the KITTI devkit's metric: see
+        :func:`kitti_segment_errors`; NaN if the track is shorter than the shortest segment)
     n : int, poses compared
     alignment : Alignment
+    kitti_t_err_pct, kitti_r_err_deg_per_m : float, the KITTI devkit's segment errors
+        (:func:`kitti_segment_errors`; NaN unless asked for, or no segment fits)
+    kitti_segments : int, segments averaged (0 unless asked for)
+    notes : tuple of str, warnings met on the way (duplicate or unsorted stamps, with file lines)
     """
 
     ref_length_m: float
@@ -337,14 +428,24 @@ class TrackErrors:
     segment_drift_pct: float
     n: int
     alignment: Alignment
+    kitti_t_err_pct: float = math.nan
+    kitti_r_err_deg_per_m: float = math.nan
+    kitti_segments: int = 0
+    notes: tuple[str, ...] = ()
 
-    def as_dict(self) -> dict[str, float | int | str]:
+    def as_dict(self) -> dict[str, float | int | str | list]:
         out = {k: getattr(self, k) for k in ("ref_length_m", "est_length_m", "length_diff_pct",
                                               "mean_abs_error_m", "rmse_m", "max_error_m", "end_point_m",
                                               "end_point_pct", "segment_drift_pct", "n")}
         out["alignment"] = self.alignment.method
+        out["alignment_scale"] = self.alignment.scale
         if self.alignment.note:
             out["alignment_note"] = self.alignment.note
+        if self.kitti_segments:
+            out.update(kitti_t_err_pct=self.kitti_t_err_pct, kitti_r_err_deg_per_m=self.kitti_r_err_deg_per_m,
+                       kitti_segments=self.kitti_segments)
+        if self.notes:
+            out["warnings"] = list(self.notes)
         return out
 
 
@@ -369,6 +470,68 @@ def segment_drift(ref: np.ndarray, est: np.ndarray, lengths: tuple[float, ...] =
             d_est = est[j] - est[i]
             errs.append(float(np.linalg.norm(d_est - d_ref)) / seg)
     return 100.0 * float(np.mean(errs)) if errs else math.nan
+
+
+KITTI_LENGTHS = (100.0, 200.0, 300.0, 400.0, 500.0, 600.0, 700.0, 800.0)
+
+
+def poses_se3(positions_xyz: np.ndarray, quat_wxyz: np.ndarray) -> np.ndarray:
+    """4 x 4 pose matrices (N, 4, 4) from positions (N, 3) and unit quaternions (N, 4)."""
+    p = np.asarray(positions_xyz, float)
+    out = np.tile(np.eye(4), (len(p), 1, 1))
+    out[:, :3, :3] = [matrix_from_quat_wxyz(q) for q in np.asarray(quat_wxyz, float)]
+    out[:, :3, 3] = p
+    return out
+
+
+def kitti_segment_errors(ref_poses: np.ndarray, est_poses: np.ndarray, lengths: tuple[float, ...] = KITTI_LENGTHS,
+                         *, step: int = 10) -> tuple[float, float, int]:
+    """The KITTI odometry devkit's segment errors (``evaluate_odometry.cpp``, calcSequenceErrors).
+
+    For first frames ``0, step, 2 step, ...`` and each length L, the last frame is the first
+    whose reference path distance exceeds the first's by more than L; the pose error is
+    ``inv(inv(E_f) E_l) (inv(R_f) R_l)`` (E estimate, R reference); its translation norm / L and
+    its rotation angle / L are averaged over all such segments.
+
+    Parameters
+    ----------
+    ref_poses, est_poses : (N, 4, 4) (or (N, 3, 4)) camera-to-world poses, paired row by row
+
+    Returns
+    -------
+    (translation error %, rotation error deg/m, number of segments); NaN, NaN, 0 when no
+    segment fits.
+    """
+    ref = np.asarray(ref_poses, float)
+    est = np.asarray(est_poses, float)
+    if ref.ndim != 3 or ref.shape[1:] not in ((4, 4), (3, 4)) or est.shape != ref.shape:
+        raise InputError(f"kitti_segment_errors: need two (N, 4, 4) pose arrays of one shape, got "
+                         f"{ref.shape} and {est.shape}")
+    if ref.shape[1] == 3:
+        pad = np.tile([0.0, 0.0, 0.0, 1.0], (len(ref), 1, 1))
+        ref, est = np.concatenate([ref, pad], axis=1), np.concatenate([est, pad], axis=1)
+    n = len(ref)
+    dist = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(ref[:, :3, 3], axis=0), axis=1))])
+    first = np.arange(0, n, step)
+    t_err, r_err = [], []
+    for seg in lengths:
+        # the devkit's lastFrameFromSegmentLength: the first i with dist[i] > dist[first] + L
+        last = np.searchsorted(dist, dist[first] + seg, side="right")
+        ok = last < n
+        f, l_ = first[ok], last[ok]
+        if not len(f):
+            continue
+        d_ref = np.linalg.inv(ref[f]) @ ref[l_]
+        d_est = np.linalg.inv(est[f]) @ est[l_]
+        err = np.linalg.inv(d_est) @ d_ref
+        t_err.append(np.linalg.norm(err[:, :3, 3], axis=1) / seg)
+        # the devkit's rotationError: acos(max(min(0.5 (trace - 1), 1), -1))
+        tr = err[:, 0, 0] + err[:, 1, 1] + err[:, 2, 2]
+        r_err.append(np.arccos(np.clip(0.5 * (tr - 1.0), -1.0, 1.0)) / seg)
+    if not t_err:
+        return math.nan, math.nan, 0
+    te, re = np.concatenate(t_err), np.concatenate(r_err)
+    return 100.0 * float(te.mean()), math.degrees(float(re.mean())), len(te)
 
 
 def track_errors(ref: np.ndarray, est: np.ndarray, *, align_method: str = "none",
@@ -398,17 +561,44 @@ def track_errors(ref: np.ndarray, est: np.ndarray, *, align_method: str = "none"
         segment_drift_pct=segment_drift(ref, e, segment_lengths), n=len(ref), alignment=al)
 
 
-def evaluate_files(ref_path: str | Path, est_path: str | Path, *, fmt: str = "tum", align_method: str = "none",
-                   max_dt: float = 0.02, planar: bool = False) -> TrackErrors:
-    """What ``focalnav eval traj`` prints: read both files, associate by timestamp, align,
-    compare. ``planar`` compares x, y only (the odometry paper's 2-D tracks)."""
-    ref = read_trajectory(ref_path, fmt)
-    est = read_trajectory(est_path, fmt)
+def evaluate_files(ref_path: str | Path, est_path: str | Path, *, ref_format: str = "tum",
+                   est_format: str | None = None, align_method: str = "none", max_dt: float = 0.02,
+                   planar: bool = False, kitti_segments: bool = False, fmt: str | None = None) -> TrackErrors:
+    """What ``focalnav eval traj`` prints, computed as evo's ``evo_ape`` does: read both files
+    (duplicate / unsorted stamps kept, with a note naming the file lines), associate by nearest
+    timestamp within ``max_dt`` (:func:`associate`), align the 3-D positions (Umeyama, none /
+    se3 / sim3), then for ``planar`` project both onto the x-y plane, and compare.
+
+    ``est_format`` defaults to ``ref_format`` (``fmt``, if given, sets both). With
+    ``kitti_segments`` the KITTI devkit's segment errors (:func:`kitti_segment_errors`) of the
+    aligned 3-D poses are added (orientations from the files)."""
+    if fmt is not None:
+        ref_format = est_format = fmt
+    ref = read_poses(ref_path, ref_format)
+    est = read_poses(est_path, est_format or ref_format)
     ri, ei = associate(ref, est, max_dt=max_dt)
+    if len(ri) < 2:
+        raise InputError(f"only {len(ri)} pose pair(s) within --max-dt {max_dt} s; need at least 2")
+    r3, e3 = ref.positions_xyz[ri], est.positions_xyz[ei]
+    al = align(r3, e3, align_method)
+    ea = al.apply(e3)
     cols = slice(0, 2) if planar else slice(0, 3)
-    return track_errors(ref.positions_xyz[ri, cols], est.positions_xyz[ei, cols], align_method=align_method)
+    te = track_errors(r3[:, cols], ea[:, cols])
+    extra: dict = {"alignment": al, "notes": ref.warnings + est.warnings}
+    if kitti_segments:
+        rp = poses_se3(r3, ref.quat_wxyz[ri])
+        ep = poses_se3(e3, est.quat_wxyz[ei])
+        # the alignment moves the estimated poses as a whole: rotation, scaled translation
+        ep[:, :3, :3] = al.rotation @ ep[:, :3, :3]
+        ep[:, :3, 3] = ea
+        t_pct, r_dpm, n_seg = kitti_segment_errors(rp, ep)
+        extra.update(kitti_t_err_pct=t_pct, kitti_r_err_deg_per_m=r_dpm, kitti_segments=n_seg)
+    from dataclasses import replace
+
+    return replace(te, **extra)
 
 
-__all__ = ["ALIGNMENTS", "FORMATS", "Alignment", "TrackErrors", "Trajectory", "align", "associate",
-           "evaluate_files", "interpolate_positions", "path_length", "read_trajectory", "segment_drift",
-           "track_errors", "umeyama", "write_trajectory"]
+__all__ = ["ALIGNMENTS", "FORMATS", "KITTI_LENGTHS", "Alignment", "PoseFile", "TrackErrors", "Trajectory", "align",
+           "associate", "evaluate_files", "interpolate_positions", "kitti_segment_errors", "path_length",
+           "poses_se3", "read_poses", "read_trajectory", "segment_drift", "track_errors", "umeyama",
+           "write_trajectory"]
