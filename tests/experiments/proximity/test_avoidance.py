@@ -1,8 +1,7 @@
-"""proximity-avoidance-v1: trial lists, one oracle trial and the figure."""
+"""proximity-avoidance-v2: trial lists, baseline trials with known outcomes and the figures."""
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
 from focalnav.experiments.proximity import avoidance as pa
@@ -10,27 +9,42 @@ from focalnav.experiments.proximity import avoidance as pa
 
 def test_trial_lists() -> None:
     quick = pa._trials("quick")
-    assert len(quick) == 2 * 3 * 3 + 2 and len({t.key for t in quick}) == len(quick)
-    assert {t.params["mode"] for t in quick} == {"networks", "oracle", "optic-flow"}
+    assert len(quick) == 2 * 5 * 3 + 2 and len({t.key for t in quick}) == len(quick)
+    assert {t.params["mode"] for t in quick} == {"networks", "oracle", "optic-flow", "ir-seeing", "none"}
     assert pa._spec_from(quick[0].params) == pa.QUICK_SPEC
     assert sum(t.params["scenario"] == pa.FREE_ROAM for t in quick) == 2
     full = pa._trials("full")
-    assert len(full) == 2 * 3 * 30 + 2 * 5
+    assert len(full) == 2 * 5 * 30 + 2 * 5
     assert sum(t.params["vehicle"] == "car" and t.params["mode"] == "networks"
                and t.params["scenario"] != pa.FREE_ROAM for t in full) == 30
 
 
-def test_oracle_trial_and_figure(result_rows, tmp_path) -> None:
-    trial = next(t for t in pa._trials("quick") if t.key == "rover/oracle/00")
-    trial = type(trial)(key=trial.key, seed=0, params={**trial.params, "duration_s": 1.0})
-    metrics = {m.name: m for m in pa._run_trial(trial)}
-    assert set(metrics) == {"oracle_collided", "min_speed", "max_speed", "mean_speed", "passed"}
-    assert metrics["oracle_collided"].value in (0.0, 1.0) and metrics["oracle_collided"].paper == 0.0
-    assert metrics["mean_speed"].paper is None and "rover" in metrics["oracle_collided"].note
-    rows = result_rows(pa.EXPERIMENT.id, trial.key, metrics.values(), seed=0, params=trial.params)
+def test_baseline_trials_and_figure(result_rows, tmp_path) -> None:
+    """Start 1 heads at the container: the IR-dark-blind true IR and no reaction hit it (not a
+    wall), the IR that sees it gets past; none of them reacts while it is > 1 m away."""
+    quick = {t.key: t for t in pa._trials("quick")}
+    out = {}
+    for mode in ("oracle", "none", "ir-seeing"):
+        trial = quick[f"rover/{mode}/01"]
+        assert trial.seed == 1 and trial.params["duration_s"] == 6.0
+        out[mode] = (trial, {m.name: m for m in pa._run_trial(trial)})
+    oracle = out["oracle"][1]
+    assert set(oracle) == {f"oracle_{k}" for k in ("container_collided", "wall_collided", "fp_lateral", "fp_heading",
+                                                    "min_speed", "max_speed", "mean_speed", "passed")}
+    assert oracle["oracle_container_collided"].value == 1.0 and oracle["oracle_wall_collided"].value == 0.0
+    assert oracle["oracle_container_collided"].paper == 0.0 and "rover" in oracle["oracle_container_collided"].note
+    assert out["none"][1]["none_container_collided"].value == 1.0
+    seeing = out["ir-seeing"][1]
+    assert seeing["irsee_container_collided"].value == 0.0 and seeing["irsee_passed"].value == 1.0
+    for mode, (_, ms) in out.items():
+        prefix = pa.MODE_PREFIX[mode]
+        assert ms[f"{prefix}fp_lateral"].value < 0.01 and ms[f"{prefix}fp_heading"].value < 0.01
+        assert ms[f"{prefix}mean_speed"].paper is None
+    assert 0.6 < seeing["irsee_mean_speed"].value < 0.8
+    rows = [row for t, ms in out.values()
+            for row in result_rows(pa.EXPERIMENT.id, t.key, ms.values(), seed=t.seed, params=t.params)]
     figs = pa._figures(rows, tmp_path)
     assert [p.name for p in figs] == ["proximity-avoidance-fig9.png"] and figs[0].stat().st_size > 1000
-    assert np.isnan(metrics["mean_speed"].value) or metrics["mean_speed"].value > 0
 
 
 def test_optic_flow_and_free_roam_trials(result_rows, tmp_path) -> None:
@@ -38,8 +52,8 @@ def test_optic_flow_and_free_roam_trials(result_rows, tmp_path) -> None:
     flow = quick["car/optic-flow/00"]
     flow = type(flow)(key=flow.key, seed=0, params={**flow.params, "duration_s": 1.0})
     metrics = {m.name: m for m in pa._run_trial(flow)}
-    assert "optic-flow balance" in metrics["flow_collided"].note
-    assert metrics["flow_collided"].paper == 2 / 30 and metrics["max_speed"].paper is None
+    assert "optic-flow balance" in metrics["flow_container_collided"].note
+    assert metrics["flow_container_collided"].paper == 2 / 30 and metrics["flow_max_speed"].paper is None
     roam = quick["free-roam/rover/00"]
     roam = type(roam)(key=roam.key, seed=0, params={**roam.params, "mode": "oracle", "duration_s": 1.0})
     rm = {m.name: m for m in pa._run_trial(roam)}

@@ -36,8 +36,10 @@ def test_oracle_trial_deterministic() -> None:
     assert a.trajectory[0, 0] == pytest.approx(-2.5)
     assert a.start == start_pose(1)
     assert a.mode == "oracle" and a.vehicle == "rover"
-    # the rover drives 0.64-0.74 m/s; in 2 s from x = -2.5 it has not reached the zone yet
-    assert np.isnan(a.mean_speed) or ZONE_X[0] < a.trajectory[:, 0].max()
+    # the rover drives 0.64-0.74 m/s: in 2 s from x = -2.5 it gets at most 1.5 m, so it never
+    # reaches the zone x > -1 and has no zone speeds
+    assert a.trajectory[:, 0].max() < ZONE_X[0] and np.isnan(a.mean_speed)
+    assert 0.9 < a.distance < 1.5
     car = run_avoidance_trial("car", "oracle", seed=0, duration_s=2.0)
     _check_shapes(car)
     assert 0.5 < car.max_speed < 2.0
@@ -57,3 +59,38 @@ def test_tiny_networks_trial() -> None:
         run_avoidance_trial("car", nets[:2], seed=0)
     with pytest.raises(InputError):
         run_avoidance_trial("boat", "oracle", seed=0)
+
+
+def test_collisions_name_the_container_or_the_wall() -> None:
+    """No reaction, wide start headings: some runs end on the container, some on a wall; each
+    kind agrees with where the run ended (the container's footprint vs the walls of the
+    6 x 4 m room)."""
+    from focalnav.systems.proximity.avoid import container_distance, false_positive_measures
+    from focalnav.world.scenarios import get_scenario
+
+    scene = get_scenario("proximity-test-room-v1").scene(0)
+    kinds = []
+    for seed, yaw_jitter in ((1, 0.15), (2, 0.15), (3, 0.15), (0, 1.0), (1, 1.0), (2, 1.0)):
+        a = run_avoidance_trial("rover", "none", seed=seed, duration_s=8.0, yaw_jitter_rad=yaw_jitter)
+        assert a.collided, seed  # driving straight for 8 s at ~0.7 m/s always ends on something
+        x, y = a.trajectory[-1, :2]
+        near_container = container_distance(a.trajectory[-1:], scene)[0] < 0.3
+        near_wall = abs(y) > 2.0 - 0.3 or abs(x) > 3.0 - 0.3
+        assert near_container != near_wall, (seed, x, y)
+        assert a.container_collided == near_container and a.wall_collided == near_wall
+        assert a.collision_kind == ("container" if near_container else "wall")
+        lateral, turn = false_positive_measures(a, scene)
+        assert lateral < 1e-6 and turn < 1e-6  # no reaction: it never left its start line
+        kinds.append(a.collision_kind)
+    assert set(kinds) == {"container", "wall"}
+
+
+def test_seeing_ir_avoids_what_blind_ir_hits() -> None:
+    """The IR that sees the container (upper bound) avoids it where the true, IR-dark-blind
+    sensors and no reaction both drive into it."""
+    hit = [s for s in range(4) if run_avoidance_trial("rover", "oracle", seed=s, duration_s=6.0).container_collided]
+    assert hit, "some jittered start must head at the container"
+    for s in hit:
+        assert run_avoidance_trial("rover", "none", seed=s, duration_s=6.0).container_collided
+        seeing = run_avoidance_trial("rover", "ir-seeing", seed=s, duration_s=6.0)
+        assert not seeing.collided and seeing.passed

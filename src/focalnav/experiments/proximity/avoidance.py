@@ -1,12 +1,21 @@
-"""``proximity-avoidance-v1``: closed-loop obstacle avoidance (proximity paper IV-B, Fig. 9).
+"""``proximity-avoidance-v2``: closed-loop obstacle avoidance (proximity paper IV-B, Fig. 9).
+
+v2 (replaces v1, whose single ``collided`` counted walls as well as the container): collisions
+with the container and with walls are separate metrics, a false-positive measure (lateral
+deviation and heading change while the container is more than 1 m away) is reported for
+every mode, and two more baselines run the same trials: no reaction and an IR sensor that
+sees the container (upper bound). Speeds are the set-point profiles' (the car's throttle is
+scripted), reported but not compared with the paper.
 
 Each trial runs :func:`focalnav.systems.proximity.avoid.run_avoidance_trial`: the RC car or the
 differential rover starts at (-2.5, 0) in ``proximity-test-room-v1`` with a seeded y / heading
 jitter and drives at the IR-dark container, the state-less reactive controller fed either by
 the three proximity networks (mask 1111), by the true IR sensors (the oracle, which cannot
 see the container), or -- a conventional baseline -- by the optic-flow balance controller on
-the same camera. Metrics: collided (0/1; the paper's 2/30 for the car and 0/30 for the rover
-as a rate), min/max/mean speed in the measured zone x in (-1, 1) m.
+the same camera, by no reaction, or by an IR that sees the container. Metrics per mode:
+container_collided (0/1; the paper's 2/30 for the car and 0/30 for the rover as a rate),
+wall_collided, fp_lateral (m) and fp_heading (rad) before the container came within 1 m,
+min/max/mean speed in the measured zone x in (-1, 1) m.
 
 Free roaming (paper IV-C): the vehicles also roam ``proximity-free-roam-v1`` (boxes, chairs with
 thin legs, low steps) with the networks in the loop until the first collision or the end of
@@ -42,8 +51,11 @@ from focalnav.experiments.figures import new_figure, save_png
 from focalnav.experiments.proximity.mn import FULL_SPEC, _spec_from, _spec_params, trained_net
 from focalnav.experiments.registry import Experiment, Metric, Trial, register
 from focalnav.systems.proximity.avoid import (
+    BASELINE_MODES,
+    FALSE_POSITIVE_RANGE_M,
     MODES,
     AvoidanceTrial,
+    false_positive_measures,
     object_kind,
     run_avoidance_trial,
 )
@@ -61,8 +73,8 @@ PROFILES = {
              "duration": {"car": 6.0, "rover": 8.0}, "roam_trials": 5, "roam_s": 60.0},
 }
 #: Paper Fig. 9 (collisions as a rate per trial; speeds in m/s in x in (-1, 1)).
-PAPER = {"car": {"collided": 2 / 30, "min_speed": 0.90, "max_speed": 1.87, "mean_speed": 1.15},
-         "rover": {"collided": 0.0, "min_speed": 0.64, "max_speed": 0.74, "mean_speed": 0.71}}
+PAPER = {"car": {"container_collided": 2 / 30, "min_speed": 0.90, "max_speed": 1.87, "mean_speed": 1.15},
+         "rover": {"container_collided": 0.0, "min_speed": 0.64, "max_speed": 0.74, "mean_speed": 0.71}}
 
 
 def _trials(profile: str) -> Sequence[Trial]:
@@ -92,7 +104,7 @@ def avoidance_nets(spec: DatasetSpec, n_hidden: int, epochs: int):
 @functools.lru_cache(maxsize=256)
 def _run(vehicle: str, mode: str, seed: int, duration_s: float, spec: DatasetSpec, n_hidden: int,
          epochs: int, scenario: str = "proximity-test-room-v1") -> AvoidanceTrial:
-    models = mode if mode in ("oracle", "optic-flow") else avoidance_nets(spec, n_hidden, epochs)
+    models = mode if mode in BASELINE_MODES else avoidance_nets(spec, n_hidden, epochs)
     if scenario == FREE_ROAM:  # roam from the scenario's start, unjittered in y
         return run_avoidance_trial(vehicle, models, seed=seed, duration_s=duration_s, scenario=scenario,
                                    y_jitter_m=0.0, yaw_jitter_rad=3.14159, scene_seed=FREE_ROAM_SCENE_SEED)
@@ -120,30 +132,39 @@ def _free_roam_metrics(a: AvoidanceTrial) -> list[Metric]:
 
 #: Metric-name prefix of each mode: the baselines' collision metrics get names of their own so
 #: that the report's paper-vs-ours table shows them beside the networks' row.
-MODE_PREFIX = {"networks": "", "oracle": "oracle_", "optic-flow": "flow_"}
-COLLIDED_METRICS = tuple(f"{p}collided" for p in MODE_PREFIX.values())
+MODE_PREFIX = {"networks": "", "oracle": "oracle_", "optic-flow": "flow_", "ir-seeing": "irsee_", "none": "none_"}
+COLLIDED_METRICS = tuple(f"{p}container_collided" for p in MODE_PREFIX.values())
+_BASELINE_WHAT = {"oracle": "true IR sensors (blind to the IR-dark container)",
+                  "optic-flow": "optic-flow balance",
+                  "ir-seeing": "an IR sensor that sees the container (upper bound)",
+                  "none": "no reaction (keeps its course)"}
 
 
 def _run_trial(trial: Trial) -> list[Metric]:
     a = _run(*_key(trial.params, trial.seed))
     if a.scenario == FREE_ROAM:
         return _free_roam_metrics(a)
-    paper = PAPER[a.vehicle]
     rate = "2/30" if a.vehicle == "car" else "0/30"
     if a.mode == "networks":
-        what = f"{a.vehicle}, networks in the loop: 1 = collision; paper {rate} (Fig. 9) as a rate"
-        speed_note, speed_paper = f"{a.vehicle}, networks; paper Fig. 9", paper
+        what = f"{a.vehicle}, networks in the loop: 1 = hit the container; paper {rate} (Fig. 9) as a rate"
     else:
-        base = "true IR sensors (the container is IR-dark)" if a.mode == "oracle" else "optic-flow balance"
-        what = f"{a.vehicle}, baseline: {base}; the paper value is the networks' {rate}"
-        speed_note, speed_paper = f"{a.vehicle}, {a.mode} baseline", {}
+        what = f"{a.vehicle}, baseline: {_BASELINE_WHAT[a.mode]}; the paper value is the networks' {rate}"
     prefix = MODE_PREFIX[a.mode]
+    from focalnav.world.scenarios import get_scenario
+
+    lateral, turn = false_positive_measures(a, get_scenario(a.scenario).scene(a.seed))
+    before = f"while the container was > {FALSE_POSITIVE_RANGE_M:.0f} m away"
+    speed_note = f"{a.vehicle}, {a.mode}; set-point profile (scripted throttle), not compared with the paper"
     return [
-        Metric(f"{prefix}collided", float(a.collided), "", paper=paper["collided"], note=what),
-        Metric("min_speed", a.min_speed, "m/s", paper=speed_paper.get("min_speed"), note=speed_note),
-        Metric("max_speed", a.max_speed, "m/s", paper=speed_paper.get("max_speed"), note=speed_note),
-        Metric("mean_speed", a.mean_speed, "m/s", paper=speed_paper.get("mean_speed"), note=speed_note),
-        Metric("passed", float(a.passed), "", note="reached x >= 1 m"),
+        Metric(f"{prefix}container_collided", float(a.container_collided), "",
+               paper=PAPER[a.vehicle]["container_collided"], note=what),
+        Metric(f"{prefix}wall_collided", float(a.wall_collided), "", note=f"{a.vehicle}, {a.mode}: 1 = hit a wall"),
+        Metric(f"{prefix}fp_lateral", lateral, "m", note=f"{a.vehicle}, {a.mode}: largest distance from the start line {before}"),
+        Metric(f"{prefix}fp_heading", turn, "rad", note=f"{a.vehicle}, {a.mode}: largest heading change {before}"),
+        Metric(f"{prefix}min_speed", a.min_speed, "m/s", note=speed_note),
+        Metric(f"{prefix}max_speed", a.max_speed, "m/s", note=speed_note),
+        Metric(f"{prefix}mean_speed", a.mean_speed, "m/s", note=speed_note),
+        Metric(f"{prefix}passed", float(a.passed), "", note="reached x >= 1 m"),
     ]
 
 
@@ -153,7 +174,8 @@ def _figures(rows, out_dir: Path) -> list[Path]:
         return []
     fig = new_figure(8.0, 3.6)
     axes = [fig.add_subplot(1, 2, i + 1) for i in range(2)]
-    colors = {"networks": "tab:blue", "oracle": "tab:gray", "optic-flow": "tab:orange"}
+    colors = {"networks": "tab:blue", "oracle": "tab:gray", "optic-flow": "tab:orange", "ir-seeing": "tab:green",
+              "none": "tab:purple"}
     for ax, vehicle in zip(axes, ("car", "rover"), strict=True):
         labelled = set()
         for (_, seed), params in sorted(trials.items()):
@@ -214,14 +236,16 @@ def _figures(rows, out_dir: Path) -> list[Path]:
 
 
 EXPERIMENT = register(Experiment(
-    id="proximity-avoidance-v1",
+    id="proximity-avoidance-v2",
     title="Proximity networks in the loop: reactive obstacle avoidance (paper IV-B, Fig. 9)",
     summary=("The RC car (manual throttle profile, ~0.9-1.9 m/s) and the differential rover "
              "(0.64-0.74 m/s) drive at an IR-dark container in the test room; a state-less "
              "reactive controller uses the three proximity networks' outputs as IR readings. "
              "Paper: car 2/30 collisions, rover 0/30 (speeds in x in (-1, 1) m: car 0.90/1.87/1.15, "
-             "rover 0.64/0.74/0.71 m/s min/max/mean). The true-IR oracle is a baseline that "
-             "cannot see the container."),
+             "rover 0.64/0.74/0.71 m/s min/max/mean). Container and wall collisions are "
+             "counted apart; false positives are the deviation from the course while the "
+             "container is > 1 m away. Baselines in the same trials: no reaction, the true IR "
+             "(blind to the container), an IR that sees it (upper bound), optic flow."),
     paper="proximity-estimation-on-sensor-features",
     trials=_trials,
     run_trial=_run_trial,
@@ -230,7 +254,8 @@ EXPERIMENT = register(Experiment(
         "The quick profile trains N = 4 networks for 10 trainbr epochs on 6 s of data: they "
         "do not avoid the container; only the full profile's networks are meant to.",
         "Controller gains, thresholds and the car's throttle profile are ours (the paper "
-        "gives none).",
+        "gives none); speeds are those set-points, so they are not compared with Fig. 9.",
+        "v2 replaces v1: v1's collided counted wall hits as container hits.",
         "The full profile trains its networks for 60 trainbr epochs (MATLAB's default maximum "
         "is 1000; the paper does not say how many it took).",
         "Starts are jittered (y +-0.3 m, heading +-0.15 rad) from the seed; quick runs are "

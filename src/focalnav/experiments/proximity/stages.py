@@ -1,4 +1,9 @@
-"""``proximity-stages-v1``: each stage of the proximity feature pipeline against a reference.
+"""``proximity-stages-v2``: each stage of the proximity feature pipeline against a reference.
+
+v2 (replaces v1): the OpenCV comparison gets the 0..255 grey image. v1 passed the chip's
+0..127 register to :func:`~focalnav.ppa.kernels.fast.opencv_fast_agreement`, which expects
+0..255 grey and captures it again, so both detectors saw half the contrast (camera: OpenCV 684
+vs ours 1021 corners in v1, where the same test on the real contrast gives about 1897 vs 985).
 
 Trials, on real images bundled with scikit-image (camera, astronaut, brick; grey, 256 x 256,
 captured on the simulated chip):
@@ -63,10 +68,11 @@ def _fast(name: str) -> list[Metric]:
     fast16(ppa, config, src="A", dst="R12")
     ours = ppa.peek("R12")
     ref = fast16_reference(ppa.peek("A"), config)
-    agree = opencv_fast_agreement(ppa.peek("A"), config)
+    # opencv_fast_agreement takes 0..255 grey and captures it itself (0..127 on the chip)
+    agree = opencv_fast_agreement(irr * np.float32(255.0), config)
     return [
         Metric("reference_agreement", float(np.mean(ours == ref)), "fraction", note="same test in numpy; 1 = exact"),
-        Metric("corners", float(ours.sum()), "corners"),
+        Metric("corners", agree["ours_count"], "corners", note="chip FAST-16 on the 0..255 image captured to 0..127"),
         Metric("opencv_corners", agree["opencv_count"], "corners",
                note=f"cv2 FAST-9/16, threshold {agree['opencv_threshold']:.0f}, no NMS"),
         Metric("ours_near_opencv", agree["ours_matched"], "fraction", note="ours within 2 px of an OpenCV corner"),
@@ -160,7 +166,7 @@ def _run(trial: Trial) -> list[Metric]:
 
 
 EXPERIMENT = register(Experiment(
-    id="proximity-stages-v1",
+    id="proximity-stages-v2",
     title="Proximity features: each on-sensor stage against an independent reference",
     summary=("FAST-16 on the chip vs the same test in numpy and vs OpenCV's FAST on camera, "
              "astronaut and brick; Algorithm 1's erosion step count vs bar widths and scipy; "
@@ -173,5 +179,7 @@ EXPERIMENT = register(Experiment(
         "FAST threshold 10 LSB on the 0..127 image (20 grey levels) is a stated choice; "
         "OpenCV's FAST uses a radius-3 circle and arc 9, ours the chip's 5 x 5 perimeter and arc 10.",
         "Band-pass threshold, opening and smoothing (a 1-step closing) are stated choices.",
+        "v2 replaces v1, whose OpenCV comparison saw the 0..127 register as 0..255 grey (half "
+        "the contrast for both detectors).",
     ),
 ))

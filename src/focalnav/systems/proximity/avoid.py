@@ -9,6 +9,12 @@ origin. At each 50 Hz step:
   masks) are stepped once each; their outputs (m) are the readings;
 - ``"oracle"`` mode: the true IR sensors' readings (m) are used instead (they cannot see the
   IR-dark container, only the walls);
+- ``"ir-seeing"`` mode (an upper bound): the noise-free distance along each IR ray to the
+  first surface *including* IR-dark ones, clipped to the sensor's 0.1-0.8 m: an IR sensor
+  that sees the container;
+- ``"none"`` mode (no reaction): the controller always reads "nothing near" (the car keeps
+  its course; the rover drives straight at full speed), the baseline that shows what a
+  method that does nothing scores;
 - ``"optic-flow"`` mode (a conventional baseline): dense optic flow between consecutive
   camera frames, de-rotated by the gyro, gives translational nearness left, ahead and right
   (:mod:`focalnav.systems.proximity.flow`) and the optic-flow balance controller
@@ -16,7 +22,12 @@ origin. At each 50 Hz step:
 
 and the state-less reactive controller (:mod:`focalnav.control.reactive`) turns them into a
 command: steering for the RC car (throttle from the manual speed profile), (v, omega) for the
-differential rover. The run stops at the first collision.
+differential rover. The run stops at the first collision; :attr:`AvoidanceTrial.collision_kind`
+says whether it hit the container or a wall.
+
+False positives (:func:`false_positive_measures`): how far the vehicle left its start line
+(lateral deviation, m) and turned away from its start heading (rad) while the container was
+still more than 1 m away: a reaction there is a false alarm, since the IR range is 0.8 m.
 
 :func:`run_avoidance_trial` also drives other scenarios from a given start (the free-roaming
 run of the paper's IV-C uses ``proximity-free-roam-v1``); :func:`object_kind` names what a
@@ -55,7 +66,12 @@ SCENARIO = "proximity-test-room-v1"
 VEHICLES = {"car": "ackermann-car", "rover": "diff-rover"}
 #: The measured zone of the paper's Fig. 9 (x, m).
 ZONE_X = (-1.0, 1.0)
-MODES = ("networks", "oracle", "optic-flow")
+MODES = ("networks", "oracle", "optic-flow", "ir-seeing", "none")
+#: Modes that need no networks (baselines).
+BASELINE_MODES = ("oracle", "optic-flow", "ir-seeing", "none")
+#: A reaction while the container is farther than this (m) is a false alarm (IR range 0.8 m).
+FALSE_POSITIVE_RANGE_M = 1.0
+CONTAINER_ID = 40
 #: Object-id ranges of the scenarios (world.scenarios): what a collision hit.
 _OBJECT_KINDS = ((10, 20, "wall"), (20, 40, "box"), (40, 50, "container"), (50, 60, "chair leg"),
                  (60, 70, "low step"))
@@ -107,6 +123,55 @@ class AvoidanceTrial:
     scenario: str = SCENARIO
     distance: float = float("nan")
 
+    @property
+    def collision_kind(self) -> str:
+        """What the collision hit: "container", "wall", "box", ... or "none"."""
+        return object_kind(self.collision_object)
+
+    @property
+    def container_collided(self) -> bool:
+        return self.collided and self.collision_kind == "container"
+
+    @property
+    def wall_collided(self) -> bool:
+        return self.collided and self.collision_kind == "wall"
+
+
+def container_distance(trajectory: np.ndarray, scene) -> np.ndarray:
+    """Distance (m) in the ground plane from each (x, y) of ``trajectory`` (T, >= 2) to the
+    footprint of the container (object id 40) of ``scene``; inf for every step if the scene
+    has none."""
+    from focalnav.world.scene import Box
+
+    xy = np.asarray(trajectory, dtype=np.float64)[:, :2]
+    boxes = [p for p in scene.primitives if isinstance(p, Box) and p.object_id == CONTAINER_ID]
+    if not boxes:
+        return np.full(len(xy), np.inf)
+    box = boxes[0]
+    c, sn = np.cos(box.yaw), np.sin(box.yaw)
+    rel = xy - np.asarray(box.center[:2])
+    local = np.column_stack([c * rel[:, 0] + sn * rel[:, 1], -sn * rel[:, 0] + c * rel[:, 1]])
+    out = np.maximum(np.abs(local) - np.asarray(box.size[:2]) / 2, 0.0)
+    return np.hypot(out[:, 0], out[:, 1])
+
+
+def false_positive_measures(trial: AvoidanceTrial, scene, *,
+                            range_m: float = FALSE_POSITIVE_RANGE_M) -> tuple[float, float]:
+    """(lateral deviation m, heading change rad): the largest distance from the start line
+    (the start point along the start heading) and the largest |yaw - start yaw| over the steps
+    before the vehicle first came within ``range_m`` of the container (all steps if it never
+    did). 0 for a vehicle that held its course until the container was near."""
+    d = container_distance(trial.trajectory, scene)
+    near = np.flatnonzero(d <= range_m)
+    n = int(near[0]) if near.size else len(d)
+    if n == 0:
+        return 0.0, 0.0
+    x0, y0, yaw0 = trial.start
+    xy = trial.trajectory[:n, :2] - [x0, y0]
+    lateral = np.abs(-np.sin(yaw0) * xy[:, 0] + np.cos(yaw0) * xy[:, 1])
+    turn = np.abs((trial.trajectory[:n, 2] - yaw0 + np.pi) % (2 * np.pi) - np.pi)
+    return float(lateral.max()), float(turn.max())
+
 
 def train_avoidance_nets(dataset: Dataset, *, mask: str = "1111", n_hidden: int = 12, sample: int = 0,
                          epochs: int = 1000, trainer: str = "trainbr") -> tuple[TrainedProximityNet, ...]:
@@ -134,7 +199,8 @@ def run_avoidance_trial(vehicle: str, models: Sequence[TrainedProximityNet] | st
     Parameters
     ----------
     vehicle : "car" (RC car) or "rover" (differential rover)
-    models : "oracle", "optic-flow", or three TrainedProximityNet in the order left, centre, right
+    models : a baseline mode name (:data:`BASELINE_MODES`) or three TrainedProximityNet in the
+        order left, centre, right
     seed : non-negative int, the start jitter, chip noise and sensor noise
     duration_s : s, the run's length (it stops earlier at a collision)
     scenario : a scenario with the car's ``ppa`` camera and three IR sensors
@@ -147,8 +213,8 @@ def run_avoidance_trial(vehicle: str, models: Sequence[TrainedProximityNet] | st
         raise InputError(f"seed must be a non-negative integer, got {seed!r}")
     seed = int(seed)
     if isinstance(models, str):
-        if models not in ("oracle", "optic-flow"):
-            raise InputError(f"models must be 'oracle', 'optic-flow' or three networks, got {models!r}")
+        if models not in BASELINE_MODES:
+            raise InputError(f"models must be one of {BASELINE_MODES} or three networks, got {models!r}")
         mode, nets = models, ()
     else:
         nets = tuple(models)
@@ -166,6 +232,19 @@ def run_avoidance_trial(vehicle: str, models: Sequence[TrainedProximityNet] | st
     seen: list[np.ndarray] = []
     latest = {"r": np.full(3, config.react_m + 0.1)}
     frame_fn = None
+    seeing = None
+    if mode == "ir-seeing":
+        from focalnav.world.rangecast import RangeCaster
+
+        caster = RangeCaster(scene)
+        ir_cfg = sensors[IR_NAMES[0]].config
+
+        def seeing(st: VehicleState) -> np.ndarray:
+            rays = [st.body2world.compose(sensors[n].sensor2body) for n in IR_NAMES]
+            d = caster.distances(np.array([r.translation for r in rays]), np.array([r.rotation[:, 0] for r in rays]),
+                                 max_distance=ir_cfg.cutoff_range_m)
+            return np.clip(d, ir_cfg.min_range_m, ir_cfg.max_range_m)
+
     if mode == "networks":
         from focalnav.world.preview import render_views
 
@@ -211,6 +290,10 @@ def run_avoidance_trial(vehicle: str, models: Sequence[TrainedProximityNet] | st
             return TwistCommand(v=v, omega=w)
         if mode == "oracle":
             r = np.array([readings[n].distance_m for n in IR_NAMES], dtype=np.float64)
+        elif mode == "ir-seeing":
+            r = seeing(st)
+        elif mode == "none":
+            r = np.full(3, config.react_m + 0.1)  # nothing is ever near: no reaction
         else:
             r = np.nan_to_num(latest["r"], nan=config.react_m + 0.1)
         seen.append(r)
@@ -244,5 +327,6 @@ def run_avoidance_trial(vehicle: str, models: Sequence[TrainedProximityNet] | st
         scenario=sc.id, distance=float(np.sum(np.hypot(*np.diff(xy, axis=0).T))) if len(xy) > 1 else 0.0)
 
 
-__all__ = ["MODES", "SCENARIO", "VEHICLES", "ZONE_X", "AvoidanceTrial", "object_kind", "run_avoidance_trial",
+__all__ = ["BASELINE_MODES", "CONTAINER_ID", "FALSE_POSITIVE_RANGE_M", "MODES", "SCENARIO", "VEHICLES", "ZONE_X",
+           "AvoidanceTrial", "container_distance", "false_positive_measures", "object_kind", "run_avoidance_trial",
            "start_pose", "train_avoidance_nets"]
