@@ -44,6 +44,8 @@ from __future__ import annotations
 import multiprocessing
 import os
 import signal
+import sys
+import threading
 import time
 import traceback
 from collections import deque
@@ -61,6 +63,12 @@ from focalnav.experiments.registry import Experiment, Metric, Trial
 BACKENDS = ("local", "ray")
 #: Default number of extra attempts of a trial whose worker died.
 DEFAULT_MAX_RETRIES = 2
+
+
+def max_workers() -> int:
+    """The most worker processes / Ray CPUs a run may ask for: 4 x this machine's CPU count
+    (more only thrashes memory: each worker holds its own copy of the data it simulates)."""
+    return 4 * (os.cpu_count() or 1)
 
 
 @dataclass(frozen=True)
@@ -188,10 +196,40 @@ class InProcessBackend(Backend):
             yield TaskResult(i, trial, status, metrics, error, tb, dt)
 
 
-def _pool_worker(conn: Connection) -> None:  # pragma: no cover - runs in the child
+#: Seconds between a pool worker's checks that its parent is alive.
+PARENT_POLL_S = 0.2
+
+
+def _die_with_parent(parent: int) -> None:  # pragma: no cover - runs in the child
+    """Make this worker exit within about :data:`PARENT_POLL_S` of its parent's death, even in
+    the middle of a trial (a killed parent must not leave workers running for minutes): the
+    kernel's parent-death signal where Linux has it, and a watchdog thread everywhere."""
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            pr_set_pdeathsig = 1
+            libc.prctl(pr_set_pdeathsig, int(signal.SIGKILL), 0, 0, 0)
+        except (OSError, AttributeError):
+            pass
+    if os.getppid() != parent:  # died before prctl took effect
+        os._exit(1)
+
+    def watch() -> None:
+        while True:
+            time.sleep(PARENT_POLL_S)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="focalnav-parent-watchdog", daemon=True).start()
+
+
+def _pool_worker(conn: Connection, parent: int) -> None:  # pragma: no cover - runs in the child
     """A pool worker: receive ``(index, experiment_id, trial, env)``, send back the outcome."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's; it stops us
-    parent = os.getppid()
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # the parent's SIGTERM handler is not ours
+    _die_with_parent(parent)
     while True:
         try:
             # A killed parent does not always give EOF here (forked siblings hold copies of its
@@ -216,7 +254,7 @@ def _pool_worker(conn: Connection) -> None:  # pragma: no cover - runs in the ch
 class _Worker:
     def __init__(self, ctx: Any) -> None:
         self.conn, child = ctx.Pipe(duplex=True)
-        self.proc = ctx.Process(target=_pool_worker, args=(child,), daemon=True,
+        self.proc = ctx.Process(target=_pool_worker, args=(child, os.getpid()), daemon=True,
                                 name="focalnav-worker")
         self.proc.start()
         child.close()
@@ -467,6 +505,9 @@ def make_backend(name: str = "local", *, workers: int | None = None, address: st
         raise FocalnavError(f"unknown backend {name!r} (known: {', '.join(BACKENDS)})")
     if workers is not None and (isinstance(workers, bool) or int(workers) != workers or workers < 1):
         raise FocalnavError(f"workers must be a positive integer, got {workers!r}")
+    if workers is not None and workers > max_workers():
+        raise FocalnavError(f"--workers {workers} is too many: at most {max_workers()}"
+                            f" (4 x the {os.cpu_count() or 1} CPUs of this machine)")
     if name == "local":
         if address is not None:
             raise FocalnavError("--address is for the ray backend only")

@@ -17,6 +17,7 @@ from typing import TextIO
 
 from focalnav import __version__
 from focalnav.core.errors import FocalnavError
+from focalnav.core.output import check_targets
 from focalnav.experiments import registry
 from focalnav.experiments.backends import DEFAULT_MAX_RETRIES, Backend, make_backend
 from focalnav.experiments.registry import PROFILES, Experiment, Trial
@@ -189,7 +190,7 @@ def reproduce(out_dir: str | Path, *, profile: str | None = None, only: Sequence
               report_writer: Callable[[Path], Path] | None = None,
               command: str | None = None, resume: bool = False, backend: str | Backend = "local",
               workers: int | None = None, address: str | None = None,
-              max_retries: int = DEFAULT_MAX_RETRIES) -> RunSummary:
+              max_retries: int = DEFAULT_MAX_RETRIES, overwrite: bool = False) -> RunSummary:
     """Run experiments and write a run folder.
 
     Trials run on ``backend`` (:mod:`focalnav.experiments.backends`): by default one after
@@ -237,6 +238,8 @@ def reproduce(out_dir: str | Path, *, profile: str | None = None, only: Sequence
         Ray cluster to join (``ray`` only).
     max_retries : int
         Extra attempts of a trial whose worker died.
+    overwrite : bool
+        Allow a new run in a folder that holds other files (never over a ``results.sqlite``).
 
     Returns
     -------
@@ -245,7 +248,8 @@ def reproduce(out_dir: str | Path, *, profile: str | None = None, only: Sequence
     Raises
     ------
     FocalnavError
-        Unknown profile or experiment id, ``out_dir`` already holds results (or, resuming,
+        Unknown profile or experiment id, ``out_dir`` already holds results or other files
+        (:class:`~focalnav.core.output.OutputExistsError`) (or, resuming,
         holds none, or holds another profile's or other parameters' trials); unknown backend,
         Ray not installed or unreachable.
     """
@@ -261,7 +265,7 @@ def reproduce(out_dir: str | Path, *, profile: str | None = None, only: Sequence
                                 max_retries=max_retries)
         owns_executor = True
     try:
-        store, profile, experiments = _open_store(out, store_path, profile, only, resume)
+        store, profile, experiments = _open_store(out, store_path, profile, only, resume, overwrite)
     except BaseException:
         if owns_executor:
             executor.close()
@@ -313,8 +317,16 @@ def reproduce(out_dir: str | Path, *, profile: str | None = None, only: Sequence
 
 
 def _open_store(out: Path, store_path: Path, profile: str | None, only: Sequence[str] | None,
-                resume: bool) -> tuple[ResultStore, str, tuple[Experiment, ...]]:
+                resume: bool, overwrite: bool = False) -> tuple[ResultStore, str, tuple[Experiment, ...]]:
     """Open (resume) or create the run's store; returns it, the profile and the experiments."""
+    if _empty_store_file(store_path):
+        # an older focalnav that failed before its first write left a 0-byte store: it holds
+        # nothing, so it must block neither --out nor --resume
+        store_path.unlink()
+        if resume:
+            profile = "quick" if profile is None else profile
+            experiments = select_experiments(only)
+            return _new_store(out, store_path, profile, experiments), profile, experiments
     if resume:
         if not store_path.is_file():
             raise FocalnavError(f"{out}: nothing to resume (no {STORE_NAME} there)")
@@ -338,11 +350,27 @@ def _open_store(out: Path, store_path: Path, profile: str | None, only: Sequence
         if store_path.exists():
             raise FocalnavError(f"{out} already holds results ({STORE_NAME}); refusing to overwrite"
                                 " them — choose another --out folder, or --resume it")
-        out.mkdir(parents=True, exist_ok=True)
-        store = ResultStore.create(store_path)
+        # a folder holding a user's files (report.html, log.txt, ...) is not a run folder
+        check_targets(folders=[out], overwrite=overwrite)
+        store = _new_store(out, store_path, profile, experiments)
+    return store, profile, experiments
+
+
+def _empty_store_file(store_path: Path) -> bool:
+    return store_path.is_file() and not store_path.is_symlink() and store_path.stat().st_size == 0
+
+
+def _new_store(out: Path, store_path: Path, profile: str,
+               experiments: Sequence[Experiment]) -> ResultStore:
+    out.mkdir(parents=True, exist_ok=True)
+    store = ResultStore.create(store_path)
+    try:
         store.set_meta(META_PROFILE, profile)
         store.set_meta(META_EXPERIMENTS, json.dumps([e.id for e in experiments]))
-    return store, profile, experiments
+    except BaseException:
+        store.close()
+        raise
+    return store
 
 
 def _run_experiment(exp: Experiment, index: int, n_exp: int, profile: str, out: Path,

@@ -29,8 +29,10 @@ and an experiment's figure list when its figures are drawn again.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import os
 import sqlite3
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
@@ -39,6 +41,7 @@ from pathlib import Path
 from typing import Any
 
 from focalnav.core.errors import FocalnavError
+from focalnav.core.output import temp_sibling
 from focalnav.experiments.registry import Experiment, Metric, ResultRow, Trial
 
 #: Name of the store file inside a run folder.
@@ -184,23 +187,37 @@ class ResultStore:
             ``path`` already exists (results are never overwritten).
         """
         path = Path(path)
-        if path.exists():
+        if path.exists() or path.is_symlink():
             raise FocalnavError(f"{path} already exists; refusing to overwrite stored results")
+        # Build the whole schema in a temporary sibling and link it into place only when it is
+        # complete: a failure (disk full, Ctrl-C) never leaves an empty or half-made store, and
+        # os.link fails if the name was taken meanwhile (sqlite has no exclusive create).
+        tmp = temp_sibling(path)
         try:
-            # 'x' would be ideal; sqlite has no exclusive create, so claim the name first
-            with open(path, "xb"):
-                pass
-        except FileExistsError:
-            raise FocalnavError(
-                f"{path} already exists; refusing to overwrite stored results") from None
+            conn = sqlite3.connect(tmp, isolation_level=None)
+            try:
+                conn.executescript("BEGIN;" + _SCHEMA
+                                   + f"INSERT INTO meta VALUES ('format', '{FORMAT}');"
+                                   + f"INSERT INTO meta VALUES ('schema_version', '{SCHEMA_VERSION}');"
+                                   + "COMMIT;")
+            finally:
+                conn.close()
+            try:
+                os.link(tmp, path)
+            except FileExistsError:
+                raise FocalnavError(
+                    f"{path} already exists; refusing to overwrite stored results") from None
+            except OSError:  # a filesystem without hard links: no exclusive rename there
+                if path.exists():
+                    raise FocalnavError(
+                        f"{path} already exists; refusing to overwrite stored results") from None
+                os.replace(tmp, path)
+        except sqlite3.Error as exc:
+            raise FocalnavError(f"{path}: cannot create the results store ({exc})") from None
+        finally:
+            for leftover in (tmp, tmp.with_name(tmp.name + "-journal")):
+                leftover.unlink(missing_ok=True)
         conn = sqlite3.connect(path, isolation_level=None)
-        try:
-            conn.executescript("BEGIN;" + _SCHEMA + "COMMIT;")
-            conn.executemany("INSERT INTO meta VALUES (?, ?)",
-                             [("format", FORMAT), ("schema_version", str(SCHEMA_VERSION))])
-        except BaseException:
-            conn.close()
-            raise
         return cls(conn, path, readonly=False)
 
     @classmethod
@@ -258,10 +275,14 @@ class ResultStore:
             try:
                 for sql, rows in sql_rows:
                     conn.executemany(sql, rows)
+                conn.execute("COMMIT")
             except BaseException:
-                conn.execute("ROLLBACK")
+                # SQLite may have rolled back already (a full disk does): a second ROLLBACK
+                # would fail with "no transaction is active" and hide the real cause.
+                if conn.in_transaction:
+                    with contextlib.suppress(sqlite3.Error):
+                        conn.execute("ROLLBACK")
                 raise
-            conn.execute("COMMIT")
         except sqlite3.IntegrityError as exc:
             raise FocalnavError(f"{self.path}: refusing to overwrite stored results ({exc})") \
                 from None
