@@ -1,6 +1,6 @@
 """A medium-scale proximity M-N study, between the quick smoke test and the paper's 630 trainings.
 
-``proximity-mn-study-v1``'s quick profile (6 short trials) is too small to rank the feature
+``proximity-mn-study-v2``'s quick profile (6 short trials) is too small to rank the feature
 masks, and its full profile (50 trials of 10-50 s, 15 masks x 7 sizes x 3 samples x 2 sides,
 1000 trainbr epochs) takes days on one core. This script registers a variant of the same
 experiment -- same trial function, metrics and figures -- on a 20-trial data set (10 train,

@@ -1,8 +1,9 @@
-"""proximity-mn-study-v1: trials list and one tiny trial end to end (with figures)."""
+"""proximity-mn-study-v2: trials list and one tiny trial end to end (with figures)."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from focalnav.experiments.proximity import mn as pm
 from focalnav.experiments.registry import Trial
@@ -27,8 +28,24 @@ def test_one_tiny_trial_end_to_end(result_rows, tmp_path) -> None:
         trial = Trial(key=f"left-M{mask}", seed=0, params={"mask": mask, "n_hidden": 3, "sample": 0, "side": "left",
                                                           "epochs": 3, "trainer": "trainbr", **pm._spec_params(spec)})
         metrics = {m.name: m for m in pm._run_trial(trial)}
-        assert set(metrics) == {"test_mse", "test_mse_std", "train_mse", "epochs", "train_time"}
+        assert set(metrics) == {"test_mse", "test_mse_std", "train_mse", "epochs", "train_time", "constant_test_mse",
+                                "test_mse_vs_constant", "in_range_test_mse", "constant_in_range_mse",
+                                "in_range_fraction"}
         assert np.isfinite(metrics["test_mse"].value) and metrics["test_mse"].unit == "m^2"
+        # the constant baseline, recomputed here from the data: mean training target, led 3 steps
+        data = pm.dataset(spec).augmented()
+        const = np.concatenate([t.ir[3:, 0] for t in data.train]).mean()
+        y = [t.ir[3:, 0] for t in data.test]
+        assert metrics["constant_test_mse"].value == pytest.approx(np.mean([np.mean((v - const) ** 2) for v in y]))
+        assert metrics["test_mse_vs_constant"].value == pytest.approx(
+            metrics["test_mse"].value / metrics["constant_test_mse"].value)
+        model = pm.trained_net(*pm._key(trial.params))
+        assert pm.baseline_errors(model, pm.dataset(spec))["test_mse"] == pytest.approx(metrics["test_mse"].value)
+        near = np.concatenate([t.ir_true[3:, 0] for t in data.test]) < 0.8
+        assert metrics["in_range_fraction"].value == pytest.approx(near.mean())
+        if near.any():
+            err = np.concatenate(y)[near] - const
+            assert metrics["constant_in_range_mse"].value == pytest.approx(np.mean(err ** 2))
         assert metrics["epochs"].value <= 3
         rows += result_rows(pm.EXPERIMENT.id, trial.key, metrics.values(), seed=0, params=trial.params)
     figs = pm._figures(rows, tmp_path)

@@ -1,4 +1,10 @@
-"""``proximity-mn-study-v1``: the proximity paper's M-N study (III-B, Fig. 7 and 8).
+"""``proximity-mn-study-v2``: the proximity paper's M-N study (III-B, Fig. 7 and 8).
+
+v2 (replaces v1, which reported the networks' test MSE alone): beside every network's test
+MSE stand the constant predictor's (the training set's mean target for that side, the
+baseline a network that learnt nothing scores) and the in-range MSE of both (pooled over the
+test steps whose true distance is below 0.8 m, where an obstacle is within the IR range: the
+targets sit at the 0.8 m maximum most of the time, so the plain MSE rewards predicting "far").
 
 Each trial trains one proximity network (:func:`focalnav.systems.proximity.train.train_proximity_nets`):
 feature mask M (which of parallax, band-pass, static corners, dynamic corners feed the
@@ -38,7 +44,10 @@ from focalnav.systems.proximity.data import Dataset, DatasetSpec, collect_datase
 from focalnav.systems.proximity.train import (
     ALL_MASKS,
     TrainedProximityNet,
+    constant_predictor,
+    error_summary,
     load_trained_net,
+    network_predictions,
     predict,
     save_trained_net,
     train_proximity_nets,
@@ -132,10 +141,38 @@ def _key(p) -> tuple:
             int(p["epochs"]), str(p["trainer"]))
 
 
+#: True distance (m) below which a test step counts as in range (the IR sensor's 0.8 m).
+IN_RANGE_M = 0.8
+
+
+def baseline_errors(model: TrainedProximityNet, data: Dataset) -> dict[str, float]:
+    """The network's and the constant predictor's errors on ``data.augmented().test``:
+    ``test_mse``, ``in_range_test_mse``, ``constant_test_mse``, ``constant_in_range_mse``,
+    ``constant`` (m, the training mean) and ``in_range_fraction``."""
+    aug = data.augmented()
+    const = constant_predictor(aug.train, side=model.side, lead=model.lead)
+    kw = {"side": model.side, "lead": model.lead, "in_range_m": IN_RANGE_M}
+    net = error_summary(network_predictions(model, aug.test), aug.test, **kw)
+    flat = error_summary([np.full(len(t) - model.lead, const) for t in aug.test], aug.test, **kw)
+    return {"test_mse": net.mean_mse, "in_range_test_mse": net.in_range_mse, "constant_test_mse": flat.mean_mse,
+            "constant_in_range_mse": flat.in_range_mse, "constant": const, "in_range_fraction": net.in_range_fraction}
+
+
 def _run_trial(trial: Trial) -> list[Metric]:
     m = trained_net(*_key(trial.params))
+    e = baseline_errors(m, dataset(_spec_from(trial.params)))
     return [
         Metric("test_mse", m.mean_test_mse, "m^2", note="mean over the test sequences (with mirrored copies)"),
+        Metric("constant_test_mse", e["constant_test_mse"], "m^2",
+               note=f"baseline: constant {e['constant']:.3f} m (the training mean), same sequences"),
+        Metric("test_mse_vs_constant", m.mean_test_mse / e["constant_test_mse"], "ratio",
+               note="network / constant predictor; < 1 = better than predicting the mean"),
+        Metric("in_range_test_mse", e["in_range_test_mse"], "m^2",
+               note=f"pooled over the test steps with true distance < {IN_RANGE_M} m"),
+        Metric("constant_in_range_mse", e["constant_in_range_mse"], "m^2",
+               note="baseline: the constant predictor on the same in-range steps"),
+        Metric("in_range_fraction", e["in_range_fraction"], "fraction",
+               note=f"test steps with true distance < {IN_RANGE_M} m"),
         Metric("test_mse_std", float(np.std(m.test_mse)), "m^2", note="std over the test sequences"),
         Metric("train_mse", m.train_mse, "m^2"),
         Metric("epochs", float(m.epochs), "epochs"),
@@ -160,6 +197,9 @@ def _figures(rows, out_dir: Path) -> list[Path]:
                label=f"N = {n}", capsize=2)
     ax.set_xticks(np.arange(len(masks)), masks, fontsize=7, rotation=90)
     ax.set_xlabel("feature mask M (parallax, band-pass, static, dynamic corners)")
+    const = [r.value for r in rows if r.metric == "constant_test_mse"]
+    if const:
+        ax.axhline(float(np.mean(const)), color="k", ls="--", lw=1, label="constant predictor")
     ax.set_ylabel("test MSE (m$^2$)")
     ax.legend(fontsize=7, ncols=min(len(hidden), 4))
     ax.set_title("proximity networks: test MSE per mask (cf. paper Fig. 7)")
@@ -192,11 +232,12 @@ def _figures(rows, out_dir: Path) -> list[Path]:
 
 
 EXPERIMENT = register(Experiment(
-    id="proximity-mn-study-v1",
+    id="proximity-mn-study-v2",
     title="Proximity networks: feature mask M x hidden units N (paper III-B, Fig. 7/8)",
     summary=("Trains layer-recurrent proximity networks (trainbr, 3-step phase lead, mirrored "
              "augmentation) on the collected proximity data set for each feature mask M and "
-             "hidden size N and reports the test MSE (m^2). The paper found the mask using all "
+             "hidden size N and reports the test MSE (m^2) beside the constant predictor's "
+             "(training mean) and the in-range MSE (true distance < 0.8 m). The paper found the mask using all "
              "four feature types (M = 1111) better than any single-feature mask, and larger N "
              "did not help (it gives no MSE numbers in the text, so no paper values here). Our "
              "ranking depends on the profile: the quick profile's tiny data set and few epochs "
@@ -211,6 +252,7 @@ EXPERIMENT = register(Experiment(
         "The quick profile uses 6 trials of 4-6 s, 5 masks, N in {4, 12}, 1 sample, the left "
         "network and 30 trainbr epochs; only the full profile follows the paper's design.",
         "Test MSE is averaged over the test sequences and their mirrored copies.",
+        "v2 replaces v1: the constant-predictor and in-range MSEs are new; the networks are the same.",
         "Fig. 8 is redrawn by retraining the chosen networks when the figures are made in "
         "another process than the trials (deterministic, so the same networks).",
     ),

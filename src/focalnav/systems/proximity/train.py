@@ -164,6 +164,67 @@ def predict(model: TrainedProximityNet, trial: ProximityTrial) -> tuple[np.ndarr
     return t, Y[0, :, 0], out
 
 
+def _true_led(trials: Sequence[ProximityTrial], col: int, lead: int) -> list[np.ndarray]:
+    """Each trial's noise-free distance along the IR ray (m, inf: nothing within the cutoff),
+    led like the targets."""
+    return [phase_lead(np.asarray(tr.ir_true[:, col:col + 1], dtype=np.float64), lead)[:, 0] for tr in trials]
+
+
+def constant_predictor(trials: Sequence[ProximityTrial], *, side: str, lead: int = 3) -> float:
+    """The constant predictor of a side: the mean target (m) over the valid steps of
+    ``trials`` (the training set), the baseline a network must beat."""
+    _, Y, lengths = sequences(trials, mask="1000", side=side, lead=lead)
+    valid = np.arange(Y.shape[1])[None, :] < lengths[:, None]
+    return float(Y[..., 0][valid].mean())
+
+
+@dataclass(frozen=True)
+class ErrorSummary:
+    """Errors of one predictor on a set of test trials (all m^2 but the fraction).
+
+    Attributes
+    ----------
+    mean_mse : mean over the test sequences of each sequence's MSE (the paper's measure)
+    in_range_mse : MSE pooled over the steps whose true distance is below ``in_range_m``
+        (an obstacle within the IR range; NaN if there are none)
+    in_range_fraction : share of the steps with the true distance below ``in_range_m``
+    """
+
+    mean_mse: float
+    in_range_mse: float
+    in_range_fraction: float
+
+
+def error_summary(predictions: Sequence[np.ndarray], trials: Sequence[ProximityTrial], *, side: str,
+                  lead: int = 3, in_range_m: float = 0.8) -> ErrorSummary:
+    """:class:`ErrorSummary` of ``predictions`` (one (T_i - lead,) array of metres per trial,
+    for the targets of :func:`sequences`) against ``trials``."""
+    col = _side(side)
+    _, Y, lengths = sequences(trials, mask="1000", side=side, lead=lead)
+    if len(predictions) != len(trials):
+        raise InputError(f"{len(predictions)} predictions for {len(trials)} trials")
+    per_seq, err_in, n_in, n_all = [], 0.0, 0, 0
+    for pred, y, n, true in zip(predictions, Y, lengths, _true_led(trials, col, lead), strict=True):
+        pred = np.asarray(pred, dtype=np.float64).reshape(-1)
+        if pred.shape != (n,):
+            raise InputError(f"prediction of shape {pred.shape} for a sequence of {n} steps")
+        e = (pred - y[:n, 0]) ** 2
+        per_seq.append(float(e.mean()))
+        near = true[:n] < in_range_m
+        err_in += float(e[near].sum())
+        n_in += int(near.sum())
+        n_all += int(n)
+    return ErrorSummary(mean_mse=float(np.mean(per_seq)), in_range_mse=err_in / n_in if n_in else float("nan"),
+                        in_range_fraction=n_in / n_all)
+
+
+def network_predictions(model: TrainedProximityNet, trials: Sequence[ProximityTrial]) -> list[np.ndarray]:
+    """The network's estimates (m) per trial, aligned with the targets of :func:`sequences`."""
+    X, _, lengths = sequences(trials, mask=model.mask, side=model.side, lead=model.lead)
+    out = model.net.forward(X)[..., 0]
+    return [out[i, :n] for i, n in enumerate(lengths)]
+
+
 def train_proximity_nets(dataset: Dataset, *, mask: str = "1111", n_hidden: int = 12, sample: int = 0,
                          side: str = "left", epochs: int = 1000, trainer: str = "trainbr",
                          augmented: bool = True, lead: int = 3, callback=None) -> TrainedProximityNet:
@@ -202,5 +263,6 @@ def train_proximity_nets(dataset: Dataset, *, mask: str = "1111", n_hidden: int 
     return model
 
 
-__all__ = ["ALL_MASKS", "SIDES", "TRAINERS", "TrainedProximityNet", "evaluate", "load_trained_net", "predict",
-           "save_trained_net", "sequences", "train_proximity_nets"]
+__all__ = ["ALL_MASKS", "SIDES", "TRAINERS", "ErrorSummary", "TrainedProximityNet", "constant_predictor",
+           "error_summary", "evaluate", "load_trained_net", "network_predictions", "predict", "save_trained_net",
+           "sequences", "train_proximity_nets"]
