@@ -323,7 +323,7 @@ def test_ppa_run_refuses_to_overwrite(tmp_path: Path, fake_kernels: types.Module
     before = (out / "a.npz").read_bytes()
     capsys.readouterr()
     assert main(["ppa", "run", "edges", str(images[0]), "--out", str(out)]) == 2
-    _one_line_error(capsys, "a.npz already exists")
+    _one_line_error(capsys, "folder is not empty", "--overwrite")
     assert (out / "a.npz").read_bytes() == before
 
 

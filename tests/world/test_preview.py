@@ -31,7 +31,7 @@ def test_preview_is_deterministic_and_never_overwrites(tmp_path: Path) -> None:
     a = render_preview("proximity-test-room-v1", tmp_path / "a", frames=1, seed=3)
     b = render_preview("proximity-test-room-v1", tmp_path / "b", frames=1, seed=3)
     assert np.array_equal(cv2.imread(str(a.frame_paths[0])), cv2.imread(str(b.frame_paths[0])))
-    with pytest.raises(InputError, match="already holds a preview"):
+    with pytest.raises(InputError, match="folder is not empty"):
         render_preview("proximity-test-room-v1", tmp_path / "a", frames=1)
     with pytest.raises(InputError, match="frames must be an integer"):
         render_preview("proximity-test-room-v1", tmp_path / "c", frames=0)

@@ -22,7 +22,50 @@ from focalnav.core.errors import FocalnavError
 EXIT_OK = 0
 EXIT_FAILED = 1  # the run finished but some trials or figures failed
 EXIT_ERROR = 2  # bad input, bad files, usage errors
-EXIT_INTERRUPTED = 130
+EXIT_INTERRUPTED = 130  # SIGINT (Ctrl-C)
+EXIT_TERMINATED = 143  # SIGTERM: 128 + 15, handled like Ctrl-C
+
+#: Options naming files or folders a command writes: every leaf command that has one also gets
+#: ``--overwrite`` (the output policy of :mod:`focalnav.core.output` refuses existing targets
+#: otherwise). A command whose outputs have other names sets ``writes_outputs=True`` with
+#: ``set_defaults`` (or adds its own ``--overwrite``).
+#: Bounds of frame counts a user asks for (each frame is rendered and simulated: minutes and
+#: hundreds of MB beyond these).
+MAX_LATENCY_FRAMES = 1000
+MAX_RENDER_FRAMES = 200  # world.preview.render_preview's bound
+
+OUTPUT_OPTION_DESTS = frozenset({"out", "mcap", "tum", "kitti", "euroc", "debug"})
+OVERWRITE_HELP = ("replace existing output files and write into a non-empty output folder"
+                  " (refused otherwise; a symbolic link at a target is replaced, never followed)")
+
+
+class Terminated(KeyboardInterrupt):
+    """Raised in the main thread when the process receives SIGTERM, so a run stops exactly as
+    on Ctrl-C (finished trials kept, the run marked interrupted), then exits 143."""
+
+
+def _raise_terminated(signum: int, frame: object) -> None:
+    raise Terminated()
+
+
+def _leaf_parsers(parser: argparse.ArgumentParser):
+    subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    if not subs:
+        yield parser
+    for action in subs:
+        for child in dict.fromkeys(action.choices.values()):
+            yield from _leaf_parsers(child)
+
+
+def add_overwrite_options(parser: argparse.ArgumentParser) -> None:
+    """Give every leaf command that writes outputs an ``--overwrite`` flag (see
+    :data:`OUTPUT_OPTION_DESTS`); commands that already define one keep theirs."""
+    for leaf in _leaf_parsers(parser):
+        dests = {a.dest for a in leaf._actions}
+        if "overwrite" in dests:
+            continue
+        if dests & OUTPUT_OPTION_DESTS or leaf.get_default("writes_outputs"):
+            leaf.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
 
 #: Modules that add a system's commands: each defines ``add_commands(sub)``, which adds its
 #: parsers to the top-level subparsers and sets ``handler=<function(args) -> exit status>``
@@ -75,7 +118,7 @@ def _build_parser() -> argparse.ArgumentParser:
                           ' (pip install "focalnav[ray]")')
     rep.add_argument("--workers", type=int, default=None, metavar="N",
                      help="local: worker processes (default 1: in this process);"
-                          " ray: CPUs of a local Ray instance")
+                          " ray: CPUs of a local Ray instance; 1 to 4 x this machine's CPUs")
     rep.add_argument("--address", metavar="ADDR",
                      help="Ray cluster to join (host:port, ray://host:port or auto); ray only")
     rep.add_argument("-q", "--quiet", action="store_true", help="no progress lines on stderr")
@@ -103,7 +146,8 @@ def _build_parser() -> argparse.ArgumentParser:
     prox = sub.add_parser("proximity", help="the proximity system: on-sensor features, latency")
     prox_sub = prox.add_subparsers(dest="proximity_command", metavar="PROXIMITY_COMMAND", required=True)
     lat = prox_sub.add_parser("latency", help="per-stage chip time of the 40-feature pipeline vs the paper's Table I")
-    lat.add_argument("--frames", type=int, default=10, metavar="N", help="rendered frames to average over (default 10)")
+    lat.add_argument("--frames", type=int, default=10, metavar="N",
+                     help=f"rendered frames to average over, 2 to {MAX_LATENCY_FRAMES} (default 10)")
     lat.add_argument("--scenario", default="proximity-train-room-a-v1", metavar="ID",
                      help="world scenario that renders the frames")
     lat.add_argument("--noise", type=int, default=0, metavar="LEVEL", help="PPA error level 0-3")
@@ -125,7 +169,8 @@ def _build_parser() -> argparse.ArgumentParser:
         description="Drive a scenario's route and render its cameras: PNG frames and a"
                     " contact-sheet PNG, so a person can look at it.")
     wr.add_argument("scenario", metavar="SCENARIO")
-    wr.add_argument("--frames", type=int, default=8, metavar="N", help="frames per camera (default 8)")
+    wr.add_argument("--frames", type=int, default=8, metavar="N",
+                    help=f"frames per camera, 1 to {MAX_RENDER_FRAMES} (default 8)")
     wr.add_argument("--out", type=Path, metavar="DIR",
                     help="output folder (default: runs/world-<SCENARIO>-<UTC timestamp>)")
     wr.add_argument("--seed", type=int, default=0, metavar="N", help="scene seed (default 0)")
@@ -133,6 +178,7 @@ def _build_parser() -> argparse.ArgumentParser:
 
     for module in SYSTEM_COMMAND_MODULES:
         importlib.import_module(module).add_commands(sub)
+    add_overwrite_options(parser)
     return parser
 
 
@@ -171,12 +217,14 @@ def _cmd_reproduce(args: argparse.Namespace, argv: Sequence[str]) -> int:
         summary = reproduce(out, profile=args.profile, only=args.only,
                             progress=None if args.quiet else show, report_writer=write_report,
                             command=command, resume=resume, backend=args.backend,
-                            workers=args.workers, address=args.address)
-    except KeyboardInterrupt:
-        print(f"focalnav: interrupted; finished trials are kept in {out}"
+                            workers=args.workers, address=args.address,
+                            overwrite=args.overwrite)
+    except KeyboardInterrupt as exc:
+        why = "terminated" if isinstance(exc, Terminated) else "interrupted"
+        print(f"focalnav: {why}; finished trials are kept in {out}"
               f" (continue with: focalnav reproduce --resume {shlex.quote(str(out))})",
               file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return EXIT_TERMINATED if isinstance(exc, Terminated) else EXIT_INTERRUPTED
     stored = f" ({summary.n_skipped} already stored)" if summary.n_skipped else ""
     print(f"{summary.n_trials} trials of {len(summary.experiment_ids)} experiments in"
           f" {summary.elapsed_s:.1f} s; {summary.n_failed} failed{stored}")
@@ -216,7 +264,7 @@ def _cmd_ppa_run(args: argparse.Namespace) -> int:
     if out is None:
         out = Path("runs") / f"ppa-{args.kernel}-{datetime.now(UTC):%Y%m%dT%H%M%SZ}"
     written = run_kernel_on_files(args.kernel, args.images, out, noise_level=args.noise,
-                                  seed=args.seed, params=params)
+                                  seed=args.seed, params=params, overwrite=args.overwrite)
     for path in written:
         print(path)
     return EXIT_OK
@@ -229,8 +277,9 @@ def _cmd_proximity_latency(args: argparse.Namespace) -> int:
         scenario_frames,
     )
 
-    if args.frames < 2:
-        raise FocalnavError("--frames must be at least 2 (the first frame has no previous one)")
+    if not 2 <= args.frames <= MAX_LATENCY_FRAMES:
+        raise FocalnavError(f"--frames must be at least 2 (the first frame has no previous one)"
+                            f" and at most {MAX_LATENCY_FRAMES}, got {args.frames}")
     if args.noise not in (0, 1, 2, 3):
         raise FocalnavError(f"--noise must be 0, 1, 2 or 3, got {args.noise}")
     frames = scenario_frames(args.scenario, args.frames)
@@ -244,7 +293,7 @@ def _cmd_proximity_features(args: argparse.Namespace) -> int:
     if args.noise not in (0, 1, 2, 3):
         raise FocalnavError(f"--noise must be 0, 1, 2 or 3, got {args.noise}")
     out = features_from_files(args.frames, args.out, error=args.noise, seed=args.seed,
-                              baseline=args.baseline)
+                              baseline=args.baseline, overwrite=args.overwrite)
     print(out)
     return EXIT_OK
 
@@ -263,7 +312,8 @@ def _cmd_world_render(args: argparse.Namespace) -> int:
     out = args.out
     if out is None:
         out = Path("runs") / f"world-{args.scenario}-{datetime.now(UTC):%Y%m%dT%H%M%SZ}"
-    result = render_preview(args.scenario, out, frames=args.frames, seed=args.seed)
+    result = render_preview(args.scenario, out, frames=args.frames, seed=args.seed,
+                            overwrite=args.overwrite)
     print(f"{len(result.frame_paths)} frames in {result.out_dir}")
     print(f"contact sheet: {result.contact_sheet}")
     return EXIT_OK
@@ -276,11 +326,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     -------
     int
         Exit status: 0 success, 1 some trials failed, 2 error (one line on stderr),
-        130 interrupted.
+        130 interrupted (Ctrl-C), 143 terminated (SIGTERM).
     """
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = _build_parser()
     args = parser.parse_args(argv)
+    import signal
+    import threading
+
+    previous_term = None
+    if threading.current_thread() is threading.main_thread():
+        previous_term = signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        return _dispatch(parser, args, argv)
+    finally:
+        if previous_term is not None:
+            signal.signal(signal.SIGTERM, previous_term)
+
+
+def _dispatch(parser: argparse.ArgumentParser, args: argparse.Namespace,
+              argv: Sequence[str]) -> int:
     try:
         handler = getattr(args, "handler", None)
         if handler is not None:
@@ -307,7 +372,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         message = " ".join(str(exc).split()) or type(exc).__name__
         print(f"focalnav: error: {message}", file=sys.stderr)
         return EXIT_ERROR
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
+        if isinstance(exc, Terminated):
+            print("focalnav: terminated", file=sys.stderr)
+            return EXIT_TERMINATED
         print("focalnav: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
     parser.error(f"unknown command {args.command!r}")  # pragma: no cover

@@ -46,7 +46,7 @@ from typing import Any, BinaryIO
 
 import numpy as np
 
-from focalnav.core.errors import FocalnavError
+from focalnav.core.errors import FocalnavError, InputError
 
 __all__ = [
     "OutputExistsError",
@@ -61,8 +61,11 @@ __all__ = [
 _OVERWRITE_HINT = "give --overwrite to replace it"
 
 
-class OutputExistsError(FocalnavError):
-    """An output target exists (or is the wrong kind, or is named twice); nothing was written."""
+class OutputExistsError(InputError):
+    """An output target exists (or is the wrong kind, or is named twice); nothing was written.
+
+    An :class:`~focalnav.core.errors.InputError` (the user named the target), so callers that
+    catch those keep working."""
 
 
 def _key(path: Path) -> str:

@@ -18,6 +18,7 @@ import numpy as np
 
 from focalnav.core.errors import InputError
 from focalnav.core.geometry import Pose
+from focalnav.core.output import Outputs, check_targets
 from focalnav.world.camera import Camera, StereoRig
 from focalnav.world.ground import GroundImage, render_ground
 from focalnav.world.laser import LaserPointer, cast_laser_dots
@@ -109,20 +110,20 @@ def contact_sheet(tiles: dict[str, list[np.ndarray]], times: list[float], *, til
     return np.concatenate(rows, axis=0)
 
 
-def _write_png(path: Path, image: np.ndarray) -> None:
+def _png_bytes(path: Path, image: np.ndarray) -> bytes:
     ok, data = cv2.imencode(".png", image)
     if not ok:  # pragma: no cover - OpenCV failing to encode a uint8 image
         raise InputError(f"could not encode {path}")
-    tmp = path.with_suffix(".tmp")
-    tmp.write_bytes(data.tobytes())
-    tmp.replace(path)
+    return data.tobytes()
 
 
-def render_preview(scenario_id: str, out_dir: str | Path, *, frames: int = 8, seed: int = 0) -> PreviewResult:
+def render_preview(scenario_id: str, out_dir: str | Path, *, frames: int = 8, seed: int = 0,
+                   overwrite: bool = False) -> PreviewResult:
     """Render ``frames`` evenly spaced instants of a scenario's route into ``out_dir``.
 
-    Writes ``<view>-<k>.png`` for every camera view and ``contact-sheet.png``. Refuses an
-    ``out_dir`` that already holds a contact sheet (nothing is overwritten).
+    Writes ``<view>-<k>.png`` for every camera view and ``contact-sheet.png``, all together
+    once every frame rendered. An ``out_dir`` that holds any file is refused unless
+    ``overwrite`` (:mod:`focalnav.core.output`).
     """
     scenario = get_scenario(scenario_id)
     if isinstance(frames, bool) or not isinstance(frames, int) or not 1 <= frames <= 200:
@@ -131,8 +132,7 @@ def render_preview(scenario_id: str, out_dir: str | Path, *, frames: int = 8, se
         raise InputError(f"scenario {scenario_id} has no camera")
     out = Path(out_dir)
     sheet_path = out / "contact-sheet.png"
-    if sheet_path.exists():
-        raise InputError(f"{out} already holds a preview; choose another --out")
+    check_targets(folders=[out], overwrite=overwrite)
     travel_s = min(scenario.duration_s, scenario.route_length_m / scenario.speed_mps)
     times = [float(t) for t in np.linspace(0.0, travel_s, frames)]
     poses = route_poses(scenario, np.array(times))
@@ -141,12 +141,12 @@ def render_preview(scenario_id: str, out_dir: str | Path, *, frames: int = 8, se
         for mount in scenario.cameras:
             for name, frame in render_views(scenario, mount, body2world, t, seed=seed).items():
                 tiles.setdefault(name, []).append(_image_of(frame))
-    out.mkdir(parents=True, exist_ok=True)
     paths = []
-    for name, images in tiles.items():
-        for k, img in enumerate(images):
-            path = out / f"{name}-{k:03d}.png"
-            _write_png(path, img)
-            paths.append(path)
-    _write_png(sheet_path, contact_sheet(tiles, times))
+    with Outputs(folders=[out], overwrite=overwrite) as outputs:
+        for name, images in tiles.items():
+            for k, img in enumerate(images):
+                path = out / f"{name}-{k:03d}.png"
+                outputs.write_bytes(path, _png_bytes(path, img))
+                paths.append(path)
+        outputs.write_bytes(sheet_path, _png_bytes(sheet_path, contact_sheet(tiles, times)))
     return PreviewResult(out, tuple(paths), sheet_path, tuple(times))

@@ -9,10 +9,8 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
-import json
 import os
 import re
-import secrets
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from types import ModuleType
@@ -22,7 +20,8 @@ import numpy as np
 
 from focalnav import __version__
 from focalnav.core.errors import FocalnavError, InputError
-from focalnav.core.imageio import load_image, save_npz
+from focalnav.core.imageio import load_image
+from focalnav.core.output import Outputs, check_targets
 
 SUMMARY_NAME = "summary.json"
 _PARAM_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_.-]*$")
@@ -94,19 +93,10 @@ def _jsonable(value: Any) -> Any:
     return value
 
 
-def _write_json(path: Path, data: Any) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
-    try:
-        tmp.write_text(json.dumps(data, indent=2, allow_nan=False) + "\n", encoding="utf-8")
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-
-
 def run_kernel_on_files(kernel: str, paths: Sequence[str | os.PathLike[str]],
                         out_dir: str | os.PathLike[str], *, noise_level: int = 0, seed: int = 0,
-                        params: Mapping[str, str | float | int] | None = None) -> list[Path]:
+                        params: Mapping[str, str | float | int] | None = None,
+                        overwrite: bool = False) -> list[Path]:
     """Run a PPA kernel on image files and write its outputs.
 
     Every image is read with :func:`~focalnav.core.imageio.load_image` before anything is
@@ -123,7 +113,9 @@ def run_kernel_on_files(kernel: str, paths: Sequence[str | os.PathLike[str]],
     paths : sequence of path-like
         PNG, JPEG or NPY images, in order.
     out_dir : path-like
-        Output folder, created if missing. Existing output files are never overwritten.
+        Output folder, created if missing; one that holds files is refused unless
+        ``overwrite`` (:mod:`focalnav.core.output`). Nothing is written unless every input
+        ran: all outputs are staged and put in place together.
     noise_level : int
         PPA error level (0 = none ... 3).
     seed : int
@@ -162,22 +154,20 @@ def run_kernel_on_files(kernel: str, paths: Sequence[str | os.PathLike[str]],
     if dup:
         raise InputError(f"two inputs would both write {dup[0]}; rename one of the images")
     targets = [out / n for n in names] + [out / SUMMARY_NAME]
-    existing = [t for t in targets if t.exists()]
-    if existing:
-        raise FocalnavError(f"{existing[0]} already exists; refusing to overwrite it"
-                            " (choose another --out folder)")
     params = dict(params or {})
     run_kernel = _kernels().run_kernel
     written: list[Path] = []
     entries: list[dict[str, Any]] = []
     config: Any = None
-    for group, target in zip(groups, targets, strict=False):
-        result = run_kernel(kernel, [images[k] for k in group], params=params,
-                            noise_level=noise_level, seed=seed)
+    results = []
+    # every input runs before anything is written (a kernel error on the last one used to
+    # leave the first ones' .npz behind)
+    check_targets(folders=[out], overwrite=overwrite)  # refuse before minutes of simulation
+    for group in groups:
+        results.append(run_kernel(kernel, [images[k] for k in group], params=params,
+                                  noise_level=noise_level, seed=seed))
+    for result, group, target in zip(results, groups, targets, strict=False):
         arrays = {str(k): np.asarray(v) for k, v in result.outputs.items()}
-        if not written:  # the first input ran: bad params or noise level would have raised
-            out.mkdir(parents=True, exist_ok=True)
-        written.append(save_npz(target, **arrays))
         if config is None:
             config = _jsonable(result.config)
         entries.append({
@@ -198,6 +188,9 @@ def run_kernel_on_files(kernel: str, paths: Sequence[str | os.PathLike[str]],
         "config": config,
         "inputs": entries,
     }
-    _write_json(targets[-1], summary)
-    written.append(targets[-1])
+    with Outputs(folders=[out], overwrite=overwrite) as outputs:
+        for result, target in zip(results, targets, strict=False):
+            written.append(outputs.write_npz(
+                target, {str(k): np.asarray(v) for k, v in result.outputs.items()}))
+        written.append(outputs.write_json(targets[-1], summary))
     return written
