@@ -44,7 +44,7 @@ def _clean(v):
 def _cmd_eval(args: argparse.Namespace) -> int:
     import sys
 
-    from focalnav.core.trajectory import evaluate_files
+    from focalnav.io import evaluate_sources as evaluate_files  # files or source specs
 
     e = evaluate_files(args.ref, args.est, ref_format=args.ref_format or args.format,
                        est_format=args.est_format or args.format, align_method=args.align, max_dt=args.max_dt,
@@ -93,8 +93,9 @@ def add_commands(sub) -> None:
     ev = sub.add_parser("eval", help="evaluate trajectories")
     ev_sub = ev.add_subparsers(dest="eval_command", required=True)
     tr = ev_sub.add_parser("traj", help="compare an estimated trajectory with a reference")
-    tr.add_argument("--ref", required=True, help="reference trajectory file")
-    tr.add_argument("--est", required=True, help="estimated trajectory file")
+    tr.add_argument("--ref", required=True,
+                    help="reference: trajectory file or source spec (bag:run.bag:/groundtruth, kitti:DIR:00, ...; docs/data.md)")
+    tr.add_argument("--est", required=True, help="estimate: trajectory file or source spec")
     tr.add_argument("--format", choices=("tum", "kitti", "euroc"), default="tum", help="format of both files")
     tr.add_argument("--ref-format", choices=("tum", "kitti", "euroc"), help="format of --ref (default --format)")
     tr.add_argument("--est-format", choices=("tum", "kitti", "euroc"), help="format of --est (default --format)")

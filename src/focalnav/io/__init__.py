@@ -5,9 +5,14 @@ stride; a *source spec* names what to read (:mod:`focalnav.io.source`). Only ``c
 imported; ``rosbags`` and ``pyulog`` (``pip install "focalnav[io]"``) and OpenCV are imported
 when a reader needs them.
 
-Modules: ``records`` (records, series, :class:`TimeWindow`), ``ulog`` (PX4 logs).
+Modules: ``records`` (records, series, :class:`TimeWindow`), ``base`` (:class:`Source`),
+``folders`` (KITTI odometry, KITTI raw, EuRoC, TUM RGB-D, image and trajectory files), ``bag``
+(ROS 1/2 bags), ``ulog`` (PX4 logs), ``video`` (OpenCV), ``source`` (specs and the helpers the
+commands call: :func:`resolve_trajectory`, :func:`iter_images`, :func:`iter_stereo`,
+:func:`evaluate_sources`).
 """
 
+from focalnav.io.base import Source
 from focalnav.io.records import (
     KINDS,
     Attitude,
@@ -29,9 +34,22 @@ from focalnav.io.records import (
     trajectory_records,
     windowed,
 )
+from focalnav.io.source import (
+    SPEC_KINDS,
+    SourceSpec,
+    evaluate_sources,
+    guess_kind,
+    is_source_spec,
+    iter_images,
+    iter_stereo,
+    open_source,
+    parse_source,
+    resolve_trajectory,
+)
 
 __all__ = [
     "KINDS",
+    "SPEC_KINDS",
     "Attitude",
     "AttitudeSeries",
     "GpsFix",
@@ -44,10 +62,20 @@ __all__ = [
     "Pose",
     "RangeReading",
     "RangeSeries",
+    "Source",
+    "SourceSpec",
     "StereoFrame",
     "StreamInfo",
     "TimeWindow",
+    "evaluate_sources",
+    "guess_kind",
+    "is_source_spec",
+    "iter_images",
+    "iter_stereo",
+    "open_source",
+    "parse_source",
     "poses_to_trajectory",
+    "resolve_trajectory",
     "trajectory_records",
     "windowed",
 ]

@@ -35,6 +35,7 @@ from focalnav.core.errors import InputError
 from focalnav.core.geometry import quat_wxyz_from_matrix, rot_z
 from focalnav.core.trajectory import Trajectory
 from focalnav.io._deps import require
+from focalnav.io.base import Source
 from focalnav.io.records import (
     AttitudeSeries,
     GpsSeries,
@@ -49,6 +50,7 @@ from focalnav.io.records import (
 __all__ = [
     "STREAM_TOPICS",
     "UlogFile",
+    "UlogSource",
     "read_attitude",
     "read_distance",
     "read_gps",
@@ -287,3 +289,19 @@ def read_stream(source: str | os.PathLike[str] | UlogFile, topic: str,
     if isinstance(series, Trajectory):
         return trajectory_records(series)
     return series.records()
+
+
+class UlogSource(Source):
+    """A PX4 log as a :class:`~focalnav.io.base.Source`: its topics are the streams."""
+
+    spec_kind = "ulog"
+
+    def __init__(self, path: Path) -> None:
+        super().__init__(path)
+        self.log = UlogFile(path)
+
+    def streams(self) -> tuple[StreamInfo, ...]:
+        return ulog_streams(self.log)
+
+    def read(self, stream: str, window: TimeWindow | None = None) -> Iterator:
+        return read_stream(self.log, self.stream(stream).name, window)
