@@ -21,6 +21,7 @@ EXPERIMENT_MODULES: tuple[str, ...] = (
     "focalnav.experiments.proximity.dataset",
     "focalnav.experiments.proximity.mn",
     "focalnav.experiments.proximity.avoidance",
+    "focalnav.experiments.proximity.approach",
     "focalnav.experiments.laser.calibration",
     "focalnav.experiments.laser.avoidance",
     "focalnav.experiments.proximity.control_latency",

@@ -1,0 +1,139 @@
+"""``proximity-approach-v1``: do the proximity networks measure distance? (open-loop approaches)
+
+The networks of ``proximity-avoidance-v2`` (mask 1111, left / centre / right) read the
+features recorded while the vehicle is moved straight at the container and the walls of the
+test room at several headings and speeds
+(:func:`focalnav.systems.proximity.approach.approach_courses`, fixed before any result was
+seen); no controller is in the loop. Per predictor and side it reports the Spearman
+correlation of the output with the true distance (IR rays that see the IR-dark container too)
+over the steps with the true distance in 0.1-0.8 m, and the false-alarm rate: the share of
+steps with the true distance above 1 m at which the output reads below 0.7 m (the reactive
+controller's threshold). Beside the networks, in the same table:
+
+- ``constant``: the training mean of each side (what a network that learnt nothing would
+  output): no correlation, and a false alarm at every far step if the mean is below 0.7 m;
+- ``nearest-neighbour``: the training target of the nearest training feature vector
+  (standardised 40 features, 5 neighbours averaged): a lookup without any dynamics.
+
+Profiles
+--------
+- ``quick``: the quick networks of ``proximity-avoidance-v2`` (N = 4, 10 epochs, 6 s of data)
+  on three approaches at 0.7 m/s (under 2 minutes): a smoke test, not a result.
+- ``full``: the full networks (N = 12, 60 epochs, the 50-trial data set) on 8 approaches at
+  0.7 and 1.2 m/s. Acceptance of issue 24: centre Spearman >= 0.7, left/right >= 0.5,
+  false-alarm rate <= 10%.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Sequence
+
+import numpy as np
+
+from focalnav.experiments.proximity.avoidance import PROFILES as AVOIDANCE_PROFILES
+from focalnav.experiments.proximity.avoidance import avoidance_nets
+from focalnav.experiments.proximity.mn import _spec_from, _spec_params, dataset
+from focalnav.experiments.registry import Experiment, Metric, Trial, register
+from focalnav.systems.proximity.approach import (
+    ALARM_M,
+    FAR_M,
+    SPEARMAN_RANGE_M,
+    Approach,
+    approach_courses,
+    approach_scores,
+    drive_approach,
+    network_outputs,
+)
+from focalnav.systems.proximity.data import Dataset, DatasetSpec
+from focalnav.systems.proximity.train import SIDES, constant_predictor
+
+SCENARIO = "proximity-test-room-v1"
+PREDICTORS = ("networks", "constant", "nearest-neighbour")
+NEIGHBOURS = 5
+
+
+def _trials(profile: str) -> Sequence[Trial]:
+    quick = profile == "quick"
+    prof = AVOIDANCE_PROFILES["quick" if quick else "full"]
+    common = {"n_hidden": prof["n_hidden"], "epochs": prof["epochs"], "scenario": SCENARIO, "quick_courses": quick,
+              **_spec_params(prof["spec"])}
+    return [Trial(key=p, seed=0, params={"predictor": p, **common}) for p in PREDICTORS]
+
+
+@functools.lru_cache(maxsize=4)
+def approaches(scenario: str, quick: bool) -> tuple[Approach, ...]:
+    """The driven approaches (rendered once per process)."""
+    return tuple(drive_approach(c, scenario=scenario) for c in approach_courses(scenario, quick=quick))
+
+
+def nearest_neighbour_outputs(data: Dataset, features: np.ndarray, *, k: int = NEIGHBOURS) -> np.ndarray:
+    """(T, 3) m: for each row of ``features`` (T, 40) the mean IR reading (left, centre, right)
+    of the ``k`` nearest training steps (features standardised by the training set's mean and
+    std; mirrored copies included)."""
+    from scipy.spatial import cKDTree
+
+    train = data.augmented().train
+    x = np.concatenate([t.features for t in train]).astype(np.float64)
+    y = np.concatenate([t.ir for t in train])
+    mu, sd = x.mean(axis=0), x.std(axis=0)
+    sd[sd == 0] = 1.0
+    _, idx = cKDTree((x - mu) / sd).query((np.asarray(features, np.float64) - mu) / sd, k=k)
+    return y[idx].mean(axis=1) if k > 1 else y[idx]
+
+
+def _outputs(predictor: str, spec: DatasetSpec, n_hidden: int, epochs: int, runs: Sequence[Approach]) -> list[np.ndarray]:
+    if predictor == "networks":
+        nets = avoidance_nets(spec, n_hidden, epochs)
+        return [network_outputs(nets, a) for a in runs]
+    data = dataset(spec)
+    if predictor == "constant":
+        aug = data.augmented()
+        const = np.array([constant_predictor(aug.train, side=s) for s in SIDES])
+        return [np.broadcast_to(const, (len(a.timestamps), 3)) for a in runs]
+    return [nearest_neighbour_outputs(data, a.features) for a in runs]
+
+
+def _run(trial: Trial) -> list[Metric]:
+    p = trial.params
+    predictor = str(p["predictor"])
+    runs = approaches(str(p["scenario"]), bool(p["quick_courses"]))
+    outs = _outputs(predictor, _spec_from(p), int(p["n_hidden"]), int(p["epochs"]), runs)
+    lo, hi = SPEARMAN_RANGE_M
+    metrics = []
+    for side, col in SIDES.items():
+        sc = approach_scores(runs, outs, col)
+        target = 0.7 if side == "centre" else 0.5
+        metrics += [
+            Metric(f"{side}_spearman", sc.spearman, "",
+                   note=f"{predictor}: output vs true distance over {sc.n_in_range} steps with {lo}-{hi} m; "
+                        f"issue-24 target >= {target} (full profile); NaN: constant output"),
+            Metric(f"{side}_false_alarm_rate", sc.false_alarm_rate, "fraction",
+                   note=f"{predictor}: output < {ALARM_M} m over {sc.n_far} steps with true distance > {FAR_M} m"),
+            Metric(f"{side}_mean_output_in_range", sc.mean_output_in_range, "m"),
+            Metric(f"{side}_mean_output_far", sc.mean_output_far, "m"),
+        ]
+    return metrics
+
+
+EXPERIMENT = register(Experiment(
+    id="proximity-approach-v1",
+    title="Proximity networks on straight approaches: does the output follow distance?",
+    summary=("Open loop: the vehicle is moved straight at the IR-dark container and the walls of the "
+             "test room at several headings and speeds; the networks (mask 1111) read the features. "
+             "Per side: Spearman correlation of output and true distance (0.1-0.8 m) and the "
+             "false-alarm rate (output < 0.7 m while the true distance > 1 m), beside a constant "
+             "predictor (training mean) and a nearest-neighbour lookup. The paper gives no such "
+             "numbers; the quick profile is a smoke test."),
+    paper="proximity-estimation-on-sensor-features",
+    trials=_trials,
+    run_trial=_run,
+    departures=(
+        "Not in the paper: it shows one estimate trace (Fig. 8) and the closed loop; this "
+        "experiment measures the estimate against distance directly.",
+        "True distance: along each IR sensor's ray to the first surface, the IR-dark container "
+        "included (the IR sensors used for training cannot see it).",
+        "The quick profile's networks (N = 4, 10 epochs, 6 s of data) are far too weak to "
+        "follow distance; only the full profile's numbers mean anything.",
+    ),
+))

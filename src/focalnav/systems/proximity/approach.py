@@ -1,0 +1,205 @@
+"""Proximity system, part 3b: open-loop straight approaches (do the networks measure distance?).
+
+The vehicle is moved along a straight line at a constant speed towards a target (the
+container, a wall or a box of the test room), without any controller in the loop, so no
+estimate can steer what the camera sees next. :func:`drive_approach` renders the ``ppa``
+camera at each 50 Hz step and runs the 40-feature pipeline; the truth is the distance along
+each IR sensor's ray to the first surface, IR-dark ones included (what an IR sensor that saw
+the container would read). Because the loop is open, any predictor can then be run on the
+recorded features (:func:`network_outputs` for the three networks).
+
+:func:`approach_scores` turns a set of approaches into the two numbers that say whether an
+output follows distance: the Spearman rank correlation between output and true distance over
+the steps whose true distance is within 0.1-0.8 m (the IR range), and the false-alarm rate,
+the share of steps with the true distance above 1 m at which the output reads below 0.7 m
+(the reactive controller's threshold).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from focalnav.core.errors import InputError
+from focalnav.systems.proximity.features import (
+    ProximityFeatureConfig,
+    ProximityFeatures,
+    mask_features,
+)
+from focalnav.systems.proximity.train import TrainedProximityNet
+from focalnav.systems.proximity.trial import IR_NAMES
+from focalnav.world.scenarios import get_scenario
+from focalnav.world.vehicles import VehicleState
+
+#: True-distance window (m) of the Spearman correlation: the IR sensor's range.
+SPEARMAN_RANGE_M = (0.1, 0.8)
+#: A step is a false alarm if the true distance exceeds FAR_M and the output reads below ALARM_M.
+FAR_M = 1.0
+ALARM_M = 0.7
+
+
+@dataclass(frozen=True)
+class ApproachCourse:
+    """One straight approach: start (x m, y m, yaw rad) in the world frame, speed (m/s), and the
+    length driven (m); ``target`` names what it drives at (for tables)."""
+
+    name: str
+    target: str
+    start: tuple[float, float, float]
+    speed: float
+    length_m: float
+
+    def __post_init__(self) -> None:
+        if not (self.speed > 0 and self.length_m > 0 and all(np.isfinite(self.start))):
+            raise InputError(f"approach {self.name}: speed and length must be > 0 and the start finite")
+
+
+@dataclass(frozen=True, eq=False)
+class Approach:
+    """One driven approach.
+
+    Attributes
+    ----------
+    course : ApproachCourse
+    timestamps : ndarray (T,) float64, s
+    true_distance : ndarray (T, 3) float64, m, along the IR rays to the first surface (IR-dark
+        surfaces included; inf: nothing within 5 m)
+    features : ndarray (T, 40) float32, the pipeline's vectors
+    """
+
+    course: ApproachCourse
+    timestamps: np.ndarray
+    true_distance: np.ndarray
+    features: np.ndarray
+
+
+def approach_courses(scenario: str = "proximity-test-room-v1", *, quick: bool = False) -> tuple[ApproachCourse, ...]:
+    """The fixed approaches of ``proximity-approach-v1`` (set before any result was seen): at
+    the container from 2.3 m at headings 0 and +-15 deg, at the north and east walls, and,
+    where the room has boxes, at its first box; speeds 0.7 and 1.2 m/s. ``quick`` keeps one
+    speed and three approaches."""
+    sc = get_scenario(scenario)
+    scene = sc.scene(0)
+    courses = []
+    speeds = (0.7,) if quick else (0.7, 1.2)
+    for v in speeds:
+        for deg in ((0.0, 15.0) if quick else (0.0, 15.0, -15.0)):
+            a = np.deg2rad(deg)
+            # start 2.3 m from the container's centre, heading at it
+            courses.append(ApproachCourse(f"container/{deg:+.0f}deg/{v}mps", "container",
+                                          (-2.3 * np.cos(a), -2.3 * np.sin(a), float(a)), v, 1.75))
+        courses.append(ApproachCourse(f"wall-north/{v}mps", "wall", (-1.5, -0.4, np.pi / 2 - 0.3), v, 2.2))
+        if not quick:
+            courses.append(ApproachCourse(f"wall-east/{v}mps", "wall", (0.8, 1.2, -0.2), v, 1.9))
+            boxes = [p for p in scene.primitives if 20 <= getattr(p, "object_id", 0) < 40]
+            if boxes:
+                bx, by = boxes[0].center[:2]
+                d0 = 2.0
+                courses.append(ApproachCourse(f"box/{v}mps", "box", (bx - d0, by, 0.0), v, d0 - 0.35))
+    return tuple(courses)
+
+
+def _ir_rays(scenario, body2world):
+    mounts = {m.name: m for m in scenario.sensors}
+    poses = [body2world.compose(mounts[n].sensor2body) for n in IR_NAMES]
+    return np.array([p.translation for p in poses]), np.array([p.rotation[:, 0] for p in poses])
+
+
+def drive_approach(course: ApproachCourse, *, scenario: str = "proximity-test-room-v1", rate_hz: float = 50.0,
+                   seed: int = 0, error: int = 0, feature_config: ProximityFeatureConfig | None = None) -> Approach:
+    """Drive ``course`` in ``scenario`` (layout ``seed``) and record features and truth. The
+    chip's noise (``error`` level) is drawn from ``seed``."""
+    from focalnav.world.preview import render_views
+    from focalnav.world.rangecast import RangeCaster
+
+    sc = get_scenario(scenario)
+    scene = sc.scene(seed)
+    caster = RangeCaster(scene)
+    cam = next(m for m in sc.cameras if m.name == "ppa")
+    pipeline = ProximityFeatures(feature_config, error=error)
+    pipeline.reset(seed=seed)
+    n = int(np.floor(course.length_m / course.speed * rate_hz)) + 1
+    x0, y0, yaw = course.start
+    ts, truth, feats = [], [], []
+    for k in range(n):
+        t = k / rate_hz
+        s = course.speed * t
+        st = VehicleState(position=(x0 + s * np.cos(yaw), y0 + s * np.sin(yaw), 0.0), yaw=yaw)
+        irr = render_views(sc, cam, st.body2world, t, seed=seed)[cam.name].irradiance
+        v = pipeline.step(irr).vector
+        o, d = _ir_rays(sc, st.body2world)
+        ts.append(t)
+        truth.append(caster.distances(o, d, max_distance=5.0, skip_ground=True))
+        feats.append(np.asarray(v, np.float32))
+    return Approach(course, np.array(ts), np.array(truth), np.array(feats))
+
+
+def network_outputs(models: Sequence[TrainedProximityNet], approach: Approach) -> np.ndarray:
+    """(T, 3) float64, m: the three networks (left, centre, right), run from a fresh state over
+    the approach's features (what they would have read in the loop: the loop is open)."""
+    nets = tuple(models)
+    if [m.side for m in nets] != ["left", "centre", "right"]:
+        raise InputError("models must be three networks with sides left, centre, right")
+    x = np.asarray(approach.features, dtype=np.float64)[None]
+    return np.column_stack([m.net.forward(mask_features(x, m.mask))[0, :, 0] for m in nets])
+
+
+@dataclass(frozen=True)
+class ApproachScores:
+    """Scores of one output column over a set of approaches.
+
+    Attributes
+    ----------
+    spearman : rank correlation of output and true distance over the steps with true distance
+        in :data:`SPEARMAN_RANGE_M` (NaN if fewer than 3 such steps or a constant output;
+        1 = the output orders those steps exactly as the distance does)
+    false_alarm_rate : share of the steps with true distance > :data:`FAR_M` whose output is
+        below :data:`ALARM_M` (NaN without such steps)
+    n_in_range, n_far : the step counts behind them
+    mean_output_in_range, mean_output_far : mean output (m) on those steps
+    """
+
+    spearman: float
+    false_alarm_rate: float
+    n_in_range: int
+    n_far: int
+    mean_output_in_range: float
+    mean_output_far: float
+
+
+def approach_scores(approaches: Sequence[Approach], outputs: Sequence[np.ndarray], column: int) -> ApproachScores:
+    """:class:`ApproachScores` of column ``column`` (0 left, 1 centre, 2 right) of ``outputs``
+    (one (T_i, 3) array of metres per approach), pooled over ``approaches``."""
+    from scipy.stats import spearmanr
+
+    if not approaches or len(outputs) != len(approaches):
+        raise InputError(f"need one output array per approach, got {len(outputs)} for {len(approaches)}")
+    out = np.concatenate([np.asarray(o, np.float64)[:, column] for o in outputs])
+    true = np.concatenate([a.true_distance[:, column] for a in approaches])
+    lo, hi = SPEARMAN_RANGE_M
+    near = (true >= lo) & (true <= hi)
+    far = true > FAR_M
+    rho = float("nan")
+    if near.sum() >= 3 and np.ptp(out[near]) > 0 and np.ptp(true[near]) > 0:
+        rho = float(spearmanr(out[near], true[near]).statistic)
+    return ApproachScores(
+        spearman=rho, false_alarm_rate=float(np.mean(out[far] < ALARM_M)) if far.any() else float("nan"),
+        n_in_range=int(near.sum()), n_far=int(far.sum()),
+        mean_output_in_range=float(out[near].mean()) if near.any() else float("nan"),
+        mean_output_far=float(out[far].mean()) if far.any() else float("nan"))
+
+
+__all__ = [
+    "ALARM_M",
+    "FAR_M",
+    "SPEARMAN_RANGE_M",
+    "Approach",
+    "ApproachCourse",
+    "ApproachScores",
+    "approach_courses",
+    "approach_scores",
+    "drive_approach",
+    "network_outputs",
+]
