@@ -118,6 +118,6 @@ EXPERIMENT = register(Experiment(
         "plus assumed read-out durations (focalnav.ppa.costs); the paper measured hardware.",
         "Frames are rendered by focalnav.world (a room with textured boxes), not recorded.",
         "Thresholds, blur strengths and the HDR exposures are stated choices where the paper "
-        "gives none (focalnav.systems.proximity.features.ProximityFeatureConfig).",
+        "gives none (focalnav.systems.proximity.ProximityFeatureConfig).",
     ),
 ))
