@@ -19,7 +19,7 @@ from focalnav.core.errors import ConfigError, InputError
 
 SUBREGIONS = ("left-front", "front", "right-front")
 DECISIONS = ("go", "turn-right", "turn-left", "stop")
-SCORES = ("nprod", "match", "match-lr")
+SCORES = ("nprod", "match", "match-lr", "match-norm")
 
 Roi = tuple[int, int, int, int]
 
@@ -44,12 +44,17 @@ class StereoConfig:
                         choices=("lm", "bp", "rprop"))
     epochs: int = param(300, "training epochs", ge=1, le=1_000_000)
     restarts: int = param(3, "trainings from different initial weights; the best fit is kept", ge=1, le=50)
+    homography_px: float = param(0.0, "plane check of the fit: matches farther than this from a RANSAC road homography"
+                                 " are rejected and the rest re-matched guided by it (px; 0: off, the paper's"
+                                 " pipeline)", ge=0, le=50)
     outlier_px: float = param(3.0, "matches off the first fit by more than this are dropped, then refit (px; 0: off)", ge=0)
     loo_max: int = param(40, "leave-one-out up to this many points, 10-fold beyond", ge=2)
     threshold: float = param(0.95, "NProd threshold T: R < T means an obstacle (paper: 0.95)", gt=0, le=1)
     score: str = param("nprod", "per-sub-region score: nprod (the paper: NProd of raw grey levels), match"
-                       " (1 - fraction of pixels the other view's 3 x 3 neighbourhood does not explain) or"
-                       " match-lr (match, counting only flagged pixels a disparity check confirms)",
+                       " (1 - fraction of pixels the other view's 3 x 3 neighbourhood does not explain),"
+                       " match-lr (match, counting only flagged pixels a disparity check confirms) or"
+                       " match-norm (match after a per-sub-region gain/offset fit and an online"
+                       " road-disparity correction: robust to camera gain/offset and rig pitch)",
                        choices=SCORES)
     region_thresholds: tuple[float, ...] = param((), "T per sub-region (left-front, front, right-front);"
                                                  " empty: threshold for all three")
@@ -62,6 +67,10 @@ class StereoConfig:
     lr_range: int = param(0, "match-lr: disparities searched beyond the road's (px); 0: twice the table's largest"
                           " road disparity (99th percentile)", ge=0, le=2048)
     lr_tolerance: int = param(1, "match-lr: left-right consistency tolerance (px)", ge=0, le=8)
+    norm_shift_px: int = param(4, "match-norm: largest road-disparity correction searched per row band (px;"
+                               " covers rig pitch)", ge=0, le=32)
+    norm_bands: int = param(6, "match-norm: row bands of the road-disparity correction", ge=1, le=64)
+    norm_memory: int = param(5, "match-norm: frames whose corrections the detector's median pools", ge=1, le=1000)
     remap_backend: str = param("opencv", "per-frame remap: opencv (cv2.remap of the LUT) or numpy (exact bilinear)",
                                choices=("opencv", "numpy"))
     front_action: str = param("stop", "decision for an obstacle in front: stop or turn (to the clearer side)",

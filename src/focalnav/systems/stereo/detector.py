@@ -14,7 +14,7 @@ the matches of frames it judged obstacle-free to its training set and refines th
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -26,7 +26,16 @@ from focalnav.systems.stereo.config import Roi, StereoConfig, check_pair, check_
 from focalnav.systems.stereo.mapping import StereoMapping
 from focalnav.systems.stereo.matching import match_corners
 from focalnav.systems.stereo.remap_table import RemapTable, build_remap_table, remap
-from focalnav.systems.stereo.scores import DisparityCheck, disparity_check, match_scores, nprod
+from focalnav.systems.stereo.scores import (
+    DisparityCheck,
+    RoadShift,
+    disparity_check,
+    match_scores,
+    normalised_match_scores,
+    nprod,
+    road_shift,
+    shifted_remap,
+)
 
 
 def decide(obstacles: Sequence[bool], r: Sequence[float] | None = None, front_action: str = "stop") -> str:
@@ -66,6 +75,9 @@ class StereoDetection:
     remapped : ndarray (h, w) float32 over the ROI, or None
     difference : ndarray (h, w) float32, |remapped - right| over the ROI (0 where not valid), or None
     check : DisparityCheck or None, the per-pixel disparity check (``score="match-lr"`` with images)
+    shift : RoadShift or None, this pair's road-disparity estimate (``score="match-norm"``)
+    road_coef : ndarray (2,) or None, the correction applied (``score="match-norm"``; a
+        :class:`StereoDetector` applies the median over its recent frames)
     """
 
     r: np.ndarray
@@ -75,6 +87,8 @@ class StereoDetection:
     remapped: np.ndarray | None = None
     difference: np.ndarray | None = None
     check: DisparityCheck | None = None
+    shift: RoadShift | None = None
+    road_coef: np.ndarray | None = None
 
 
 def _region_scores(x: np.ndarray, y: np.ndarray, valid: np.ndarray, roi: Roi) -> np.ndarray:
@@ -84,15 +98,28 @@ def _region_scores(x: np.ndarray, y: np.ndarray, valid: np.ndarray, roi: Roi) ->
 
 
 def detect(left: Any, right: Any, table: RemapTable, config: StereoConfig = StereoConfig(), *,  # noqa: B008
-           images: bool = False) -> StereoDetection:
-    """R per sub-region, obstacles (R < T) and the decision for one pair (module docstring)."""
+           images: bool = False, road_filter: Callable[[RoadShift], np.ndarray] | None = None) -> StereoDetection:
+    """R per sub-region, obstacles (R < T) and the decision for one pair (module docstring).
+
+    With ``score="match-norm"`` the pair's road-disparity correction (:func:`road_shift`) is
+    estimated, passed through ``road_filter`` (default: used as is; :class:`StereoDetector`
+    pools recent frames), the left image remapped again with it when it moves any row by
+    0.1 px or more, and the normalised match score taken (:func:`normalised_match_scores`)."""
     left, right = check_pair(left, right)
     start = time.perf_counter()
     x = remap(left, table, backend=config.remap_backend)
     x0, y0, x1, y1 = table.roi
     y = right[y0:y1, x0:x1]
-    check = None
-    if config.score == "match":
+    check = shift = coef = None
+    valid = table.valid
+    if config.score == "match-norm":
+        shift = road_shift(x, y, table.valid, max_shift=config.norm_shift_px, bands=config.norm_bands,
+                           sigma=config.match_sigma)
+        coef = shift.coef if road_filter is None else np.asarray(road_filter(shift), np.float64)
+        if np.abs(coef[0]).max() >= 0.1 or abs(coef[0] + coef[1] * (y1 - y0 - 1)) >= 0.1:
+            x, valid = shifted_remap(left, table, coef)
+        r = normalised_match_scores(x, y, valid, table.roi, sigma=config.match_sigma, grey=config.match_grey)
+    elif config.score == "match":
         r = match_scores(x, y, table.valid, table.roi, sigma=config.match_sigma, grey=config.match_grey)
     elif config.score == "match-lr":
         check, r = disparity_check(left, right, table, sigma=config.match_sigma, grey=config.match_grey,
@@ -103,9 +130,9 @@ def detect(left: Any, right: Any, table: RemapTable, config: StereoConfig = Ster
     obstacle = ~(r >= config.thresholds)  # NaN (no valid pixel) counts as an obstacle
     decision = decide(obstacle, r, config.front_action)
     elapsed = time.perf_counter() - start
-    diff = np.where(table.valid, np.abs(x - y), 0.0).astype(np.float32) if images else None
+    diff = np.where(valid, np.abs(x - y), 0.0).astype(np.float32) if images else None
     return StereoDetection(r, obstacle, decision, elapsed, x if images else None, diff,
-                           check if images else None)
+                           check if images else None, shift, coef)
 
 
 @dataclass
@@ -132,6 +159,7 @@ class StereoDetector:
         self._pool_l = np.zeros((0, 2))
         self._pool_r = np.zeros((0, 2))
         self._clear = 0
+        self._coefs: list[np.ndarray] = []
         self.updates = 0
         self._seed = seed
 
@@ -139,8 +167,15 @@ class StereoDetector:
     def net(self) -> MLP:
         return self._net
 
+    def _recent_road(self, shift: RoadShift) -> np.ndarray:
+        """The road correction to apply: the median (per coefficient) over the last
+        ``norm_memory`` frames' estimates, this one included (one frame's obstacle or glare
+        moves it little; a lasting pitch change is followed within half the memory)."""
+        self._coefs = [*self._coefs, shift.coef][-self.config.norm_memory:]
+        return np.median(np.array(self._coefs), axis=0)
+
     def step(self, left: Any, right: Any, *, images: bool = False) -> StereoDetection:
-        det = detect(left, right, self.table, self.config, images=images)
+        det = detect(left, right, self.table, self.config, images=images, road_filter=self._recent_road)
         if self.config.keep_learning and not det.obstacle.any():
             m = match_corners(left, right, self.roi, self.config)
             # only matches that follow the current mapping: an obstacle the frame missed must

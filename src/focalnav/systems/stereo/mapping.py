@@ -10,6 +10,7 @@ network on the rest.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -23,7 +24,7 @@ from focalnav.core.errors import InputError
 from focalnav.core.rng import RngLike, as_generator
 from focalnav.learn.mlp import MLP, check_format, train_mlp
 from focalnav.systems.stereo.config import Roi, StereoConfig, check_pair, check_roi
-from focalnav.systems.stereo.matching import Matches, match_corners
+from focalnav.systems.stereo.matching import Matches, detect_corners, match_corners, refine_matches
 
 MAPPING_FORMAT = "focalnav.StereoMapping"
 MAPPING_VERSION = 1
@@ -119,6 +120,67 @@ def homography_fit(points_left: np.ndarray, points_right: np.ndarray):
     return lambda p: apply_homography(H, p)
 
 
+def _normaliser(p: np.ndarray) -> np.ndarray:
+    c = p.mean(0)
+    s = np.sqrt(2.0) / max(np.mean(np.linalg.norm(p - c, axis=1)), 1e-12)
+    return np.array([[s, 0, -s * c[0]], [0, s, -s * c[1]], [0, 0, 1.0]])
+
+
+def homography_ransac(points_left: Any, points_right: Any, inlier_px: float, *, rng: RngLike = 0,
+                      iterations: int = 1000, ground: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """The road-plane homography of matched points (N, 2) by RANSAC, left -> right.
+
+    ``iterations`` minimal 4-point DLT fits on samples drawn from ``rng`` (all solved at once),
+    the one with the most points within ``inlier_px`` (transfer error in the right image) wins
+    (ties: the smaller summed error), then two least-squares refits (:func:`homography_dlt`) on
+    its inliers. With ``ground`` only candidates of a plane seen from above count: its
+    horizontal disparity ``|u_left - u_right|`` must grow from the points' top row to their
+    bottom row (a road nears the camera towards the image bottom; an obstacle's face, a
+    facade or the back of a van keeps its disparity, and on a ROI full of one that plane
+    could otherwise win). Returns (H (3, 3), inliers (N,) bool). Raises InputError with under
+    4 points."""
+    pl, pr = _check_points(points_left, points_right, 4)
+    if not inlier_px > 0:
+        raise InputError(f"the RANSAC inlier distance must be > 0 px, got {inlier_px}")
+    gen = as_generator(rng)
+    n = len(pl)
+    Tl, Tr = _normaliser(pl), _normaliser(pr)
+    a = np.c_[pl, np.ones(n)] @ Tl.T
+    b = np.c_[pr, np.ones(n)] @ Tr.T
+    samples = np.array([gen.choice(n, 4, replace=False) for _ in range(iterations)])
+    x, y = a[samples, 0], a[samples, 1]
+    u, v = b[samples, 0], b[samples, 1]
+    z, o = np.zeros_like(x), np.ones_like(x)
+    rows_v = np.stack([z, z, z, -x, -y, -o, v * x, v * y, v], axis=-1)
+    rows_u = np.stack([x, y, o, z, z, z, -u * x, -u * y, -u], axis=-1)
+    A = np.concatenate([rows_v, rows_u], axis=1)  # (iterations, 8, 9)
+    _, _, vt = np.linalg.svd(A)
+    Hs = np.linalg.inv(Tr) @ vt[:, -1].reshape(-1, 3, 3) @ Tl
+    q = np.einsum("kij,nj->kni", Hs, np.c_[pl, np.ones(n)])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        err = np.linalg.norm(q[..., :2] / q[..., 2:3] - pr[None], axis=-1)
+    err = np.where(np.isfinite(err), err, np.inf)
+    inl = err <= inlier_px
+    score = inl.sum(1) - 1e-6 * np.where(inl, err, 0.0).sum(1)
+    if ground:
+        ends = np.array([[np.median(pl[:, 0]), pl[:, 1].min(), 1.0], [np.median(pl[:, 0]), pl[:, 1].max(), 1.0]])
+        e = np.einsum("kij,nj->kni", Hs, ends)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            disp = np.abs(ends[None, :, 0] - e[..., 0] / e[..., 2])
+        score = np.where(disp[:, 1] > disp[:, 0] + 0.5, score, -np.inf)
+    if not np.isfinite(score).any():
+        raise InputError("no road plane among the matches: no candidate homography has a disparity growing"
+                         " towards the bottom of the ROI (is the ROI on the road?)")
+    mask = inl[int(np.argmax(score))]
+    H = Hs[int(np.argmax(score))]
+    for _ in range(2):
+        if mask.sum() < 4:
+            break
+        H = homography_dlt(pl[mask], pr[mask])
+        mask = np.linalg.norm(apply_homography(H, pl) - pr, axis=1) <= inlier_px
+    return H / H[2, 2], mask
+
+
 @dataclass(frozen=True, eq=False)
 class StereoMapping:
     """A learned left -> right road mapping and its fit.
@@ -130,7 +192,10 @@ class StereoMapping:
     image_shape : (H, W) or None, the size of the training images
     n_points : int, training matches
     rms_px : float, RMS fit error on the training points (px)
-    loo_px : float, leave-one-out (or 10-fold) RMS error (px)
+    loo_px : float, leave-one-out (or 10-fold) RMS error (px); NaN when not cross-validated
+    homography : ndarray (3, 3) or None, the road-plane homography of the plane check (left -> right)
+    plane_rms_px : float, RMS distance of the training points to that homography (px; NaN without)
+    n_rejected : int, matches the plane check rejected (off the road plane: obstacles, mismatches)
     """
 
     net: MLP
@@ -139,6 +204,18 @@ class StereoMapping:
     n_points: int
     rms_px: float
     loo_px: float
+    homography: np.ndarray | None = None
+    plane_rms_px: float = float("nan")
+    n_rejected: int = 0
+
+    @property
+    def verdict(self) -> str:
+        """``good`` (held-out error <= 1 px), ``usable`` (<= 2 px), ``poor`` (more: the net
+        overfits or the points are not one road plane), or ``unchecked`` (no cross-validation)."""
+        e = self.loo_px
+        if not np.isfinite(e):
+            return "unchecked"
+        return "good" if e <= 1.0 else "usable" if e <= 2.0 else "poor"
 
     def __call__(self, points_left: np.ndarray) -> np.ndarray:
         return self.net(points_left)
@@ -147,7 +224,9 @@ class StereoMapping:
         return {"format": MAPPING_FORMAT, "format_version": MAPPING_VERSION, "net": self.net.to_dict(),
                 "roi": None if self.roi is None else list(self.roi),
                 "image_shape": None if self.image_shape is None else list(self.image_shape),
-                "n_points": self.n_points, "rms_px": self.rms_px, "loo_px": self.loo_px}
+                "n_points": self.n_points, "rms_px": self.rms_px, "loo_px": self.loo_px,
+                "homography": None if self.homography is None else np.asarray(self.homography).tolist(),
+                "plane_rms_px": self.plane_rms_px, "n_rejected": self.n_rejected}
 
     @classmethod
     def from_dict(cls, d: Any, *, source: str = "mapping") -> StereoMapping:
@@ -160,7 +239,15 @@ class StereoMapping:
             shape = None if d["image_shape"] is None else tuple(int(v) for v in d["image_shape"])
             if (roi is not None and len(roi) != 4) or (shape is not None and len(shape) != 2):
                 raise InputError(f"{source}: roi needs 4 values and image_shape 2")
-            return cls(net, roi, shape, int(d["n_points"]), float(d["rms_px"]), float(d["loo_px"]))  # type: ignore[arg-type]
+            H = d.get("homography")
+            if H is not None:
+                H = check_real_array(H, f"{source}: homography", ndim=2).astype(np.float64)
+                if H.shape != (3, 3):
+                    raise InputError(f"{source}: homography must be 3 x 3, got {H.shape}")
+            plane = d.get("plane_rms_px")
+            return cls(net, roi, shape, int(d["n_points"]), float(d["rms_px"]),  # type: ignore[arg-type]
+                       float("nan") if d["loo_px"] is None else float(d["loo_px"]), H,
+                       float("nan") if plane is None else float(plane), int(d.get("n_rejected", 0)))
         except KeyError as exc:
             raise InputError(f"{source}: missing field {exc.args[0]!r}") from None
         except (TypeError, ValueError) as exc:
@@ -168,11 +255,12 @@ class StereoMapping:
 
     def save(self, path: str | Path) -> Path:
         """Write as JSON (atomically: a sibling temp file, then rename)."""
-        path = Path(path)
-        tmp = path.with_name(f".{path.name}.tmp")
-        tmp.write_text(json.dumps(self.to_dict(), indent=1), encoding="utf-8")
-        tmp.replace(path)
-        return path
+        from focalnav.core.output import write_text_atomic
+
+        def plain(v: Any) -> Any:  # NaN is not JSON: null
+            return None if isinstance(v, float) and not np.isfinite(v) else v
+
+        return write_text_atomic(path, json.dumps({k: plain(v) for k, v in self.to_dict().items()}, indent=1))
 
     @classmethod
     def load(cls, path: str | Path) -> StereoMapping:
@@ -226,17 +314,28 @@ def fit_from_pairs(pairs: Sequence[tuple[Any, Any]], roi: Roi, config: StereoCon
     With ``config.outlier_px`` > 0 mismatches (repeated texture, occlusions) are dropped
     before the final fit: first matches whose displacement differs by more than ``outlier_px``
     from the median displacement of their 8 nearest matches (:func:`consistent_matches`, no
-    model assumed), then those farther than ``outlier_px`` from a first network fit. Returns the mapping and the matches it was trained on."""
+    model assumed), then those farther than ``outlier_px`` from a first network fit.
+
+    With ``config.homography_px`` > 0 (the plane check) the consistent matches must also fit
+    one road-plane homography (:func:`homography_ransac`, ``homography_px`` inlier distance):
+    matches off the plane (an obstacle in the ROI, a kerb) are rejected, then every left corner
+    of every pair is re-matched by a dense SSD search around the homography's prediction
+    (guided matching; kept within ``homography_px`` of it), the homography refitted on them,
+    and the network trained on those. The mapping records the homography, the training points'
+    RMS distance to it and how many matches the check rejected. Returns the mapping and the
+    matches it was trained on."""
     if len(pairs) == 0:
         raise InputError("need at least one stereo pair to fit the mapping")
-    lefts, rights, ssds = [], [], []
-    shape = None
-    nl = nr = 0
-    for k, (left, right) in enumerate(pairs):
-        left, right = check_pair(left, right)
-        if shape is not None and left.shape != shape:
+    gen = as_generator(rng) if config.homography_px > 0 else None
+    checked = [check_pair(left, right) for left, right in pairs]
+    shape = checked[0][0].shape
+    for k, (left, _) in enumerate(checked):
+        if left.shape != shape:
             raise InputError(f"pair {k} is {left.shape}, earlier pairs {shape}: all pairs must be one size")
-        shape = left.shape
+    roi = check_roi(roi, shape)
+    lefts, rights, ssds = [], [], []
+    nl = nr = 0
+    for left, right in checked:
         m = match_corners(left, right, roi, config)
         lefts.append(m.left)
         rights.append(m.right)
@@ -250,14 +349,54 @@ def fit_from_pairs(pairs: Sequence[tuple[Any, Any]], roi: Roi, config: StereoCon
     if config.outlier_px > 0:
         keep = consistent_matches(matches.left, matches.right, config.outlier_px)
         matches = Matches(matches.left[keep], matches.right[keep], matches.ssd[keep], nl, nr)
+    H, n_rejected = None, 0
+    if gen is not None:
+        H, matches, n_rejected = _plane_check(checked, roi, matches, config, gen)
+    if config.outlier_px > 0:
         if len(matches) >= config.min_matches:
-            net = train_network(matches.left, matches.right, config, rng=rng)
+            net = train_network(matches.left, matches.right, config, rng=rng if gen is None else gen)
             keep = np.linalg.norm(net(matches.left) - matches.right, axis=1) <= config.outlier_px
             matches = Matches(matches.left[keep], matches.right[keep], matches.ssd[keep], nl, nr)
         if len(matches) < config.min_matches:
             raise InputError(f"too few consistent SSD matches to train the network: {len(matches)} agree"
                              f" within {config.outlier_px} px with their neighbours and a first fit"
                              f" (need {config.min_matches})")
-    mapping = fit_mapping(matches.left, matches.right, config, rng=rng, roi=check_roi(roi, shape),
+    mapping = fit_mapping(matches.left, matches.right, config, rng=rng if gen is None else gen, roi=roi,
                           image_shape=shape, cross_validation=cross_validation)
+    if H is not None:
+        plane = _rms(apply_homography(H, matches.left), matches.right)
+        mapping = dataclasses.replace(mapping, homography=H, plane_rms_px=plane, n_rejected=n_rejected)
     return mapping, matches
+
+
+def _plane_check(pairs: list[tuple[np.ndarray, np.ndarray]], roi: Roi, matches: Matches, config: StereoConfig,
+                 gen: np.random.Generator) -> tuple[np.ndarray, Matches, int]:
+    """RANSAC road homography of ``matches``, then guided re-matching (:func:`fit_from_pairs`)."""
+    tol = config.homography_px
+    if len(matches) < max(4, config.min_matches):
+        raise InputError(f"too few consistent SSD matches for the plane check: {len(matches)}")
+    H, inl = homography_ransac(matches.left, matches.right, tol, rng=gen)
+    if inl.sum() < config.min_matches:
+        raise InputError(f"the matches do not fit one road plane: {int(inl.sum())} of {len(matches)} lie within"
+                         f" {tol} px of the best homography (need {config.min_matches}); is the ROI road?")
+    n_rejected = int((~inl).sum())
+    lefts, rights, ssds = [], [], []
+    for left, right in pairs:
+        pts = detect_corners(left, roi, config)
+        guess = apply_homography(H, pts)
+        ok = np.isfinite(guess).all(1)
+        got, ssd = refine_matches(left, right, pts[ok], guess[ok], config)
+        near = np.isfinite(ssd) & (np.linalg.norm(got - guess[ok], axis=1) <= tol)
+        lefts.append(pts[ok][near])
+        rights.append(got[near])
+        ssds.append(ssd[near])
+    guided = Matches(np.concatenate(lefts), np.concatenate(rights), np.concatenate(ssds),
+                     matches.n_left, matches.n_right)
+    if len(guided) < config.min_matches:  # guided matching found fewer than RANSAC kept
+        guided = Matches(matches.left[inl], matches.right[inl], matches.ssd[inl], matches.n_left, matches.n_right)
+    H = homography_dlt(guided.left, guided.right)
+    keep = np.linalg.norm(apply_homography(H, guided.left) - guided.right, axis=1) <= tol
+    if keep.sum() >= max(4, config.min_matches):
+        guided = Matches(guided.left[keep], guided.right[keep], guided.ssd[keep], guided.n_left, guided.n_right)
+        H = homography_dlt(guided.left, guided.right)
+    return H, guided, n_rejected

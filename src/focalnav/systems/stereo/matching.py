@@ -114,21 +114,42 @@ def match_corners(left: Any, right: Any, roi: Roi, config: StereoConfig = Stereo
     sel = idx[good]
     if len(sel) == 0:
         return empty
-    out_r = cr[best_r[sel]].copy()
-    out_ssd = best[sel].copy()
-    r = config.refine_px
-    if r > 0:
-        offs = np.arange(-r - 1, r + 2)
-        for n, i in enumerate(sel):
-            u, v = round(out_r[n, 0]), round(out_r[n, 1])
-            grid = np.array([[u + du, v + dv] for dv in offs for du in offs], float)
-            c = ((_patches(right, grid, h) - pl[i]) ** 2).sum(1).reshape(len(offs), len(offs))
-            inner = c[1:-1, 1:-1]
-            k = int(np.argmin(inner))
-            jv, ju = divmod(k, inner.shape[1])
-            jv, ju = jv + 1, ju + 1
-            su = _parabola(c[jv, ju - 1], c[jv, ju], c[jv, ju + 1])
-            sv = _parabola(c[jv - 1, ju], c[jv, ju], c[jv + 1, ju])
-            out_r[n] = (u + offs[ju] + su, v + offs[jv] + sv)
-            out_ssd[n] = c[jv, ju]
+    out_r, out_ssd = refine_matches(left, right, cl[sel], cr[best_r[sel]], config, patches=pl[sel])
     return Matches(cl[sel].copy(), out_r, out_ssd, len(cl), len(cr))
+
+
+def refine_matches(left: np.ndarray, right: np.ndarray, points_left: np.ndarray, guess_right: np.ndarray,
+                   config: StereoConfig = StereoConfig(), *,  # noqa: B008
+                   patches: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Right positions (N, 2) of left points (N, 2, integers) by a dense SSD search within
+    +-``refine_px`` of ``guess_right`` (rounded) and a parabola through the minimum in u and v;
+    returns them and the SSD (N,) there. A guess whose search window leaves the right image
+    keeps its position with SSD inf."""
+    h, r = config.ssd_half, config.refine_px
+    pl = _patches(left, points_left, h) if patches is None else patches
+    out_r = np.asarray(guess_right, np.float64).copy()
+    out_ssd = np.full(len(out_r), np.inf)
+    if len(out_r) == 0:
+        return out_r, out_ssd
+    offs = np.arange(-r - 1, r + 2)
+    n_off = len(offs)
+    gu, gv = np.rint(out_r[:, 0]).astype(int), np.rint(out_r[:, 1]).astype(int)
+    reach = h + r + 1
+    H, W = right.shape
+    inside = (gu >= reach) & (gu < W - reach) & (gv >= reach) & (gv < H - reach)
+    if r == 0:
+        out_ssd[inside] = ((_patches(right, out_r[inside], h) - pl[inside]) ** 2).sum(1)
+        return out_r, out_ssd
+    for n in np.nonzero(inside)[0]:
+        u, v = gu[n], gv[n]
+        grid = np.array([[u + du, v + dv] for dv in offs for du in offs], float)
+        c = ((_patches(right, grid, h) - pl[n]) ** 2).sum(1).reshape(n_off, n_off)
+        inner = c[1:-1, 1:-1]
+        k = int(np.argmin(inner))
+        jv, ju = divmod(k, inner.shape[1])
+        jv, ju = jv + 1, ju + 1
+        su = _parabola(c[jv, ju - 1], c[jv, ju], c[jv, ju + 1])
+        sv = _parabola(c[jv - 1, ju], c[jv, ju], c[jv + 1, ju])
+        out_r[n] = (u + offs[ju] + su, v + offs[jv] + sv)
+        out_ssd[n] = c[jv, ju]
+    return out_r, out_ssd

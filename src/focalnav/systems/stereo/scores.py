@@ -302,3 +302,167 @@ def disparity_check(left: Any, right: Any, table: RemapTable, *, sigma: float = 
     disparity[rows, cols] = np.where(np.isfinite(best_r[ri, ci]), dr, -1)
     check = DisparityCheck(bad, obstacle, occluded, beyond, disparity, D)
     return check, _fractions(check.counted, ok, table.roi)
+
+
+# ----------------------------------------------------------------------------- normalised score
+@dataclass(frozen=True, eq=False)
+class RoadShift:
+    """The road-disparity correction of one pair (:func:`road_shift`).
+
+    Attributes
+    ----------
+    rows : ndarray (B,), float64, band centres (ROI rows, px from the ROI's top)
+    shift_px : ndarray (B,), float64, per band: columns the remapped left image must move to
+        meet the right one (NaN: no valid pixels or no clear minimum)
+    coef : ndarray (2,), float64, ``shift(row) = coef[0] + coef[1] * row`` fitted to the bands
+        (px, px per row): the linear change a rig pitch makes to a rectified road's disparity
+    """
+
+    rows: np.ndarray
+    shift_px: np.ndarray
+    coef: np.ndarray
+
+    def at(self, rows: np.ndarray) -> np.ndarray:
+        """The fitted correction (px) at ROI rows ``rows``."""
+        return self.coef[0] + self.coef[1] * np.asarray(rows, np.float64)
+
+
+def _gain_offset(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
+    """``g``, ``o`` with ``g x + o`` matching ``y`` in median and interquartile range (robust to
+    an obstacle on a minority of the pixels); (1, 0) without enough spread."""
+    if x.size < 8:
+        return 1.0, 0.0
+    qx = np.percentile(x, (25, 50, 75))
+    qy = np.percentile(y, (25, 50, 75))
+    sx, sy = qx[2] - qx[0], qy[2] - qy[0]
+    g = float(np.clip(sy / sx, 0.5, 2.0)) if sx > 1e-3 and sy > 1e-3 else 1.0
+    return g, float(qy[1] - g * qx[1])
+
+
+def road_shift(x: Any, y: Any, valid: np.ndarray, *, max_shift: int = 4, bands: int = 6,
+               sigma: float = 1.0, cap: float = 12.0) -> RoadShift:
+    """How far the remapped left ``x`` must move along the rows to meet the right ``y`` (both
+    (h, w) over the ROI), per band of rows and as a line over the rows.
+
+    A rig that pitches (suspension, a slope) changes a rectified road's disparity by an amount
+    linear in the image row; the learned mapping does not know. Per band of ``h / bands`` rows
+    (every second row), after a gain/offset fit (:func:`_gain_offset`) of ``x`` to ``y``,
+    the mean truncated absolute difference ``min(|x(u + s) - y(u)|, cap)`` of the smoothed
+    views is computed for ``s = -max_shift..max_shift`` over the valid pixels and the minimum
+    refined by a parabola; truncation keeps an obstacle on part of a band from moving it. A
+    band whose minimum lies at the search's edge is dropped (NaN). The line is a least-squares
+    fit to the bands left, refitted once without bands more than 1 px off it; with fewer than
+    two bands it is constant (one band) or zero."""
+    import cv2
+
+    xf = np.ascontiguousarray(check_real_array(x, "X"), np.float32)
+    yf = np.ascontiguousarray(check_real_array(y, "Y"), np.float32)
+    valid = np.asarray(valid, bool)
+    if xf.shape != yf.shape or valid.shape != xf.shape:
+        raise InputError(f"road_shift needs X, Y and the mask of one shape, got {xf.shape}, {yf.shape},"
+                         f" {valid.shape}")
+    h, w = xf.shape
+    S = int(max_shift)
+    bands = max(1, min(int(bands), h))
+    edges = np.linspace(0, h, bands + 1).round().astype(int)
+    centres = 0.5 * (edges[:-1] + edges[1:] - 1)
+    shifts = np.full(bands, np.nan)
+    if S == 0 or w <= 2 * S + 2:
+        return RoadShift(centres, np.zeros(bands), np.zeros(2))
+    if sigma > 0:
+        xf = cv2.GaussianBlur(xf, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
+        yf = cv2.GaussianBlur(yf, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
+    for k in range(bands):
+        r = slice(edges[k], edges[k + 1], 2)
+        xb, yb, vb = xf[r], yf[r], valid[r]
+        if vb.sum() < 16:
+            continue
+        g, o = _gain_offset(xb[vb][::3], yb[vb][::3])
+        xb = g * xb + o
+        yc, vc = yb[:, S:w - S], vb[:, S:w - S]
+        cost = np.empty(2 * S + 1)
+        for i, s in enumerate(range(-S, S + 1)):
+            m = vc & vb[:, S + s:w - S + s]
+            n = m.sum()
+            cost[i] = np.inf if n == 0 else float(np.minimum(np.abs(xb[:, S + s:w - S + s] - yc), cap)[m].sum()) / n
+        j = int(np.argmin(cost))
+        if 0 < j < 2 * S and np.isfinite(cost[j - 1:j + 2]).all():
+            den = cost[j - 1] - 2 * cost[j] + cost[j + 1]
+            frac = 0.0 if den <= 0 else float(np.clip(0.5 * (cost[j - 1] - cost[j + 1]) / den, -0.5, 0.5))
+            shifts[k] = j - S + frac
+    ok = np.isfinite(shifts)
+    if ok.sum() >= 2:
+        coef = np.polyfit(centres[ok], shifts[ok], 1)[::-1]
+        near = ok & (np.abs(shifts - (coef[0] + coef[1] * centres)) <= 1.0)
+        if near.sum() >= 2:
+            coef = np.polyfit(centres[near], shifts[near], 1)[::-1]
+    elif ok.sum() == 1:
+        coef = np.array([float(shifts[ok][0]), 0.0])
+    else:
+        coef = np.zeros(2)
+    return RoadShift(centres, shifts, np.asarray(coef, np.float64))
+
+
+def shifted_remap(left: np.ndarray, table: RemapTable, coef: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The left image remapped through ``table`` with the road correction ``coef`` (see
+    :class:`RoadShift`) added to every source column: ((h, w) float32, valid (h, w) bool)."""
+    import cv2
+
+    H, W = table.image_shape
+    h = table.source.shape[0]
+    add = (coef[0] + coef[1] * np.arange(h, dtype=np.float64)).astype(np.float32)[:, None]
+    su = table.source[..., 0] + add
+    sv = table.source[..., 1]
+    valid = table.valid & (su >= 0) & (su <= W - 1)
+    out = cv2.remap(np.ascontiguousarray(left, np.float32), np.ascontiguousarray(su), np.ascontiguousarray(sv),
+                    cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+    return np.where(valid, out, np.float32(0.0)), valid
+
+
+#: quantiles (%) of the tone curve :func:`normalised_match_scores` fits per sub-region
+TONE_QUANTILES = (2, 10, 25, 50, 75, 90, 98)
+
+
+def tone_curve(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A monotone grey-level map from ``x`` to ``y`` (1-D samples of one region): the quantiles
+    :data:`TONE_QUANTILES` of both, ``(qx, qy)`` for ``np.interp`` (straight lines beyond the
+    ends). Matching quantiles copes with a gain, an offset and a non-linear response (a bright
+    patch near saturation) and, being order statistics, hardly moves for an obstacle on a
+    minority of the pixels. Too few samples: the identity."""
+    if x.size < 16:
+        return np.array([0.0, 255.0]), np.array([0.0, 255.0])
+    qx = np.percentile(x, TONE_QUANTILES)
+    qy = np.percentile(y, TONE_QUANTILES)
+    qx = np.maximum.accumulate(qx + 1e-3 * np.arange(len(qx)))  # strictly increasing for interp
+    return qx, np.maximum.accumulate(qy)
+
+
+def _apply_tone(x: np.ndarray, qx: np.ndarray, qy: np.ndarray) -> np.ndarray:
+    out = np.interp(x, qx, qy)
+    lo, hi = x < qx[0], x > qx[-1]  # linear continuation of the end segments
+    if lo.any():
+        out[lo] = qy[0] + (x[lo] - qx[0]) * (qy[1] - qy[0]) / max(qx[1] - qx[0], 1e-6)
+    if hi.any():
+        out[hi] = qy[-1] + (x[hi] - qx[-1]) * (qy[-1] - qy[-2]) / max(qx[-1] - qx[-2], 1e-6)
+    return out
+
+
+def normalised_match_scores(x: Any, y: Any, valid: np.ndarray, roi: Roi, *, sigma: float = 1.0,
+                            grey: float = 4.0) -> np.ndarray:
+    """The match score (:func:`match_scores`) after mapping each sub-region's grey levels of
+    ``x`` onto ``y``'s by a tone curve (:func:`tone_curve`, over its valid pixels): a camera
+    pair whose gains, black levels or responses differ scores like an identical pair.
+    Returns the scores (3,)."""
+    xf = np.array(check_real_array(x, "X"), np.float32)
+    yf = np.ascontiguousarray(check_real_array(y, "Y"), np.float32)
+    valid = np.asarray(valid, bool)
+    if xf.shape != yf.shape or valid.shape != xf.shape:
+        raise InputError(f"match score needs X, Y and the mask of one shape, got {xf.shape}, {yf.shape},"
+                         f" {valid.shape}")
+    x0 = roi[0]
+    for a, _, b, _ in subregions(roi):
+        cols = slice(a - x0, b - x0)
+        m = valid[:, cols]
+        qx, qy = tone_curve(xf[:, cols][m][::2], yf[:, cols][m][::2])
+        xf[:, cols] = np.where(m, _apply_tone(xf[:, cols], qx, qy), 0.0)
+    return match_scores(xf, yf, valid, roi, sigma=sigma, grey=grey)

@@ -94,7 +94,9 @@ def _fractions(mask: np.ndarray, roi: Roi) -> np.ndarray:
 
 def road_sequence(times_s: np.ndarray, *, seed: int = 0, noise_sigma: float = 2.0,
                   width: int | None = None, height: int | None = None, roi: Roi | None = None,
-                  truth: bool = True) -> StereoSequence:
+                  truth: bool = True, pitch_deg: float = 0.0, roll_deg: float = 0.0,
+                  right_gain: float = 1.0, right_offset: float = 0.0,
+                  right_vignetting: float = 0.0) -> StereoSequence:
     """Render the road scenario at ``times_s`` (s) (module docstring).
 
     Parameters
@@ -105,6 +107,13 @@ def road_sequence(times_s: np.ndarray, *, seed: int = 0, noise_sigma: float = 2.
     width, height : int, optional, image size (default the scenario's 320 x 240; same field of view)
     roi : optional, default :func:`default_roi`
     truth : also compute obstacle and shadow fractions (renders the right view twice more)
+    pitch_deg, roll_deg : float, the whole rig pitched (about the body's y axis, positive: nose
+        down) and rolled (about its x axis) against the road, as suspension or a slope does
+        (deg; both cameras together, so the pair stays rectified under pitch)
+    right_gain, right_offset, right_vignetting : float, the right camera's photometric
+        difference: its irradiance times ``right_gain`` times ``1 - right_vignetting *
+        (r / r_corner)^2`` (r from the image centre), plus ``right_offset`` grey levels, before
+        noise and clipping. All default off: the images are then exactly those of v1.
     """
     sc = get_scenario(SCENARIO)
     mount = sc.cameras[0]
@@ -117,6 +126,18 @@ def road_sequence(times_s: np.ndarray, *, seed: int = 0, noise_sigma: float = 2.
     roi = check_roi(default_roi(cam.width, cam.height) if roi is None else roi, cam.shape)
     left2body = mount.cam2body.compose(Pose(np.eye(3), [-mount.baseline_m / 2, 0.0, 0.0]))
     right2body = mount.cam2body.compose(Pose(np.eye(3), [mount.baseline_m / 2, 0.0, 0.0]))
+    if pitch_deg or roll_deg:
+        tilt = Pose.from_xyz_rpy(roll=np.deg2rad(roll_deg), pitch=np.deg2rad(pitch_deg))
+        left2body, right2body = tilt.compose(left2body), tilt.compose(right2body)
+    if not (right_gain > 0 and np.isfinite(right_offset) and 0 <= right_vignetting < 1):
+        raise InputError(f"right_gain must be > 0, right_offset finite and right_vignetting in [0, 1), got"
+                         f" {right_gain}, {right_offset}, {right_vignetting}")
+    photometric = None
+    if right_gain != 1.0 or right_offset != 0.0 or right_vignetting != 0.0:
+        yy, xx = np.mgrid[0:cam.height, 0:cam.width]
+        r2 = ((xx - (cam.width - 1) / 2) ** 2 + (yy - (cam.height - 1) / 2) ** 2) / \
+            (((cam.width - 1) / 2) ** 2 + ((cam.height - 1) / 2) ** 2)
+        photometric = (right_gain * (1.0 - right_vignetting * r2)).astype(np.float32)
     gen = as_generator(np.random.SeedSequence(seed, spawn_key=(81,)).generate_state(1)[0].item())
     lefts, rights, obst, shadow = [], [], [], []
     for t, body2world in zip(times, route_poses(sc, times), strict=True):
@@ -125,6 +146,8 @@ def road_sequence(times_s: np.ndarray, *, seed: int = 0, noise_sigma: float = 2.
         rf = render(scene, cam, body2world.compose(right2body))
         for frame, out in ((lf, lefts), (rf, rights)):
             img = frame.irradiance * np.float32(255.0)
+            if photometric is not None and out is rights:
+                img = img * photometric + np.float32(right_offset)
             if noise_sigma > 0:
                 img = img + gen.normal(0.0, noise_sigma, img.shape).astype(np.float32)
             out.append(np.clip(img, 0, 255).astype(np.float32))
