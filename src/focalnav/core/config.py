@@ -198,11 +198,12 @@ def loads_toml(cls: type[T], text: str) -> T:
 
 def load(cls: type[T], path: str | Path) -> T:
     """Read a config from a ``.toml`` or ``.json`` file."""
+    from focalnav.core.textio import read_text
+
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"config file not found: {path}") from None
+    if not path.exists():
+        raise ConfigError(f"config file not found: {path}")
+    text = read_text(path, what="config file")
     if path.suffix == ".json":
         try:
             return from_mapping(cls, json.loads(text))

@@ -95,12 +95,9 @@ def path_length(positions: np.ndarray) -> float:
 def _rows(path: Path, what: str, delimiter: str | None, skip_header: bool) -> tuple[list[list[float]], list[int]]:
     """The numeric rows of a text file and their 1-based line numbers (comments, blank lines and
     with ``skip_header`` a first non-numeric line skipped)."""
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise InputError(f"cannot read {what} file {path}: {exc.strerror or exc}") from None
-    except UnicodeDecodeError:
-        raise InputError(f"{path}: not a text {what} file") from None
+    from focalnav.core.textio import read_text
+
+    text = read_text(path, what=f"{what} file")
     rows, lines = [], []
     first = True
     for lineno, line in enumerate(text.splitlines(), start=1):

@@ -98,7 +98,8 @@ def gps_trajectory(flight: mission.Flight) -> Trajectory:
 @dataclass(frozen=True)
 class FramesRun:
     """What :func:`run_frames` did: the track, written to ``out``; frames and key-frames; the
-    mean estimated chip time per frame (s); notes (e.g. no IMU)."""
+    mean estimated chip time per frame (s; NaN when no chip ran); notes (e.g. no IMU); frames
+    flagged as saturated (the search may have under-read them)."""
 
     trajectory: Trajectory
     out: object
@@ -106,6 +107,7 @@ class FramesRun:
     key_frames: int
     chip_time_s: float
     notes: tuple[str, ...]
+    saturated_frames: int = 0
 
 
 def read_csv_columns(path, columns: tuple[str, ...], what: str) -> dict[str, np.ndarray]:
@@ -113,12 +115,11 @@ def read_csv_columns(path, columns: tuple[str, ...], what: str) -> dict[str, np.
     from pathlib import Path
 
     from focalnav.core.errors import InputError
+    from focalnav.core.textio import read_text
 
     p = Path(path)
-    try:
-        lines = [ln.strip() for ln in p.read_text().splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
-    except OSError as exc:
-        raise InputError(f"cannot read {what} file {p}: {exc.strerror or exc}") from None
+    lines = [ln.strip() for ln in read_text(p, what=f"{what} file").splitlines()
+             if ln.strip() and not ln.lstrip().startswith("#")]
     if len(lines) < 2:
         raise InputError(f"{p}: the {what} file needs a header row and at least one data row")
     header = [h.strip().lower() for h in lines[0].split(",")]
@@ -144,82 +145,189 @@ def read_csv_columns(path, columns: tuple[str, ...], what: str) -> dict[str, np.
     return {c: a[:, k] for k, c in enumerate(columns)}
 
 
-def _at(times: np.ndarray, t: np.ndarray, v: np.ndarray, what: str, path) -> np.ndarray:
+def _post_process(times, motion, new_key, rotation, rpy, heights, *, fov_deg, width_px, f_of_h, mount_yaw_rad,
+                  imu_yaw_std_rad) -> tuple[Trajectory, tuple[str, ...]]:
+    """Eqs. (1)-(5) on per-frame chip output: the key-frame headings from the chip's rotation
+    (fused with the IMU yaw when ``rpy`` is given), the world-frame attitude correction with an
+    IMU, none without."""
+    notes = []
+    if rpy is not None:
+        axes, frame_yaw = geo.key_headings(new_key, rotation, imu_yaw=rpy[:, 2] + mount_yaw_rad,
+                                           imu_yaw_std_rad=imu_yaw_std_rad)
+        body_yaw = rpy[:, 2]
+        att = rpy
+    else:
+        axes, frame_yaw = geo.key_headings(new_key, rotation, start_yaw=mount_yaw_rad)
+        body_yaw = frame_yaw - mount_yaw_rad
+        att = np.zeros((len(times), 3))
+        notes.append("no IMU: headings from the chip's own rotation, no tilt correction; x is the first frame's "
+                     "forward axis")
+    att = np.column_stack([att[:, :2], body_yaw])
+    xy = geo.integrate_track(motion, att, heights, (0.0, 0.0), f_of_h=f_of_h,
+                             imu_correction="world" if rpy is not None else "none", fov_deg=fov_deg,
+                             width_px=width_px, axes_yaw=axes)
+    quats = np.array([quat_wxyz_from_matrix(rot_z(a)) for a in body_yaw])
+    return Trajectory(times, np.column_stack([xy, heights]), quats), tuple(notes)
+
+
+def _sensors(times, *, imu_csv, attitude_units, height_csv, height_m, ulog, time_offset, range_min_m,
+             range_max_m, range_offset_m, tilt_compensation):
+    """Attitude (F, 3) or None and heights (F,) at the frame times from the files given."""
     from focalnav.core.errors import InputError
+    from focalnav.systems.odometry import inputs
 
-    tol = 0.5 * (np.median(np.diff(times)) if len(times) > 1 else 0.0) + 1e-9
-    if times[0] < t[0] - tol or times[-1] > t[-1] + tol:
-        raise InputError(f"{path}: the {what} covers {t[0]:.3f}..{t[-1]:.3f} s but the frames span "
-                         f"{times[0]:.3f}..{times[-1]:.3f} s: timestamps do not match")
-    return np.interp(times, t, v)
+    n_height = sum(x is not None for x in (height_csv, height_m)) + (ulog is not None and height_m is None
+                                                                     and height_csv is None)
+    if n_height == 0:
+        raise InputError("the height above ground is needed to scale the VO: give --height H.csv, --height-m "
+                         "or --ulog")
+    if height_csv is not None and height_m is not None:
+        raise InputError("give either --height or --height-m, not both")
+    if imu_csv is not None and ulog is not None:
+        raise InputError("give either --imu or --ulog for the attitude, not both")
+    rpy = rng = None
+    src = imu_csv or ulog
+    if ulog is not None:
+        (ta, ra), rng = inputs.read_ulog_inputs(ulog)
+        rpy = inputs.attitude_at(times, ta + time_offset, ra, ulog)
+    elif imu_csv is not None:
+        ta, ra = inputs.read_attitude_csv(imu_csv, units=attitude_units)
+        rpy = inputs.attitude_at(times, ta + time_offset, ra, imu_csv)
+    if height_m is not None:
+        if not (np.isfinite(height_m) and height_m > 0):
+            raise InputError(f"--height-m must be > 0, got {height_m}")
+        return rpy, np.full(len(times), float(height_m))
+    if height_csv is not None:
+        rng, src = inputs.read_height_csv(height_csv, min_m=range_min_m, max_m=range_max_m), height_csv
+    else:
+        rng = inputs.RangeReadings(rng.times, rng.range_m,
+                                   rng.valid & (rng.range_m + range_offset_m > range_min_m)
+                                   & (rng.range_m + range_offset_m <= range_max_m))
+    rng = inputs.RangeReadings(rng.times + time_offset, rng.range_m + range_offset_m, rng.valid)
+    return rpy, inputs.heights_at(times, rng, rpy, path=src, tilt_compensation=tilt_compensation)
 
 
-def run_frames(frames, out, *, imu_csv=None, height_csv=None, height_m: float | None = None,
-               fps: float = 200.0, t0: float = 0.0, fov_deg: float = geo.FOV_DEG, noise_level: int = 0,
-               f_of_h: geo.ScaleFunction | None = None, seed: int = 0) -> FramesRun:
-    """Run the simulated on-sensor VO on a user's downward image sequence and write the track.
+def run_frames(frames, out, *, imu_csv=None, height_csv=None, height_m: float | None = None, ulog=None,
+               fps: float = 200.0, t0: float = 0.0, frame_times=None, time_offset: float = 0.0,
+               attitude_units: str = "rad", mount_yaw_deg: float = 0.0, range_min_m: float = 0.0,
+               range_max_m: float = float("inf"), range_offset_m: float = 0.0, tilt_compensation: bool = True,
+               fov_deg: float = geo.FOV_DEG, noise_level: int = 0, f_of_h: geo.ScaleFunction | None = None,
+               sensor: str = "chip", predict: bool = True, imu_yaw_std_deg: float = 0.5, quality_csv=None,
+               overwrite: bool = False, seed: int = 0) -> FramesRun:
+    """Run the simulated on-sensor VO (or the PX4FLOW-style baseline) on a user's downward image
+    sequence, post-process it by eqs. (1)-(5) and write the track (TUM).
 
     Parameters
     ----------
     frames : sequence of image paths (png/jpg/npy grey or colour, 0..255), in time order
-    out : path of the TUM file to write
-    imu_csv : CSV with columns ``t,roll,pitch,yaw`` (s, rad; ENU/FLU as in focalnav), optional:
-        without it there is no attitude correction and the track stays in the first frame's axes
-    height_csv : CSV with columns ``t,height_m`` (rangefinder); or ``height_m`` constant
-    fps, t0 : frame k is at ``t0 + k / fps`` s
+    out : path of the TUM file to write (refused if it exists, unless ``overwrite``)
+    imu_csv : attitude CSV (:func:`~focalnav.systems.odometry.inputs.read_attitude_csv`:
+        ``t,roll,pitch,yaw`` in ``attitude_units`` or ``t,qw,qx,qy,qz``); or ``ulog``, a PX4 log
+        (attitude and distance to the ground); neither: the chip's own rotation gives the headings
+    height_csv : rangefinder CSV ``t,height_m[,valid]``, or ``height_m`` constant; readings
+        outside (``range_min_m``, ``range_max_m``] are invalid; ``range_offset_m`` is added;
+        tilt-compensated by ``cos(roll) cos(pitch)`` when the attitude is known
+    frame_times : a file of frame times (one per frame); else frame k is at ``t0 + k / fps`` s
+    time_offset : s added to every sensor time to put it on the frames' clock
+    mount_yaw_deg : the camera's rotation about the body z from the nominal downward mount
+        (image columns to the body's right), anticlockwise seen from above
+    sensor : ``chip`` (the on-sensor alignment VO) or ``px4flow`` (the PX4FLOW-style baseline)
+    f_of_h : the scaling f(h) (default 1); quality_csv : per-frame strength / key-frame /
+        saturation flags written here when given
     """
     from focalnav.core.errors import InputError
     from focalnav.core.imageio import load_image
+    from focalnav.core.output import check_targets, write_text_atomic
     from focalnav.core.trajectory import write_trajectory
-    from focalnav.ppa.kernels.alignment import AlignmentVO
+    from focalnav.systems.odometry import inputs
 
     paths = list(frames)
     if len(paths) < 2:
         raise InputError("need at least 2 frames")
+    if sensor not in ("chip", "px4flow"):
+        raise InputError(f"sensor must be chip or px4flow, got {sensor!r}")
     if not (np.isfinite(fps) and fps > 0):
         raise InputError(f"--fps must be > 0, got {fps}")
-    if height_csv is None and height_m is None:
-        raise InputError("the height above ground is needed to scale the VO: give --height H.csv or --height-m")
-    if height_csv is not None and height_m is not None:
-        raise InputError("give either --height or --height-m, not both")
-    times = t0 + np.arange(len(paths)) / fps
-    notes = []
-    if height_csv is not None:
-        hc = read_csv_columns(height_csv, ("t", "height_m"), "height")
-        heights = _at(times, hc["t"], hc["height_m"], "height", height_csv)
-    else:
-        heights = np.full(len(paths), float(height_m))
-    if (heights <= 0).any():
-        raise InputError("heights must be > 0 m")
-    if imu_csv is not None:
-        ic = read_csv_columns(imu_csv, ("t", "roll", "pitch", "yaw"), "IMU")
-        yaw_u = np.unwrap(ic["yaw"])
-        rpy = np.column_stack([_at(times, ic["t"], ic["roll"], "IMU", imu_csv),
-                               _at(times, ic["t"], ic["pitch"], "IMU", imu_csv),
-                               _at(times, ic["t"], yaw_u, "IMU", imu_csv)])
-    else:
-        rpy = np.zeros((len(paths), 3))
-        notes.append("no IMU: no attitude correction, track in the first frame's axes (x forward, y left)")
+    if not np.isfinite(time_offset):
+        raise InputError(f"--time-offset must be a number, got {time_offset}")
+    check_targets([p for p in (out, quality_csv) if p is not None], overwrite=overwrite)
+    times = (inputs.read_frame_times(frame_times, len(paths)) if frame_times is not None
+             else t0 + np.arange(len(paths)) / fps)
+    rpy, heights = _sensors(times, imu_csv=imu_csv, attitude_units=attitude_units, height_csv=height_csv,
+                            height_m=height_m, ulog=ulog, time_offset=time_offset, range_min_m=range_min_m,
+                            range_max_m=range_max_m, range_offset_m=range_offset_m,
+                            tilt_compensation=tilt_compensation)
     first = load_image(paths[0])
     h, w = first.shape
-    vo = AlignmentVO(height=h, width=w, noise_level=noise_level, seed=seed)
-    motion = np.zeros((len(paths), 2))
-    keys = 0
+    n = len(paths)
+    motion = np.zeros((n, 2))
+    rotation = np.zeros(n)
+    new_key = np.zeros(n, bool)
+    strength = np.ones(n)
+    saturated = np.zeros(n, bool)
     chip = []
+    if sensor == "chip":
+        vo = od.TrackingVO(height=h, width=w, noise_level=noise_level, seed=seed, predict=predict)
+    else:
+        from focalnav.systems.odometry.px4flow import PX4Flow
+
+        flow = PX4Flow(focal_px=w / 2 / np.tan(np.radians(fov_deg) / 2))
     for k, p in enumerate(paths):
         img = first if k == 0 else load_image(p)
         if img.shape != (h, w):
             raise InputError(f"{p}: frame of {img.shape[0]} x {img.shape[1]} px, the first is {h} x {w}")
-        st = vo.step(np.clip(img, 0, None) / 255.0)
-        motion[k] = st.motion_px
-        keys += st.new_key
-        chip.append(st.counts.chip_time_s)
-    xy = geo.integrate_track(motion, rpy, heights, (0.0, 0.0), f_of_h=f_of_h, imu_correction="world" if imu_csv is not None else "none",
-                             fov_deg=fov_deg, width_px=w)
-    quats = np.array([quat_wxyz_from_matrix(rot_z(a)) for a in rpy[:, 2]])
-    traj = Trajectory(times, np.column_stack([xy, heights]), quats)
+        if sensor == "chip":
+            st = vo.step(np.clip(img, 0, None) / 255.0)
+            motion[k], rotation[k], new_key[k] = st.motion_px, st.rotation_rad, st.new_key
+            strength[k], saturated[k] = st.strength, st.saturated
+            chip.append(st.chip_time_s)
+        else:
+            grey = np.clip(np.round(img), 0, 255).astype(np.uint8)
+            motion[k] = flow.step(grey).flow_px
+            new_key[k] = True  # frame to frame: each frame is its own reference
+    if sensor == "px4flow":
+        motion = np.nan_to_num(motion)
+    traj, notes = _post_process(times, motion, new_key, rotation, rpy, heights, fov_deg=fov_deg, width_px=w,
+                                f_of_h=f_of_h, mount_yaw_rad=np.radians(mount_yaw_deg),
+                                imu_yaw_std_rad=np.radians(imu_yaw_std_deg))
+    if saturated.any():
+        notes += (f"{int(saturated.sum())} frame(s) with the search still moving in its last iteration: the "
+                  f"motion there may be under-read (too fast)",)
     write_trajectory(out, traj)
-    return FramesRun(traj, out, len(paths), int(keys), float(np.mean(chip[1:])), tuple(notes))
+    if quality_csv is not None:
+        rows = ["t,strength,new_key,saturated,dx,dy,rotation_rad"]
+        rows += [f"{t!r},{s:.6f},{int(nk)},{int(sa)},{m[0]:g},{m[1]:g},{r!r}"
+                 for t, s, nk, sa, m, r in zip(times, strength, new_key, saturated, motion, rotation, strict=True)]
+        write_text_atomic(quality_csv, "\n".join(rows) + "\n")
+    return FramesRun(traj, out, n, int(new_key.sum()), float(np.mean(chip[1:])) if len(chip) > 1 else float("nan"),
+                     notes, int(saturated.sum()))
+
+
+def run_readings(readings_csv, out, *, imu_csv=None, height_csv=None, height_m: float | None = None, ulog=None,
+                 time_offset: float = 0.0, attitude_units: str = "rad", mount_yaw_deg: float = 0.0,
+                 range_min_m: float = 0.0, range_max_m: float = float("inf"), range_offset_m: float = 0.0,
+                 tilt_compensation: bool = True, fov_deg: float = geo.FOV_DEG, width_px: int = geo.WIDTH_PX,
+                 f_of_h: geo.ScaleFunction | None = None, imu_yaw_std_deg: float = 0.5,
+                 overwrite: bool = False) -> FramesRun:
+    """The paper's eqs. (1)-(5) applied offline to a real chip's per-frame pixel shifts
+    (:func:`~focalnav.systems.odometry.inputs.read_chip_readings`), with the same sensor inputs
+    as :func:`run_frames`; writes the track (TUM)."""
+    from focalnav.core.output import check_targets
+    from focalnav.core.trajectory import write_trajectory
+    from focalnav.systems.odometry import inputs
+
+    check_targets([out], overwrite=overwrite)
+    rd = inputs.read_chip_readings(readings_csv)
+    rpy, heights = _sensors(rd.times, imu_csv=imu_csv, attitude_units=attitude_units, height_csv=height_csv,
+                            height_m=height_m, ulog=ulog, time_offset=time_offset, range_min_m=range_min_m,
+                            range_max_m=range_max_m, range_offset_m=range_offset_m,
+                            tilt_compensation=tilt_compensation)
+    traj, notes = _post_process(rd.times, rd.motion_px, rd.new_key, rd.rotation_rad, rpy, heights, fov_deg=fov_deg,
+                                width_px=width_px, f_of_h=f_of_h, mount_yaw_rad=np.radians(mount_yaw_deg),
+                                imu_yaw_std_rad=np.radians(imu_yaw_std_deg))
+    write_trajectory(out, traj)
+    return FramesRun(traj, out, len(rd.times), int(rd.new_key.sum()), float("nan"), notes, 0)
+
 
 __all__ = ["Calibration", "FramesRun", "as_trajectory", "calibrate", "gps_trajectory", "read_csv_columns", "run_frames",
-           "tracks"]
+           "run_readings", "tracks"]
