@@ -85,3 +85,21 @@ def test_report_paper_summary_and_pivot(run_dir: Path) -> None:
     pivot = text[text.index("<h3>Results by trial</h3>"):text.index("<details>")]
     assert re.search(r"<code>t1</code></td><td class=\"num\">2</td><td class=\"num\">2</td>", pivot)
     assert "<code>t2</code>" not in pivot  # the failed trial has no results
+
+
+def test_report_embeds_only_files_inside_the_run_folder(run_dir: Path, tmp_path: Path) -> None:
+    import sqlite3
+
+    secret = tmp_path / "secret.png"
+    secret.write_bytes(b"\x89PNG\r\n\x1a\nSECRET-BYTES")
+    link = run_dir / "figures" / "fake-exp-v1" / "link.png"
+    link.symlink_to(secret)
+    forged = [str(secret), "../secret.png", "figures/fake-exp-v1/link.png"]
+    with sqlite3.connect(run_dir / "results.sqlite") as conn:
+        conn.executemany("INSERT INTO figures VALUES ('fake-exp-v1', ?, ?, NULL)",
+                         [(10 + i, p) for i, p in enumerate(forged)])
+    text = write_report(run_dir).read_text(encoding="utf-8")
+    assert base64.b64encode(secret.read_bytes()).decode() not in text
+    assert text.count("is outside the run folder; not embedded") == 3
+    png = (run_dir / "figures" / "fake-exp-v1" / "double.png").read_bytes()
+    assert base64.b64encode(png).decode() in text  # the real figure still is

@@ -202,9 +202,16 @@ def _figure_html(run_dir: Path, fig: FigureRecord) -> str:
         return f'<p class="failed">Figure function failed: {_e(fig.error)}</p>'
     assert fig.path is not None
     path = run_dir / fig.path
+    # The store is data, not trust: a figure row naming an absolute path, '../' or a link
+    # leading out of the run folder is not read (it could embed any file of the machine).
+    root = run_dir.resolve()
+    resolved = path.resolve()
+    if Path(fig.path).is_absolute() or not resolved.is_relative_to(root):
+        return (f'<p class="failed">Figure <code>{_e(fig.path)}</code> is outside the run folder;'
+                " not embedded</p>")
     mime = _MIME.get(path.suffix.lower())
     try:
-        data = path.read_bytes()
+        data = resolved.read_bytes()
     except OSError:
         return f'<p class="failed">Figure file missing: <code>{_e(fig.path)}</code></p>'
     if mime is None:
