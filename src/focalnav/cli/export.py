@@ -29,20 +29,19 @@ def _cmd_export(args: argparse.Namespace) -> int:
             raise InputError(f"{src} is a run folder: only --mcap applies to it")
         from focalnav.export.mcap_log import write_run_mcap
 
-        print(write_run_mcap(src, outputs["mcap"]))
+        print(write_run_mcap(src, outputs["mcap"], overwrite=args.overwrite))
         return 0
+    from focalnav.core.output import check_targets
+    from focalnav.export.trajectories import write_episode_trajectories
     from focalnav.world.episode import load_episode
 
+    check_targets(outputs.values(), overwrite=args.overwrite)  # all targets before reading
     episode = load_episode(src)
-    if "mcap" in outputs:
-        from focalnav.export.mcap_log import write_episode_mcap
-
-        print(write_episode_mcap(episode, outputs["mcap"], frames=not args.no_frames))
-    for fmt in _TRAJ:
-        if fmt in outputs:
-            from focalnav.export.trajectories import write_episode_trajectory
-
-            print(write_episode_trajectory(episode, outputs[fmt], fmt))
+    written = write_episode_trajectories(
+        episode, {fmt: outputs[fmt] for fmt in _TRAJ if fmt in outputs},
+        mcap=outputs.get("mcap"), frames=not args.no_frames, overwrite=args.overwrite)
+    for path in written:
+        print(path)
     return 0
 
 

@@ -230,8 +230,22 @@ def _orthonormal(r: np.ndarray) -> np.ndarray:
 
 
 def write_trajectory(path: str | Path, traj: Trajectory, fmt: str = "tum") -> Path:
-    """Write ``traj`` to ``path`` in ``fmt`` (full float precision); returns the path."""
+    """Write ``traj`` to ``path`` in ``fmt`` (full float precision) atomically; returns the
+    path. (Replaces an existing file: commands check their targets first,
+    :func:`focalnav.core.output.check_targets`.)"""
     path = Path(path)
+    from focalnav.core.output import write_text_atomic
+
+    try:
+        write_text_atomic(path, trajectory_text(traj, fmt))
+    except OSError as exc:
+        raise InputError(f"cannot write {path}: {exc.strerror or exc}") from None
+    return path
+
+
+def trajectory_text(traj: Trajectory, fmt: str = "tum") -> str:
+    """``traj`` as the text of a ``fmt`` file (``tum``, ``kitti``, ``euroc``; full float
+    precision, one pose per line, a trailing newline)."""
     if fmt not in FORMATS:
         raise InputError(f"unknown trajectory format {fmt!r} (known: {', '.join(FORMATS)})")
     lines = []
@@ -247,13 +261,7 @@ def write_trajectory(path: str | Path, traj: Trajectory, fmt: str = "tum") -> Pa
         lines.append("#timestamp [ns],p_x [m],p_y [m],p_z [m],q_w [],q_x [],q_y [],q_z []")
         for t, p, q in zip(traj.timestamps, traj.positions_xyz, traj.quat_wxyz, strict=True):
             lines.append(",".join([str(round(float(t) * 1e9)), *(repr(float(v)) for v in (*p, *q))]))
-    from focalnav.core.output import write_text_atomic
-
-    try:
-        write_text_atomic(path, "\n".join(lines) + "\n")
-    except OSError as exc:
-        raise InputError(f"cannot write {path}: {exc.strerror or exc}") from None
-    return path
+    return "\n".join(lines) + "\n"
 
 
 # ---------------------------------------------------------------------------- association

@@ -282,35 +282,43 @@ def _sensor_groups(episode: Episode) -> dict[str, dict[str, np.ndarray]]:
     return groups
 
 
-def _atomic_open(path: Path) -> tuple[Path, Any]:
+def _atomic_open(path: Path, overwrite: bool) -> tuple[Path, Any]:
     import os
-    import secrets
 
+    from focalnav.core.output import check_targets, temp_sibling
+
+    check_targets([path], overwrite=overwrite)
     if not path.parent.is_dir():
         raise InputError(f"cannot write {path}: folder {path.parent} does not exist")
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
-    return tmp, open(tmp, "xb")
+    tmp = temp_sibling(path)
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0)
+    return tmp, os.fdopen(os.open(tmp, flags, 0o666), "wb")
 
 
 def _finish_atomic(tmp: Path, fh: Any, path: Path, ok: bool) -> None:
     import os
 
-    fh.close()
-    if ok:
-        os.replace(tmp, path)
-    else:
+    try:
+        if ok:
+            fh.flush()
+            os.fsync(fh.fileno())
+        fh.close()
+        if ok:
+            os.replace(tmp, path)
+    finally:
         tmp.unlink(missing_ok=True)
 
 
 def write_episode_mcap(episode: Episode, path: str | Path, *, frames: bool = True,
-                       t0_ns: int = 0) -> Path:
+                       t0_ns: int = 0, overwrite: bool = False) -> Path:
     """Write ``episode`` as an MCAP file (topics in the module docstring); returns ``path``.
 
     Parameters
     ----------
     episode : Episode
     path : str or Path
-        Written atomically (temporary file, then rename).
+        Written atomically (temporary file, fsync, rename); an existing file is refused
+        unless ``overwrite`` (:mod:`focalnav.core.output`).
     frames : bool
         Include the camera frames (``/camera/<name>``).
     t0_ns : int
@@ -325,7 +333,7 @@ def write_episode_mcap(episode: Episode, path: str | Path, *, frames: bool = Tru
     if not isinstance(episode, Episode):
         raise InputError(f"need an Episode, got {type(episode).__name__}")
     path = Path(path)
-    tmp, fh = _atomic_open(path)
+    tmp, fh = _atomic_open(path, overwrite)
     ok = False
     try:
         log = _Log(fh, writer_cls)
@@ -436,7 +444,7 @@ def _level(message: str) -> int:
     return LOG_LEVELS["info"]
 
 
-def write_run_mcap(run_dir: str | Path, path: str | Path) -> Path:
+def write_run_mcap(run_dir: str | Path, path: str | Path, *, overwrite: bool = False) -> Path:
     """Write a run folder's log and stored trials as an MCAP file (``/log``, ``/results``;
     see the module docstring); returns ``path``.
 
@@ -445,8 +453,12 @@ def write_run_mcap(run_dir: str | Path, path: str | Path) -> Path:
     FocalnavError
         ``run_dir`` holds no results store (or a corrupt one), or ``mcap`` is missing.
     """
+    from focalnav.core.output import check_targets
+    from focalnav.core.textio import read_text
+
     writer_cls, _ = _mcap()
     run_dir, path = Path(run_dir), Path(path)
+    check_targets([path], overwrite=overwrite)  # before reading the store
     store_path = run_dir / STORE_NAME
     if not store_path.is_file():
         raise InputError(f"{run_dir}: not a run folder (no {STORE_NAME})")
@@ -458,9 +470,9 @@ def write_run_mcap(run_dir: str | Path, path: str | Path) -> Path:
         for r in store.rows():
             rows.setdefault((r.experiment_id, r.trial_key), []).append(r)
     log_file = run_dir / "log.txt"
-    entries = _log_entries(log_file.read_text(encoding="utf-8").splitlines()) \
+    entries = _log_entries(read_text(log_file, what="run log").splitlines()) \
         if log_file.is_file() else []
-    tmp, fh = _atomic_open(path)
+    tmp, fh = _atomic_open(path, overwrite)
     ok = False
     try:
         log = _Log(fh, writer_cls)

@@ -3,10 +3,12 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 
 from focalnav.core.errors import InputError
-from focalnav.core.trajectory import FORMATS, Trajectory, write_trajectory
+from focalnav.core.output import Outputs, check_targets
+from focalnav.core.trajectory import FORMATS, Trajectory, trajectory_text
 from focalnav.world.episode import Episode
 
 
@@ -36,12 +38,39 @@ def episode_trajectory(episode: Episode) -> Trajectory:
     return Trajectory(episode.timestamps, episode.positions_xyz, episode.quat_wxyz)
 
 
-def write_episode_trajectory(episode: Episode, path: str | Path, fmt: str = "tum") -> Path:
+def write_episode_trajectory(episode: Episode, path: str | Path, fmt: str = "tum", *,
+                             overwrite: bool = False) -> Path:
     """Write the episode's true trajectory to ``path`` in ``fmt`` (``tum``, ``kitti``,
-    ``euroc``: see :mod:`focalnav.core.trajectory`; KITTI has no timestamps); returns ``path``."""
-    if fmt not in FORMATS:
-        raise InputError(f"unknown trajectory format {fmt!r} (known: {', '.join(FORMATS)})")
-    return write_trajectory(path, episode_trajectory(episode), fmt)
+    ``euroc``: see :mod:`focalnav.core.trajectory`; KITTI has no timestamps) atomically; an
+    existing ``path`` is refused unless ``overwrite``. Returns ``path``."""
+    return write_episode_trajectories(episode, {fmt: path}, overwrite=overwrite)[0]
 
 
-__all__ = ["episode_trajectory", "write_episode_trajectory"]
+def write_episode_trajectories(episode: Episode, outputs: Mapping[str, str | Path], *,
+                               overwrite: bool = False, mcap: str | Path | None = None,
+                               frames: bool = True) -> list[Path]:
+    """Write the episode's true trajectory in several formats (``{fmt: path}``) as one
+    transaction (:class:`focalnav.core.output.Outputs`): every target is checked first (an
+    existing one is refused unless ``overwrite``; the same path twice always), nothing appears
+    unless all were written. With ``mcap`` an MCAP log of the episode
+    (:func:`~focalnav.export.mcap_log.write_episode_mcap`, ``frames``) is part of the same
+    transaction: it is written last, so a failure leaves none of the files. Returns the paths
+    in the order given (the MCAP file first)."""
+    unknown = [f for f in outputs if f not in FORMATS]
+    if unknown:
+        raise InputError(f"unknown trajectory format {unknown[0]!r} (known: {', '.join(FORMATS)})")
+    paths = {fmt: Path(p) for fmt, p in outputs.items()}
+    extra = [] if mcap is None else [Path(mcap)]
+    check_targets([*paths.values(), *extra], overwrite=overwrite)
+    traj = episode_trajectory(episode) if paths else None
+    with Outputs(files=paths.values(), overwrite=overwrite) as out:
+        for fmt, path in paths.items():
+            out.write_text(path, trajectory_text(traj, fmt))
+        if mcap is not None:  # its own atomic file; the trajectories commit only if it worked
+            from focalnav.export.mcap_log import write_episode_mcap
+
+            write_episode_mcap(episode, mcap, frames=frames, overwrite=overwrite)
+    return [*extra, *paths.values()]
+
+
+__all__ = ["episode_trajectory", "write_episode_trajectories", "write_episode_trajectory"]
