@@ -89,7 +89,7 @@ def test_unknown_scenario() -> None:
 
 
 # the test room's route runs straight at the container on purpose: the vehicles must avoid it
-ROUTED = [s.id for s in list_scenarios() if s.vehicle != "multirotor" and s.id != "proximity-test-room-v1"]
+ROUTED = [s.id for s in list_scenarios() if s.vehicle != "multirotor" and not s.id.startswith("proximity-test-room-")]
 
 
 @pytest.mark.parametrize("scenario_id", ROUTED)

@@ -270,6 +270,24 @@ def _test_room(seed: int) -> Scene:
     return Scene(tuple(prims), indoor_lighting(0.75), name="test-room")
 
 
+def _test_room_v2(seed: int) -> Scene:
+    """proximity-test-room-v1's geometry and container, with textures and lighting of its own
+    (no wall or floor texture of the training rooms: rings walls, grass-like carpet, dimmer
+    light from another side) and two boxes off the course (the paper's room had furniture)."""
+    del seed  # fixed, like v1
+    prims: list = [GroundPlane(material=Material(texture="grass", texture_scale_m=1.2, albedo=0.4))]
+    prims += room(6.0, 4.0, 1.2, Material(texture="rings", texture_scale_m=1.0, albedo=0.7, color=(0.95, 0.9, 0.8)))
+    prims.append(Box((0.0, 0.0, 0.2), (0.5, 0.35, 0.4),
+                     material=Material(texture="noise", texture_scale_m=0.5, albedo=0.35,
+                                       color=(0.3, 0.35, 0.8), ir_dark=True), object_id=40))
+    prims.append(Box((1.6, 1.3, 0.3), (0.6, 0.5, 0.6), yaw=0.3,
+                     material=Material(texture="checker", texture_scale_m=0.6, albedo=0.6), object_id=20))
+    prims.append(Box((1.4, -1.4, 0.25), (0.5, 0.5, 0.5), yaw=-0.2,
+                     material=Material(texture="brick", texture_scale_m=0.8, albedo=0.55), object_id=21))
+    lighting = Lighting(ambient=0.5, sun=0.5, sun_direction=(-0.4, 0.3, 0.85), brightness=0.65, sky=0.5)
+    return Scene(tuple(prims), lighting, name="test-room-v2")
+
+
 def _free_roam(seed: int) -> Scene:
     rng = as_generator(seed)
     prims: list = [GroundPlane(material=Material(texture="noise", texture_scale_m=2.0, albedo=0.5))]
@@ -538,6 +556,12 @@ SCENARIOS: dict[str, Scenario] = {s.id: s for s in (
              "proximity-estimation-on-sensor-features",
              "A different room and lighting; a container invisible to IR sits on the vehicles' course (Fig. 6c, 9).",
              _test_room, "ackermann-car", (-2.5, 0.0, 0.0, 0.0), ((2.5, 0.0, 0.0),),
+             1.15, 50.0, 6.0, _CAR_CAMS, _CAR_SENSORS),
+    Scenario("proximity-test-room-v2", "Proximity test room v2: own textures and lighting, container and two boxes",
+             "proximity-estimation-on-sensor-features",
+             "proximity-test-room-v1's layout with wall, floor and light unlike the training rooms' and two boxes "
+             "off the course (the paper's test room was another building and interior style).",
+             _test_room_v2, "ackermann-car", (-2.5, 0.0, 0.0, 0.0), ((2.5, 0.0, 0.0),),
              1.15, 50.0, 6.0, _CAR_CAMS, _CAR_SENSORS),
     Scenario("proximity-free-roam-v1", "Cluttered free-roaming space: chair legs and low steps",
              "proximity-estimation-on-sensor-features",

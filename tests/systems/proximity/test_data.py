@@ -114,3 +114,28 @@ def test_spec_with_a_driver_config(tmp_path) -> None:
         DatasetSpec(driver={"max_speed": 1.0})
     with pytest.raises(InputError, match="invalid spec"):
         DatasetSpec.from_json({"scenarios": ["proximity-train-room-a-v1"], "driver": {"bogus": 1}})
+
+
+def test_spec_names_its_feature_setup() -> None:
+    """The default set-up keeps the JSON (and cache keys) of before; v2 round-trips; an
+    unknown set-up is refused by name."""
+    assert "features" not in DatasetSpec().to_json()
+    spec = DatasetSpec(features="v2", error=1)
+    assert spec.to_json()["features"] == "v2"
+    assert DatasetSpec.from_json(spec.to_json()) == spec
+    with pytest.raises(InputError, match="v7"):
+        DatasetSpec(features="v7")
+
+
+def test_test_room_v2_has_its_own_textures() -> None:
+    from focalnav.world.scenarios import get_scenario
+    from focalnav.world.scene import GroundPlane
+
+    def surfaces(scenario_id: str) -> set[str]:
+        scene = get_scenario(scenario_id).scene(0)
+        return {p.material.texture for p in scene.primitives
+                if isinstance(p, GroundPlane) or 10 <= p.object_id < 20}  # floor and walls
+
+    training = surfaces("proximity-train-room-a-v1") | surfaces("proximity-train-room-b-v1")
+    assert surfaces("proximity-test-room-v2").isdisjoint(training)
+    assert not surfaces("proximity-test-room-v1").isdisjoint(training)  # v1 reused room B's stripes and gravel

@@ -117,3 +117,46 @@ def test_bad_input() -> None:
         ProximityFeatures(chip=ChipConfig(height=64, width=64)).step(np.full((64, 64), np.nan))
     with pytest.raises(InputError, match="hdr_exposures"):
         ProximityFeatureConfig(hdr_exposures=())
+
+
+def test_feature_setups_and_egomotion_saturation() -> None:
+    from focalnav.systems.proximity.features import (
+        FEATURE_SETUPS,
+        egomotion_saturation,
+        feature_setup,
+    )
+
+    v1, v2 = feature_setup("v1"), feature_setup("v2")
+    assert v1 == ProximityFeatureConfig() and set(FEATURE_SETUPS) == {"v1", "v2"}
+    with pytest.raises(InputError, match="v9"):
+        feature_setup("v9")
+    ego = np.array([[0, 0], [4, 0], [-4, 1], [3, 2], [16, 0], [0, -3]])
+    assert egomotion_saturation(ego, v1) == pytest.approx(5 / 6)  # all but (0, 0) reach +-4 or +-2
+    assert egomotion_saturation(ego, v2) == pytest.approx(2 / 6)  # |dx| = 16, |dy| = 3
+    with pytest.raises(InputError):
+        egomotion_saturation(np.zeros((3, 3)), v1)
+    # v2's longer exposures use more of the 0..127 register on a rendered room (v1 stays dark)
+    from focalnav.systems.proximity.features import scenario_frames
+
+    frame = scenario_frames("proximity-train-room-a-v1", 2)[0]
+    tops = []
+    for cfg in (v1, v2):
+        p = ProximityFeatures(cfg)
+        p.step(frame)
+        tops.append(float(np.percentile(p.ppa.peek("A"), 95)))
+    assert tops[0] < 50 < tops[1] <= 127
+
+
+def test_v2_search_recovers_shifts_beyond_v1s_window() -> None:
+    """A 10 PE yaw shift: outside v1's +-4 window (saturates), recovered exactly by v2."""
+    from focalnav.systems.proximity.features import feature_setup
+
+    rng = np.random.default_rng(3)
+    tex = np.clip(np.kron(rng.random((40, 40)), np.ones((8, 8))), 0, 1).astype(np.float32) * 0.1
+    prev, cur = tex[20:276, 20:276], tex[20:276, 10:266]  # cur(r, c) = prev(r, c - 10)
+    got = {}
+    for name in ("v1", "v2"):
+        p = ProximityFeatures(feature_setup(name))
+        p.step(prev)
+        got[name] = tuple(int(v) for v in p.step(cur).egomotion)
+    assert got["v2"] == (10, 0) and abs(got["v1"][0]) == 4

@@ -35,6 +35,7 @@ from focalnav.systems.proximity.data import (
 )
 from focalnav.systems.proximity.driver import DriverConfig, HumanDriver
 from focalnav.systems.proximity.features import (
+    FEATURE_SETUPS,
     FEATURE_TYPES,
     PAPER_TABLE_I,
     PAPER_TOTAL_US,
@@ -44,8 +45,10 @@ from focalnav.systems.proximity.features import (
     LatencyRow,
     ProximityFeatureConfig,
     ProximityFeatures,
+    egomotion_saturation,
     extract_features,
     feature_names,
+    feature_setup,
     format_latency_table,
     latency_table,
     mask_features,
@@ -87,6 +90,7 @@ from focalnav.systems.proximity.trial import (
 __all__ = [
     "ALL_MASKS",
     "CORTEX_M4",
+    "FEATURE_SETUPS",
     "FEATURE_TYPES",
     "IR_NAMES",
     "MODES",
@@ -127,9 +131,11 @@ __all__ = [
     "collect_trial",
     "control_latency",
     "drive_approach",
+    "egomotion_saturation",
     "evaluate",
     "extract_features",
     "feature_names",
+    "feature_setup",
     "feature_type_means",
     "features_from_files",
     "flow_nearness",

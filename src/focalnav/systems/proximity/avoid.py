@@ -54,7 +54,11 @@ from focalnav.control.reactive import (
 )
 from focalnav.core.errors import InputError
 from focalnav.systems.proximity.data import Dataset
-from focalnav.systems.proximity.features import ProximityFeatures, mask_features
+from focalnav.systems.proximity.features import (
+    ProximityFeatureConfig,
+    ProximityFeatures,
+    mask_features,
+)
 from focalnav.systems.proximity.train import TrainedProximityNet, train_proximity_nets
 from focalnav.systems.proximity.trial import IR_NAMES
 from focalnav.world.scenarios import get_scenario
@@ -192,8 +196,8 @@ def start_pose(seed: int, *, y_jitter_m: float = 0.3, yaw_jitter_rad: float = 0.
 def run_avoidance_trial(vehicle: str, models: Sequence[TrainedProximityNet] | str, *, seed: int,
                         duration_s: float = 6.0, y_jitter_m: float = 0.3, yaw_jitter_rad: float = 0.15,
                         config: ReactiveConfig = DEFAULT, flow_config: FlowBalanceConfig = FLOW_DEFAULT,
-                        rate_hz: float = 50.0, scenario: str = SCENARIO, scene_seed: int | None = None
-                        ) -> AvoidanceTrial:
+                        rate_hz: float = 50.0, scenario: str = SCENARIO, scene_seed: int | None = None,
+                        feature_config: ProximityFeatureConfig | None = None, error: int = 0) -> AvoidanceTrial:
     """Run one avoidance trial (see the module docstring).
 
     Parameters
@@ -206,6 +210,8 @@ def run_avoidance_trial(vehicle: str, models: Sequence[TrainedProximityNet] | st
     scenario : a scenario with the car's ``ppa`` camera and three IR sensors
     scene_seed : seed of the scene's layout (default: ``seed``), so that several trials can
         drive one room
+    feature_config, error : the chip set-up and analog error level of the networks' features
+        (default: the v1 set-up, level 0); they must match the networks' training data
     """
     if vehicle not in VEHICLES:
         raise InputError(f"vehicle must be one of {sorted(VEHICLES)}, got {vehicle!r}")
@@ -249,7 +255,7 @@ def run_avoidance_trial(vehicle: str, models: Sequence[TrainedProximityNet] | st
         from focalnav.world.preview import render_views
 
         cam = next(m for m in sc.cameras if m.name == "ppa")
-        pipeline = ProximityFeatures()
+        pipeline = ProximityFeatures(feature_config, error=error)
         pipeline.reset(seed=seed)
         for m in nets:
             m.net.reset()

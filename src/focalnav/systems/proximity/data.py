@@ -26,7 +26,7 @@ import numpy as np
 from focalnav.core.errors import InputError
 from focalnav.core.imageio import write_text_atomic
 from focalnav.systems.proximity.driver import DriverConfig
-from focalnav.systems.proximity.features import FEATURE_TYPES
+from focalnav.systems.proximity.features import FEATURE_TYPES, feature_setup
 from focalnav.systems.proximity.trial import (
     IR_NAMES,
     ProximityTrial,
@@ -47,7 +47,9 @@ class DatasetSpec:
     ``SeedSequence(seed, spawn_key=(i,))`` for a duration drawn uniformly from
     [min_duration_s, max_duration_s] (rounded to 0.1 s); trials 0 .. n_train-1 are the
     training set, the rest the test set (both rooms in both sets). ``driver`` configures the
-    scripted driver (default: :class:`DriverConfig`'s defaults)."""
+    scripted driver (default: :class:`DriverConfig`'s defaults); ``features`` names the chip
+    set-up (:data:`~focalnav.systems.proximity.features.FEATURE_SETUPS`; ``error`` is its
+    analog error level)."""
 
     scenarios: tuple[str, ...] = SCENARIOS
     n_trials: int = 50
@@ -58,8 +60,10 @@ class DatasetSpec:
     error: int = 0
     seed: int = 0
     driver: DriverConfig | None = None
+    features: str = "v1"
 
     def __post_init__(self) -> None:
+        feature_setup(self.features)
         object.__setattr__(self, "scenarios", tuple(self.scenarios))
         if self.driver is not None and not isinstance(self.driver, DriverConfig):
             raise InputError(f"DatasetSpec.driver must be a DriverConfig or None, got {type(self.driver).__name__}")
@@ -79,6 +83,8 @@ class DatasetSpec:
             del d["driver"]  # the default driver: the same JSON as before the field existed
         else:
             d["driver"] = {k: list(v) if isinstance(v, tuple) else v for k, v in d["driver"].items()}
+        if self.features == "v1":
+            del d["features"]  # the first set-up: the same JSON (and cache keys) as before the field
         return d
 
     @classmethod
@@ -197,7 +203,8 @@ def collect_dataset(spec: DatasetSpec, out_dir: str | Path, *, progress: Progres
             status = "loaded"
         else:
             trial = collect_trial(plan.scenario_id, seed=plan.seed, duration_s=plan.duration_s,
-                                  rate_hz=spec.rate_hz, error=spec.error, driver_config=spec.driver)
+                                  rate_hz=spec.rate_hz, error=spec.error, driver_config=spec.driver,
+                                  feature_config=feature_setup(spec.features))
             save_trial(path, trial)
             status = "collected"
         (train if plan.split == "train" else test).append(trial)

@@ -86,6 +86,44 @@ class ProximityFeatureConfig:
         return self.grid_rows * self.grid_cols
 
 
+#: Named chip set-ups (a data set or experiment names one, so stored results keep their meaning).
+#: ``v1``: the defaults above (exposures 1, 1/4, 1/16: the rendered rooms, irradiance <= ~0.5,
+#: fill only 0-37 of the 0..127 register; egomotion +-4 x +-2 PE, reasoned for 250 fps,
+#: saturates in ~28-47% of frames at the 50 Hz loop). ``v2``: exposures 8, 2, 1/2 (register A
+#: spans ~44-103 in training room A), egomotion +-16 x +-3 PE (no saturated frame over 4 s of
+#: scripted training driving, where |dx| reaches 15 PE) at ~4x its chip time, band-pass
+#: threshold 2 LSB (mean fill 0.77 there instead of 0.94). Measured on training room A only.
+FEATURE_SETUPS: dict[str, ProximityFeatureConfig] = {
+    "v1": ProximityFeatureConfig(),
+    "v2": ProximityFeatureConfig(hdr_exposures=(8.0, 2.0, 0.5),
+                                 egomotion=EgomotionConfig(max_shift_x=16, max_shift_y=3, margin=16),
+                                 bandpass=BandpassConfig(threshold=2)),
+}
+
+
+def feature_setup(name: str) -> ProximityFeatureConfig:
+    """The config of a named set-up (:data:`FEATURE_SETUPS`); an unknown name raises InputError."""
+    if name not in FEATURE_SETUPS:
+        raise InputError(f"unknown feature set-up {name!r} (known: {', '.join(FEATURE_SETUPS)})")
+    return FEATURE_SETUPS[name]
+
+
+def egomotion_saturation(egomotion: np.ndarray, config: ProximityFeatureConfig) -> float:
+    """Share of frames whose egomotion (T, 2) (dx, dy) px sits on the edge of the search window
+    (|dx| = max_shift_x or |dy| = max_shift_y, where either is > 0): the image moved at least
+    that far, probably farther, and the corner matching then labels static corners dynamic."""
+    ego = np.asarray(egomotion)
+    if ego.ndim != 2 or ego.shape[1] != 2 or len(ego) == 0:
+        raise InputError(f"egomotion must have shape (T, 2) with T >= 1, got {ego.shape}")
+    e = config.egomotion
+    hit = np.zeros(len(ego), bool)
+    if e.max_shift_x:
+        hit |= np.abs(ego[:, 0]) >= e.max_shift_x
+    if e.max_shift_y:
+        hit |= np.abs(ego[:, 1]) >= e.max_shift_y
+    return float(hit.mean())
+
+
 def feature_names(config: ProximityFeatureConfig = ProximityFeatureConfig()) -> list[str]:
     """Names of the vector's entries, e.g. ``parallax/r0c0``, in vector order."""
     return [f"{kind}/r{r}c{c}" for kind in FEATURE_TYPES

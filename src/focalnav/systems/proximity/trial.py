@@ -25,7 +25,7 @@ import numpy as np
 from focalnav.core.errors import InputError
 from focalnav.core.imageio import write_npz
 from focalnav.systems.proximity.driver import DriverConfig, HumanDriver
-from focalnav.systems.proximity.features import ProximityFeatures, mirror
+from focalnav.systems.proximity.features import ProximityFeatureConfig, ProximityFeatures, mirror
 from focalnav.world.scenarios import get_scenario
 from focalnav.world.sensors import make_sensor
 from focalnav.world.sim import simulate
@@ -111,13 +111,14 @@ _ARRAYS = ("timestamps", "features", "ir", "ir_true", "pose", "speed", "collisio
 
 def collect_trial(scenario_id: str, *, seed: int, duration_s: float, rate_hz: float = 50.0,
                   error: int = 0, start_yaw: float | None = None,
-                  driver_config: DriverConfig | None = None) -> ProximityTrial:
+                  driver_config: DriverConfig | None = None,
+                  feature_config: ProximityFeatureConfig | None = None) -> ProximityTrial:
     """Drive the RC car in ``scenario_id`` (layout ``seed``) with :class:`HumanDriver` and log it.
 
     The car starts at the scenario's start point (kept clear of boxes) facing ``start_yaw``
     (default: a seeded random heading). Each step renders the scenario's ``ppa`` camera and
-    feeds it to a :class:`ProximityFeatures` pipeline (error level ``error``, chip noise from
-    ``seed``). Same arguments, same arrays bit for bit.
+    feeds it to a :class:`ProximityFeatures` pipeline (``feature_config``, default the v1
+    set-up; error level ``error``, chip noise from ``seed``). Same arguments, same arrays bit for bit.
     """
     sc = get_scenario(scenario_id)
     if sc.vehicle != "ackermann-car":
@@ -139,7 +140,7 @@ def collect_trial(scenario_id: str, *, seed: int, duration_s: float, rate_hz: fl
     state = VehicleState(position=(x, y, z), yaw=float(start_yaw))
     sensors = {n: make_sensor("ir", sensor2body=mounts[n].sensor2body, rate_hz=mounts[n].rate_hz) for n in IR_NAMES}
     driver = HumanDriver(scene, seed=seed, config=driver_config, params=getattr(vehicle, "params", None))
-    pipeline = ProximityFeatures(error=error)
+    pipeline = ProximityFeatures(feature_config, error=error)
     pipeline.reset(seed=seed)
     vectors: list[np.ndarray] = []
     from focalnav.world.preview import render_views
