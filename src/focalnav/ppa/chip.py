@@ -450,7 +450,9 @@ class PPA:
 
     def _neg_sum(self, srcs: Sequence[str], out: np.ndarray) -> np.ndarray:
         planes = [self._source(s) for s in srcs]
-        if len(planes) == 1:
+        if not planes:  # a bus with no source stores 0 (the SDK's bus(a), the reset of res())
+            out.fill(0)
+        elif len(planes) == 1:
             np.negative(planes[0], out=out)
         else:
             fs = self._flat_shape
@@ -485,6 +487,37 @@ class PPA:
         self.counter.add("bus")
         self._commit(dst0, value, bound)
         self._commit(dst1, other, bound)
+
+    def bus_zero(self, *dsts: str) -> None:
+        """One bus with no source (the SDK's ``bus(a)`` / ``bus2(a, b)``): each of ``dsts``
+        (1 or 2 distinct registers) stores 0, plus the write's error."""
+        if not 1 <= len(dsts) <= 2 or len(set(dsts)) != len(dsts):
+            raise InputError(f"bus_zero takes 1 or 2 distinct destinations, got {dsts!r}")
+        for d in dsts:
+            self._check_analog_dst(d)
+        self.counter.add("bus")
+        for d in dsts:
+            value = self._scratch()
+            value.fill(0)
+            self._commit(d, value, 0.0)
+
+    def bus3(self, dst0: str, dst1: str, dst2: str, src: str) -> None:
+        """Three-destination bus (the SDK's bus3): each gets ``-src / 3``. One bus."""
+        dsts = (dst0, dst1, dst2)
+        for d in dsts:
+            self._check_analog_dst(d)
+        if len(set(dsts)) != 3:
+            raise InputError("bus3 needs three different destinations")
+        bound = self._source_bound(src) / 3
+        value = self._neg_sum((src,), self._scratch())
+        value /= np.float32(3.0)
+        values = [value]
+        for _ in range(2):
+            values.append(self._scratch())
+            np.copyto(values[-1], value)
+        self.counter.add("bus")
+        for d, v in zip(dsts, values, strict=True):
+            self._commit(d, v, bound)
 
     # ------------------------------------------------------------------ analog macros
     def neg(self, dst: str, src: str) -> None:
@@ -576,10 +609,14 @@ class PPA:
         self.set_in(value)
         self.mov(dst, "IN")
 
-    def blur(self, dst: str, src: str, times: int = 1) -> None:
+    def blur(self, dst: str, src: str, times: int = 1, *, axis: str = "both") -> None:
         """Low-pass ``src`` into ``dst``: ``times`` blur instructions, each a separable
-        [1, 2, 1] / 4 filter along rows and columns with the edge replicated."""
+        [1, 2, 1] / 4 filter along rows and columns with the edge replicated; ``axis``
+        "horizontal" or "vertical" filters along one direction only (the SDK's blurh/blurv)."""
         self._check_analog_dst(dst)
+        ksize = {"both": (3, 3), "horizontal": (3, 1), "vertical": (1, 3)}.get(axis)
+        if ksize is None:
+            raise InputError(f"blur axis must be both, horizontal or vertical, got {axis!r}")
         if not isinstance(times, (int, np.integer)) or times < 0:
             raise InputError(f"blur times must be a non-negative integer, got {times!r}")
         if times == 0:
@@ -590,15 +627,24 @@ class PPA:
         for _ in range(times):
             out = self._scratch()
             for b in range(self._shape[0]):
-                cv2.GaussianBlur(current[b], (3, 3), 0, dst=out[b], borderType=cv2.BORDER_REPLICATE)
+                cv2.GaussianBlur(current[b], ksize, 0, dst=out[b], borderType=cv2.BORDER_REPLICATE)
             self.counter.add("blur")
             self._commit(dst, out, bound)  # a low-pass filter does not raise the maximum
             current = self._analog[dst]
             bound = self._bound[dst]
 
-    def where(self, src: str) -> None:
-        """``FLAG = src > 0``: later analog writes happen only where FLAG is set."""
-        plane = self._source(src) > 0
+    def where(self, src: str, *more: str) -> None:
+        """``FLAG = src > 0`` (``src + more... > 0`` with more sources, as the SDK's
+        where(a0, a1[, a2])): later analog writes happen only where FLAG is set."""
+        if more:
+            if len(more) > 2:
+                raise InputError(f"where takes 1 to 3 sources, got {1 + len(more)}")
+            total = self._source(src).copy()
+            for m in more:
+                total += self._source(m)
+            plane = total > 0
+        else:
+            plane = self._source(src) > 0
         self._set_flag_words(bits.pack(plane))
         self._flag_u8 = plane.reshape(self._flat_shape).view(np.uint8)
         self.counter.add("where")

@@ -63,6 +63,8 @@ def _op_costs(model: CostModel) -> dict[str, OpCost]:
         "event": OpCost("readout", 0, model.event_s),
         "readout_frame": OpCost("readout", 0, model.readout_frame_s),
         "capture": OpCost("capture", 1, model.capture_s),
+        # an idle controller cycle (the SDK's nop(), and its rpix() pixel resets)
+        "nop": OpCost("control", 1),
     }
 
 

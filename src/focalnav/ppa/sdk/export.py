@@ -1,0 +1,304 @@
+"""Export the instruction stream a focalnav kernel issues as SCAMP-5d SDK code.
+
+:func:`record_kernel` runs a registered kernel (:data:`focalnav.ppa.kernels.KERNELS`)
+instruction by instruction (``fused=False``) on a chip that records each instruction call;
+:func:`to_kernel_text` writes the recorded stream in the SDK's kernel language, which
+:func:`focalnav.ppa.sdk.run_program` (and JSS, and the SDK's kernel macros) read back.
+
+Each focalnav instruction is written as the SDK macro whose micro-operations are the same on
+focalnav's chip (``mov``, ``add``, ``sub``, ``movx``, ``divq`` for ``div2``, ``scamp5_in`` for
+``load``, ``MUX(d, a, b, a)`` for a two-source AND, ``CLR_IF`` for AND-NOT, ...), or as its
+bus micro-operations where no macro matches (``abs``, ``neg``), so that running the export
+gives the same registers. The SDK's DNEWS uses R1-R4 as its direction enables: when a kernel
+uses DNEWS its digital registers are renamed away from R1-R4 (the mapping is in the header and
+in :attr:`Export.register_map`).
+
+Host read-outs (global OR, count, sum, events, bounding box) are written as the SDK's
+``scamp5_global_*``/``scamp5_scan_*`` calls at the place they were issued. A kernel whose host
+decides what to issue next from such a read-out (erosion until empty) is recorded for the given
+input: the exported text repeats what the host did on that input; its loop is not recovered
+(``Export.host_dependent`` says so).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from focalnav.core.errors import InputError
+from focalnav.ppa.chip import PPA, ChipConfig
+from focalnav.ppa.sdk.interpreter import DIGITAL_NAMES, SDK_TO_CHIP_DIRECTION
+
+#: PPA methods recorded as one instruction each. Composite methods (dilate, erode) are not
+#: listed: the instructions they issue are recorded instead. capture_hdr is not exportable.
+RECORDED = ("capture", "binarise", "bus", "bus2", "bus3", "neg", "mov", "add", "sub", "abs", "div2", "movx",
+            "load", "set_in", "blur", "where", "all", "set", "load_rect", "copy", "OR", "AND",
+            "XOR", "NOR", "NAND", "NOT", "AND_NOT", "MUX", "dnews", "flood", "global_or",
+            "global_count", "global_sum", "events", "bounding_box", "read", "read_digital",
+            "store_analog", "store_digital_words")
+HOST_READS = ("global_or", "global_count", "global_sum", "events", "bounding_box")
+_CHIP_TO_SDK_DIRECTION = {v: k for k, v in SDK_TO_CHIP_DIRECTION.items()}
+
+
+@dataclass(frozen=True)
+class Call:
+    """One recorded instruction: PPA method name, positional and keyword arguments."""
+
+    method: str
+    args: tuple[Any, ...]
+    kwargs: Mapping[str, Any]
+
+
+@dataclass(frozen=True)
+class Recording:
+    """A kernel's recorded run: its calls, the chip it ran on and the registers it wrote."""
+
+    kernel: str
+    calls: tuple[Call, ...]
+    ppa: PPA
+    written: frozenset[str]
+
+
+@dataclass(frozen=True)
+class Export:
+    """SDK code of a recorded kernel.
+
+    Attributes
+    ----------
+    text : str
+        Kernel-language program (one macro per line, ``//`` comments).
+    register_map : dict of str to str
+        focalnav digital register -> SDK register it was renamed to (identity when no renaming).
+    host_dependent : bool
+        True when the kernel read values back to the host (the stream may depend on them).
+    """
+
+    text: str
+    register_map: Mapping[str, str]
+    host_dependent: bool
+
+
+def record_kernel(name: str, frames: Sequence[np.ndarray], *,
+                  params: Mapping[str, Any] | None = None) -> Recording:
+    """Run registered kernel ``name`` on ``frames`` (grey 0..255, (H, W)) instruction by
+    instruction and record every instruction it issues."""
+    from focalnav.core import config as cfg
+    from focalnav.ppa import kernels as registry
+
+    spec = registry.get_kernel(name)
+    frames = [np.asarray(f, np.float32) for f in frames]
+    if len(frames) != spec.n_frames:
+        raise InputError(f"kernel {name!r} takes {spec.n_frames} frame(s), got {len(frames)}")
+    config = cfg.from_mapping(spec.config_cls, dict(params or {}))
+    h, w = frames[0].shape
+    ppa = PPA(ChipConfig(height=h, width=w), fused=False)
+    calls: list[Call] = []
+    depth = [0]
+
+    def wrap(method_name: str):
+        inner = getattr(ppa, method_name)
+
+        def recorded(*args, **kwargs):
+            if depth[0] == 0:
+                calls.append(Call(method_name, args, dict(kwargs)))
+            depth[0] += 1
+            try:
+                return inner(*args, **kwargs)
+            finally:
+                depth[0] -= 1
+        return recorded
+
+    for m in RECORDED:
+        setattr(ppa, m, wrap(m))
+    spec.run(ppa, frames, config)
+    for m in RECORDED:
+        delattr(ppa, m)
+    written = set()
+    for call in calls:
+        written.update(_writes(call))
+    return Recording(name, tuple(calls), ppa, frozenset(written))
+
+
+def _writes(call: Call) -> set[str]:
+    m, a = call.method, call.args
+    if m in ("bus", "neg", "mov", "add", "sub", "div2", "movx", "load", "blur"):
+        return {a[0], "NEWS"} if m not in ("bus", "neg", "blur") else {a[0]}
+    if m == "bus2":
+        return {a[0], a[1]}
+    if m == "bus3":
+        return set(a[:3])
+    if m == "abs":
+        return {a[0], "NEWS", "FLAG"}
+    if m in ("where", "all"):
+        return {"FLAG"}
+    if m == "binarise":
+        return {a[0], "FLAG"}
+    if m in ("set", "load_rect", "copy", "OR", "AND", "XOR", "NOR", "NAND", "NOT", "AND_NOT",
+             "MUX", "dnews", "flood", "store_analog", "store_digital_words"):
+        return {a[0]}
+    return set()
+
+
+def _digital_names(calls: Sequence[Call]) -> list[str]:
+    used: dict[str, None] = {}
+    for call in calls:
+        for x in (*call.args, *call.kwargs.values()):
+            if isinstance(x, str) and x in DIGITAL_NAMES:
+                used[x] = None
+    return list(used)
+
+
+def _register_map(calls: Sequence[Call]) -> dict[str, str]:
+    used = _digital_names(calls)
+    if not any(c.method == "dnews" for c in calls):
+        return {r: r for r in used}
+    reserved = {"R1", "R2", "R3", "R4"}
+    free = [r for r in DIGITAL_NAMES if r not in reserved and r not in used]
+    mapping = {}
+    for r in used:
+        if r in reserved:
+            if not free:
+                raise InputError("the kernel uses too many digital registers to keep R1-R4 free for DNEWS")
+            mapping[r] = free.pop(0)
+        else:
+            mapping[r] = r
+    return mapping
+
+
+def to_kernel_text(rec: Recording) -> Export:
+    """The kernel-language program of a recording (see the module docstring)."""
+    regmap = _register_map(rec.calls)
+
+    def r(x: str) -> str:
+        return regmap.get(x, x)
+
+    lines = [f"// focalnav kernel {rec.kernel!r}, exported instruction stream",
+             f"// chip {rec.ppa.config.height} x {rec.ppa.config.width}; each get_image takes the next input image"]
+    renamed = {k: v for k, v in regmap.items() if k != v}
+    if renamed:
+        lines.append("// digital registers renamed (DNEWS uses R1-R4): "
+                     + ", ".join(f"{k}->{v}" for k, v in renamed.items()))
+    calls = list(rec.calls)
+    host_dependent = False
+    i = 0
+    while i < len(calls):
+        call = calls[i]
+        m, a, kw = call.method, call.args, call.kwargs
+        i += 1
+        if m == "capture":
+            nxt = calls[i] if i < len(calls) else None
+            if kw.get("full_range") or kw.get("exposure", 1.0) != 1.0 or nxt is None \
+                    or nxt.method != "mov" or nxt.args[1] != "PIX":
+                raise InputError(f"kernel {rec.kernel!r}: only a half-range capture followed by"
+                                 " mov(dst, PIX) can be exported (get_image)")
+            lines.append(f"get_image({nxt.args[0]});")
+            i += 1
+        elif m in ("store_analog", "store_digital_words"):
+            raise InputError(f"kernel {rec.kernel!r} wrote a register from fused array code; not exportable")
+        elif m in ("bus", "bus2", "bus3", "mov", "add", "sub", "where"):
+            if m == "add" and len(a) != 3:
+                raise InputError("add takes 2 sources")
+            lines.append(f"{m}({', '.join(a)});")
+        elif m == "all":
+            lines.append("all();")
+        elif m == "binarise":
+            lines += [f"where({a[1]});  // binarise({a[0]}, {a[1]})", f"MOV({r(a[0])}, FLAG);", "all();"]
+        elif m == "neg":
+            lines.append(f"bus({a[0]}, {a[1]});  // neg")
+        elif m == "abs":
+            d, s = a
+            lines += [f"bus(NEWS, {s});  // abs({d}, {s})", f"bus({d}, NEWS);", "where(NEWS);",
+                      f"bus({d}, {s});", "all();"]
+        elif m == "div2":
+            lines.append(f"divq({a[0]}, {a[1]});")
+        elif m == "movx":
+            lines.append(f"movx({a[0]}, {a[1]}, {_CHIP_TO_SDK_DIRECTION[a[2]]});")
+        elif m == "load":
+            lines.append(f"scamp5_in({a[0]}, {int(a[1])});")
+        elif m == "set_in":
+            lines.append(f"scamp5_load_in({int(a[0])});")
+        elif m == "blur":
+            times = a[2] if len(a) > 2 else kw.get("times", 1)
+            if kw.get("axis", "both") != "both" or times < 1:
+                raise InputError("only full 2-D blurs (times >= 1) are exported")
+            lines.append(f"blur({a[0]}, {a[1]});")
+            lines += [f"blur({a[0]}, {a[0]});"] * (times - 1)
+        elif m == "set":
+            lines.append(f"{'SET' if a[1] else 'CLR'}({r(a[0])});")
+        elif m == "load_rect":
+            lines.append(f"scamp5_load_rect({r(a[0])}, {', '.join(str(int(v)) for v in a[1:5])});")
+        elif m == "copy":
+            lines.append(f"MOV({r(a[0])}, {r(a[1])});")
+        elif m in ("OR", "NOR"):
+            srcs = [r(x) for x in a[1:]]
+            if len(srcs) == 1:
+                lines.append(f"{'MOV' if m == 'OR' else 'NOT'}({r(a[0])}, {srcs[0]});")
+            else:
+                lines.append(f"{m}({r(a[0])}, {', '.join(srcs)});")
+        elif m == "NOT":
+            lines.append(f"NOT({r(a[0])}, {r(a[1])});")
+        elif m in ("AND", "NAND"):
+            d, srcs = r(a[0]), [r(x) for x in a[1:]]
+            if d in srcs:  # AND commutes: start from the destination, then fold the rest in
+                srcs = [d] + [x for x in srcs if x != d]
+            if len(srcs) == 1:
+                lines.append(f"MOV({d}, {srcs[0]});")
+            else:
+                lines.append(f"MUX({d}, {srcs[0]}, {srcs[1]}, {srcs[0]});  // AND")
+                for s in srcs[2:]:
+                    lines.append(f"MUX({d}, {d}, {s}, {d});  // AND")
+            if m == "NAND":
+                lines.append(f"NOT({d}, {d});")
+        elif m == "AND_NOT":
+            d, x, y = r(a[0]), r(a[1]), r(a[2])
+            if d != x:
+                if d == y:
+                    raise InputError("AND_NOT(d, a, d) is not exportable")
+                lines.append(f"MOV({d}, {x});")
+            lines.append(f"CLR_IF({d}, {y});  // AND_NOT")
+        elif m == "MUX":
+            lines.append(f"MUX({', '.join(r(x) for x in a)});")
+        elif m == "dnews":
+            directions = a[2] if len(a) > 2 else kw.get("directions", tuple(SDK_TO_CHIP_DIRECTION.values()))
+            if isinstance(directions, str):
+                directions = (directions,)
+            boundary = kw.get("boundary", False)
+            dirs = "|".join(_CHIP_TO_SDK_DIRECTION[d] for d in directions)
+            lines.append(f"DNEWS({r(a[0])}, {r(a[1])}, {dirs}, {int(bool(boundary))});")
+        elif m == "flood":
+            d, seeds, mask = r(a[0]), r(a[1]), r(a[2])
+            if kw.get("max_steps") is not None:
+                raise InputError("a flood with max_steps is not exportable")
+            if d != seeds:
+                if d == mask:
+                    raise InputError("flood into its mask is not exportable")
+                lines.append(f"MOV({d}, {seeds});")
+            lines.append(f"scamp5_flood({d}, {mask}, {int(bool(kw.get('boundary_as_source', False)))});")
+        elif m in HOST_READS:
+            host_dependent = True
+            if m == "global_sum":
+                if kw.get("mask") is not None:
+                    raise InputError("a masked global sum is not exportable (the SDK's sums take no mask)")
+                lines.append(f"scamp5_global_sum_64({a[0]});")
+            elif m == "global_or":
+                lines.append(f"scamp5_global_or({r(a[0])});")
+            elif m == "global_count":
+                lines.append(f"scamp5_global_count({r(a[0])});")
+            elif m == "events":
+                lines.append(f"scamp5_scan_events({r(a[0])}, {int(kw.get('limit', 4000))});")
+            else:
+                lines.append(f"scamp5_scan_boundingbox({r(a[0])});")
+        elif m in ("read", "read_digital"):
+            lines.append(f"display();  // read-out of {a[0]}")
+        else:  # XOR and anything new
+            raise InputError(f"kernel {rec.kernel!r}: instruction {m} has no SDK export")
+    return Export("\n".join(lines) + "\n", regmap, host_dependent)
+
+
+def export_kernel(name: str, frames: Sequence[np.ndarray], *,
+                  params: Mapping[str, Any] | None = None) -> Export:
+    """Record kernel ``name`` on ``frames`` and write it as SDK kernel-language text."""
+    return to_kernel_text(record_kernel(name, frames, params=params))

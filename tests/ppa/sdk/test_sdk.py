@@ -1,0 +1,109 @@
+"""SDK kernel language: parsing errors, the interpreter's micro-operations, export round trips."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from skimage import data
+
+from focalnav.cli.main import main
+from focalnav.core.errors import InputError
+from focalnav.ppa.kernels import KERNELS
+from focalnav.ppa.sdk import run_program
+from focalnav.ppa.sdk.export import export_kernel, record_kernel, to_kernel_text
+
+IMAGE = data.camera()[::8, ::8].astype(np.float32)  # 64 x 64, fixed before designing
+
+
+def test_unknown_macro_on_line_3_is_one_cli_error_line(tmp_path, capsys):
+    kernel = tmp_path / "k.txt"
+    kernel.write_text("get_image(A, D);\n// a comment\nblurr(B, A);\n")
+    image = tmp_path / "i.npy"
+    np.save(image, IMAGE.astype(np.uint8))
+    assert main(["ppa", "run-kernel", str(kernel), str(image), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1
+    assert err[0].startswith("focalnav: error: ") and f"{kernel}:3:1:" in err[0] and "blurr" in err[0]
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize(("text", "where", "what"), [
+    ("get_image(A)\nmov(G, A)", ":2:5:", "'G' is not an analog register"),
+    ("get_image(A)\nadd(A, B)", ":2:1:", "add takes 3 or 4 argument(s), got 2"),
+    ("OR(R5, R13, R1)", ":1:8:", "'R13' is not a digital register"),
+    ("movx(A, B, up)", ":1:12:", "'up' is not a direction"),
+    ("mov A, B", ":1:1:", "expected one macro call"),
+])
+def test_errors_name_line_and_column(text, where, what):
+    with pytest.raises(InputError) as exc:
+        run_program(text, [IMAGE], source="k.txt")
+    assert f"k.txt{where}" in str(exc.value) and what in str(exc.value)
+
+
+def test_too_few_images_is_an_error():
+    with pytest.raises(InputError, match="needs input image 2"):
+        run_program("get_image(A)\nget_image(B)", [IMAGE])
+
+
+def test_macros_against_numpy_and_sdk_counts():
+    prog = """get_image(A, D);  // full range: A = grey - 128, D = -A
+    mov(B, A);
+    sub(C, A, B);
+    abs(E, D);
+    divq(F, A);
+    movx(B, A, east);   // the SDK's east is focalnav's west (JSS's TOP_RIGHT origin)
+    scamp5_in(C, 15);
+    where(A);
+    MOV(R5, FLAG);
+    all();
+    NOT(R6, R5);
+    AND(R7, R5, R6);
+    display();"""
+    res = run_program(prog, [IMAGE])
+    full = IMAGE - 128
+    a = res.analog
+    np.testing.assert_array_equal(a["A"], np.clip(np.rint(full), -128, 127))
+    np.testing.assert_array_equal(a["D"], np.clip(np.rint(-full), -128, 127))
+    np.testing.assert_array_equal(a["E"], np.clip(np.rint(np.abs(full)), -128, 127))
+    np.testing.assert_array_equal(a["F"], np.clip(np.rint(full / 2), -128, 127))
+    west = np.zeros_like(full)
+    west[:, 1:] = full[:, :-1]
+    np.testing.assert_array_equal(a["B"], np.clip(np.rint(west), -128, 127))
+    np.testing.assert_array_equal(a["C"], np.full(IMAGE.shape, 15))
+    np.testing.assert_array_equal(res.digital["R5"], full > 0)
+    assert not res.digital["R7"].any()  # x AND NOT x; the SDK's AND uses R0 and R12
+    assert {"R0", "R12"} <= set(res.digital)
+    # SDK micro-operations: get_image 3 buses, mov 2, sub 2, abs 4 (+ where, all), divq 2,
+    # movx 2, scamp5_in 2; where 1, all 2 (abs's and the program's)
+    assert res.counts.by_name["bus"] == 3 + 2 + 2 + 4 + 2 + 2 + 2
+    assert res.counts.by_name["where"] == 2 and res.counts.by_name["all"] == 2
+    assert res.counts.chip_time_s > 0
+
+
+def test_noise_levels_perturb_and_are_seeded():
+    prog = "get_image(A, D)\nadd(B, A, D)"
+    clean = run_program(prog, [IMAGE]).analog["B"]
+    assert not clean.any()
+    one = run_program(prog, [IMAGE], noise_level=3, seed=1).analog["B"]
+    again = run_program(prog, [IMAGE], noise_level=3, seed=1).analog["B"]
+    np.testing.assert_array_equal(one, again)
+    assert one.any()
+
+
+@pytest.mark.parametrize("name", sorted(KERNELS))
+def test_export_then_import_gives_the_kernels_registers(name):
+    spec = KERNELS[name]
+    frames = [IMAGE] if spec.n_frames == 1 else [IMAGE, np.roll(IMAGE, 2, axis=1)]
+    if name == "egomotion":  # its masked global sums have no SDK counterpart
+        with pytest.raises(InputError, match="masked global sum is not exportable"):
+            export_kernel(name, frames)
+        return
+    rec = record_kernel(name, frames)
+    exported = to_kernel_text(rec)
+    res = run_program(exported.text, frames).registers()
+    assert rec.written
+    for reg in sorted(rec.written):
+        mine = rec.ppa.peek(reg)
+        if mine.dtype != bool:
+            mine = np.clip(np.rint(mine), -128, 127).astype(np.int16)
+        np.testing.assert_array_equal(res[exported.register_map.get(reg, reg)], mine, err_msg=reg)
