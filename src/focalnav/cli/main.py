@@ -129,6 +129,9 @@ def _build_parser() -> argparse.ArgumentParser:
     ppa = sub.add_parser("ppa", help="pixel-processor-array kernels on your own images")
     ppa_sub = ppa.add_subparsers(dest="ppa_command", metavar="PPA_COMMAND", required=True)
     ppa_sub.add_parser("kernels", help="list the kernels and their parameters")
+    from focalnav.cli.ppa import add_sdk_commands
+
+    add_sdk_commands(ppa_sub)  # run-kernel, export: SCAMP-5d SDK kernel code in and out
     run = ppa_sub.add_parser(
         "run", help="run a kernel on PNG/JPEG/NPY images",
         description="Run a kernel on images (one per input for 1-frame kernels, consecutive"
