@@ -207,6 +207,12 @@ def _sensors(times, *, imu_csv, attitude_units, height_csv, height_m, ulog, time
     return rpy, inputs.heights_at(times, rng, rpy, path=src, tilt_compensation=tilt_compensation)
 
 
+#: Physical ranges of run_frames' numbers (documented in ``focalnav odometry run --help``): a
+#: frame rate a camera can have, a height a UAS flies at (the paper's flights: 0.5-30 m).
+MIN_FPS, MAX_FPS = 1e-3, 1e5
+MAX_HEIGHT_M = 1000.0
+
+
 def run_frames(frames, out, *, imu_csv=None, height_csv=None, height_m: float | None = None, ulog=None,
                fps: float = 200.0, t0: float = 0.0, frame_times=None, time_offset: float = 0.0,
                attitude_units: str = "rad", mount_yaw_deg: float = 0.0, range_min_m: float = 0.0,
@@ -246,8 +252,12 @@ def run_frames(frames, out, *, imu_csv=None, height_csv=None, height_m: float | 
         raise InputError("need at least 2 frames")
     if sensor not in ("chip", "px4flow"):
         raise InputError(f"sensor must be chip or px4flow, got {sensor!r}")
-    if not (np.isfinite(fps) and fps > 0):
-        raise InputError(f"--fps must be > 0, got {fps}")
+    if not (np.isfinite(fps) and MIN_FPS <= fps <= MAX_FPS):
+        raise InputError(f"--fps must be > 0 ({MIN_FPS:g} to {MAX_FPS:g} frames per second), got {fps}")
+    if not (np.isfinite(fov_deg) and 0 < fov_deg < 180):
+        raise InputError(f"--fov-deg must be between 0 and 180 degrees (exclusive), got {fov_deg}")
+    if height_m is not None and not (np.isfinite(height_m) and 0 < height_m <= MAX_HEIGHT_M):
+        raise InputError(f"--height-m must be > 0 and at most {MAX_HEIGHT_M:g} m, got {height_m}")
     if not np.isfinite(time_offset):
         raise InputError(f"--time-offset must be a number, got {time_offset}")
     check_targets([p for p in (out, quality_csv) if p is not None], overwrite=overwrite)
