@@ -156,20 +156,53 @@ class RosBag(Source):
             raise InputError(f"{self.path}: not a readable ROS bag ({exc})") from None
         return reader
 
+    def topics(self) -> dict[str, tuple[str, int]]:
+        """{topic: (message type, count)} from the bag's index (no message is read)."""
+        reader = self._reader()
+        try:
+            topics: dict[str, tuple[str, int]] = {}
+            for conn in reader.connections:
+                _, n = topics.get(conn.topic, (conn.msgtype, 0))
+                topics[conn.topic] = (conn.msgtype, n + conn.msgcount)
+        finally:
+            reader.close()
+        return topics
+
+    def stream(self, name: str) -> StreamInfo:
+        """The topic ``name`` (leading ``/`` optional); no time span (that needs a pass)."""
+        topics = self.topics()
+        for candidate in (name, name.lstrip("/"), "/" + name.lstrip("/")):
+            if candidate in topics:
+                msgtype, n = topics[candidate]
+                return StreamInfo(candidate, MSG_KINDS.get(msgtype, "other"), n, detail=msgtype)
+        raise InputError(f"{self.path}: no topic {name!r} (has: {', '.join(sorted(topics)) or 'none'})")
+
     def streams(self) -> tuple[StreamInfo, ...]:
-        """Topics with counts, types and header-less time spans (the bag's record times)."""
+        """Topics with counts, types and time spans (the times the bag recorded, not header
+        stamps): from a ROS 1 bag's index, else from one pass over the messages (not decoded)."""
         if self._info is None:
             reader = self._reader()
             try:
                 first: dict[str, int] = {}
                 last: dict[str, int] = {}
-                for conn, t_ns, _ in reader.messages():
-                    first.setdefault(conn.topic, t_ns)
-                    last[conn.topic] = t_ns
                 topics: dict[str, tuple[str, int]] = {}
+                indexed = True
                 for conn in reader.connections:
                     _, n = topics.get(conn.topic, (conn.msgtype, 0))
                     topics[conn.topic] = (conn.msgtype, n + conn.msgcount)
+                    index = getattr(getattr(conn, "owner", None), "indexes", {}).get(conn.id)
+                    if index is None:
+                        indexed = False
+                    elif index:
+                        times = [e.time for e in index]
+                        first[conn.topic] = min(first.get(conn.topic, times[0]), min(times))
+                        last[conn.topic] = max(last.get(conn.topic, times[-1]), max(times))
+                if not indexed:
+                    first.clear()
+                    last.clear()
+                    for conn, t_ns, _ in reader.messages():
+                        first.setdefault(conn.topic, t_ns)
+                        last[conn.topic] = t_ns
             finally:
                 reader.close()
             self._info = tuple(
