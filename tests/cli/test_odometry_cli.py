@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -10,6 +11,7 @@ import pytest
 from skimage import data
 
 from focalnav.cli.main import main
+from focalnav.core.geometry import matrix_from_quat_wxyz, matrix_to_euler
 from focalnav.core.trajectory import Trajectory, read_trajectory, write_trajectory
 
 
@@ -53,7 +55,7 @@ def test_odometry_run_with_imu_and_height_files(frames, tmp_path, capsys):
     ([], "height above ground is needed"),
     (["--height-m", "5", "--imu", "IMU_SHORT"], "timestamps do not match"),
     (["--height-m", "5", "--imu", "IMU_BADCOLS"], "lacks column"),
-    (["--height-m", "5", "--fps", "-1"], "--fps must be > 0"),
+    (["--height-m", "5", "--fps", "-1"], "--fps must be"),
     (["--height-m", "5", "--noise", "7"], "--noise must be"),
 ])
 def test_odometry_run_bad_input(frames, tmp_path, capsys, extra, needle):
@@ -103,3 +105,42 @@ def test_eval_traj_errors(tmp_path, capsys):
     write_trajectory(line, Trajectory(np.arange(200) * 0.1, np.column_stack([np.arange(200.0), np.zeros(200), np.zeros(200)])))
     assert main(["eval", "traj", "--ref", str(line), "--est", str(line), "--align", "se3"]) == 0
     assert "degenerate" in capsys.readouterr().out
+
+
+ULOG = Path(__file__).resolve().parents[3] / "shared" / "data" / "real" / "flightlogs" / "px4-sample.ulg"
+
+
+@pytest.mark.skipif(not ULOG.is_file(), reason=f"real PX4 log not found at {ULOG}")
+def test_odometry_run_from_the_real_px4_log(frames, tmp_path, capsys):
+    """The real PX4 log drives the run end to end: its attitude (FRD/NED quaternions, ~3 deg roll,
+    ~7 deg nose up, NED heading ~-35 deg: the vehicle sits on a stand) and its distance to the
+    ground (~0 m on the stand, so a 5 m range offset stands in for the flight height)."""
+    pytest.importorskip("pyulog")
+    from focalnav.systems.odometry.inputs import read_ulog_inputs
+
+    times = tmp_path / "times.txt"
+    times.write_text("".join(f"{120.0 + k / 100.0!r}\n" for k in range(len(frames))))
+    out = tmp_path / "log.tum"
+    args = ["odometry", "run", *frames, "--frame-times", str(times), "--ulog", str(ULOG), "--range-offset-m", "5",
+            "--out", str(out)]
+    assert main(args) == 0
+    tr = read_trajectory(out)
+    (ta, rpy), rng = read_ulog_inputs(ULOG)
+    yaw = np.interp(tr.timestamps, ta, rpy[:, 2])
+    # the heading written is the log's (ENU yaw = 90 deg - NED heading), the height the log's range + 5 m, tilted
+    _, _, yaw_written = np.degrees(matrix_to_euler(matrix_from_quat_wxyz(tr.quat_wxyz[0])))
+    assert yaw_written == pytest.approx(np.degrees(yaw[0]), abs=1e-6)
+    assert 120 < np.degrees(yaw[0]) < 130  # NED heading ~-35 deg -> ENU yaw 90 + 35 deg
+    assert np.degrees(np.interp(tr.timestamps[0], ta, rpy[:, 1])) == pytest.approx(-6.8, abs=0.3)  # nose up
+    h = np.interp(tr.timestamps, rng.times, rng.range_m) + 5.0
+    roll, pitch = np.interp(tr.timestamps, ta, rpy[:, 0]), np.interp(tr.timestamps, ta, rpy[:, 1])
+    np.testing.assert_allclose(tr.positions_xyz[:, 2], h * np.cos(roll) * np.cos(pitch), rtol=1e-9)
+    # 1 px/frame forward on the 128 px frames at 5 m is ~0.036 m/frame: 11 steps, along the heading
+    step = tr.positions_xyz[-1, :2] - tr.positions_xyz[0, :2]
+    assert np.hypot(*step) == pytest.approx(11 * 5.0 / 64 * np.tan(np.radians(25)), rel=0.05)
+    assert abs(np.degrees(np.arctan2(step[1], step[0])) - np.degrees(yaw[0])) < 10
+    # without the offset the log's ~0 m heights are refused, plainly; the run refuses to overwrite
+    assert main([*args[:-4], "--out", str(tmp_path / "zero.tum")]) == 2
+    assert "no valid rangefinder reading" in capsys.readouterr().err
+    assert main(args) == 2
+    assert "exists" in capsys.readouterr().err

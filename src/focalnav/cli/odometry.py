@@ -1,8 +1,11 @@
 """``focalnav odometry`` and ``focalnav eval``: the odometry system on a user's own data.
 
-- ``focalnav odometry run FRAMES... --out track.tum [--imu IMU.csv] (--height H.csv | --height-m H)
-  [--fps 200] [--fov-deg 50] [--noise 0..3]``: the simulated on-sensor alignment VO on a downward
-  image sequence, post-processed by the paper's equations (1)-(5), written as TUM.
+- ``focalnav odometry run FRAMES... --out track.tum [--imu IMU.csv | --ulog LOG.ulg] (--height H.csv |
+  --height-m H) [--fps 200 | --frame-times T.txt] [--time-offset S] [--sensor chip|px4flow] ...``:
+  the simulated on-sensor alignment VO on a downward image sequence, post-processed by the
+  paper's equations (1)-(5), written as TUM.
+- ``focalnav odometry readings SHIFTS.csv --out track.tum ...``: the same post-processing of a
+  real chip's per-frame pixel shifts.
 - ``focalnav eval traj --ref REF --est EST [--format | --ref-format | --est-format tum|kitti|euroc]
   [--align none|se3|sim3] [--max-dt S] [--planar] [--kitti-segments] [--json]``: as evo_ape
   (nearest-stamp association, 3-D alignment then projection for ``--planar``): track length
@@ -19,6 +22,43 @@ import json
 import math
 
 
+def _f_of_h(text):
+    """``--f-h 3:1.02,5:1.0,7:0.97`` -> a fitted ScaleFunction (None when not given)."""
+    if text is None:
+        return None
+    from focalnav.core.errors import InputError
+    from focalnav.systems.odometry.geometry import ScaleFunction
+
+    try:
+        pairs = [tuple(float(v) for v in item.split(":")) for item in text.split(",") if item.strip()]
+    except ValueError:
+        raise InputError(f"--f-h: expected height:scale pairs like 3:1.02,5:1.0, got {text!r}") from None
+    if not pairs or any(len(pr) != 2 for pr in pairs):
+        raise InputError(f"--f-h: expected height:scale pairs like 3:1.02,5:1.0, got {text!r}")
+    hs = [pr[0] for pr in pairs]
+    if len(set(hs)) != len(hs):
+        raise InputError(f"--f-h: duplicate calibration height in {text!r}")
+    return ScaleFunction.fit(hs, [pr[1] for pr in pairs])
+
+
+def _sensor_kwargs(args: argparse.Namespace) -> dict:
+    return dict(imu_csv=args.imu, height_csv=args.height, height_m=args.height_m, ulog=args.ulog,
+                time_offset=args.time_offset, attitude_units=args.attitude_units, mount_yaw_deg=args.mount_yaw_deg,
+                range_min_m=args.range_min_m, range_max_m=args.range_max_m, range_offset_m=args.range_offset_m,
+                tilt_compensation=not args.no_tilt_compensation, fov_deg=args.fov_deg, f_of_h=_f_of_h(args.f_h),
+                imu_yaw_std_deg=args.imu_yaw_std_deg, overwrite=args.overwrite)
+
+
+def _print_run(args, res) -> None:
+    end = res.trajectory.positions_xyz[-1]
+    chip = ("" if math.isnan(res.chip_time_s) else
+            f", chip {1e6 * res.chip_time_s:.0f} us/frame ({1 / res.chip_time_s:.0f} Hz possible)")
+    print(f"{args.out}: {res.n_frames} frames, {res.key_frames} key-frames, end ({end[0]:.3f}, {end[1]:.3f}) m, "
+          f"track {res.trajectory.length_m:.2f} m{chip}")
+    for note in res.notes:
+        print(f"note: {note}")
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from focalnav.systems.odometry.evaluate import run_frames
 
@@ -26,15 +66,40 @@ def _cmd_run(args: argparse.Namespace) -> int:
         from focalnav.core.errors import InputError
 
         raise InputError(f"--noise must be 0, 1, 2 or 3, got {args.noise}")
-    res = run_frames(args.frames, args.out, imu_csv=args.imu, height_csv=args.height, height_m=args.height_m,
-                     fps=args.fps, fov_deg=args.fov_deg, noise_level=args.noise)
-    end = res.trajectory.positions_xyz[-1]
-    print(f"{args.out}: {res.n_frames} frames, {res.key_frames} key-frames, end ({end[0]:.3f}, {end[1]:.3f}) m, "
-          f"track {res.trajectory.length_m:.2f} m, chip {1e6 * res.chip_time_s:.0f} us/frame "
-          f"({1 / res.chip_time_s:.0f} Hz possible)")
-    for note in res.notes:
-        print(f"note: {note}")
+    res = run_frames(args.frames, args.out, fps=args.fps, frame_times=args.frame_times, noise_level=args.noise,
+                     sensor=args.sensor, predict=not args.no_predict, quality_csv=args.quality,
+                     **_sensor_kwargs(args))
+    _print_run(args, res)
     return 0
+
+
+def _cmd_readings(args: argparse.Namespace) -> int:
+    from focalnav.systems.odometry.evaluate import run_readings
+
+    res = run_readings(args.readings, args.out, width_px=args.width_px, **_sensor_kwargs(args))
+    _print_run(args, res)
+    return 0
+
+
+def _sensor_args(p) -> None:
+    p.add_argument("--out", required=True, help="TUM file to write")
+    p.add_argument("--overwrite", action="store_true", help="replace --out (and --quality) if they exist")
+    p.add_argument("--imu", help="attitude CSV: t,roll,pitch,yaw (see --attitude-units) or t,qw,qx,qy,qz (FLU->ENU)")
+    p.add_argument("--attitude-units", choices=("rad", "deg"), default="rad", help="units of roll/pitch/yaw in --imu")
+    p.add_argument("--ulog", help="PX4 ULog (.ulg): attitude and distance to the ground from the log")
+    p.add_argument("--height", help="rangefinder CSV: t,height_m[,valid]")
+    p.add_argument("--height-m", type=float, help="constant height above ground, m (0, 1000]")
+    p.add_argument("--range-min-m", type=float, default=0.0, help="rangefinder readings at or below this are invalid")
+    p.add_argument("--range-max-m", type=float, default=float("inf"), help="readings above this are invalid")
+    p.add_argument("--range-offset-m", type=float, default=0.0, help="added to every rangefinder reading (m)")
+    p.add_argument("--no-tilt-compensation", action="store_true",
+                   help="do not multiply the range by cos(roll) cos(pitch)")
+    p.add_argument("--time-offset", type=float, default=0.0, help="s added to the IMU/rangefinder/log times")
+    p.add_argument("--mount-yaw-deg", type=float, default=0.0,
+                   help="camera rotation about the body z from the nominal mount (columns to the right)")
+    p.add_argument("--imu-yaw-std-deg", type=float, default=0.5, help="IMU yaw noise for the heading fusion")
+    p.add_argument("--fov-deg", type=float, default=50.0, help="horizontal field of view, degrees in (0, 180) (default 50)")
+    p.add_argument("--f-h", help="the scaling f(h) as height:scale pairs, e.g. 3:1.02,5:1.0,7:0.97 (default 1)")
 
 
 def _clean(v):
@@ -82,14 +147,20 @@ def add_commands(sub) -> None:
     odo_sub = odo.add_subparsers(dest="odometry_command", required=True)
     run = odo_sub.add_parser("run", help="on-sensor image-alignment VO (simulated chip) on an image sequence")
     run.add_argument("frames", nargs="+", help="downward grey or colour images (png, jpg, npy), in time order")
-    run.add_argument("--out", required=True, help="TUM file to write")
-    run.add_argument("--imu", help="CSV with columns t,roll,pitch,yaw (s, rad)")
-    run.add_argument("--height", help="CSV with columns t,height_m (rangefinder)")
-    run.add_argument("--height-m", type=float, help="constant height above ground, m (0, 1000]")
+    _sensor_args(run)
     run.add_argument("--fps", type=float, default=200.0, help="frame rate, 0.001 to 100000 Hz (frame k at k / fps s; default 200)")
-    run.add_argument("--fov-deg", type=float, default=50.0, help="horizontal field of view, degrees in (0, 180) (default 50)")
+    run.add_argument("--frame-times", help="file of frame times (one per line, or a CSV with a t column)")
     run.add_argument("--noise", type=int, default=0, help="chip error-model level 0-3 (default 0)")
+    run.add_argument("--sensor", choices=("chip", "px4flow"), default="chip",
+                     help="the on-sensor VO or the PX4FLOW-style baseline on the same frames")
+    run.add_argument("--no-predict", action="store_true", help="start the search at the last shift (no prediction)")
+    run.add_argument("--quality", help="CSV to write: per-frame strength, key-frame and saturation flags")
     run.set_defaults(handler=_cmd_run)
+    rd = odo_sub.add_parser("readings", help="eqs. (1)-(5) on a real chip's per-frame pixel shifts (CSV)")
+    rd.add_argument("readings", help="CSV with t,dx,dy[,rotation_rad,new_key]")
+    _sensor_args(rd)
+    rd.add_argument("--width-px", type=int, default=256, help="the chip's width in px (default 256)")
+    rd.set_defaults(handler=_cmd_readings)
     ev = sub.add_parser("eval", help="evaluate trajectories")
     ev_sub = ev.add_subparsers(dest="eval_command", required=True)
     tr = ev_sub.add_parser("traj", help="compare an estimated trajectory with a reference")

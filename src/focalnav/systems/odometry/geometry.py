@@ -77,7 +77,8 @@ CORRECTIONS = ("world", "paper", "none")
 
 def integrate_track(motion_px: np.ndarray, rpy: np.ndarray, height_m: np.ndarray, start_xy, *,
                     f_of_h: Callable | None = None, imu_correction: str | bool = "world", fov_deg: float = FOV_DEG,
-                    width_px: int = WIDTH_PX, resets: dict[int, np.ndarray] | None = None) -> np.ndarray:
+                    width_px: int = WIDTH_PX, resets: dict[int, np.ndarray] | None = None,
+                    axes_yaw: np.ndarray | None = None) -> np.ndarray:
     """Equations (1)-(5): positions (F, 2) (east, north) m from per-frame image motion.
 
     Parameters
@@ -93,6 +94,10 @@ def integrate_track(motion_px: np.ndarray, rpy: np.ndarray, height_m: np.ndarray
         the yaw is constant, and still right during the corner yaw turns, where the literal form
         mistakes the tilt turning with the body for motion; ``"none"`` (or False)
     resets : {frame index: (2,) position}: target corrections, the position is set there
+    axes_yaw : (F,) rad, the heading of the image axes each increment is measured in: for the
+        key-frame VO the key-frame's heading (:func:`key_headings`), since its motion is the
+        change of the transform to the key-frame; default the current yaw ``rpy[:, 2]`` (right
+        for frame-to-frame sensors)
     """
     corr = {True: "paper", False: "none"}.get(imu_correction, imu_correction)
     if corr not in CORRECTIONS:
@@ -103,16 +108,17 @@ def integrate_track(motion_px: np.ndarray, rpy: np.ndarray, height_m: np.ndarray
     h = check_real_array(height_m, "height_m", shape=(n,))
     if (h <= 0).any():
         raise InputError("height_m: heights must be > 0 m")
+    axes = rpy[:, 2] if axes_yaw is None else check_real_array(axes_yaw, "axes_yaw", shape=(n,))
     d = image_motion_to_body(u, metres_per_pixel(h, fov_deg=fov_deg, width_px=width_px, f_of_h=f_of_h))
     if corr == "world":
         # the view-centre offset in the world, differenced: exact when the yaw changes too
         off = body_to_world(np.stack([-h * np.tan(rpy[:, 1]), h * np.tan(rpy[:, 0])], axis=1), rpy[:, 2])
-        dw = body_to_world(d, rpy[:, 2]) - np.diff(off, axis=0, prepend=off[:1])
+        dw = body_to_world(d, axes) - np.diff(off, axis=0, prepend=off[:1])
     elif corr == "paper":
         d = d - rotation_motion(rpy[:, 0], rpy[:, 1], h)
-        dw = body_to_world(d, rpy[:, 2])
+        dw = body_to_world(d, axes)
     else:
-        dw = body_to_world(d, rpy[:, 2])
+        dw = body_to_world(d, axes)
     dw[0] = 0.0
     pos = np.asarray(start_xy, float) + np.cumsum(dw, axis=0)
     if resets:
@@ -124,6 +130,79 @@ def integrate_track(motion_px: np.ndarray, rpy: np.ndarray, height_m: np.ndarray
             out[k] = pos[k] + offset
         pos = out
     return pos
+
+
+# ---------------------------------------------------------------------------- key-frame headings
+#: The chip's rotation is clockwise on the image (rows down, columns to the body's right: the view
+#: from above with the nose up), so a left (ENU-positive) yaw shows as a negative rotation.
+CHIP_ROTATION_SIGN = -1.0
+
+
+def key_frame_index(new_key: np.ndarray) -> np.ndarray:
+    """(F,) int: the key-frame each frame was aligned with -- the last ``j < k`` with
+    ``new_key[j]`` (frame 0, the first key-frame, for itself)."""
+    nk = np.asarray(new_key, bool).copy()
+    if nk.ndim != 1 or not len(nk):
+        raise InputError("new_key must be a non-empty 1-D array of flags")
+    nk[0] = True
+    idx = np.where(nk, np.arange(len(nk)), 0)
+    last = np.maximum.accumulate(idx)  # last key at or before k
+    out = np.empty(len(nk), int)
+    out[0] = 0
+    out[1:] = last[:-1]  # the key in use when frame k arrived: at or before k - 1
+    return out
+
+
+def _wrap(a):
+    return (np.asarray(a, float) + math.pi) % (2 * math.pi) - math.pi
+
+
+def key_headings(new_key: np.ndarray, rotation_rad: np.ndarray, *, imu_yaw: np.ndarray | None = None,
+                 start_yaw: float = 0.0, rotation_step: float = 1.0 / 128.0,
+                 imu_yaw_std_rad: float = math.radians(0.5)) -> tuple[np.ndarray, np.ndarray]:
+    """Headings (rad, ENU) from the chip's own rotation, fused with the IMU yaw when given.
+
+    Each new key-frame's heading is the previous key-frame's plus the chip's rotation of that
+    frame against it (``CHIP_ROTATION_SIGN * rotation_rad``); with ``imu_yaw`` a scalar Kalman
+    filter over the key-frames fuses it with the IMU: the chained rotation a random walk of the
+    rotation step's quantisation variance (``step^2 / 12`` per key-frame), the IMU yaw a
+    measurement of std ``imu_yaw_std_rad``.
+
+    Parameters
+    ----------
+    new_key : (F,) bool, the frame became a key-frame; rotation_rad : (F,) rad, the chip's
+        rotation of each frame against the key-frame it was aligned with
+    imu_yaw : (F,) rad or None; start_yaw : heading of frame 0 without an IMU
+
+    Returns
+    -------
+    axes_yaw : (F,) the heading of the key-frame each frame's motion is measured in
+    frame_yaw : (F,) each frame's own heading (its key-frame's, less its rotation against it)
+    """
+    rot = check_real_array(rotation_rad, "rotation_rad", ndim=1)
+    n = len(rot)
+    nk = np.asarray(new_key, bool)
+    if nk.shape != (n,):
+        raise InputError(f"new_key has shape {nk.shape}, rotation_rad {rot.shape}")
+    kidx = key_frame_index(nk)
+    imu = None if imu_yaw is None else np.unwrap(check_real_array(imu_yaw, "imu_yaw", shape=(n,)))
+    q = rotation_step ** 2 / 12.0
+    r = float(imu_yaw_std_rad) ** 2
+    head = np.zeros(n)
+    head[0] = imu[0] if imu is not None else float(start_yaw)
+    var = r if imu is not None else 0.0
+    for j in np.flatnonzero(nk[1:]) + 1:
+        pred = head[kidx[j]] + CHIP_ROTATION_SIGN * rot[j]
+        var += q
+        if imu is not None:
+            gain = var / (var + r) if var + r > 0 else 1.0
+            pred = pred + gain * float(_wrap(imu[j] - pred))
+            var *= 1.0 - gain
+        head[j] = pred
+    axes = head[kidx]
+    frame = np.where(nk, head, axes + CHIP_ROTATION_SIGN * rot)
+    frame[0] = head[0]
+    return axes, frame
 
 
 # ---------------------------------------------------------------------------- f(h)
@@ -168,5 +247,6 @@ def fit_scale(est_xy: np.ndarray, ref_xy: np.ndarray) -> float:
     return float((e * r).sum() / den)
 
 
-__all__ = ["CORRECTIONS", "FOV_DEG", "WIDTH_PX", "ScaleFunction", "body_to_world", "fit_scale",
-           "image_motion_to_body", "integrate_track", "metres_per_pixel", "rotation_motion"]
+__all__ = ["CHIP_ROTATION_SIGN", "CORRECTIONS", "FOV_DEG", "WIDTH_PX", "ScaleFunction", "body_to_world", "fit_scale",
+           "image_motion_to_body", "integrate_track", "key_frame_index", "key_headings", "metres_per_pixel",
+           "rotation_motion"]

@@ -34,9 +34,79 @@ from focalnav.systems.odometry.geometry import (
     body_to_world,
     image_motion_to_body,
     integrate_track,
+    key_headings,
     metres_per_pixel,
 )
 from focalnav.systems.odometry.mission import Flight, render_frame
+
+
+# ---------------------------------------------------------------------------- the chip's VO, predicted
+@dataclass(frozen=True)
+class TrackedStep:
+    """One frame of :class:`TrackingVO`.
+
+    Attributes
+    ----------
+    motion_px : (2,) content motion since the previous frame (col, row) px, the predicted shift
+        included; rotation_rad : the frame's rotation against its key-frame (clockwise on the image)
+    new_key : bool; strength : float 0..1 (alignment quality); iterations : int
+    saturated : bool, the search still moved in its last allowed iteration: the motion may be
+        under-read (faster than the search reaches in one frame)
+    predicted_px : (2,) int, the shift the search started from (constant velocity)
+    chip_time_s : float, estimated chip time of the frame
+    """
+
+    motion_px: np.ndarray
+    rotation_rad: float
+    new_key: bool
+    strength: float
+    iterations: int
+    saturated: bool
+    predicted_px: np.ndarray
+    chip_time_s: float
+
+
+class TrackingVO:
+    """The chip's key-frame alignment VO (:class:`~focalnav.ppa.kernels.alignment.AlignmentVO`)
+    whose search starts from a constant-velocity prediction: the alignment moves at most one PE
+    per axis and iteration (6 iterations), so it under-reads motion above ~6 px/frame; started
+    at the shift predicted from the last frames it follows up to ~6 px/frame of *change*.
+
+    The prediction (the rounded mean motion of the last ``velocity_frames`` frames) is applied
+    only above ``predict_above_px`` px/frame, so slow flight is processed exactly as without it.
+    """
+
+    def __init__(self, config: AlignmentConfig | None = None, *, height: int = 256, width: int = 256,
+                 noise_level: int = 0, seed: int = 0, predict: bool = True, predict_above_px: float = 2.0,
+                 velocity_frames: int = 4) -> None:
+        self.vo = AlignmentVO(config, height=height, width=width, noise_level=noise_level, seed=seed)
+        self.predict, self.predict_above_px = bool(predict), float(predict_above_px)
+        self._recent: list[np.ndarray] = []
+        self._n = max(1, int(velocity_frames))
+
+    @property
+    def ppa(self):
+        return self.vo.ppa
+
+    def step(self, irradiance: np.ndarray) -> TrackedStep:
+        vo = self.vo
+        pred = np.zeros(2, int)
+        state = vo._state  # the search's start (tx, ty, r, s): AlignmentVO has no public hook for it
+        if self.predict and state.has_key and len(self._recent) >= self._n:
+            v = np.mean(self._recent[-self._n:], axis=0)
+            if float(np.hypot(*v)) > self.predict_above_px:
+                pred = np.round(v).astype(int)
+                # u = (-tx, -ty): content moving by +u means the transform moves by -u
+                state.t[0] -= int(pred[0])
+                state.t[1] -= int(pred[1])
+        st = vo.step(irradiance)
+        motion = st.motion_px + pred if st.iterations else st.motion_px
+        self._recent.append(np.asarray(motion, float))
+        del self._recent[:-self._n]
+        return TrackedStep(motion_px=np.asarray(motion, float), rotation_rad=float(st.rotation_rad),
+                           new_key=bool(st.new_key), strength=float(st.strength), iterations=int(st.iterations),
+                           saturated=bool(st.iterations >= vo.config.iterations), predicted_px=pred,
+                           chip_time_s=float(st.counts.chip_time_s))
 
 
 # ---------------------------------------------------------------------------- measurement
@@ -52,6 +122,7 @@ class OdometryConfig:
     fov_deg: float = param(FOV_DEG, "horizontal field of view of the PPA lens (deg)", gt=0, lt=180)
     imu_correction: str = param("world", "attitude correction: world (eq. 1 in the world frame), paper (eqs. 1, 3 "
                                 "literally) or none", choices=CORRECTIONS)
+    predict: bool = param(True, "start the alignment search from a constant-velocity prediction (fast motion)")
 
     def __post_init__(self) -> None:
         validate(self)
@@ -66,6 +137,8 @@ class Measurements:
     frame_times : (F,) s
     vo_motion_px : (F, 2) on-sensor VO content motion since the previous frame (col, row)
     vo_strength : (F,); vo_new_key : (F,) bool; vo_chip_time_s : (F,) estimated chip time
+    vo_rotation_rad : (F,) the chip's rotation of each frame against its key-frame
+    vo_saturated : (F,) bool, the search was still moving in its last iteration
     target_bbox : (F, 4) int (row0, col0, row1, col1), -1 when no plausible target
     target_chip_time_s : (F,)
     flow_px : (F, 2) PX4FLOW-style content motion in its own image px (NaN if not run)
@@ -83,6 +156,15 @@ class Measurements:
     flow_px: np.ndarray
     flow_focal_px: float
     cv_motion_px: np.ndarray
+    vo_rotation_rad: np.ndarray = None  # type: ignore[assignment]
+    vo_saturated: np.ndarray = None  # type: ignore[assignment]
+
+    def __post_init__(self) -> None:
+        n = len(self.frame_times)
+        if self.vo_rotation_rad is None:
+            object.__setattr__(self, "vo_rotation_rad", np.zeros(n))
+        if self.vo_saturated is None:
+            object.__setattr__(self, "vo_saturated", np.zeros(n, bool))
 
 
 def measure(flight: Flight, config: OdometryConfig | None = None, *, target: bool = False,
@@ -95,13 +177,15 @@ def measure(flight: Flight, config: OdometryConfig | None = None, *, target: boo
     from focalnav.systems.odometry.px4flow import PX4Flow
 
     cfg = config or OdometryConfig()
-    vo = AlignmentVO(cfg.alignment, noise_level=cfg.noise_level, seed=flight.seed)
+    vo = TrackingVO(cfg.alignment, noise_level=cfg.noise_level, seed=flight.seed, predict=cfg.predict)
     f = WIDTH_PX / 2 / math.tan(math.radians(cfg.fov_deg) / 2)
     flow = PX4Flow(focal_px=f) if px4flow else None
     cv_vo = OpenCVVO() if opencv_every else None
     n = len(flight.frame_steps)
     out = {k: np.zeros(s) for k, s in (("motion", (n, 2)), ("strength", n), ("chip", n), ("tchip", n))}
     new_key = np.zeros(n, bool)
+    rot = np.zeros(n)
+    sat = np.zeros(n, bool)
     bbox = np.full((n, 4), -1, np.int32)
     flow_px = np.full((n, 2), np.nan)
     cv_px = np.full((n, 2), np.nan)
@@ -112,8 +196,10 @@ def measure(flight: Flight, config: OdometryConfig | None = None, *, target: boo
         st = vo.step(img)
         out["motion"][k] = st.motion_px
         out["strength"][k] = st.strength
-        out["chip"][k] = st.counts.chip_time_s
+        out["chip"][k] = st.chip_time_s
         new_key[k] = st.new_key
+        rot[k] = st.rotation_rad
+        sat[k] = st.saturated
         if target:
             before = vo.ppa.counts()
             _mask, box, _ = flood_invert(vo.ppa, cfg.target, src="A", image="R10", black="R11", filled="R12")
@@ -134,7 +220,8 @@ def measure(flight: Flight, config: OdometryConfig | None = None, *, target: boo
             progress(k + 1, n)
     return Measurements(frame_times=ft.copy(), vo_motion_px=out["motion"], vo_strength=out["strength"],
                         vo_new_key=new_key, vo_chip_time_s=out["chip"], target_bbox=bbox,
-                        target_chip_time_s=out["tchip"], flow_px=flow_px, flow_focal_px=f, cv_motion_px=cv_px)
+                        target_chip_time_s=out["tchip"], flow_px=flow_px, flow_focal_px=f, cv_motion_px=cv_px,
+                        vo_rotation_rad=rot, vo_saturated=sat)
 
 
 # ---------------------------------------------------------------------------- tracks
@@ -169,10 +256,13 @@ def target_resets(flight: Flight, meas: Measurements, target_xy, *, f_of_h: Call
 def vo_track(flight: Flight, meas: Measurements, *, f_of_h: Callable | None = None,
              imu_correction: str | bool = "world",
              resets: dict[int, np.ndarray] | None = None, fov_deg: float = FOV_DEG) -> np.ndarray:
-    """On-sensor VO track (F, 2) by eqs. (1)-(5)."""
+    """On-sensor VO track (F, 2) by eqs. (1)-(5), each frame's motion rotated into the world by
+    the heading of the key-frame it was measured against (the chip's rotation chained over the
+    key-frames, fused with the IMU yaw: :func:`~focalnav.systems.odometry.geometry.key_headings`)."""
     rpy, h = frame_inputs(flight)
+    axes, _ = key_headings(meas.vo_new_key, meas.vo_rotation_rad, imu_yaw=rpy[:, 2])
     return integrate_track(meas.vo_motion_px, rpy, h, start_xy(flight), f_of_h=f_of_h,
-                           imu_correction=imu_correction, resets=resets, fov_deg=fov_deg)
+                           imu_correction=imu_correction, resets=resets, fov_deg=fov_deg, axes_yaw=axes)
 
 
 def flow_track(flight: Flight, meas: Measurements, *, scale: float = 1.0) -> np.ndarray:
@@ -237,5 +327,5 @@ def circuit_spans(flight: Flight, corners_per_circuit: int = 4) -> list[tuple[fl
             for i in range(0, len(wt) - corners_per_circuit, corners_per_circuit)]
 
 
-__all__ = ["Measurements", "OdometryConfig", "SegmentErrors", "circuit_spans", "evaluate", "flow_track",
+__all__ = ["Measurements", "OdometryConfig", "SegmentErrors", "TrackedStep", "TrackingVO", "circuit_spans", "evaluate", "flow_track",
            "frame_inputs", "measure", "opencv_track", "start_xy", "target_resets", "vo_track"]
