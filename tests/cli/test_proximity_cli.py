@@ -60,3 +60,58 @@ def test_latency_table(capsys: pytest.CaptureFixture[str]) -> None:
         assert name in out
     assert main(["proximity", "latency", "--frames", "1"]) == 2
     assert "at least 2" in capsys.readouterr().err
+
+
+def _network_set(tmp_path: Path) -> Path:
+    from focalnav.learn import LayerRecurrentNet
+    from focalnav.systems.proximity.networks import save_network_set
+    from focalnav.systems.proximity.train import TrainedProximityNet
+
+    nets = [TrainedProximityNet(net=LayerRecurrentNet.create(40, 3, 1, rng=k), side=side, mask="1111", n_hidden=3,
+                                sample=k, lead=3, trainer="trainbr", train_mse=0.0, test_mse=(), mean_test_mse=0.0,
+                                epochs=0, train_s=0.0, n_train_sequences=0)
+            for k, side in enumerate(("left", "centre", "right"))]
+    return save_network_set(nets, tmp_path / "nets.json", produced_by="test")
+
+
+def test_estimate_prints_the_networks_outputs(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    from focalnav.systems.proximity.features import extract_features, mask_features
+    from focalnav.systems.proximity.networks import load_network_set
+
+    frames = _frames(tmp_path, 4)
+    model = _network_set(tmp_path)
+    assert main(["proximity", "estimate", *map(str, frames), "--model", str(model), "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert [r["frame"] for r in rows] == list(map(str, frames))
+    # the same numbers, recomputed by stepping each network over the features frame by frame
+    seq = extract_features([np.asarray(Image.open(f), np.float32) / 255 for f in frames])
+    for col, m in enumerate(load_network_set(model).networks):
+        m.net.reset()
+        expect = [float(np.ravel(m.net.step(mask_features(v[None].astype(np.float64), m.mask)[0]))[0])
+                  for v in seq.vectors]
+        np.testing.assert_allclose([r[("left_m", "centre_m", "right_m")[col]] for r in rows], expect, rtol=1e-9)
+    assert main(["proximity", "estimate", str(tmp_path), "--model", str(model)]) == 0
+    assert len(capsys.readouterr().out.splitlines()) == 1 + 4  # header + one line per frame (the folder's PNGs)
+
+
+def test_estimate_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    frames = _frames(tmp_path, 2)
+    assert main(["proximity", "estimate", *map(str, frames)]) == 2
+    assert "no proximity networks ship" in capsys.readouterr().err
+    model = _network_set(tmp_path)
+    text = model.read_text()
+    bad = tmp_path / "altered.json"
+    bad.write_text(text.replace('"produced_by": "test"', '"produced_by": "someone else"'))
+    assert main(["proximity", "estimate", *map(str, frames), "--model", str(bad)]) == 2
+    assert "checksum" in capsys.readouterr().err
+    (tmp_path / "junk.json").write_text("{not json")
+    assert main(["proximity", "estimate", *map(str, frames), "--model", str(tmp_path / "junk.json")]) == 2
+    assert "cannot read" in capsys.readouterr().err
+    assert main(["proximity", "estimate", *map(str, frames), "--model", str(tmp_path / "missing.json")]) == 2
+    assert "not found" in capsys.readouterr().err
+    from focalnav.core.errors import FocalnavError
+
+    with pytest.raises(FocalnavError, match="exists"):
+        _network_set(tmp_path)  # never overwrites

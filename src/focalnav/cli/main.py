@@ -163,6 +163,15 @@ def _build_parser() -> argparse.ArgumentParser:
     feats.add_argument("--noise", type=int, default=0, metavar="LEVEL", help="PPA error level 0-3")
     feats.add_argument("--seed", type=int, default=0, metavar="N")
     feats.add_argument("--baseline", action="store_true", help="the conventional OpenCV version instead of the PPA")
+    est = prox_sub.add_parser("estimate", help="left/centre/right distance estimates per frame of your own images",
+                              description="Run a set of three trained proximity networks on an ordered list of"
+                                          " images (or a folder): one line per frame with the left, centre and"
+                                          " right estimates (m). No networks ship with the package yet; pass"
+                                          " a network file (focalnav.systems.proximity.networks) with --model.")
+    est.add_argument("frames", nargs="+", type=Path, metavar="FRAMES")
+    est.add_argument("--model", type=Path, metavar="FILE", help="network set (.json) to use")
+    est.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    est.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the chip's noise (default 0)")
 
     world = sub.add_parser("world", help="the simulated world: scenarios and previews")
     world_sub = world.add_subparsers(dest="world_command", metavar="WORLD_COMMAND", required=True)
@@ -301,6 +310,25 @@ def _cmd_proximity_features(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_proximity_estimate(args: argparse.Namespace) -> int:
+    import json
+
+    from focalnav.systems.proximity.networks import estimate_from_files
+
+    if args.model is None:
+        raise FocalnavError("no proximity networks ship with this version yet (they need a full-profile "
+                            "training, see docs/proximity.md); pass --model FILE")
+    est = estimate_from_files(args.frames, args.model, seed=args.seed)
+    if args.json:
+        print(json.dumps([{"frame": f, "left_m": float(d[0]), "centre_m": float(d[1]), "right_m": float(d[2])}
+                          for f, d in zip(est.files, est.distances, strict=True)], indent=1))
+    else:
+        print(f"{'frame':40s} {'left m':>7s} {'centre m':>8s} {'right m':>7s}")
+        for f, d in zip(est.files, est.distances, strict=True):
+            print(f"{f:40s} {d[0]:7.3f} {d[1]:8.3f} {d[2]:7.3f}")
+    return EXIT_OK
+
+
 def _cmd_world_scenarios(args: argparse.Namespace) -> int:
     from focalnav.world.scenarios import list_scenarios
 
@@ -366,6 +394,8 @@ def _dispatch(parser: argparse.ArgumentParser, args: argparse.Namespace,
         if args.command == "proximity":
             if args.proximity_command == "latency":
                 return _cmd_proximity_latency(args)
+            if args.proximity_command == "estimate":
+                return _cmd_proximity_estimate(args)
             return _cmd_proximity_features(args)
         if args.command == "world":
             if args.world_command == "scenarios":

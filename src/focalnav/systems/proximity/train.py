@@ -80,12 +80,15 @@ TRAINED_FORMAT = "focalnav-trained-proximity-net"
 def save_trained_net(model: TrainedProximityNet, path: str | Path) -> Path:
     """Write ``model`` (network and how it was made, errors included) as one JSON file,
     atomically: a reader never sees a half-written file."""
-    path = Path(path)
+    # NaN allowed: mean_test_mse is NaN without test sequences
+    return write_text_atomic(Path(path), json.dumps(trained_net_to_dict(model)))
+
+
+def trained_net_to_dict(model: TrainedProximityNet) -> dict:
+    """The JSON document of ``model`` (what :func:`save_trained_net` writes)."""
     meta = {f.name: getattr(model, f.name) for f in fields(model) if f.name != "net"}
     meta["test_mse"] = list(model.test_mse)
-    doc = {"format": TRAINED_FORMAT, "version": 1, "net": model.net.to_dict(), **meta}
-    # NaN allowed: mean_test_mse is NaN without test sequences
-    return write_text_atomic(path, json.dumps(doc))
+    return {"format": TRAINED_FORMAT, "version": 1, "net": model.net.to_dict(), **meta}
 
 
 def load_trained_net(path: str | Path) -> TrainedProximityNet:
@@ -98,9 +101,15 @@ def load_trained_net(path: str | Path) -> TrainedProximityNet:
         raise InputError(f"{path}: trained network file not found") from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise InputError(f"{path}: cannot read trained network ({exc})") from None
+    return trained_net_from_dict(doc, source=str(path))
+
+
+def trained_net_from_dict(doc, *, source: str = "trained network") -> TrainedProximityNet:
+    """Inverse of :func:`trained_net_to_dict`; bad data raises InputError naming ``source``."""
+    path = source
     if not isinstance(doc, dict) or doc.get("format") != TRAINED_FORMAT or doc.get("version") != 1:
         raise InputError(f"{path}: not a {TRAINED_FORMAT} file (version 1)")
-    net = LayerRecurrentNet.from_dict(doc.get("net"), source=str(path))
+    net = LayerRecurrentNet.from_dict(doc.get("net"), source=path)
     try:
         return TrainedProximityNet(
             net=net, side=str(doc["side"]), mask=str(doc["mask"]), n_hidden=int(doc["n_hidden"]),
@@ -265,4 +274,4 @@ def train_proximity_nets(dataset: Dataset, *, mask: str = "1111", n_hidden: int 
 
 __all__ = ["ALL_MASKS", "SIDES", "TRAINERS", "ErrorSummary", "TrainedProximityNet", "constant_predictor",
            "error_summary", "evaluate", "load_trained_net", "network_predictions", "predict", "save_trained_net",
-           "sequences", "train_proximity_nets"]
+           "sequences", "train_proximity_nets", "trained_net_from_dict", "trained_net_to_dict"]
