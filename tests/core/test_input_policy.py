@@ -58,10 +58,10 @@ def test_truncated_npy(tmp_path: Path) -> None:
 @pytest.mark.parametrize("maker", ["gif_named", "tiff_named"])
 def test_other_formats_behind_a_png_suffix_refused(tmp_path: Path, maker: str) -> None:
     path = getattr(hostile, maker)(tmp_path / "x.png")
-    with pytest.raises(InputError, match=r"x\.png: not a PNG image"):
+    with pytest.raises(InputError, match=r"x\.png: corrupt or undecodable image: not a PNG image"):
         load_image(path)
     jpg = getattr(hostile, maker)(tmp_path / "y.jpg")
-    with pytest.raises(InputError, match=r"y\.jpg: not a JPEG image"):
+    with pytest.raises(InputError, match=r"y\.jpg: corrupt or undecodable image: not a JPEG image"):
         load_image(jpg)
 
 

@@ -71,11 +71,12 @@ def _record(path: Path, pred, overlay: Path | None) -> dict:
 
 def _cmd_predict(args: argparse.Namespace) -> int:
     from focalnav.core.imageio import load_image
+    from focalnav.core.output import Outputs, check_targets
     from focalnav.systems.vofail.predict import (
         PatchGrid,
         load_model,
+        overlay_png,
         predict_patches,
-        write_overlay,
     )
 
     try:
@@ -89,18 +90,21 @@ def _cmd_predict(args: argparse.Namespace) -> int:
         if draw and name in names and names[name] != path:
             raise InputError(f"{names[name]} and {path} would both draw {name}; give images different names")
         names[name] = path
+    out = args.out
+    if draw and out is None:
+        out = Path("runs") / f"vofail-predict-{datetime.now(UTC):%Y%m%dT%H%M%SZ}"
+    if draw:  # refused before the model is read and the images are run
+        check_targets(folders=[out], overwrite=args.overwrite)
     model = load_model(args.model)
     results = []
     for path in args.images:
         image = load_image(path)
         results.append((path, image, predict_patches(image, model, grid, threshold=args.threshold, what=str(path))))
-    out = args.out
-    if draw and out is None:
-        out = Path("runs") / f"vofail-predict-{datetime.now(UTC):%Y%m%dT%H%M%SZ}"
     overlays: list[Path | None] = []
     if draw:
-        out.mkdir(parents=True, exist_ok=True)
-        overlays = [write_overlay(out / f"{p.stem}-vofail.png", img, pred) for p, img, pred in results]
+        with Outputs(folders=[out], overwrite=args.overwrite) as outputs:
+            overlays = [outputs.write_bytes(out / f"{p.stem}-vofail.png", overlay_png(img, pred))
+                        for p, img, pred in results]
     else:
         overlays = [None] * len(results)
     if args.json:

@@ -200,8 +200,8 @@ def _load_pillow(path: Path) -> np.ndarray:
         raise InputError(f"{path}: its header declares an image larger than the"
                          f" {MAX_IMAGE_PIXELS} pixels focalnav decodes") from None
     except UnidentifiedImageError:
-        raise InputError(f"{path}: not a {'/'.join(formats)} image (only the format its suffix"
-                         " names is decoded)") from None
+        raise InputError(f"{path}: corrupt or undecodable image: not a {'/'.join(formats)} image"
+                         " (only the format its suffix names is decoded)") from None
     except (OSError, SyntaxError, ValueError, EOFError, Warning) as exc:
         raise InputError(f"{path}: corrupt or undecodable image ({' '.join(str(exc).split())})") from None
 

@@ -21,7 +21,7 @@ import numpy as np
 
 from focalnav.core.config import param, validate
 from focalnav.core.errors import FocalnavError, InputError
-from focalnav.core.imageio import write_atomic
+from focalnav.core.imageio import check_npz_headers, write_atomic
 from focalnav.core.rng import as_generator
 
 
@@ -219,12 +219,23 @@ def load_cnn(path: str | Path) -> TrainedCNN:
     if not zipfile.is_zipfile(path):
         raise InputError(f"model file {path} is not an NPZ archive: expected a focalnav VO-failure CNN"
                          " written by TrainedCNN.save (safetensors and other formats are not read)")
+    check_npz_headers(path)  # a crafted header must not allocate terabytes
     try:
         with np.load(path, allow_pickle=False) as z:
             header = json.loads(bytes(z["__header__"]).decode())
             state = {k[2:]: np.array(z[k]) for k in z.files if k.startswith("w:")}
         if header.get("format") != "focalnav-vofail-cnn-1":
             raise ValueError("not a focalnav VO-failure CNN")
+        shape = header["patch_shape"]
+        if (not isinstance(shape, list) or len(shape) != 2
+                or not all(isinstance(v, int) and not isinstance(v, bool) and 0 < v <= 4096 for v in shape)):
+            raise InputError(f"model file {path}: patch_shape must be two positive integers"
+                             f" (rows, cols), got {shape!r}")
+        bad = sorted(k for k, v in state.items()
+                     if not (np.issubdtype(v.dtype, np.number) and np.all(np.isfinite(v))))
+        if bad:
+            raise InputError(f"model file {path}: weight {bad[0]!r} holds NaN, infinite or"
+                             " non-numeric values")
         cfg = CNNConfig(**header["config"])
         model = TrainedCNN(cfg, state, tuple(header["patch_shape"]), tuple(header["train_loss"]),
                            tuple(np.nan if v is None else v for v in header["val_accuracy"]))

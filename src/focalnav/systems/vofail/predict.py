@@ -282,17 +282,22 @@ def draw_overlay(image: object, pred: PatchPredictions, *, alpha: float = 0.45) 
     return out
 
 
-def write_overlay(path: str | Path, image: object, pred: PatchPredictions) -> Path:
-    """Draw :func:`draw_overlay` and write it as an RGB PNG (atomically)."""
+def overlay_png(image: object, pred: PatchPredictions) -> bytes:
+    """:func:`draw_overlay` encoded as an RGB PNG file's bytes."""
     from PIL import Image
-
-    from focalnav.core.imageio import write_atomic
 
     buf = io.BytesIO()
     Image.fromarray(draw_overlay(image, pred), "RGB").save(buf, format="PNG")
-    data = buf.getvalue()
+    return buf.getvalue()
+
+
+def write_overlay(path: str | Path, image: object, pred: PatchPredictions) -> Path:
+    """Draw :func:`draw_overlay` and write it as an RGB PNG (atomically)."""
+    from focalnav.core.imageio import write_atomic
+
+    data = overlay_png(image, pred)
     return write_atomic(path, lambda fh: fh.write(data))
 
 
 __all__ = ["GOOD_RGB", "POOR_RGB", "PatchGrid", "PatchPredictions", "as_grey", "cut_grid", "draw_overlay",
-           "grid_boxes", "load_model", "predict_patches", "write_overlay"]
+           "grid_boxes", "load_model", "overlay_png", "predict_patches", "write_overlay"]
