@@ -22,10 +22,11 @@ _TRAJ = ("tum", "kitti", "euroc")
 def _cmd_export(args: argparse.Namespace) -> int:
     src: Path = args.source
     outputs = {fmt: getattr(args, fmt) for fmt in ("mcap", *_TRAJ) if getattr(args, fmt)}
-    if not outputs:
-        raise InputError("nothing to export: give --mcap, --tum, --kitti and/or --euroc")
+    rosbag = getattr(args, "rosbag", None)
+    if not outputs and rosbag is None:
+        raise InputError("nothing to export: give --mcap, --rosbag, --tum, --kitti and/or --euroc")
     if src.is_dir():
-        if set(outputs) != {"mcap"}:
+        if set(outputs) != {"mcap"} or rosbag is not None:
             raise InputError(f"{src} is a run folder: only --mcap applies to it")
         from focalnav.export.mcap_log import write_run_mcap
 
@@ -36,10 +37,17 @@ def _cmd_export(args: argparse.Namespace) -> int:
     from focalnav.world.episode import load_episode
 
     check_targets(outputs.values(), overwrite=args.overwrite)  # all targets before reading
+    if rosbag is not None:  # a ROS 2 bag is a folder
+        check_targets(folders=[rosbag], overwrite=args.overwrite)
     episode = load_episode(src)
     written = write_episode_trajectories(
         episode, {fmt: outputs[fmt] for fmt in _TRAJ if fmt in outputs},
-        mcap=outputs.get("mcap"), frames=not args.no_frames, overwrite=args.overwrite)
+        mcap=outputs.get("mcap"), frames=not args.no_frames, overwrite=args.overwrite) if outputs else []
+    if rosbag is not None:
+        from focalnav.export.rosbag import write_episode_rosbag
+
+        written = [*written, write_episode_rosbag(episode, rosbag, frames=not args.no_frames,
+                                                  storage=args.rosbag_storage, overwrite=args.overwrite)]
     for path in written:
         print(path)
     return 0
@@ -54,8 +62,12 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     ex.add_argument("source", type=Path, metavar="EPISODE.npz|RUN_DIR")
     ex.add_argument("--mcap", type=Path, metavar="OUT.mcap",
                     help='MCAP file (needs pip install "focalnav[mcap]")')
+    ex.add_argument("--rosbag", type=Path, metavar="OUT_DIR",
+                    help='ROS 2 bag folder (needs pip install "focalnav[io]"; docs/data.md)')
+    ex.add_argument("--rosbag-storage", choices=("sqlite3", "mcap"), default="sqlite3",
+                    help="file format inside the ROS 2 bag (default sqlite3)")
     ex.add_argument("--tum", type=Path, metavar="OUT.txt", help="TUM trajectory (t x y z qx qy qz qw)")
     ex.add_argument("--kitti", type=Path, metavar="OUT.txt", help="KITTI poses (3x4 per line)")
     ex.add_argument("--euroc", type=Path, metavar="OUT.csv", help="EuRoC CSV (t[ns], p, q_wxyz)")
-    ex.add_argument("--no-frames", action="store_true", help="MCAP without the camera frames")
+    ex.add_argument("--no-frames", action="store_true", help="MCAP / ROS 2 bag without the camera frames")
     ex.set_defaults(handler=_cmd_export)
