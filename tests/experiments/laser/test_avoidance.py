@@ -1,4 +1,4 @@
-"""laser-avoidance-v2: trial lists, a short run trial, the pooled summary and the figures."""
+"""laser-avoidance-v3: trial lists, a short run trial, the pooled summary and the figures."""
 
 from __future__ import annotations
 

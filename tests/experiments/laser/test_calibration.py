@@ -1,4 +1,4 @@
-"""laser-calibration-v1: trial lists, Table 1 trials, one simulated trial and the figure."""
+"""laser-calibration-v2: trial lists, Table 1 trials, one simulated trial and the figure."""
 
 from __future__ import annotations
 

@@ -85,6 +85,12 @@ def test_robust_rejects_red_objects_that_are_not_dots() -> None:
     assert L.detect_robust(pink).left_col == pytest.approx(40, abs=0.3)  # no saturated core
     lenient = L.RobustDetectorConfig(require_core=False)
     assert L.detect_robust(pink, config=lenient).left_col == pytest.approx(9.5, abs=0.3)
+    # a white patch beside a red object has laser red on one side only: not a dot
+    edge = _ring_image([(80, 120)])
+    edge[70:76, 30:36] = (255, 255, 255)
+    edge[64:70, 30:36] = (255, 40, 40)
+    det = L.detect_robust(edge)
+    assert np.isnan(det.left_col) and det.right_col == pytest.approx(120, abs=0.3) and det.n_candidates == 1
 
 
 def test_lone_dot_and_no_dot() -> None:
@@ -206,12 +212,15 @@ def test_csv_table_and_json_round_trip(tmp_path) -> None:
     table.write_text("# my rig\npos,dist\n10, 0.1\n20,0.2\n40 ,0.5\n", encoding="utf-8")
     for method in L.METHODS:
         out = tmp_path / f"{method}.json"
-        cal = L.calibrate_file(table, out, method=method)
-        back = L.Calibration.load(out)
-        assert back.method == method and np.array_equal(back.positions, cal.positions)
-        np.testing.assert_allclose(back.distance([15.0, 33.3]), cal.distance([15.0, 33.3]), rtol=1e-12)
+        cal = L.calibrate_file(table, out, method=method).calibration.left
+        back = L.RigCalibration.load(out)
+        assert back.left.method == back.right.method == method
+        assert np.array_equal(back.left.positions, cal.positions)
+        np.testing.assert_allclose(back.left.distance([15.0, 33.3]), cal.distance([15.0, 33.3]), rtol=1e-12)
     with pytest.raises(InputError, match="exists"):
         L.calibrate_file(table, tmp_path / "pchip.json", method="pchip")
+    again = L.calibrate_file(table, tmp_path / "pchip.json", method="local", overwrite=True)
+    assert L.RigCalibration.load(tmp_path / "pchip.json").left.method == "local" == again.calibration.method
     spaces = tmp_path / "s.txt"
     spaces.write_text("1 0.1\n2\t0.2\n", encoding="utf-8")
     assert L.read_table(spaces)[0].tolist() == [1.0, 2.0]
@@ -234,19 +243,35 @@ def test_bad_table_files(tmp_path, text, match) -> None:
 
 def test_bad_calibration_files(tmp_path) -> None:
     with pytest.raises(InputError, match="no such calibration"):
-        L.Calibration.load(tmp_path / "missing.json")
+        L.RigCalibration.load(tmp_path / "missing.json")
     bad = tmp_path / "bad.json"
     bad.write_text("{not json", encoding="utf-8")
     with pytest.raises(InputError, match="invalid JSON"):
-        L.Calibration.load(bad)
-    good = L.Calibration.fit([1, 2, 3], [0.1, 0.2, 0.4], "local").to_dict()
+        L.RigCalibration.load(bad)
+    # a version-1 file (one table) is read as both pointers' calibration
+    good = {"format": L.CALIBRATION_FORMAT, "version": 1,
+            **L.Calibration.fit([1, 2, 3], [0.1, 0.2, 0.4], "local").to_dict()}
     for change, match in (({"extra": 1}, "unknown key 'extra'"), ({"format": "x"}, "not a laser calibration"),
                           ({"method": "cubic"}, "method must be one of"),
                           ({"positions_px": [1, 1, 3]}, "duplicate"),
                           ({"distances_m": ["a", 1, 2]}, "lists of numbers")):
         bad.write_text(json.dumps({**good, **change}), encoding="utf-8")
         with pytest.raises(InputError, match=match):
-            L.Calibration.load(bad)
+            L.RigCalibration.load(bad)
+    bad.write_text(json.dumps(good), encoding="utf-8")
+    v1 = L.RigCalibration.load(bad)
+    assert v1.left is v1.right and v1.left.method == "local" and v1.lines == (None, None)
+    v2 = L.RigCalibration(v1.left, L.Calibration.fit([2, 3, 5], [0.1, 0.2, 0.4], "pchip"),
+                          (L.ImageLine.fit([1.0, 5.0], [2.0, 4.0]), None), (320, 240)).to_dict()
+    for change, match in (({"right": None}, "expected a JSON object"), ({"version": 3}, "unsupported version 3"),
+                          ({"image_size_px": [0, 2]}, "image_size_px"), ({"extra": 1}, "unknown key 'extra'")):
+        bad.write_text(json.dumps({**v2, **change}), encoding="utf-8")
+        with pytest.raises(InputError, match=match):
+            L.RigCalibration.load(bad)
+    del v2["left"]
+    bad.write_text(json.dumps(v2), encoding="utf-8")
+    with pytest.raises(InputError, match="missing key 'left'"):
+        L.RigCalibration.load(bad)
 
 
 def test_range_frame_and_positions() -> None:
@@ -259,3 +284,80 @@ def test_range_frame_and_positions() -> None:
     assert fr.left.ok and fr.left.distance_m == pytest.approx(fr.right.distance_m, rel=1e-2)
     none = L.range_frame(np.full((60, 80, 3), 100, np.uint8), cal)
     assert none.left.status == none.right.status == "missing"
+
+
+# ------------------------------------------------------------------------------ issue 17
+def test_a_dot_nearer_than_the_table_never_gives_forward() -> None:
+    """Acceptance: a table starting at 0.30 m and a dot at 0.22 m never gives "forward"."""
+    from focalnav.systems.laser.sim import pinhole_position, pinhole_table
+
+    pos, dist, params = pinhole_table(3, near_m=0.30, far_m=4.0)
+    near_pos = float(pinhole_position(np.array([0.22]), params)[0])
+    far_pos = float(pinhole_position(np.array([2.0]), params)[0])
+    for method in (*L.METHODS, "auto"):
+        rig = L.RigCalibration.mirrored(L.Calibration.fit(pos, dist, method))
+        for pair in ((near_pos, near_pos), (near_pos, far_pos), (far_pos, near_pos), (near_pos, math.nan)):
+            ests = rig.estimates(pair)
+            assert any(e.status == "near" for e in ests), (method, ests)
+            dec = L.decide(*rig.obstacle_distances(ests), rng=0)
+            assert dec.action != "forward", (method, pair, dec)
+    # a missing dot sees nothing on its side: the robot turns towards it (the larger distance)
+    assert L.decide(math.inf, 0.2).action == "turn-left" and L.decide(0.2, math.inf).action == "turn-right"
+    assert L.decide(math.inf, math.inf).action == "forward"
+
+
+def test_default_method_on_held_out_pinhole_tables() -> None:
+    """Acceptance: on pinhole tables (12 uneven points, 0.3-4 m, 0.1 px noise) the default's
+    held-out rms error <= 1 %. Seeds 1000-1004 were not used to choose the default (0-9 were)."""
+    from focalnav.systems.laser.sim import pinhole_position, pinhole_table
+
+    for seed in range(1000, 1005):
+        pos, dist, params = pinhole_table(seed)
+        assert len(pos) == 12 and dist[0] == pytest.approx(0.3) and dist[-1] == pytest.approx(4.0)
+        held = np.random.default_rng(seed + 1).uniform(0.3, 4.0, 300)
+        cal = L.Calibration.fit(pos, dist)  # the default
+        est = cal.distance(pinhole_position(held, params))
+        ranged = np.isfinite(est)  # a held-out dot beyond a noisy end node is flagged, not ranged
+        assert ranged.mean() >= 0.9, (seed, ranged.mean())
+        rms = 100 * np.sqrt(np.mean(((est[ranged] - held[ranged]) / held[ranged]) ** 2))
+        assert rms <= 1.0, (seed, cal.method, rms)
+    assert L.DEFAULT_METHOD == "auto" and L.Calibration.fit(*L.paper_table()).method == "pchip"
+
+
+def test_pchip_is_scipys() -> None:
+    pos, dist = L.paper_table()
+    x = np.linspace(0, 150, 3001)
+    np.testing.assert_allclose(L.pchip_eval(pos, dist, x), PchipInterpolator(pos, dist)(x), rtol=0, atol=1e-13)
+
+
+def test_assess_table_and_row_names() -> None:
+    pos, dist = L.paper_table()
+    reports = {r.method: r for r in L.assess_table(pos, dist)}
+    assert reports["pchip"].monotone and reports["pchip"].overshoot_m == 0.0 and not reports["pchip"].warnings
+    assert not reports["lagrange"].monotone and any("oscillates" in w for w in reports["lagrange"].warnings)
+    assert reports["pchip"].loo_rms_pct < reports["lagrange"].loo_rms_pct
+    with pytest.raises(InputError, match=r"duplicate pixel position 5 \(line 2 and line 4\)"):
+        L.check_table([1, 5, 7, 5], [0.1, 0.2, 0.3, 0.4], rows=["line 1", "line 2", "line 3", "line 4"])
+    with pytest.raises(InputError, match=r"not monotone.*row 2 \(5 px, 0.5 m\) and row 3 \(7 px, 0.3 m\)"):
+        L.check_table([1, 5, 7, 9], [0.1, 0.5, 0.3, 0.9])
+    # a 2000-point table: the global polynomial's products overflow (as the formula does);
+    # the estimate is flagged "near" (fail safe), never a huge distance
+    xs = np.linspace(0, 300, 2000)
+    big = L.Calibration.fit(xs, 0.1 + xs / 100, "lagrange")
+    assert big.estimate(10.05).status in ("near", "ok") and not big.estimate(10.05).distance_m > 10
+
+
+def test_image_lines_reject_off_line_lights() -> None:
+    img = _ring_image([(80, 40), (82, 120)])
+    # a red light with a white core, like a dot, off the left pointer's line
+    decoy = _ring_image([(100, 70)])
+    img[90:111, 60:81] = decoy[90:111, 60:81]
+    free = L.detect_robust(img)
+    assert free.n_candidates == 3
+    left_line = L.ImageLine.fit([20.0, 40.0, 60.0], [79.0, 80.0, 81.0])
+    right_line = L.ImageLine.fit([100.0, 120.0, 140.0], [83.0, 82.0, 81.0])
+    det = L.detect_robust(img, lines=(left_line, right_line))
+    assert det.left_col == pytest.approx(40, abs=0.3) and det.right_col == pytest.approx(120, abs=0.3)
+    assert left_line.offset(70.0, 100.0) > left_line.tolerance_px
+    only = L.detect_robust(_ring_image([(100, 70)]), lines=(left_line, right_line))
+    assert only.n_found == 0

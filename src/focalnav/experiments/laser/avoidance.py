@@ -1,4 +1,4 @@
-"""``laser-avoidance-v2``: the laser robot's obstacle-course runs (paper section 4.2, Table 2,
+"""``laser-avoidance-v3``: the laser robot's obstacle-course runs (paper section 4.2, Table 2,
 Fig. 3-4).
 
 Each ``run/<pipeline>/<k>`` trial is one :func:`focalnav.systems.laser.avoid.run_laser_trial`
@@ -10,7 +10,7 @@ distances):
 - ``faithful``: Algorithms 1-2 (colour range test, ``lo_x`` / ``hi_x``) and the global
   Lagrange polynomial; the paper's decisions;
 - ``best_no_memory``: the robust detector (sub-pixel centroids) and monotone PCHIP, the most
-  accurate pairing in ``laser-calibration-v1``; the paper's decisions (``laser-avoidance-v1``'s
+  accurate pairing in ``laser-calibration-v2``; the paper's decisions (``laser-avoidance-v1``'s
   ``best``);
 - ``best``: the same detector and PCHIP, the decisions also using the obstacle memory of
   :mod:`focalnav.systems.laser.controller` (ranged dots and side-sonar echoes of the last
@@ -19,6 +19,11 @@ distances):
 v1 -> v2: the course scenario is ``laser-course-v2`` (the same course; its pointers are the
 outward beams v1 already used, so those runs are unchanged), and the ``best`` row gained the
 obstacle memory; v1's ``best`` is kept as ``best_no_memory``.
+
+v2 -> v3: decisions fail safe (a dot nearer than the calibrated range counts as distance 0,
+not the table's first distance); each pointer has its own table measured on the simulated rig
+(:func:`focalnav.systems.laser.sim.measure_rig`), and the robust detector (rewritten: laser
+profile tests) keeps to each pointer's calibrated image line.
 
 ``summary/<pipeline>`` pools that pipeline's runs (cached in the process; rerun otherwise)
 into the paper's figures: runs without a collision (paper: 23 of 25, 92 %), obstacles
@@ -241,7 +246,7 @@ def _figures(rows, out_dir: Path) -> list[Path]:
 
 
 EXPERIMENT = register(Experiment(
-    id="laser-avoidance-v2",
+    id="laser-avoidance-v3",
     title="Laser robot on its obstacle course: success, waypoints, distance error (Table 2, Fig. 3-4)",
     summary=("The tracked robot with a webcam and two red laser pointers drives around a 5 x 5 m "
              "course with obstacles on its route, in normal and bad lighting; it stops at 0.3 m "
@@ -257,7 +262,7 @@ EXPERIMENT = register(Experiment(
     figures=_figures,
     departures=(
         "The course, the robot's geometry and the webcam are simulated stand-ins (see "
-        "laser-calibration-v1); three seeded obstacles are put on the route of each run, "
+        "laser-calibration-v2); three seeded obstacles are put on the route of each run, "
         "since the scenario's own boxes keep clear of it.",
         "The robot's two pointers are turned outwards (laser-course-v2, lateral slope +-0.15): "
         "laser-course-v1's beams converge within +-6 cm of the axis of a 26 cm wide robot, "

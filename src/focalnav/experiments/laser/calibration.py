@@ -1,4 +1,4 @@
-"""``laser-calibration-v1``: the laser paper's Table 1 and the error of each ranging method.
+"""``laser-calibration-v2``: the laser paper's Table 1 and the error of each ranging method.
 
 Two kinds of trial:
 
@@ -18,6 +18,12 @@ Two kinds of trial:
   of range, and miscalculated dots (missing, flagged, or more than 10 % off).
 
 Profiles: ``quick`` 16 walls x 1 frame per trial; ``full`` 120 walls x 2 frames.
+
+v1 -> v2: the robust detector was rewritten (a saturated core with a laser-red halo on all four
+sides and an ordinary surface beyond, counted on integral images; it reports "no dot" on a
+photo without lasers and takes a few ms per 640 x 480 frame), so the ``sim/robust/*`` rows
+change; the leave-one-out and overshoot helpers moved to the library
+(:func:`focalnav.systems.laser.calibration.loo_errors`, :func:`~focalnav.systems.laser.calibration.overshoot`).
 """
 
 from __future__ import annotations
@@ -30,7 +36,13 @@ import numpy as np
 
 from focalnav.experiments.figures import new_figure, save_png
 from focalnav.experiments.registry import Experiment, Metric, Trial, register
-from focalnav.systems.laser.calibration import METHODS, Calibration, paper_table
+from focalnav.systems.laser.calibration import (
+    METHODS,
+    Calibration,
+    loo_errors,
+    overshoot,
+    paper_table,
+)
 from focalnav.systems.laser.detect import DETECTORS
 from focalnav.systems.laser.sim import WebcamConfig, measure_table, wall_detections
 
@@ -50,31 +62,6 @@ def _trials(profile: str) -> Sequence[Trial]:
             out.append(Trial(key=f"sim/{det}/{light}", seed=11 + k,
                              params={"detector": det, "lighting": light, **prof}))
     return out
-
-
-def loo_errors(positions: np.ndarray, distances: np.ndarray, method: str) -> np.ndarray:
-    """Relative errors of ``method`` at each inner node of a table when it is held out (the
-    end nodes are kept: nothing may be extrapolated)."""
-    errs = []
-    for k in range(1, len(positions) - 1):
-        keep = np.arange(len(positions)) != k
-        cal = Calibration.fit(positions[keep], distances[keep], method)
-        est = cal.estimate(float(positions[k]))
-        errs.append((est.distance_m - distances[k]) / distances[k] if est.ok else np.nan)
-    return np.array(errs)
-
-
-def overshoot(cal: Calibration, *, samples: int = 200) -> float:
-    """Largest distance (m) by which the curve leaves ``[min, max]`` of the two nodes around
-    it, over all intervals."""
-    worst = 0.0
-    p, d = cal.positions, cal.distances_m
-    for k in range(len(p) - 1):
-        x = np.linspace(p[k], p[k + 1], samples)
-        y = cal.distance(x)
-        lo, hi = min(d[k], d[k + 1]), max(d[k], d[k + 1])
-        worst = max(worst, float(np.nanmax(np.maximum(lo - y, y - hi))))
-    return worst
 
 
 @functools.lru_cache(maxsize=4)
@@ -181,7 +168,7 @@ def _figures(rows, out_dir: Path) -> list[Path]:
 
 
 EXPERIMENT = register(Experiment(
-    id="laser-calibration-v1",
+    id="laser-calibration-v2",
     title="Laser ranging: Table 1 calibration and the error of each estimator",
     summary=("The laser paper turns a dot's pixel position into a distance with a global "
              "Lagrange polynomial through its 12-point Table 1 (uneven nodes, 0.06-1.4 m). We "
@@ -202,6 +189,6 @@ EXPERIMENT = register(Experiment(
         "The webcam (bloom, gamma 2.2, noise, converged auto-exposure) is our model; the "
         "renderer's dots alone have halos too thin for Algorithm 1's neighbour test.",
         "Held-out errors are per dot on static walls; the paper's 3.63 % is over waypoints of "
-        "its runs (laser-avoidance-v2 measures that).",
+        "its runs (laser-avoidance-v3 measures that).",
     ),
 ))

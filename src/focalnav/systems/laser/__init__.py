@@ -20,14 +20,26 @@ from focalnav.systems.laser.avoid import (
 )
 from focalnav.systems.laser.calibration import (
     CALIBRATION_FORMAT,
+    DEFAULT_METHOD,
     METHODS,
+    POINTERS,
+    ROBUST_METHODS,
     STATUSES,
     Calibration,
+    ImageLine,
+    MethodReport,
     RangeEstimate,
+    RigCalibration,
+    TableCalibration,
+    assess_table,
     calibrate_file,
+    check_table,
+    loo_errors,
+    overshoot,
     paper_table,
     parse_table_csv,
     read_table,
+    table_csv,
 )
 from focalnav.systems.laser.controller import (
     ACTIONS,
@@ -50,10 +62,9 @@ from focalnav.systems.laser.detect import (
 )
 from focalnav.systems.laser.interpolate import (
     fit_triangulation,
-    hermite_eval,
     lagrange_eval,
     local_lagrange_eval,
-    pchip_slopes,
+    pchip_eval,
     triangulation_eval,
 )
 from focalnav.systems.laser.ranging import LaserFrame, range_frame, read_rgb
@@ -73,13 +84,16 @@ from focalnav.systems.laser.sim import (
 )
 
 __all__ = [
-    "ACTIONS", "BEAMS", "CALIBRATION_FORMAT", "DETECTORS", "ENCOUNTER_M", "FIRST_OBSTACLE_ID", "FRONT_X",
-    "METHODS", "MISCALC_REL", "N_OBJECTS", "SCENARIOS", "STATUSES", "Beam", "Calibration", "ColorRange",
-    "Decision", "DotDetection", "LaserAvoidController", "LaserDecisionConfig", "LaserFrame", "LaserRun",
-    "Pipeline", "RangeEstimate", "RobustDetectorConfig", "SimFrame", "WebcamConfig", "calibrate_file",
-    "course_objects", "decide", "detect_dots", "detect_faithful", "detect_faithful_loop", "detect_robust",
-    "fit_triangulation", "front_distance", "hermite_eval", "lagrange_eval", "local_lagrange_eval",
-    "make_pipeline", "measure_table", "paper_table", "parse_table_csv", "pchip_slopes", "range_frame",
-    "read_rgb", "read_table", "render_laser_frame", "rig", "run_laser_trial", "triangulation_eval",
-    "turn_angle", "wall_detections", "wall_scene", "webcam_image",
+    "ACTIONS", "BEAMS", "CALIBRATION_FORMAT", "DEFAULT_METHOD", "DETECTORS", "ENCOUNTER_M",
+    "FIRST_OBSTACLE_ID", "FRONT_X", "METHODS", "MISCALC_REL", "N_OBJECTS", "POINTERS",
+    "ROBUST_METHODS", "SCENARIOS", "STATUSES", "Beam", "Calibration", "ColorRange", "Decision",
+    "DotDetection", "ImageLine", "LaserAvoidController", "LaserDecisionConfig", "LaserFrame",
+    "LaserRun", "MethodReport", "Pipeline", "RangeEstimate", "RigCalibration",
+    "RobustDetectorConfig", "SimFrame", "TableCalibration", "WebcamConfig", "assess_table",
+    "calibrate_file", "check_table", "course_objects", "decide", "detect_dots", "detect_faithful",
+    "detect_faithful_loop", "detect_robust", "fit_triangulation", "front_distance", "lagrange_eval",
+    "local_lagrange_eval", "loo_errors", "make_pipeline", "measure_table", "overshoot",
+    "paper_table", "parse_table_csv", "pchip_eval", "range_frame", "read_rgb", "read_table",
+    "render_laser_frame", "rig", "run_laser_trial", "table_csv", "triangulation_eval", "turn_angle",
+    "wall_detections", "wall_scene", "webcam_image",
 ]

@@ -25,13 +25,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from focalnav.core.errors import InputError
-from focalnav.systems.laser.calibration import Calibration
+from focalnav.systems.laser.calibration import Calibration, RigCalibration
 from focalnav.systems.laser.controller import Beam, LaserAvoidController, LaserDecisionConfig
 from focalnav.systems.laser.detect import detect_dots
 from focalnav.systems.laser.sim import (
     SCENARIOS,
     WebcamConfig,
-    measure_table,
+    measure_rig,
     render_laser_frame,
     rig,
 )
@@ -60,29 +60,38 @@ class Pipeline:
     ----------
     name : str, e.g. ``"faithful"`` or ``"best"``
     detector : "faithful" or "robust"
-    calibration : Calibration
+    calibration : RigCalibration, each pointer's own table (and image line); a single
+        Calibration is taken as both pointers' (:meth:`RigCalibration.mirrored`)
     beams : the robot's laser layout it was calibrated with (:data:`sim.BEAMS`)
+    use_lines : whether the robust detector keeps to each pointer's calibrated image line
     """
 
     name: str
     detector: str
-    calibration: Calibration
+    calibration: RigCalibration
     beams: str = "scenario"
+    use_lines: bool = True
+
+    def __post_init__(self) -> None:
+        if isinstance(self.calibration, Calibration):
+            object.__setattr__(self, "calibration", RigCalibration.mirrored(self.calibration))
 
     def distances(self, rgb: np.ndarray) -> tuple[tuple[float, float], tuple[str, str], tuple[float, float]]:
-        """((d_left, d_right) m with inf for no obstacle in range, (status_l, status_r),
-        (est_l, est_r) m, NaN unless ranged)."""
-        det = detect_dots(rgb, self.detector)
-        ests = [self.calibration.estimate(p) for p in det.positions]
-        out = [self.calibration.obstacle_distance(e) for e in ests]
+        """((d_left, d_right) m, failing safe: 0 for a dot nearer than calibrated, inf for no
+        obstacle in range; (status_l, status_r); (est_l, est_r) m, NaN unless ranged)."""
+        lines = self.calibration.lines if self.use_lines and self.detector == "robust" else None
+        det = detect_dots(rgb, self.detector, **({"lines": lines} if lines is not None else {}))
+        ests = self.calibration.estimates(det.positions)
+        out = self.calibration.obstacle_distances(ests)
         return (out[0], out[1]), (ests[0].status, ests[1].status), (ests[0].distance_m, ests[1].distance_m)
 
 
-def make_pipeline(name: str, detector: str, method: str, *, rng: int = 2024, beams: str = "scenario") -> Pipeline:
+def make_pipeline(name: str, detector: str, method: str, *, rng: int = 2024, beams: str = "scenario",
+                  use_lines: bool = True) -> Pipeline:
     """A pipeline calibrated on the simulated rig (``beams``) by the paper's procedure with
-    ``detector``."""
-    pos, dist = measure_table(detector, n_frames=3, rng=rng, beams=beams)
-    return Pipeline(name, detector, Calibration.fit(pos, dist, method), beams)
+    ``detector``, one table per pointer (:func:`~focalnav.systems.laser.sim.measure_rig`)."""
+    fc = measure_rig(detector, method, n_frames=3, rng=rng, beams=beams)
+    return Pipeline(name, detector, fc.calibration, beams, use_lines)
 
 
 def course_objects(seed: int, n: int = N_OBJECTS) -> tuple[Box, ...]:

@@ -25,6 +25,7 @@ paper's positions 0..150 likewise grow as the obstacle recedes).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -76,18 +77,20 @@ class ColorRange:
 
 @dataclass(frozen=True)
 class RobustDetectorConfig:
-    """The robust detector's thresholds (8-bit values, pixels)."""
+    """The robust detector's thresholds (8-bit values, pixels; see :func:`detect_robust`)."""
 
     start_frac: float = param(0.4, "first row scanned, fraction of the height", ge=0, lt=1)
-    r_min: int = param(200, "a dot pixel's red is at least this", ge=0, le=255)
-    red_dominance: int = param(35, "red fringe: r - max(g, b) at least this", ge=1, le=255)
     white_min: int = param(235, "saturated core: min(r, g, b) at least this", ge=0, le=255)
-    min_area: int = param(2, "smallest dot (px)", ge=1)
-    max_area: int = param(2500, "largest dot (px)", ge=1)
-    min_fringe: int = param(1, "red fringe pixels a dot needs", ge=0)
-    min_fill: float = param(0.3, "area / bounding-box area at least this", ge=0, le=1)
-    max_aspect: float = param(3.0, "bounding-box aspect ratio at most this", ge=1)
-    min_contrast: float = param(40.0, "mean brightness above the surrounding ring (0..765 scale)", ge=0)
+    r_min: int = param(200, "a red pixel's red is at least this (lenient cores)", ge=0, le=255)
+    halo_r_min: int = param(245, "laser red in the halo: red at least this (the laser saturates red)", ge=0, le=255)
+    red_dominance: int = param(35, "red pixels: r - max(g, b) at least this", ge=1, le=255)
+    min_area: int = param(1, "smallest core (px)", ge=1)
+    max_area: int = param(2500, "largest core (px)", ge=1)
+    min_fill: float = param(0.3, "core area / bounding-box area at least this", ge=0, le=1)
+    max_aspect: float = param(3.0, "core bounding-box aspect ratio at most this", ge=1)
+    min_fringe: int = param(4, "laser-red halo pixels a dot needs", ge=0)
+    max_outer_red: float = param(0.25, "fraction of the outer ring that is laser red, at most (a red surface)", ge=0, le=1)
+    max_outer_white: float = param(0.25, "fraction of the outer ring that is saturated, at most (glare)", ge=0, le=1)
     require_core: bool = param(True, "a dot must have a saturated core (laser dots over-expose)")
 
     def __post_init__(self) -> None:
@@ -216,127 +219,169 @@ def detect_faithful_loop(rgb: Any, *, color: ColorRange | None = None,
     return float(lo), float(hi)
 
 
-def _label(mask: np.ndarray) -> tuple[np.ndarray, int]:
-    from scipy import ndimage
+def _box_sums(integral: np.ndarray, x0: np.ndarray, y0: np.ndarray, x1: np.ndarray,
+              y1: np.ndarray) -> np.ndarray:
+    """Sums over boxes ``[y0, y1) x [x0, x1)`` from an OpenCV integral image (vectorised)."""
+    return (integral[y1, x1] - integral[y0, x1] - integral[y1, x0] + integral[y0, x0]).astype(np.float64)
 
-    labels, n = ndimage.label(mask, structure=np.ones((3, 3), bool))
-    return labels, int(n)
+
+def _refine(bright: np.ndarray, mask: np.ndarray, box: tuple[int, int, int, int],
+            outer: tuple[int, int, int, int]) -> tuple[float, float]:
+    """Centroid (col, row) of the masked pixels of ``box`` weighted by their brightness above
+    the median of the outer ring (``outer`` minus ``box``)."""
+    x0, y0, x1, y1 = box
+    ox0, oy0, ox1, oy1 = outer
+    win = bright[oy0:oy1, ox0:ox1].astype(np.float64)
+    ring = np.ones(win.shape, bool)
+    ring[y0 - oy0:y1 - oy0, x0 - ox0:x1 - ox0] = False
+    background = float(np.median(win[ring])) if ring.any() else 0.0
+    inner = win[y0 - oy0:y1 - oy0, x0 - ox0:x1 - ox0]
+    w = np.where(mask[y0:y1, x0:x1], np.maximum(inner - background, 0.0), 0.0)
+    total = float(w.sum())
+    if not total > 0:
+        return (x0 + x1 - 1) / 2, (y0 + y1 - 1) / 2
+    rr, cc = np.mgrid[y0:y1, x0:x1]
+    return float((w * cc).sum() / total), float((w * rr).sum() / total)
 
 
 def detect_robust(rgb: Any, *, config: RobustDetectorConfig | None = None,
-                  split_col: float | None = None) -> DotDetection:
-    """A more robust dot detector than Algorithm 1 (see the module docstring).
+                  split_col: float | None = None, lines: Sequence[Any] | None = None) -> DotDetection:
+    """Laser dots by their colour and intensity profile, optionally on each pointer's line.
 
-    Steps: in rows from ``start_frac * H`` down, mark pixels that are bright red
-    (``r >= r_min`` and ``r - max(g, b) >= red_dominance``) or saturated white
-    (``min(r, g, b) >= white_min``); label 8-connected blobs, split between the saturated
-    cores they hold (each pixel to its nearest core; blobs without a core are dropped unless
-    ``require_core`` is off); keep blobs of ``min_area`` ..
-    ``max_area`` pixels, compact (fill and aspect limits), with at least ``min_fringe`` red
-    pixels and brighter than a 2-px ring around them by ``min_contrast`` (sum of channels);
-    take the centroid of each blob weighted by its brightness above the ring. The two best
-    blobs (most red fringe, then brightest) are the dots, left and right by column; a lone
-    dot is assigned by ``split_col`` (default: the image centre).
+    In rows from ``start_frac * H`` down: every 8-connected blob of saturated pixels
+    (``min(r, g, b) >= white_min``; with ``require_core`` off, of red ones too) is a core
+    candidate; it is a laser dot when it has the laser's profile --
+
+    - a compact core: ``min_area`` .. ``max_area`` px, fill and aspect limits;
+    - a halo of laser red around it: in the ring of width ``m = max(2, core size / 2)`` around
+      the core's box at least ``min_fringe`` pixels with red ``>= halo_r_min`` and
+      ``r - max(g, b) >= red_dominance`` (the laser saturates red; a highlight on red paint
+      does not), on each of its four sides (a white edge beside a red object has it on one);
+    - an ordinary surface beyond: in the next ring (out to ``2 m``) at most ``max_outer_red``
+      laser red (a saturated red surface, a red lamp's glow) and ``max_outer_white``
+      saturated (glare, an over-exposed area).
+
+    Counts come from integral images, so a frame costs the same whatever it holds. A dot's
+    position is the centroid of its core and halo weighted by brightness above the outer ring
+    (sub-pixel). With ``lines`` (left, right :class:`~focalnav.systems.laser.calibration.ImageLine`,
+    fitted at calibration) a candidate farther than a line's tolerance from it is not that
+    pointer's dot; each pointer takes its best candidate (most halo, then brightest). Without
+    lines the two best candidates are the dots, left and right by column; a lone one is
+    assigned by ``split_col`` (default: the image centre).
 
     Parameters
     ----------
     rgb : ndarray (H, W, 3), uint8
     config : RobustDetectorConfig
-    split_col : float, column separating a lone left dot from a lone right one
+    split_col : float, column separating a lone left dot from a lone right one (no lines)
+    lines : (left, right) ImageLine or None each
 
     Returns
     -------
-    DotDetection with sub-pixel ``left_col``, ``right_col`` (NaN where missing)
+    DotDetection with sub-pixel ``left_col``, ``right_col`` (NaN where missing) and
+    ``n_candidates`` the blobs with the laser's profile
     """
+    import cv2
+
     img = _check_rgb(rgb)
     cfg = config or RobustDetectorConfig()
     H, W = img.shape[:2]
     y0 = _start_row(H, cfg.start_frac)
-    sub = img[y0:].astype(np.int16)
-    r, g, b = sub[..., 0], sub[..., 1], sub[..., 2]
-    red = (r >= cfg.r_min) & (r - np.maximum(g, b) >= cfg.red_dominance)
-    white = np.minimum(np.minimum(r, g), b) >= cfg.white_min
-    mask = red | white
     nan = math.nan
-    if not mask.any():
-        return DotDetection("robust", W, H, nan, nan)
-    from scipy import ndimage
+    empty = DotDetection("robust", W, H, nan, nan)
+    if y0 >= H:
+        return empty
+    sub = np.ascontiguousarray(img[y0:])
+    r, g, b = cv2.split(sub)
+    gb = cv2.max(g, b)
+    dom = cv2.subtract(r, gb)  # saturating: 0 where green or blue exceed red
+    white = cv2.min(r, cv2.min(g, b)) >= cfg.white_min
+    laser_red = (r >= cfg.halo_r_min) & (dom >= cfg.red_dominance)
+    cores = white if cfg.require_core else white | ((r >= cfg.r_min) & (dom >= cfg.red_dominance))
+    if not cores.any():
+        return empty
+    _, _, stats, _ = cv2.connectedComponentsWithStats(cores.view(np.uint8), connectivity=8)
+    st = stats[1:]
+    x, y, w, h, area = (st[:, k].astype(np.int64) for k in range(5))
+    ok = (area >= cfg.min_area) & (area <= cfg.max_area) & (area >= cfg.min_fill * w * h) \
+        & (np.maximum(w, h) <= cfg.max_aspect * np.minimum(w, h))
+    ids = np.nonzero(ok)[0]
+    if ids.size == 0:
+        return empty
+    x, y, w, h, area = x[ids], y[ids], w[ids], h[ids], area[ids]
+    hs, ws = sub.shape[:2]
+    m = np.maximum(2, (np.maximum(w, h) + 1) // 2)
+    hx0, hy0 = np.maximum(x - m, 0), np.maximum(y - m, 0)
+    hx1, hy1 = np.minimum(x + w + m, ws), np.minimum(y + h + m, hs)
+    ox0, oy0 = np.maximum(x - 2 * m, 0), np.maximum(y - 2 * m, 0)
+    ox1, oy1 = np.minimum(x + w + 2 * m, ws), np.minimum(y + h + 2 * m, hs)
+    red_int = cv2.integral(laser_red.view(np.uint8))
+    white_int = cv2.integral(white.view(np.uint8))
+    core_red = _box_sums(red_int, x, y, x + w, y + h)
+    halo_red = _box_sums(red_int, hx0, hy0, hx1, hy1) - core_red
+    outer_area = (ox1 - ox0) * (oy1 - oy0) - (hx1 - hx0) * (hy1 - hy0)
+    outer_red = _box_sums(red_int, ox0, oy0, ox1, oy1) - _box_sums(red_int, hx0, hy0, hx1, hy1)
+    outer_white = _box_sums(white_int, ox0, oy0, ox1, oy1) - _box_sums(white_int, hx0, hy0, hx1, hy1)
+    fringe = halo_red + (0.0 if cfg.require_core else core_red)
+    # the halo surrounds the core: laser red on each side (a side clipped by the frame passes)
+    sides = [(hx0, y, x, y + h, x - hx0), (x + w, y, hx1, y + h, hx1 - x - w),
+             (x, hy0, x + w, y, y - hy0), (x, y + h, x + w, hy1, hy1 - y - h)]
+    surrounded = np.ones(x.shape, bool)
+    for sx0, sy0, sx1, sy1, width in sides:
+        surrounded &= (_box_sums(red_int, sx0, sy0, sx1, sy1) >= 1) | (width < m)
+    if not cfg.require_core:  # a lenient core may be all red: its own pixels count
+        surrounded |= core_red > 0
+    outer_n = np.maximum(outer_area, 1)
+    dot = ((fringe >= cfg.min_fringe) & surrounded & (outer_red <= cfg.max_outer_red * outer_n)
+           & (outer_white <= cfg.max_outer_white * outer_n))
+    keep = np.nonzero(dot)[0]
+    if keep.size == 0:
+        return empty
+    # candidates: (halo, core area, rough col, rough row, index)
+    rough_c = x[keep] + (w[keep] - 1) / 2.0
+    rough_r = y[keep] + (h[keep] - 1) / 2.0 + y0
+    order = np.lexsort((rough_c, -area[keep], -fringe[keep]))  # most halo, then biggest core
+    bright = None
+    mask = None
 
-    # split each blob between the saturated cores it holds (each pixel to its nearest core),
-    # so dots whose halos touch stay apart; blobs without a core are dim dots (or not dots)
-    blobs, n_blobs = _label(mask)
-    cores, _ = _label(white)
-    blob_area = np.bincount(blobs.ravel(), minlength=n_blobs + 1)[1:]
-    labels = np.zeros_like(blobs)
-    n = 0
-    for j, sl in enumerate(ndimage.find_objects(blobs)):
-        if sl is None or blob_area[j] < cfg.min_area:
-            continue
-        in_blob = blobs[sl] == j + 1
-        local = cores[sl]
-        core_ids = np.unique(local[in_blob & (local > 0)])
-        view = labels[sl]
-        if core_ids.size == 0 and cfg.require_core:
-            continue
-        if core_ids.size <= 1:
-            n += 1
-            view[in_blob] = n
-            continue
-        seeds = np.where(in_blob & (local > 0), local, 0)
-        _, (ir, ic) = ndimage.distance_transform_edt(seeds == 0, return_indices=True)
-        nearest = seeds[ir, ic]
-        for cid in core_ids:
-            n += 1
-            view[in_blob & (nearest == cid)] = n
-    if n == 0:
-        return DotDetection("robust", W, H, nan, nan)
-    mask = labels > 0
-    objects = ndimage.find_objects(labels, max_label=n)
-    flat = labels.ravel()
-    area = np.bincount(flat, minlength=n + 1)[1:]
-    fringe = np.bincount(flat, weights=red.ravel(), minlength=n + 1)[1:]
-    bright = r + g + b
-    hs, ws = labels.shape
-    cands = []
-    for k, sl in enumerate(objects):
-        if sl is None:
-            continue
-        a = int(area[k])
-        if not cfg.min_area <= a <= cfg.max_area or fringe[k] < cfg.min_fringe:
-            continue
-        bh, bw = sl[0].stop - sl[0].start, sl[1].stop - sl[1].start
-        if a / (bh * bw) < cfg.min_fill or max(bh, bw) / min(bh, bw) > cfg.max_aspect:
-            continue
-        r0, r1 = max(0, sl[0].start - 2), min(hs, sl[0].stop + 2)
-        c0, c1 = max(0, sl[1].start - 2), min(ws, sl[1].stop + 2)
-        win = labels[r0:r1, c0:c1]
-        inside = win == k + 1
-        ring = ~mask[r0:r1, c0:c1]
-        if not ring.any():
-            continue
-        wb = bright[r0:r1, c0:c1].astype(np.float64)
-        background = float(np.median(wb[ring]))
-        mean_in = float(wb[inside].mean())
-        if mean_in - background < cfg.min_contrast:
-            continue
-        w = np.where(inside, np.maximum(wb - background, 0.0), 0.0)
-        total = w.sum()
-        if not total > 0:
-            continue
-        rr, cc = np.mgrid[r0:r1, c0:c1]
-        cands.append((float(fringe[k]), mean_in, float((w * cc).sum() / total),
-                      float((w * rr).sum() / total) + y0))
-    if not cands:
-        return DotDetection("robust", W, H, nan, nan, n_candidates=0)
-    best = sorted(cands, key=lambda c: (-c[0], -c[1], c[2]))[:2]
+    def centre(j: int) -> tuple[float, float]:
+        nonlocal bright, mask
+        if bright is None:
+            bright = cv2.add(cv2.add(r.astype(np.uint16), g.astype(np.uint16)), b.astype(np.uint16))
+            mask = cores | laser_red | ((r >= cfg.r_min) & (dom >= cfg.red_dominance))
+        k = keep[j]
+        c, rr = _refine(bright, mask, (int(hx0[k]), int(hy0[k]), int(hx1[k]), int(hy1[k])),
+                        (int(ox0[k]), int(oy0[k]), int(ox1[k]), int(oy1[k])))
+        return c, rr + y0
+
+    n_cand = int(keep.size)
+    if lines is not None:
+        if len(lines) != 2:
+            raise InputError(f"lines: expected (left, right), got {len(lines)}")
+        picks: list[tuple[float, float] | None] = [None, None]
+        offs = [np.full(keep.size, np.inf) if ln is None else ln.offset(rough_c, rough_r) for ln in lines]
+        for side in (0, 1):
+            other = 1 - side
+            for j in order:
+                if lines[side] is None or offs[side][j] > lines[side].tolerance_px + 1.0:
+                    continue
+                if lines[other] is not None and offs[other][j] < offs[side][j]:
+                    continue  # nearer the other pointer's line
+                c, rr = centre(int(j))
+                if lines[side].offset(c, rr) <= lines[side].tolerance_px:
+                    picks[side] = (c, rr)
+                    break
+        (lc, lr), (rc, rrow) = ((p if p is not None else (nan, nan)) for p in picks)
+        return DotDetection("robust", W, H, lc, rc, lr, rrow, n_cand)
+    best = [centre(int(j)) for j in order[:2]]
     if len(best) == 2:
-        left, right = sorted(best, key=lambda c: c[2])
-        return DotDetection("robust", W, H, left[2], right[2], left[3], right[3], len(cands))
+        left, right = sorted(best)
+        return DotDetection("robust", W, H, left[0], right[0], left[1], right[1], n_cand)
     only = best[0]
     split = (W - 1) / 2 if split_col is None else float(split_col)
-    if only[2] < split:
-        return DotDetection("robust", W, H, only[2], nan, only[3], nan, len(cands))
-    return DotDetection("robust", W, H, nan, only[2], nan, only[3], len(cands))
+    if only[0] < split:
+        return DotDetection("robust", W, H, only[0], nan, only[1], nan, n_cand)
+    return DotDetection("robust", W, H, nan, only[0], nan, only[1], n_cand)
 
 
 def detect_dots(rgb: Any, detector: str = "faithful", **kw: Any) -> DotDetection:

@@ -4,7 +4,7 @@ fits them; its docstring describes the methods).
 
 - :func:`lagrange_eval` -- the paper's global Lagrange polynomial (Algorithm 3, equation 1);
 - :func:`local_lagrange_eval` -- piecewise Lagrange through the nodes around each interval;
-- :func:`pchip_slopes`, :func:`hermite_eval` -- monotone piecewise cubic Hermite (PCHIP);
+- :func:`pchip_eval` -- monotone piecewise cubic Hermite (SciPy's PCHIP);
 - :func:`triangulation_eval`, :func:`fit_triangulation` -- the model ``D = h / tan(a x + b)``.
 """
 
@@ -19,18 +19,26 @@ def lagrange_eval(nodes_x: np.ndarray, nodes_y: np.ndarray, x: np.ndarray) -> np
     """Equation (1) / Algorithm 3: ``f(x) = sum_k y_k prod_{i != k} (x - x_i) / (x_k - x_i)``.
 
     Evaluated literally (no barycentric rewrite), so at a node the result is the node's value
-    exactly. ``x`` any shape; returns float64 of the same shape."""
+    exactly; the products are formed as arrays, in chunks of queries (a 2000-node table costs
+    about n^2 operations per query, not n^2 Python steps). ``x`` any shape; returns float64 of
+    the same shape."""
     xs = np.asarray(nodes_x, np.float64)
     ys = np.asarray(nodes_y, np.float64)
     xq = np.asarray(x, np.float64)
-    out = np.zeros(xq.shape)
-    for k in range(len(xs)):
-        term = np.full(xq.shape, ys[k])
-        for i in range(len(xs)):
-            if i != k:
-                term = term * ((xq - xs[i]) / (xs[k] - xs[i]))
-        out = out + term
-    return out
+    flat = xq.ravel()
+    n = len(xs)
+    denom = xs[:, None] - xs[None, :]  # (k, i): x_k - x_i
+    np.fill_diagonal(denom, 1.0)
+    out = np.empty(flat.shape)
+    chunk = max(1, 2_000_000 // max(n * n, 1))
+    with np.errstate(over="ignore", invalid="ignore"):
+        for s in range(0, flat.size, chunk):
+            q = flat[s:s + chunk]
+            ratio = (q[:, None, None] - xs[None, None, :]) / denom[None]  # (q, k, i)
+            idx = np.arange(n)
+            ratio[:, idx, idx] = 1.0  # the i == k factor is left out
+            out[s:s + chunk] = np.prod(ratio, axis=2) @ ys
+    return out.reshape(xq.shape)
 
 
 def local_lagrange_eval(nodes_x: np.ndarray, nodes_y: np.ndarray, x: np.ndarray, *,
@@ -57,47 +65,14 @@ def local_lagrange_eval(nodes_x: np.ndarray, nodes_y: np.ndarray, x: np.ndarray,
     return out
 
 
-def pchip_slopes(xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
-    """Fritsch-Carlson / Fritsch-Butland slopes of the monotone cubic (SciPy's PCHIP rules:
-    weighted harmonic mean inside, zero at extrema, the three-point end formula clipped)."""
-    h = np.diff(xs)
-    delta = np.diff(ys) / h
-    n = len(xs)
-    d = np.zeros(n)
-    if n == 2:
-        d[:] = delta[0]
-        return d
-    for k in range(1, n - 1):
-        if delta[k - 1] * delta[k] <= 0:
-            d[k] = 0.0
-        else:
-            w1, w2 = 2 * h[k] + h[k - 1], h[k] + 2 * h[k - 1]
-            d[k] = (w1 + w2) / (w1 / delta[k - 1] + w2 / delta[k])
+def pchip_eval(xs: np.ndarray, ys: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Monotone piecewise cubic Hermite interpolation through ``(xs, ys)`` (strictly
+    increasing ``xs``): :class:`scipy.interpolate.PchipInterpolator`, the Fritsch-Carlson /
+    Fritsch-Butland slopes (no overshoot between nodes, monotone wherever the table is)."""
+    from scipy.interpolate import PchipInterpolator
 
-    def end(h0: float, h1: float, m0: float, m1: float) -> float:
-        s = ((2 * h0 + h1) * m0 - h0 * m1) / (h0 + h1)
-        if np.sign(s) != np.sign(m0):
-            return 0.0
-        if np.sign(m0) != np.sign(m1) and abs(s) > abs(3 * m0):
-            return 3 * m0
-        return s
-
-    d[0] = end(h[0], h[1], delta[0], delta[1])
-    d[-1] = end(h[-1], h[-2], delta[-1], delta[-2])
-    return d
-
-
-def hermite_eval(xs: np.ndarray, ys: np.ndarray, slopes: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Piecewise cubic Hermite interpolation with node ``slopes``."""
-    xq = np.asarray(x, np.float64)
-    j = np.clip(np.searchsorted(xs, xq, side="right") - 1, 0, len(xs) - 2)
-    h = xs[j + 1] - xs[j]
-    t = (xq - xs[j]) / h
-    h00 = (1 + 2 * t) * (1 - t) ** 2
-    h10 = t * (1 - t) ** 2
-    h01 = t * t * (3 - 2 * t)
-    h11 = t * t * (t - 1)
-    return h00 * ys[j] + h10 * h * slopes[j] + h01 * ys[j + 1] + h11 * h * slopes[j + 1]
+    return PchipInterpolator(np.asarray(xs, np.float64), np.asarray(ys, np.float64),
+                             extrapolate=False)(np.asarray(x, np.float64))
 
 
 def triangulation_eval(params: tuple[float, float, float], x: np.ndarray) -> np.ndarray:
@@ -158,6 +133,4 @@ def fit_triangulation(xs: np.ndarray, ys: np.ndarray) -> tuple[tuple[float, floa
     return (h, a, b), rms
 
 
-
-__all__ = ["fit_triangulation", "hermite_eval", "lagrange_eval", "local_lagrange_eval", "pchip_slopes",
-           "triangulation_eval"]
+__all__ = ["fit_triangulation", "lagrange_eval", "local_lagrange_eval", "pchip_eval", "triangulation_eval"]

@@ -254,5 +254,87 @@ def measure_table(detector: str, *, distances_m: Sequence[float] | None = None, 
     return np.array(pos), np.array(kept)
 
 
-__all__ = ["BEAMS", "FRONT_X", "SCENARIOS", "SimFrame", "WebcamConfig", "front_distance", "measure_table",
-           "render_laser_frame", "rig", "wall_detections", "wall_scene", "webcam_image"]
+def wall_frames(distances_m: Sequence[float], *, n_frames: int = 3, rng: RngLike = 0,
+                webcam: WebcamConfig | None = None, beams: str = "scenario", brightness: float = 1.0,
+                texture: str = "flat", mount: CameraMount | None = None) -> tuple[list[np.ndarray], list[float], list[SimFrame]]:
+    """``n_frames`` noisy webcam frames of a wall square ahead at each distance (the frames
+    ``focalnav laser calibrate-frames`` takes): ``(rgb frames, their distances, SimFrames)``.
+    ``mount`` replaces the rig's webcam (e.g. a 640 x 480 one)."""
+    gen = as_generator(rng)
+    webcam = webcam or WebcamConfig()
+    cam, pointers = rig(beams=beams)
+    cam = mount or cam
+    rgbs, dists, sims = [], [], []
+    for d in distances_m:
+        scene = wall_scene(float(d), brightness=brightness, texture=texture)
+        for _ in range(n_frames):
+            fr = render_laser_frame(scene, cam, pointers, Pose(), webcam=webcam, rng=gen,
+                                    gain=webcam.gain(brightness))
+            rgbs.append(fr.rgb)
+            dists.append(float(d))
+            sims.append(fr)
+    return rgbs, dists, sims
+
+
+def measure_rig(detector: str, method: str, *, distances_m: Sequence[float] | None = None, n_frames: int = 3,
+                rng: RngLike = 0, webcam: WebcamConfig | None = None, beams: str = "scenario"):
+    """The paper's calibration on the simulated rig, one table per pointer: frames of a wall at
+    each distance (default Table 1's) through :func:`~focalnav.systems.laser.ranging.calibrate_frames`
+    with ``detector`` and ``method``. A distance where a dot was clipped by the image edge
+    (position <= 1 px) or not further out than at the previous distance is left out of that
+    pointer's table (as :func:`measure_table` does). Returns the FramesCalibration."""
+    from focalnav.systems.laser.ranging import calibrate_frames
+
+    dist = paper_table()[1] if distances_m is None else np.asarray(distances_m, float)
+    rgbs, ds, _ = wall_frames(dist, n_frames=n_frames, rng=rng, webcam=webcam, beams=beams)
+    dets = [detect_dots(f, detector) for f in rgbs]
+    keep = np.ones(len(rgbs), bool)
+    for side in (0, 1):
+        last = -np.inf
+        for d in dist:
+            idx = [k for k, dk in enumerate(ds) if dk == float(d)]
+            p = np.array([dets[k].positions[side] for k in idx])
+            fin = p[np.isfinite(p)]
+            m = float(np.median(fin)) if fin.size else np.nan
+            if not np.isfinite(m) or m <= 1.0 or m <= last:
+                keep[idx] = False  # the frames of this distance are not usable
+            else:
+                last = m
+    rgbs = [f for f, k in zip(rgbs, keep, strict=True) if k]
+    ds = [d for d, k in zip(ds, keep, strict=True) if k]
+    return calibrate_frames(rgbs, ds, method=method, detector=detector)
+
+
+def pinhole_table(rng: RngLike, *, n: int = 12, near_m: float = 0.3, far_m: float = 4.0,
+                  noise_px: float = 0.1) -> tuple[np.ndarray, np.ndarray, tuple[float, float, float, float]]:
+    """A calibration table of a seeded pinhole rig: a laser ``h`` m beside the camera (drawn
+    in 3-8 cm), its beam turned ``eps`` rad towards the axis (0-1 deg), focal length ``f`` px
+    (400-800) with the image centre at column ``c`` (320); ``n`` uneven distances (geometric
+    steps from ``near_m`` to ``far_m``, the inner ones jittered by up to +-35 % of a step);
+    the dot's column
+    ``c - f * (h - D tan(eps)) / D`` plus Gaussian noise of ``noise_px`` (default 0.1 px,
+    twice the robust detector's scatter on the simulated rig's walls; the left pointer:
+    position = column). Returns ``(positions, distances, (h, eps, f, c))``; :func:`pinhole_position`
+    gives noise-free positions for held-out distances."""
+    gen = as_generator(rng)
+    h = float(gen.uniform(0.03, 0.08))
+    eps = float(np.radians(gen.uniform(0.0, 1.0)))
+    f = float(gen.uniform(400.0, 800.0))
+    c = 320.0
+    t = np.arange(n) / (n - 1)
+    t[1:-1] += gen.uniform(-0.35, 0.35, n - 2) / (n - 1)
+    dist = near_m * (far_m / near_m) ** t
+    pos = pinhole_position(dist, (h, eps, f, c)) + gen.normal(0.0, noise_px, n)
+    return pos, dist, (h, eps, f, c)
+
+
+def pinhole_position(distances_m: np.ndarray, rig_params: tuple[float, float, float, float]) -> np.ndarray:
+    """The noise-free dot column of :func:`pinhole_table`'s rig at ``distances_m``."""
+    h, eps, f, c = rig_params
+    d = np.asarray(distances_m, float)
+    return c - f * (h - d * np.tan(eps)) / d
+
+
+__all__ = ["BEAMS", "FRONT_X", "SCENARIOS", "SimFrame", "WebcamConfig", "front_distance", "measure_rig",
+           "measure_table", "pinhole_position", "pinhole_table", "render_laser_frame", "rig", "wall_detections",
+           "wall_frames", "wall_scene", "webcam_image"]
