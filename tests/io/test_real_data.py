@@ -184,6 +184,6 @@ def test_stereo_pairs_as_image_files(real: Path) -> None:
     frames = list(iter_images([kitti / "stereo_left.png", kitti / "stereo_right.png"]))
     assert [f.image.shape for f in frames] == [(375, 1242), (375, 1242)]  # README: 1242 x 375
     # the Middlebury "PNG" files are TIFF data under a .png name: refused, naming the file
-    with pytest.raises(InputError, match=r"left\.png: not a PNG"):
+    with pytest.raises(InputError, match=r"left\.png: .*not a PNG"):
         list(iter_images(f"images:{real / 'stereo' / 'middlebury2003-cones'}"))
     assert parse_source(kitti).kind == "images"

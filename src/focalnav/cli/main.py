@@ -76,6 +76,7 @@ SYSTEM_COMMAND_MODULES: tuple[str, ...] = (
     "focalnav.cli.stereo",
     "focalnav.cli.export",
     "focalnav.cli.vofail",
+    "focalnav.cli.inspect",
 )
 
 

@@ -24,6 +24,7 @@ from focalnav.core.trajectory import Trajectory
 
 __all__ = [
     "KINDS",
+    "WINDOW_TOLERANCE_S",
     "Attitude",
     "AttitudeSeries",
     "GpsFix",
@@ -190,11 +191,16 @@ class StreamInfo:
 
 
 # ---------------------------------------------------------------------------- window
+#: Window bounds are inclusive to 1 us: Unix times in float64 carry ~0.2 us of rounding, so a
+#: frame exactly at ``start_s`` must not fall out.
+WINDOW_TOLERANCE_S = 1e-6
+
+
 @dataclass(frozen=True)
 class TimeWindow:
     """Which records of a stream to read.
 
-    ``start_s`` / ``end_s`` (s, inclusive) are measured from the stream's first record when
+    ``start_s`` / ``end_s`` (s, inclusive to :data:`WINDOW_TOLERANCE_S`) are measured from the stream's first record when
     ``relative`` (the default: ``TimeWindow(10, 20)`` is the 10th to the 20th second), or in the
     source's own clock otherwise; None is open. Of the records inside, every ``stride``-th is
     kept (the first always). ``max_count`` stops after that many records.
@@ -231,9 +237,9 @@ class TimeWindow:
             return keep
         origin = t[0] if self.relative else 0.0
         if self.start_s is not None:
-            keep &= t - origin >= self.start_s
+            keep &= t - origin >= self.start_s - WINDOW_TOLERANCE_S
         if self.end_s is not None:
-            keep &= t - origin <= self.end_s
+            keep &= t - origin <= self.end_s + WINDOW_TOLERANCE_S
         idx = np.flatnonzero(keep)[::self.stride]
         if self.max_count is not None:
             idx = idx[:self.max_count]
@@ -259,9 +265,9 @@ def windowed(records: Iterable[T], window: TimeWindow | None) -> Iterator[T]:
         t = float(rec.t_s)  # type: ignore[attr-defined]
         if origin is None:
             origin = t
-        if window.start_s is not None and t - origin < window.start_s:
+        if window.start_s is not None and t - origin < window.start_s - WINDOW_TOLERANCE_S:
             continue
-        if window.end_s is not None and t - origin > window.end_s:
+        if window.end_s is not None and t - origin > window.end_s + WINDOW_TOLERANCE_S:
             return
         if window.max_count is not None and kept >= window.max_count:
             return

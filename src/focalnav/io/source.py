@@ -40,9 +40,11 @@ from focalnav.io.records import (
 
 __all__ = [
     "SPEC_KINDS",
+    "SourceContents",
     "SourceSpec",
     "evaluate_sources",
     "guess_kind",
+    "inspect_source",
     "is_source_spec",
     "iter_images",
     "iter_stereo",
@@ -271,3 +273,20 @@ def evaluate_sources(ref: str | os.PathLike[str], est: str | os.PathLike[str], *
             notes.append(note)
         result = replace(result, notes=tuple(notes))
     return result
+
+
+@dataclass(frozen=True)
+class SourceContents:
+    """What ``focalnav inspect`` shows: the source's ``kind``, ``path`` and ``streams``."""
+
+    kind: str
+    path: Path
+    streams: tuple
+
+
+def inspect_source(spec: str | os.PathLike[str]) -> SourceContents:
+    """Open ``spec`` and list its streams (:class:`~focalnav.io.records.StreamInfo`: name,
+    kind, count, time span, rate)."""
+    parsed = parse_source(spec)
+    source = open_source(parsed)
+    return SourceContents(parsed.kind, source.path, source.streams())

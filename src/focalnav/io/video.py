@@ -18,7 +18,7 @@ from focalnav.core.errors import InputError
 from focalnav.core.imageio import _to_grey
 from focalnav.io._deps import require
 from focalnav.io.base import Source, check_file
-from focalnav.io.records import ImageFrame, StreamInfo, TimeWindow
+from focalnav.io.records import WINDOW_TOLERANCE_S, ImageFrame, StreamInfo, TimeWindow
 
 __all__ = ["VIDEO_SUFFIXES", "VideoFile"]
 
@@ -78,9 +78,9 @@ class VideoFile(Source):
                 if index > 0 and t <= 0.0 and fps > 0:  # some containers give no times
                     t = index / fps
                 rel = t - origin
-                if window.end_s is not None and rel > window.end_s:
+                if window.end_s is not None and rel > window.end_s + WINDOW_TOLERANCE_S:
                     return
-                take = window.start_s is None or rel >= window.start_s
+                take = window.start_s is None or rel >= window.start_s - WINDOW_TOLERANCE_S
                 if take:
                     if inside % window.stride == 0:
                         ok, bgr = cap.retrieve()
