@@ -24,7 +24,13 @@ from focalnav.core.errors import InputError
 from focalnav.core.rng import RngLike, as_generator
 from focalnav.learn.mlp import MLP, check_format, train_mlp
 from focalnav.systems.stereo.config import Roi, StereoConfig, check_pair, check_roi
-from focalnav.systems.stereo.matching import Matches, detect_corners, match_corners, refine_matches
+from focalnav.systems.stereo.matching import (
+    Matches,
+    detect_corners,
+    match_corners,
+    refine_matches,
+    row_best_disparity,
+)
 
 MAPPING_FORMAT = "focalnav.StereoMapping"
 MAPPING_VERSION = 1
@@ -320,7 +326,9 @@ def fit_from_pairs(pairs: Sequence[tuple[Any, Any]], roi: Roi, config: StereoCon
     one road-plane homography (:func:`homography_ransac`, ``homography_px`` inlier distance):
     matches off the plane (an obstacle in the ROI, a kerb) are rejected, then every left corner
     of every pair is re-matched by a dense SSD search around the homography's prediction
-    (guided matching; kept within ``homography_px`` of it), the homography refitted on them,
+    (guided matching; kept within ``homography_px`` of it and when its best SSD match along the
+    row agrees, :func:`~focalnav.systems.stereo.matching.row_best_disparity`), the homography
+    refitted on them,
     and the network trained on those. The mapping records the homography, the training points'
     RMS distance to it and how many matches the check rejected. Returns the mapping and the
     matches it was trained on."""
@@ -387,6 +395,9 @@ def _plane_check(pairs: list[tuple[np.ndarray, np.ndarray]], roi: Roi, matches: 
         ok = np.isfinite(guess).all(1)
         got, ssd = refine_matches(left, right, pts[ok], guess[ok], config)
         near = np.isfinite(ssd) & (np.linalg.norm(got - guess[ok], axis=1) <= tol)
+        # the point's best match along the row must be the plane's (not just a local minimum)
+        best = row_best_disparity(left, right, pts[ok], config, rows=got[:, 1])
+        near &= np.abs(best - (pts[ok][:, 0] - got[:, 0])) <= tol + 1.0
         lefts.append(pts[ok][near])
         rights.append(got[near])
         ssds.append(ssd[near])

@@ -153,3 +153,34 @@ def refine_matches(left: np.ndarray, right: np.ndarray, points_left: np.ndarray,
         out_r[n] = (u + offs[ju] + su, v + offs[jv] + sv)
         out_ssd[n] = c[jv, ju]
     return out_r, out_ssd
+
+
+def row_best_disparity(left: np.ndarray, right: np.ndarray, points_left: np.ndarray,
+                       config: StereoConfig = StereoConfig(), *,  # noqa: B008
+                       rows: np.ndarray | None = None) -> np.ndarray:
+    """Integer disparity ``u_left - u_right`` (N,) of the best SSD match of each left point
+    (N, 2, integers) along the right image's row ``rows`` (default: the point's row) over
+    ``[min_disparity, max_disparity]``; NaN where no candidate window fits in the image.
+    A guided match must agree with it: on a near-uniform surface the SSD has a minimum close
+    to any guess, but its best match along the row lies where the surface really is."""
+    h = config.ssd_half
+    n = len(points_left)
+    out = np.full(n, np.nan)
+    if n == 0:
+        return out
+    H, W = right.shape
+    pl = _patches(left, points_left, h)
+    ds = np.arange(int(np.ceil(config.min_disparity)), int(np.floor(config.max_disparity)) + 1)
+    v = np.rint(points_left[:, 1] if rows is None else rows).astype(int)
+    best = np.full(n, np.inf)
+    for d in ds:
+        u = np.rint(points_left[:, 0]).astype(int) - d
+        ok = (u >= h) & (u < W - h) & (v >= h) & (v < H - h)
+        if not ok.any():
+            continue
+        c = np.full(n, np.inf)
+        c[ok] = ((_patches(right, np.c_[u[ok], v[ok]], h) - pl[ok]) ** 2).sum(1)
+        better = c < best
+        best[better] = c[better]
+        out[better] = d
+    return out

@@ -408,7 +408,7 @@ def shifted_remap(left: np.ndarray, table: RemapTable, coef: np.ndarray) -> tupl
     :class:`RoadShift`) added to every source column: ((h, w) float32, valid (h, w) bool)."""
     import cv2
 
-    H, W = table.image_shape
+    W = table.image_shape[1]
     h = table.source.shape[0]
     add = (coef[0] + coef[1] * np.arange(h, dtype=np.float64)).astype(np.float32)[:, None]
     su = table.source[..., 0] + add
@@ -437,7 +437,8 @@ def tone_curve(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return qx, np.maximum.accumulate(qy)
 
 
-def _apply_tone(x: np.ndarray, qx: np.ndarray, qy: np.ndarray) -> np.ndarray:
+def apply_tone_curve(x: np.ndarray, qx: np.ndarray, qy: np.ndarray) -> np.ndarray:
+    """``x`` through the tone curve ``(qx, qy)`` of :func:`tone_curve` (the end segments continued)."""
     out = np.interp(x, qx, qy)
     lo, hi = x < qx[0], x > qx[-1]  # linear continuation of the end segments
     if lo.any():
@@ -464,5 +465,5 @@ def normalised_match_scores(x: Any, y: Any, valid: np.ndarray, roi: Roi, *, sigm
         cols = slice(a - x0, b - x0)
         m = valid[:, cols]
         qx, qy = tone_curve(xf[:, cols][m][::2], yf[:, cols][m][::2])
-        xf[:, cols] = np.where(m, _apply_tone(xf[:, cols], qx, qy), 0.0)
+        xf[:, cols] = np.where(m, apply_tone_curve(xf[:, cols], qx, qy), 0.0)
     return match_scores(xf, yf, valid, roi, sigma=sigma, grey=grey)
