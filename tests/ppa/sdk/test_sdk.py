@@ -107,3 +107,68 @@ def test_export_then_import_gives_the_kernels_registers(name):
         if mine.dtype != bool:
             mine = np.clip(np.rint(mine), -128, 127).astype(np.int16)
         np.testing.assert_array_equal(res[exported.register_map.get(reg, reg)], mine, err_msg=reg)
+
+
+def _kernel_registers(rec) -> dict[str, np.ndarray]:
+    out = {}
+    for reg in rec.written:
+        v = rec.ppa.peek(reg)
+        out[reg] = v if v.dtype == bool else np.clip(np.rint(v), -128, 127).astype(np.int16)
+    return out
+
+
+def _frames(name: str, shift: int = 2) -> list[np.ndarray]:
+    return [IMAGE, np.roll(IMAGE, shift, axis=1)][:KERNELS[name].n_frames]
+
+
+@pytest.mark.parametrize("name", ["erosion-steps", "flood-invert", "fast16"])
+def test_host_code_export_reimports_to_the_kernels_registers(name):
+    from focalnav.ppa.sdk.export import to_host_code
+    from focalnav.ppa.sdk.host import run_host_code
+
+    rec = record_kernel(name, _frames(name))
+    exported = to_host_code(rec)
+    text = exported.text
+    assert exported.host_dependent
+    assert text.count("scamp5_kernel_begin();") == text.count("scamp5_kernel_end();") >= 1
+    assert "int main() {" in text and "vs_frame_loop_control();" in text
+    # host read-outs stay outside the kernel blocks
+    for block in text.split("scamp5_kernel_begin();")[1:]:
+        assert "scamp5_global" not in block.split("scamp5_kernel_end();")[0]
+        assert "scamp5_scan" not in block.split("scamp5_kernel_end();")[0]
+    res = run_host_code(text, _frames(name)).registers()
+    for reg, mine in _kernel_registers(rec).items():
+        np.testing.assert_array_equal(res[exported.register_map.get(reg, reg)], mine, err_msg=reg)
+
+
+def test_erosion_host_loop_is_folded_and_generalises_to_another_input():
+    from focalnav.ppa.sdk.export import to_host_code
+    from focalnav.ppa.sdk.host import run_host_code
+
+    rec = record_kernel("erosion-steps", _frames("erosion-steps", 2))
+    text = to_host_code(rec).text
+    assert "for (int step = 0; ; step++) {" in text and "if (!scamp5_global_or(R6)) break;" in text
+    assert "if (step % 2 == 0) {" in text and "if (step % 2 == 1) {" in text  # alternating erosion
+    recorded_iterations = sum(c.method == "global_or" for c in rec.calls) - 1
+    assert text.count("DNEWS(") == 2 < recorded_iterations  # the loop is not unrolled
+    # the code recorded on a 2-pixel shift, run on a 5-pixel shift, erodes longer and still
+    # gives the kernel's registers and step count there
+    other = record_kernel("erosion-steps", _frames("erosion-steps", 5))
+    res = run_host_code(text, _frames("erosion-steps", 5))
+    assert sum(c.method == "global_or" for c in other.calls) > recorded_iterations + 1
+    assert sum(m == "global_or" for _, m, _ in res.values) == sum(c.method == "global_or" for c in other.calls)
+    for reg, mine in _kernel_registers(other).items():
+        np.testing.assert_array_equal(res.registers()[reg], mine, err_msg=reg)
+
+
+@pytest.mark.parametrize(("text", "what"), [
+    ("int main() {\n    vs_init();\n    printf(\"x\");\n}\n", ":3:1: not SDK host code"),
+    ("scamp5_kernel_begin();\n    get_image(A);\n    blurr(B, A);\nscamp5_kernel_end();\n", ":3:1: unknown macro 'blurr'"),
+    ("scamp5_kernel_begin();\n    get_image(A);\n", "without scamp5_kernel_end()"),
+    ("for (int step = 0; ; step++) {\n    int v1 = scamp5_global_or(R5);\n}\n", "a folded loop starts with"),
+])
+def test_host_code_errors_name_the_line(text, what):
+    from focalnav.ppa.sdk.host import run_host_code
+
+    with pytest.raises(InputError, match=what.replace("(", r"\(").replace(")", r"\)")):
+        run_host_code(text, [IMAGE], source="k.cpp")

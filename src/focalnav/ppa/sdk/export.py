@@ -50,6 +50,7 @@ class Call:
     method: str
     args: tuple[Any, ...]
     kwargs: Mapping[str, Any]
+    result: Any = None  # what a host read-out returned (None for the others)
 
 
 @dataclass(frozen=True)
@@ -102,13 +103,16 @@ def record_kernel(name: str, frames: Sequence[np.ndarray], *,
         inner = getattr(ppa, method_name)
 
         def recorded(*args, **kwargs):
-            if depth[0] == 0:
-                calls.append(Call(method_name, args, dict(kwargs)))
+            outer = depth[0] == 0
             depth[0] += 1
             try:
-                return inner(*args, **kwargs)
+                result = inner(*args, **kwargs)
             finally:
                 depth[0] -= 1
+            if outer:
+                calls.append(Call(method_name, args, dict(kwargs),
+                                  result if method_name in HOST_READS else None))
+            return result
         return recorded
 
     for m in RECORDED:
@@ -168,26 +172,32 @@ def _register_map(calls: Sequence[Call]) -> dict[str, str]:
     return mapping
 
 
-def to_kernel_text(rec: Recording) -> Export:
-    """The kernel-language program of a recording (see the module docstring)."""
-    regmap = _register_map(rec.calls)
-
-    def r(x: str) -> str:
-        return regmap.get(x, x)
-
-    lines = [f"// focalnav kernel {rec.kernel!r}, exported instruction stream",
+def _header(rec: Recording, regmap: Mapping[str, str], what: str) -> list[str]:
+    lines = [f"// focalnav kernel {rec.kernel!r}, exported {what}",
              f"// chip {rec.ppa.config.height} x {rec.ppa.config.width}; each get_image takes the next input image"]
     renamed = {k: v for k, v in regmap.items() if k != v}
     if renamed:
         lines.append("// digital registers renamed (DNEWS uses R1-R4): "
                      + ", ".join(f"{k}->{v}" for k, v in renamed.items()))
+    return lines
+
+
+def _translate(rec: Recording, regmap: Mapping[str, str]) -> list[tuple[list[str], Call | None]]:
+    """Each recorded instruction as kernel-language lines, in order; host read-outs carry their
+    call (the others None)."""
+
+    def r(x: str) -> str:
+        return regmap.get(x, x)
+
+    out: list[tuple[list[str], Call | None]] = []
     calls = list(rec.calls)
-    host_dependent = False
     i = 0
     while i < len(calls):
         call = calls[i]
         m, a, kw = call.method, call.args, call.kwargs
         i += 1
+        lines: list[str] = []
+        out.append((lines, call if m in HOST_READS else None))
         if m == "capture":
             nxt = calls[i] if i < len(calls) else None
             if kw.get("full_range") or kw.get("exposure", 1.0) != 1.0 or nxt is None \
@@ -278,7 +288,6 @@ def to_kernel_text(rec: Recording) -> Export:
                 lines.append(f"MOV({d}, {seeds});")
             lines.append(f"scamp5_flood({d}, {mask}, {int(bool(kw.get('boundary_as_source', False)))});")
         elif m in HOST_READS:
-            host_dependent = True
             if m == "global_sum":
                 if kw.get("mask") is not None:
                     raise InputError("a masked global sum is not exportable (the SDK's sums take no mask)")
@@ -295,6 +304,17 @@ def to_kernel_text(rec: Recording) -> Export:
             lines.append(f"display();  // read-out of {a[0]}")
         else:  # XOR and anything new
             raise InputError(f"kernel {rec.kernel!r}: instruction {m} has no SDK export")
+    return out
+
+
+def to_kernel_text(rec: Recording) -> Export:
+    """The kernel-language program of a recording (see the module docstring)."""
+    regmap = _register_map(rec.calls)
+    lines = _header(rec, regmap, "instruction stream")
+    entries = _translate(rec, regmap)
+    for text, _ in entries:
+        lines += text
+    host_dependent = any(call is not None for _, call in entries)
     return Export("\n".join(lines) + "\n", regmap, host_dependent)
 
 
@@ -302,3 +322,132 @@ def export_kernel(name: str, frames: Sequence[np.ndarray], *,
                   params: Mapping[str, Any] | None = None) -> Export:
     """Record kernel ``name`` on ``frames`` and write it as SDK kernel-language text."""
     return to_kernel_text(record_kernel(name, frames, params=params))
+
+
+# ---------------------------------------------------------------- SDK-style C++ (host code)
+@dataclass(frozen=True)
+class _Block:
+    lines: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class _Read:
+    line: str  # the kernel-language form, e.g. "scamp5_global_or(R6);"
+    call: Call
+
+
+@dataclass(frozen=True)
+class _Loop:
+    """``for (step = 0;; step++) { if (!read) break; bodies[step % len(bodies)] }``"""
+
+    read: _Read
+    bodies: tuple[_Block, ...]
+    seen: int  # iterations on the recorded input
+
+
+def _items(entries: Sequence[tuple[list[str], Call | None]]) -> list[_Block | _Read]:
+    items: list[_Block | _Read] = []
+    for lines, call in entries:
+        if call is not None:
+            items.append(_Read(lines[0], call))
+        elif lines:
+            if items and isinstance(items[-1], _Block):
+                items[-1] = _Block(items[-1].lines + tuple(lines))
+            else:
+                items.append(_Block(tuple(lines)))
+    return items
+
+
+def _period(bodies: Sequence[_Block]) -> int:
+    """Smallest p with bodies[k] == bodies[k % p] for every k."""
+    for p in range(1, len(bodies) + 1):
+        if all(b == bodies[k % p] for k, b in enumerate(bodies)):
+            return p
+    return max(len(bodies), 1)
+
+
+def _fold_loops(items: list[_Block | _Read]) -> list[_Block | _Read | _Loop]:
+    """Fold ``while (global_or(r)) body`` runs of the recorded stream: the same global OR read
+    true before each body and false after the last. The body's period (the erosion loop
+    alternates two bodies) is inferred from the iterations seen."""
+    out: list[_Block | _Read | _Loop] = []
+    i = 0
+    while i < len(items):
+        it = items[i]
+        if isinstance(it, _Read) and it.call.method == "global_or":
+            bodies: list[_Block] = []
+            j = i
+            while (j + 2 < len(items) and bool(items[j].call.result)  # type: ignore[union-attr]
+                   and isinstance(items[j + 1], _Block) and isinstance(items[j + 2], _Read)
+                   and items[j + 2].line == it.line):  # type: ignore[union-attr]
+                bodies.append(items[j + 1])  # type: ignore[arg-type]
+                j += 2
+            if bodies and not bool(items[j].call.result):  # type: ignore[union-attr]
+                p = _period(bodies)
+                out.append(_Loop(it, tuple(bodies[:p]), len(bodies)))
+                i = j + 1
+                continue
+        out.append(it)
+        i += 1
+    return out
+
+
+def _cpp_read(read: _Read, var: str) -> list[str]:
+    """The host read as SDK C++: the SDK's scans write into a host buffer."""
+    args = read.line[read.line.index("(") + 1:read.line.rindex(")")].split(", ")
+    m = read.call.method
+    if m == "events":
+        return [f"uint8_t {var}[2 * {args[1]}];", f"scamp5_scan_events({args[0]}, {var}, {args[1]});"]
+    if m == "bounding_box":
+        return [f"uint8_t {var}[4];", f"scamp5_scan_boundingbox({args[0]}, {var});"]
+    return [f"int {var} = {read.line.rstrip(';')};"]
+
+
+def _cpp_kernel(block: _Block, indent: str) -> list[str]:
+    return [f"{indent}scamp5_kernel_begin();", *(f"{indent}    {x}" for x in block.lines),
+            f"{indent}scamp5_kernel_end();"]
+
+
+def to_host_code(rec: Recording) -> Export:
+    """The recording as SCAMP-5d SDK host code (C++): kernel blocks between
+    ``scamp5_kernel_begin()`` and ``scamp5_kernel_end()``, host read-outs outside them, and each
+    ``while (global_or(r))`` run of the stream folded back into a host loop
+    (:func:`focalnav.ppa.sdk.host.run_host_code` runs the result in focalnav)."""
+    regmap = _register_map(rec.calls)
+    items = _fold_loops(_items(_translate(rec, regmap)))
+    lines = _header(rec, regmap, "as SCAMP-5d SDK host code")
+    loops = [it for it in items if isinstance(it, _Loop)]
+    for k, loop in enumerate(loops):
+        lines.append(f"// loop {k + 1}: folded from {loop.seen} iteration(s) on the recorded input;"
+                     f" its body repeats with period {len(loop.bodies)}")
+    lines += ["#include <scamp5.hpp>", "using namespace SCAMP5_PE;", "", "int main() {",
+              "    vs_init();", "    while (1) {", "        vs_frame_loop_control();"]
+    ind = " " * 8
+    n_var = 0
+    for it in items:
+        if isinstance(it, _Block):
+            lines += _cpp_kernel(it, ind)
+        elif isinstance(it, _Read):
+            n_var += 1
+            lines += [ind + x for x in _cpp_read(it, f"v{n_var}")]
+        else:
+            reg = it.read.line[it.read.line.index("(") + 1:it.read.line.rindex(")")]
+            lines += [f"{ind}for (int step = 0; ; step++) {{",
+                      f"{ind}    if (!scamp5_global_or({reg})) break;"]
+            if len(it.bodies) == 1:
+                lines += _cpp_kernel(it.bodies[0], ind + "    ")
+            else:
+                for k, body in enumerate(it.bodies):
+                    lines.append(f"{ind}    if (step % {len(it.bodies)} == {k}) {{")
+                    lines += _cpp_kernel(body, ind + "        ")
+                    lines.append(f"{ind}    }}")
+            lines.append(f"{ind}}}")
+    lines += ["    }", "    return 0;", "}"]
+    host_dependent = any(not isinstance(it, _Block) for it in items)
+    return Export("\n".join(lines) + "\n", regmap, host_dependent)
+
+
+def export_host_code(name: str, frames: Sequence[np.ndarray], *,
+                     params: Mapping[str, Any] | None = None) -> Export:
+    """Record kernel ``name`` on ``frames`` and write it as SDK host code (C++)."""
+    return to_host_code(record_kernel(name, frames, params=params))

@@ -673,6 +673,15 @@ def run_program(program: Program | str, images: Sequence[np.ndarray] | np.ndarra
     if isinstance(program, str):
         program = parse_program(program, source=source)
     check_program(program)
+    frames, chip = prepare_chip(images, noise_level, chip)
+    session = Session(PPA(chip, error=noise_level, rng=seed, fused=False), frames, program.source)
+    session.run(program.statements)
+    return session.result()
+
+
+def prepare_chip(images: Sequence[np.ndarray] | np.ndarray, noise_level: int,
+                 chip: ChipConfig | None) -> tuple[list[np.ndarray], ChipConfig]:
+    """Checked float32 frames and the chip they run on (sized from them unless ``chip``)."""
     if isinstance(images, np.ndarray) and images.ndim == 2:
         images = [images]
     frames = _check_images(images)
@@ -684,27 +693,52 @@ def run_program(program: Program | str, images: Sequence[np.ndarray] | np.ndarra
         chip = ChipConfig(height=frames[0].shape[0], width=frames[0].shape[1])
     elif frames and frames[0].shape != (chip.height, chip.width):
         raise InputError(f"images are {frames[0].shape} but the chip is {chip.height} x {chip.width}")
-    ppa = PPA(chip, error=noise_level, rng=seed, fused=False)
-    ctx = _Context(ppa=ppa, images=frames, statement=None, source=program.source)  # type: ignore[arg-type]
-    for st in program.statements:
-        ctx.statement = st
-        run, values = _bind(ctx, st)
-        try:
-            run(ctx, *values)
-        except InputError as exc:
-            if str(exc).startswith(f"{program.source}:"):
-                raise
-            raise ctx.fail(str(exc)) from None
-    counts = ppa.counts()
-    analog = {}
-    digital = {}
-    for name in sorted(ctx.written, key=_register_order):
-        if name in ANALOG_WRITABLE:
-            analog[name] = np.clip(np.rint(ppa.peek(name)), -128, 127).astype(np.int16)
-        else:
-            digital[name] = ppa.peek(name)
-    return SdkRunResult(analog=analog, digital=digital, values=ctx.values, counts=counts,
-                        images_used=ctx.next_image)
+    return frames, chip
+
+
+class Session:
+    """One chip on which statements run one after another (a program, or the kernel blocks and
+    host reads of SDK host code, :mod:`focalnav.ppa.sdk.host`). Statements must have been
+    checked (:func:`check_program`)."""
+
+    def __init__(self, ppa: PPA, frames: Sequence[np.ndarray], source: str) -> None:
+        self.source = source
+        self._ctx = _Context(ppa=ppa, images=frames, statement=None, source=source)  # type: ignore[arg-type]
+
+    def run(self, statements: Sequence[Statement]) -> None:
+        """Run ``statements`` in order on the session's chip."""
+        ctx = self._ctx
+        for st in statements:
+            ctx.statement = st
+            run, values = _bind(ctx, st)
+            try:
+                run(ctx, *values)
+            except InputError as exc:
+                if str(exc).startswith(f"{self.source}:"):
+                    raise
+                raise ctx.fail(str(exc)) from None
+
+    def read(self, statement: Statement) -> Any:
+        """Run one host read-out (``scamp5_global_or`` ...) and return the value the host gets."""
+        before = len(self._ctx.values)
+        self.run([statement])
+        if len(self._ctx.values) != before + 1:
+            raise kernel_error(self.source, statement.line, statement.column,
+                               f"{statement.name} is not a host read-out")
+        return self._ctx.values[-1][2]
+
+    def result(self) -> SdkRunResult:
+        """Registers written so far (read out as the chip's ADC does), counts, host values."""
+        ctx, ppa = self._ctx, self._ctx.ppa
+        analog = {}
+        digital = {}
+        for name in sorted(ctx.written, key=_register_order):
+            if name in ANALOG_WRITABLE:
+                analog[name] = np.clip(np.rint(ppa.peek(name)), -128, 127).astype(np.int16)
+            else:
+                digital[name] = ppa.peek(name)
+        return SdkRunResult(analog=analog, digital=digital, values=list(ctx.values),
+                            counts=ppa.counts(), images_used=ctx.next_image)
 
 
 def _register_order(name: str) -> tuple[int, int, str]:
