@@ -2,9 +2,10 @@
 
 - ``focalnav ppa run-kernel KERNEL.txt IMAGE... [--noise LEVEL] [--seed N] [--out DIR]``: run an
   SDK kernel-language file on each image (:func:`focalnav.ppa.sdk.interpreter.run_kernel_files`);
-- ``focalnav ppa export KERNEL IMAGE... [--param NAME=VALUE] --out FILE``: the instruction stream
-  a registered focalnav kernel issues on the images, as SDK kernel-language text
-  (:func:`focalnav.ppa.sdk.export.export_kernel`).
+- ``focalnav ppa export KERNEL IMAGE... [--param NAME=VALUE] [--format auto|text|cpp] --out FILE``:
+  the instruction stream a registered focalnav kernel issues on the images, as SDK
+  kernel-language text, or as SDK host code (C++) where the kernel reads values back to the host
+  (:func:`focalnav.ppa.sdk.export.export_recording`).
 """
 
 from __future__ import annotations
@@ -28,12 +29,12 @@ def _cmd_export(args: argparse.Namespace) -> int:
     from focalnav.core.imageio import load_image
     from focalnav.core.output import check_targets, write_text_atomic
     from focalnav.experiments.ppa.files import parse_params
-    from focalnav.ppa.sdk.export import export_kernel
+    from focalnav.ppa.sdk.export import export_recording, record_kernel
 
     check_targets(files=[args.out], overwrite=args.overwrite)
     frames = [load_image(p) for p in args.images]
-    exported = export_kernel(args.kernel, frames, params=parse_params(args.param))
-    print(write_text_atomic(args.out, exported.text))
+    rec = record_kernel(args.kernel, frames, params=parse_params(args.param))
+    print(write_text_atomic(args.out, export_recording(rec, args.format).text))
     return 0
 
 
@@ -54,10 +55,14 @@ def add_sdk_commands(ppa_sub: argparse._SubParsersAction) -> None:
     exp = ppa_sub.add_parser(
         "export", help="write a focalnav kernel's instruction stream as SDK kernel code",
         description="Run a registered kernel (see 'focalnav ppa kernels') on the images"
-                    " instruction by instruction and write what it issued as SDK kernel-language text.")
+                    " instruction by instruction and write what it issued as SDK kernel-language text"
+                    " or SDK host code (C++).")
     exp.add_argument("kernel", metavar="KERNEL")
     exp.add_argument("images", nargs="+", type=Path, metavar="IMAGE")
     exp.add_argument("--param", action="append", metavar="NAME=VALUE", help="kernel parameter (repeatable)")
+    exp.add_argument("--format", choices=("auto", "text", "cpp"), default="auto",
+                     help="text: kernel language; cpp: SDK host code with scamp5_kernel_begin/end and"
+                          " host loops; auto (default): cpp when the kernel reads values back to the host")
     exp.add_argument("--out", type=Path, required=True, metavar="FILE")
     exp.add_argument("--overwrite", action="store_true", help="replace an existing FILE")
     exp.set_defaults(handler=_cmd_export)

@@ -172,3 +172,22 @@ def test_host_code_errors_name_the_line(text, what):
 
     with pytest.raises(InputError, match=what.replace("(", r"\(").replace(")", r"\)")):
         run_host_code(text, [IMAGE], source="k.cpp")
+
+
+def test_cli_export_writes_host_code_for_host_loops_and_text_otherwise(tmp_path, capsys):
+    from focalnav.ppa.sdk.host import run_host_code
+
+    a, b = tmp_path / "a.npy", tmp_path / "b.npy"
+    frames = _frames("erosion-steps")
+    np.save(a, frames[0].astype(np.uint8))
+    np.save(b, frames[1].astype(np.uint8))
+    assert main(["ppa", "export", "erosion-steps", str(a), str(b), "--out", str(tmp_path / "e.cpp")]) == 0
+    assert main(["ppa", "export", "erosion-steps", str(a), str(b), "--format", "text",
+                 "--out", str(tmp_path / "e.txt")]) == 0
+    cpp, txt = (tmp_path / "e.cpp").read_text(), (tmp_path / "e.txt").read_text()
+    assert "scamp5_kernel_begin();" in cpp and "scamp5_kernel_begin" not in txt
+    want = run_program(txt, frames).registers()
+    got = run_host_code(cpp, frames).registers()
+    assert set(want) == set(got) and all(np.array_equal(want[k], got[k]) for k in want)
+    assert main(["ppa", "export", "erosion-steps", str(a), str(b), "--out", str(tmp_path / "e.cpp")]) == 2
+    assert "already exists" in capsys.readouterr().err

@@ -451,3 +451,14 @@ def export_host_code(name: str, frames: Sequence[np.ndarray], *,
                      params: Mapping[str, Any] | None = None) -> Export:
     """Record kernel ``name`` on ``frames`` and write it as SDK host code (C++)."""
     return to_host_code(record_kernel(name, frames, params=params))
+
+
+def export_recording(rec: Recording, fmt: str = "auto") -> Export:
+    """``fmt`` "text": :func:`to_kernel_text`; "cpp": :func:`to_host_code`; "auto": host code
+    when the kernel read values back to the host, kernel-language text otherwise."""
+    if fmt not in ("auto", "text", "cpp"):
+        raise InputError(f"unknown export format {fmt!r} (auto, text, cpp)")
+    text = to_kernel_text(rec)
+    if fmt == "text" or (fmt == "auto" and not text.host_dependent):
+        return text
+    return to_host_code(rec)
