@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from focalnav.ppa import PPA, ChipConfig, ErrorModel
-from focalnav.ppa.noise import NoiseBank, soft_saturate
+from focalnav.ppa.noise import NoiseBank, noisy_write, soft_saturate
 
 N_SIDE = 256
 N = N_SIDE * N_SIDE
@@ -255,3 +255,75 @@ def test_noise_bank_draws() -> None:
     assert not np.array_equal(draws[0], draws[1])
     allv = np.stack(draws[:200]).ravel()
     assert abs(allv.mean()) < 0.05 and abs(allv.std() - 1) < 0.05
+
+
+# ---------------------------------------------------------------- the fused write (noisy_write)
+def _step_by_step(value, noise, fpn, scale, saturation):
+    """The numpy form the fused pass replaces: loss, noise, soft saturation, fixed pattern."""
+    v = value.copy()
+    if scale != 1.0:
+        v *= np.float32(scale)
+    if noise is not None:
+        v += noise
+    if saturation is not None:
+        soft_saturate(v, *saturation)
+    if fpn is not None:
+        v += fpn
+    return v
+
+
+@pytest.mark.parametrize("scale", [1.0, 0.93])
+@pytest.mark.parametrize("with_fpn", [False, True])
+def test_noisy_write_bit_identical_inside_the_knee(scale: float, with_fpn: bool) -> None:
+    rng = np.random.default_rng(7)
+    value = rng.uniform(-120, 120, (3, 50, 70)).astype(np.float32)  # 10500: not a block multiple
+    noise = (rng.standard_normal(value.shape) * 0.09).astype(np.float32)
+    fpn = (rng.standard_normal(value.shape) * 0.05).astype(np.float32) if with_fpn else None
+    for saturation in (None, (128.0, 256.0)):  # nothing reaches the knee: saturation is a no-op
+        out = value.copy()
+        noisy_write(out, noise=noise, fpn=fpn, scale=scale, saturation=saturation)
+        np.testing.assert_array_equal(out, _step_by_step(value, noise, fpn, scale, None))
+
+
+@pytest.mark.parametrize("knee, limit", [(128.0, 256.0), (100.0, 130.0)])
+def test_noisy_write_saturation_within_two_ulp_of_numpy_tanh(knee: float, limit: float) -> None:
+    """The only change of the fused pass: its float32 tanh; <= 2 ulp of the stored value,
+    only beyond the knee, and still bounded by the limit."""
+    rng = np.random.default_rng(8)
+    value = rng.uniform(-600, 600, 65536 + 17).astype(np.float32)
+    noise = (rng.standard_normal(value.shape) * 0.5).astype(np.float32)
+    fpn = (rng.standard_normal(value.shape) * 0.05).astype(np.float32)
+    out = value.copy()
+    noisy_write(out, noise=noise, fpn=fpn, saturation=(knee, limit))
+    ref = _step_by_step(value, noise, fpn, 1.0, (knee, limit))
+    inside = np.abs(value + noise) <= knee
+    assert inside.sum() > 1000 and (~inside).sum() > 1000
+    np.testing.assert_array_equal(out[inside], ref[inside])
+    ulp = np.abs(out - ref) / np.spacing(np.abs(ref))
+    assert ulp.max() <= 2.0, ulp.max()
+    assert np.abs(out - fpn).max() <= limit
+
+
+def test_noisy_write_refuses_bad_arrays() -> None:
+    value = np.zeros((4, 4), np.float32)
+    with pytest.raises(ValueError, match="float32"):
+        noisy_write(value.astype(np.float64))
+    with pytest.raises(ValueError, match="size"):
+        noisy_write(value, noise=np.zeros(15, np.float32))
+
+
+def test_level3_chip_matches_step_by_step_model_near_the_knee() -> None:
+    """A chip write at level 3 is the documented model: -(a + b) + transfer draw, saturated,
+    plus the chip's fixed pattern (within the 2-ulp tanh tolerance)."""
+    ppa = PPA(CHIP, error=3, rng=4)
+    rng = np.random.default_rng(3)
+    a = rng.uniform(0, 127, (N_SIDE, N_SIDE)).astype(np.float32)
+    ppa.load_analog("A", a)
+    ppa.load_analog("B", a)
+    twin = PPA(CHIP, error=3, rng=4)  # same seed: the same bank and offsets
+    draw = twin._transfer_bank.draw((N_SIDE, N_SIDE)).copy()
+    ppa.bus("E", "A", "B")
+    ref = _step_by_step(-(a + a), draw, ppa._fpn[0], 1.0, (128.0, 256.0))
+    got = ppa.peek("E")
+    assert (np.abs(a + a) > 129).mean() > 0.4  # the saturation path really runs
+    assert (np.abs(got - ref) / np.spacing(np.abs(ref))).max() <= 2.0

@@ -63,7 +63,7 @@ from focalnav.core.errors import InputError
 from focalnav.core.rng import RngLike, as_generator
 from focalnav.ppa import bits
 from focalnav.ppa.costs import CostCounter, CostModel, InstructionCounts
-from focalnav.ppa.noise import ErrorModel, NoiseBank, soft_saturate
+from focalnav.ppa.noise import ErrorModel, NoiseBank, noisy_write, saturated_bound
 
 ANALOG_REGISTERS = ("A", "B", "C", "D", "E", "F", "NEWS")
 NEIGHBOUR_SOURCES = {"XN": "north", "XE": "east", "XS": "south", "XW": "west"}
@@ -288,12 +288,17 @@ class PPA:
         return max(self._bound["NEWS"], abs(self.config.analog_boundary))
 
     def _perturb(self, value: np.ndarray, bound: float) -> float:
-        """Apply the error of one analog write to ``value`` in place; returns the new bound of
-        |value| given ``bound`` before the error."""
+        """Apply the error of one analog write to ``value`` in place (one fused pass, see
+        :func:`focalnav.ppa.noise.noisy_write`); returns the new bound of |value| given
+        ``bound`` before the error."""
         e = self.error
-        if e.transfer_loss:
-            value *= np.float32(1.0 - e.transfer_loss)
-        if e.transfer_relative_sigma:
+        scale = 1.0 - e.transfer_loss
+        noise = None
+        noise_max = 0.0
+        if e.transfer_relative_sigma:  # rare: its sigma depends on the value, in numpy
+            if e.transfer_loss:
+                value *= np.float32(scale)
+                scale = 1.0
             sigma = np.abs(value)
             sigma *= np.float32(e.transfer_relative_sigma)
             sigma += np.float32(e.transfer_sigma)
@@ -301,14 +306,20 @@ class PPA:
             value += sigma
             bound += self._bank.max_abs * (e.transfer_sigma + e.transfer_relative_sigma * bound)
         elif self._transfer_bank is not None:
-            value += self._transfer_bank.draw(self._shape)
-            bound += self._transfer_bank.max_abs
-        if e.level >= 2 and bound > e.saturation_knee:
-            bound = soft_saturate(value, e.saturation_knee, e.saturation_limit)
-        if self._fpn is not None:
-            value += self._fpn
-            bound += self._fpn_max
-        return bound
+            noise = self._transfer_bank.draw(self._shape)
+            noise_max = self._transfer_bank.max_abs
+        saturation = None
+        if e.level >= 2 and bound + noise_max > e.saturation_knee:
+            # the bound is loose: one read pass decides whether any value can pass the knee
+            low, high = cv2.minMaxLoc(value.reshape(self._flat_shape))[:2]
+            bound = (max(high, -low) * scale + noise_max) * (1 + 1e-6)
+            if bound > e.saturation_knee:
+                saturation = (e.saturation_knee, e.saturation_limit)
+                bound = saturated_bound(bound, e.saturation_knee, e.saturation_limit)
+        else:
+            bound += noise_max
+        noisy_write(value, noise=noise, fpn=self._fpn, scale=scale, saturation=saturation)
+        return bound + self._fpn_max
 
     def _store(self, dst: str, value: np.ndarray, bound: float = np.inf) -> None:
         """Write ``value`` (a scratch plane this object owns) into ``dst`` where FLAG is set;
@@ -890,11 +901,13 @@ class PPA:
         of std ``ErrorModel.global_sum_relative_sigma``."""
         if src not in ANALOG_SOURCES or src == "IN" or src in NEIGHBOUR_SOURCES:
             raise InputError(f"global_sum needs an analog register or PIX, got {src!r}")
-        values = np.clip(self._source(src), ADC_MIN, ADC_MAX)
         if mask is not None:
-            m = bits.unpack(self._check_digital(mask), self.config.width)
-            values = np.where(m, values, 0)
+            words = self._check_digital(mask)
+        values = np.clip(self._source(src), ADC_MIN, ADC_MAX, out=self._scratch())  # no new plane
+        if mask is not None:
+            np.multiply(values, bits.unpack(words, self.config.width), out=values)  # 0 outside
         res = values.sum(axis=(1, 2), dtype=np.float64)
+        self._release(values)
         if self._bank is not None and self.error.global_sum_relative_sigma:
             res = res * (1 + self.error.global_sum_relative_sigma * self._rng.standard_normal(res.shape))
         self.counter.add("global_sum")

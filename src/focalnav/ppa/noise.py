@@ -23,12 +23,21 @@ Gaussian draws come from a bank of standard normals generated once from the chip
 write takes a slice at a fresh random offset. Per PE, successive draws are independent to a very
 good approximation and the marginal statistics are exact, while a draw costs one array addition
 instead of a full normal sampling (which would cost ~300 us at 256 x 256).
+
+Speed: the error of one write (loss, additive transfer error, soft saturation, fixed pattern)
+is applied by :func:`noisy_write`, one compiled pass (numba, a core dependency: it is 4-10x
+faster than the numpy passes it replaces on writes that reach the knee). The result is
+bit-identical to the step-by-step numpy form, except that ``tanh`` of the saturation is a
+float32 rational approximation whose results differ from numpy's float32 ``tanh`` by at most
+2 ulp of the stored value (3.1e-5 LSB at 256 LSB), and only for values beyond the knee
+(tested in ``tests/ppa/test_noise.py``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from focalnav.core.config import param, validate
@@ -72,6 +81,97 @@ def soft_saturate(values: np.ndarray, knee: float, limit: float) -> float:
     span = limit - knee
     values[over] = np.sign(v) * (knee + span * np.tanh((np.abs(v) - knee) / span))
     return knee + span * float(np.tanh((largest - knee) / span))
+
+
+# Float32 rational approximation of tanh on [0, 7.9] (Eigen's generic_fast_tanh_float, odd
+# numerator of degree 13 over an even denominator of degree 6; tanh(7.9) = 1 in float32).
+_TANH_P = tuple(np.float32(c) for c in (
+    4.89352455891786e-03, 6.37261928875436e-04, 1.48572235717979e-05, 5.12229709037114e-08,
+    -8.60467152213735e-11, 2.00018790482477e-13, -2.76076847742355e-16))
+_TANH_Q = tuple(np.float32(c) for c in (
+    4.89352518554385e-03, 2.26843463243900e-03, 1.18534705686654e-04, 1.19825839466702e-06))
+_TANH_CLAMP = np.float32(7.90531110763549805)
+_ZERO = np.float32(0.0)
+
+
+_BLOCK = 64  # PEs per block of the kernel (a quarter row): in L1 across its three loops
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _noisy_write_kernel(value, noise, fpn, scale, knee, span):  # pragma: no cover - compiled
+    # An argument that is None drops its step at compile time (numba prunes ``is None``
+    # branches): each combination compiles to branch-free, vectorised loops. Saturation runs
+    # only on blocks holding a value beyond the knee (images saturate in patches).
+    p1, p3, p5, p7, p9, p11, p13 = _TANH_P
+    q0, q2, q4, q6 = _TANH_Q
+    inv_span = np.float32(1.0) if span is None else np.float32(1.0) / span
+    for start in range(0, value.size, _BLOCK):
+        # views of the block: indices from 0 let LLVM drop numba's negative-index check
+        val = value[start:start + _BLOCK]
+        draw = val if noise is None else noise[start:start + _BLOCK]
+        over = False
+        for i in range(val.size):
+            v = val[i]
+            if scale is not None:
+                v = v * scale
+            if noise is not None:
+                v = v + draw[i]
+            if knee is not None:
+                over |= abs(v) > knee
+            val[i] = v
+        if knee is not None and over:
+            for i in range(val.size):
+                v = val[i]
+                a = abs(v)
+                x = min(max((a - knee) * inv_span, _ZERO), _TANH_CLAMP)
+                x2 = x * x
+                num = ((((((p13 * x2 + p11) * x2 + p9) * x2 + p7) * x2 + p5) * x2 + p3) * x2 + p1) * x
+                den = ((q6 * x2 + q4) * x2 + q2) * x2 + q0
+                s = knee + span * (num / den)
+                s = s if v > _ZERO else -s
+                val[i] = s if a > knee else v
+        if fpn is not None:
+            pattern = fpn[start:start + _BLOCK]
+            for i in range(val.size):
+                val[i] = val[i] + pattern[i]
+
+
+def saturated_bound(bound: float, knee: float, limit: float) -> float:
+    """Bound of |f(v)| for |v| <= ``bound`` under :func:`soft_saturate` (with a margin of
+    1e-6 of the span for the float32 approximation of tanh)."""
+    if bound <= knee:
+        return bound
+    span = limit - knee
+    return knee + span * (float(np.tanh((bound - knee) / span)) + 1e-6)
+
+
+def noisy_write(value: np.ndarray, *, noise: np.ndarray | None = None,
+                fpn: np.ndarray | None = None, scale: float = 1.0,
+                saturation: tuple[float, float] | None = None) -> None:
+    """The error of one analog write, applied in place in one pass:
+    ``v = v * scale + noise``, then soft saturation (``(knee, limit)``, see
+    :func:`soft_saturate`; None skips it), then ``v += fpn``.
+
+    Parameters
+    ----------
+    value : ndarray, float32, C-contiguous, any shape (written)
+    noise, fpn : ndarray of ``value.size`` float32 (any shape, C-contiguous) or None
+    scale : float, rounded to float32 (1 - ``transfer_loss``)
+    saturation : (knee, limit) in LSB, or None
+    """
+    if value.dtype != np.float32 or not value.flags.c_contiguous:
+        raise ValueError("noisy_write needs a C-contiguous float32 array")
+    flat = value.reshape(-1)
+    extra = []
+    for arr in (noise, fpn):
+        if arr is not None and (arr.dtype != np.float32 or arr.size != flat.size):
+            raise ValueError("noise and fpn must be float32 arrays of the value's size")
+        extra.append(None if arr is None else np.ascontiguousarray(arr).reshape(-1))
+    knee = span = None
+    if saturation is not None:
+        knee, span = np.float32(saturation[0]), np.float32(saturation[1] - saturation[0])
+    _noisy_write_kernel(flat, extra[0], extra[1], None if scale == 1.0 else np.float32(scale),
+                        knee, span)
 
 
 class NoiseBank:
