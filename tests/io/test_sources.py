@@ -303,3 +303,23 @@ def test_inspect_command(tmp_path: Path, capsys) -> None:
     assert main(["inspect", f"kitti:{tmp_path / 'nothing'}"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("focalnav: error: ") and "nothing" in err and err.count("\n") == 1
+
+
+def test_ppa_run_and_proximity_features_read_a_video(tmp_path: Path, capsys) -> None:
+    from focalnav.cli.main import main
+
+    path = tmp_path / "clip.avi"
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (32, 24), isColor=False)
+    rng = np.random.default_rng(RNG_SEED)
+    for _ in range(3):
+        writer.write(rng.integers(0, 256, (24, 32), dtype=np.uint8))
+    writer.release()
+    assert main(["ppa", "run", "edges", f"video:{path}", "--out", str(tmp_path / "ppa")]) == 0
+    assert sorted(p.name for p in (tmp_path / "ppa").iterdir()) == [
+        "clip-000000.npz", "clip-000001.npz", "clip-000002.npz", "summary.json"]
+    summary = json.loads((tmp_path / "ppa" / "summary.json").read_text())
+    assert summary["inputs"][1]["inputs"] == [f"{path}#1"]
+    capsys.readouterr()
+    out = tmp_path / "f.npy"
+    assert main(["proximity", "features", str(path), "--out", str(out), "--baseline"]) == 0
+    assert np.load(out).shape == (3, 40)

@@ -138,7 +138,9 @@ def _build_parser() -> argparse.ArgumentParser:
         description="Run a kernel on images (one per input for 1-frame kernels, consecutive"
                     " pairs for 2-frame kernels); writes <stem>.npz per input and summary.json.")
     run.add_argument("kernel", metavar="KERNEL")
-    run.add_argument("images", nargs="+", type=Path, metavar="IMAGE")
+    run.add_argument("images", nargs="+", type=Path, metavar="IMAGE",
+                     help="image files, folders, or recordings: video:clip.mp4, bag:run.bag:/camera,"
+                          " kitti:DIR:00, ... (docs/data.md)")
     run.add_argument("--out", type=Path, metavar="DIR",
                      help="output folder (default: runs/ppa-<KERNEL>-<UTC timestamp>)")
     run.add_argument("--noise", type=int, default=0, metavar="LEVEL",
@@ -159,7 +161,9 @@ def _build_parser() -> argparse.ArgumentParser:
                                 description="Run the on-sensor feature pipeline on an ordered list of"
                                             " images (or a folder); writes a (T, 40) float32 .npy and"
                                             " <stem>.egomotion.npy (T, 2).")
-    feats.add_argument("frames", nargs="+", type=Path, metavar="FRAMES")
+    feats.add_argument("frames", nargs="+", type=Path, metavar="FRAMES",
+                       help="image files, a folder, or a recording: video:clip.mp4, bag:run.bag:/camera,"
+                            " kitti:DIR:00, ... (docs/data.md)")
     feats.add_argument("--out", type=Path, required=True, metavar="FILE.npy")
     feats.add_argument("--noise", type=int, default=0, metavar="LEVEL", help="PPA error level 0-3")
     feats.add_argument("--seed", type=int, default=0, metavar="N")

@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, fields
+from pathlib import Path
 from typing import ClassVar, TypeVar
 
 import numpy as np
@@ -73,6 +74,15 @@ class ImageFrame:
     image: np.ndarray
     index: int
     name: str = ""
+
+    @property
+    def stem(self) -> str:
+        """A file-name stem for outputs made from this frame: the image file's stem, or
+        ``<recording stem>-<index:06d>`` for a frame of a video or bag (``clip-000017``)."""
+        base, sep, idx = self.name.rpartition("#")
+        if not sep or not idx.isdigit():
+            return Path(self.name).stem
+        return f"{Path(base.split(':')[0]).stem}-{int(idx):06d}"
 
 
 @dataclass(frozen=True, eq=False)

@@ -48,6 +48,7 @@ __all__ = [
     "is_source_spec",
     "iter_images",
     "iter_stereo",
+    "load_image_inputs",
     "open_source",
     "parse_source",
     "resolve_trajectory",
@@ -290,3 +291,36 @@ def inspect_source(spec: str | os.PathLike[str]) -> SourceContents:
     parsed = parse_source(spec)
     source = open_source(parsed)
     return SourceContents(parsed.kind, source.path, source.streams())
+
+
+#: Spec kinds that hold a sequence of frames (expanded by :func:`load_image_inputs`).
+_RECORDING_KINDS = ("video", "bag", "kitti", "kitti-raw", "euroc", "tum")
+
+
+def load_image_inputs(items: Sequence[str | os.PathLike[str]], *,
+                      window: TimeWindow | None = None) -> list[ImageFrame]:
+    """Every frame a command was given, decoded, in order: image files as they are, folders of
+    images in name order, and each recording (a source spec, or a plain video / bag / data-set
+    path) expanded to its image frames inside ``window``. For commands that need all their
+    frames at once (``ppa run``, ``proximity features``); :attr:`ImageFrame.stem` names
+    outputs. Anything else streams with :func:`iter_images`."""
+    from focalnav.io.folders import ImageFiles
+
+    out: list[ImageFrame] = []
+    for item in items:
+        s = os.fspath(item)
+        path = Path(s)
+        if is_source_spec(s) or (path.exists() and _guess_or_none(path) in _RECORDING_KINDS):
+            out.extend(iter_images(s, window=window))
+        else:
+            out.extend(ImageFiles(path).read("frames"))
+    if not out:
+        raise InputError("no image frames in the inputs")
+    return out
+
+
+def _guess_or_none(path: Path) -> str | None:
+    try:
+        return guess_kind(path)
+    except InputError:  # an unknown suffix: load_image names the problem
+        return None

@@ -20,7 +20,6 @@ import numpy as np
 
 from focalnav import __version__
 from focalnav.core.errors import FocalnavError, InputError
-from focalnav.core.imageio import load_image
 from focalnav.core.output import Outputs, check_targets
 
 SUMMARY_NAME = "summary.json"
@@ -137,11 +136,14 @@ def run_kernel_on_files(kernel: str, paths: Sequence[str | os.PathLike[str]],
     """
     spec = kernel_spec(kernel)
     n_frames = int(spec.n_frames)
-    files = [Path(p) for p in paths]
+    from focalnav.io import load_image_inputs
+
+    frames = load_image_inputs(paths)  # files, folders or recordings (video:, bag:, kitti:, ...)
+    files = [Path(f.name) for f in frames]
     if len(files) < n_frames:
         raise InputError(f"kernel {kernel} needs {'at least ' if n_frames > 1 else ''}"
                          f"{n_frames} image{'s' if n_frames > 1 else ''}, got {len(files)}")
-    images = [load_image(p) for p in files]  # all inputs read before anything is written
+    images = [f.image for f in frames]  # all inputs read before anything is written
     if n_frames == 1:
         groups = [(i,) for i in range(len(files))]
     elif n_frames == 2:
@@ -149,7 +151,7 @@ def run_kernel_on_files(kernel: str, paths: Sequence[str | os.PathLike[str]],
     else:  # pragma: no cover - no kernel takes more than two frames yet
         groups = [tuple(range(i, i + n_frames)) for i in range(len(files) - n_frames + 1)]
     out = Path(out_dir)
-    names = [files[g[-1]].stem + ".npz" for g in groups]
+    names = [frames[g[-1]].stem + ".npz" for g in groups]
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
         raise InputError(f"two inputs would both write {dup[0]}; rename one of the images")

@@ -30,17 +30,12 @@ def features_from_files(paths: Sequence[str | Path], out: str | Path, *, error: 
         raise InputError(f"--out must end in .npy, got {out}")
     ego_out = out.with_name(out.stem + ".egomotion.npy")
     check_targets([out, ego_out], overwrite=overwrite)
-    from focalnav.core.imageio import load_image
+    from focalnav.io import load_image_inputs
 
-    files: list[Path] = []
-    for p in map(Path, paths):
-        if p.is_dir():
-            files += sorted(q for q in p.iterdir() if q.suffix.lower() in (".png", ".jpg", ".jpeg", ".npy"))
-        else:
-            files.append(p)
-    if len(files) < 2:
-        raise InputError(f"need at least 2 frames, got {len(files)}")
-    frames = [load_image(f) / np.float32(255.0) for f in files]
+    # files, folders (name order) or recordings (video:, bag:, kitti:, ...; docs/data.md)
+    frames = [f.image / np.float32(255.0) for f in load_image_inputs(paths)]
+    if len(frames) < 2:
+        raise InputError(f"need at least 2 frames, got {len(frames)}")
     shapes = {f.shape for f in frames}
     if len(shapes) != 1:
         raise InputError(f"frames differ in size: {sorted(shapes)}")
