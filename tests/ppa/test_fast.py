@@ -335,3 +335,37 @@ def test_opencv_agreement() -> None:
         opencv_fast_agreement(np.zeros((4, 4, 3)), FastConfig())
     with pytest.raises(InputError):
         fast16_reference(np.zeros(5))
+
+
+def _cumsum_reference(image: np.ndarray, config: FastConfig, boundary: float) -> np.ndarray:
+    """The plain cumulative-sum window test that fast16_reference's lookup table replaced."""
+    img = image.astype(np.float32)
+    h, w = img.shape
+    offsets = [(r, c) for r in range(-2, 3) for c in range(-2, 3) if max(abs(r), abs(c)) == 2]
+    offsets.sort(key=lambda o: np.arctan2(o[1], -o[0]) % (2 * np.pi))
+    padded = np.pad(img, 2, constant_values=np.float32(boundary))
+    samples = np.stack([padded[2 + r:2 + r + h, 2 + c:2 + c + w] for r, c in offsets])
+    t = np.float32(config.threshold)
+    out = np.zeros((h, w), bool)
+    for on, passed in ((config.bright, samples - img > t), (config.dark, img - samples > t)):
+        if on:
+            ring = np.concatenate([passed, passed[:config.arc - 1]]).astype(np.int32)
+            csum = np.concatenate([np.zeros((1, h, w), np.int32), np.cumsum(ring, axis=0)])
+            out |= ((csum[config.arc:config.arc + 16] - csum[:16]) == config.arc).any(axis=0)
+    if config.clear_border:
+        m = FAST_MARGIN
+        out[:m], out[h - m:], out[:, :m], out[:, w - m:] = False, False, False, False
+    return out
+
+
+@pytest.mark.parametrize("arc", [1, 5, 9, 10, 11])
+def test_fast16_reference_equals_the_cumsum_window_test(arc: int) -> None:
+    rng = np.random.default_rng(arc)
+    image = np.rint(rng.uniform(0, 127, (40, 57))).astype(np.float32)  # ties at the threshold
+    image[10:20, 10:30] = 60.0
+    for bright, dark, clear, boundary in ((True, True, True, 0.0), (True, False, False, 50.0),
+                                          (False, True, False, 127.0)):
+        config = FastConfig(threshold=int(rng.integers(0, 20)), arc=arc, bright=bright, dark=dark,
+                            clear_border=clear)
+        got = fast16_reference(image, config, boundary=boundary)
+        np.testing.assert_array_equal(got, _cumsum_reference(image, config, boundary))

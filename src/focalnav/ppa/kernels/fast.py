@@ -469,9 +469,11 @@ def fast16_reference(image: np.ndarray, config: FastConfig = FastConfig(), *,
                      boundary: float = 0.0) -> np.ndarray:
     """Independent plain-numpy version of the same test, for tests.
 
-    Builds the (16, H, W) stack of perimeter samples (sorted by angle around the centre; beyond
-    the image they read ``boundary``) and tests every cyclic window of ``arc`` samples with
-    cumulative sums, in float32 like the chip at error level 0.
+    Packs the 16 perimeter tests of each pixel (samples sorted by angle around the centre;
+    beyond the image they read ``boundary``) into a 16-bit code, in float32 like the chip at
+    error level 0, and looks the code up in a table of the codes that hold a cyclic run of
+    ``arc`` passing samples (:func:`_run_table`); exactly the cumulative-sum window test it
+    replaced, about 10x faster.
 
     Parameters
     ----------
@@ -491,16 +493,23 @@ def fast16_reference(image: np.ndarray, config: FastConfig = FastConfig(), *,
     offsets = [(r, c) for r in range(-2, 3) for c in range(-2, 3) if max(abs(r), abs(c)) == 2]
     offsets.sort(key=lambda o: np.arctan2(o[1], -o[0]) % (2 * np.pi))
     padded = np.pad(img, 2, constant_values=np.float32(boundary))
-    samples = np.stack([padded[2 + r:2 + r + h, 2 + c:2 + c + w] for r, c in offsets])
     t = np.float32(config.threshold)
+    table = _run_table(config.arc)
+    diff = np.empty((h, w), np.float32)
+    passed = np.empty((h, w), bool)
     out = np.zeros((h, w), bool)
-    for on, passed in ((config.bright, samples - img > t), (config.dark, img - samples > t)):
+    for on, bright in ((config.bright, True), (config.dark, False)):
         if not on:
             continue
-        ring = np.concatenate([passed, passed[:config.arc - 1]]).astype(np.int32)
-        csum = np.concatenate([np.zeros((1, h, w), np.int32), np.cumsum(ring, axis=0)])
-        window = csum[config.arc:config.arc + 16] - csum[:16]
-        out |= (window == config.arc).any(axis=0)
+        code = np.zeros((h, w), np.uint16)
+        for i, (r, c) in enumerate(offsets):
+            np.subtract(padded[2 + r:2 + r + h, 2 + c:2 + c + w], img, out=diff)
+            if bright:
+                np.greater(diff, t, out=passed)  # sample - centre > t
+            else:
+                np.less(diff, -t, out=passed)  # centre - sample > t (rounding is symmetric)
+            code |= passed.view(np.uint8).astype(np.uint16) << np.uint16(i)
+        out |= table[code]
     if config.clear_border:
         m = FAST_MARGIN
         out[:m] = False
@@ -508,6 +517,21 @@ def fast16_reference(image: np.ndarray, config: FastConfig = FastConfig(), *,
         out[:, :m] = False
         out[:, w - m:] = False
     return out
+
+
+@functools.cache
+def _run_table(arc: int) -> np.ndarray:
+    """(65536,) bool: does the 16-bit code (bit i = sample i passed) hold ``arc`` consecutive
+    set bits, cyclically?"""
+    codes = np.arange(1 << 16, dtype=np.uint32)
+    ring = ((codes[:, None] >> np.arange(16, dtype=np.uint32)) & 1).astype(bool)
+    ring = np.concatenate([ring, ring[:, :arc - 1]], axis=1)
+    run = np.ones((codes.size, 16), bool)
+    for k in range(arc):
+        run &= ring[:, k:k + 16]
+    table = run.any(axis=1)
+    table.setflags(write=False)
+    return table
 
 
 def opencv_threshold(config: FastConfig) -> int:
