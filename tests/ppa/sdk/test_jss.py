@@ -174,3 +174,47 @@ def test_single_macros_match_jss(exe, tmp_path, macro):
         diff.pop("NEWS")
     assert all(d <= 1 for d in diff.values()), diff
 
+
+
+def _jss_form(text: str) -> str:
+    """An exported kernel in the forms JSS's text parser accepts: ``get_image(X)`` as the
+    full-range ``get_image(X, spare)`` (JSS's one-argument form gives 0; the caller feeds JSS
+    the half-range image + 128), ``scamp5_load_in(v)`` as ``scamp5_in(NEWS, v)`` (the int8
+    overload does not parse; NEWS is written again before it is read), ``DNEWS(d, s, dirs, b)``
+    as the SDK's CLR/SET of R1-R4 and ``DNEWS0``/``DNEWS1`` (JSS cannot parse the direction set)."""
+    import re
+
+    used = set(re.findall(r"\b[A-F]\b", text))
+    spare = next(r for r in "FEDCBA" if r not in used)
+    text = re.sub(r"get_image\((\w+)\);", rf"get_image(\1, {spare});", text)
+    text = re.sub(r"scamp5_load_in\((-?\d+)\);", r"scamp5_in(NEWS, \1);", text)
+    enables = {"south": "R1", "west": "R2", "north": "R3", "east": "R4"}
+
+    def dnews(m: re.Match) -> str:
+        on = ", ".join(enables[d] for d in m.group(3).split("|"))
+        return f"CLR(R1, R2, R3, R4);\nSET({on});\nDNEWS{m.group(4)}({m.group(1)}, {m.group(2)});"
+
+    return re.sub(r"DNEWS\((\w+), (\w+), ([a-z|]+), ([01])\);", dnews, text)
+
+
+def test_exported_edges_kernel_runs_on_jss(exe, tmp_path):
+    """The exported edges kernel on JSS: every register within 1 LSB except R0 (the renamed
+    output register; JSS differs there on 2-14 % of the pixels, cause not found yet, see
+    docs/scamp5.md). Inputs are half-range images with integer values, so that JSS's int16
+    registers hold what focalnav's do. Other kernels are not run on JSS: fast16 and
+    erosion-steps load rectangles (JSS's scamp5_load_rect swaps rows and columns), flood-invert
+    floods (JSS's scamp5_flood writes nothing), bandpass blurs (focalnav's blur instruction is
+    not the SDK's)."""
+    from focalnav.ppa.sdk.export import export_kernel
+
+    for name, image in _images().items():
+        half = np.rint(image.astype(np.float64) * 127 / 255)
+        frames = [(half * 255 / 127).astype(np.float32)]
+        text = export_kernel("edges", frames).text
+        ours = run_program(text, frames).registers()
+        program = tmp_path / f"edges_{name}.txt"
+        program.write_text(_jss_form(text))
+        theirs = jss_build.run_program(exe, program, (half + 128).astype(np.uint8), tmp_path / name)
+        diff = _compare(ours, theirs)
+        assert diff.pop("R0") < 0.15 * image.size, name
+        assert len(diff) >= 8 and _within_one_lsb(diff), (name, diff)
