@@ -1,12 +1,21 @@
-"""Benchmark of the PPA simulator: time per instruction by class, against plain numpy/OpenCV.
+"""Benchmark of the PPA simulator: time per instruction by class, against the fastest honest
+numpy/OpenCV peer computing the same thing, and error level 3 against level 0.
 
-Run: ``python benchmarks/ppa.py [--quick]``. For 256 x 256 chips, B = 1 and B = 64, error
-levels 0 and 3, it prints the time per instruction per frame (i.e. divided by B), the ratio to
-the plain numpy/OpenCV operation doing the same arithmetic measured in the same run, and the
-ratio of the B = 64 per-frame cost to the B = 1 cost. One core: OpenCV threads are set to 1.
+Run: ``python benchmarks/ppa.py [--quick]``. 256 x 256 chips, B = 1 and B = 64, error levels 0
+and 3, on two input sets: ``range`` (values within +-60 LSB: no write can reach the saturation
+knee) and ``knee`` (within +-120 LSB: sums pass the 128 LSB knee, so level 3 runs its soft
+saturation). For every operation the chip at level 0, at level 3 and the peer are timed in one
+loop, interleaved, minimum over repeats (the machine is shared), one core (OpenCV threads 1).
 
-Targets (issue 2): analog op <= 10 us at level 0 and <= 40 us at level 3 (B = 1); digital op
-<= 2 us; B = 64 per frame <= 0.8x B = 1. Timings are minima over repeats: machines are shared.
+Peers: the numpy/OpenCV call doing the same arithmetic; ``dnews all 4`` is ``cv2.dilate`` with
+the 4-neighbour cross *without* its centre (an OR of the 4 neighbours, zero beyond the edge);
+``flood`` is ``scipy.ndimage.binary_propagation`` of the seeds inside the mask (the chip's seed
+semantics; the outputs are checked equal).
+
+Targets, each with a verdict computed from the measured numbers:
+- issue 2: analog op <= 10 us per micro-instruction at level 0 (B = 1); digital op <= 2 us;
+  B = 64 per frame <= 0.8x B = 1;
+- issue 20: level 3 per analog instruction <= 3x level 0 (B = 1), on both input sets.
 """
 
 from __future__ import annotations
@@ -22,20 +31,15 @@ from scipy import ndimage
 from focalnav.ppa import PPA, ChipConfig
 
 H = W = 256
+AMPLITUDE = {"range": 60.0, "knee": 120.0}
 
 
-def best_time(fn, number: int, repeat: int) -> float:
-    """Minimum seconds per call over ``repeat`` runs of ``number`` calls."""
-    fn()
-    return min(timeit.repeat(fn, number=number, repeat=repeat)) / number
-
-
-def make_chip(batch: int | None, level: int) -> PPA:
+def make_chip(batch: int | None, level: int, amplitude: float) -> PPA:
     rng = np.random.default_rng(0)
     ppa = PPA(ChipConfig(height=H, width=W), batch=batch, error=level, rng=1)
     shape = ppa.shape
     for name in ("A", "B", "C", "D"):
-        ppa.load_analog(name, rng.uniform(-60, 60, shape).astype(np.float32))
+        ppa.load_analog(name, rng.uniform(-amplitude, amplitude, shape).astype(np.float32))
     for name in ("R1", "R2", "R3"):
         ppa.load_digital(name, rng.random(shape) > 0.5)
     ppa.load_digital("R4", rng.random(shape) > 0.3)
@@ -66,17 +70,21 @@ def cases(ppa: PPA):
     ]
 
 
-def baselines(batch: int):
-    """The plain numpy/OpenCV operation doing the same arithmetic, on float32/bool arrays."""
+def peers(batch: int, amplitude: float):
+    """The fastest plain numpy/OpenCV operation computing the same thing, on float32/bool
+    (uint8 where OpenCV needs it) arrays of the same values as :func:`make_chip`'s."""
     rng = np.random.default_rng(0)
     shape = (batch, H, W)
-    a, b, c = (rng.uniform(-60, 60, shape).astype(np.float32) for _ in range(3))
-    p, q = rng.random(shape) > 0.5, rng.random(shape) > 0.5
-    m = rng.random(shape) > 0.3
+    a, b, _, _ = (rng.uniform(-amplitude, amplitude, shape).astype(np.float32) for _ in range(4))
+    c = np.empty_like(a)
+    p, q, _ = (rng.random(shape) > 0.5 for _ in range(3))  # R1, R2, R3 of make_chip
+    m = rng.random(shape) > 0.3  # R4
     r = np.empty_like(p)
+    p8, r8 = p.view(np.uint8), r.view(np.uint8)
     flat = a.reshape(-1, W)
     out_flat = c.reshape(-1, W)
     cross = ndimage.generate_binary_structure(2, 1)
+    ring = np.array([[0, 1, 0], [1, 0, 1], [0, 1, 0]], np.uint8)  # the 4 neighbours, not the PE
 
     def shift_east():
         c[..., :, :-1] = a[..., :, 1:]
@@ -87,17 +95,27 @@ def baselines(batch: int):
         r[..., :, -1] = False
 
     def dilate4():
-        np.logical_or(np.pad(p, ((0, 0), (1, 1), (1, 1)))[:, :-2, 1:-1], np.pad(p, ((0, 0), (1, 1), (1, 1)))[:, 2:, 1:-1], out=r)
+        for k in range(batch):
+            cv2.dilate(p8[k], ring, dst=r8[k], borderType=cv2.BORDER_CONSTANT, borderValue=0)
 
     def flood():
         for k in range(batch):
-            ndimage.binary_propagation(p[k], structure=cross, mask=m[k])
+            ndimage.binary_propagation(p[k] & m[k], structure=cross, mask=m[k], output=r[k])
 
     def blur():
         for k in range(batch):
             cv2.GaussianBlur(a[k], (3, 3), 0, dst=c[k], borderType=cv2.BORDER_REPLICATE)
 
-    return {
+    def check(ppa: PPA) -> None:
+        """The peers of dnews all 4 and flood compute what the chip computes."""
+        ppa.dnews("R5", "R1")
+        dilate4()
+        assert np.array_equal(ppa.peek("R5").reshape(shape), r), "dnews peer differs"
+        ppa.flood("R5", "R1", "R4")
+        flood()
+        assert np.array_equal(ppa.peek("R5").reshape(shape), r), "flood peer differs"
+
+    return check, {
         "bus d=-(a)": lambda: np.negative(a, out=c),
         "bus d=-(a+b)": lambda: np.add(a, b, out=c),
         "mov": lambda: np.copyto(c, a),
@@ -119,38 +137,19 @@ def baselines(batch: int):
     }
 
 
-def kernel_times(repeat: int) -> None:
-    """Whole kernels per frame at B = 1 and B = 64 (level 0, fused), on random textures."""
-    from focalnav.ppa.kernels import (
-        EdgesConfig,
-        ErosionConfig,
-        FloodInvertConfig,
-        edges,
-        erosion_steps,
-        flood_invert,
-    )
+def interleaved(fns: dict[str, object], number: int, repeat: int) -> dict[str, float]:
+    """Minimum seconds per call of each callable, timed round-robin ``repeat`` times."""
+    for fn in fns.values():
+        fn()
+    best = dict.fromkeys(fns, np.inf)
+    for _ in range(repeat):
+        for key, fn in fns.items():
+            best[key] = min(best[key], timeit.timeit(fn, number=number) / number)
+    return best
 
-    rng = np.random.default_rng(0)
-    print("\nWhole kernels (level 0), per frame:")
-    for name in ("edges", "erosion-steps 2x5", "flood-invert x4"):
-        per_frame = {}
-        for batch in (1, 64):
-            ppa = PPA(ChipConfig(height=H, width=W), batch=None if batch == 1 else batch, rng=0)
-            shape = ppa.shape
-            ppa.load_analog("A", rng.uniform(0, 127, shape).astype(np.float32))
-            ppa.load_analog("B", rng.uniform(0, 127, shape).astype(np.float32))
-            if name == "edges":
-                def fn(ppa=ppa):
-                    edges(ppa, EdgesConfig(threshold=60))
-            elif name.startswith("erosion"):
-                def fn(ppa=ppa):
-                    erosion_steps(ppa, ErosionConfig(threshold=100, grid_rows=2, grid_cols=5))
-            else:
-                def fn(ppa=ppa):
-                    flood_invert(ppa, FloodInvertConfig(operations=4))
-            per_frame[batch] = best_time(fn, 3 if batch == 1 else 1, repeat) / batch
-        print(f"  {name:18} B=1 {per_frame[1] * 1e6:9.1f} us   B=64 {per_frame[64] * 1e6:9.1f} us"
-              f"   ratio {per_frame[64] / per_frame[1]:.2f}")
+
+def verdict(ok: bool) -> str:
+    return "met" if ok else "NOT met"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -159,38 +158,50 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     cv2.setNumThreads(1)
     repeat = 3 if args.quick else 7
-    results: dict[tuple[int, int, str], float] = {}
+    res: dict[tuple, float] = {}
     print(f"PPA simulator benchmark, {H} x {W}, one core; times are per frame (total / B)\n")
-    header = f"{'B':>3} {'lvl':>3} {'class':8} {'operation':14} {'us/op':>8} {'us/instr':>9} {'numpy us':>9} {'ratio':>6}"
+    header = (f"{'inputs':6} {'B':>3} {'class':8} {'operation':13} {'L0 us':>8} {'L3 us':>8} "
+              f"{'peer us':>8} {'L0/peer':>8} {'L3/L0':>6}")
     print(header)
     print("-" * len(header))
-    for batch in (1, 64):
-        base = baselines(batch)
-        base_t = {}
-        for level in (0, 3):
-            ppa = make_chip(None if batch == 1 else batch, level)
-            for cls, name, micro, fn in cases(ppa):
-                number = max(1, (400 if batch == 1 else 8) // (20 if name == "flood" else 1))
-                t = best_time(fn, number, repeat) / batch
-                if name not in base_t:
-                    base_t[name] = best_time(base[name], number, repeat) / batch
-                results[(batch, level, name)] = t
-                print(f"{batch:>3} {level:>3} {cls:8} {name:14} {t * 1e6:8.2f} {t / micro * 1e6:9.2f} "
-                      f"{base_t[name] * 1e6:9.2f} {t / base_t[name]:6.2f}")
-        print()
-    print("B = 64 per-frame cost / B = 1 cost (target <= 0.8):")
-    for level in (0, 3):
-        row = []
-        for _, name, _, _ in cases(make_chip(None, 0)):
-            row.append(f"{name}={results[(64, level, name)] / results[(1, level, name)]:.2f}")
-        print(f"  level {level}: " + ", ".join(row))
-    print("\nTargets at B = 1 (per micro-instruction):")
-    for level, limit in ((0, 10e-6), (3, 40e-6)):
-        analog = [results[(1, level, n)] / m for c, n, m, _ in cases(make_chip(None, 0)) if c == "analog"]
-        print(f"  analog level {level}: worst {max(analog) * 1e6:.1f} us, median {np.median(analog) * 1e6:.1f} us (target {limit * 1e6:.0f} us)")
-    digital = [results[(1, 0, n)] for c, n, _, _ in cases(make_chip(None, 0)) if c == "digital" and n != "flood"]
-    print(f"  digital (no flood): worst {max(digital) * 1e6:.2f} us, median {np.median(digital) * 1e6:.2f} us (target 2 us)")
-    kernel_times(repeat)
+    names = [(cls, n, micro) for cls, n, micro, _ in cases(make_chip(None, 0, 60.0))]
+    for inputs, amp in AMPLITUDE.items():
+        for batch in (1, 64):
+            b = None if batch == 1 else batch
+            chips = {lv: make_chip(b, lv, amp) for lv in (0, 3)}
+            check, peer = peers(batch, amp)
+            check(make_chip(b, 0, amp))
+            ours = {lv: {n: fn for _, n, _, fn in cases(chip)} for lv, chip in chips.items()}
+            for cls, name, _ in names:
+                number = max(1, (200 if batch == 1 else 4) // (20 if name == "flood" else 1))
+                t = interleaved({"L0": ours[0][name], "L3": ours[3][name], "peer": peer[name]},
+                                number, repeat)
+                for key, value in t.items():
+                    res[(inputs, batch, key, name)] = value / batch
+                t0, t3, tp = (res[(inputs, batch, k, name)] for k in ("L0", "L3", "peer"))
+                print(f"{inputs:6} {batch:>3} {cls:8} {name:13} {t0 * 1e6:8.2f} {t3 * 1e6:8.2f} "
+                      f"{tp * 1e6:8.2f} {t0 / tp:8.2f} {t3 / t0:6.2f}")
+            print()
+    analog = [(n, m) for c, n, m in names if c == "analog"]
+    print("Targets (B = 1 unless said):")
+    worst0 = max(res[("range", 1, "L0", n)] / m for n, m in analog)
+    print(f"  issue 2: analog level 0 <= 10 us per micro-instruction: worst {worst0 * 1e6:.1f} us"
+          f" ({verdict(worst0 <= 10e-6)})")
+    digital = [res[("range", 1, "L0", n)] for c, n, _ in names if c == "digital" and n != "flood"]
+    print(f"  issue 2: digital op <= 2 us (no flood): worst {max(digital) * 1e6:.2f} us"
+          f" ({verdict(max(digital) <= 2e-6)})")
+    for level in ("L0", "L3"):
+        ratios = {n: res[("range", 64, level, n)] / res[("range", 1, level, n)] for _, n, _ in names}
+        worst = max(ratios, key=ratios.get)
+        print(f"  issue 2: B = 64 per frame <= 0.8x B = 1 at {level}: worst {worst} "
+              f"{ratios[worst]:.2f}, median {np.median(list(ratios.values())):.2f} "
+              f"({verdict(ratios[worst] <= 0.8)})")
+    for inputs in AMPLITUDE:
+        ratios = {n: res[(inputs, 1, "L3", n)] / res[(inputs, 1, "L0", n)] for n, _ in analog}
+        worst = max(ratios, key=ratios.get)
+        print(f"  issue 20: level 3 <= 3x level 0 per analog instruction, {inputs} inputs: worst "
+              f"{worst} {ratios[worst]:.2f}x, median {np.median(list(ratios.values())):.2f}x "
+              f"({verdict(ratios[worst] <= 3.0)})")
     return 0
 
 
