@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from focalnav.experiments.laser import avoidance as la
 from focalnav.experiments.registry import Trial
 
@@ -46,7 +44,9 @@ def test_short_trial_summary_and_figures(result_rows, tmp_path) -> None:
     assert sm["waypoints_best"].value == metrics["waypoints"].value
     # the one run is in normal lighting: the normal-lighting figures are the pooled ones
     assert sm["success_normal_best"].value == 1.0 and sm["waypoints_normal_best"].value == metrics["waypoints"].value
-    np.testing.assert_equal(sm["rms_pct_normal_best"].value, sm["rms_pct_best"].value)  # NaN when nothing ranged
+    # seed 1's one waypoint (a dot at 1.34 m) is ranged: it was lost by the detector's old side test
+    assert sm["miscalculated_best"].value == 0.0 and 0.0 <= sm["rms_pct_best"].value < 2.0
+    assert sm["rms_pct_normal_best"].value == sm["rms_pct_best"].value
     assert sm["success_dark_best"].value == 0.0 and math.isnan(sm["rms_pct_dark_best"].value)
     rows = result_rows(la.EXPERIMENT.id, trial.key, metrics.values(), seed=1, params=params)
     figs = la._figures(rows, tmp_path)

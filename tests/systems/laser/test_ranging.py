@@ -93,6 +93,23 @@ def test_robust_rejects_red_objects_that_are_not_dots() -> None:
     assert np.isnan(det.left_col) and det.right_col == pytest.approx(120, abs=0.3) and det.n_candidates == 1
 
 
+def test_far_dot_with_a_dim_side_is_found() -> None:
+    """A far dot's halo is one pixel thin; on its dimmer side the red can fall below the
+    saturated laser red (1.3 m dots on the course were lost that way, issue 17): the side
+    test takes a red fringe, a white patch with red on one side only stays rejected."""
+    img = np.full((120, 160, 3), 100, np.uint8)
+    img[78:84, 38:43] = 255  # a 5 x 6 saturated core
+    img[77, 38:43] = img[78:84, 37] = img[78:84, 43] = (255, 185, 180)  # laser red: top, left, right
+    img[84, 38:43] = (225, 160, 150)  # the dim bottom side: red 225 < 245, still red-dominated
+    det = L.detect_robust(img)
+    assert det.left_col == pytest.approx(40.0, abs=0.3) and det.left_row == pytest.approx(80.5, abs=0.5)
+    strict = L.RobustDetectorConfig(side_r_min=245)  # the old side test loses it
+    assert L.detect_robust(img, config=strict).n_found == 0
+    grey = img.copy()
+    grey[84, 38:43] = (200, 200, 200)  # no red below at all: not a dot
+    assert L.detect_robust(grey).n_found == 0
+
+
 def test_lone_dot_and_no_dot() -> None:
     det = L.detect_robust(_ring_image([(80, 120)]))
     assert np.isnan(det.left_col) and det.right_col == pytest.approx(120, abs=0.3)

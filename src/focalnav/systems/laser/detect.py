@@ -83,6 +83,8 @@ class RobustDetectorConfig:
     white_min: int = param(235, "saturated core: min(r, g, b) at least this", ge=0, le=255)
     r_min: int = param(200, "a red pixel's red is at least this (lenient cores)", ge=0, le=255)
     halo_r_min: int = param(245, "laser red in the halo: red at least this (the laser saturates red)", ge=0, le=255)
+    side_r_min: int = param(200, "red fringe on each side of the core: red at least this (a far dot's "
+                            "halo is one pixel thin and may fall below halo_r_min on a side)", ge=0, le=255)
     red_dominance: int = param(35, "red pixels: r - max(g, b) at least this", ge=1, le=255)
     min_area: int = param(1, "smallest core (px)", ge=1)
     max_area: int = param(2500, "largest core (px)", ge=1)
@@ -256,7 +258,10 @@ def detect_robust(rgb: Any, *, config: RobustDetectorConfig | None = None,
     - a halo of laser red around it: in the ring of width ``m = max(2, core size / 2)`` around
       the core's box at least ``min_fringe`` pixels with red ``>= halo_r_min`` and
       ``r - max(g, b) >= red_dominance`` (the laser saturates red; a highlight on red paint
-      does not), on each of its four sides (a white edge beside a red object has it on one);
+      does not), and a red fringe (red ``>= side_r_min``, the same dominance) on each of its
+      four sides (a white edge beside a red object has it on one; the side test is the
+      lenient one because a far dot's halo is one pixel thin and its dimmer side can fall
+      just below ``halo_r_min``: dots at 1.3 m were lost that way);
     - an ordinary surface beyond: in the next ring (out to ``2 m``) at most ``max_outer_red``
       laser red (a saturated red surface, a red lamp's glow) and ``max_outer_white``
       saturated (glare, an over-exposed area).
@@ -297,6 +302,7 @@ def detect_robust(rgb: Any, *, config: RobustDetectorConfig | None = None,
     dom = cv2.subtract(r, gb)  # saturating: 0 where green or blue exceed red
     white = cv2.min(r, cv2.min(g, b)) >= cfg.white_min
     laser_red = (r >= cfg.halo_r_min) & (dom >= cfg.red_dominance)
+    reddish = (r >= min(cfg.side_r_min, cfg.halo_r_min)) & (dom >= cfg.red_dominance)
     cores = white if cfg.require_core else white | ((r >= cfg.r_min) & (dom >= cfg.red_dominance))
     if not cores.any():
         return empty
@@ -326,9 +332,10 @@ def detect_robust(rgb: Any, *, config: RobustDetectorConfig | None = None,
     # the halo surrounds the core: laser red on each side (a side clipped by the frame passes)
     sides = [(hx0, y, x, y + h, x - hx0), (x + w, y, hx1, y + h, hx1 - x - w),
              (x, hy0, x + w, y, y - hy0), (x, y + h, x + w, hy1, hy1 - y - h)]
+    side_int = cv2.integral(reddish.view(np.uint8))
     surrounded = np.ones(x.shape, bool)
     for sx0, sy0, sx1, sy1, width in sides:
-        surrounded &= (_box_sums(red_int, sx0, sy0, sx1, sy1) >= 1) | (width < m)
+        surrounded &= (_box_sums(side_int, sx0, sy0, sx1, sy1) >= 1) | (width < m)
     if not cfg.require_core:  # a lenient core may be all red: its own pixels count
         surrounded |= core_red > 0
     outer_n = np.maximum(outer_area, 1)
