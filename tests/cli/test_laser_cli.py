@@ -116,11 +116,27 @@ def _wall_pngs(tmp_path: Path, distances, *, rng: int, prefix: str) -> tuple[lis
     return paths, sims
 
 
+#: Held-out walls of the calibrate-frames acceptance (1 %), fixed before the model fix of the
+#: triangulation was tried on them: distances and frame seed not used anywhere else.
+HELD_OUT_WALLS_M, HELD_OUT_SEED = (0.11, 0.2, 0.42, 0.85, 1.3), 91
+#: The first held-out set (seen while the old triangulation model failed it at 2.2 %): kept as
+#: a regression check at 2.5 %, its numbers reported in docs/laser.md.
+FIRST_HELD_OUT_WALLS_M, FIRST_HELD_OUT_SEED = (0.13, 0.3, 0.6, 1.2), 77
+
+
+def _ranged(tmp_path: Path, capsys: pytest.CaptureFixture[str], cal: Path, walls, seed: int, prefix: str):
+    """(estimated, true) distances (n walls, 2 pointers) of walls ranged with ``cal``."""
+    paths, sims = _wall_pngs(tmp_path, list(walls), rng=seed, prefix=prefix)
+    assert main(["laser", "range", *map(str, paths), "--calibration", str(cal), "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert all(row[side]["status"] == "ok" for row in rows for side in ("left", "right")), rows
+    est = np.array([[row["left"]["distance_m"], row["right"]["distance_m"]] for row in rows])
+    return est, np.array([sim.true_distance_m for sim in sims])
+
+
 def test_calibrate_frames_reproduces_held_out_ranges(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    """Rendered frames of a wall at 8 distances -> calibration -> held-out walls ranged near the
-    simulator's truth. The issue asks for 1 %; the default (auto) picks triangulation here by
-    leave-one-out error (2.38 % vs PCHIP's 2.53 %) and is 2.2 % off at 0.13 m (the model has no
-    term for the camera sitting behind the robot's front), so this checks 2.5 % -- a known gap."""
+    """Rendered frames of a wall at 8 distances -> calibration (default method) -> held-out
+    walls ranged within 1 % of the simulator's truth (issue 17's acceptance)."""
     train = [0.1, 0.16, 0.25, 0.35, 0.5, 0.7, 1.0, 1.4]
     paths, _ = _wall_pngs(tmp_path, train, rng=5, prefix="cal")
     out = tmp_path / "rig"
@@ -133,15 +149,11 @@ def test_calibrate_frames_reproduces_held_out_ranges(tmp_path: Path, capsys: pyt
         assert (out / name).stat().st_size > 100, name
     data = json.loads((out / "calibration.json").read_text())
     assert data["version"] == 2 and "line" in data["left"] and len(data["right"]["positions_px"]) == 8
-    held = [0.13, 0.3, 0.6, 1.2]
-    test_paths, sims = _wall_pngs(tmp_path, held, rng=77, prefix="test")
-    assert main(["laser", "range", *map(str, test_paths), "--calibration", str(out / "calibration.json"),
-                 "--json"]) == 0
-    rows = json.loads(capsys.readouterr().out)
-    for row, sim in zip(rows, sims, strict=True):
-        for side, truth in zip(("left", "right"), sim.true_distance_m, strict=True):
-            assert row[side]["status"] == "ok"
-            assert row[side]["distance_m"] == pytest.approx(truth, rel=0.025), (row, truth)
+    est, true = _ranged(tmp_path, capsys, out / "calibration.json", HELD_OUT_WALLS_M, HELD_OUT_SEED, "held")
+    np.testing.assert_allclose(est, true, rtol=0.01)
+    est, true = _ranged(tmp_path, capsys, out / "calibration.json", FIRST_HELD_OUT_WALLS_M, FIRST_HELD_OUT_SEED,
+                        "first")
+    np.testing.assert_allclose(est, true, rtol=0.025)
     # the same run refuses to overwrite, and a frame list CSV does the same job
     assert main(argv) == 2 and "exists" in capsys.readouterr().err
     listing = tmp_path / "frames.csv"
