@@ -76,13 +76,15 @@ def test_number_formatting() -> None:
 def test_report_paper_summary_and_pivot(run_dir: Path) -> None:
     text = write_report(run_dir).read_text(encoding="utf-8")
     # paper vs ours over the two successful trials: double = 0 and 2 against the paper's 2
-    paper = text[text.index("<h3>Paper vs ours</h3>"):text.index("<h3>Results by trial</h3>")]
+    paper = text[text.index("<h3>Paper vs ours</h3>"):text.index("Results by trial (")]
     assert re.search(r"<td>double</td><td class=\"num\">2</td><td class=\"num\">1</td>"
                      r"<td class=\"num\">0 &ndash; 2</td><td class=\"num\">2</td>"
-                     r"<td class=\"num gap\">-1 \(-50.0%\)</td>", paper)
+                     r"<td class=\"num gap\">-1 \(-50.0%\)</td>"
+                     r"<td class=\"verdict\">smoke test \(quick profile\): not judged</td>", paper)
+    assert 'data-verdict="smoke"' in paper  # a quick run is never coloured against the paper
     assert "count" not in paper  # no paper figure for it
     # one line per trial, one column per metric
-    pivot = text[text.index("<h3>Results by trial</h3>"):text.index("<details>")]
+    pivot = text[text.index("Results by trial ("):text.index("All stored rows")]
     assert re.search(r"<code>t1</code></td><td class=\"num\">2</td><td class=\"num\">2</td>", pivot)
     assert "<code>t2</code>" not in pivot  # the failed trial has no results
 

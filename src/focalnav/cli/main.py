@@ -100,7 +100,8 @@ def _build_parser() -> argparse.ArgumentParser:
                                      " report.html into a new run folder.")
     prof = rep.add_mutually_exclusive_group()
     prof.add_argument("--quick", dest="profile", action="store_const", const="quick",
-                      help="laptop scale, minutes (default)")
+                      help="laptop scale, a smoke test (default): every experiment took 17 min"
+                           " in one worker on a loaded 2-core machine")
     prof.add_argument("--full", dest="profile", action="store_const", const="full",
                       help="paper scale")
     rep.set_defaults(profile=None)
@@ -123,6 +124,9 @@ def _build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--address", metavar="ADDR",
                      help="Ray cluster to join (host:port, ray://host:port or auto); ray only")
     rep.add_argument("-q", "--quiet", action="store_true", help="no progress lines on stderr")
+    rep.add_argument("--strict", action="store_true",
+                     help="treat skipped trials (a missing extra such as torch, or missing data)"
+                          " as an error: exit 1 (by default the run exits 0 and lists them)")
 
     rpt = sub.add_parser("report", help="rebuild report.html of a run folder from its store")
     rpt.add_argument("run_dir", type=Path, metavar="RUN_DIR")
@@ -213,7 +217,7 @@ def _cmd_list(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace, argv: Sequence[str]) -> int:
-    from focalnav.experiments.runner import Progress, reproduce
+    from focalnav.experiments.runner import reproduce
     from focalnav.report.html import write_report
 
     resume = args.resume is not None
@@ -226,8 +230,7 @@ def _cmd_reproduce(args: argparse.Namespace, argv: Sequence[str]) -> int:
         args.cache.mkdir(parents=True, exist_ok=True)
         os.environ[CACHE_ENV] = str(args.cache.resolve())
 
-    def show(event: Progress) -> None:
-        print(event.format(), file=sys.stderr, flush=True)
+    show = _ProgressPrinter(sys.stderr)
 
     command = "focalnav " + " ".join(shlex.quote(a) for a in argv)
     try:
@@ -244,15 +247,51 @@ def _cmd_reproduce(args: argparse.Namespace, argv: Sequence[str]) -> int:
         return EXIT_TERMINATED if isinstance(exc, Terminated) else EXIT_INTERRUPTED
     stored = f" ({summary.n_skipped} already stored)" if summary.n_skipped else ""
     print(f"{summary.n_trials} trials of {len(summary.experiment_ids)} experiments in"
-          f" {summary.elapsed_s:.1f} s; {summary.n_failed} failed{stored}")
+          f" {summary.elapsed_s:.1f} s; {summary.n_failed} failed, {len(summary.skips)} skipped"
+          f"{stored}")
     for line in summary.failures:
         print(f"failed: {line}", file=sys.stderr)
     for line in summary.figure_errors:
         print(f"figure failed: {line}", file=sys.stderr)
     for line in summary.worker_deaths:
         print(f"worker died: {line}", file=sys.stderr)
+    for line in summary.skips:
+        print(f"skipped: {line}", file=sys.stderr)
     print(f"report: {summary.report_path}")
-    return EXIT_OK if summary.ok else EXIT_FAILED
+    if not summary.ok:
+        return EXIT_FAILED
+    if summary.skips and args.strict:
+        print(f"focalnav: {len(summary.skips)} trials skipped and --strict is given",
+              file=sys.stderr)
+        return EXIT_FAILED
+    return EXIT_OK
+
+
+class _ProgressPrinter:
+    """Prints runner progress: on a terminal one live line (rewritten in place) per
+    experiment, kept when the experiment ends or a trial fails or is skipped; elsewhere (a
+    pipe, a log file) one plain line per event."""
+
+    def __init__(self, stream) -> None:
+        self.stream = stream
+        self.live = bool(getattr(stream, "isatty", lambda: False)())
+        self._open = False  # a live line is on screen without its newline
+
+    def __call__(self, event) -> None:
+        line = event.format()
+        if not self.live:
+            print(line, file=self.stream, flush=True)
+            return
+        import shutil
+
+        width = shutil.get_terminal_size((100, 20)).columns - 1
+        keep = event.status in ("failed", "skipped", "figures") or (
+            event.status in ("ok", "stored") and event.trial_index == event.n_trials)
+        self.stream.write("\r" + line[:width].ljust(width if self._open else 0))
+        self._open = not keep
+        if keep:
+            self.stream.write("\n")
+        self.stream.flush()
 
 
 def _cmd_report(args: argparse.Namespace) -> int:

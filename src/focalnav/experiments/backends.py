@@ -81,7 +81,9 @@ class TaskResult:
         Position of the trial in the sequence given to :meth:`Backend.run` (0-based).
     trial : Trial
     status : str
-        ``"ok"`` (``metrics`` holds what ``run_trial`` returned) or ``"failed"``.
+        ``"ok"`` (``metrics`` holds what ``run_trial`` returned), ``"failed"``, or
+        ``"skipped"`` (it raised :class:`~focalnav.experiments.registry.TrialSkipped`:
+        ``error`` holds the reason, ``metrics`` what it computed before it stopped).
     metrics : tuple of Metric
         Empty when failed.
     error : str or None
@@ -124,6 +126,8 @@ def _compute(run_trial: Any, trial: Trial) -> tuple[str, tuple[Metric, ...], str
     try:
         with threadpool_limits(limits=1):
             metrics = tuple(run_trial(trial))
+    except registry.TrialSkipped as skip:  # a missing extra or data: not a failure
+        return "skipped", skip.metrics, skip.reason, "", time.perf_counter() - t0
     except Exception as exc:
         return "failed", (), error_line(exc), traceback.format_exc(), time.perf_counter() - t0
     return "ok", metrics, None, "", time.perf_counter() - t0

@@ -14,6 +14,7 @@ change meaning silently.
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import math
 import re
@@ -30,6 +31,11 @@ ID_PATTERN = re.compile(r"^[a-z0-9]+(-[a-z0-9]+)*-v\d+$")
 
 #: Profiles an experiment's ``trials`` function is called with.
 PROFILES = ("quick", "full")
+#: What a paper value can be (:attr:`Metric.paper_kind`), which way is better
+#: (:attr:`Metric.better`) and what it counts over (:attr:`Metric.scale`).
+PAPER_KINDS = ("point", "upper_bound", "lower_bound", "range")
+BETTER = ("", "lower", "higher")
+SCALES = ("run", "total")
 
 
 @dataclass(frozen=True)
@@ -50,6 +56,22 @@ class Metric:
     note : str
         Short free text shown next to the metric in the report (e.g. where the paper's figure
         comes from: ``"Table 2"``).
+    paper_kind : {"point", "upper_bound", "lower_bound", "range"}
+        What ``paper`` is: a value to match (``"point"``, default), a bound ours should stay
+        under (``"upper_bound"``: the paper says "under 4 ms", "fewer than 700") or over
+        (``"lower_bound"``), or the low end of a range ``[paper, paper_high]`` (``"range"``).
+    paper_high : float or None
+        Upper end of a ``"range"`` (None otherwise).
+    better : {"", "lower", "higher"}
+        Which direction is an improvement over the paper (an error: ``"lower"``; an accuracy:
+        ``"higher"``); ``""`` when only closeness to the paper's value counts (a track length).
+    scale : {"run", "total"}
+        ``"run"``: the paper's value is per run (a mean, a rate), comparable at any profile;
+        ``"total"``: it sums over the paper's whole study (950 waypoints over 25 runs), so
+        only a full-profile run is comparable.
+    headline : str
+        Non-empty on the one metric that carries a system's headline claim (e.g. ``"control
+        latency under 4 ms"``); the report's summary table shows it.
     """
 
     name: str
@@ -57,6 +79,44 @@ class Metric:
     unit: str = ""
     paper: float | None = None
     note: str = ""
+    paper_kind: str = "point"
+    paper_high: float | None = None
+    better: str = ""
+    scale: str = "run"
+    headline: str = ""
+
+
+def install_hint(extra: str) -> str:
+    """How to get an optional extra of focalnav, which is installed from a clone (it is not on
+    a package index): ``"install focalnav[torch] (pip install torch==2.13.0 && pip install -e
+    '.[torch]' from a clone)"``. PyTorch's CPU build is installed first so pip does not fetch
+    the CUDA one."""
+    first = "pip install torch==2.13.0 && " if extra == "torch" else ""
+    return f"install focalnav[{extra}] ({first}pip install -e '.[{extra}]' from a clone)"
+
+
+class TrialSkipped(Exception):
+    """Raised by ``run_trial`` when the trial cannot run on this machine: an optional extra
+    (PyTorch) or a data folder is missing. The runner stores the trial as *skipped* with
+    ``reason`` (shown as ``skipped: <reason>`` in the console, ``log.txt`` and the report),
+    keeps ``metrics`` (the parts that did run, e.g. the baselines) and exits 0 unless
+    ``--strict``; a resumed run runs skipped trials again.
+
+    Parameters
+    ----------
+    reason : str
+        What is missing and how to get it, e.g. ``install_hint("torch")``.
+    metrics : sequence of Metric
+        Metrics the trial did compute before it had to stop (may be empty).
+    """
+
+    def __init__(self, reason: str, metrics: Sequence[Metric] = ()) -> None:
+        super().__init__(reason)
+        self.reason = str(reason)
+        self.metrics = tuple(metrics)
+
+    def __reduce__(self):  # picklable with its metrics (Ray, process pools)
+        return (type(self), (self.reason, self.metrics))
 
 
 @dataclass(frozen=True)
@@ -102,6 +162,9 @@ class ResultRow:
         Wall time of the whole trial, s.
     timestamp : str
         When the trial finished (UTC, ISO 8601).
+    paper_kind, paper_high, better, scale, headline
+        How ``paper`` is compared, as in :class:`Metric` (stores of schema version 1 hold
+        none of them: the defaults, a point value with no direction, per run).
     """
 
     experiment_id: str
@@ -115,6 +178,11 @@ class ResultRow:
     params: Mapping[str, Any]
     elapsed_s: float
     timestamp: str
+    paper_kind: str = "point"
+    paper_high: float | None = None
+    better: str = ""
+    scale: str = "run"
+    headline: str = ""
 
     @property
     def gap(self) -> float | None:
@@ -300,5 +368,31 @@ def check_metrics(exp: Experiment, trial: Trial, metrics: Sequence[Metric]) -> t
             raise FocalnavError(f"{where}: metric {m.name!r} is not a number") from None
         if math.isinf(value) or (paper is not None and not math.isfinite(paper)):
             raise FocalnavError(f"{where}: metric {m.name!r} is infinite")
-        out.append(Metric(m.name, value, str(m.unit), paper, str(m.note)))
+        high = _check_comparison(m, paper, where)
+        out.append(dataclasses.replace(m, value=value, unit=str(m.unit), paper=paper,
+                                       note=str(m.note), paper_high=high,
+                                       headline=str(m.headline)))
     return tuple(out)
+
+
+def _check_comparison(m: Metric, paper: float | None, where: str) -> float | None:
+    """Validate how ``m`` compares with the paper; returns ``paper_high`` as a float."""
+    what = f"{where}: metric {m.name!r}"
+    for field_name, allowed in (("paper_kind", PAPER_KINDS), ("better", BETTER),
+                                ("scale", SCALES)):
+        if getattr(m, field_name) not in allowed:
+            raise FocalnavError(f"{what}: {field_name} must be one of {allowed},"
+                                f" got {getattr(m, field_name)!r}")
+    if m.paper_kind != "range":
+        if m.paper_high is not None:
+            raise FocalnavError(f"{what}: paper_high is only for paper_kind 'range'")
+        return None
+    if paper is None or m.paper_high is None:
+        raise FocalnavError(f"{what}: a 'range' needs paper (low end) and paper_high")
+    try:
+        high = float(m.paper_high)
+    except (TypeError, ValueError):
+        raise FocalnavError(f"{what}: paper_high is not a number") from None
+    if not math.isfinite(high) or high < paper:
+        raise FocalnavError(f"{what}: paper_high {high} must be finite and >= paper {paper}")
+    return high

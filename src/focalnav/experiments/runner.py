@@ -8,6 +8,7 @@ the report layer, so it does not import it: the caller passes ``report_writer`` 
 from __future__ import annotations
 
 import json
+import logging
 import time
 import traceback
 from collections.abc import Callable, Sequence
@@ -21,12 +22,16 @@ from focalnav.core.output import check_targets
 from focalnav.experiments import registry
 from focalnav.experiments.backends import DEFAULT_MAX_RETRIES, Backend, make_backend
 from focalnav.experiments.registry import PROFILES, Experiment, Trial
-from focalnav.experiments.store import STORE_NAME, ResultRow, ResultStore, params_json, utc_now
+from focalnav.experiments.store import STORE_NAME, ResultRow, ResultStore, params_json
 
 #: Trial key under which a failure of an experiment's ``trials(profile)`` call is stored.
 TRIALS_FAILED_KEY = "(trials)"
 LOG_NAME = "log.txt"
 FIGURES_DIR = "figures"
+#: The library's loggers are children of this one; during a run their INFO records (trial
+#: outcomes, data collection, trainings) also go to the run folder's ``log.txt``.
+LIBRARY_LOGGER = "focalnav"
+logger = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -44,12 +49,18 @@ class Progress:
     trial_key : str
         Key of the finished trial ("" when the experiment starts).
     status : str
-        ``"start"``, ``"ok"``, ``"failed"``, ``"stored"`` (a resumed run found the trial
-        already stored and skipped it) or ``"figures"``.
+        ``"start"``, ``"ok"``, ``"failed"``, ``"skipped"`` (it cannot run here: a missing
+        extra or data; ``reason`` says which), ``"stored"`` (a resumed run found the trial
+        already stored and did not run it again) or ``"figures"``.
     trial_s : float
         Wall time of the trial, s (0 for other events).
     elapsed_s : float
         Wall time since the run started, s.
+    eta_s : float or None
+        Estimated seconds until the experiment's last trial finishes: the mean time of its
+        trials run so far times the trials left (None before the first one finished).
+    reason : str
+        Why a trial was skipped ("" otherwise).
     """
 
     experiment_index: int
@@ -61,6 +72,8 @@ class Progress:
     status: str
     trial_s: float
     elapsed_s: float
+    eta_s: float | None = None
+    reason: str = ""
 
     def format(self) -> str:
         """One line for a terminal, e.g. ``[1/2 ppa-kernels-v1] trial 3/12 ok edges/camera``."""
@@ -71,10 +84,25 @@ class Progress:
             body = f"trial {self.trial_index}/{self.n_trials} already stored {self.trial_key}"
         elif self.status == "figures":
             body = "figures"
+        elif self.status == "skipped":
+            body = (f"trial {self.trial_index}/{self.n_trials} skipped: {self.reason}"
+                    f" {self.trial_key}")
         else:
             body = (f"trial {self.trial_index}/{self.n_trials} {self.status}"
                     f" {self.trial_key} ({self.trial_s:.2f} s)")
-        return f"{head} {body}  elapsed {self.elapsed_s:.1f} s"
+        eta = "" if self.eta_s is None else f", ETA {format_duration(self.eta_s)}"
+        return f"{head} {body}  elapsed {format_duration(self.elapsed_s)}{eta}"
+
+
+def format_duration(seconds: float) -> str:
+    """``"42.0 s"``, ``"3 min 05 s"`` or ``"2 h 04 min"``."""
+    if seconds < 60:
+        return f"{seconds:.1f} s"
+    minutes, sec = divmod(round(seconds), 60)
+    if minutes < 60:
+        return f"{minutes} min {sec:02d} s"
+    hours, minutes = divmod(minutes, 60)
+    return f"{hours} h {minutes:02d} min"
 
 
 @dataclass(frozen=True)
@@ -106,6 +134,10 @@ class RunSummary:
         ``"experiment: message"`` for each figure function that raised.
     elapsed_s : float
         Wall time of the run, s.
+    skips : tuple of str
+        ``"experiment/trial: reason"`` for each trial that could not run here (a missing extra
+        or data); such a run still counts as :attr:`ok` (``focalnav reproduce --strict``
+        makes them an error).
     """
 
     out_dir: Path
@@ -122,6 +154,7 @@ class RunSummary:
     n_skipped: int = 0
     backend: str = "local (1 worker)"
     worker_deaths: tuple[str, ...] = ()
+    skips: tuple[str, ...] = ()
 
     @property
     def ok(self) -> bool:
@@ -156,13 +189,42 @@ def select_experiments(only: Sequence[str] | None) -> tuple[Experiment, ...]:
 
 
 class _Log:
+    """The run's log: each message goes to :data:`logger` (INFO) and, through a handler on the
+    :data:`LIBRARY_LOGGER` logger that lives as long as the run, to ``log.txt``, one
+    ``<UTC time> <line>`` per line, together with what the library logs meanwhile."""
+
     def __init__(self, fh: TextIO) -> None:
         self.fh = fh
+        self.handler = logging.StreamHandler(fh)
+        self.handler.setLevel(logging.INFO)
+        self.handler.setFormatter(_UTCLineFormatter())
+        self.library = logging.getLogger(LIBRARY_LOGGER)
+        self.library.addHandler(self.handler)
+        self._level = self.library.level
+        if self.library.getEffectiveLevel() > logging.INFO:
+            self.library.setLevel(logging.INFO)
 
     def __call__(self, message: str) -> None:
-        for line in message.rstrip("\n").splitlines() or [""]:
-            self.fh.write(f"{utc_now()} {line}\n")
-        self.fh.flush()
+        logger.info("%s", message.rstrip("\n"))
+
+    def __enter__(self) -> _Log:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.library.removeHandler(self.handler)
+        self.library.setLevel(self._level)
+        self.handler.flush()
+
+
+class _UTCLineFormatter(logging.Formatter):
+    """``<UTC ISO time> <line>`` for every line of the message (tracebacks included)."""
+
+    def format(self, record: logging.LogRecord) -> str:
+        stamp = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(record.created))
+        text = record.getMessage()
+        if record.exc_info:
+            text += "\n" + self.formatException(record.exc_info)
+        return "\n".join(f"{stamp} {line}" for line in text.splitlines() or [""])
 
 
 #: Meta key under which a run folder records the experiment ids it was asked to run (JSON list).
@@ -278,9 +340,9 @@ def reproduce(out_dir: str | Path, *, profile: str | None = None, only: Sequence
     n_trials = 0
     skipped: list[int] = []
     deaths: list[str] = []
+    skips: list[str] = []
     log_path = out / LOG_NAME
-    with store, open(log_path, "a", encoding="utf-8") as log_fh:
-        log = _Log(log_fh)
+    with store, open(log_path, "a", encoding="utf-8") as log_fh, _Log(log_fh) as log:
         store.begin_run(focalnav_version=__version__, profile=profile, command=command)
         log(f"focalnav {__version__}: {command}")
         log(f"profile {profile}; experiments: {', '.join(e.id for e in experiments)}"
@@ -290,7 +352,7 @@ def reproduce(out_dir: str | Path, *, profile: str | None = None, only: Sequence
             for i, exp in enumerate(experiments, start=1):
                 n_trials += _run_experiment(exp, i, len(experiments), profile, out, store, log,
                                             progress, t_run, failures, figure_errors, skipped,
-                                            executor, deaths)
+                                            executor, deaths, skips)
             status = "finished"
         except KeyboardInterrupt:
             status = "interrupted"
@@ -308,12 +370,14 @@ def reproduce(out_dir: str | Path, *, profile: str | None = None, only: Sequence
                 log(f"could not record the end of the run: {exc}")
         elapsed = time.perf_counter() - t_run
         log(f"done in {elapsed:.1f} s: {n_trials} trials, {len(failures)} failed,"
-            f" {len(figure_errors)} figure errors")
+            f" {len(skips)} skipped, {len(figure_errors)} figure errors")
+        for line in skips:
+            log(f"skipped: {line}")
     report_path = report_writer(out) if report_writer is not None else None
     return RunSummary(out, store_path, log_path, report_path, profile,
                       tuple(e.id for e in experiments), n_trials, len(failures),
                       tuple(failures), tuple(figure_errors), elapsed, sum(skipped),
-                      executor.describe(), tuple(deaths))
+                      executor.describe(), tuple(deaths), tuple(skips))
 
 
 def _open_store(out: Path, store_path: Path, profile: str | None, only: Sequence[str] | None,
@@ -376,13 +440,24 @@ def _new_store(out: Path, store_path: Path, profile: str,
 def _run_experiment(exp: Experiment, index: int, n_exp: int, profile: str, out: Path,
                     store: ResultStore, log: _Log, progress: Callable[[Progress], None] | None,
                     t_run: float, failures: list[str], figure_errors: list[str],
-                    skipped: list[int], executor: Backend, deaths: list[str]) -> int:
+                    skipped: list[int], executor: Backend, deaths: list[str],
+                    skips: list[str] | None = None) -> int:
     """Run one experiment's trials (skipping those already stored ``ok``) and figures;
     returns the number of trials run."""
-    def emit(j: int, n: int, key: str, status: str, trial_s: float = 0.0) -> None:
-        if progress is not None:
-            progress(Progress(index, n_exp, exp.id, j, n, key, status, trial_s,
-                              time.perf_counter() - t_run))
+    skips = [] if skips is None else skips
+    trial_times: list[float] = []
+    n_todo = [0]
+
+    def emit(j: int, n: int, key: str, status: str, trial_s: float = 0.0,
+             reason: str = "") -> None:
+        if progress is None:
+            return
+        eta = None
+        if trial_times:  # trials left x mean time of those run (a pool runs several at once)
+            left = max(n_todo[0] - len(trial_times), 0)
+            eta = left * sum(trial_times) / len(trial_times) / max(executor.workers, 1)
+        progress(Progress(index, n_exp, exp.id, j, n, key, status, trial_s,
+                          time.perf_counter() - t_run, eta, reason))
 
     try:
         trials = registry.check_trials(exp, exp.trials(profile))
@@ -414,7 +489,9 @@ def _run_experiment(exp: Experiment, index: int, n_exp: int, profile: str, out: 
             emit(j, len(trials), trial.key, "stored")
         else:
             todo.append((j, trial))
+    n_todo[0] = len(todo)
     exp_failures: list[tuple[int, str]] = []
+    exp_skips: list[tuple[int, str]] = []
     for res in executor.run(exp, [t for _, t in todo]):
         j, trial = todo[res.index]
         dt = res.elapsed_s
@@ -424,7 +501,11 @@ def _run_experiment(exp: Experiment, index: int, n_exp: int, profile: str, out: 
         if res.attempts > 1:
             log(f"{exp.id}/{trial.key}: {res.attempts} attempts")
         msg, tb = res.error, res.traceback
-        if res.status == "ok":
+        trial_times.append(dt)
+        reason = res.error if res.status == "skipped" else None
+        if reason is not None:
+            msg = None
+        if res.status in ("ok", "skipped"):
             try:
                 metrics = registry.check_metrics(exp, trial, res.metrics)
             except Exception as exc:
@@ -435,10 +516,17 @@ def _run_experiment(exp: Experiment, index: int, n_exp: int, profile: str, out: 
             log(f"{exp.id}/{trial.key}: FAILED after {dt:.3f} s: {msg}\n{tb}")
             emit(j, len(trials), trial.key, "failed", dt)
             continue
-        store.record_trial(exp.id, trial, metrics, elapsed_s=dt)
+        store.record_trial(exp.id, trial, metrics, elapsed_s=dt, skipped=reason)
+        if reason is not None:
+            exp_skips.append((j, f"{exp.id}/{trial.key}: {reason}"))
+            log(f"{exp.id}/{trial.key}: skipped: {reason} ({len(metrics)} metrics of the parts"
+                " that ran)")
+            emit(j, len(trials), trial.key, "skipped", dt, reason)
+            continue
         log(f"{exp.id}/{trial.key}: ok in {dt:.3f} s, {len(metrics)} metrics")
         emit(j, len(trials), trial.key, "ok", dt)
     failures.extend(m for _, m in sorted(exp_failures))
+    skips.extend(m for _, m in sorted(exp_skips))
     n_run = len(todo)
     if exp.figures is not None:
         rows = sort_rows(store.rows(exp.id), {t.key: i for i, t in enumerate(trials)})

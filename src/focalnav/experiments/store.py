@@ -12,11 +12,14 @@ Tables
     Title, summary, paper and departures of every experiment the run started, so that a
     report can be rebuilt from the store alone.
 ``trials``
-    One row per finished trial: status ``ok`` or ``failed`` (with the error message), seed,
-    params (JSON), elapsed seconds and finish time.
+    One row per finished trial: status ``ok``, ``failed`` (with the error message) or
+    ``skipped`` (with the reason: a missing extra or data folder), seed, params (JSON),
+    elapsed seconds and finish time.
 ``results``
     One row per (experiment, trial, metric): value, unit, paper value, note, seed, params
-    (JSON), elapsed seconds of the trial and its finish time.
+    (JSON), elapsed seconds of the trial and its finish time, and (schema version 2) how the
+    paper value compares: paper_kind, paper_high, better, scale, headline (see
+    :class:`~focalnav.experiments.registry.Metric`).
 ``figures``
     Figure files (relative to the run folder) or the error a figure function raised.
 
@@ -47,7 +50,11 @@ from focalnav.experiments.registry import Experiment, Metric, ResultRow, Trial
 #: Name of the store file inside a run folder.
 STORE_NAME = "results.sqlite"
 FORMAT = "focalnav-results"
-SCHEMA_VERSION = 1
+#: Layout this focalnav writes. Version 2 added how each paper value compares (``results``:
+#: paper_kind, paper_high, better, scale, headline) and ``skipped`` trials; version 1 stores
+#: are read as they are (the defaults: point values, per run) and migrated when resumed.
+SCHEMA_VERSION = 2
+READABLE_SCHEMA_VERSIONS = (1, 2)
 
 _SCHEMA = """
 CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -73,7 +80,7 @@ CREATE TABLE trials (
     experiment_id TEXT NOT NULL,
     trial_key TEXT NOT NULL,
     run_id INTEGER NOT NULL,
-    status TEXT NOT NULL CHECK (status IN ('ok', 'failed')),
+    status TEXT NOT NULL CHECK (status IN ('ok', 'failed', 'skipped')),
     error TEXT,
     seed INTEGER NOT NULL,
     params TEXT NOT NULL,
@@ -93,6 +100,11 @@ CREATE TABLE results (
     params TEXT NOT NULL,
     elapsed_s REAL NOT NULL,
     timestamp TEXT NOT NULL,
+    paper_kind TEXT NOT NULL DEFAULT 'point',
+    paper_high REAL,
+    better TEXT NOT NULL DEFAULT '',
+    scale TEXT NOT NULL DEFAULT 'run',
+    headline TEXT NOT NULL DEFAULT '',
     PRIMARY KEY (experiment_id, trial_key, metric)
 );
 CREATE TABLE figures (
@@ -102,6 +114,33 @@ CREATE TABLE figures (
     error TEXT
 );
 """
+
+
+#: Statements turning a version-1 store into version 2 (run in one transaction): the comparison
+#: columns get their defaults, and ``trials`` is rebuilt because its CHECK now allows 'skipped'.
+_MIGRATE_1_TO_2 = (
+    "ALTER TABLE results ADD COLUMN paper_kind TEXT NOT NULL DEFAULT 'point'",
+    "ALTER TABLE results ADD COLUMN paper_high REAL",
+    "ALTER TABLE results ADD COLUMN better TEXT NOT NULL DEFAULT ''",
+    "ALTER TABLE results ADD COLUMN scale TEXT NOT NULL DEFAULT 'run'",
+    "ALTER TABLE results ADD COLUMN headline TEXT NOT NULL DEFAULT ''",
+    "ALTER TABLE trials RENAME TO trials_v1",
+    """CREATE TABLE trials (
+    experiment_id TEXT NOT NULL,
+    trial_key TEXT NOT NULL,
+    run_id INTEGER NOT NULL,
+    status TEXT NOT NULL CHECK (status IN ('ok', 'failed', 'skipped')),
+    error TEXT,
+    seed INTEGER NOT NULL,
+    params TEXT NOT NULL,
+    elapsed_s REAL NOT NULL,
+    finished TEXT NOT NULL,
+    PRIMARY KEY (experiment_id, trial_key)
+)""",
+    "INSERT INTO trials SELECT * FROM trials_v1 ORDER BY rowid",
+    "DROP TABLE trials_v1",
+    "UPDATE meta SET value = '2' WHERE key = 'schema_version'",
+)
 
 
 def utc_now() -> str:
@@ -175,6 +214,7 @@ class ResultStore:
         self.path = path
         self.readonly = readonly
         self.run_id: int | None = None
+        self.schema_version = SCHEMA_VERSION
 
     # -- opening ---------------------------------------------------------------------------
     @classmethod
@@ -248,12 +288,23 @@ class ResultStore:
         if rows.get("format") != FORMAT:
             conn.close()
             raise FocalnavError(f"{path}: not a focalnav results store")
-        if rows.get("schema_version") != str(SCHEMA_VERSION):
+        version = rows.get("schema_version")
+        if version not in {str(v) for v in READABLE_SCHEMA_VERSIONS}:
             conn.close()
             raise FocalnavError(
-                f"{path}: results store schema version {rows.get('schema_version')} is not"
-                f" supported (this focalnav reads version {SCHEMA_VERSION})")
-        return cls(conn, path, readonly=readonly)
+                f"{path}: results store schema version {version} is not supported (this"
+                f" focalnav reads versions {', '.join(map(str, READABLE_SCHEMA_VERSIONS))})")
+        store = cls(conn, path, readonly=readonly)
+        store.schema_version = int(version)
+        if not readonly and store.schema_version < SCHEMA_VERSION:
+            store._migrate()
+        return store
+
+    def _migrate(self) -> None:
+        """Bring a version-1 store opened for writing (a resumed run) to version 2, all or
+        nothing; its rows keep their values and read as point values per run."""
+        self._write([(sql, [()]) for sql in _MIGRATE_1_TO_2])
+        self.schema_version = SCHEMA_VERSION
 
     def close(self) -> None:
         self._conn.close()
@@ -322,22 +373,32 @@ class ResultStore:
                         json.dumps(list(exp.departures)), n_trials)])])
 
     def record_trial(self, experiment_id: str, trial: Trial, metrics: Sequence[Metric], *,
-                     elapsed_s: float) -> None:
-        """Store a finished trial and all its metrics in one transaction (replacing a stored
-        *failed* record of the same trial; an ``ok`` one is never overwritten)."""
+                     elapsed_s: float, skipped: str | None = None) -> None:
+        """Store a finished trial and all its metrics in one transaction, replacing a stored
+        *failed* or *skipped* record of the same trial (and a skipped one's partial rows; an
+        ``ok`` one is never overwritten). With ``skipped`` (the reason) the trial is stored as
+        skipped with the metrics it did compute."""
         params = params_json(trial.params)
         now = utc_now()
         rows = [(experiment_id, trial.key, m.name,
                  None if math.isnan(m.value) else float(m.value), m.unit,
                  None if m.paper is None else float(m.paper), m.note, trial.seed, params,
-                 float(elapsed_s), now) for m in metrics]
+                 float(elapsed_s), now, m.paper_kind,
+                 None if m.paper_high is None else float(m.paper_high), m.better, m.scale,
+                 m.headline) for m in metrics]
+        status = "ok" if skipped is None else "skipped"
         self._write([
-            ("DELETE FROM trials WHERE experiment_id = ? AND trial_key = ? AND status = 'failed'",
-             [(experiment_id, trial.key)]),
-            ("INSERT INTO trials VALUES (?, ?, ?, 'ok', NULL, ?, ?, ?, ?)",
-             [(experiment_id, trial.key, self.run_id or 0, trial.seed, params,
+            ("DELETE FROM results WHERE experiment_id = ? AND trial_key = ? AND EXISTS (SELECT 1"
+             " FROM trials t WHERE t.experiment_id = results.experiment_id AND t.trial_key ="
+             " results.trial_key AND t.status = 'skipped')", [(experiment_id, trial.key)]),
+            ("DELETE FROM trials WHERE experiment_id = ? AND trial_key = ?"
+             " AND status IN ('failed', 'skipped')", [(experiment_id, trial.key)]),
+            ("INSERT INTO trials VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+             [(experiment_id, trial.key, self.run_id or 0, status, skipped, trial.seed, params,
                float(elapsed_s), now)]),
-            ("INSERT INTO results VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)", rows),
+            ("INSERT INTO results (experiment_id, trial_key, metric, value, unit, paper, note,"
+             " seed, params, elapsed_s, timestamp, paper_kind, paper_high, better, scale,"
+             " headline) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)", rows),
         ])
 
     def record_failure(self, experiment_id: str, trial: Trial, error: str, *,
@@ -348,8 +409,12 @@ class ResultStore:
             params = params_json(trial.params)
         except (TypeError, ValueError):
             params = "{}"
-        self._write([("DELETE FROM trials WHERE experiment_id = ? AND trial_key = ? AND status = 'failed'",
+        self._write([("DELETE FROM results WHERE experiment_id = ? AND trial_key = ? AND EXISTS"
+                      " (SELECT 1 FROM trials t WHERE t.experiment_id = results.experiment_id AND"
+                      " t.trial_key = results.trial_key AND t.status = 'skipped')",
                       [(experiment_id, trial.key)]),
+                     ("DELETE FROM trials WHERE experiment_id = ? AND trial_key = ?"
+                      " AND status IN ('failed', 'skipped')", [(experiment_id, trial.key)]),
                      ("INSERT INTO trials VALUES (?, ?, ?, 'failed', ?, ?, ?, ?, ?)",
                       [(experiment_id, trial.key, self.run_id or 0, error, int(trial.seed),
                         params, float(elapsed_s), utc_now())])])
@@ -373,16 +438,19 @@ class ResultStore:
 
     def rows(self, experiment_id: str | None = None) -> tuple[ResultRow, ...]:
         """Stored metric rows, in the order they were written (optionally of one experiment)."""
+        comparison = ("paper_kind, paper_high, better, scale, headline"
+                      if self.schema_version >= 2 else "'point', NULL, '', 'run', ''")
         sql = ("SELECT experiment_id, trial_key, metric, value, unit, paper, note, seed, params,"
-               " elapsed_s, timestamp FROM results")
+               f" elapsed_s, timestamp, {comparison} FROM results")
         args: tuple[Any, ...] = ()
         if experiment_id is not None:
             sql += " WHERE experiment_id = ?"
             args = (experiment_id,)
         return tuple(
             ResultRow(e, k, m, math.nan if v is None else float(v), u, p, n, int(s),
-                      json.loads(pj), float(el), ts)
-            for e, k, m, v, u, p, n, s, pj, el, ts in self._query(sql + " ORDER BY rowid", args))
+                      json.loads(pj), float(el), ts, kind, high, better, scale, headline)
+            for e, k, m, v, u, p, n, s, pj, el, ts, kind, high, better, scale, headline
+            in self._query(sql + " ORDER BY rowid", args))
 
     def iter_trials(self, experiment_id: str | None = None) -> Iterator[TrialRecord]:
         sql = ("SELECT experiment_id, trial_key, status, error, seed, params, elapsed_s, finished"
@@ -412,6 +480,10 @@ class ResultStore:
 
     def failed_trials(self, experiment_id: str | None = None) -> tuple[TrialRecord, ...]:
         return tuple(t for t in self.iter_trials(experiment_id) if t.status == "failed")
+
+    def skipped_trials(self, experiment_id: str | None = None) -> tuple[TrialRecord, ...]:
+        """Trials stored as skipped (their ``error`` is the reason: what is missing)."""
+        return tuple(t for t in self.iter_trials(experiment_id) if t.status == "skipped")
 
     def experiments(self) -> tuple[ExperimentRecord, ...]:
         """Experiments the store holds, in the order the run started them."""

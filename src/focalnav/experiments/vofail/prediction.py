@@ -29,7 +29,14 @@ from pathlib import Path
 import numpy as np
 
 from focalnav.core.errors import InputError
-from focalnav.experiments.registry import Experiment, Metric, Trial, register
+from focalnav.experiments.registry import (
+    Experiment,
+    Metric,
+    Trial,
+    TrialSkipped,
+    install_hint,
+    register,
+)
 
 PROFILES = {
     "quick": {"distance_m": 120.0, "seeds": [0], "n_train": 1500, "n_eval": 1500, "epochs": 6, "lr": 1e-3,
@@ -102,7 +109,7 @@ def have_torch() -> bool:
     return importlib.util.find_spec("torch") is not None
 
 
-NO_TORCH = "not run: PyTorch is not installed (pip install 'focalnav[torch]')"
+NO_TORCH = "not run: PyTorch is not installed; " + install_hint("torch")
 
 
 def _key(trial: Trial) -> tuple:
@@ -148,8 +155,8 @@ def _run_trial(trial: Trial) -> list[Metric]:
             if name in preds:
                 out.append(Metric(f"region.{key}.{name}.accuracy", float(((preds[name][m] >= 0.5) == y[te][m]).mean()),
                                   "", note="test accuracy on this region's places"))
-    if model is None:
-        return out
+    if model is None:  # the baselines ran; the CNN is skipped, not failed
+        raise TrialSkipped(install_hint("torch") + " to train the CNN", out)
     for split, idx in (("train", tr), ("val", va)):
         out.append(Metric(f"cnn.{split}.accuracy", classification_metrics(y[idx], extra[f"cnn.{split}"])["accuracy"], ""))
     out.append(Metric("cnn.final_train_loss", model.train_loss[-1], "", note="label-smoothed cross-entropy"))
