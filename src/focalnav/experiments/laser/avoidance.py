@@ -147,16 +147,19 @@ def _run_trial(trial: Trial) -> list[Metric]:
         scale = "" if n == PAPER["runs"] else f" (paper over {PAPER['runs']} runs; ours over {n})"
         sfx = f"_{name}"
         return [
-            Metric("success_pct" + sfx, s["success_pct"], "%", paper=100 * PAPER["success"] / PAPER["runs"],
+            Metric("success_pct" + sfx, s["success_pct"], "%", paper=100 * PAPER["success"] / PAPER["runs"], better="higher",
+                   headline="runs without a collision (paper: 23 of 25)",
                    note=f"{int(s['success'])}/{n} runs without a collision; paper 23/25 (Table 2)"),
-            Metric("avoided_pct" + sfx, s["avoided_pct"], "%", paper=100 * PAPER["avoided"] / PAPER["objects"],
+            Metric("avoided_pct" + sfx, s["avoided_pct"], "%", paper=100 * PAPER["avoided"] / PAPER["objects"], better="higher",
                    note=f"{int(s['avoided'])}/{int(s['objects'])} obstacles met; paper 13/14 (Table 2)"),
-            Metric("waypoints" + sfx, s["waypoints"], "", paper=float(PAPER["waypoints"]), note="paper 950" + scale),
-            Metric("miscalculated" + sfx, s["miscalculated"], "", paper=float(PAPER["miscalculated"]),
+            Metric("waypoints" + sfx, s["waypoints"], "", paper=float(PAPER["waypoints"]), note="paper 950" + scale,
+                   scale="total"),
+            Metric("miscalculated" + sfx, s["miscalculated"], "", paper=float(PAPER["miscalculated"]), scale="total", better="lower",
                    note="paper 33 of 950" + scale),
             Metric("miscalculated_pct" + sfx, s["miscalculated_pct"], "%",
-                   paper=100 * PAPER["miscalculated"] / PAPER["waypoints"], note="paper 33/950"),
-            Metric("rms_pct" + sfx, s["rms_pct"], "%", paper=PAPER["rms_pct"],
+                   paper=100 * PAPER["miscalculated"] / PAPER["waypoints"], note="paper 33/950",
+                   better="lower"),
+            Metric("rms_pct" + sfx, s["rms_pct"], "%", paper=PAPER["rms_pct"], better="lower",
                    note="rms relative error of waypoint distances; paper 3.63 % (4.7 % before its table fix)"),
             *_by_lighting(runs, sfx),
         ]

@@ -125,7 +125,7 @@ def _run_trial(trial: Trial) -> list[Metric]:
     for method in METHODS:
         s = score(Calibration.fit(tp, td, method), data["truth"], data["positions"])
         paper = PAPER_RMS_PCT if method == "lagrange" else None
-        out += [Metric(f"rms_pct_{method}", s["rms_pct"], "%", paper=paper,
+        out += [Metric(f"rms_pct_{method}", s["rms_pct"], "%", paper=paper, better="lower",
                        note="paper: 3.63 % over 950 waypoints" if paper else ""),
                 Metric(f"ranged_{method}", s["ranged"], "dots", note=f"of {int(s['dots'])}"),
                 Metric(f"miscalculated_{method}", s["miscalculated"], "dots",

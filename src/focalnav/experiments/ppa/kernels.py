@@ -160,7 +160,9 @@ def _run_trial(trial: Trial) -> list[Metric]:
                               note="fused array code vs instruction-by-instruction program"))
     if kernel == "erosion-steps":
         metrics.append(Metric("motion_parallax_time", _motion_mask_time_s(pix) * 1e6, "us",
-                              paper=PAPER_MOTION_PARALLAX_US, note="proximity paper Table I"))
+                              paper=PAPER_MOTION_PARALLAX_US, note="proximity paper Table I",
+                              better="lower",
+                              headline="motion-parallax stage chip time (Table I)"))
         metrics.append(Metric("max_steps", float(ours.max()), "steps"))
     if kernel == "flood-invert":
         box = result.outputs["bbox"]

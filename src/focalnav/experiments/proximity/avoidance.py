@@ -157,7 +157,7 @@ def _run_trial(trial: Trial) -> list[Metric]:
     speed_note = f"{a.vehicle}, {a.mode}; set-point profile (scripted throttle), not compared with the paper"
     return [
         Metric(f"{prefix}container_collided", float(a.container_collided), "",
-               paper=PAPER[a.vehicle]["container_collided"], note=what),
+               paper=PAPER[a.vehicle]["container_collided"], note=what, better="lower"),
         Metric(f"{prefix}wall_collided", float(a.wall_collided), "", note=f"{a.vehicle}, {a.mode}: 1 = hit a wall"),
         Metric(f"{prefix}fp_lateral", lateral, "m", note=f"{a.vehicle}, {a.mode}: largest distance from the start line {before}"),
         Metric(f"{prefix}fp_heading", turn, "rad", note=f"{a.vehicle}, {a.mode}: largest heading change {before}"),

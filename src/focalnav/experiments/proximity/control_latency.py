@@ -45,15 +45,17 @@ def _run(trial: Trial) -> list[Metric]:
     at12 = n == 12
     return [
         Metric("chip_time", lat.chip_s * 1e3, "ms", paper=float(np.mean(PAPER_TOTAL_US)) / 1e3,
-               note="40-feature pipeline, cost model; Table I 2.5-3.5 ms (middle shown)"),
+               note="40-feature pipeline, cost model; Table I 2.5-3.5 ms",
+               paper_kind="range", paper_high=PAPER_TOTAL_US[1] / 1e3, better="lower"),
         Metric("networks_mcu_time", lat.networks_mcu_s * 1e6, "us", paper=PAPER_NETWORKS_US if at12 else None,
                note="three networks on a Cortex-M4F model at 204 MHz" + ("; paper IV-D, N = 12" if at12 else "")),
         Metric("control_latency", lat.total_s * 1e3, "ms", paper=PAPER_LATENCY_MS,
-               note="chip + networks on the MCU; paper: under 4 ms"),
+               note="chip + networks on the MCU; paper: under 4 ms", paper_kind="upper_bound",
+               better="lower", headline="control latency (chip + three networks) under 4 ms"),
         Metric("under_4ms", float(lat.total_s < PAPER_LATENCY_MS * 1e-3), "", note="1 = meets the paper's bound"),
         Metric("networks_wall_time", lat.networks_wall_s * 1e6, "us", note="our NumPy step of the three networks (median)"),
         Metric("pipeline_wall_time", lat.pipeline_wall_s * 1e3, "ms", note="our simulated feature pipeline per frame"),
-        Metric("network_params", float(lat.n_params), "", paper=649.0 if at12 else None,
+        Metric("network_params", float(lat.n_params), "", paper=700.0 if at12 else None, paper_kind="upper_bound",
                note="one 40-N-1 layer-recurrent network; the paper: < 700"),
     ]
 

@@ -61,8 +61,9 @@ def _run(trial: Trial) -> list[Metric]:
                           note="median over FAST, parallax, band-pass of Table I time x 10 MHz / our "
                                "instruction count; our cost model assumes 1"))
     total_chip = sum(r.chip_us for r in rows)
-    metrics.append(Metric("total/chip_time", total_chip, "us", paper=(PAPER_TOTAL_US[0] + PAPER_TOTAL_US[1]) / 2,
-                          note="Table I total 2500-3500 us (paper value shown: the middle)"))
+    metrics.append(Metric("total/chip_time", total_chip, "us", paper=float(PAPER_TOTAL_US[0]),
+                          note="Table I total 2500-3500 us", paper_kind="range",
+                          paper_high=float(PAPER_TOTAL_US[1]), better="lower"))
     metrics.append(Metric("total/sim_time", sum(r.wall_us for r in rows) / 1e3, "ms",
                           note="simulated 40-feature pipeline per frame, one core"))
     seq = extract_features(frames, error=level, seed=trial.seed)

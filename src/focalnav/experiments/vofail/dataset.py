@@ -130,7 +130,8 @@ def _run_trial(trial: Trial) -> list[Metric]:
                        note="growth of the error since restart per metre, all frames")]
     good_restart = rr.errors_m[ps.target_frame] < cfg.good_m
     out += [
-        Metric("patches", float(len(ps)), "", 600000.0, "paper: ~600,000 patches from many real drives"),
+        Metric("patches", float(len(ps)), "", 600000.0, "paper: ~600,000 patches from many real drives",
+                   scale="total"),
         Metric("patches.good_fraction", float(ps.good.mean()) if len(ps) else float("nan"), "",
                note=f"local label: error over the last {cfg.local_window_m:g} m < {cfg.local_good_m:g} m"),
         Metric("patches.good_fraction.since_restart", float(good_restart.mean()) if len(ps) else float("nan"), "",

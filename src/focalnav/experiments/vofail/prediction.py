@@ -131,7 +131,8 @@ def _run_trial(trial: Trial) -> list[Metric]:
            Metric("test.good_fraction", float(y[te].mean()), "", note="label balance of the test places")]
     if model is None:
         nan = float("nan")
-        out += [Metric("cnn.test.accuracy", nan, "", PAPER_TEST_ACCURACY, NO_TORCH),
+        out += [Metric("cnn.test.accuracy", nan, "", PAPER_TEST_ACCURACY, NO_TORCH, better="higher",
+                       headline="CNN test accuracy on unseen places (paper: 86 %)"),
                 Metric("cnn.test.balanced_accuracy", nan, "", note=NO_TORCH),
                 Metric("cnn.test.roc_auc", nan, "", note=NO_TORCH)]
     for name in ("cnn", "logistic", "majority"):
@@ -139,7 +140,9 @@ def _run_trial(trial: Trial) -> list[Metric]:
             continue
         m = classification_metrics(y[te], preds[name])
         paper = PAPER_TEST_ACCURACY if name == "cnn" else None
-        out += [Metric(f"{name}.test.accuracy", m["accuracy"], "", paper, "paper: 86 % test accuracy (CNN)"),
+        out += [Metric(f"{name}.test.accuracy", m["accuracy"], "", paper, "paper: 86 % test accuracy (CNN)",
+                       better="higher" if paper is not None else "",
+                       headline="CNN test accuracy on unseen places (paper: 86 %)" if paper is not None else ""),
                 Metric(f"{name}.test.balanced_accuracy", m["balanced_accuracy"], ""),
                 Metric(f"{name}.test.roc_auc", m["roc_auc"], "")]
         if name == "cnn":
