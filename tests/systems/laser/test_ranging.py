@@ -168,18 +168,48 @@ def test_local_and_pchip_exact_on_simple_curves() -> None:
     np.testing.assert_allclose(L.Calibration.fit(xs, line, "pchip").distance(x), 0.2 + 0.01 * x, rtol=1e-12)
 
 
-def test_triangulation_is_exact_on_model_data() -> None:
-    h, c = 0.06, 160.0  # laser 6 cm from the camera axis; image centre at position 160
+def _beam_columns(front_m: np.ndarray, origin, direction, cam2body) -> np.ndarray:
+    """Columns where the world camera (an independent pinhole projection) sees the points of a
+    beam at front distances ``front_m`` (robot at the origin; FRONT_X = its front)."""
+    from focalnav.systems.laser.sim import FRONT_X
+    from focalnav.world.camera import Camera
+
+    o, v = np.asarray(origin, float), np.asarray(direction, float)
+    t = (FRONT_X + front_m - o[0]) / v[0]
+    uv, z = Camera(320, 240, 60.0).project(o + t[:, None] * v, cam2body)
+    assert np.all(z > 0)
+    return uv[:, 0]
+
+
+def test_triangulation_is_exact_for_a_pinhole_camera() -> None:
+    """The model D = 1 / (alpha x + beta) - d0 is a pinhole camera's triangulation of a beam
+    in any position: fitted to 10 projected points of the simulated rig's own beams (camera
+    7 cm behind the front, beams turned outwards), it ranges 300 others exactly."""
+    from focalnav.core.geometry import Pose
+    from focalnav.systems.laser.sim import FRONT_X, rig
+
+    mount, pointers = rig()
+    for side, q in enumerate(pointers):
+        nodes = np.array([0.1, 0.13, 0.18, 0.25, 0.35, 0.5, 0.7, 0.9, 1.1, 1.4])
+        cols = _beam_columns(nodes, q.origin, q.direction, mount.cam2body)
+        pos = cols if side == 0 else 319 - cols  # own-side convention
+        cal = L.Calibration.fit(pos, nodes, "triangulation")
+        assert cal.fit_rms < 1e-9
+        held = np.linspace(0.1, 1.4, 300)
+        hc = _beam_columns(held, q.origin, q.direction, mount.cam2body)
+        np.testing.assert_allclose(cal.distance(hc if side == 0 else 319 - hc), held, rtol=1e-8)
+    # a beam parallel to the optical axis, 6 cm beside it: d0 is the camera's setback from the front
+    cam = Pose(mount.cam2body.rotation, [0.08, 0.0, 0.15])
+    nodes = np.linspace(0.1, 1.4, 8)
+    cols = _beam_columns(nodes, (0.1, 0.06, 0.15), (1.0, 0.0, 0.0), cam)
+    cal = L.Calibration.fit(cols, nodes, "triangulation")
+    assert cal.params[2] == pytest.approx(FRONT_X - 0.08, abs=1e-9)
+    # the pre-issue-17 model (no setback, angle linear in the column) is only approximated
     pos = np.array([10.0, 15, 21, 30, 42, 60, 80, 100, 112, 120])
-    dist = h / np.tan(RPC * (c - pos) + RO)
-    cal = L.Calibration.fit(pos, dist, "triangulation")
-    hh, a, b = cal.params
-    assert hh == pytest.approx(h, rel=1e-8) and a == pytest.approx(-RPC, rel=1e-8)
-    assert b == pytest.approx(RPC * c + RO, rel=1e-8) and cal.fit_rms < 1e-10
-    x = np.linspace(10, 120, 300)
-    np.testing.assert_allclose(cal.distance(x), h / np.tan(RPC * (c - x) + RO), rtol=1e-8)
+    old = 0.06 / np.tan(RPC * (160.0 - pos) + RO)
+    assert 1e-4 < L.Calibration.fit(pos, old, "triangulation").fit_rms < 0.01
     with pytest.raises(InputError, match="at least 3"):
-        L.Calibration.fit(pos[:2], dist[:2], "triangulation")
+        L.Calibration.fit(pos[:2], old[:2], "triangulation")
 
 
 def test_out_of_range_is_flagged_not_extrapolated() -> None:

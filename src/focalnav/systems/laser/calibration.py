@@ -12,16 +12,19 @@ position -- fitted by one method:
 - ``"local"`` -- piecewise cubic Lagrange: on each interval, the polynomial through the two
   nodes bracketing it and one more on each side (fewer at the table's ends);
 - ``"pchip"`` -- monotone piecewise cubic Hermite (:class:`scipy.interpolate.PchipInterpolator`);
-- ``"triangulation"`` -- a least-squares fit of the physical model
-  ``D = h / tan(pfc * rpc + ro)`` with ``pfc = c - position`` pixels from the image centre
-  (written ``D = h / tan(a * position + b)``, ``a = -rpc``, ``b = rpc * c + ro``).
+- ``"triangulation"`` -- a least-squares fit of a pinhole camera's triangulation of a straight
+  beam, ``D = 1 / (alpha * position + beta) - d0`` (exact for any camera and beam placement;
+  ``d0`` is the term for the camera sitting behind the robot's front, which the model before
+  issue 17's fix, ``D = h / tan(a * position + b)``, lacked:
+  :func:`~focalnav.systems.laser.interpolate.fit_triangulation`).
 
 :data:`DEFAULT_METHOD` is ``"auto"``: the method is chosen by held-out error on the table
 itself -- of the robust methods (:data:`ROBUST_METHODS`), the one with the smallest
 leave-one-out rms error (:func:`choose_method`; PCHIP for tables under 4 points). No single
 method wins everywhere: on pinhole rigs the triangulation model averages the pixel noise
 (0.1-1 % held out) where the interpolants follow it, on the paper's Table 1 (not a pinhole
-curve) it is twice PCHIP's error; docs/laser.md has the numbers.
+curve) it is 1.7 times PCHIP's leave-one-out error; docs/laser.md has the numbers
+(``python benchmarks/laser.py --accuracy``).
 
 Positions outside the table's span are not extrapolated: the estimate has no distance and is
 flagged ``"near"`` (closer than the nearest calibrated distance) or ``"far"``. Decisions fail
@@ -183,7 +186,7 @@ class Calibration:
     method : one of :data:`METHODS`
     positions : ndarray (n,), float64, px, strictly increasing
     distances_m : ndarray (n,), float64, m, strictly monotone
-    params : tuple of float, the fitted model parameters (``(h, a, b)`` for triangulation;
+    params : tuple of float, the fitted model parameters (``(alpha, beta, d0)`` for triangulation;
         empty otherwise)
     fit_rms : float, relative rms residual at the nodes (0 for the interpolants)
     local_order : int, degree of the local Lagrange pieces
@@ -291,8 +294,9 @@ class Calibration:
         if self.method == "local":
             out["local_order"] = self.local_order
         if self.method == "triangulation":
-            h, a, b = self.params
-            out["triangulation"] = {"h_m": h, "a_rad_per_px": a, "b_rad": b}
+            alpha, beta, d0 = self.params
+            out["triangulation"] = {"model": "D = 1 / (alpha * position + beta) - d0",
+                                    "alpha_per_m_px": alpha, "beta_per_m": beta, "d0_m": d0}
         return out
 
     @classmethod

@@ -5,7 +5,8 @@ fits them; its docstring describes the methods).
 - :func:`lagrange_eval` -- the paper's global Lagrange polynomial (Algorithm 3, equation 1);
 - :func:`local_lagrange_eval` -- piecewise Lagrange through the nodes around each interval;
 - :func:`pchip_eval` -- monotone piecewise cubic Hermite (SciPy's PCHIP);
-- :func:`triangulation_eval`, :func:`fit_triangulation` -- the model ``D = h / tan(a x + b)``.
+- :func:`triangulation_eval`, :func:`fit_triangulation` -- a pinhole camera's triangulation of a
+  straight beam, ``D = 1 / (alpha x + beta) - d0``.
 """
 
 from __future__ import annotations
@@ -76,23 +77,35 @@ def pchip_eval(xs: np.ndarray, ys: np.ndarray, x: np.ndarray) -> np.ndarray:
 
 
 def triangulation_eval(params: tuple[float, float, float], x: np.ndarray) -> np.ndarray:
-    """``D = h / tan(a * x + b)`` with ``params = (h, a, b)``; NaN where the angle leaves
-    (0, pi/2) (no intersection in front)."""
-    h, a, b = params
-    ang = a * np.asarray(x, np.float64) + b
+    """``D = 1 / (alpha * x + beta) - d0`` with ``params = (alpha, beta, d0)``: alpha per m per
+    px, beta per m, d0 m (see :func:`fit_triangulation`); NaN where ``alpha x + beta <= 0``
+    (the ray and the beam do not meet in front)."""
+    alpha, beta, d0 = params
+    inv = alpha * np.asarray(x, np.float64) + beta
     with np.errstate(divide="ignore", invalid="ignore"):
-        d = h / np.tan(ang)
-    return np.where((ang > 0) & (ang < np.pi / 2), d, np.nan)
+        d = 1.0 / inv - d0
+    return np.where(inv > 0, d, np.nan)
 
 
 def fit_triangulation(xs: np.ndarray, ys: np.ndarray) -> tuple[tuple[float, float, float], float]:
-    """Least-squares fit of ``D = h / tan(a x + b)`` to a table (relative residuals).
+    """Least-squares fit of the triangulation model ``D = 1 / (alpha x + beta) - d0`` to a
+    table (relative residuals).
 
-    The model is linear in ``1/h`` given the angle: ``tan(a x + b) = h / D``, so the fit
-    starts from the straight line ``1/D ~ alpha x + beta`` (the small-angle limit) and refines
-    all three parameters with ``scipy.optimize.least_squares`` on ``log D``.
+    Why this form: a pinhole camera sees a point ``P0 + D v`` of a straight beam at column
+    ``x = c + f (X0 + D vx) / (Z0 + D vz)`` (camera coordinates), a ratio of two affine
+    functions of ``D``; inverted, ``D`` is one of ``x`` -- exactly this three-parameter form,
+    whatever the camera's and the beam's positions and directions. For a beam parallel to the
+    optical axis, ``1 / alpha`` is the focal length times the beam's offset from the camera
+    and ``d0`` how far the camera sits behind the point distances are measured from (the
+    robot's front); ``d0 = 0`` is the textbook ``D = h / tan(angle)`` with the angle's tangent
+    linear in the column, the model used before issue 17 (which had no ``d0`` and took the
+    angle itself as linear in the column).
 
-    Returns ``((h, a, b), rms_relative_residual)``.
+    The fit starts from straight lines ``1 / (D + d0) ~ alpha x + beta`` for a few trial
+    ``d0`` and refines all three parameters with ``scipy.optimize.least_squares`` on
+    ``log D``. Needs >= 3 points and positive distances.
+
+    Returns ``((alpha, beta, d0), rms_relative_residual)``.
     """
     from scipy.optimize import least_squares
 
@@ -102,35 +115,40 @@ def fit_triangulation(xs: np.ndarray, ys: np.ndarray) -> tuple[tuple[float, floa
         raise InputError(f"the triangulation fit needs at least 3 calibration points, got {len(xs)}")
     if np.any(ys <= 0):
         raise InputError("the triangulation fit needs positive distances")
-    alpha, beta = np.polyfit(xs, 1.0 / ys, 1)  # 1/D = (a x + b) / h for small angles
-    # choose h so that the largest angle is 0.5 rad
-    span = max(abs(alpha * xs.min() + beta), abs(alpha * xs.max() + beta), 1e-12)
-    h0 = 0.5 / span
-    p0 = np.array([h0, alpha * h0, beta * h0])
+    # the parameters are solved in units of the table (x scaled to ~1, D in units of its
+    # median) so that the three are of one size for the solver
+    x_mid, x_scale = float(np.mean(xs)), float(np.ptp(xs)) or 1.0
+    d_scale = float(np.median(ys))
+    u, y = (xs - x_mid) / x_scale, ys / d_scale
 
-    def resid(p: np.ndarray) -> np.ndarray:
-        ang = p[1] * xs + p[2]
-        bad = (ang <= 1e-9) | (ang >= np.pi / 2 - 1e-9)
-        ang = np.clip(ang, 1e-9, np.pi / 2 - 1e-9)
-        d = np.abs(p[0]) / np.tan(ang)
-        return np.where(bad, 10.0, np.log(d) - np.log(ys))
+    def model(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        inv = q[0] * u + q[1]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return inv, 1.0 / inv - q[2]
+
+    def resid(q: np.ndarray) -> np.ndarray:
+        inv, d = model(q)
+        ok = (inv > 1e-12) & (d > 1e-12)
+        return np.where(ok, np.log(np.where(ok, d, 1.0)) - np.log(y), 10.0)
 
     best = None
-    for scale in (1.0, 0.3, 3.0, 0.1):
-        q0 = p0 * np.array([1.0 / scale, 1.0 / scale, 1.0 / scale])
-        try:
-            sol = least_squares(resid, q0, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15,
-                                max_nfev=20000)
-        except ValueError:  # pragma: no cover - non-finite start
+    for d0 in (0.0, -0.5, 0.5, 0.2, -0.2, 1.0):  # units of the median distance
+        if np.any(y + d0 <= 0):
             continue
+        a0, b0 = np.polyfit(u, 1.0 / (y + d0), 1)
+        sol = least_squares(resid, np.array([a0, b0, d0]), method="lm", xtol=1e-15, ftol=1e-15,
+                            gtol=1e-15, max_nfev=20000)
         cost = float(np.sum(sol.fun ** 2))
         if best is None or cost < best[0]:
             best = (cost, sol.x)
-    assert best is not None
-    h, a, b = (float(v) for v in best[1])
-    h = abs(h)
-    rms = float(np.sqrt(np.mean(np.expm1(resid(np.array([h, a, b]))) ** 2)))
-    return (h, a, b), rms
+    assert best is not None  # d0 = 0 always starts
+    qa, qb, qd = (float(v) for v in best[1])
+    # back to px and m: 1 / (D / s + d0') = a' (x - m) / w + b'  <=>  D = 1 / (alpha x + beta) - d0
+    alpha, beta, d0 = qa / (x_scale * d_scale), (qb - qa * x_mid / x_scale) / d_scale, qd * d_scale
+    params = (alpha, beta, d0)
+    est = triangulation_eval(params, xs)
+    rms = float(np.sqrt(np.mean(((est - ys) / ys) ** 2))) if np.all(np.isfinite(est)) else float("inf")
+    return params, rms
 
 
 __all__ = ["fit_triangulation", "lagrange_eval", "local_lagrange_eval", "pchip_eval", "triangulation_eval"]
