@@ -156,3 +156,76 @@ def test_bad_metrics_fail_the_trial(tmp_path: Path, register_fake: Callable[...,
     finally:
         registry.unregister("fake-badmetric-v1")
     assert summary.n_failed == 3 and "Metric objects" in summary.failures[0]
+
+
+def _skipping_experiment(exp_id: str = "skip-exp-v1"):
+    from focalnav.experiments.registry import Experiment, Metric, Trial, TrialSkipped, install_hint
+
+    def run_trial(trial: Trial):
+        base = [Metric("baseline", 1.0, paper=0.5, paper_kind="upper_bound")]
+        if trial.key == "cnn":
+            raise TrialSkipped(install_hint("torch"), base)
+        return base
+
+    return Experiment(id=exp_id, title="Skips", summary="One trial needs torch.", paper=None,
+                      trials=lambda profile: [Trial("base"), Trial("cnn")], run_trial=run_trial)
+
+
+def test_a_skipped_trial_is_listed_everywhere_and_the_run_is_ok(tmp_path, capsys) -> None:
+    from focalnav.cli.main import main
+    from focalnav.experiments import registry
+    from focalnav.experiments.store import ResultStore
+    from focalnav.report.html import write_report
+
+    registry.register(_skipping_experiment())
+    try:
+        out = tmp_path / "run"
+        summary = reproduce(out, only=["skip-exp-v1"], report_writer=write_report)
+        assert summary.ok and summary.n_failed == 0
+        assert summary.skips == ("skip-exp-v1/cnn: install focalnav[torch] (pip install "
+                                 "torch==2.13.0 && pip install -e '.[torch]' from a clone)",)
+        log = (out / "log.txt").read_text()
+        assert "skip-exp-v1/cnn: skipped: install focalnav[torch]" in log
+        with ResultStore.open(out / "results.sqlite") as store:
+            assert [t.trial_key for t in store.skipped_trials()] == ["cnn"]
+            # the parts that ran are kept, with their comparison kind
+            rows = [r for r in store.rows() if r.trial_key == "cnn"]
+            assert [(r.metric, r.paper_kind) for r in rows] == [("baseline", "upper_bound")]
+        report = (out / "report.html").read_text()
+        assert "skipped: install focalnav[torch]" in report
+        # the console: exit 0 with the skip listed; --strict makes it an error
+        assert main(["reproduce", "--only", "skip-exp-v1", "--out", str(tmp_path / "c"), "-q"]) == 0
+        err = capsys.readouterr().err
+        assert "skipped: skip-exp-v1/cnn: install focalnav[torch]" in err
+        assert main(["reproduce", "--only", "skip-exp-v1", "--out", str(tmp_path / "s"), "-q",
+                     "--strict"]) == 1
+        assert "--strict" in capsys.readouterr().err
+        # resuming runs the skipped trial again (it may run now) and replaces its rows
+        again = reproduce(out, resume=True)
+        assert again.n_trials == 1 and again.skips == summary.skips
+    finally:
+        registry.unregister("skip-exp-v1")
+
+
+def test_a_version_1_store_is_read_and_migrated_on_resume(tmp_path, register_fake) -> None:
+    import sqlite3
+
+    from focalnav.experiments.store import ResultStore
+
+    register_fake(n=2)
+    out = tmp_path / "run"
+    reproduce(out, only=["fake-exp-v1"])
+    # make it a version-1 store: no comparison columns, the old trials CHECK
+    with sqlite3.connect(out / "results.sqlite") as conn:
+        for col in ("paper_kind", "paper_high", "better", "scale", "headline"):
+            conn.execute(f"ALTER TABLE results DROP COLUMN {col}")
+        conn.execute("UPDATE meta SET value = '1' WHERE key = 'schema_version'")
+        conn.execute("DELETE FROM trials WHERE trial_key = 't1'")
+        conn.execute("DELETE FROM results WHERE trial_key = 't1'")
+    with ResultStore.open(out / "results.sqlite") as store:
+        assert store.schema_version == 1
+        assert {r.paper_kind for r in store.rows()} == {"point"}
+    reproduce(out, resume=True)
+    with ResultStore.open(out / "results.sqlite") as store:
+        assert store.schema_version == 2
+        assert sorted({r.trial_key for r in store.rows()}) == ["t0", "t1"]

@@ -1,6 +1,8 @@
 """report.html in a real browser: headless Chromium (Debian's ``chromium``) loads a generated
-report; its tables and embedded figures render, nothing is logged to the console as an error,
-and a screenshot of it is not blank. Skipped when no Chromium is installed.
+quick-style report at 1400 x 900; its tables and embedded figures render, nothing is logged to
+the console as an error, no figure is narrower than 300 px, no table overflows the page, the
+summary table is in the first screen, and a screenshot of it is not blank. Skipped when no
+Chromium is installed.
 
 The browser is driven over the DevTools protocol on a pipe (``--remote-debugging-pipe``: JSON
 messages separated by NUL bytes on file descriptors 3 and 4), so no websocket client or
@@ -30,7 +32,11 @@ CHROMIUM_NAMES = ("chromium", "chromium-browser", "google-chrome", "google-chrom
 CHROMIUM_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
                   "--no-first-run", "--disable-background-networking",
                   "--disable-component-update", "--disable-sync", "--remote-debugging-pipe",
-                  "--window-size=1200,900")
+                  "--window-size=1400,900")
+#: The screen the report must fit: width x height, CSS px.
+SCREEN_W, SCREEN_H = 1400, 900
+#: Narrowest a figure may be shown, CSS px.
+MIN_FIGURE_PX = 300
 
 
 def find_chromium() -> str | None:
@@ -120,6 +126,8 @@ class Browser:
                                  session=False)["sessionId"]
         for domain in ("Page", "Runtime", "Log"):
             self.send(f"{domain}.enable")
+        self.send("Emulation.setDeviceMetricsOverride", {
+            "width": SCREEN_W, "height": SCREEN_H, "deviceScaleFactor": 1, "mobile": False})
 
     def load(self, url: str) -> None:
         self.events.clear()
@@ -194,13 +202,51 @@ _DOM_CHECK = """(() => {
     imagesRendered: imgs.filter(i => i.complete && i.naturalWidth > 0 && visible(i)).length,
     rawLinks: [...document.querySelectorAll('nav.raw a')].map(a => a.getAttribute('href')),
     failedText: document.body.innerText.includes('ValueError: boom in t2'),
+    verdicts: [...document.querySelectorAll('table.paper tbody tr')].map(r => r.dataset.verdict),
+    figureWidths: imgs.map(i => i.getBoundingClientRect().width),
+    pageOverflow: document.documentElement.scrollWidth - document.documentElement.clientWidth,
+    // a table overflows when it sticks out of the page, unless a scrolling box holds it
+    overflowingTables: tables.filter(t => {
+      const box = t.closest('div.scroll') || t;
+      return box.getBoundingClientRect().right > document.documentElement.clientWidth + 0.5;
+    }).length,
+    summaryBottom: (() => { const t = document.querySelector('table.summary');
+                            return t ? t.getBoundingClientRect().bottom + window.scrollY : null; })(),
+    captions: [...document.querySelectorAll('figcaption')].map(c => c.innerText),
   };
 })()"""
 
 
+def check_layout(dom: dict[str, Any]) -> list[str]:
+    """What breaks the report's layout rules at 1400 x 900 (empty when none)."""
+    problems = [f"figure {i} is {w:.0f} px wide (< {MIN_FIGURE_PX})"
+                for i, w in enumerate(dom["figureWidths"]) if w < MIN_FIGURE_PX]
+    if dom["overflowingTables"]:
+        problems.append(f"{dom['overflowingTables']} tables overflow the page")
+    if dom["pageOverflow"] > 0:
+        problems.append(f"the page scrolls sideways by {dom['pageOverflow']} px")
+    if dom["summaryBottom"] is None or dom["summaryBottom"] > SCREEN_H:
+        problems.append(f"the summary table is not in the first screen"
+                        f" (bottom at {dom['summaryBottom']} px)")
+    return problems
+
+
+def _wide_figures(rows: Any, out_dir: Path) -> list[Path]:
+    from focalnav.experiments.figures import new_figure, save_png
+
+    fig = new_figure(5.0, 3.0)
+    ax = fig.add_subplot()
+    values = [r.value for r in rows if r.metric == "double"]
+    ax.plot(range(len(values)), values, "o-", label="double")
+    ax.set_xlabel("trial index")
+    ax.set_ylabel("double (m)")
+    ax.legend()
+    return [save_png(fig, out_dir / "double.png", caption="Twice each trial's x, per trial.")]
+
+
 def test_report_renders_in_chromium_without_console_errors(
         browser: Browser, tmp_path: Path, register_fake: Callable[..., Experiment]) -> None:
-    register_fake(n=4, fail=("t2",))
+    register_fake(n=4, fail=("t2",), figures=_wide_figures)
     out = tmp_path / "run"
     reproduce(out, only=["fake-exp-v1"])
     report = write_report(out)
@@ -209,9 +255,11 @@ def test_report_renders_in_chromium_without_console_errors(
     assert browser.console_errors() == []
     assert dom["title"] == "focalnav report — run"
     assert dom["tables"] >= 5 and dom["visibleTables"] >= 4  # the "all rows" table is folded
-    # double = 0, 2, 6 over the ok trials: mean 2.67 against the paper's 2 is a 33% gap
-    assert dom["paperRows"] == 1 and dom["gapClasses"] == ["medium"]
-    assert dom["gapBackground"] not in (None, "rgba(0, 0, 0, 0)")  # the gap is highlighted
+    # a quick run: the row is a smoke test, never coloured against the paper
+    assert dom["paperRows"] == 1 and dom["verdicts"] == ["smoke"]
+    assert dom["gapBackground"] in (None, "rgba(0, 0, 0, 0)")
+    assert check_layout(dom) == []
+    assert dom["captions"] and dom["captions"][0].startswith("Twice each trial's x")
     assert dom["images"] == 1 and dom["imagesRendered"] == 1
     assert dom["rawLinks"] == ["results.sqlite", "results.csv"]
     assert all((out / link).is_file() for link in dom["rawLinks"])
@@ -238,3 +286,25 @@ def test_the_checker_sees_console_errors_and_broken_images(browser: Browser, tmp
     assert any("deliberate" in e for e in errors)
     assert any("undefinedFunction" in e or "Uncaught" in e for e in errors)
     assert dom["images"] == 1 and dom["imagesRendered"] == 0
+
+
+def test_the_layout_check_fails_narrow_figures_wide_tables_and_a_low_summary(
+        browser: Browser, tmp_path: Path) -> None:
+    import base64
+
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.new("L", (120, 80), 128).save(buf, format="PNG")
+    tiny = base64.b64encode(buf.getvalue()).decode()
+    wide_row = "".join(f"<td>{'x' * 30}</td>" for _ in range(40))
+    page = tmp_path / "layout.html"
+    page.write_text("<!DOCTYPE html><html><head><title>l</title></head><body>"
+                    "<div style='height:1200px'>filler</div><table class='summary'><tr><td>s</td>"
+                    f"</tr></table><table><tr>{wide_row}</tr></table><figure>"
+                    f"<img src='data:image/png;base64,{tiny}'></figure></body></html>")
+    browser.load(page.as_uri())
+    problems = check_layout(browser.evaluate(_DOM_CHECK))
+    assert any("figure 0 is 120 px wide" in p for p in problems)
+    assert any("tables overflow the page" in p for p in problems)
+    assert any("summary table is not in the first screen" in p for p in problems)
