@@ -35,7 +35,8 @@ def test_odometry_run_writes_tum(frames, tmp_path, capsys):
     assert "12 frames" in text and "no IMU" in text
     tr = read_trajectory(out)
     m = 5.0 / 64 * np.tan(np.radians(25))  # 128 px wide frames
-    np.testing.assert_allclose(tr.positions_xyz[-1, :2], [11 * m, 0.0], atol=1e-9)
+    # integer shifts: the sub-step refinement of the chip's transform moves it by < 0.02 px
+    np.testing.assert_allclose(tr.positions_xyz[-1, :2], [11 * m, 0.0], atol=0.02 * m)
     np.testing.assert_allclose(tr.timestamps[1], 0.01)
 
 

@@ -9,7 +9,13 @@ import pytest
 from skimage import data
 
 from focalnav.core.errors import ConfigError, InputError
-from focalnav.ppa.kernels.alignment import AlignmentConfig, AlignmentVO, align_pair, warp_plan
+from focalnav.ppa.kernels.alignment import (
+    AlignmentConfig,
+    AlignmentVO,
+    align_pair,
+    peak_offset,
+    warp_plan,
+)
 
 
 def _texture(name: str) -> np.ndarray:
@@ -72,6 +78,8 @@ def test_fused_equals_program(level):
                (sb.tx, sb.ty, sb.rotation_steps, sb.scale_steps, sb.new_key)
         assert sa.strength == sb.strength
         np.testing.assert_array_equal(sa.motion_px, sb.motion_px)
+        np.testing.assert_array_equal(sa.refine, sb.refine)
+        assert sa.rotation_rad == sb.rotation_rad
         assert sa.counts == sb.counts
         for reg in ("R1", "R5", "R6", "R7"):
             np.testing.assert_array_equal(a.ppa.peek(reg), b.ppa.peek(reg))
@@ -129,7 +137,8 @@ def test_sequence_tracks_translation_and_reports_chip_time():
         off = round(0.8 * k)
         st = vo.step(img[300:556, 300 + off:556 + off])
         total += st.motion_px
-    assert total[0] == -round(0.8 * 39) and total[1] == 0
+    # integer shifts: the sub-step refinement moves the sum by a small fraction of a PE
+    assert total[0] == pytest.approx(-round(0.8 * 39), abs=0.15) and total[1] == pytest.approx(0, abs=0.15)
     # one frame: HDR capture, edges and <= 2 iterations well under 1 ms of chip time (> 1000 Hz)
     assert 0 < st.counts.chip_time_s < 1e-3
     assert st.counts.by_name["global_count"] >= 9
@@ -179,3 +188,54 @@ def test_fused_warp_equals_program_warp(r, s):
     assert results[0][0] == results[1][0]
     np.testing.assert_array_equal(results[0][1], results[1][1])
     assert results[0][2] == results[1][2]
+
+
+def test_peak_offset_against_numpy_fits():
+    """The parabola's vertex equals numpy's quadratic fit through the 3 samples; the V's apex
+    equals the intersection of the two lines of equal and opposite slope (closed form)."""
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        true = rng.uniform(-0.5, 0.5)
+        xs = np.array([-1.0, 0.0, 1.0])
+        par = 100 - 7 * (xs - true) ** 2
+        a, b, _c = np.polyfit(xs, par, 2)
+        assert peak_offset(*par, "parabola") == pytest.approx(-b / (2 * a), abs=1e-9)
+        vee = 100 - 9 * np.abs(xs - true)
+        assert peak_offset(*vee, "triangle") == pytest.approx(true, abs=1e-9)
+    assert peak_offset(3, 2, 1) == 0.0  # the centre is no maximum: no refinement
+    assert peak_offset(5, 5, 5) == 0.0
+    assert peak_offset(0, 10, 10) == 0.5
+
+
+@pytest.mark.parametrize("texture", ["grass", "gravel"])
+def test_subpixel_refinement_recovers_fractional_shifts(texture):
+    """Sub-pixel shifts (bilinear warps): the refined translation is within 0.3 PE of the
+    applied one, the integer one only within 0.5 (on the raw 512 px textures); cross-checked by OpenCV's phase correlation."""
+    img = _texture(texture)
+    key = _view(img)
+    errs = {"triangle": [], "none": []}
+    for dx, dy in ((0.3, -0.2), (-0.4, 0.1), (2.35, 1.7)):
+        cur = _view(img, dx, dy)
+        (px, py), _ = cv2.phaseCorrelate(key.astype(np.float64), cur.astype(np.float64))
+        assert abs(px - dx) < 0.15 and abs(py - dy) < 0.15
+        for method in errs:
+            st = align_pair(key, cur, config=AlignmentConfig(subpixel=method))
+            # content motion u = -(t + refine)
+            u = -(np.array([st.tx, st.ty]) + st.refine[:2])
+            errs[method].append(np.abs(u - [dx, dy]).max())
+    assert max(errs["triangle"]) < 0.3
+    assert np.mean(errs["triangle"]) < 0.6 * np.mean(errs["none"])
+
+
+def test_shift_search_start_hook():
+    """The public hook moves the next search's start; before the first key-frame it does nothing."""
+    img = _texture("grass")
+    vo = AlignmentVO()
+    vo.shift_search_start(5, 5)
+    assert not vo.has_key
+    vo.step(_view(img) / 255.0)
+    assert vo.has_key
+    vo.shift_search_start(-3, 0)  # content moving +3 px east
+    st = vo.step(_view(img, 3.0, 0.0) / 255.0)
+    # measured from the shifted start: the search did not need to move, the prediction was right
+    assert st.tx == -3 and abs(st.motion_px[0]) < 0.5

@@ -85,13 +85,15 @@ def test_real_texture_end_point_error(real_sequence, capsys):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 21 acceptance not yet met: measured 0.77 % with --imu and "
-               "1.08 % without on gravel and grass (key-frame changes triggered at the 30 px / 30-step limits round "
-               "the shift up by a fraction of a pixel each time)")
 def test_real_texture_acceptance(real_sequence):
-    _, d, paths, imu, truth = real_sequence
-    assert _end_point_pct(d, paths, truth, ["--imu", str(imu), "--attitude-units", "deg"], "imu2") <= 0.6
-    assert _end_point_pct(d, paths, truth, [], "vo2") <= 1.0
+    """Issue 21's acceptance: <= 0.6 % with --imu, <= 1 % without (sub-step refinement of the
+    transform, AlignmentConfig.subpixel, chosen on moon / camera before this was run)."""
+    name, d, paths, imu, truth = real_sequence
+    with_imu = _end_point_pct(d, paths, truth, ["--imu", str(imu), "--attitude-units", "deg"], "imu2")
+    without = _end_point_pct(d, paths, truth, [], "vo2")
+    print(f"{name}: acceptance end-point error {with_imu:.3f} % with --imu, {without:.3f} % without")
+    assert with_imu <= 0.6
+    assert without <= 1.0
 
 
 def test_prediction_follows_fast_motion():

@@ -97,3 +97,34 @@ def test_fly_rejects_bad_frame_rate():
 
     with pytest.raises(ConfigError, match="frame_rate_hz"):
         mission.fly(waypoints=np.array([[1.0, 0, 5.0]]), start=(0.0, 0.0, 5.0, 0.0), frame_rate_hz=70.0)
+
+
+def test_baseline_tracks_no_motion_and_plan(short_flight):
+    """The no-motion baseline stays at the start; the plan dead reckoning follows the commanded
+    speed along the leg (an independent closed form: x = x0 + v t, clamped at the waypoint)."""
+    fl = short_flight
+    held = od.held_track(fl)
+    assert held.shape == (len(fl.frame_steps), 2) and np.ptp(held, axis=0).max() == 0
+    assert np.allclose(held[0], fl.positions_xyz[fl.frame_steps[0], :2])
+    plan = od.planned_track(fl, np.array([[8.0, 12.5, 5.0]]), 2.0)
+    t = fl.frame_times - fl.frame_times[0]
+    x0 = fl.positions_xyz[fl.frame_steps[0], 0]
+    np.testing.assert_allclose(plan[:, 0], np.minimum(x0 + 2.0 * t, 8.0), atol=1e-9)
+    np.testing.assert_allclose(plan[:, 1], np.interp(t, [0, (8.0 - x0) / 2.0], [fl.positions_xyz[0, 1], 12.5]),
+                               atol=1e-9)
+    # a 90 deg corner pauses for (pi / 2) / yaw rate before the second leg
+    wp = np.array([[x0 + 2.0, 12.5, 5.0], [x0 + 2.0, 14.5, 5.0]])
+    start_y = fl.positions_xyz[fl.frame_steps[0], 1]
+    wp[:, 1] += start_y - 12.5
+    p2 = od.planned_track(fl, wp, 1.0, yaw_rate_rad_s=math.pi / 2)  # 1 s pause
+    at = np.searchsorted(t, [2.5, 3.5])
+    assert np.allclose(p2[at[0]], wp[0, :2], atol=1e-9)  # still pausing at the corner
+    assert p2[at[1], 1] == pytest.approx(wp[0, 1] + (t[at[1]] - 3.0), abs=1e-9)
+
+
+def test_gps_errors_measure_the_gps_against_the_truth(short_flight):
+    g = od.gps_errors(short_flight)
+    sel = short_flight.gps_times <= short_flight.frame_times[-1]
+    truth = short_flight.positions_xyz[np.searchsorted(short_flight.times, short_flight.gps_times[sel]), :2]
+    expect = np.linalg.norm(short_flight.gps_xyz[sel, :2] - truth, axis=1).mean()
+    assert g.mean_abs_error_m == pytest.approx(expect, rel=1e-9) and g.mean_abs_error_m > 0.05

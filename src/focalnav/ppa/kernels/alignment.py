@@ -78,6 +78,9 @@ class AlignmentConfig:
     max_shift: int = param(30, "take a new key-frame when |tx| or |ty| exceeds this (PE)", ge=1, le=2048)
     max_rotation_steps: int = param(30, "take a new key-frame when |r| exceeds this", ge=0, le=1024)
     max_scale_steps: int = param(16, "take a new key-frame when |s| exceeds this", ge=0, le=1024)
+    subpixel: str = param("triangle", "refine each frame's tx, ty and r by a sub-step peak interpolation of "
+                          "the neighbour strengths the search measured: triangle, parabola or none",
+                          choices=("triangle", "parabola", "none"))
 
     def __post_init__(self) -> None:
         validate(self)
@@ -98,16 +101,22 @@ class AlignmentStep:
     ----------
     tx, ty : int, translation of the transform to the key-frame (PE)
     rotation_steps, scale_steps : int
-    rotation_rad : float, ``rotation_steps * rotation_step`` (clockwise on the image)
+    rotation_rad : float, ``(rotation_steps + refine[2]) * rotation_step`` (clockwise on the image)
     scale : float, ``1 + scale_steps * scale_step``
     strength : float, AND-count / key-frame edge count of the final transform (0..1)
     motion_px : (2,) float64, image motion since the previous frame (col, row) (PE): the change
-        of ``u = (-tx, -ty)`` measured against the key-frame in use when this frame arrived
+        of ``u = (-tx - refine[0], -ty - refine[1])`` measured against the key-frame in use when
+        this frame arrived (the sub-step refinement included)
     rotation_delta_rad, scale_delta : float, change since the previous frame
     new_key : bool, this frame became the key-frame (after its alignment)
     key_edges : int, edge count of the key-frame it was aligned with
     iterations : int, iterations run
     counts : InstructionCounts, instructions of this frame (capture, edges, alignment)
+    refine : (3,) float64, sub-step offsets (tx, ty, r) of the strength peak from the integer
+        transform (``AlignmentConfig.subpixel``; zeros where off, or where the search's last
+        iteration did not score both neighbours of the final transform). A new key-frame bakes
+        the transform into the track; unrefined, a key-frame taken when the shift first passes a
+        limit (the true shift just past the half step) rounds it up by a fraction of a step
     """
 
     tx: int
@@ -124,6 +133,21 @@ class AlignmentStep:
     key_edges: int
     iterations: int
     counts: InstructionCounts
+    refine: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+
+def peak_offset(minus: float, centre: float, plus: float, method: str = "triangle") -> float:
+    """Sub-step offset (-0.5..0.5) of a peak from its sampled maximum ``centre`` given the
+    strengths one step below and above: ``triangle`` fits a symmetric V (the overlap of thin
+    edges falls linearly with the shift), ``parabola`` a parabola; 0 when ``centre`` is not a
+    maximum or the three are equal."""
+    if not (centre >= minus and centre >= plus) or centre == min(minus, plus):
+        return 0.0
+    if method == "parabola":
+        d = (plus - minus) / (2.0 * (2.0 * centre - plus - minus))
+    else:
+        d = (plus - minus) / (2.0 * (centre - min(minus, plus)))
+    return float(np.clip(d, -0.5, 0.5))
 
 
 # ---------------------------------------------------------------------------- warp plans
@@ -393,6 +417,7 @@ class _State:
     t: list[int] = field(default_factory=lambda: [0, 0, 0, 0])  # tx, ty, r, s
     key_edges: int = 0
     has_key: bool = False
+    refine: np.ndarray = field(default_factory=lambda: np.zeros(3))  # the last frame's sub-step offsets
 
 
 class AlignmentVO:
@@ -425,6 +450,20 @@ class AlignmentVO:
         self._state = _State()
         self.threshold = self.config.edge_threshold
         self._exec = _Fused(self.ppa, self.config, _MAP_CACHE) if self.fused else _Program(self.ppa, self.config)
+
+    @property
+    def has_key(self) -> bool:
+        """A key-frame is held (the next frame is aligned, not taken as the first key-frame)."""
+        return self._state.has_key
+
+    def shift_search_start(self, dtx: int, dty: int) -> None:
+        """Start the next frame's search from the current transform moved by (``dtx``, ``dty``)
+        PE (a predicted shift, e.g. constant velocity: content moving by ``+u`` px moves the
+        transform by ``-u``). The next step's ``motion_px`` is measured from the moved start, so
+        the caller adds the prediction back. No effect before the first key-frame."""
+        if self._state.has_key:
+            self._state.t[0] += int(dtx)
+            self._state.t[1] += int(dty)
 
     def capture(self, irradiance: np.ndarray) -> None:
         """Capture (HDR or single) into ``A`` and compute the edge image into ``R1``."""
@@ -482,6 +521,7 @@ class AlignmentVO:
         ex.begin()
         prev = list(st.t)
         iters = 0
+        around: dict[int, tuple[tuple[int, ...], int, int, int]] = {}  # axis -> (base, centre, +, -)
         if not st.has_key:
             st.key_edges = self._first_key(ex)
             st.has_key = True
@@ -507,6 +547,7 @@ class AlignmentVO:
                             ex.warp(c[2], c[3])
                             warped_rs = (c[2], c[3])
                         scores.append((ex.score(c[0], c[1]), sign, c))
+                    around[axis] = (tuple(t), best, scores[0][0], scores[1][0])
                     sc, _, c = max(scores, key=lambda z: (z[0], z[1]))
                     if sc > best:
                         best, t, moved = sc, c, True
@@ -520,21 +561,32 @@ class AlignmentVO:
             new_key = (strength < cfg.min_strength or max(abs(t[0]), abs(t[1])) > cfg.max_shift
                        or abs(t[2]) > cfg.max_rotation_steps or abs(t[3]) > cfg.max_scale_steps)
         t_final = list(st.t)
+        refine = np.zeros(3)
+        if iters and cfg.subpixel != "none":
+            for axis in range(3):  # tx, ty, r: what the track and the headings take from the chip
+                base, centre, plus, minus = around.get(axis, ((), 0, 0, 0))
+                if base == tuple(t_final):
+                    refine[axis] = peak_offset(minus, centre, plus, cfg.subpixel)
         if new_key and iters:
             st.key_edges = ex.make_key()
             self._adapt(st.key_edges)
         ex.end()
         motion = np.array([-(t_final[0] - prev[0]), -(t_final[1] - prev[1])], float) if iters else np.zeros(2)
-        dr = (t_final[2] - prev[2]) * cfg.rotation_step if iters else 0.0
+        if iters:
+            motion -= refine[:2] - st.refine[:2]
+        dr = (t_final[2] + refine[2] - prev[2] - st.refine[2]) * cfg.rotation_step if iters else 0.0
         ds = (t_final[3] - prev[3]) * cfg.scale_step if iters else 0.0
+        st.refine = refine.copy()
         if new_key:
             st.t = [0, 0, 0, 0]
+            st.refine = np.zeros(3)
         counts = self.ppa.counter.since(before)
         return AlignmentStep(tx=t_final[0], ty=t_final[1], rotation_steps=t_final[2], scale_steps=t_final[3],
-                             rotation_rad=t_final[2] * cfg.rotation_step, scale=1 + t_final[3] * cfg.scale_step,
+                             rotation_rad=(t_final[2] + refine[2]) * cfg.rotation_step,
+                             scale=1 + t_final[3] * cfg.scale_step,
                              strength=float(strength), motion_px=motion, rotation_delta_rad=float(dr),
                              scale_delta=float(ds), new_key=bool(new_key), key_edges=int(key_used),
-                             iterations=iters, counts=counts)
+                             iterations=iters, counts=counts, refine=refine)
 
 
 def align_pair(key: np.ndarray, current: np.ndarray, *, config: AlignmentConfig | None = None,
@@ -554,4 +606,4 @@ def align_pair(key: np.ndarray, current: np.ndarray, *, config: AlignmentConfig 
     return vo.step(np.asarray(c, np.float32) / 255.0)
 
 
-__all__ = ["AlignmentConfig", "AlignmentStep", "AlignmentVO", "align_pair", "warp_plan"]
+__all__ = ["AlignmentConfig", "AlignmentStep", "AlignmentVO", "align_pair", "peak_offset", "warp_plan"]

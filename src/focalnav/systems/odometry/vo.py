@@ -22,7 +22,7 @@ import numpy as np
 
 from focalnav.core.config import param, validate
 from focalnav.core.errors import InputError
-from focalnav.core.geometry import DOWNWARD_CAM2BODY
+from focalnav.core.geometry import DOWNWARD_CAM2BODY, wrap_angle
 from focalnav.core.trajectory import TrackErrors, track_errors
 from focalnav.ppa.kernels.alignment import AlignmentConfig, AlignmentVO
 from focalnav.ppa.kernels.flood import FloodInvertConfig, flood_invert
@@ -91,14 +91,12 @@ class TrackingVO:
     def step(self, irradiance: np.ndarray) -> TrackedStep:
         vo = self.vo
         pred = np.zeros(2, int)
-        state = vo._state  # the search's start (tx, ty, r, s): AlignmentVO has no public hook for it
-        if self.predict and state.has_key and len(self._recent) >= self._n:
+        if self.predict and vo.has_key and len(self._recent) >= self._n:
             v = np.mean(self._recent[-self._n:], axis=0)
             if float(np.hypot(*v)) > self.predict_above_px:
                 pred = np.round(v).astype(int)
                 # u = (-tx, -ty): content moving by +u means the transform moves by -u
-                state.t[0] -= int(pred[0])
-                state.t[1] -= int(pred[1])
+                vo.shift_search_start(-int(pred[0]), -int(pred[1]))
         st = vo.step(irradiance)
         motion = st.motion_px + pred if st.iterations else st.motion_px
         self._recent.append(np.asarray(motion, float))
@@ -286,6 +284,58 @@ def opencv_track(flight: Flight, meas: Measurements, *, scale: float = 1.0, fov_
     return pos[np.clip(idx, 0, len(ran) - 1)]
 
 
+def held_track(flight: Flight) -> np.ndarray:
+    """The no-motion baseline (F, 2): the estimate held at the known start (a method doing
+    nothing useful; its end-point error on a closed circuit is small by construction)."""
+    return np.repeat(start_xy(flight)[None], len(flight.frame_steps), axis=0)
+
+
+def planned_track(flight: Flight, waypoints: np.ndarray, speed_mps: float, *,
+                  yaw_rate_rad_s: float = 0.8) -> np.ndarray:
+    """The dead-reckoning-from-the-plan baseline (F, 2): no sensor at all, the vehicle assumed
+    to fly the waypoints (K, >= 2) from the start at ``speed_mps`` m/s, stopping at each
+    waypoint for the time its heading change takes at ``yaw_rate_rad_s`` (the stop-yaw-go
+    mission); held at the last waypoint."""
+    wp = np.vstack([start_xy(flight), np.asarray(waypoints, float)[:, :2]])
+    legs = np.diff(wp, axis=0)
+    length = np.hypot(legs[:, 0], legs[:, 1])
+    heading = np.arctan2(legs[:, 1], legs[:, 0])
+    turn = np.abs(wrap_angle(np.diff(heading))) / float(yaw_rate_rad_s)  # the pause at waypoint k + 1
+    # knots: (time, position) at each leg's start and end, pauses between
+    t, knots_t, knots_xy = 0.0, [], []
+    for k in range(len(legs)):
+        knots_t.append(t)
+        knots_xy.append(wp[k])
+        t += length[k] / float(speed_mps)
+        knots_t.append(t)
+        knots_xy.append(wp[k + 1])
+        if k < len(turn):
+            t += turn[k]
+    kt, kxy = np.asarray(knots_t), np.asarray(knots_xy)
+    rel = flight.frame_times - flight.frame_times[0]
+    return np.column_stack([np.interp(rel, kt, kxy[:, i]) for i in range(2)])
+
+
+def gps_errors(flight: Flight, *, t0: float | None = None, t1: float | None = None) -> TrackErrors:
+    """The simulated GPS's own error against the truth at its fix times in [t0, t1] (what a
+    comparison against GPS cannot see below)."""
+    sel, _tg, truth = _fixes(flight, t0, t1)
+    return track_errors(truth, flight.gps_xyz[sel, :2])
+
+
+def _fixes(flight: Flight, t0: float | None, t1: float | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The GPS fixes in [t0, t1] (default: the frames' span): mask (M,), times (S,), true
+    positions (S, 2) there."""
+    ft = flight.frame_times
+    t0 = float(ft[0]) if t0 is None else float(t0)
+    t1 = float(ft[-1]) if t1 is None else float(t1)
+    sel = (flight.gps_times >= t0) & (flight.gps_times <= t1)
+    if sel.sum() < 3:
+        raise InputError(f"fewer than 3 GPS fixes between {t0:.1f} and {t1:.1f} s")
+    tg = flight.gps_times[sel]
+    return sel, tg, np.stack([np.interp(tg, flight.times, flight.positions_xyz[:, i]) for i in range(2)], axis=1)
+
+
 # ---------------------------------------------------------------------------- evaluation
 @dataclass(frozen=True)
 class SegmentErrors:
@@ -302,14 +352,9 @@ def evaluate(flight: Flight, track_xy: np.ndarray, *, t0: float | None = None, t
     ``reanchor`` shifts the track so that it starts at the true position at t0 (a circuit
     assessed on its own)."""
     ft = flight.frame_times
+    sel, tg, truth = _fixes(flight, t0, t1)
     t0 = float(ft[0]) if t0 is None else float(t0)
-    t1 = float(ft[-1]) if t1 is None else float(t1)
-    sel = (flight.gps_times >= t0) & (flight.gps_times <= t1)
-    if sel.sum() < 3:
-        raise InputError(f"fewer than 3 GPS fixes between {t0:.1f} and {t1:.1f} s")
-    tg = flight.gps_times[sel]
     est = np.stack([np.interp(tg, ft, track_xy[:, i]) for i in range(2)], axis=1)
-    truth = np.stack([np.interp(tg, flight.times, flight.positions_xyz[:, i]) for i in range(2)], axis=1)
     if reanchor:
         est0 = np.array([np.interp(t0, ft, track_xy[:, i]) for i in range(2)])
         true0 = np.array([np.interp(t0, flight.times, flight.positions_xyz[:, i]) for i in range(2)])
@@ -328,4 +373,4 @@ def circuit_spans(flight: Flight, corners_per_circuit: int = 4) -> list[tuple[fl
 
 
 __all__ = ["Measurements", "OdometryConfig", "SegmentErrors", "TrackedStep", "TrackingVO", "circuit_spans", "evaluate", "flow_track",
-           "frame_inputs", "measure", "opencv_track", "start_xy", "target_resets", "vo_track"]
+           "frame_inputs", "gps_errors", "held_track", "measure", "opencv_track", "planned_track", "start_xy", "target_resets", "vo_track"]
