@@ -12,7 +12,7 @@ from focalnav.experiments import registry
 from focalnav.experiments.registry import Trial, check_metrics, check_trials
 
 
-@pytest.mark.parametrize("exp_id", ["odometry-circuits-v1", "odometry-comparison-v1"])
+@pytest.mark.parametrize("exp_id", ["odometry-circuits-v2", "odometry-comparison-v2"])
 def test_registered_with_valid_trials(exp_id):
     exp = registry.get(exp_id)
     assert exp.paper == "ppa-visual-odometry-uas" and exp.departures
@@ -21,6 +21,12 @@ def test_registered_with_valid_trials(exp_id):
         assert trials
     full = exp.trials("full")
     assert all(t.params["frame_rate_hz"] == 200.0 for t in full)
+
+
+def test_v1_replaced():
+    ids = {e.id for e in registry.all_experiments()}
+    assert {"odometry-circuits-v2", "odometry-comparison-v2"} <= ids
+    assert not ids & {"odometry-circuits-v1", "odometry-comparison-v1"}
 
 
 @pytest.fixture
@@ -56,19 +62,27 @@ def test_circuits_metrics_on_a_tiny_flight(tiny, tmp_path):
     from focalnav.core.trajectory import read_trajectory
     from focalnav.experiments.odometry import circuits as oc
 
-    trial = Trial("circuits/level0", {**tiny, "frame_rate_hz": 100.0, "laps": 1, "noise_level": 0}, 0)
-    exp = registry.get("odometry-circuits-v1")
+    trial = Trial("circuits/level1", {**tiny, "frame_rate_hz": 100.0, "laps": 1, "noise_level": 1}, 0)
+    exp = registry.get("odometry-circuits-v2")
     metrics = {m.name: m for m in check_metrics(exp, trial, oc._run_trial(trial))}
     paths = oc._figures([_row(trial, "combined.mean_abs_error_m")], tmp_path)
     assert metrics["circuit1.mean_abs_error_m"].paper == 1.63
     assert metrics["combined.end_point_pct"].paper == 0.57
-    assert 0 < metrics["combined.truth.mean_abs_error_m"].value < 1.5
+    assert metrics["combined.vs_gps.end_point_pct"].paper == 0.57
+    vo = metrics["combined.mean_abs_error_m"].value  # against the truth
+    assert 0 < vo < 1.5
+    # the headline beats the baselines that do nothing useful, and GPS's own error stands beside it
+    assert vo < 0.5 * metrics["combined.no_motion.mean_abs_error_m"].value
+    assert vo < metrics["combined.plan.mean_abs_error_m"].value
+    assert metrics["combined.gps.mean_abs_error_m"].value > 0
+    assert "circuit1.plan.end_point_pct" in metrics and "circuit1.vs_gps.mean_abs_error_m" in metrics
     assert metrics["vo_chip_rate_hz"].value > 1000  # the paper: > 1000 Hz possible
     assert not math.isnan(metrics["combined.eq1_literal.mean_abs_error_m"].value)
     assert paths and paths[0].exists()
     tums = sorted(p.name for p in (tmp_path / "tracks").iterdir())
-    assert "circuits-level0-vo.tum" in tums and "circuits-level0-gps.tum" in tums
-    tr = read_trajectory(tmp_path / "tracks" / "circuits-level0-vo.tum")
+    assert {"circuits-level1-vo.tum", "circuits-level1-gps.tum", "circuits-level1-truth.tum",
+            "circuits-level1-plan.tum"} <= set(tums)
+    tr = read_trajectory(tmp_path / "tracks" / "circuits-level1-vo.tum")
     assert len(tr) == metrics["frames"].value and np.isfinite(tr.positions_xyz).all()
 
 
@@ -76,14 +90,16 @@ def test_comparison_metrics_and_target_correction(tiny, tmp_path):
     from focalnav.experiments.odometry import comparison as ocmp
 
     trial = Trial("rectangle-target", {**tiny, "laps": 1}, 10)
-    exp = registry.get("odometry-comparison-v1")
+    exp = registry.get("odometry-comparison-v2")
     metrics = {m.name: m for m in check_metrics(exp, trial, ocmp._run_trial(trial))}
-    assert metrics["vo.mean_error_m"].paper == 1.27 and metrics["px4flow.mean_error_m"].paper == 1.54
+    assert metrics["vo.mean_abs_error_m"].paper == 1.27 and metrics["px4flow.vs_gps.mean_abs_error_m"].paper == 1.54
     assert metrics["target_detections"].value > 0  # the tiny circuit passes over the target
     for name in ("vo", "px4flow", "vo-target", "opencv"):
-        assert 0 <= metrics[f"{name}.truth.mean_error_m"].value < 5.0, name
+        assert 0 <= metrics[f"{name}.mean_abs_error_m"].value < 5.0, name
+    assert metrics["vo.mean_abs_error_m"].value < metrics["vo.no_motion.mean_abs_error_m"].value
+    assert "px4flow.no_motion.mean_abs_error_m" not in metrics  # the baselines once, not per system
     # target correction visibly resets the error
-    assert metrics["vo-target.truth.mean_error_m"].value < 0.7 * metrics["vo.truth.mean_error_m"].value
+    assert metrics["vo-target.mean_abs_error_m"].value < 0.7 * metrics["vo.mean_abs_error_m"].value
     assert metrics["vo_plus_target_chip_rate_hz"].value > 400  # the paper: ~400 Hz combined
     paths = ocmp._figures([_row(trial, "vo.mean_error_m")], tmp_path)
     assert paths[0].exists() and (tmp_path / "tracks" / "rectangle-target-vo-target.tum").exists()

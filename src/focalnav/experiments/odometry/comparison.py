@@ -1,6 +1,11 @@
-"""``odometry-comparison-v1``: on-sensor VO, PX4FLOW-style flow, on-sensor VO with target
+"""``odometry-comparison-v2``: on-sensor VO, PX4FLOW-style flow, on-sensor VO with target
 correction and an OpenCV VO on the same flight (the VO paper's Table 2, Figs. 9-11), and the
-long complex path (Fig. 12).
+long complex path (Fig. 12). Every system is assessed against the truth (primary) and GPS
+(``<system>.vs_gps.*``, as the paper), beside the no-motion and plan dead-reckoning baselines
+and the GPS's own error (``odometry-circuits-v2``'s :func:`span_metrics`).
+
+v2 (replaces v1): key-frame headings, constant-velocity search start, truth as the primary
+reference, the baselines, chip error level 1.
 
 Trials
 ------
@@ -25,7 +30,14 @@ from pathlib import Path
 
 import numpy as np
 
-from focalnav.experiments.odometry.circuits import calibration, plot_tracks, write_tracks
+from focalnav.experiments.odometry.circuits import (
+    BASELINES,
+    baseline_tracks,
+    calibration,
+    plot_tracks,
+    span_metrics,
+    write_tracks,
+)
 from focalnav.experiments.registry import Experiment, Metric, Trial, register
 
 PROFILES = {
@@ -38,6 +50,8 @@ PAPER = {"vo": (-3.79, 1.27, 0.98, 0.31), "px4flow": (-1.76, 1.54, 2.10, 0.67), 
 #: Fig. 12 / conclusions: ~790 m, end point just over 15 m, error below 20 m throughout.
 PAPER_COMPLEX = {"end_point_m": 15.0, "max_error_m": 20.0, "track_length_m": 790.0}
 SYSTEMS = ("vo", "px4flow", "vo-target", "opencv")
+#: Chip error level of both trials (analogue capture and edges; the alignment is digital).
+NOISE_LEVEL = 1
 LABELS = {"vo": "SCAMP-5 (on-sensor VO)", "px4flow": "PX4FLOW-style", "vo-target": "SCAMP-5 w/ target correction",
           "opencv": "OpenCV VO (KLT + 4-DOF)"}
 
@@ -65,40 +79,37 @@ def _run(key: str, rate: float, heights: tuple[float, ...], leg: float, laps: in
     from focalnav.world.scenarios import get_scenario
     from focalnav.world.vehicles import rectangle_waypoints
 
-    cal = calibration(heights, rate, leg, 0, baselines=True)
+    cal = calibration(heights, rate, leg, NOISE_LEVEL)
+    cfg = od.OdometryConfig(noise_level=NOISE_LEVEL)
     if key == "rectangle-target":
         sc = get_scenario("odometry-rectangle-v1")
-        flight = mission.fly(sc.id, waypoints=rectangle_waypoints(laps=laps), start=(0.0, 0.0, 5.0, 0.0),
-                             frame_rate_hz=rate, seed=seed)
-        meas = od.measure(flight, target=True, px4flow=True, opencv_every=opencv_every)
-        return flight, meas, tracks(flight, meas, cal, target_xy=sc.ground_field.target_xy)
-    sc = get_scenario("odometry-complex-v1")
-    wp = np.array(sc.waypoints)[:complex_legs] if complex_legs else None
-    flight = mission.fly(sc.id, waypoints=wp, frame_rate_hz=rate, seed=seed)
-    meas = od.measure(flight)
-    return flight, meas, tracks(flight, meas, cal)
+        wp = rectangle_waypoints(laps=laps)
+        flight = mission.fly(sc.id, waypoints=wp, start=(0.0, 0.0, 5.0, 0.0), frame_rate_hz=rate, seed=seed)
+        meas = od.measure(flight, cfg, target=True, px4flow=True, opencv_every=opencv_every)
+        trk = tracks(flight, meas, cal, target_xy=sc.ground_field.target_xy)
+    else:
+        sc = get_scenario("odometry-complex-v1")
+        wp = np.array(sc.waypoints)[:complex_legs] if complex_legs else np.array(sc.waypoints)
+        flight = mission.fly(sc.id, waypoints=wp, frame_rate_hz=rate, seed=seed)
+        meas = od.measure(flight, cfg)
+        trk = tracks(flight, meas, cal)
+    trk.update(baseline_tracks(flight, wp, sc.speed_mps))
+    return flight, meas, trk
 
 
 def _run_trial(trial: Trial) -> list[Metric]:
-    from focalnav.systems.odometry import vo as od
-
     flight, meas, trk = _run(*_key(trial))
     out: list[Metric] = []
     if trial.key == "rectangle-target":
-        for name in SYSTEMS:
+        for k, name in enumerate(SYSTEMS):
             if name not in trk:
-                out.append(Metric(f"{name}.mean_error_m", float("nan"), "m", note="no detection / not run"))
+                out.append(Metric(f"{name}.mean_abs_error_m", float("nan"), "m", note="no detection / not run"))
                 continue
-            e = od.evaluate(flight, trk[name])
-            pp = PAPER.get(name, (None, None, None, None))
             note = f"Table 2, {LABELS[name]}" if name in PAPER else LABELS[name] + " (not in the paper)"
-            g, t = e.vs_gps, e.vs_truth
-            out += [Metric(f"{name}.length_diff_pct", g.length_diff_pct, "%", pp[0], note),
-                    Metric(f"{name}.mean_error_m", g.mean_abs_error_m, "m", pp[1], note),
-                    Metric(f"{name}.end_point_m", g.end_point_m, "m", pp[2], note),
-                    Metric(f"{name}.end_point_pct", g.end_point_pct, "%", pp[3], note),
-                    Metric(f"{name}.truth.mean_error_m", t.mean_abs_error_m, "m", note="against the true track"),
-                    Metric(f"{name}.truth.end_point_pct", t.end_point_pct, "%", note="against the true track")]
+            m = span_metrics(name, flight, trk, name, PAPER.get(name), note)
+            # the baselines and the GPS's error are the same for every system: once
+            out += m if k == 0 else [x for x in m if not x.name.startswith(tuple(f"{name}.{b}." for b in
+                                                                                 (*BASELINES, "gps")))]
         detected = meas.target_bbox[:, 0] >= 0
         tchip = meas.target_chip_time_s[1:]
         both = meas.vo_chip_time_s[1:] + tchip
@@ -108,19 +119,20 @@ def _run_trial(trial: Trial) -> list[Metric]:
                 Metric("vo_plus_target_chip_rate_hz", 1.0 / float(both.mean()), "Hz",
                        note="both algorithms per frame on one chip (paper: both at 200 Hz, ~400 Hz combined)")]
     else:
-        e = od.evaluate(flight, trk["vo"])
-        g = e.vs_gps
+        from focalnav.systems.odometry import vo as od
+
         full = trial.params.get("complex_legs", 0) == 0
-        out += [Metric("complex.track_length_m", g.ref_length_m, "m", PAPER_COMPLEX["track_length_m"] if full else None,
-                       "GPS track length (Fig. 12: ~790 m)"),
-                Metric("complex.end_point_m", g.end_point_m, "m", PAPER_COMPLEX["end_point_m"] if full else None,
-                       "Fig. 12: just over 15 m"),
-                Metric("complex.end_point_pct", g.end_point_pct, "%", 2.5 if full else None, "conclusions: ~2.5 %"),
-                Metric("complex.max_error_m", g.max_error_m, "m", PAPER_COMPLEX["max_error_m"] if full else None,
-                       "Fig. 12: below 20 m"),
-                Metric("complex.mean_error_m", g.mean_abs_error_m, "m"),
-                Metric("complex.length_diff_pct", g.length_diff_pct, "%"),
-                Metric("complex.truth.end_point_pct", e.vs_truth.end_point_pct, "%", note="against the true track")]
+        paper = (None, None, PAPER_COMPLEX["end_point_m"], 2.5) if full else None
+        out += span_metrics("complex", flight, trk, "vo", paper, "Fig. 12 / conclusions")
+        e = od.evaluate(flight, trk["vo"])
+        out += [Metric("complex.track_length_m", e.vs_truth.ref_length_m, "m",
+                       PAPER_COMPLEX["track_length_m"] if full else None, "true track length (Fig. 12: ~790 m)"),
+                Metric("complex.max_error_m", e.vs_truth.max_error_m, "m", PAPER_COMPLEX["max_error_m"] if full
+                       else None, "Fig. 12: below 20 m (vs GPS); here vs the truth"),
+                Metric("complex.vs_gps.max_error_m", e.vs_gps.max_error_m, "m",
+                       PAPER_COMPLEX["max_error_m"] if full else None, "Fig. 12: below 20 m; vs GPS")]
+    out.append(Metric("saturated_frames", float(meas.vo_saturated.sum()), "frames",
+                      note="frames whose search still moved in its last iteration (motion possibly under-read)"))
     return out
 
 
@@ -131,14 +143,14 @@ def _figures(rows, out_dir: Path) -> list[Path]:
         flight, _meas, trk = _run(*_key(Trial(key=key, params=params, seed=seed)))
         write_tracks(flight, trk, out_dir, key)
         names = SYSTEMS if key == "rectangle-target" else ("vo",)
-        title = ("Table 2 flight: all systems vs GPS (Figs. 10-11)" if key == "rectangle-target"
-                 else "complex path, on-sensor VO vs GPS (Fig. 12)")
+        title = ("Table 2 flight: all systems vs truth and GPS (Figs. 10-11)" if key == "rectangle-target"
+                 else "complex path, on-sensor VO vs truth and GPS (Fig. 12)")
         out.append(plot_tracks(flight, trk, out_dir / f"odometry-comparison-{key}.png", title, names))
     return out
 
 
 EXPERIMENT = register(Experiment(
-    id="odometry-comparison-v1",
+    id="odometry-comparison-v2",
     title="On-sensor VO vs PX4FLOW-style, target correction and OpenCV VO; complex path (VO paper Table 2, Fig. 12)",
     summary=("The same multirotor flights processed by four systems: the on-sensor alignment VO, a "
              "PX4FLOW-style block-matching flow sensor with its gyro compensation and the rangefinder, "
@@ -146,7 +158,8 @@ EXPERIMENT = register(Experiment(
              "corner), and a conventional OpenCV VO. Paper Table 2: SCAMP-5 -3.79 %, 1.27 m, 0.98 m / "
              "0.31 %; PX4FLOW -1.76 %, 1.54 m, 2.10 m / 0.67 %; SCAMP-5 with target correction -2.58 %, "
              "1.57 m, 1.59 m / 0.51 %. Fig. 12: ~790 m complex path, end point just over 15 m, error below "
-             "20 m."),
+             "20 m (all against GPS). Here against the truth first, GPS beside it, with no-motion and plan "
+             "dead-reckoning baselines and the GPS's own error."),
     paper="ppa-visual-odometry-uas",
     trials=_trials,
     run_trial=_run_trial,
@@ -161,7 +174,7 @@ EXPERIMENT = register(Experiment(
         "The OpenCV VO runs on every 4th frame (50 Hz) in the full profile, every 8th (12.5 Hz) quick, with its own constant "
         "scale factor; not in the paper.",
         "Baseline scale factors and f(h) come from the calibration flights (seeds 1000+), as in "
-        "odometry-circuits-v1; GPS and flight simulation as there.",
+        "odometry-circuits-v2; GPS and flight simulation as there; chip error level 1.",
         "Quick profile: one circuit and the first leg (~76 m) of the complex path at 100 Hz; full: "
         "two circuits and the whole ~790 m path at 200 Hz.",
     ),
