@@ -254,3 +254,67 @@ def test_turn_sweep_and_rear_checks_against_remembered_points() -> None:
     off = LaserAvoidController(lambda t, s, r: None, lambda: (1.0, 1.0), TwistCommand)
     off.memory.append((0.0, 0.1, -0.2))
     assert not off.turn_blocked(_state(), -0.8) and not off.rear_blocked(_state())
+
+
+# ------------------------------------------------------------------------------ dynamics (issue 17)
+def test_delayed_commands_arrive_latency_later() -> None:
+    class Echo:
+        def reset(self) -> None:
+            pass
+
+        def __call__(self, t, state, readings):
+            return t  # the command names the step that decided it
+
+    idle = "idle"
+    delayed = A._DelayedCommands(Echo(), 0.2, idle)
+    steps = np.arange(0, 1.0, 1 / 30)
+    got = [delayed(float(t), None, {}) for t in steps]
+    for t, g in zip(steps, got, strict=True):
+        if t < 0.2 - 1e-9:
+            assert g == idle
+        else:  # the newest command decided at least 0.2 s ago
+            assert g == pytest.approx(steps[steps <= t - 0.2 + 1e-9].max())
+    delayed.reset()
+    assert delayed(0.0, None, {}) == idle
+
+
+def test_moving_and_appearing_obstacles() -> None:
+    from focalnav.core.geometry import Pose
+    from focalnav.world.scene import Scene
+
+    boxes = A.course_objects(4)
+    base = Scene(())
+    dyn = A.Dynamics(moving=1, appearing=1, sway_m=0.3, sway_period_s=10.0, appear_ahead_m=0.6)
+    pose = {"p": Pose(translation=[1.0, 2.0, 0.0])}
+    scene_at, appeared = A._moving_scene(base, boxes, dyn, 4, 20.0, lambda: pose["p"])
+    ids = lambda sc: sorted(b.object_id for b in sc.boxes)  # noqa: E731
+    start = scene_at(0.0)
+    assert ids(start) == [100, 101, 102] and not appeared
+    moved = next(b for b in scene_at(2.5).boxes if b.object_id == 100)
+    # it sways along a line through where it started, by at most the amplitude
+    shift = np.hypot(moved.center[0] - boxes[0].center[0], moved.center[1] - boxes[0].center[1])
+    assert 0 < shift <= 0.3 + 1e-12
+    still = next(b for b in scene_at(2.5).boxes if b.object_id == 101)
+    assert still.center == boxes[1].center
+    late = scene_at(19.9)  # after the seeded moment (middle half of the run) the box is there
+    assert ids(late) == [100, 101, 102, 103] and len(appeared) == 1
+    box = appeared[0]
+    # ahead of the robot's front (x = 1 + 0.15) by 0.6 m to its near face, within 10 cm of its axis
+    assert box.center[0] - box.size[0] / 2 == pytest.approx(1.0 + 0.15 + 0.6, abs=1e-9)
+    assert abs(box.center[1] - 2.0) <= 0.1
+    with pytest.raises(ConfigError):
+        A.Dynamics(camera_fps=0)
+    with pytest.raises(ConfigError):
+        A.Dynamics(latency_s=-0.1)
+
+
+@pytest.mark.slow
+def test_dynamic_run_at_30_fps_with_latency() -> None:
+    pipe = A.make_pipeline("best", "robust", "pchip")
+    dyn = A.Dynamics(moving=1, appearing=1, camera_fps=30.0, latency_s=0.1)
+    run = A.run_laser_trial(pipe, seed=3, duration_s=6.0, decision=LaserDecisionConfig(memory_s=8.0), dynamics=dyn)
+    np.testing.assert_allclose(np.diff(run.timestamps), 1 / 30, rtol=1e-9)
+    assert [b.object_id for b in run.objects] == [100, 101, 102, 103]
+    assert 103 in run.encountered and not run.collided  # it met the box that appeared and avoided it
+    # with the latency the robot stands still for the first 0.1 s
+    assert np.allclose(run.trajectory[:3, :2], run.trajectory[0, :2])

@@ -11,6 +11,13 @@ decides (0.3 m stop threshold, turn from the two distances, back up on equal one
 rear sonar; with ``decision.memory_s > 0`` also from its memory of the obstacles ranged, given
 the beams and sonar mounts of the rig). The run ends at a collision or after ``duration_s``.
 
+Dynamics (:class:`Dynamics`, off by default: the paper's static course at the scenario's
+15 Hz): obstacles that move (the first ``moving`` of the route's obstacles sway to and fro
+across the route), obstacles that appear suddenly (a box dropped ahead of the robot at a
+seeded moment), a camera frame rate (the loop runs at the camera's rate; the paper's webcam
+gives 30 fps) and a command latency (each command reaches the robot ``latency_s`` later, as
+over the paper's Wi-Fi link to the base station; the robot keeps its last command meanwhile).
+
 Waypoints: every ``waypoint_every_s`` the true front distance of each visible dot whose hit
 point lies within the calibrated distances is recorded with the pipeline's estimate (the
 paper's Fig. 4). A waypoint is *miscalculated* when one of its dots has no estimate (missing
@@ -19,16 +26,19 @@ or flagged out of range) or one more than :data:`MISCALC_REL` off.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from focalnav.core.config import param, validate
 from focalnav.core.errors import InputError
 from focalnav.systems.laser.calibration import Calibration, RigCalibration
 from focalnav.systems.laser.controller import Beam, LaserAvoidController, LaserDecisionConfig
 from focalnav.systems.laser.detect import detect_dots
 from focalnav.systems.laser.sim import (
+    FRONT_X,
     SCENARIOS,
     WebcamConfig,
     measure_rig,
@@ -133,6 +143,96 @@ def course_objects(seed: int, n: int = N_OBJECTS) -> tuple[Box, ...]:
     return tuple(boxes)
 
 
+@dataclass(frozen=True)
+class Dynamics:
+    """What moves and how fast the loop is (see the module docstring).
+
+    Attributes
+    ----------
+    moving : int, how many of the route's obstacles move (each sways across the route:
+        seeded direction, amplitude ``sway_m``, period ``sway_period_s``)
+    appearing : int, obstacles that appear suddenly, each at a seeded time in the middle
+        half of the run, ``appear_ahead_m`` ahead of the robot (front to face, +-10 cm)
+    camera_fps : float or None, the camera's frame rate = the loop rate (None: the
+        scenario's, 15 Hz)
+    latency_s : float, s from a frame to its command taking effect
+    """
+
+    moving: int = param(0, "obstacles that move", ge=0, le=N_OBJECTS)
+    appearing: int = param(0, "obstacles that appear suddenly", ge=0, le=3)
+    camera_fps: float | None = param(None, "camera frame rate = loop rate (Hz; None: the scenario's)", gt=0, le=120)
+    latency_s: float = param(0.0, "command latency (s)", ge=0, le=2)
+    sway_m: float = param(0.3, "a moving obstacle's sway amplitude (m)", gt=0, le=1)
+    sway_period_s: float = param(10.0, "a moving obstacle's sway period (s)", gt=0, le=120)
+    appear_ahead_m: float = param(0.6, "how far ahead of the robot's front an obstacle appears (m)", gt=0, le=3)
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+
+def _moving_scene(base: Scene, objects: tuple[Box, ...], dyn: Dynamics, seed: int, duration_s: float,
+                  pose_now) -> tuple[Scene | object, tuple[Box, ...]]:
+    """The scene of a run (a Scene, or a callable t -> Scene when something moves or appears)
+    and the boxes that appear (their final places, filled in during the run)."""
+    if not dyn.moving and not dyn.appearing:
+        return base.with_primitives(*objects), ()
+    gen = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(72,)))
+    still = objects[dyn.moving:]
+    movers = objects[:dyn.moving]
+    heading = gen.uniform(0, np.pi, len(movers))
+    phase = gen.uniform(0, 2 * np.pi, len(movers))
+    t_appear = np.sort(gen.uniform(0.25, 0.75, dyn.appearing)) * duration_s
+    lateral = gen.uniform(-0.1, 0.1, dyn.appearing)
+    sizes = gen.uniform(0.2, 0.3, (dyn.appearing, 2))
+    appeared: list[Box] = []
+    static = base.with_primitives(*still)
+    cache: dict[float, Scene] = {}
+
+    def scene_at(t: float) -> Scene:
+        if t in cache:
+            return cache[t]
+        while len(appeared) < dyn.appearing and t + 1e-9 >= t_appear[len(appeared)]:
+            k = len(appeared)
+            body2world = pose_now()
+            local = np.array([[FRONT_X + dyn.appear_ahead_m + sizes[k, 0] / 2, lateral[k], 0.2]])
+            c = body2world.apply(local)[0]
+            yaw = math.atan2(body2world.rotation[1, 0], body2world.rotation[0, 0])
+            appeared.append(Box((float(c[0]), float(c[1]), 0.2), (float(sizes[k, 0]), float(sizes[k, 1]), 0.4),
+                                yaw=yaw, material=Material(texture="noise", texture_scale_m=0.5, albedo=0.7,
+                                                           color=(0.5, 0.6, 0.8)),
+                                object_id=100 + len(objects) + k))
+        moved = []
+        for b, h, ph in zip(movers, heading, phase, strict=True):
+            off = dyn.sway_m * math.sin(2 * math.pi * t / dyn.sway_period_s + ph)
+            moved.append(dataclasses.replace(b, center=(b.center[0] + off * math.cos(h),
+                                                        b.center[1] + off * math.sin(h), b.center[2])))
+        cache.clear()  # one instant at a time: the loop asks each t once or twice
+        cache[t] = static.with_primitives(*moved, *appeared)
+        return cache[t]
+
+    return scene_at, appeared
+
+
+class _DelayedCommands:
+    """A controller whose commands take effect ``latency_s`` later (the robot keeps its last
+    command, a standstill at first)."""
+
+    def __init__(self, controller, latency_s: float, idle) -> None:
+        self.controller, self.latency_s, self.idle = controller, float(latency_s), idle
+        self.queue: list[tuple[float, object]] = []
+        self.current = idle
+
+    def reset(self) -> None:
+        self.controller.reset()
+        self.queue, self.current = [], self.idle
+
+    def __call__(self, t: float, state, readings):
+        self.queue.append((t + self.latency_s, self.controller(t, state, readings)))
+        while self.queue and self.queue[0][0] <= t + 1e-9:
+            self.current = self.queue.pop(0)[1]
+        return self.current
+
+
 @dataclass(frozen=True, eq=False)
 class LaserRun:
     """One avoidance run.
@@ -150,7 +250,8 @@ class LaserRun:
     estimated_m : ndarray (N, 2) float64, the pipeline's estimate (NaN: missing / flagged)
     decisions : int, avoidance decisions taken
     encountered : tuple of int, obstacle ids a dot landed on within :data:`ENCOUNTER_M`
-    objects : tuple of Box, the obstacles added on the route
+    objects : tuple of Box, the obstacles added on the route (where they started) and those
+        that appeared (where they appeared)
     """
 
     pipeline: str
@@ -197,8 +298,9 @@ class LaserRun:
 def run_laser_trial(pipeline: Pipeline, *, lighting: str = "normal", seed: int = 0,
                     duration_s: float = 40.0, waypoint_every_s: float = 1.0,
                     decision: LaserDecisionConfig | None = None,
-                    webcam: WebcamConfig | None = None, n_objects: int = N_OBJECTS) -> LaserRun:
-    """Run one avoidance trial (see the module docstring)."""
+                    webcam: WebcamConfig | None = None, n_objects: int = N_OBJECTS,
+                    dynamics: Dynamics | None = None) -> LaserRun:
+    """Run one avoidance trial (see the module docstring; ``dynamics``: :class:`Dynamics`)."""
     if lighting not in SCENARIOS:
         raise InputError(f"lighting must be one of {sorted(SCENARIOS)}, got {lighting!r}")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
@@ -208,9 +310,15 @@ def run_laser_trial(pipeline: Pipeline, *, lighting: str = "normal", seed: int =
         raise InputError(f"duration_s must be > 0, got {duration_s}")
     sc = get_scenario(SCENARIOS[lighting])
     objects = course_objects(seed, n_objects)
-    scene: Scene = sc.scene(seed).with_primitives(*objects)
+    dyn = dynamics or Dynamics()
+    if dyn.moving > len(objects):
+        raise InputError(f"dynamics.moving = {dyn.moving} but the run has {len(objects)} obstacles")
+    latest_pose = {"pose": None}
+    base = sc.scene(seed)
+    scene, appeared = _moving_scene(base, objects, dyn, seed, duration_s, lambda: latest_pose["pose"])
     webcam = webcam or WebcamConfig()
-    gain = webcam.gain(scene.lighting.brightness)
+    gain = webcam.gain(base.lighting.brightness)
+    rate_hz = sc.rate_hz if dyn.camera_fps is None else float(dyn.camera_fps)
     mount, pointers = rig(sc, beams=pipeline.beams)
     veh = make_vehicle(sc.vehicle)
     start_rng = component_seed(seed, 41)
@@ -230,7 +338,9 @@ def run_laser_trial(pipeline: Pipeline, *, lighting: str = "normal", seed: int =
     next_wp = [0.0]
 
     def frame_fn(t: float, st: VehicleState) -> dict[str, np.ndarray]:
-        frame = render_laser_frame(scene, mount, pointers, st.body2world, webcam=webcam, rng=cam_rng, gain=gain)
+        latest_pose["pose"] = st.body2world
+        now = scene(t) if callable(scene) else scene
+        frame = render_laser_frame(now, mount, pointers, st.body2world, webcam=webcam, rng=cam_rng, gain=gain)
         d, _, est = pipeline.distances(frame.rgb)
         latest["d"] = d
         for k in range(2):
@@ -257,7 +367,13 @@ def run_laser_trial(pipeline: Pipeline, *, lighting: str = "normal", seed: int =
     ctrl = LaserAvoidController(cruise, lambda: latest["d"], lambda v, w: TwistCommand(v=v, omega=w),
                                 decision, rng=component_seed(seed, 43), beams=beams,
                                 sonar_mounts=sonar_mounts)
-    ep = simulate(scene, veh, state, ctrl, rate_hz=sc.rate_hz, duration_s=duration_s, sensors=sensors,
+    if dyn.latency_s > 0:
+        ctrl_run = _DelayedCommands(ctrl, dyn.latency_s, TwistCommand(v=0.0, omega=0.0))
+    else:
+        ctrl_run = ctrl
+    if callable(scene):  # the first instant's appearing obstacles need the starting pose
+        latest_pose["pose"] = state.body2world
+    ep = simulate(scene, veh, state, ctrl_run, rate_hz=rate_hz, duration_s=duration_s, sensors=sensors,
                   seed=seed, frame_fn=frame_fn, frame_every=1, stop_on_collision=True,
                   metadata={"scenario": sc.id})
     xy = np.asarray(ep.positions_xyz)[:, :2]
@@ -274,8 +390,8 @@ def run_laser_trial(pipeline: Pipeline, *, lighting: str = "normal", seed: int =
         duration_s=float(ts[-1] - ts[0]), trajectory=traj, timestamps=ts,
         waypoints_xy=np.array(wp_xy, float).reshape(-1, 2), waypoint_times=np.array(wp_t, float),
         actual_m=np.array(actual, float).reshape(-1, 2), estimated_m=np.array(estimated, float).reshape(-1, 2),
-        decisions=len(ctrl.decisions), encountered=tuple(sorted(encountered)), objects=objects)
+        decisions=len(ctrl.decisions), encountered=tuple(sorted(encountered)), objects=(*objects, *appeared))
 
 
-__all__ = ["ENCOUNTER_M", "FIRST_OBSTACLE_ID", "MISCALC_REL", "N_OBJECTS", "LaserRun", "Pipeline",
+__all__ = ["ENCOUNTER_M", "FIRST_OBSTACLE_ID", "MISCALC_REL", "N_OBJECTS", "Dynamics", "LaserRun", "Pipeline",
            "course_objects", "make_pipeline", "run_laser_trial"]
