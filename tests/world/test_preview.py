@@ -18,8 +18,10 @@ from focalnav.world.preview import render_preview
 ])
 def test_preview_writes_frames_and_a_contact_sheet(tmp_path: Path, scenario_id: str, views: list[str]) -> None:
     result = render_preview(scenario_id, tmp_path / "p", frames=2)
-    names = sorted(p.name for p in result.frame_paths)
-    assert names == sorted(f"{v}-{k:03d}.png" for v in views for k in range(2))
+    names = sorted(p.relative_to(tmp_path / "p").as_posix() for p in result.frame_paths)
+    assert names == sorted(f"frames/{v}/{v}-{k:03d}.png" for v in views for k in range(2))
+    assert [d.name for d in result.frame_dirs] == views
+    assert result.contact_sheet == tmp_path / "p" / "contact-sheet.png"  # beside frames/, not in it
     sheet = cv2.imread(str(result.contact_sheet))
     assert sheet is not None and sheet.shape[0] > 50 * len(views) and sheet.shape[1] > 300
     first = cv2.imread(str(result.frame_paths[0]))
@@ -51,3 +53,16 @@ def test_world_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert len(err) == 1 and err[0].startswith("focalnav: error: unknown scenario 'no-such-v1'")
     assert main(["world", "render", "proximity-train-room-a-v1", "--frames", "0", "--out", str(tmp_path / "y")]) == 2
     assert "frames must be an integer" in capsys.readouterr().err
+
+
+def test_a_rendered_frame_folder_feeds_proximity_features(tmp_path: Path,
+                                                          capsys: pytest.CaptureFixture[str]) -> None:
+    """The frame folder holds only same-size frames (the contact sheet sits outside it), so a
+    frame reader takes it whole: 3 frames in, (3, 40) features out."""
+    result = render_preview("proximity-train-room-a-v1", tmp_path / "w", frames=3)
+    (frame_dir,) = result.frame_dirs
+    assert sorted(p.name for p in frame_dir.iterdir()) == [f"ppa-{k:03d}.png" for k in range(3)]
+    out = tmp_path / "f.npy"
+    assert main(["proximity", "features", str(frame_dir), "--out", str(out)]) == 0, capsys.readouterr().err
+    features = np.load(out)
+    assert features.shape == (3, 40) and np.isfinite(features).all()

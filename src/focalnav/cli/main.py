@@ -1,5 +1,5 @@
 """``focalnav`` command line: ``list``, ``reproduce``, ``report``, ``ppa kernels``, ``ppa run``,
-``world scenarios``, ``world render``.
+``world scenarios``, ``world render``, ``world record``.
 
 The CLI only parses arguments and prints; every command calls one library function. Errors a
 user can cause (:class:`~focalnav.core.errors.FocalnavError`, and ``OSError`` such as an
@@ -195,6 +195,19 @@ def _build_parser() -> argparse.ArgumentParser:
     wr.add_argument("--out", type=Path, metavar="DIR",
                     help="output folder (default: runs/world-<SCENARIO>-<UTC timestamp>)")
     wr.add_argument("--seed", type=int, default=0, metavar="N", help="scene seed (default 0)")
+    rec = world_sub.add_parser(
+        "record", help="drive a scenario and write the episode (NPZ) that 'focalnav export' reads",
+        description="Drive a scenario's scripted route with its vehicle and noisy sensors, render its"
+                    " cameras, and write the episode as NPZ (docs/ecosystem.md). Rendering costs"
+                    " about 1-6 s per simulated second for the ground vehicles and 10-14 s for the"
+                    " multirotor's 200 Hz downward camera on one core; --no-frames takes a"
+                    " fraction of that.")
+    rec.add_argument("scenario", metavar="SCENARIO")
+    rec.add_argument("--out", type=Path, required=True, metavar="EPISODE.npz")
+    rec.add_argument("--seed", type=int, default=0, metavar="N", help="scene and noise seed (default 0)")
+    rec.add_argument("--duration", type=float, metavar="S",
+                     help="simulated seconds (default: the scenario's duration; at most 600)")
+    rec.add_argument("--no-frames", action="store_true", help="poses, sensors and truth only: no camera frames")
     import importlib
 
     for module in SYSTEM_COMMAND_MODULES:
@@ -394,6 +407,18 @@ def _cmd_world_render(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_world_record(args: argparse.Namespace) -> int:
+    from focalnav.world.record import record_episode
+
+    r = record_episode(args.scenario, args.out, seed=args.seed, duration_s=args.duration,
+                       frames=not args.no_frames, overwrite=args.overwrite)
+    views = ", ".join(r.cameras) or "none"
+    print(f"{r.path}: {r.scenario} seed {r.seed}, {r.steps} steps over {r.duration_s:.2f} s"
+          f"{' (ended by a collision)' if r.collided else ''}; frames {r.n_frames} per view ({views});"
+          f" sensors {', '.join(r.sensors) or 'none'}")
+    return EXIT_OK
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``focalnav`` command line with ``argv`` (default ``sys.argv[1:]``).
 
@@ -444,6 +469,8 @@ def _dispatch(parser: argparse.ArgumentParser, args: argparse.Namespace,
         if args.command == "world":
             if args.world_command == "scenarios":
                 return _cmd_world_scenarios(args)
+            if args.world_command == "record":
+                return _cmd_world_record(args)
             return _cmd_world_render(args)
     except (FocalnavError, OSError) as exc:
         message = " ".join(str(exc).split()) or type(exc).__name__

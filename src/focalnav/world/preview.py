@@ -4,7 +4,9 @@
 (:func:`~focalnav.world.scenarios.route_poses`) at evenly spaced times, renders every camera of
 the scenario there (both views of a stereo rig; laser dots drawn in; the flat field by
 homography for the downward multirotor camera), and writes one PNG per view and frame plus a
-labelled contact sheet.
+labelled contact sheet. Each view's frames get a folder of their own (``OUT/frames/<view>/``)
+and the contact sheet sits beside ``frames/``, so a frame folder holds frames of one size only
+and can be handed to frame readers such as ``focalnav proximity features``.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ class PreviewResult:
     """Files written by :func:`render_preview`."""
 
     out_dir: Path
+    frame_dirs: tuple[Path, ...]  # one folder per camera view, under out_dir/frames
     frame_paths: tuple[Path, ...]
     contact_sheet: Path
     times_s: tuple[float, ...]
@@ -121,8 +124,8 @@ def render_preview(scenario_id: str, out_dir: str | Path, *, frames: int = 8, se
                    overwrite: bool = False) -> PreviewResult:
     """Render ``frames`` evenly spaced instants of a scenario's route into ``out_dir``.
 
-    Writes ``<view>-<k>.png`` for every camera view and ``contact-sheet.png``, all together
-    once every frame rendered. An ``out_dir`` that holds any file is refused unless
+    Writes ``frames/<view>/<view>-<k>.png`` for every camera view and ``contact-sheet.png``
+    beside ``frames/``, all together once every frame rendered. An ``out_dir`` that holds any file is refused unless
     ``overwrite`` (:mod:`focalnav.core.output`).
     """
     scenario = get_scenario(scenario_id)
@@ -141,12 +144,13 @@ def render_preview(scenario_id: str, out_dir: str | Path, *, frames: int = 8, se
         for mount in scenario.cameras:
             for name, frame in render_views(scenario, mount, body2world, t, seed=seed).items():
                 tiles.setdefault(name, []).append(_image_of(frame))
-    paths = []
+    paths, dirs = [], []
     with Outputs(folders=[out], overwrite=overwrite) as outputs:
         for name, images in tiles.items():
+            dirs.append(out / "frames" / name)
             for k, img in enumerate(images):
-                path = out / f"{name}-{k:03d}.png"
+                path = dirs[-1] / f"{name}-{k:03d}.png"
                 outputs.write_bytes(path, _png_bytes(path, img))
                 paths.append(path)
         outputs.write_bytes(sheet_path, _png_bytes(sheet_path, contact_sheet(tiles, times)))
-    return PreviewResult(out, tuple(paths), sheet_path, tuple(times))
+    return PreviewResult(out, tuple(dirs), tuple(paths), sheet_path, tuple(times))
