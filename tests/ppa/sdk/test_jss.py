@@ -181,7 +181,8 @@ def _jss_form(text: str) -> str:
     full-range ``get_image(X, spare)`` (JSS's one-argument form gives 0; the caller feeds JSS
     the half-range image + 128), ``scamp5_load_in(v)`` as ``scamp5_in(NEWS, v)`` (the int8
     overload does not parse; NEWS is written again before it is read), ``DNEWS(d, s, dirs, b)``
-    as the SDK's CLR/SET of R1-R4 and ``DNEWS0``/``DNEWS1`` (JSS cannot parse the direction set)."""
+    as the SDK's CLR/SET of R1-R4 and ``DNEWS0``/``DNEWS1`` (JSS cannot parse the direction set),
+    ``MUX(l, x, y, z)`` as ``MUX(l, x, z, y)`` (JSS's MUX picks the other source)."""
     import re
 
     used = set(re.findall(r"\b[A-F]\b", text))
@@ -194,27 +195,158 @@ def _jss_form(text: str) -> str:
         on = ", ".join(enables[d] for d in m.group(3).split("|"))
         return f"CLR(R1, R2, R3, R4);\nSET({on});\nDNEWS{m.group(4)}({m.group(1)}, {m.group(2)});"
 
+    text = re.sub(r"MUX\((\w+), (\w+), (\w+), (\w+)\);", r"MUX(\1, \2, \4, \3);", text)
     return re.sub(r"DNEWS\((\w+), (\w+), ([a-z|]+), ([01])\);", dnews, text)
 
 
-def test_exported_edges_kernel_runs_on_jss(exe, tmp_path):
-    """The exported edges kernel on JSS: every register within 1 LSB except R0 (the renamed
-    output register; JSS differs there on 2-14 % of the pixels, cause not found yet, see
-    docs/scamp5.md). Inputs are half-range images with integer values, so that JSS's int16
-    registers hold what focalnav's do. Other kernels are not run on JSS: fast16 and
-    erosion-steps load rectangles (JSS's scamp5_load_rect swaps rows and columns), flood-invert
-    floods (JSS's scamp5_flood writes nothing), bandpass blurs (focalnav's blur instruction is
-    not the SDK's)."""
+def _jss_dnews_enabled(original):
+    """focalnav's DNEWS0/DNEWS1 with JSS's side effects: JSS builds them from four AND macros
+    (east, north, west, south; scamp5.cpp:826-876), each ``R0 := NOT enable, R12 := NOT
+    neighbour``, so afterwards R0 = NOT R1 and R12 = NOT (the source's south neighbour), then
+    the destination is written. A test-side emulation only."""
+    from focalnav.ppa import bits
+
+    def run(c, d, src, boundary):
+        ppa = c.ppa
+        south = bits.neighbour_or(ppa.words[src].copy(), ppa.config.width,
+                                  (interpreter.SDK_TO_CHIP_DIRECTION["south"],), boundary)
+        not_r1 = ~bits.unpack(ppa.words["R1"], ppa.config.width)
+        not_south = ~bits.unpack(south, ppa.config.width)
+        original(c, d, src, boundary)
+        for reg, plane in (("R12", not_south), ("R0", not_r1)):
+            if reg != d:
+                ppa.store_digital_words(reg, bits.pack(plane))
+                c.written.add(reg)
+    return run
+
+
+#: the minimal reproduction in docs/scamp5.md: DNEWS0 south of a pattern, R0 set and R12
+#: cleared before; the SDK's DNEWS0 writes only its destination
+DNEWS_REPRO = """get_image(A, D);
+where(A);
+MOV(R6, FLAG);
+all();
+SET(R0);
+CLR(R12);
+CLR(R1, R2, R3, R4);
+SET(R1);
+DNEWS0(R5, R6);
+"""
+
+
+def test_jss_dnews_changes_r0_and_r12_minimal_reproduction(exe, tmp_path, monkeypatch):
+    program = tmp_path / "dnews.txt"
+    program.write_text(DNEWS_REPRO)
+    image = np.full((8, 8), 100, np.uint8)
+    image[2:5, 3:7] = 200  # R6: a 3 x 4 block
+    theirs = jss_build.run_program(exe, program, image, tmp_path / "out")
+    ours = run_program(DNEWS_REPRO, [image]).registers()
+    assert theirs["R6"].sum() == ours["R6"].sum() == 12 and (theirs["R5"] == ours["R5"]).all()  # the DNEWS itself agrees
+    assert not theirs["R0"].any() and ours["R0"].all()  # JSS: R0 = NOT R1; focalnav keeps R0 = 1
+    np.testing.assert_array_equal(theirs["R12"], ~theirs["R5"])  # JSS: R12 = NOT south neighbour
+    assert not ours["R12"].any()
+    monkeypatch.setattr(interpreter, "_dnews_enabled", _jss_dnews_enabled(interpreter._dnews_enabled))
+    diff = _compare(run_program(DNEWS_REPRO, [image]).registers(), theirs)
+    assert {"R0", "R12"} <= set(diff) and _within_one_lsb(diff), diff
+
+
+#: the minimal reproduction in docs/scamp5.md: MUX(Rl, Rx, Ry, Rz) is Ry where Rx is set
+MUX_REPRO = """SET(R5);
+CLR(R6);
+SET(R7);
+MUX(R8, R5, R6, R7);
+CLR(R9);
+MUX(R10, R9, R6, R7);
+"""
+
+
+def test_jss_mux_swaps_its_sources_minimal_reproduction(exe, tmp_path):
+    """The SDK (and JSS's own comments, scamp5.cpp:810, digital_bus.cpp:206): ``Rl := Ry IF
+    Rx = 1, Rl := Rz IF Rx = 0``; JSS computes ``(Ry AND NOT Rx) OR (Rz AND Rx)``, the reverse."""
+    program = tmp_path / "mux.txt"
+    program.write_text(MUX_REPRO)
+    image = np.full((4, 4), 128, np.uint8)
+    theirs = jss_build.run_program(exe, program, image, tmp_path / "out")
+    ours = run_program(MUX_REPRO, [image]).registers()
+    assert not ours["R8"].any() and ours["R10"].all()  # Rx = 1 -> Ry = 0; Rx = 0 -> Rz = 1
+    assert theirs["R8"].all() and not theirs["R10"].any()  # JSS: the other source each time
+    program.write_text(_jss_form(MUX_REPRO))  # the test's workaround: JSS given MUX(l, x, z, y)
+    theirs = jss_build.run_program(exe, program, image, tmp_path / "swapped")
+    assert all((ours[r] == theirs[r]).all() for r in ("R8", "R10"))
+
+
+@functools.cache
+def _exact_half_range_grey() -> np.ndarray:
+    """Per half-range level h = 0..127 a float32 grey value that focalnav's half-range capture
+    (float32 grey / 255 * 127) turns into exactly h: h * 255 / 127 rounded to float32 misses h
+    by an ulp for 61 levels, and a threshold that sits on such a level then flips where(B)."""
+    f32 = np.float32
+    out = np.empty(128, f32)
+    for h in range(128):
+        g = f32(h * 255 / 127)
+        for candidate in (g, np.nextafter(g, f32(0)), np.nextafter(g, f32(256))):
+            if f32(f32(candidate / f32(255)) * f32(127)) == f32(h):
+                out[h] = candidate
+                break
+        else:
+            raise AssertionError(f"no float32 grey value captures to {h}")
+    return out
+
+
+def _edges_on_jss(exe, workdir: Path, name: str, image: np.ndarray, *, output_in_r0: bool = False):
+    """The exported edges kernel run in focalnav and on JSS: (focalnav registers, JSS registers).
+    Inputs are half-range images with integer values, so that JSS's int16 registers hold what
+    focalnav's do. ``output_in_r0``: the kernel's output register renamed to R0, as the exporter
+    did before it kept R0 and R12 free."""
+    import re
+
     from focalnav.ppa.sdk.export import export_kernel
 
+    half = np.rint(image.astype(np.float64) * 127 / 255).astype(np.intp)
+    frames = [_exact_half_range_grey()[half]]
+    exported = export_kernel("edges", frames)
+    text = exported.text
+    if output_in_r0:
+        text = re.sub(rf"\b{exported.register_map['R1']}\b", "R0", text)
+    ours = run_program(text, frames).registers()
+    workdir.mkdir(parents=True, exist_ok=True)
+    program = workdir / f"edges_{name}.txt"
+    program.write_text(_jss_form(text))
+    theirs = jss_build.run_program(exe, program, (half + 128).astype(np.uint8), workdir / name)
+    return ours, theirs
+
+
+def test_exported_edges_kernel_runs_on_jss(exe, tmp_path, monkeypatch):
+    """The exported edges kernel on JSS: every register within 1 LSB (digital ones equal) on the
+    three images. The exporter keeps R0 and R12 (the SDK macros' scratch, which JSS's DNEWS
+    also overwrites) free, so R0 is not written by focalnav; with JSS's DNEWS emulated, R0 and
+    R12 too agree exactly. Other kernels are not run on JSS: fast16 and erosion-steps load
+    rectangles (JSS's scamp5_load_rect swaps rows and columns), flood-invert floods (JSS's
+    scamp5_flood writes nothing), bandpass blurs (focalnav's blur instruction is not the SDK's),
+    egomotion sums (JSS's scamp5_global_sum_64 sums overlapping rectangles)."""
     for name, image in _images().items():
-        half = np.rint(image.astype(np.float64) * 127 / 255)
-        frames = [(half * 255 / 127).astype(np.float32)]
-        text = export_kernel("edges", frames).text
-        ours = run_program(text, frames).registers()
-        program = tmp_path / f"edges_{name}.txt"
-        program.write_text(_jss_form(text))
-        theirs = jss_build.run_program(exe, program, (half + 128).astype(np.uint8), tmp_path / name)
+        ours, theirs = _edges_on_jss(exe, tmp_path / "plain", name, image)
+        assert "R0" not in ours and "R12" not in ours
         diff = _compare(ours, theirs)
-        assert diff.pop("R0") < 0.15 * image.size, name
-        assert len(diff) >= 8 and _within_one_lsb(diff), (name, diff)
+        assert len(diff) >= 12 and not any(diff.values()), (name, diff)  # integers: exactly equal
+    monkeypatch.setattr(interpreter, "_dnews_enabled", _jss_dnews_enabled(interpreter._dnews_enabled))
+    for name, image in _images().items():
+        ours, theirs = _edges_on_jss(exe, tmp_path / "emulated", name, image)
+        diff = _compare(ours, theirs)
+        assert {"R0", "R12"} <= set(diff) and not any(diff.values()), (name, diff)
+
+
+def test_edges_output_in_r0_differs_on_jss_only_by_its_dnews(exe, tmp_path, monkeypatch):
+    """The earlier export kept edges' output in R0: JSS's DNEWS then overwrote it (R0 = NOT R1
+    = 0 after each DNEWS), so R0 differed on every edge pixel (7-14 %). With JSS's DNEWS
+    emulated, focalnav gives JSS's R0 exactly: that is the whole difference."""
+    for name, image in _images().items():
+        ours, theirs = _edges_on_jss(exe, tmp_path / "plain", name, image, output_in_r0=True)
+        assert not theirs["R0"].any() and ours["R0"].mean() > 0.05, name
+        diff = _compare(ours, theirs)
+        assert diff.pop("R0") == ours["R0"].sum() and not any(diff.values()), (name, diff)
+    monkeypatch.setattr(interpreter, "_dnews_enabled", _jss_dnews_enabled(interpreter._dnews_enabled))
+    for name, image in _images().items():
+        ours, theirs = _edges_on_jss(exe, tmp_path / "emulated", name, image, output_in_r0=True)
+        diff = _compare(ours, theirs)
+        assert "R0" in diff and not any(diff.values()), (name, diff)

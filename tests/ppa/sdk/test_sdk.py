@@ -10,7 +10,7 @@ from focalnav.cli.main import main
 from focalnav.core.errors import InputError
 from focalnav.ppa.kernels import KERNELS
 from focalnav.ppa.sdk import run_program
-from focalnav.ppa.sdk.export import export_kernel, record_kernel, to_kernel_text
+from focalnav.ppa.sdk.export import record_kernel, to_kernel_text
 
 IMAGE = data.camera()[::8, ::8].astype(np.float32)  # 64 x 64, fixed before designing
 
@@ -94,16 +94,16 @@ def test_noise_levels_perturb_and_are_seeded():
 def test_export_then_import_gives_the_kernels_registers(name):
     spec = KERNELS[name]
     frames = [IMAGE] if spec.n_frames == 1 else [IMAGE, np.roll(IMAGE, 2, axis=1)]
-    if name == "egomotion":  # its masked global sums have no SDK counterpart
-        with pytest.raises(InputError, match="masked global sum is not exportable"):
-            export_kernel(name, frames)
-        return
     rec = record_kernel(name, frames)
     exported = to_kernel_text(rec)
     res = run_program(exported.text, frames).registers()
     assert rec.written
     for reg in sorted(rec.written):
         mine = rec.ppa.peek(reg)
+        if reg == "NEWS" and name == "egomotion":
+            # the masked sum's mov (the SDK's copy goes through NEWS) leaves NEWS = -B inside the
+            # mask after the last sum; the kernel leaves NEWS unspecified (docs/scamp5.md)
+            mine = np.where(rec.ppa.peek("R11"), -rec.ppa.peek("B"), mine)
         if mine.dtype != bool:
             mine = np.clip(np.rint(mine), -128, 127).astype(np.int16)
         np.testing.assert_array_equal(res[exported.register_map.get(reg, reg)], mine, err_msg=reg)
@@ -191,3 +191,85 @@ def test_cli_export_writes_host_code_for_host_loops_and_text_otherwise(tmp_path,
     assert set(want) == set(got) and all(np.array_equal(want[k], got[k]) for k in want)
     assert main(["ppa", "export", "erosion-steps", str(a), str(b), "--out", str(tmp_path / "e.cpp")]) == 2
     assert "already exists" in capsys.readouterr().err
+
+
+def test_egomotion_export_gives_its_sums_and_shift():
+    """egomotion's masked global sums are exported as the SDK's construct (spare register
+    zeroed, source copied into it under WHERE(mask), plain sum): the re-imported program's 45
+    sums equal the kernel's bit for bit, so the host's pick gives the kernel's shift, in the
+    kernel-language text and in the host code."""
+    from focalnav.ppa.kernels import run_kernel
+    from focalnav.ppa.kernels.egomotion import EgomotionConfig, _pick
+    from focalnav.ppa.sdk.export import to_host_code
+    from focalnav.ppa.sdk.host import run_host_code
+
+    frames = [IMAGE, np.roll(IMAGE, (1, -3), axis=(0, 1))]  # content moved 3 PE west, 1 south
+    shift = run_kernel("egomotion", frames).outputs["shift"]
+    np.testing.assert_array_equal(shift, [-3, 1])
+    rec = record_kernel("egomotion", frames)
+    sums = [c.result for c in rec.calls if c.method == "global_sum"]
+    config = EgomotionConfig()
+    assert len(sums) == len(config.candidates) == 45
+    text = to_kernel_text(rec).text
+    assert text.count("WHERE(R11);") == text.count("scamp5_global_sum_64(C);") == 45  # C: the spare
+    for run in (lambda: run_program(text, frames), lambda: run_host_code(to_host_code(rec).text, frames)):
+        res = run()
+        got = [v for _, m, v in res.values if m == "global_sum_64"]
+        assert got == sums  # exact: the same float sums
+        np.testing.assert_array_equal(_pick(config, np.asarray(got)), shift)
+    # what the construct costs beyond focalnav's masked sum, per sum: 1 + 2 buses, a WHERE (one
+    # digital copy) and an ALL; the 6 nops are get_image's rpix/rpix/nop (focalnav's capture has none)
+    exported, kernel = run_program(text, frames).counts.by_name, rec.ppa.counts().by_name
+    extra = {k: exported.get(k, 0) - kernel.get(k, 0) for k in {*exported, *kernel}}
+    assert {k: v for k, v in extra.items() if v} == {"bus": 45 * 3, "digital": 45, "all": 45, "nop": 6}
+
+
+def test_egomotion_export_under_noise_finds_the_shift():
+    """At error level 3 the exported program (whose masked sums add 3 noisy writes per PE) and
+    the kernel itself, instruction by instruction, find the same shift for seeds 0-2."""
+    from focalnav.ppa.kernels import run_kernel
+    from focalnav.ppa.kernels.egomotion import EgomotionConfig, _pick
+
+    frames = [IMAGE, np.roll(IMAGE, (1, -3), axis=(0, 1))]
+    text = to_kernel_text(record_kernel("egomotion", frames)).text
+    for seed in range(3):
+        res = run_program(text, frames, noise_level=3, seed=seed)
+        sums = np.asarray([v for _, m, v in res.values if m == "global_sum_64"])
+        kernel = run_kernel("egomotion", frames, noise_level=3, seed=seed, fused=False).outputs["shift"]
+        np.testing.assert_array_equal(_pick(EgomotionConfig(), sums), [-3, 1])
+        np.testing.assert_array_equal(kernel, [-3, 1])
+
+
+@pytest.mark.parametrize(("calls", "what"), [
+    ([("global_sum", ("B",), {"mask": "R11"}, False)], "while FLAG is not set everywhere"),
+    ([*(("mov", (r, "A"), {}, True) for r in "ABCDEF"), ("global_sum", ("B",), {"mask": "R11"}, True)],
+     "needs a spare analog register"),
+])
+def test_masked_sum_that_cannot_be_exported_is_refused(calls, what):
+    from focalnav.ppa.chip import PPA, ChipConfig
+    from focalnav.ppa.sdk.export import Call, Recording
+
+    rec = Recording("k", tuple(Call(m, a, kw, 1.0 if m == "global_sum" else None, flag)
+                               for m, a, kw, flag in calls),
+                    PPA(ChipConfig(height=8, width=8)), frozenset())
+    with pytest.raises(InputError, match=what):
+        to_kernel_text(rec)
+
+
+def test_exported_values_never_live_in_the_sdk_scratch_registers():
+    """R0 and R12 are the SDK macros' scratch (AND/NAND/XOR/IMP, PROP; JSS's DNEWS too): a
+    kernel's R0/R12 is renamed, and so are R1-R4 where DNEWS is used."""
+    from focalnav.ppa.chip import PPA, ChipConfig
+    from focalnav.ppa.sdk.export import SDK_SCRATCH_DIGITAL, Call, Recording
+
+    calls = (Call("set", ("R0", True), {}), Call("copy", ("R12", "R0"), {}),
+             Call("dnews", ("R1", "R12"), {}))
+    rec = Recording("k", calls, PPA(ChipConfig(height=8, width=8)), frozenset())
+    exported = to_kernel_text(rec)
+    assert set(exported.register_map) == {"R0", "R12", "R1"}
+    assert not {*SDK_SCRATCH_DIGITAL, "R1", "R2", "R3", "R4"} & set(exported.register_map.values())
+    res = run_program(exported.text, [IMAGE[:8, :8]]).digital
+    assert res[exported.register_map["R0"]].all() and res[exported.register_map["R1"]].all()
+    for kernel in sorted(KERNELS):
+        regmap = to_kernel_text(record_kernel(kernel, _frames(kernel))).register_map
+        assert not set(SDK_SCRATCH_DIGITAL) & set(regmap.values()), kernel

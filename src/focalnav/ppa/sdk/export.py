@@ -9,12 +9,15 @@ Each focalnav instruction is written as the SDK macro whose micro-operations are
 focalnav's chip (``mov``, ``add``, ``sub``, ``movx``, ``divq`` for ``div2``, ``scamp5_in`` for
 ``load``, ``MUX(d, a, b, a)`` for a two-source AND, ``CLR_IF`` for AND-NOT, ...), or as its
 bus micro-operations where no macro matches (``abs``, ``neg``), so that running the export
-gives the same registers. The SDK's DNEWS uses R1-R4 as its direction enables: when a kernel
-uses DNEWS its digital registers are renamed away from R1-R4 (the mapping is in the header and
-in :attr:`Export.register_map`).
+gives the same registers. The SDK's macros use R0 and R12 as scratch (AND, NAND, XOR, IMP,
+PROP; JSS's DNEWS too) and DNEWS uses R1-R4 as its direction enables: a kernel's R0 and R12,
+and its R1-R4 when it uses DNEWS, are renamed to registers it does not use (the mapping is in
+the header and in :attr:`Export.register_map`).
 
 Host read-outs (global OR, count, sum, events, bounding box) are written as the SDK's
-``scamp5_global_*``/``scamp5_scan_*`` calls at the place they were issued. A kernel whose host
+``scamp5_global_*``/``scamp5_scan_*`` calls at the place they were issued. The SDK's sums take
+no mask: a masked global sum is written as a spare analog register zeroed, the source copied
+into it under ``WHERE(mask)`` and a plain sum of it (:func:`_masked_sum`). A kernel whose host
 decides what to issue next from such a read-out (erosion until empty) is recorded for the given
 input: the exported text repeats what the host did on that input; its loop is not recovered
 (``Export.host_dependent`` says so).
@@ -51,6 +54,7 @@ class Call:
     args: tuple[Any, ...]
     kwargs: Mapping[str, Any]
     result: Any = None  # what a host read-out returned (None for the others)
+    flag_all: bool = True  # FLAG was set everywhere when the instruction was issued
 
 
 @dataclass(frozen=True)
@@ -104,6 +108,7 @@ def record_kernel(name: str, frames: Sequence[np.ndarray], *,
 
         def recorded(*args, **kwargs):
             outer = depth[0] == 0
+            flag_all = ppa.flag_all
             depth[0] += 1
             try:
                 result = inner(*args, **kwargs)
@@ -111,7 +116,7 @@ def record_kernel(name: str, frames: Sequence[np.ndarray], *,
                 depth[0] -= 1
             if outer:
                 calls.append(Call(method_name, args, dict(kwargs),
-                                  result if method_name in HOST_READS else None))
+                                  result if method_name in HOST_READS else None, flag_all))
             return result
         return recorded
 
@@ -155,17 +160,27 @@ def _digital_names(calls: Sequence[Call]) -> list[str]:
     return list(used)
 
 
+#: the SDK macros' own digital scratch registers: AND/NAND (R0 := NOT y, R12 := NOT x), ANDX,
+#: IMP, XOR (R0), PROP0/PROP1 (R12 flooded through the R0 mask); JSS's DNEWS is built from four
+#: ANDs and leaves R0 and R12 changed too (docs/scamp5.md). An exported value is never kept there.
+SDK_SCRATCH_DIGITAL = ("R0", "R12")
+
+
 def _register_map(calls: Sequence[Call]) -> dict[str, str]:
+    """focalnav digital register -> SDK register: R0 and R12 (:data:`SDK_SCRATCH_DIGITAL`)
+    always, and R1-R4 (DNEWS's direction enables) in a kernel that uses DNEWS, are renamed to
+    registers the kernel does not use."""
     used = _digital_names(calls)
-    if not any(c.method == "dnews" for c in calls):
-        return {r: r for r in used}
-    reserved = {"R1", "R2", "R3", "R4"}
+    reserved = set(SDK_SCRATCH_DIGITAL)
+    if any(c.method == "dnews" for c in calls):
+        reserved |= {"R1", "R2", "R3", "R4"}
     free = [r for r in DIGITAL_NAMES if r not in reserved and r not in used]
     mapping = {}
     for r in used:
         if r in reserved:
             if not free:
-                raise InputError("the kernel uses too many digital registers to keep R1-R4 free for DNEWS")
+                raise InputError(f"the kernel uses too many digital registers to keep "
+                                 f"{', '.join(sorted(reserved))} free for the SDK's macros")
             mapping[r] = free.pop(0)
         else:
             mapping[r] = r
@@ -177,9 +192,31 @@ def _header(rec: Recording, regmap: Mapping[str, str], what: str) -> list[str]:
              f"// chip {rec.ppa.config.height} x {rec.ppa.config.width}; each get_image takes the next input image"]
     renamed = {k: v for k, v in regmap.items() if k != v}
     if renamed:
-        lines.append("// digital registers renamed (DNEWS uses R1-R4): "
+        lines.append("// digital registers renamed (SDK macros use R0 and R12 as scratch, DNEWS R1-R4): "
                      + ", ".join(f"{k}->{v}" for k, v in renamed.items()))
     return lines
+
+
+def _spare_analog(calls: Sequence[Call]) -> str | None:
+    """An analog register (A-F) the recorded stream never names, or None."""
+    named = {x for c in calls for x in (*c.args, *c.kwargs.values()) if isinstance(x, str)}
+    return next((x for x in "ABCDEF" if x not in named), None)
+
+
+def _masked_sum(rec: Recording, call: Call, mask: str, scratch: str | None) -> list[str]:
+    """The SDK's sums take no mask: ``global_sum(src, mask=m)`` is written as a spare register
+    zeroed, ``src`` copied into it where ``m`` is set, and a plain sum of it (1 + 2 buses and a
+    WHERE/ALL pair more than focalnav's masked sum)."""
+    src = call.args[0]
+    if scratch is None:
+        raise InputError(f"kernel {rec.kernel!r}: a masked global sum needs a spare analog register"
+                         " (A-F) to be exported, and the kernel uses all six")
+    if not call.flag_all:
+        raise InputError(f"kernel {rec.kernel!r}: a masked global sum issued while FLAG is not set"
+                         " everywhere is not exportable (its WHERE would replace that FLAG)")
+    return [f"bus({scratch});  // masked global_sum({src}, {mask}): {scratch} := 0,",
+            f"WHERE({mask});", f"mov({scratch}, {src});  // {scratch} := {src} where {mask}",
+            "ALL();", f"scamp5_global_sum_64({scratch});"]
 
 
 def _translate(rec: Recording, regmap: Mapping[str, str]) -> list[tuple[list[str], Call | None]]:
@@ -191,6 +228,7 @@ def _translate(rec: Recording, regmap: Mapping[str, str]) -> list[tuple[list[str
 
     out: list[tuple[list[str], Call | None]] = []
     calls = list(rec.calls)
+    scratch = _spare_analog(calls)
     i = 0
     while i < len(calls):
         call = calls[i]
@@ -289,9 +327,12 @@ def _translate(rec: Recording, regmap: Mapping[str, str]) -> list[tuple[list[str
             lines.append(f"scamp5_flood({d}, {mask}, {int(bool(kw.get('boundary_as_source', False)))});")
         elif m in HOST_READS:
             if m == "global_sum":
-                if kw.get("mask") is not None:
-                    raise InputError("a masked global sum is not exportable (the SDK's sums take no mask)")
-                lines.append(f"scamp5_global_sum_64({a[0]});")
+                if kw.get("mask") is not None:  # kernel lines first, the host's read after them
+                    *kernel_lines, read_line = _masked_sum(rec, call, r(kw["mask"]), scratch)
+                    out[-1] = (kernel_lines, None)
+                    out.append(([read_line], call))
+                else:
+                    lines.append(f"scamp5_global_sum_64({a[0]});")
             elif m == "global_or":
                 lines.append(f"scamp5_global_or({r(a[0])});")
             elif m == "global_count":
