@@ -2,7 +2,8 @@
 
 B = |full-range camera| on a 256 x 256 chip, mask = egomotion's region (margin 8). Per seed, the
 construct's C (bus(C); WHERE(mask); mov(C, B); ALL()) summed exactly, minus the exact masked sum
-of B on the same chip: the error the construct adds before the sum's own error."""
+of B on the same chip: the error the construct adds before the sum's own error. Then the chip
+time of egomotion as a focalnav kernel and exported. Run by hand; docs/scamp5.md quotes it."""
 import cv2
 import numpy as np
 from skimage import data
@@ -31,3 +32,13 @@ for level in (1, 3):
     s = np.mean(exact_sums)
     print(f"level {level}: construct - masked sum: mean {extra.mean():+.1f} LSB, std {extra.std():.1f} LSB"
           f" (masked sum {s:.0f} LSB; the sum's own 1 % relative error: std {0.01 * s:.0f} LSB)")
+
+# chip time of egomotion (default search) as a focalnav kernel and exported (level 0)
+from focalnav.ppa.sdk import run_program  # noqa: E402
+from focalnav.ppa.sdk.export import record_kernel, to_kernel_text  # noqa: E402
+
+frames = [img, np.roll(img, (1, -3), axis=(0, 1))]
+rec = record_kernel("egomotion", frames)
+exported = run_program(to_kernel_text(rec).text, frames).counts
+print(f"egomotion 256 x 256: kernel {rec.ppa.counts().chip_time_s * 1e6:.1f} us, "
+      f"exported {exported.chip_time_s * 1e6:.1f} us of chip time")

@@ -350,3 +350,12 @@ def test_edges_output_in_r0_differs_on_jss_only_by_its_dnews(exe, tmp_path, monk
         ours, theirs = _edges_on_jss(exe, tmp_path / "emulated", name, image, output_in_r0=True)
         diff = _compare(ours, theirs)
         assert "R0" in diff and not any(diff.values()), (name, diff)
+
+
+def test_jss_global_sum_64_aborts(exe, tmp_path):
+    """Why exported egomotion is not run on JSS: its scamp5_global_sum_64 takes rectangles that
+    reach past the array (scamp5.cpp:1129-1143) and OpenCV aborts."""
+    program = tmp_path / "sum.txt"
+    program.write_text("get_image(A, D);\nscamp5_global_sum_64(A);\n")
+    with pytest.raises(RuntimeError, match="roi"):
+        jss_build.run_program(exe, program, np.full((64, 64), 128, np.uint8), tmp_path / "out")
