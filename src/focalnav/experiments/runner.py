@@ -19,6 +19,7 @@ from typing import TextIO
 from focalnav import __version__
 from focalnav.core.errors import FocalnavError
 from focalnav.core.output import check_targets
+from focalnav.core.progress import format_duration  # re-exported: runner.format_duration
 from focalnav.experiments import registry
 from focalnav.experiments.backends import DEFAULT_MAX_RETRIES, Backend, make_backend
 from focalnav.experiments.registry import PROFILES, Experiment, Trial
@@ -92,17 +93,6 @@ class Progress:
                     f" {self.trial_key} ({self.trial_s:.2f} s)")
         eta = "" if self.eta_s is None else f", ETA {format_duration(self.eta_s)}"
         return f"{head} {body}  elapsed {format_duration(self.elapsed_s)}{eta}"
-
-
-def format_duration(seconds: float) -> str:
-    """``"42.0 s"``, ``"3 min 05 s"`` or ``"2 h 04 min"``."""
-    if seconds < 60:
-        return f"{seconds:.1f} s"
-    minutes, sec = divmod(round(seconds), 60)
-    if minutes < 60:
-        return f"{minutes} min {sec:02d} s"
-    hours, minutes = divmod(minutes, 60)
-    return f"{hours} h {minutes:02d} min"
 
 
 @dataclass(frozen=True)

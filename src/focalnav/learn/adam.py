@@ -13,6 +13,7 @@ are reproducible bit for bit.
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -20,11 +21,14 @@ from typing import Any
 import numpy as np
 
 from focalnav.core.errors import InputError
+from focalnav.core.progress import ProgressLog
 from focalnav.core.rng import RngLike, as_generator
 from focalnav.learn.recurrent import LayerRecurrentNet
 from focalnav.learn.trainbr import _rtrl, _sse, _training_setup
 
 __all__ = ["AdamResult", "train_adam"]
+
+logger = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -91,6 +95,8 @@ def train_adam(net: LayerRecurrentNet, X: np.ndarray, Y: np.ndarray, *, epochs: 
     mses: list[float] = []
     reason = "epochs"
     done = 0
+    progress = ProgressLog(logger, f"adam ({len(w)} parameters, {Xs.shape[0]} sequences)",
+                           max(int(epochs), 1), unit="epochs")
     for epoch in range(1, int(epochs) + 1):
         out = _rtrl(net, w, Xs, Ts, valid, "grad")
         E_D = out["E_D"]
@@ -103,9 +109,11 @@ def train_adam(net: LayerRecurrentNet, X: np.ndarray, Y: np.ndarray, *, epochs: 
         vhat = v / (1 - beta2 ** epoch)
         w = w - lr * mhat / (np.sqrt(vhat) + eps)
         done = epoch
+        progress.update(done, f"loss {losses[-1]:.4g}")
         if callback is not None and callback(epoch, w.copy(), losses[-1]):
             reason = "callback"
             break
+    progress.finish(f"stopped by {reason}")
     E_D = _sse(net, w, Xs, Ts, valid)
     losses.append(E_D / n_err + weight_decay * float(w @ w))
     mses.append(E_D / n_err)

@@ -31,6 +31,7 @@ F is then recomputed with the new alpha and beta. The result is the last iterate
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -38,6 +39,7 @@ from typing import Any
 import numpy as np
 
 from focalnav.core.errors import InputError
+from focalnav.core.progress import ProgressLog
 from focalnav.learn.recurrent import (
     LayerRecurrentNet,
     check_targets,
@@ -59,6 +61,8 @@ __all__ = [
     "trim_inputs",
     "update_hyperparameters",
 ]
+
+logger = logging.getLogger(__name__)
 
 
 # ---------------------------------------------------------------------- through-time Jacobian
@@ -284,7 +288,8 @@ class LinearBRResult:
 def _trainbr_core(w0: np.ndarray, n_err: int, normal: Callable[[np.ndarray], tuple],
                   sse: Callable[[np.ndarray], float], *, epochs: int, mu: float, mu_dec: float,
                   mu_inc: float, mu_max: float, min_grad: float,
-                  callback: Callable[..., Any] | None) -> LinearBRResult:
+                  callback: Callable[..., Any] | None,
+                  progress: ProgressLog | None = None) -> LinearBRResult:
     w = np.array(w0, dtype=np.float64, copy=True)
     JtJ, Jte, E_D = normal(w)
     E_W = float(w @ w)
@@ -334,6 +339,8 @@ def _trainbr_core(w0: np.ndarray, n_err: int, normal: Callable[[np.ndarray], tup
         alpha, beta, gamma = update_hyperparameters(None, alpha, beta, n_err, E_D, E_W, eigenvalues=lam)
         F = beta * E_D + alpha * E_W
         done = epoch
+        if progress is not None:
+            progress.update(done, f"F {F:.4g}, mu {mu:.1e}")
         JtJ, Jte, E_D_new = normal(w)
         E_D = E_D_new
         if callback is not None and callback(epoch, w.copy(), F):
@@ -341,6 +348,9 @@ def _trainbr_core(w0: np.ndarray, n_err: int, normal: Callable[[np.ndarray], tup
             grad = float(np.linalg.norm(2.0 * (beta * Jte + alpha * w)))
             record(grad)
             break
+    if progress is not None:
+        progress.done = done
+        progress.finish(f"stopped by {reason}")
     arrays = {k: np.asarray(v) for k, v in hist.items()}
     for v in arrays.values():
         v.setflags(write=False)
@@ -438,7 +448,9 @@ def trainbr(net: LayerRecurrentNet, X: np.ndarray, Y: np.ndarray, *, epochs: int
 
     core = _trainbr_core(net.params, n_err, normal, lambda w: _sse(net, w, Xs, Ts, valid),
                          epochs=int(epochs), mu=mu, mu_dec=mu_dec, mu_inc=mu_inc, mu_max=mu_max,
-                         min_grad=min_grad, callback=callback)
+                         min_grad=min_grad, callback=callback,
+                         progress=ProgressLog(logger, f"trainbr ({len(net.params)} parameters, {Xs.shape[0]} "
+                                              "sequences)", max(int(epochs), 1), unit="epochs"))
     return TrainResult(net=net.with_params(core.w), params=core.w, F=core.F, E_D=core.E_D,
                        E_W=core.E_W, alpha=core.alpha, beta=core.beta, gamma=core.gamma,
                        mu=core.mu, gradient=core.gradient, stop_reason=core.stop_reason,

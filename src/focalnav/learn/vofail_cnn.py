@@ -12,6 +12,7 @@ labels are bool (True = good tracking). Models save as NPZ (``allow_pickle=False
 from __future__ import annotations
 
 import json
+import logging
 import zipfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -22,6 +23,7 @@ import numpy as np
 from focalnav.core.config import param, validate
 from focalnav.core.errors import FocalnavError, InputError
 from focalnav.core.imageio import check_npz_headers, write_atomic
+from focalnav.core.progress import ProgressLog
 from focalnav.core.rng import as_generator
 
 
@@ -290,7 +292,9 @@ def train_cnn(x_train: np.ndarray, y_train: np.ndarray, x_val: np.ndarray | None
             lossf = torch.nn.CrossEntropyLoss(label_smoothing=cfg.label_smoothing)
             xt = torch.from_numpy((x - 128.0) / 64.0)[:, None]
             yt = torch.from_numpy(y.astype(np.int64))
-            for _ in range(cfg.epochs):
+            progress = ProgressLog(logging.getLogger(__name__),
+                                   f"CNN training ({len(x)} patches)", max(cfg.epochs, 1), unit="epochs")
+            for epoch in range(cfg.epochs):
                 net.train()
                 order = torch.from_numpy(rng.permutation(len(x)))
                 total = 0.0
@@ -310,6 +314,8 @@ def train_cnn(x_train: np.ndarray, y_train: np.ndarray, x_val: np.ndarray | None
                     accs.append(float(((model.predict_proba(xv) >= 0.5) == yv).mean()))
                 else:
                     accs.append(float("nan"))
+                progress.update(epoch + 1, f"loss {losses[-1]:.4f}, validation accuracy {accs[-1]:.3f}")
+            progress.finish()
     finally:
         torch.set_num_threads(threads)
     return TrainedCNN(cfg, state, tuple(x.shape[1:]), tuple(losses), tuple(accs))

@@ -16,6 +16,7 @@ is corrupt, or whose contents do not match the plan, raises :class:`InputError` 
 from __future__ import annotations
 
 import json
+import logging
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -25,6 +26,7 @@ import numpy as np
 
 from focalnav.core.errors import InputError
 from focalnav.core.imageio import write_text_atomic
+from focalnav.core.progress import ProgressLog
 from focalnav.systems.proximity.driver import DriverConfig
 from focalnav.systems.proximity.features import FEATURE_TYPES, feature_setup
 from focalnav.systems.proximity.trial import (
@@ -194,6 +196,11 @@ def collect_dataset(spec: DatasetSpec, out_dir: str | Path, *, progress: Progres
     _write_manifest(out, spec, plans)
     train: list[ProximityTrial] = []
     test: list[ProximityTrial] = []
+    # progress in simulated seconds still to collect: trials differ in length, loaded ones are free
+    to_collect_s = [p.duration_s for p in plans if not (out / p.file_name).exists()]
+    driven = ProgressLog(logging.getLogger(__name__), f"proximity data set ({len(to_collect_s)} of {len(plans)} "
+                         "trials to collect)", max(1, round(sum(to_collect_s))), unit="s driven")
+    driven_s = 0.0
     for plan in plans:
         path = out / plan.file_name
         if path.exists():
@@ -207,9 +214,12 @@ def collect_dataset(spec: DatasetSpec, out_dir: str | Path, *, progress: Progres
                                   feature_config=feature_setup(spec.features))
             save_trial(path, trial)
             status = "collected"
+            driven_s += plan.duration_s
+            driven.update(round(driven_s), f"trial {plan.index + 1}/{len(plans)}")
         (train if plan.split == "train" else test).append(trial)
         if progress is not None:
             progress(plan.index, len(plans), plan, status)
+    driven.finish()
     return Dataset(spec, tuple(train), tuple(test))
 
 
