@@ -18,12 +18,18 @@ from focalnav.core.errors import FocalnavError
 from focalnav.experiments.registry import Experiment
 from focalnav.experiments.runner import reproduce
 from focalnav.export.mcap_log import (
+    SCHEMAS,
     decode_image,
+    decode_png_message,
+    enu_to_geodetic,
+    float_png_scale,
     image_message,
+    png_message,
     read_mcap,
     write_episode_mcap,
     write_run_mcap,
 )
+from focalnav.world.drive import drive_scenario
 from focalnav.world.episode import Episode
 from focalnav.world.scenarios import get_scenario
 from focalnav.world.sensors import make_sensor
@@ -53,10 +59,12 @@ def _ns(t: float) -> int:
 
 
 def test_episode_round_trip(tmp_path: Path, episode: Episode) -> None:
-    path = write_episode_mcap(episode, tmp_path / "ep.mcap")
+    path = write_episode_mcap(episode, tmp_path / "ep.mcap", images="raw")
     topics, meta = read_mcap(path)
-    assert set(topics) == {"/pose", "/tf", "/truth", "/sensors/imu", "/sensors/sonar", "/sensors/ir",
-                           "/camera/ppa", "/camera/rgb"}
+    assert set(topics) == {"/pose", "/tf", "/tf_static", "/truth", "/sensors/imu", "/sensors/sonar",
+                           "/sensors/ir", "/camera/ppa", "/camera/rgb"}  # no calibration: not the scenario's frames
+    assert {m["child_frame_id"] for m in topics["/tf_static"].messages} == {"sonar", "ir"}  # mounts configured
+    _validate_all(topics)
     assert topics["/pose"].schema == "foxglove.PoseInFrame"
     assert topics["/tf"].schema == "foxglove.FrameTransform"
     assert topics["/camera/ppa"].schema == "foxglove.RawImage"
@@ -160,3 +168,134 @@ def test_missing_mcap_and_bad_files(tmp_path: Path, episode: Episode, monkeypatc
     with pytest.raises(FocalnavError, match=r'pip install "focalnav\[mcap\]"'):
         write_episode_mcap(episode, tmp_path / "ep.mcap")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.mcap"]  # nothing half-written
+
+
+def _strict(schema: dict) -> dict:
+    """The schema with every object closed (no field the schema does not name)."""
+    out = dict(schema)
+    if "properties" in out:
+        out["properties"] = {k: _strict(v) for k, v in out["properties"].items()}
+        if not out.get("additionalProperties"):
+            out["additionalProperties"] = False
+    if isinstance(out.get("items"), dict):
+        out["items"] = _strict(out["items"])
+    return out
+
+
+def _validate_all(topics: dict) -> None:
+    """Every message of every topic against its channel's schema (closed objects), with
+    jsonschema as the independent validator."""
+    jsonschema = pytest.importorskip("jsonschema")
+    for topic, t in topics.items():
+        validator = jsonschema.Draft202012Validator(_strict(SCHEMAS[t.schema]))
+        for m in t.messages:
+            errors = sorted(validator.iter_errors(m), key=str)
+            assert not errors, f"{topic}: {errors[0].message}"
+
+
+@pytest.fixture(scope="module")
+def laser_episode() -> Episode:
+    return drive_scenario("laser-course-v1", seed=2, duration_s=0.4, frames=True)
+
+
+def test_png_frames_calibration_and_mounts(tmp_path: Path, laser_episode: Episode) -> None:
+    """Default export: 8-bit PNG frames (the float stack scaled once), a calibration per frame,
+    static transforms of the camera and sensor mounts, motion capture as PoseInFrame; every
+    message valid against its schema; smaller than the raw float32 export."""
+    ep = laser_episode
+    png_path = write_episode_mcap(ep, tmp_path / "ep.mcap")
+    raw_path = write_episode_mcap(ep, tmp_path / "raw.mcap", images="raw")
+    topics, _ = read_mcap(png_path)
+    _validate_all(topics)
+    _validate_all(read_mcap(raw_path)[0])
+    cam = topics["/camera/webcam"]
+    assert cam.schema == "foxglove.CompressedImage" and cam.metadata["lossy"] == "true"
+    scale = float(cam.metadata["png_scale"])
+    stack = ep.frames["webcam"]
+    assert scale == float_png_scale(stack) and np.isclose(stack.max() * scale, 255.0)
+    assert len(cam.messages) == len(stack) == 7
+    for m, img in zip(cam.messages, stack, strict=True):
+        back = decode_png_message(m)
+        assert m["format"] == "png" and back.dtype == np.uint8 and back.shape == img.shape
+        # 8 bits of the scaled irradiance: within half a level, reference rounding by numpy
+        assert np.array_equal(back, np.clip(np.round(img.astype(np.float64) * scale), 0, 255).astype(np.uint8))
+    assert png_path.stat().st_size < raw_path.stat().st_size / 3
+    # calibration: the scenario's pinhole camera (320 x 240, 60 deg)
+    cal = topics["/camera/webcam/calibration"]
+    assert cal.schema == "foxglove.CameraCalibration" and len(cal.messages) == 7
+    assert cal.log_time_ns.tolist() == cam.log_time_ns.tolist()
+    c = cal.messages[0]
+    f = 160.0 / np.tan(np.radians(30.0))
+    assert (c["width"], c["height"], c["frame_id"]) == (320, 240, "webcam")
+    np.testing.assert_allclose(c["K"], [f, 0, 159.5, 0, f, 119.5, 0, 0, 1], rtol=1e-12)
+    np.testing.assert_allclose(np.reshape(c["P"], (3, 4))[:, :3], np.reshape(c["K"], (3, 3)))
+    # static transforms: the webcam mount and the sensors with a configured mount
+    static = {m["child_frame_id"]: m for m in topics["/tf_static"].messages}
+    assert {"webcam", "sonar-left", "sonar-right", "sonar-rear"} <= set(static)
+    assert all(m["parent_frame_id"] == "base_link" for m in static.values())
+    from scipy.spatial.transform import Rotation
+
+    from focalnav.world.scenarios import get_scenario
+
+    mount = get_scenario("laser-course-v1").cameras[0].cam2body
+    q = static["webcam"]["rotation"]
+    np.testing.assert_allclose(Rotation.from_quat([q["x"], q["y"], q["z"], q["w"]]).as_matrix(),
+                               mount.rotation, atol=1e-12)
+    assert [static["webcam"]["translation"][k] for k in "xyz"] == list(mount.translation)
+    # motion capture: a pose per step in the world frame
+    mocap = topics["/sensors/mocap"]
+    assert mocap.schema == "foxglove.PoseInFrame"
+    got = np.array([[m["pose"]["position"][k] for k in "xyz"] for m in mocap.messages])
+    assert np.array_equal(got, ep.readings["mocap.position_xyz"])
+    got_q = np.array([[m["pose"]["orientation"][k] for k in "wxyz"] for m in mocap.messages])
+    assert np.array_equal(got_q, ep.readings["mocap.quat_wxyz"])
+
+
+def test_gps_fixes_are_location_fixes(tmp_path: Path) -> None:
+    ep = drive_scenario("odometry-rectangle-v1", seed=1, duration_s=1.0)  # GPS at 5 Hz
+    datum = (47.0, 8.0, 400.0)
+    topics, _ = read_mcap(write_episode_mcap(ep, tmp_path / "gps.mcap", datum=datum))
+    _validate_all(topics)
+    fix = topics["/sensors/gps"]
+    assert fix.schema == "foxglove.LocationFix"
+    fresh = ep.readings["gps.fresh"].astype(bool)
+    assert len(fix.messages) == fresh.sum() >= 5
+    xyz = ep.readings["gps.position_xyz"][fresh]
+    lat = np.array([m["latitude"] for m in fix.messages])
+    lon = np.array([m["longitude"] for m in fix.messages])
+    alt = np.array([m["altitude"] for m in fix.messages])
+    np.testing.assert_allclose(alt, 400.0 + xyz[:, 2], atol=1e-9)
+    # independent check: the haversine distance from the datum equals the ENU horizontal distance
+    r = 6371008.8
+    phi0, phi = np.radians(datum[0]), np.radians(lat)
+    a = np.sin((phi - phi0) / 2) ** 2 + np.cos(phi0) * np.cos(phi) * np.sin(np.radians(lon - datum[1]) / 2) ** 2
+    haversine = 2 * r * np.arcsin(np.sqrt(a))
+    np.testing.assert_allclose(haversine, np.hypot(xyz[:, 0], xyz[:, 1]), rtol=5e-3)  # sphere vs ellipsoid
+    assert fix.messages[0]["position_covariance_type"] == 2
+    assert fix.messages[0]["position_covariance"][0] == pytest.approx(
+        ep.metadata["sensors"]["gps"]["config"]["horizontal_std_m"] ** 2)
+    assert topics["/sensors/gps/readings"].schema == "focalnav.Readings"  # the raw ENU readings stay
+    # 1 km north is 1/111.2 of a degree at 47 deg (WGS84 meridian arc: 111 200 m per degree)
+    assert enu_to_geodetic(np.array([[0.0, 1000.0, 0.0]]), datum)[0, 0] - 47.0 == pytest.approx(
+        1000.0 / 111_198.0, rel=1e-3)
+    with pytest.raises(FocalnavError, match="datum must be"):
+        write_episode_mcap(ep, tmp_path / "x.mcap", datum=(95.0, 0.0, 0.0))
+    with pytest.raises(FocalnavError, match="images must be"):
+        write_episode_mcap(ep, tmp_path / "x.mcap", images="jpeg")
+    assert not (tmp_path / "x.mcap").exists()
+
+
+def test_png_messages_of_every_dtype() -> None:
+    rng = np.random.default_rng(0)
+    for img in (rng.integers(0, 256, (5, 7), dtype=np.uint8), rng.integers(0, 65536, (5, 7), dtype=np.uint16),
+                rng.integers(0, 256, (5, 7, 3), dtype=np.uint8), rng.integers(0, 256, (5, 7, 4), dtype=np.uint8)):
+        back = decode_png_message(png_message(img, ns=1, frame_id="c"))
+        assert back.dtype == img.dtype and np.array_equal(back, img)  # lossless, RGB order kept
+    assert np.array_equal(decode_png_message(png_message(np.eye(3, dtype=bool), ns=1, frame_id="c")),
+                          np.eye(3, dtype=np.uint8) * 255)
+    with pytest.raises(FocalnavError, match="needs a finite scale"):
+        png_message(np.zeros((2, 2), np.float32), ns=0, frame_id="c")
+    with pytest.raises(FocalnavError, match="dtype int64"):
+        png_message(np.zeros((2, 2), np.int64), ns=0, frame_id="c")
+    with pytest.raises(FocalnavError, match="corrupt PNG"):
+        decode_png_message({"format": "png", "data": "AAAA"})

@@ -11,12 +11,29 @@ Episode topics (:func:`write_episode_mcap`)
     True body2world pose per step, ``frame_id = "world"``; positions m, quaternion (x, y, z, w).
 ``/tf`` : ``foxglove.FrameTransform``
     The same pose as the transform ``world -> base_link`` (so the 3D panel follows the vehicle).
-``/camera/<name>`` : ``foxglove.RawImage``
-    Each recorded frame: ``mono8``/``rgb8``/``rgba8`` for uint8, ``mono16`` for uint16,
-    ``32FC1`` (little-endian float32) for float grey images (float64 is stored as float32; bool
-    as ``mono8`` 0/255; float colour images are clipped to [0, 1] and stored as ``rgb8``; a
-    channel whose frames were converted lossily has channel metadata ``lossy = "true"``).
-``/sensors/<name>`` : ``focalnav.Imu``, ``focalnav.Range`` or ``focalnav.Readings``
+``/tf_static`` : ``foxglove.FrameTransform``
+    The mounts, once at the first time stamp: ``base_link -> <camera view>`` (the camera's
+    optical frame: x right, y down, z forward) for every camera of the episode's scenario, and
+    ``base_link -> <sensor>`` for every sensor whose configuration gives its mount.
+``/camera/<name>`` : ``foxglove.CompressedImage`` (default) or ``foxglove.RawImage``
+    Each recorded frame. Compressed (``images="png"``): lossless PNG of uint8 (grey, RGB, RGBA)
+    and uint16 frames; bool frames as 0/255; float frames (linear irradiance) scaled by one
+    factor per channel so the stack's brightest finite value is 255, rounded to 8 bits (channel
+    metadata ``png_scale``: pixel = round(value * png_scale); ``lossy = "true"``). Raw
+    (``images="raw"``): ``mono8``/``rgb8``/``rgba8``, ``mono16``, ``32FC1`` (little-endian
+    float32; float64 stored as float32; float colour clipped to [0, 1] as ``rgb8``), bit exact
+    for float32 and integer frames but about 7 times larger.
+``/camera/<name>/calibration`` : ``foxglove.CameraCalibration``
+    The pinhole intrinsics of the scenario's camera (``K``, ``P``, no distortion), one per
+    frame, ``frame_id`` the camera view; absent when the episode's scenario is unknown.
+``/sensors/gps`` : ``foxglove.LocationFix``
+    Each new GPS fix (``fresh``) as latitude/longitude/altitude about ``datum`` (the world
+    origin; ENU metres converted on the WGS84 ellipsoid's local radii of curvature, mm-exact
+    over the scenarios' few hundred metres), with the receiver's diagonal covariance; the raw
+    readings (ENU ``position_xyz`` per step) stay on ``/sensors/gps/readings``.
+``/sensors/mocap`` : ``foxglove.PoseInFrame``
+    Motion-capture poses (``position_xyz``, ``quat_wxyz``), ``frame_id = "world"``.
+``/sensors/<name>`` : ``focalnav.Imu``, ``focalnav.Range`` or ``focalnav.Readings`` (others)
     IMU: ``angular_velocity`` (rad/s) and ``linear_acceleration`` (m/s^2, specific force) as
     ``{x, y, z}`` in the body frame plus ``rpy`` (rad). Rangefinders, sonar and IR sensors:
     ``range`` (m) and ``valid``. Every other field of the reading is under ``fields``.
@@ -88,6 +105,34 @@ SCHEMAS: dict[str, dict[str, Any]] = {
                        "height": {"type": "integer", "minimum": 0},
                        "encoding": {"type": "string"}, "step": {"type": "integer", "minimum": 0},
                        "data": {"type": "string", "contentEncoding": "base64"}}},
+    "foxglove.CompressedImage": {
+        "title": "foxglove.CompressedImage", "type": "object",
+        "description": "A compressed image",
+        "properties": {"timestamp": _TIME, "frame_id": {"type": "string"},
+                       "data": {"type": "string", "contentEncoding": "base64"},
+                       "format": {"type": "string", "description": "Image format: webp, jpeg or png"}}},
+    "foxglove.CameraCalibration": {
+        "title": "foxglove.CameraCalibration", "type": "object",
+        "description": "Camera calibration parameters",
+        "properties": {"timestamp": _TIME, "frame_id": {"type": "string"},
+                       "width": {"type": "integer", "minimum": 0},
+                       "height": {"type": "integer", "minimum": 0},
+                       "distortion_model": {"type": "string"},
+                       "D": {"type": "array", "items": {"type": "number"}},
+                       "K": {"type": "array", "items": {"type": "number"}, "minItems": 9, "maxItems": 9},
+                       "R": {"type": "array", "items": {"type": "number"}, "minItems": 9, "maxItems": 9},
+                       "P": {"type": "array", "items": {"type": "number"}, "minItems": 12, "maxItems": 12}}},
+    "foxglove.LocationFix": {
+        "title": "foxglove.LocationFix", "type": "object",
+        "description": "A navigation satellite fix for any Global Navigation Satellite System",
+        "properties": {"timestamp": _TIME, "frame_id": {"type": "string"},
+                       "latitude": {"type": "number"}, "longitude": {"type": "number"},
+                       "altitude": {"type": "number"},
+                       "position_covariance": {"type": "array", "items": {"type": "number"},
+                                               "minItems": 9, "maxItems": 9},
+                       "position_covariance_type": {
+                           "type": "integer", "enum": [0, 1, 2, 3],
+                           "description": "0 unknown, 1 approximated, 2 diagonal known, 3 known"}}},
     "foxglove.Log": {
         "title": "foxglove.Log", "type": "object", "description": "A log message",
         "properties": {"timestamp": _TIME,
@@ -129,6 +174,11 @@ SCHEMAS: dict[str, dict[str, Any]] = {
 }
 
 LOG_LEVELS = {"debug": 1, "info": 2, "warning": 3, "error": 4, "fatal": 5}
+#: Geodetic position (latitude deg, longitude deg, altitude m) given to the world origin when
+#: GPS fixes become LocationFix messages: an arbitrary open field (the simulation has none).
+DEFAULT_DATUM = (51.4779, -0.0015, 45.0)
+_WGS84_A = 6378137.0
+_WGS84_E2 = 6.69437999014e-3
 _IMU_FIELDS = ("gyro_body", "accel_body", "rpy")
 _RANGE_FIELDS = ("range_m", "distance_m")
 _RANGE_TYPES = {"IRProximity", "Sonar", "LaserRangefinder"}
@@ -235,6 +285,146 @@ def decode_image(message: Mapping[str, Any]) -> np.ndarray:
     return a.astype(a.dtype.newbyteorder("="))
 
 
+def enu_to_geodetic(xyz: np.ndarray, datum: tuple[float, float, float] = DEFAULT_DATUM) -> np.ndarray:
+    """Latitude (deg), longitude (deg), altitude (m) of ENU positions about ``datum``.
+
+    Parameters
+    ----------
+    xyz : ndarray of shape (N, 3), m, world frame (x east, y north, z up), origin at ``datum``
+    datum : (latitude deg, longitude deg, altitude m) of the world origin
+
+    Returns
+    -------
+    ndarray of shape (N, 3): latitude, longitude, altitude
+
+    The local tangent plane about the datum, scaled by the WGS84 meridian and prime-vertical
+    radii of curvature there: off by well under a millimetre within 1 km.
+    """
+    p = np.asarray(xyz, dtype=np.float64).reshape(-1, 3)
+    lat0, lon0, alt0 = (float(v) for v in datum)
+    if not (-89.0 <= lat0 <= 89.0 and -180.0 <= lon0 <= 180.0 and math.isfinite(alt0)):
+        raise InputError(f"datum must be (latitude in [-89, 89], longitude in [-180, 180], altitude), got {datum}")
+    s2 = math.sin(math.radians(lat0)) ** 2
+    r_meridian = _WGS84_A * (1 - _WGS84_E2) / (1 - _WGS84_E2 * s2) ** 1.5
+    r_prime = _WGS84_A / math.sqrt(1 - _WGS84_E2 * s2)
+    lat = lat0 + np.degrees(p[:, 1] / r_meridian)
+    lon = lon0 + np.degrees(p[:, 0] / (r_prime * math.cos(math.radians(lat0))))
+    return np.stack([lat, lon, alt0 + p[:, 2]], axis=1)
+
+
+def png_message(image: np.ndarray, *, ns: int, frame_id: str, scale: float | None = None) -> dict[str, Any]:
+    """A ``foxglove.CompressedImage`` PNG message of ``image``.
+
+    Parameters
+    ----------
+    image : ndarray of shape (H, W) or (H, W, C) with C in (1, 3, 4)
+        uint8 or uint16 (lossless), bool (0/255), or float with ``scale`` (pixel =
+        round(value * scale) clipped to 0..255; grey or RGB).
+    ns : int, time stamp, ns
+    frame_id : str
+    scale : float, needed for float images
+    """
+    import cv2
+
+    a = np.asarray(image)
+    if a.ndim == 3 and a.shape[2] == 1:
+        a = a[:, :, 0]
+    if a.ndim not in (2, 3) or (a.ndim == 3 and a.shape[2] not in (3, 4)) or 0 in a.shape:
+        raise InputError(f"cannot export an image of shape {a.shape} (need (H, W) or (H, W, 3|4))")
+    if a.dtype == np.bool_:
+        a = a.astype(np.uint8) * 255
+    elif np.issubdtype(a.dtype, np.floating):
+        if scale is None or not (math.isfinite(scale) and scale > 0):
+            raise InputError(f"a float image needs a finite scale > 0, got {scale!r}")
+        a = np.clip(np.round(np.nan_to_num(a.astype(np.float64), nan=0.0) * scale), 0, 255).astype(np.uint8)
+    elif a.dtype not in (np.uint8, np.uint16):
+        raise InputError(f"cannot export an image of dtype {a.dtype}")
+    if a.ndim == 3:  # OpenCV writes BGR(A)
+        a = a[:, :, [2, 1, 0]] if a.shape[2] == 3 else a[:, :, [2, 1, 0, 3]]
+    ok, data = cv2.imencode(".png", np.ascontiguousarray(a))
+    if not ok:  # pragma: no cover - OpenCV failing on a uint8/uint16 image
+        raise InputError(f"could not encode a {a.shape} {a.dtype} frame as PNG")
+    return {"timestamp": _stamp(ns), "frame_id": frame_id, "format": "png",
+            "data": base64.b64encode(data.tobytes()).decode("ascii")}
+
+
+def decode_png_message(message: Mapping[str, Any]) -> np.ndarray:
+    """The array of a PNG ``foxglove.CompressedImage`` message: (H, W) or (H, W, 3|4), RGB
+    order, uint8 or uint16."""
+    import cv2
+
+    if message.get("format") != "png":
+        raise InputError(f"unsupported compressed image format {message.get('format')!r}")
+    a = cv2.imdecode(np.frombuffer(base64.b64decode(message["data"]), np.uint8), cv2.IMREAD_UNCHANGED)
+    if a is None:
+        raise InputError("corrupt PNG image data")
+    if a.ndim == 3:
+        a = a[:, :, [2, 1, 0]] if a.shape[2] == 3 else a[:, :, [2, 1, 0, 3]]
+    return a
+
+
+def float_png_scale(stack: np.ndarray) -> float:
+    """The factor that maps a float frame stack's brightest finite value to 255 (1 for an
+    all-zero or all-non-finite stack)."""
+    finite = np.asarray(stack, dtype=np.float64)[np.isfinite(stack)]
+    top = float(finite.max()) if finite.size else 0.0
+    return 255.0 / top if top > 0 else 1.0
+
+
+def _transform(ns: int, parent: str, child: str, pose: Any) -> dict[str, Any]:
+    from focalnav.core.geometry import quat_wxyz_from_matrix
+
+    w, x, y, z = (float(v) for v in quat_wxyz_from_matrix(pose.rotation))
+    t = np.asarray(pose.translation, dtype=float)
+    return {"timestamp": _stamp(ns), "parent_frame_id": parent, "child_frame_id": child,
+            "translation": {"x": float(t[0]), "y": float(t[1]), "z": float(t[2])},
+            "rotation": {"x": x, "y": y, "z": z, "w": w}}
+
+
+def camera_mounts(scenario_id: Any) -> dict[str, tuple[Any, Any]]:
+    """``{view name: (Camera, cam2body Pose)}`` of a scenario's cameras (stereo rigs as
+    ``<name>-left``/``<name>-right``, half a baseline either side of the mount along camera
+    x); empty for an unknown scenario id."""
+    from focalnav.core.errors import ConfigError
+    from focalnav.core.geometry import Pose
+    from focalnav.world.camera import Camera
+    from focalnav.world.scenarios import get_scenario
+
+    try:
+        scenario = get_scenario(str(scenario_id))
+    except ConfigError:
+        return {}
+    out: dict[str, tuple[Any, Any]] = {}
+    for m in scenario.cameras:
+        camera = Camera(m.width, m.height, m.fov_deg)
+        if m.baseline_m:
+            for side, sign in (("left", -1.0), ("right", 1.0)):
+                out[f"{m.name}-{side}"] = (camera, m.cam2body.compose(
+                    Pose(np.eye(3), [sign * m.baseline_m / 2, 0.0, 0.0])))
+        else:
+            out[m.name] = (camera, m.cam2body)
+    return out
+
+
+def calibration_message(camera: Any, *, ns: int, frame_id: str) -> dict[str, Any]:
+    """``foxglove.CameraCalibration`` of a pinhole :class:`~focalnav.world.camera.Camera`."""
+    k = camera.K
+    p = np.hstack([k, np.zeros((3, 1))])
+    return {"timestamp": _stamp(ns), "frame_id": frame_id, "width": int(camera.width),
+            "height": int(camera.height), "distortion_model": "plumb_bob", "D": [0.0] * 5,
+            "K": [float(v) for v in k.ravel()], "R": [float(v) for v in np.eye(3).ravel()],
+            "P": [float(v) for v in p.ravel()]}
+
+
+def _sensor_mount(config: Any) -> Any:
+    from focalnav.core.geometry import Pose
+
+    if not isinstance(config, Mapping) or "mount_xyz" not in config:
+        return None
+    roll, pitch, yaw = np.radians(config.get("mount_rpy_deg", (0.0, 0.0, 0.0)))
+    return Pose.from_xyz_rpy(*(float(v) for v in config["mount_xyz"]), roll=roll, pitch=pitch, yaw=yaw)
+
+
 class _Log:
     """An MCAP writer with schemas and channels registered on first use."""
 
@@ -310,7 +500,8 @@ def _finish_atomic(tmp: Path, fh: Any, path: Path, ok: bool) -> None:
 
 
 def write_episode_mcap(episode: Episode, path: str | Path, *, frames: bool = True,
-                       t0_ns: int = 0, overwrite: bool = False) -> Path:
+                       t0_ns: int = 0, overwrite: bool = False, images: str = "png",
+                       datum: tuple[float, float, float] = DEFAULT_DATUM) -> Path:
     """Write ``episode`` as an MCAP file (topics in the module docstring); returns ``path``.
 
     Parameters
@@ -323,6 +514,10 @@ def write_episode_mcap(episode: Episode, path: str | Path, *, frames: bool = Tru
         Include the camera frames (``/camera/<name>``).
     t0_ns : int
         Time (ns since the Unix epoch) of the episode's t = 0.
+    images : "png" or "raw"
+        ``foxglove.CompressedImage`` PNG frames (8-bit for float frames) or bit-exact
+        ``foxglove.RawImage`` frames (module docstring).
+    datum : (latitude deg, longitude deg, altitude m) of the world origin for GPS fixes
 
     Raises
     ------
@@ -332,6 +527,9 @@ def write_episode_mcap(episode: Episode, path: str | Path, *, frames: bool = Tru
     writer_cls, _ = _mcap()
     if not isinstance(episode, Episode):
         raise InputError(f"need an Episode, got {type(episode).__name__}")
+    if images not in ("png", "raw"):
+        raise InputError(f"images must be 'png' or 'raw', got {images!r}")
+    enu_to_geodetic(np.zeros((1, 3)), datum)  # checks the datum before anything is written
     path = Path(path)
     tmp, fh = _atomic_open(path, overwrite)
     ok = False
@@ -345,18 +543,60 @@ def write_episode_mcap(episode: Episode, path: str | Path, *, frames: bool = Tru
         groups = _sensor_groups(episode)
         sensor_meta = dict(episode.metadata.get("sensors", {}) or {})
         sensor_ch: dict[str, tuple[int, str]] = {}
+        mounts: dict[str, Any] = {}
+        special: dict[str, tuple[int, str]] = {}  # GPS and motion capture: Foxglove's own schemas
         for name, fields in groups.items():
-            kind = str(sensor_meta.get(name, {}).get("type", "")) if isinstance(
-                sensor_meta.get(name), Mapping) else ""
+            info = sensor_meta.get(name) if isinstance(sensor_meta.get(name), Mapping) else {}
+            kind = str(info.get("type", ""))
+            mount = _sensor_mount(info.get("config"))
+            if mount is not None:
+                mounts[name] = mount
+            if kind == "GPS" and "position_xyz" in fields:
+                special[name] = (log.channel(f"/sensors/{name}", "foxglove.LocationFix",
+                                             {"sensor_type": kind, "datum": json.dumps(list(datum))}),
+                                 "foxglove.LocationFix")
+            elif kind == "MotionCapture" and {"position_xyz", "quat_wxyz"} <= set(fields):
+                special[name] = (log.channel(f"/sensors/{name}", "foxglove.PoseInFrame",
+                                             {"sensor_type": kind}), "foxglove.PoseInFrame")
+                continue  # the pose is the whole reading
+            topic = f"/sensors/{name}/readings" if name in special else f"/sensors/{name}"
             if kind == "IMU" or {"gyro_body", "accel_body"} <= set(fields):
                 schema = "focalnav.Imu"
             elif kind in _RANGE_TYPES or any(f in fields for f in _RANGE_FIELDS):
                 schema = "focalnav.Range"
             else:
                 schema = "focalnav.Readings"
-            sensor_ch[name] = (log.channel(f"/sensors/{name}", schema, {"sensor_type": kind}),
-                               schema)
+            sensor_ch[name] = (log.channel(topic, schema, {"sensor_type": kind}), schema)
         truth_ch = log.channel("/truth", "focalnav.Truth") if episode.truth else None
+        # a view's calibration and mount only where its frames are that camera's size
+        cameras = {cam: mc for cam, mc in camera_mounts(episode.metadata.get("scenario")).items()
+                   if cam in episode.frames and episode.frames[cam].shape[1:3] == (mc[0].height, mc[0].width)}
+        if stamps and (cameras or mounts):
+            static_ch = log.channel("/tf_static", "foxglove.FrameTransform")
+            for child, (_camera, cam2body) in cameras.items():
+                log.add(static_ch, stamps[0], _transform(stamps[0], "base_link", child, cam2body))
+            for child, sensor2body in mounts.items():
+                log.add(static_ch, stamps[0], _transform(stamps[0], "base_link", child, sensor2body))
+        for name, (ch, schema) in special.items():
+            fields = groups[name]
+            if schema == "foxglove.LocationFix":
+                cfg = sensor_meta[name].get("config") or {}
+                h2, v2 = float(cfg.get("horizontal_std_m", 0.0)) ** 2, float(cfg.get("vertical_std_m", 0.0)) ** 2
+                fresh = np.asarray(fields.get("fresh", np.ones(len(stamps), bool)), bool)
+                geo = enu_to_geodetic(fields["position_xyz"], datum)
+                for k in np.flatnonzero(fresh):
+                    lat, lon, alt = (float(v) for v in geo[k])
+                    log.add(ch, stamps[k], {"timestamp": _stamp(stamps[k]), "frame_id": name,
+                                            "latitude": lat, "longitude": lon, "altitude": alt,
+                                            "position_covariance": [h2, 0.0, 0.0, 0.0, h2, 0.0, 0.0, 0.0, v2],
+                                            "position_covariance_type": 2 if cfg else 0})
+            else:
+                for k, ns in enumerate(stamps):
+                    p = fields["position_xyz"][k]
+                    w, x, y, z = (float(v) for v in fields["quat_wxyz"][k])
+                    log.add(ch, ns, {"timestamp": _stamp(ns), "frame_id": "world", "pose": {
+                        "position": {"x": float(p[0]), "y": float(p[1]), "z": float(p[2])},
+                        "orientation": {"x": x, "y": y, "z": z, "w": w}}})
         for k, ns in enumerate(stamps):
             p = episode.positions_xyz[k]
             w, x, y, z = (float(v) for v in episode.quat_wxyz[k])
@@ -368,6 +608,8 @@ def write_episode_mcap(episode: Episode, path: str | Path, *, frames: bool = Tru
                                 "child_frame_id": "base_link", "translation": pos,
                                 "rotation": quat})
             for name, fields in groups.items():
+                if name not in sensor_ch:
+                    continue
                 ch, schema = sensor_ch[name]
                 values = {f: _plain(a[k]) for f, a in fields.items()}
                 msg: dict[str, Any] = {"timestamp": _stamp(ns), "frame_id": name}
@@ -390,13 +632,27 @@ def write_episode_mcap(episode: Episode, path: str | Path, *, frames: bool = Tru
         if frames:
             fstamps = [_ns(t, t0_ns) for t in episode.frame_timestamps]
             for cam, stack in episode.frames.items():
-                msgs = [image_message(img, ns=ns, frame_id=cam) for img, ns in zip(stack, fstamps, strict=True)]
-                lossy = any(lossy for _, lossy in msgs)
-                ch = log.channel(f"/camera/{cam}", "foxglove.RawImage",
-                                 {"lossy": "true" if lossy else "false",
-                                  "dtype": str(stack.dtype)})
-                for (m, _), ns in zip(msgs, fstamps, strict=True):
-                    log.add(ch, ns, m)
+                if images == "raw":
+                    msgs = [image_message(img, ns=ns, frame_id=cam) for img, ns in zip(stack, fstamps, strict=True)]
+                    lossy = any(lossy for _, lossy in msgs)
+                    ch = log.channel(f"/camera/{cam}", "foxglove.RawImage",
+                                     {"lossy": "true" if lossy else "false",
+                                      "dtype": str(stack.dtype)})
+                    for (m, _), ns in zip(msgs, fstamps, strict=True):
+                        log.add(ch, ns, m)
+                else:
+                    is_float = np.issubdtype(stack.dtype, np.floating)
+                    scale = float_png_scale(stack) if is_float else None
+                    meta = {"lossy": "true" if is_float else "false", "dtype": str(stack.dtype)}
+                    if scale is not None:
+                        meta["png_scale"] = repr(scale)
+                    ch = log.channel(f"/camera/{cam}", "foxglove.CompressedImage", meta)
+                    for img, ns in zip(stack, fstamps, strict=True):
+                        log.add(ch, ns, png_message(img, ns=ns, frame_id=cam, scale=scale))
+                if cam in cameras:
+                    cal_ch = log.channel(f"/camera/{cam}/calibration", "foxglove.CameraCalibration")
+                    for ns in fstamps:
+                        log.add(cal_ch, ns, calibration_message(cameras[cam][0], ns=ns, frame_id=cam))
         log.finish()
         ok = True
     finally:
@@ -456,9 +712,9 @@ def write_run_mcap(run_dir: str | Path, path: str | Path, *, overwrite: bool = F
     from focalnav.core.output import check_targets
     from focalnav.core.textio import read_text
 
-    writer_cls, _ = _mcap()
     run_dir, path = Path(run_dir), Path(path)
     check_targets([path], overwrite=overwrite)  # before reading the store
+    writer_cls, _ = _mcap()
     store_path = run_dir / STORE_NAME
     if not store_path.is_file():
         raise InputError(f"{run_dir}: not a run folder (no {STORE_NAME})")
@@ -560,5 +816,6 @@ def read_mcap(path: str | Path) -> tuple[dict[str, TopicMessages], dict[str, dic
     return topics, meta
 
 
-__all__ = ["LOG_LEVELS", "SCHEMAS", "TopicMessages", "decode_image", "image_message",
-           "read_mcap", "write_episode_mcap", "write_run_mcap"]
+__all__ = ["DEFAULT_DATUM", "LOG_LEVELS", "SCHEMAS", "TopicMessages", "calibration_message",
+           "camera_mounts", "decode_image", "decode_png_message", "enu_to_geodetic", "float_png_scale",
+           "image_message", "png_message", "read_mcap", "write_episode_mcap", "write_run_mcap"]
