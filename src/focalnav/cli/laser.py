@@ -158,8 +158,8 @@ def _cmd_distance(args: argparse.Namespace) -> int:
             v = float(text)
         except ValueError:
             raise InputError(f"pixel position {text!r} is not a number") from None
-        if math.isinf(v):
-            raise InputError(f"pixel position {text!r} is not finite")
+        if not math.isfinite(v):  # NaN would read as "no dot", a result the user did not ask for
+            raise InputError(f"pixel position {text!r} is not a finite number")
         values.append(v)
     ests = [cal.estimate(v) for v in values]
     if args.json:
@@ -186,7 +186,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                                       " whitespace, optional header), report each method's leave-one-out"
                                       " error with warnings, and save the fitted calibration. One table"
                                       " serves both pointers unless --right-table gives the right one's.")
-    cal.add_argument("table", type=Path, metavar="TABLE.csv", help="the left pointer's table (or both pointers')")
+    cal.add_argument("table", type=Path, metavar="TABLE.csv", help="the left pointer's table (or both pointers'), 2 to 200 points")
     cal.add_argument("--right-table", type=Path, metavar="RIGHT.csv", help="the right pointer's own table")
     cal.add_argument("--out", type=Path, required=True, metavar="cal.json")
     cal.add_argument("--method", choices=methods, default="auto", help=method_help)

@@ -622,6 +622,11 @@ def assess_table(positions: Any, distances: Any, *, methods: Sequence[str] = MET
 
 
 # ---------------------------------------------------------------------- table files
+#: Most points a calibration table may hold (leave-one-out checks of every method grow with the
+#: square of the points: 2000 took 44 s and then ranged wrongly).
+MAX_TABLE_ROWS = 200
+
+
 def parse_table_csv(text: str, *, where: str = "table") -> tuple[np.ndarray, np.ndarray, list[str]]:
     """Parse a calibration table: two columns ``position, distance_m`` (comma, semicolon, tab
     or spaces), an optional header line and ``#`` comments. Raises InputError naming the line
@@ -636,6 +641,9 @@ def parse_table_csv(text: str, *, where: str = "table") -> tuple[np.ndarray, np.
             rows.append((lineno, line))
     if not rows:
         raise InputError(f"{where}: empty calibration table")
+    if len(rows) > MAX_TABLE_ROWS + 1:  # + a header; the leave-one-out checks are O(n^2) fits
+        raise InputError(f"{where}: {len(rows)} rows, more than the {MAX_TABLE_ROWS} points a"
+                         " calibration table may hold (the paper's has 12)")
     for k, (lineno, line) in enumerate(rows):
         dialect = "," if "," in line else ";" if ";" in line else None
         cells = next(csv.reader([line], delimiter=dialect)) if dialect else line.split()
