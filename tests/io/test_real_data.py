@@ -4,6 +4,7 @@ parsing, evo's bag reader, datetime)."""
 
 from __future__ import annotations
 
+import json
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -187,3 +188,29 @@ def test_stereo_pairs_as_image_files(real: Path) -> None:
     with pytest.raises(InputError, match=r"left\.png: .*not a PNG"):
         list(iter_images(f"images:{real / 'stereo' / 'middlebury2003-cones'}"))
     assert parse_source(kitti).kind == "images"
+
+
+@pytest.mark.slow
+def test_stereo_detect_source_equals_folder_route(real: Path, tmp_path: Path, capsys) -> None:
+    from focalnav.cli.main import main
+
+    root = real / "sequences" / "kitti00-first6"
+    seq = root / "sequences" / "00"
+    mapping = tmp_path / "map.json"
+    roi = ["--roi", "100,90,400,150"]
+    assert main(["stereo", "fit", str(seq / "image_0/000000.png"), str(seq / "image_1/000000.png"),
+                 str(seq / "image_0/000003.png"), str(seq / "image_1/000003.png"), *roi,
+                 "--out", str(mapping)]) == 0
+    capsys.readouterr()
+    runs = []
+    for inputs in (["--source", f"kitti:{root}:00"],
+                   ["--left-dir", str(seq / "image_0"), "--right-dir", str(seq / "image_1")]):
+        assert main(["stereo", "detect", *inputs, "--mapping", str(mapping), *roi, "--json"]) == 0
+        runs.append([json.loads(line) for line in capsys.readouterr().out.splitlines()])
+    for rec in (*runs[0], *runs[1]):
+        rec.pop("time_ms")
+    assert len(runs[0]) == 6
+    assert runs[0] == runs[1]
+    assert main(["stereo", "detect", "--source", f"kitti:{root}", "--left-dir", str(seq),
+                 "--mapping", str(mapping)]) == 2
+    assert "not both" in capsys.readouterr().err

@@ -93,7 +93,7 @@ def _cmd_detect(args: argparse.Namespace) -> int:
 
     config = _config(args)
     roi = parse_roi(args.roi) if args.roi is not None else None
-    if args.left_dir is not None or args.right_dir is not None:
+    if args.left_dir is not None or args.right_dir is not None or args.source is not None:
         return _detect_sequence(args, config, roi)
     if args.left is None or args.right is None:
         raise InputError("give LEFT RIGHT images, or --left-dir and --right-dir for a sequence")
@@ -139,7 +139,9 @@ def _detect_sequence(args: argparse.Namespace, config, roi) -> int:
     from focalnav.systems.stereo import SUBREGIONS
     from focalnav.systems.stereo.files import detect_sequence, sequence_csv, sequence_plot
 
-    if args.left_dir is None or args.right_dir is None:
+    if args.source is not None and (args.left_dir is not None or args.right_dir is not None):
+        raise InputError("give either --source or --left-dir/--right-dir, not both")
+    if args.source is None and (args.left_dir is None or args.right_dir is None):
         raise InputError("sequence mode needs both --left-dir and --right-dir")
     if args.left is not None or args.right is not None:
         raise InputError("give either LEFT RIGHT images or --left-dir/--right-dir, not both")
@@ -160,7 +162,8 @@ def _detect_sequence(args: argparse.Namespace, config, roi) -> int:
             print(f"{rec.index:5d} {rec.left}: {rs} {rec.decision} ({rec.time_s * 1e3:.2f} ms)", flush=True)
 
     records, warnings = detect_sequence(args.left_dir, args.right_dir, args.mapping, roi=roi, config=config,
-                                        allow_extrapolation=args.allow_extrapolation, on_frame=show)
+                                        allow_extrapolation=args.allow_extrapolation, on_frame=show,
+                                        source=args.source)
     _warn(warnings)
     if args.csv is not None:
         write_text_atomic(args.csv, sequence_csv(records))
@@ -238,6 +241,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     det.add_argument("right", type=Path, nargs="?", metavar="RIGHT")
     det.add_argument("--left-dir", type=Path, metavar="L", help="sequence mode: folder of left images")
     det.add_argument("--right-dir", type=Path, metavar="R", help="sequence mode: folder of right images (same names)")
+    det.add_argument("--source", metavar="SPEC",
+                     help="sequence mode on a stereo recording: kitti:DIR[:NN], kitti-raw:DIR, euroc:DIR (docs/data.md)")
     det.add_argument("--csv", type=Path, metavar="OUT.csv", help="sequence mode: write the scores per frame")
     det.add_argument("--plot", type=Path, metavar="OUT.png", help="sequence mode: plot the scores over time")
     det.add_argument("--mapping", type=Path, required=True, metavar="mapping.json")

@@ -303,16 +303,24 @@ def sequence_pairs(left_dir: str | Path, right_dir: str | Path) -> list[tuple[Pa
 def detect_sequence(left_dir: str | Path, right_dir: str | Path, mapping_path: str | Path, *,
                     roi: Roi | None = None, config: StereoConfig = DEFAULT_CONFIG,
                     allow_extrapolation: bool = False,
-                    on_frame: Callable[[FrameRecord], None] | None = None) -> tuple[list[FrameRecord], tuple[str, ...]]:
+                    on_frame: Callable[[FrameRecord], None] | None = None,
+                    source: str | None = None) -> tuple[list[FrameRecord], tuple[str, ...]]:
     """Sequence mode: one :class:`StereoDetector` (the remap table built once, the road
     correction pooled over recent frames) stepped over the pairs of two folders
-    (:func:`sequence_pairs`); ``on_frame`` sees each record as it is made. Returns the records
-    and the warnings of :func:`detector_for`."""
-    pairs = sequence_pairs(left_dir, right_dir)
+    (:func:`sequence_pairs`), or of a stereo recording ``source`` (a :mod:`focalnav.io` spec:
+    ``kitti:DIR:00``, ``kitti-raw:DIR``, ``euroc:DIR``; then the folders are not used);
+    ``on_frame`` sees each record as it is made. Returns the records and the warnings of
+    :func:`detector_for`."""
+    if source is not None:
+        from focalnav.io import iter_stereo
+
+        # read lazily, one pair at a time; both names are the left frame's (same frame number)
+        pairs = ((Path(f.name), Path(f.name), f.left, f.right) for f in iter_stereo(source))
+    else:
+        pairs = ((lp, rp, *load_pair(lp, rp)) for lp, rp in sequence_pairs(left_dir, right_dir))
     det = warnings = None
     records = []
-    for k, (lp, rp) in enumerate(pairs):
-        a, b = load_pair(lp, rp)
+    for k, (lp, rp, a, b) in enumerate(pairs):
         if det is None:
             det, warnings = detector_for(mapping_path, a.shape, roi=roi, config=config,
                                          allow_extrapolation=allow_extrapolation)
