@@ -29,6 +29,7 @@ import re
 from collections.abc import Callable, Iterator, Sequence
 from datetime import datetime
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
@@ -145,6 +146,33 @@ def _pair_up(left: list[tuple[float, Path]], right: list[tuple[float, Path]]) ->
     return [(t, p, by_t[t]) for t, p in left if t in by_t]
 
 
+def _camera_streams(cams: dict[str, list[tuple[float, Path]]], stereo: dict[str, tuple[str, str]],
+                    pair: Callable) -> list[StreamInfo]:
+    """Stream infos of a data set's cameras and of the stereo pairs among them."""
+    out = [_info(c, "image", [t for t, _ in items], _image_size(items[0][1]) if items else "")
+           for c, items in cams.items()]
+    for name, (a, b) in stereo.items():
+        if a in cams and b in cams:
+            out.append(_info(name, "stereo", [t for t, _, _ in pair(cams[a], cams[b])], f"{a} + {b}"))
+    return out
+
+
+def _read_cameras(source: Source, stream: str, window: TimeWindow | None,
+                  stereo: dict[str, tuple[str, str]], pair: Callable) -> Iterator | None:
+    """Frames of camera ``stream`` or pairs of stereo ``stream`` of ``source``; None for others."""
+    if stream in source._cameras():  # type: ignore[attr-defined]
+        return _frames(source._camera(stream), window)  # type: ignore[attr-defined]
+    if stream in stereo:
+        a, b = stereo[stream]
+        return _pairs(pair(source._camera(a), source._camera(b)), window)  # type: ignore[attr-defined]
+    return None
+
+
+def _no_stream(source: Source, stream: str) -> Iterator:
+    source.stream(stream)  # raises, naming the streams there are
+    raise InputError(f"{source.path}: stream {stream!r} cannot be read")  # pragma: no cover
+
+
 # ---------------------------------------------------------------------------- KITTI odometry
 def read_kitti_calib(path: Path) -> dict[str, np.ndarray]:
     """``calib.txt`` / ``calib_cam_to_cam.txt`` style ``NAME: numbers`` lines -> {NAME: array}
@@ -172,6 +200,8 @@ class KittiOdometry(Source):
     """A KITTI odometry sequence (see the module doc); ``sequence`` picks ``NN`` under ``sequences/``."""
 
     spec_kind = "kitti"
+    STEREO: ClassVar[dict[str, tuple[str, str]]] = {"stereo": ("image_0", "image_1"),
+                                                    "stereo_color": ("image_2", "image_3")}
 
     def __init__(self, path: Path, sequence: str | None = None) -> None:
         super().__init__(path)
@@ -237,27 +267,18 @@ class KittiOdometry(Source):
         return Trajectory(times, traj.positions_xyz, traj.quat_wxyz)
 
     def streams(self) -> tuple[StreamInfo, ...]:
-        out = []
-        cams = {c: self._camera(c) for c in self._cameras()}
-        for c, items in cams.items():
-            out.append(_info(c, "image", [t for t, _ in items], _image_size(items[0][1]) if items else ""))
-        for name, (a, b) in (("stereo", ("image_0", "image_1")), ("stereo_color", ("image_2", "image_3"))):
-            if a in cams and b in cams:
-                out.append(_info(name, "stereo", [t for t, _, _ in _pair_up(cams[a], cams[b])], f"{a} + {b}"))
+        out = _camera_streams({c: self._camera(c) for c in self._cameras()}, self.STEREO, _pair_up)
         if self.poses_path.is_file():
             out.append(_info("poses", "pose", self.poses().timestamps, str(self.poses_path.name)))
         return tuple(out)
 
     def read(self, stream: str, window: TimeWindow | None = None) -> Iterator:
-        if stream in self._cameras():
-            return _frames(self._camera(stream), window)
-        pairs = {"stereo": ("image_0", "image_1"), "stereo_color": ("image_2", "image_3")}
-        if stream in pairs:
-            a, b = pairs[stream]
-            return _pairs(_pair_up(self._camera(a), self._camera(b)), window)
+        frames = _read_cameras(self, stream, window, self.STEREO, _pair_up)
+        if frames is not None:
+            return frames
         if stream == "poses":
             return trajectory_records(self.poses(), window)
-        return iter(self.stream(stream).name)  # raises: no such stream
+        return _no_stream(self, stream)
 
 
 # ---------------------------------------------------------------------------- KITTI raw
@@ -299,6 +320,8 @@ class KittiRaw(Source):
     """A KITTI raw drive (``..._sync`` or ``..._extract`` folder, or the date folder above one)."""
 
     spec_kind = "kitti-raw"
+    STEREO: ClassVar[dict[str, tuple[str, str]]] = {"stereo": ("image_00", "image_01"),
+                                                    "stereo_color": ("image_02", "image_03")}
 
     def __init__(self, path: Path) -> None:
         super().__init__(path)
@@ -382,13 +405,7 @@ class KittiRaw(Source):
         return Trajectory(t, pos, quats)
 
     def streams(self) -> tuple[StreamInfo, ...]:
-        out = []
-        cams = {c: self._camera(c) for c in self._cameras()}
-        for c, items in cams.items():
-            out.append(_info(c, "image", [t for t, _ in items], _image_size(items[0][1]) if items else ""))
-        for name, (a, b) in (("stereo", ("image_00", "image_01")), ("stereo_color", ("image_02", "image_03"))):
-            if a in cams and b in cams:
-                out.append(_info(name, "stereo", [t for t, _, _ in _pair_frames(cams[a], cams[b])], f"{a} + {b}"))
+        out = _camera_streams({c: self._camera(c) for c in self._cameras()}, self.STEREO, _pair_frames)
         if (self.path / "oxts").is_dir():
             t, _ = self.oxts()
             for name, kind in (("oxts/gps", "gps"), ("oxts/imu", "imu"), ("oxts/attitude", "attitude"),
@@ -397,18 +414,15 @@ class KittiRaw(Source):
         return tuple(out)
 
     def read(self, stream: str, window: TimeWindow | None = None) -> Iterator:
-        if stream in self._cameras():
-            return _frames(self._camera(stream), window)
-        pairs = {"stereo": ("image_00", "image_01"), "stereo_color": ("image_02", "image_03")}
-        if stream in pairs:
-            a, b = pairs[stream]
-            return _pairs(_pair_frames(self._camera(a), self._camera(b)), window)
+        frames = _read_cameras(self, stream, window, self.STEREO, _pair_frames)
+        if frames is not None:
+            return frames
         readers: dict[str, Callable] = {"oxts/gps": self.gps, "oxts/imu": self.imu, "oxts/attitude": self.attitude}
         if stream in readers:
             return readers[stream]().window(window).records()
         if stream == "oxts/pose":
             return trajectory_records(self.poses(), window)
-        return iter(self.stream(stream).name)
+        return _no_stream(self, stream)
 
 
 def _pair_frames(left: list[tuple[float, Path]], right: list[tuple[float, Path]]) -> list[tuple[float, Path, Path]]:
@@ -422,6 +436,7 @@ class EurocFolder(Source):
     """An EuRoC MAV (ASL) folder: the one holding ``mav0/``, or ``mav0`` itself."""
 
     spec_kind = "euroc"
+    STEREO: ClassVar[dict[str, tuple[str, str]]] = {"stereo": ("cam0", "cam1")}
 
     def __init__(self, path: Path) -> None:
         super().__init__(path)
@@ -448,13 +463,7 @@ class EurocFolder(Source):
                                           "EuRoC ground truth"), "euroc")
 
     def streams(self) -> tuple[StreamInfo, ...]:
-        out = []
-        cams = {c: self._camera(c) for c in self._cameras()}
-        for c, items in cams.items():
-            out.append(_info(c, "image", [t for t, _ in items], _image_size(items[0][1]) if items else ""))
-        if "cam0" in cams and "cam1" in cams:
-            out.append(_info("stereo", "stereo", [t for t, _, _ in _pair_up(cams["cam0"], cams["cam1"])],
-                             "cam0 + cam1"))
+        out = _camera_streams({c: self._camera(c) for c in self._cameras()}, self.STEREO, _pair_up)
         if (self.mav / "imu0" / "data.csv").is_file():
             out.append(_info("imu0", "imu", self.imu().timestamps_s, "imu0/data.csv"))
         if (self.mav / "state_groundtruth_estimate0" / "data.csv").is_file():
@@ -463,15 +472,14 @@ class EurocFolder(Source):
         return tuple(out)
 
     def read(self, stream: str, window: TimeWindow | None = None) -> Iterator:
-        if stream in self._cameras():
-            return _frames(self._camera(stream), window)
-        if stream == "stereo":
-            return _pairs(_pair_up(self._camera("cam0"), self._camera("cam1")), window)
+        frames = _read_cameras(self, stream, window, self.STEREO, _pair_up)
+        if frames is not None:
+            return frames
         if stream == "imu0":
             return self.imu().window(window).records()
         if stream == "groundtruth":
             return trajectory_records(self.groundtruth(), window)
-        return iter(self.stream(stream).name)
+        return _no_stream(self, stream)
 
 
 # ---------------------------------------------------------------------------- TUM RGB-D
@@ -518,7 +526,7 @@ class TumRgbd(Source):
             return trajectory_records(self.groundtruth(), window)
         if stream == "accelerometer":
             return self.accelerometer().window(window).records()
-        return iter(self.stream(stream).name)
+        return _no_stream(self, stream)
 
 
 # ---------------------------------------------------------------------------- plain files
