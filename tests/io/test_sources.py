@@ -76,7 +76,7 @@ def test_euroc_folder(euroc: Path) -> None:
     np.testing.assert_allclose(imu[1].linear_acceleration_m_s2, [9.8, 0.0, -0.1])
     gt = resolve_trajectory(f"euroc:{euroc}")
     np.testing.assert_allclose(gt.positions_xyz[:, 0], 0.1 * np.arange(15))
-    with pytest.raises(InputError, match="no stream 'cam9' .*has: cam0, cam1, stereo, imu0, groundtruth"):
+    with pytest.raises(InputError, match=r"no stream 'cam9' .*has: cam0, cam1, stereo, imu0, groundtruth"):
         src.read("cam9")
 
 
