@@ -325,3 +325,12 @@ def test_ppa_run_and_proximity_features_read_a_video(tmp_path: Path, capsys) -> 
     out = tmp_path / "f.npy"
     assert main(["proximity", "features", str(path), "--out", str(out), "--baseline"]) == 0
     assert np.load(out).shape == (3, 40)
+
+
+def test_missing_rosbags_names_the_extra(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import sys
+
+    bag = _write_bag(tmp_path / "b.bag", ros1=True, n=1)
+    monkeypatch.setitem(sys.modules, "rosbags.highlevel", None)
+    with pytest.raises(InputError, match=r"needs the optional package 'rosbags' \(pip install \"focalnav\[io\]\"\)"):
+        open_source(bag).streams()

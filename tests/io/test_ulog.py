@@ -140,3 +140,13 @@ def test_bad_files_are_named(tmp_path: Path) -> None:
     _write_ulog(empty, {})
     with pytest.raises(InputError, match="no logged data"):
         ulog.UlogFile(empty)
+
+
+def test_missing_pyulog_names_the_extra(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import sys
+
+    monkeypatch.setitem(sys.modules, "pyulog", None)  # import pyulog now raises ImportError
+    path = tmp_path / "x.ulg"
+    path.write_bytes(b"")
+    with pytest.raises(InputError, match=r"needs the optional package 'pyulog' \(pip install \"focalnav\[io\]\"\)"):
+        ulog.UlogFile(path)
