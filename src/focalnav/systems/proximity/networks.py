@@ -121,22 +121,18 @@ class Estimates:
 def estimate_from_files(paths: Sequence[str | Path], model: str | Path | NetworkSet, *, seed: int = 0) -> Estimates:
     """Run the network set on an ordered image sequence (files, or a folder of PNG/JPEG/NPY in
     name order; grey 0..255 taken as irradiance / 255), with the set-up's chip and error level."""
-    from focalnav.core.imageio import load_image
+    from focalnav.io import load_image_inputs
 
     nets = model if isinstance(model, NetworkSet) else load_network_set(model)
-    files: list[Path] = []
-    for p in map(Path, paths):
-        if p.is_dir():
-            files += sorted(q for q in p.iterdir() if q.suffix.lower() in (".png", ".jpg", ".jpeg", ".npy"))
-        else:
-            files.append(p)
-    if not files:
+    if not paths:
         raise InputError("no frames given")
-    frames = [load_image(f) / np.float32(255.0) for f in files]
+    # files, folders (name order) or recordings (video:, bag:, kitti:, ...; docs/data.md)
+    inputs = load_image_inputs(paths)
+    frames = [f.image / np.float32(255.0) for f in inputs]
     seq = extract_features(frames, config=feature_setup(nets.setup), error=nets.error, seed=seed)
     x = np.asarray(seq.vectors, np.float64)[None]
     out = np.column_stack([m.net.forward(mask_features(x, m.mask))[0, :, 0] for m in nets.networks])
-    return Estimates(tuple(str(f) for f in files), out)
+    return Estimates(tuple(f.name for f in inputs), out)
 
 
 __all__ = ["MAX_FILE_BYTES", "NETWORKS_FORMAT", "Estimates", "NetworkSet", "estimate_from_files",
