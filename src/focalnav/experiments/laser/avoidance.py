@@ -197,7 +197,7 @@ def _figures(rows, out_dir: Path) -> list[Path]:
                 for (pn, seed), p in sorted(trials.items()) if pn == n] for n in names}
     paths = []
     # Fig. 3: the paths of the first three runs
-    fig = new_figure(4.0 * len(names), 4.0)
+    fig = new_figure(5.4 * len(names), 3.6)  # room for the legend beside each square panel
     sc = get_scenario(SCENARIOS["normal"])
     for i, n in enumerate(names):
         ax = fig.add_subplot(1, len(names), i + 1)
@@ -220,9 +220,15 @@ def _figures(rows, out_dir: Path) -> list[Path]:
         ax.set_aspect("equal")
         ax.set_xlim(-2.7, 2.7)
         ax.set_ylim(-2.7, 2.7)
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
         ax.set_title(f"{n}: paths of three runs (x = collision)", fontsize=8)
         ax.legend(fontsize=6, loc="lower right")
-    paths.append(save_png(fig, out_dir / "laser-avoidance-fig3.png"))
+    paths.append(save_png(fig, out_dir / "laser-avoidance-fig3.png", caption=(
+        "Top view of the 5 x 5 m course (black square) with the paths of the first three runs of each "
+        "pipeline (cf. paper Fig. 3). Each colour is one run (seed): its line is the robot's path, dots "
+        "the waypoints where it stopped to range, filled boxes the obstacles its dots landed on; outlined "
+        "boxes are the obstacle layouts (grey: seed 0, coloured: that run's seed). x marks a collision.")))
     # Fig. 4: actual vs estimated waypoint distances
     fig = new_figure(4.0 * len(names), 3.6)
     for i, n in enumerate(names):
@@ -244,7 +250,11 @@ def _figures(rows, out_dir: Path) -> list[Path]:
         ax.set_ylabel("estimated distance (m)")
         ax.set_title(f"{n}: waypoints, actual vs estimated", fontsize=8)
         ax.legend(fontsize=6)
-    paths.append(save_png(fig, out_dir / "laser-avoidance-fig4.png"))
+    paths.append(save_png(fig, out_dir / "laser-avoidance-fig4.png", caption=(
+        "Distance each laser dot gave at every waypoint against the true distance of the surface it hit, "
+        "for all runs of each pipeline (cf. paper Fig. 4). Points on the dotted diagonal are exact; red "
+        "circles are more than 10 % off (the paper's miscalculated), red ticks on the x axis are dots "
+        "with no estimate.")))
     return paths
 
 

@@ -163,7 +163,12 @@ def _figures(rows, out_dir: Path) -> list[Path]:
     ax2.set_ylabel("distance (m)")
     ax2.set_title("simulated rig, Table 1's distances", fontsize=8)
     ax2.legend(fontsize=5)
-    paths.append(save_png(fig, out_dir / "laser-calibration-table1.png"))
+    paths.append(save_png(fig, out_dir / "laser-calibration-table1.png", caption=(
+        "Distance as a function of the laser dot's pixel position. Left: the paper's Table 1 "
+        "(black dots) and the curve each estimator fits through it; curves that swing between the "
+        "dots show where an estimator would mis-range. Right: the same calibration made on the "
+        "simulated rig at Table 1's distances with each dot detector, and the Lagrange and PCHIP "
+        "fits through it.")))
     return paths
 
 

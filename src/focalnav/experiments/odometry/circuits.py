@@ -177,9 +177,10 @@ def write_tracks(flight, trk: dict, out_dir: Path, stem: str) -> list[Path]:
     return paths
 
 
-def plot_tracks(flight, trk: dict, path: Path, title: str, names: Sequence[str] = ("vo",)) -> Path:
+def plot_tracks(flight, trk: dict, path: Path, title: str, names: Sequence[str] = ("vo",),
+                caption: str = "") -> Path:
     """Tracks with the truth and GPS (left) and the error against the truth vs distance
-    travelled (right)."""
+    travelled (right); ``caption`` goes before the figure's reading guide."""
     from focalnav.experiments.figures import new_figure, save_png
 
     fig = new_figure(9.0, 3.8)
@@ -196,7 +197,7 @@ def plot_tracks(flight, trk: dict, path: Path, title: str, names: Sequence[str] 
             continue
         ax.plot(trk[name][:, 0], trk[name][:, 1], lw=0.9, label=name)
         ax2.plot(dist, np.hypot(*(trk[name] - truth).T), lw=0.8, label=name)
-    ax.set_aspect("equal")
+    ax.set_aspect("equal", adjustable="datalim")  # a long thin path keeps a readable box
     ax.set_xlabel("east (m)")
     ax.set_ylabel("north (m)")
     ax.legend(fontsize=6)
@@ -204,7 +205,11 @@ def plot_tracks(flight, trk: dict, path: Path, title: str, names: Sequence[str] 
     ax2.set_xlabel("distance travelled (m)")
     ax2.set_ylabel("|estimate - truth| (m)")
     ax2.legend(fontsize=6)
-    return save_png(fig, path)
+    guide = ("Left: top view of the flown track (truth, black), the GPS fixes (grey dots), each estimate "
+             "and the plan dead-reckoning baseline, equal scale on both axes. Right: each track's "
+             "horizontal distance from the truth against the distance flown; an estimate is useful where "
+             "its line stays below the GPS's own error (grey) and the plan baseline.")
+    return save_png(fig, path, caption=f"{caption} {guide}".strip())
 
 
 def _figures(rows, out_dir: Path) -> list[Path]:
@@ -216,7 +221,9 @@ def _figures(rows, out_dir: Path) -> list[Path]:
         stem = key.replace("/", "-")
         write_tracks(flight, trk, out_dir, stem)
         out.append(plot_tracks(flight, trk, out_dir / f"odometry-circuits-{stem}.png",
-                               f"{params['laps']} circuits, on-sensor VO vs truth and GPS (Fig. 8)", ("vo", "vo-eq1")))
+                               f"{params['laps']} circuits, on-sensor VO vs truth and GPS (Fig. 8)", ("vo", "vo-eq1"),
+                               caption=f"{params['laps']} circuits of the rectangle (cf. paper Fig. 8); vo-eq1 applies "
+                                       "eqs. (1), (3) literally in the body frame."))
     return out
 
 

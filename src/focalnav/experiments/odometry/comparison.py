@@ -145,7 +145,10 @@ def _figures(rows, out_dir: Path) -> list[Path]:
         names = SYSTEMS if key == "rectangle-target" else ("vo",)
         title = ("Table 2 flight: all systems vs truth and GPS (Figs. 10-11)" if key == "rectangle-target"
                  else "complex path, on-sensor VO vs truth and GPS (Fig. 12)")
-        out.append(plot_tracks(flight, trk, out_dir / f"odometry-comparison-{key}.png", title, names))
+        caption = ("The Table 2 flight processed by every system (cf. paper Figs. 10-11)." if key == "rectangle-target"
+                   else "The complex path (cf. paper Fig. 12), on-sensor VO only.")
+        out.append(plot_tracks(flight, trk, out_dir / f"odometry-comparison-{key}.png", title, names,
+                               caption=caption))
     return out
 
 

@@ -181,6 +181,7 @@ def _figures(rows, out_dir: Path) -> list[Path]:
     times = {k: [r.value for r in rows if r.metric == "chip_time" and r.params.get("kernel") == k
                  and r.params.get("noise_level") == 0] for k in KERNEL_NAMES}
     ax.bar(list(times), [float(np.mean(v)) if v else 0.0 for v in times.values()], color="#4a7ab0")
+    ax.set_xlabel("kernel")
     ax.set_ylabel("estimated chip time (us)")
     ax.set_title("chip time at 10 MHz")
     ax.tick_params(axis="x", labelrotation=20)
@@ -192,10 +193,14 @@ def _figures(rows, out_dir: Path) -> list[Path]:
                  for lvl in levels]
         ax.plot(levels, means, marker="o", label=k)
     ax.set_xlabel("error level")
-    ax.set_ylabel("agreement with reference")
+    ax.set_ylabel("agreement with reference (fraction)")
     ax.set_title("effect of analog error")
     ax.legend(fontsize=8)
-    paths.append(save_png(fig, out_dir / "ppa-kernels-summary.png"))
+    paths.append(save_png(fig, out_dir / "ppa-kernels-summary.png", caption=(
+        "Left: each on-sensor kernel's estimated chip time per run (cost model, 10 MHz, one cycle per "
+        "instruction) at error level 0, mean over the real images. Right: the fraction of pixels where "
+        "the simulated chip's output equals an independent reference (OpenCV / SciPy) as the analog "
+        "error level rises from 0 (none) to 3; 1 is perfect agreement.")))
     # a gallery on the camera image at level 0
     fig = new_figure(8.0, 2.4)
     cam = image_frames("camera", 2)
@@ -211,7 +216,10 @@ def _figures(rows, out_dir: Path) -> list[Path]:
         ax.imshow(img, cmap=cmap)
         ax.set_title(title, fontsize=9)
         ax.set_axis_off()
-    paths.append(save_png(fig, out_dir / "ppa-kernels-gallery.png"))
+    paths.append(save_png(fig, out_dir / "ppa-kernels-gallery.png", caption=(
+        "What the kernels compute on one real camera image at error level 0: the image, its binary "
+        "edges, the motion mask between two frames (erosion steps), and flood-and-invert run four "
+        "times on the image with a ring target painted in, which leaves the target's inside filled.")))
     return paths
 
 

@@ -198,7 +198,11 @@ def _figures(rows, out_dir: Path) -> list[Path]:
         ax.set_title(f"{vehicle}: trajectories (x = collision)", fontsize=8)
         if labelled:
             ax.legend(fontsize=6)
-    paths = [save_png(fig, out_dir / "proximity-avoidance-fig9.png")]
+    paths = [save_png(fig, out_dir / "proximity-avoidance-fig9.png", caption=(
+        "Top view of the approach runs towards the IR-dark container (black rectangle) for the car and "
+        "the rover (cf. paper Fig. 9): one line per run, coloured by controller (the networks, the "
+        "oracle with true distances, the optic-flow and IR-seeing baselines, no reaction). Dotted "
+        "lines at x = -1 and 1 m bound the approach; x marks a collision."))]
     roams = {(r.trial_key, r.seed): r.params for r in rows if r.metric == "roam_collided"}
     if roams:
         from matplotlib.patches import Circle, Rectangle
@@ -231,7 +235,10 @@ def _figures(rows, out_dir: Path) -> list[Path]:
         ax.set_ylabel("y (m)")
         ax.set_title("free roaming with the networks (grey: low steps; x: first collision)", fontsize=8)
         ax.legend(fontsize=6)
-        paths.append(save_png(fig, out_dir / "proximity-free-roam.png"))
+        paths.append(save_png(fig, out_dir / "proximity-free-roam.png", caption=(
+            "Top view of the cluttered free-roaming space (walls black, boxes dark, low steps grey, "
+            "chair legs brown) with the paths driven by the networks, one line per vehicle and seed; "
+            "x marks the first collision, labelled with what was hit.")))
     return paths
 
 

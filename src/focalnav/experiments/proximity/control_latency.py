@@ -76,10 +76,14 @@ def _figures(rows, out_dir: Path) -> list[Path]:
     ax.bar(x, nets, 0.5, bottom=chip, label="3 networks, Cortex-M4F model", color="#d9a441")
     ax.axhline(PAPER_LATENCY_MS, color="tab:red", ls="--", lw=1, label="paper: < 4 ms")
     ax.set_xticks(x, [f"N = {n}" for n in ns])
+    ax.set_xlabel("hidden units per network, N")
     ax.set_ylabel("latency per control step (ms)")
     ax.legend(fontsize=7)
     ax.set_title("proximity control latency (paper IV-D)")
-    return [save_png(fig, out_dir / "proximity-control-latency.png")]
+    return [save_png(fig, out_dir / "proximity-control-latency.png", caption=(
+        "Time from image capture to the three networks' outputs for each network size N: the feature "
+        "pipeline's chip time from the PPA cost model (blue) with the three networks on a Cortex-M4F "
+        "model stacked on top (yellow). Bars below the red dashed line meet the paper's < 4 ms."))]
 
 
 EXPERIMENT = register(Experiment(

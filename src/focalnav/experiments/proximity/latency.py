@@ -95,11 +95,15 @@ def _figures(rows, out_dir: Path) -> list[Path]:
     ax.bar(x + 0.2, high, 0.4, label="paper, Table I", color="#d9a441")
     ax.bar(x + 0.2, low, 0.4, color="#b07a1a")
     ax.set_xticks(x, [s.replace("_", "\n") for s in STAGES], fontsize=7)
+    ax.set_xlabel("pipeline stage")
     ax.set_ylabel("time per frame (us)")
     ax.set_yscale("log")
     ax.legend(fontsize=8)
     ax.set_title("proximity pipeline latency by stage")
-    return [save_png(fig, out_dir / "proximity-latency.png")]
+    return [save_png(fig, out_dir / "proximity-latency.png", caption=(
+        "Chip time per frame of each stage of the 40-feature pipeline on a log scale: ours from the PPA "
+        "cost model at error level 0 (blue) beside the paper's Table I (yellow bar up to its upper "
+        "value, the darker part up to its lower value where Table I gives a range)."))]
 
 
 EXPERIMENT = register(Experiment(

@@ -192,9 +192,10 @@ def _figures(rows, out_dir: Path) -> list[Path]:
     for j, n in enumerate(hidden):
         vals = [[r.value for r in test if r.params["mask"] == mk and int(r.params["n_hidden"]) == n] for mk in masks]
         mean = [float(np.mean(v)) if v else np.nan for v in vals]
-        std = [float(np.std(v)) if v else 0.0 for v in vals]
-        ax.bar(np.arange(len(masks)) + (j - (len(hidden) - 1) / 2) * width, mean, width, yerr=std,
-               label=f"N = {n}", capsize=2)
+        # an error bar needs two samples at least; one sample gets none rather than a zero bar
+        std = [float(np.std(v, ddof=1)) if len(v) > 1 else np.nan for v in vals]
+        x_bars = np.arange(len(masks)) + (j - (len(hidden) - 1) / 2) * width
+        ax.bar(x_bars, mean, width, yerr=None if np.isnan(std).all() else std, label=f"N = {n}", capsize=2)
     ax.set_xticks(np.arange(len(masks)), masks, fontsize=7, rotation=90)
     ax.set_xlabel("feature mask M (parallax, band-pass, static, dynamic corners)")
     const = [r.value for r in rows if r.metric == "constant_test_mse"]
@@ -203,7 +204,15 @@ def _figures(rows, out_dir: Path) -> list[Path]:
     ax.set_ylabel("test MSE (m$^2$)")
     ax.legend(fontsize=7, ncols=min(len(hidden), 4))
     ax.set_title("proximity networks: test MSE per mask (cf. paper Fig. 7)")
-    paths = [save_png(fig, out_dir / "proximity-mn-fig7.png")]
+    samples = max(len([r for r in test if r.params["mask"] == mk and int(r.params["n_hidden"]) == n])
+                  for mk in masks for n in hidden)
+    spread = ("bars are the mean over samples, error bars their standard deviation" if samples > 1
+              else "one trained network per bar (this profile), so no error bars")
+    paths = [save_png(fig, out_dir / "proximity-mn-fig7.png", caption=(
+        "Test mean squared error of the distance estimate for each feature mask M (which of the four "
+        "feature types the network sees: parallax, band-pass, static corners, dynamic corners) and "
+        f"hidden-unit count N; {spread}. Lower is better; the dashed line is the constant predictor "
+        "(the training mean), which a useful network must beat."))]
     # Fig. 8: sensor vs network for M = 1000 and 1111 at N = 12 (or what the profile has)
     n_pick = 12 if 12 in hidden else hidden[-1]
     picks = []
@@ -227,7 +236,10 @@ def _figures(rows, out_dir: Path) -> list[Path]:
     ax.set_ylabel("distance (m)")
     ax.legend(fontsize=7)
     ax.set_title("proximity estimate on a test sequence (cf. paper Fig. 8)")
-    paths.append(save_png(fig, out_dir / "proximity-mn-fig8.png"))
+    paths.append(save_png(fig, out_dir / "proximity-mn-fig8.png", caption=(
+        "One held-out test sequence: the simulated IR sensor's distance (black) and the estimates of "
+        "networks trained with two feature masks, over time. A good network tracks the black line, "
+        "including the dips when an obstacle comes close.")))
     return paths
 
 

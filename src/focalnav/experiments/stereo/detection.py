@@ -265,7 +265,8 @@ def _figures(rows, out_dir: Path) -> list[Path]:
         lo = np.nanmin(run.r)
         bottom = 0.8 if regional else max(0.0, min(lo, 0.9) - 0.02)  # the match score dips far; show T
         ax.set_ylim(bottom, 1.005)
-        ax.set_ylabel("R")
+        ax.set_xlabel("frame")
+        ax.set_ylabel("correlation R (1 = road as mapped)")
         clip = f" (axis cut at {bottom:g}; dips to {lo:.2f})" if lo < bottom else ""
         ax.set_title(f"{title}; shaded: obstacle on >= 10 % (truth), seed {seed}{clip}", fontsize=7)
         ax.legend(fontsize=6, loc="lower left", ncol=4)
@@ -285,7 +286,14 @@ def _figures(rows, out_dir: Path) -> list[Path]:
     ax.set_title("decisions per frame", fontsize=8)
     ax.legend(fontsize=6, loc="upper left", ncol=2)
     ax.set_xlabel("frame")
-    return [save_png(fig, out_dir / "stereo-detection-fig10.png")]
+    ax.set_ylabel("decision")
+    return [save_png(fig, out_dir / "stereo-detection-fig10.png", caption=(
+        "One drive along the stereo road (cf. paper Fig. 10). Each upper panel is one detector: the "
+        "correlation R of each sub-region (left-front, front, right-front) per frame, with its "
+        "threshold dashed; R falling below the threshold flags an obstacle there. Shading marks the "
+        "frames where an obstacle truly covers at least 10 % of that sub-region, so a good detector "
+        "dips inside the shading and stays up outside it. Bottom: the turn decision per frame of "
+        "two NN detectors against the truth (x)."))]
 
 
 EXPERIMENT = register(Experiment(

@@ -99,6 +99,7 @@ def _figures(rows, out_dir: Path) -> list[Path]:
         ax1.bar(x + off, [np.nanmean(vals[n].get(metric, [np.nan])) for n in names], 0.4,
                 color=color, label={"rms_px": "fit RMS", "loo_px": "leave-one-out"}[metric])
     ax1.set_xticks(x, names, fontsize=7)
+    ax1.set_xlabel("left -> right mapping")
     ax1.set_ylabel("error (px)")
     ax1.set_title("Table 1: mapping error", fontsize=9)
     ax1.legend(fontsize=7)
@@ -112,7 +113,12 @@ def _figures(rows, out_dir: Path) -> list[Path]:
     ax2.set_ylabel("v (px)")
     ax2.set_title("Table 1 matches and the net's prediction", fontsize=9)
     ax2.legend(fontsize=7)
-    return [save_png(fig, out_dir / "stereo-mapping-table1.png")]
+    return [save_png(fig, out_dir / "stereo-mapping-table1.png", caption=(
+        "Left: the error of each left-to-right road mapping on the paper's 17 matched points of "
+        "Table 1, fitted on all points (fit RMS) and predicting each point from the other 16 "
+        "(leave-one-out, the honest number); lower is better. Right: the Table 1 matches as arrows "
+        "from each left-image point to its right-image match, and where the 2-4-2 network maps each "
+        "left point (red circles: on an arrow's head is exact)."))]
 
 
 EXPERIMENT = register(Experiment(

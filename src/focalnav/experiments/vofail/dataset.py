@@ -174,9 +174,16 @@ def _figures(rows, out_dir: Path) -> list[Path]:
         names = [g for g in REGIONS if np.isfinite(growth[g]["local_growth"])]
         ax3.bar(range(len(names)), [growth[g]["local_growth"] for g in names])
         ax3.set_xticks(range(len(names)), names, rotation=30, fontsize=7)
+        ax3.set_xlabel("region")
         ax3.set_ylabel("local VO error growth (m/m)")
         ax3.set_title("error growth per region (interior frames)", fontsize=8)
-        out.append(save_png(fig, out_dir / f"vofail-dataset-{key.replace('/', '-')}.png"))
+        out.append(save_png(fig, out_dir / f"vofail-dataset-{key.replace('/', '-')}.png", caption=(
+            f"One drive of the off-road course (seed {seed}). Left: the fraction of VO sub-trajectories "
+            "that lasted at least a given distance before their error passed 5 m and VO restarted (cf. "
+            "paper Fig. 4; further right is better). Middle: the VO error accumulated over the last "
+            f"{cfg.local_window_m:g} m at each point of the route, coloured by region; the black line is "
+            "the good/poor label threshold. Right: the mean local error growth per region, the premise "
+            "the CNN learns (low texture and moving grass should grow fastest).")))
     return out
 
 

@@ -181,9 +181,13 @@ def _figures(rows, out_dir: Path) -> list[Path]:
         ax.plot(ep, model.train_loss, label="train loss")
         ax.plot(ep, model.val_accuracy, label="validation accuracy")
         ax.set_xlabel("epoch")
+        ax.set_ylabel("loss (cross-entropy) / accuracy (fraction)")
         ax.legend(fontsize=7)
         ax.set_title("CNN training curve (Fig. 7 analogue)", fontsize=8)
-        out.append(save_png(fig, out_dir / f"vofail-prediction-{key}-training.png"))
+        out.append(save_png(fig, out_dir / f"vofail-prediction-{key}-training.png", caption=(
+            "The failure-prediction CNN's training (cf. paper Fig. 7): training loss per epoch and the "
+            "accuracy on the validation patches; the validation accuracy should rise and level off "
+            "above the majority-class rate given in the table.")))
         p = preds["cnn"]
         order = np.argsort(p)
         fig = new_figure(8.0, 3.2)
@@ -193,7 +197,10 @@ def _figures(rows, out_dir: Path) -> list[Path]:
                 ax.imshow(x[te[k]], cmap="gray", vmin=0, vmax=255)
                 ax.set_axis_off()
                 ax.set_title(f"{title} p={p[k]:.2f} label={'good' if y[te[k]] else 'poor'}", fontsize=6)
-        out.append(save_png(fig, out_dir / f"vofail-prediction-{key}-examples.png"))
+        out.append(save_png(fig, out_dir / f"vofail-prediction-{key}-examples.png", caption=(
+            "Test patches the CNN is surest about (cf. paper Fig. 8): left column the four with the "
+            "lowest predicted probability of good VO, right column the four with the highest; each "
+            "title gives the prediction p and the patch's label from the later VO error.")))
         model.save(out_dir / f"vofail-prediction-{key}-model.npz")  # for focalnav vofail predict
     return out
 
