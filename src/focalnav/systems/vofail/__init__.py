@@ -2,6 +2,13 @@
 distant image patches by the VO error met there later, and train a CNN to predict failure ahead.
 """
 
+from focalnav.systems.vofail.courses import (
+    TEST_COURSE_SEEDS,
+    TRAIN_COURSE_SEEDS,
+    VAL_COURSE_SEEDS,
+    course_split,
+    record_course_drive,
+)
 from focalnav.systems.vofail.drive import (
     LABELS,
     SCENARIO_ID,
@@ -34,20 +41,67 @@ from focalnav.systems.vofail.predict import (
     write_overlay,
 )
 from focalnav.systems.vofail.restarts import (
+    FIT_METHODS,
     RestartRun,
+    SimilarityFit,
     VORun,
+    drift_by_region,
+    fit_similarity,
     run_vo,
     run_with_restarts,
     similarity_fit,
     windowed_errors,
 )
-from focalnav.systems.vofail.stereo_vo import StereoVO, StereoVOConfig, StereoVOStep
+from focalnav.systems.vofail.stereo_vo import (
+    StereoVO,
+    StereoVOConfig,
+    StereoVOStep,
+    subpixel_disparity,
+)
 
 __all__ = [
-    "GOOD_RGB", "LABELS", "POOR_RGB", "SCENARIOS", "SCENARIO_ID", "DriveLog", "PatchGrid",
-    "PatchPredictions", "PatchSet", "RestartRun", "StereoVO", "StereoVOConfig", "StereoVOStep",
-    "VOFailConfig", "VORun", "as_grey", "cut_grid", "cut_patch", "cut_patches", "draw_overlay",
-    "grid_boxes", "ground_regions", "label_errors", "lead_errors", "load_model", "predict_patches",
-    "project_points", "record_drive", "run_vo", "run_with_restarts", "similarity_fit",
-    "split_by_place", "windowed_errors", "write_overlay",
+    "FIT_METHODS",
+    "GOOD_RGB",
+    "LABELS",
+    "POOR_RGB",
+    "SCENARIOS",
+    "SCENARIO_ID",
+    "TEST_COURSE_SEEDS",
+    "TRAIN_COURSE_SEEDS",
+    "VAL_COURSE_SEEDS",
+    "DriveLog",
+    "PatchGrid",
+    "PatchPredictions",
+    "PatchSet",
+    "RestartRun",
+    "SimilarityFit",
+    "StereoVO",
+    "StereoVOConfig",
+    "StereoVOStep",
+    "VOFailConfig",
+    "VORun",
+    "as_grey",
+    "course_split",
+    "cut_grid",
+    "cut_patch",
+    "cut_patches",
+    "draw_overlay",
+    "drift_by_region",
+    "fit_similarity",
+    "grid_boxes",
+    "ground_regions",
+    "label_errors",
+    "lead_errors",
+    "load_model",
+    "predict_patches",
+    "project_points",
+    "record_course_drive",
+    "record_drive",
+    "run_vo",
+    "run_with_restarts",
+    "similarity_fit",
+    "split_by_place",
+    "subpixel_disparity",
+    "windowed_errors",
+    "write_overlay",
 ]

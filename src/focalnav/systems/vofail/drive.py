@@ -46,6 +46,11 @@ class VOFailConfig:
     camera_noise: float = param(2.0, "camera read noise (grey levels, 1 sigma)", ge=0, le=50)
     threshold_m: float = param(5.0, "VO restarts from ground truth beyond this error (m)", gt=0)
     calib_m: float = param(3.0, "sub-trajectories are similarity-calibrated after this travel (m)", gt=0)
+    calib_scale_bound: float = param(0.0, "calibration scale clipped to [1/(1+b), 1+b]; 0: unbounded (v2)", ge=0,
+                                     le=10)
+    calib_collinear_ratio: float = param(0.0, "calibration uses the collinear fallback when the spread across the "
+                                         "route is below this fraction of that along it; 0: only when Umeyama "
+                                         "fails (v2)", ge=0, lt=1)
     good_m: float = param(1.0, "since-restart label: good when the later VO error is below this (m)", gt=0)
     label: str = param("local", "patch label: local window error or the paper's error since restart",
                        choices=LABELS)

@@ -29,10 +29,81 @@ from focalnav.core.trajectory import umeyama
 from focalnav.systems.vofail.drive import DriveLog, VOFailConfig
 from focalnav.systems.vofail.stereo_vo import StereoVO, StereoVOConfig
 
+#: Methods of :class:`SimilarityFit`: Umeyama's closed form, or the named fallback for a
+#: (nearly) collinear set (identity rotation, least-squares scale along the line).
+FIT_METHODS = ("umeyama", "collinear-fallback")
+
+
+@dataclass(frozen=True)
+class SimilarityFit:
+    """A fitted similarity ``ref ~ scale R est + translation``.
+
+    Attributes
+    ----------
+    rotation : ndarray (3, 3); translation : ndarray (3,), m; scale : float (after any bound)
+    method : str, one of :data:`FIT_METHODS`
+    raw_scale : float, the least-squares scale before the bound
+    scale_clipped : bool, True where the bound changed the scale
+    """
+
+    rotation: np.ndarray
+    translation: np.ndarray
+    scale: float
+    method: str
+    raw_scale: float
+    scale_clipped: bool
+
+
+def fit_similarity(est: np.ndarray, ref: np.ndarray, *, scale_bound: float = 0.0,
+                   collinear_ratio: float = 0.0) -> SimilarityFit:
+    """Similarity ``ref ~ c R est + t`` by Umeyama, with a named fallback and a scale bound.
+
+    On a collinear (straight) set the rotation about the line is undetermined: Umeyama is
+    skipped for the ``collinear-fallback`` (R = I, the VO starts at the true pose; scale and
+    translation by least squares). A set counts as collinear when core's Umeyama rejects it or
+    its second singular value is below ``collinear_ratio`` times the first (spread across the
+    line relative to along it). ``scale_bound`` > 0 clips the scale to ``[1 / (1 + b), 1 + b]``
+    (a metric stereo VO should need no more) and refits the translation.
+
+    Parameters
+    ----------
+    est, ref : ndarray (N, 3), m
+    scale_bound : float >= 0 (0: unbounded)
+    collinear_ratio : float in [0, 1)
+    """
+    est = check_real_array(est, "est", ndim=2).astype(float)
+    ref = check_real_array(ref, "ref", ndim=2).astype(float)
+    if not scale_bound >= 0 or not 0 <= collinear_ratio < 1:
+        raise InputError(f"scale_bound must be >= 0 and collinear_ratio in [0, 1), got {scale_bound}, "
+                         f"{collinear_ratio}")
+    if est.shape != ref.shape or est.ndim != 2 or est.shape[1] != 3 or len(est) < 1:
+        raise InputError(f"est and ref must both have shape (N >= 1, 3), got {est.shape} and {ref.shape}")
+    mx, my = est.mean(axis=0), ref.mean(axis=0)
+    sv = np.linalg.svd(ref - my, compute_uv=False)
+    fit = None
+    if not (collinear_ratio > 0 and sv[1] < collinear_ratio * sv[0]):
+        try:
+            rot, t, c = umeyama(est, ref, with_scale=True)
+            fit = (rot, float(c), "umeyama", t)
+        except InputError:
+            fit = None
+    if fit is None:
+        xc = est - mx
+        var = float((xc ** 2).sum())
+        c = float(((ref - my) * xc).sum() / var) if var > 1e-12 else 1.0
+        c = c if c > 0 else 1.0
+        fit = (np.eye(3), c, "collinear-fallback", my - c * mx)
+    rot, raw, method, t = fit
+    c = float(np.clip(raw, 1.0 / (1.0 + scale_bound), 1.0 + scale_bound)) if scale_bound > 0 else raw
+    if c != raw:
+        t = my - c * rot @ mx
+    return SimilarityFit(rot, np.asarray(t, float), c, method, raw, bool(c != raw))
+
 
 def similarity_fit(est: np.ndarray, ref: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     """Similarity ``ref ~ c R est + t`` by Umeyama; on a collinear (straight) set, where the
-    rotation is undetermined, R = I and only scale and translation are fitted.
+    rotation is undetermined, R = I and only scale and translation are fitted (unbounded:
+    the v2 pipeline's fit; :func:`fit_similarity` names the fallback and bounds the scale).
 
     Parameters
     ----------
@@ -42,20 +113,8 @@ def similarity_fit(est: np.ndarray, ref: np.ndarray) -> tuple[np.ndarray, np.nda
     -------
     rotation (3, 3), translation (3,) m, scale
     """
-    est = check_real_array(est, "est", ndim=2).astype(float)
-    ref = check_real_array(ref, "ref", ndim=2).astype(float)
-    try:
-        return umeyama(est, ref, with_scale=True)
-    except InputError:
-        if est.shape != ref.shape or len(est) < 1:
-            raise
-        mx, my = est.mean(axis=0), ref.mean(axis=0)
-        xc = est - mx
-        var = float((xc ** 2).sum())
-        c = float(((ref - my) * xc).sum() / var) if var > 1e-12 else 1.0
-        if not c > 0:
-            c = 1.0
-        return np.eye(3), my - c * mx, c
+    f = fit_similarity(est, ref)
+    return f.rotation, f.translation, f.scale
 
 
 @dataclass(frozen=True)
@@ -70,6 +129,7 @@ class RestartRun:
     sub_start, sub_end : ndarray (S,), int, first and last frame of each sub-trajectory
     distance_m : ndarray (S,), distance driven in each sub-trajectory (m)
     failed : ndarray (S,), bool, the sub-trajectory ended with error > threshold
+    calibrations : tuple of SimilarityFit, one per sub-trajectory that reached ``calib_m``
     """
 
     est_xyz: np.ndarray
@@ -79,6 +139,7 @@ class RestartRun:
     sub_end: np.ndarray
     distance_m: np.ndarray
     failed: np.ndarray
+    calibrations: tuple[SimilarityFit, ...] = ()
 
     @property
     def n_sub(self) -> int:
@@ -92,7 +153,8 @@ class RestartRun:
 
 
 def run_with_restarts(estimate: Callable[[int, bool], np.ndarray], truth_xyz: np.ndarray, *,
-                      threshold_m: float = 5.0, calib_m: float = 3.0) -> RestartRun:
+                      threshold_m: float = 5.0, calib_m: float = 3.0, scale_bound: float = 0.0,
+                      collinear_ratio: float = 0.0) -> RestartRun:
     """Run an estimator with calibration and restarts.
 
     Parameters
@@ -102,6 +164,7 @@ def run_with_restarts(estimate: Callable[[int, bool], np.ndarray], truth_xyz: np
     truth_xyz : ndarray (N, 3), true positions (m)
     threshold_m : float, a sub-trajectory ends at the first frame with error > this (m)
     calib_m : float, after this much travel the sub-trajectory is similarity-calibrated (m)
+    scale_bound, collinear_ratio : passed to :func:`fit_similarity` (0, 0: the v2 fit)
     """
     truth = check_real_array(truth_xyz, "truth_xyz", ndim=2).astype(float)
     if truth.shape[1] != 3 or len(truth) < 2:
@@ -115,7 +178,8 @@ def run_with_restarts(estimate: Callable[[int, bool], np.ndarray], truth_xyz: np
     err = np.zeros(n)
     sub = np.zeros(n, int)
     starts, ends, failed = [0], [], []
-    calib: tuple[np.ndarray, np.ndarray, float] | None = None
+    calib: SimilarityFit | None = None
+    fits: list[SimilarityFit] = []
     restart = True
     for k in range(n):
         p = check_real_array(estimate(k, restart), f"estimate at frame {k}", shape=(3,))
@@ -123,8 +187,10 @@ def run_with_restarts(estimate: Callable[[int, bool], np.ndarray], truth_xyz: np
         k0 = starts[-1]
         restart = False
         if calib is None and path[k] - path[k0] >= calib_m:
-            calib = similarity_fit(raw[k0:k + 1], truth[k0:k + 1])
-        est[k] = p if calib is None else calib[2] * calib[0] @ p + calib[1]
+            calib = fit_similarity(raw[k0:k + 1], truth[k0:k + 1], scale_bound=scale_bound,
+                                   collinear_ratio=collinear_ratio)
+            fits.append(calib)
+        est[k] = p if calib is None else calib.scale * calib.rotation @ p + calib.translation
         err[k] = float(np.linalg.norm(est[k] - truth[k]))
         sub[k] = len(starts) - 1
         if err[k] > threshold_m and k + 1 < n:
@@ -136,7 +202,7 @@ def run_with_restarts(estimate: Callable[[int, bool], np.ndarray], truth_xyz: np
     ends.append(n - 1)
     failed.append(bool(err[n - 1] > threshold_m))
     s, e = np.array(starts), np.array(ends)
-    return RestartRun(est, err, sub, s, e, path[e] - path[s], np.array(failed, bool))
+    return RestartRun(est, err, sub, s, e, path[e] - path[s], np.array(failed, bool), tuple(fits))
 
 
 @dataclass(frozen=True)
@@ -179,7 +245,8 @@ def run_vo(log: DriveLog, config: VOFailConfig | None = None, vo_config: StereoV
         return s.cam2world.translation
 
     t0 = time.perf_counter()
-    run = run_with_restarts(estimate, log.cam2world[:, :3, 3], threshold_m=c.threshold_m, calib_m=c.calib_m)
+    run = run_with_restarts(estimate, log.cam2world[:, :3, 3], threshold_m=c.threshold_m, calib_m=c.calib_m,
+                            scale_bound=c.calib_scale_bound, collinear_ratio=c.calib_collinear_ratio)
     return VORun(run, tracked, inliers, time.perf_counter() - t0, raw, restarted)
 
 
@@ -233,4 +300,28 @@ def windowed_errors(est_cam2world: np.ndarray, true_cam2world: np.ndarray, path_
     return out
 
 
-__all__ = ["RestartRun", "VORun", "run_vo", "run_with_restarts", "similarity_fit", "windowed_errors"]
+def drift_by_region(log: DriveLog, run: VORun, *, window_m: float = 20.0) -> dict[str, tuple[float, int]]:
+    """VO drift per region: the :func:`windowed_errors` over ``window_m`` at frames whose whole
+    window lies in one region, as a percentage of the distance (``100 e / window_m``).
+
+    Returns
+    -------
+    dict region -> (median drift in % of distance driven, number of such frames); NaN, 0
+    where a region has no frame with a whole window inside it
+    """
+    w = windowed_errors(run.raw_cam2world, log.cam2world, log.path_m, window_m, run.restarted)
+    s = log.path_m
+    reg = np.array(log.regions)
+    j = np.searchsorted(s, s - window_m, side="right") - 1
+    out: dict[str, tuple[float, int]] = {}
+    for name in sorted(set(log.regions)):
+        inside = np.zeros(len(s), bool)
+        for k in np.flatnonzero((j >= 0) & (reg == name) & np.isfinite(w)):
+            inside[k] = bool((reg[j[k]:k + 1] == name).all())
+        vals = w[inside]
+        out[name] = (float(100.0 * np.median(vals) / window_m) if len(vals) else float("nan"), len(vals))
+    return out
+
+
+__all__ = ["FIT_METHODS", "RestartRun", "SimilarityFit", "VORun", "drift_by_region", "fit_similarity", "run_vo",
+           "run_with_restarts", "similarity_fit", "windowed_errors"]

@@ -10,7 +10,11 @@ Per frame:
 1. ORB corners and descriptors (``cv2.ORB_create``) in the left and right images of a rectified
    pair; stereo matches are Hamming nearest neighbours restricted to the same row (within
    ``row_tol_px``) and a positive disparity; each is triangulated in the left camera frame:
-   ``z = f b / d``, ``x = (u - cx) z / f``, ``y = (v - cy) z / f``.
+   ``z = f b / d``, ``x = (u - cx) z / f``, ``y = (v - cy) z / f``. With
+   ``subpixel="parabola"`` (``vofail-*-v3``) each match's disparity is refined to a fraction of
+   a pixel (:func:`subpixel_disparity`: zero-mean SSD of a 7 x 7 window at whole-pixel
+   disparities around the match, parabola through the minimum and its neighbours); the v2
+   default ``"none"`` keeps whole-pixel disparities (ORB corners at full resolution).
 2. Frame-to-frame: the previous frame's triangulated points are matched to the current left
    descriptors (Hamming, Lowe ratio test, within ``search_px`` of the pixel predicted by
    the last motion), and
@@ -54,6 +58,8 @@ class StereoVOConfig:
     max_step_m: float = param(2.0, "tracking is lost when one frame moves more than this (m)", gt=0)
     relocalise: bool = param(True, "when the predicted window finds no pose, match against the whole image",
                              choices=(True, False))
+    subpixel: str = param("none", "stereo disparity refinement: parabola (sub-pixel, v3) or none (whole pixels, v2)",
+                          choices=("none", "parabola"))
 
     def __post_init__(self) -> None:
         validate(self)
@@ -88,6 +94,64 @@ def _grey(image: object, what: str) -> np.ndarray:
             raise InputError(f"{what} must be uint8 or finite numbers, got dtype {a.dtype} or NaN/inf values")
         a = np.clip(np.round(a), 0, 255).astype(np.uint8)
     return np.ascontiguousarray(a)
+
+
+def subpixel_disparity(left: np.ndarray, right: np.ndarray, cols: np.ndarray, rows: np.ndarray,
+                       disparity_px: np.ndarray, *, half: int = 3, search: int = 2) -> np.ndarray:
+    """Refine stereo disparities to a fraction of a pixel.
+
+    For each left pixel (``cols``, ``rows``, whole pixels) the zero-mean SSD between its
+    ``(2 half + 1)^2`` window and the right window at whole disparities ``round(d) - search ..
+    round(d) + search`` is computed; a parabola through the smallest cost and its two
+    neighbours gives the sub-pixel minimum. Where the minimum is at the edge of the search, the
+    parabola is not a minimum, or a window leaves the image, the input disparity is kept.
+
+    Parameters
+    ----------
+    left, right : ndarray (H, W), grey images of a rectified pair (right = left shifted by -d)
+    cols, rows : ndarray (M,), int, left pixel positions
+    disparity_px : ndarray (M,), float, whole-pixel (or rough) disparities, u_left - u_right
+
+    Returns
+    -------
+    ndarray (M,), float, refined disparities (px)
+    """
+    L = np.asarray(left, np.float32)
+    R = np.asarray(right, np.float32)
+    c = np.asarray(cols).astype(int)
+    r = np.asarray(rows).astype(int)
+    d = np.asarray(disparity_px, float)
+    out = d.copy()
+    if len(d) == 0:
+        return out
+    d0 = np.round(d).astype(int)
+    offs = np.arange(-half, half + 1)
+    shifts = np.arange(-search - 1, search + 2)
+    h, w = L.shape
+    ok = ((r - half >= 0) & (r + half < h) & (c - half >= 0) & (c + half < w)
+          & (c - d0 - search - 1 - half >= 0) & (c - d0 + search + 1 + half < w))
+    if not ok.any():
+        return out
+    ci, ri, di = c[ok], r[ok], d0[ok]
+    rr = ri[:, None, None] + offs[None, :, None]
+    cc = ci[:, None, None] + offs[None, None, :]
+    wl = L[rr, cc]
+    wl = wl - wl.mean(axis=(1, 2), keepdims=True)
+    costs = np.empty((len(ci), len(shifts)), np.float64)
+    for j, sft in enumerate(shifts):
+        wr = R[rr, cc - (di + sft)[:, None, None]]
+        wr = wr - wr.mean(axis=(1, 2), keepdims=True)
+        costs[:, j] = ((wl - wr) ** 2).sum(axis=(1, 2))
+    best = np.argmin(costs[:, 1:-1], axis=1) + 1  # minimum inside -search..search
+    i = np.arange(len(best))
+    cm, c0, cp = costs[i, best - 1], costs[i, best], costs[i, best + 1]
+    denom = cm - 2 * c0 + cp
+    good = denom > 1e-9
+    frac = np.where(good, 0.5 * (cm - cp) / np.where(good, denom, 1.0), 0.0)
+    refined = di + shifts[best] + np.clip(frac, -0.5, 0.5)
+    idx = np.flatnonzero(ok)
+    out[idx[good]] = refined[good]
+    return out
 
 
 class StereoVO:
@@ -144,20 +208,26 @@ class StereoVO:
         ok = (np.abs(pl[:, None, 1] - pr[None, :, 1]) <= c.row_tol_px) & (disp >= c.min_disparity_px)
         mask = ok.astype(np.uint8)
         matches = self._matcher.knnMatch(dl, dr, k=2, mask=mask)
-        idx, pts = [], []
+        pairs = []
         for m in matches:
             if not m or m[0].distance > c.max_hamming:
                 continue
             if len(m) > 1 and m[0].distance > c.ratio * m[1].distance:
                 continue  # ambiguous along the row (repetitive texture)
-            i, j = m[0].queryIdx, m[0].trainIdx
-            d = pl[i, 0] - pr[j, 0]
+            pairs.append((m[0].queryIdx, m[0].trainIdx))
+        if not pairs:
+            return pl, dl, np.zeros(0, int), np.zeros((0, 3))
+        ii, jj = np.array(pairs, int).T
+        d = pl[ii, 0] - pr[jj, 0]
+        if c.subpixel == "parabola":
+            d = subpixel_disparity(left, right, np.round(pl[ii, 0]), np.round(pl[ii, 1]), d)
+            d += pl[ii, 0] - np.round(pl[ii, 0])  # the refinement is at the whole left pixel
+        with np.errstate(divide="ignore"):
             z = self.f * self.baseline_m / d
-            if z > c.max_depth_m:
-                continue
-            idx.append(i)
-            pts.append(((pl[i, 0] - self.cx) * z / self.f, (pl[i, 1] - self.cy) * z / self.f, z))
-        return pl, dl, np.array(idx, int), np.array(pts, float).reshape(-1, 3)
+        keep = (d >= c.min_disparity_px) & (z <= c.max_depth_m)
+        ii, z = ii[keep], z[keep]
+        pts = np.column_stack([(pl[ii, 0] - self.cx) * z / self.f, (pl[ii, 1] - self.cy) * z / self.f, z])
+        return pl, dl, ii, pts.reshape(-1, 3)
 
     def _track(self, ppix: np.ndarray, pdesc: np.ndarray, p3d: np.ndarray, pl: np.ndarray, dl: np.ndarray, *,
                windowed: bool) -> tuple[Pose | None, int, int]:

@@ -1,0 +1,101 @@
+"""vofail v3 pieces: held-out course seeds, course drives, sub-pixel disparity, bounded calibration,
+drift per region."""
+
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from focalnav.core.errors import InputError
+from focalnav.systems.vofail import (
+    TEST_COURSE_SEEDS,
+    TRAIN_COURSE_SEEDS,
+    VAL_COURSE_SEEDS,
+    DriveLog,
+    RestartRun,
+    VORun,
+    course_split,
+    drift_by_region,
+    fit_similarity,
+    record_course_drive,
+    similarity_fit,
+    subpixel_disparity,
+)
+
+
+def test_course_splits_are_disjoint_and_fixed():
+    assert set(TRAIN_COURSE_SEEDS).isdisjoint(VAL_COURSE_SEEDS)
+    assert set(TRAIN_COURSE_SEEDS + VAL_COURSE_SEEDS).isdisjoint(TEST_COURSE_SEEDS)
+    assert TEST_COURSE_SEEDS == (101, 102, 103)  # the hold-out named in docs/vofail.md
+    assert [course_split(s) for s in (1, 7, 101, 55)] == ["train", "val", "test", "unused"]
+
+
+def test_record_course_drive_is_seeded_and_checks_input():
+    a = record_course_drive(2, 2.0, noise_seed=1)
+    b = record_course_drive(2, 2.0, noise_seed=1)
+    assert np.array_equal(a.left, b.left) and np.array_equal(a.right, b.right)
+    assert a.left.shape == (8, 240, 320) and a.left.dtype == np.uint8
+    assert not np.array_equal(a.left, record_course_drive(2, 2.0, noise_seed=2).left)
+    assert np.allclose(np.diff(a.path_m), 4.0 / 15.0, rtol=1e-3)
+    assert a.regions[0] == "gravel"  # the lead-in
+    with pytest.raises(InputError, match="distance_m"):
+        record_course_drive(2, 0.5)
+    with pytest.raises(InputError, match="camera_noise"):
+        record_course_drive(2, 2.0, camera_noise=float("nan"))
+
+
+def test_subpixel_disparity_recovers_a_known_fractional_shift():
+    rng = np.random.default_rng(0)
+    left = ndimage.gaussian_filter(rng.uniform(0, 255, (60, 120)), 1.2)
+    rms_int, rms_sub = [], []
+    for true_d in (4.25, 6.5, 9.8):
+        right = ndimage.shift(left, (0, -true_d), order=3, mode="nearest")  # scipy as the oracle
+        cols = np.arange(30, 100, 7)
+        rows = np.full(len(cols), 30)
+        rough = np.full(len(cols), np.round(true_d) + 1.0)  # one pixel off: the search corrects it
+        d = subpixel_disparity(left, right, cols, rows, rough)
+        rms_sub.append(np.sqrt(np.mean((d - true_d) ** 2)))
+        rms_int.append(np.sqrt(np.mean((np.round(true_d) - true_d) ** 2)))
+    assert max(rms_sub) < 0.1
+    assert np.mean(rms_sub) < 0.4 * np.mean(rms_int)
+    # a window that leaves the image keeps the input disparity
+    assert subpixel_disparity(left, left, np.array([1]), np.array([30]), np.array([3.0]))[0] == 3.0
+
+
+def test_fit_similarity_names_the_fallback_and_bounds_the_scale():
+    line = np.column_stack([np.linspace(0, 3, 20), np.zeros(20), np.zeros(20)])
+    f = fit_similarity(line, 1.43 * line + [1.0, 2.0, 0.0], scale_bound=0.1)
+    assert f.method == "collinear-fallback"
+    assert f.raw_scale == pytest.approx(1.43)
+    assert f.scale == pytest.approx(1.1) and f.scale_clipped
+    assert np.allclose(f.rotation, np.eye(3))
+    # translation refitted for the clipped scale: the centroids still coincide
+    assert np.allclose(f.scale * line.mean(axis=0) + f.translation, (1.43 * line + [1.0, 2.0, 0.0]).mean(axis=0))
+    # unbounded, the v2 fit is unchanged
+    _rot, _t, c = similarity_fit(line, 1.43 * line + 1.0)
+    assert c == pytest.approx(1.43)
+    # a nearly straight (2 cm wiggle over 3 m) set is collinear by the ratio, Umeyama without it
+    wiggle = line + np.column_stack([np.zeros(20), 0.01 * np.sin(np.arange(20)), np.zeros(20)])
+    assert fit_similarity(wiggle, wiggle, collinear_ratio=0.05).method == "collinear-fallback"
+    assert fit_similarity(wiggle, wiggle).method == "umeyama"
+    with pytest.raises(InputError, match="scale_bound"):
+        fit_similarity(line, line, scale_bound=-1)
+
+
+def test_drift_by_region_uses_whole_windows_inside_a_region():
+    n = 81
+    x = np.arange(n) * 0.5  # 40 m
+    true = np.tile(np.eye(4), (n, 1, 1))
+    true[:, 0, 3] = x
+    est = true.copy()
+    est[:, 0, 3] = np.where(x < 20, x, 20 + 1.1 * (x - 20))  # exact on a, 10 % too long on b
+    regions = tuple("a" if xi < 20 else "b" for xi in x)
+    img = np.zeros((n, 16, 16), np.uint8)
+    log = DriveLog(np.arange(n) / 15.0, true[:, :3, 3], true, img, img, regions, 100.0, (8.0, 8.0), 0.2)
+    restarts = RestartRun(est[:, :3, 3], np.zeros(n), np.zeros(n, int), np.array([0]), np.array([n - 1]),
+                          np.array([40.0]), np.array([False]))
+    run = VORun(restarts, np.ones(n, bool), np.zeros(n, int), 0.0, est, np.eye(1, n, 0, bool)[0])
+    d = drift_by_region(log, run, window_m=5.0)
+    assert d["a"][0] == pytest.approx(0.0, abs=1e-9)
+    assert d["b"][0] == pytest.approx(10.0, rel=1e-6)
+    assert d["a"][1] > 0 and d["b"][1] > 0
+    assert np.isnan(drift_by_region(log, run, window_m=30.0)["a"][0])
