@@ -19,6 +19,15 @@ pairs, then times, per frame and in the same run:
 and prints each time with its ratio to the baseline. The one-off table build is printed
 too. Timings are the best of several repeats (machines are shared); OpenCV runs on one
 thread.
+
+``--part sequence`` (issue 22): sequence mode as ``focalnav stereo detect --left-dir`` runs it,
+one :class:`StereoDetector` with the CLI's default score (``match-norm``) over ``--seq-frames``
+(100) consecutive 640 x 480 pairs with obstacles (t = 6.0, 6.1, ... s), each frame timed on its
+own, interleaved on the same frame with OpenCV StereoSGBM (3-way, 64 disparities, block 5) on
+the same rows (the ROI's rows plus the block's half-height); prints median and 99th
+percentile of both and a verdict against the 5 ms target. ``--part fit``: ``stereo fit``'s
+library call on 3 obstacle-free 640 x 480 pairs, with and without cross-validation, against
+the 30 s target.
 """
 
 from __future__ import annotations
@@ -46,12 +55,83 @@ def per_frame(step, lefts, rights, repeat: int) -> float:
     return best / len(lefts)
 
 
+def sequence_part(n_frames: int) -> None:
+    """Sequence mode vs SGBM on the same rows, per frame (module docstring)."""
+    from focalnav.systems.stereo.files import DEFAULT_CONFIG
+
+    times = np.round(6.0 + 0.1 * np.arange(n_frames), 6)
+    seq = road_sequence(times, seed=0, width=W, height=H, truth=False)
+    train = road_sequence(np.array(TRAIN_TIMES), seed=0, width=W, height=H, truth=False)
+    mapping, _ = fit_from_pairs(list(zip(train.left, train.right, strict=True)), train.roi, DEFAULT_CONFIG,
+                                rng=0, cross_validation=False)
+    x0, y0, x1, y1 = seq.roi
+    start = time.perf_counter()
+    det = StereoDetector(mapping, seq.roi, (H, W), DEFAULT_CONFIG)
+    build_s = time.perf_counter() - start
+    sgbm = cv2.StereoSGBM.create(minDisparity=0, numDisparities=64, blockSize=5, P1=8 * 25, P2=32 * 25,
+                                 disp12MaxDiff=1, uniquenessRatio=10, speckleWindowSize=100, speckleRange=2,
+                                 mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
+    r0, r1 = max(0, y0 - 2), min(H, y1 + 2)
+    ours, base, flagged = [], [], 0
+    det.step(seq.left[0], seq.right[0])  # warm-up, then reset the memory
+    det.reset()
+    for a, b in zip(seq.left, seq.right, strict=True):
+        t0 = time.perf_counter()
+        res = det.step(a, b)
+        t1 = time.perf_counter()
+        sgbm.compute(np.clip(a[r0:r1], 0, 255).astype(np.uint8), np.clip(b[r0:r1], 0, 255).astype(np.uint8))
+        t2 = time.perf_counter()
+        ours.append(t1 - t0)
+        base.append(t2 - t1)
+        flagged += bool(res.obstacle.any())
+    ours_ms, base_ms = 1e3 * np.array(ours), 1e3 * np.array(base)
+    med, p99 = np.median(ours_ms), np.percentile(ours_ms, 99)
+    print(f"sequence mode, {W} x {H}, ROI {x1 - x0} x {y1 - y0} px, {n_frames} frames (t = {times[0]:.1f}-"
+          f"{times[-1]:.1f} s, {flagged} with an obstacle flagged), one core, each frame timed\n")
+    print(f"  {'':<48s} {'median':>9s} {'p99':>9s} {'max':>9s}")
+    print(f"  {'StereoDetector step, match-norm (the CLI default)':<48s} {med:7.2f} ms {p99:7.2f} ms"
+          f" {ours_ms.max():7.2f} ms")
+    print(f"  {f'OpenCV StereoSGBM 3-way on rows {r0}-{r1} (the same rows)':<48s} {np.median(base_ms):7.2f} ms"
+          f" {np.percentile(base_ms, 99):7.2f} ms {base_ms.max():7.2f} ms")
+    print(f"\n  ratio of medians SGBM / ours: x{np.median(base_ms) / med:.1f}; remap table built once in"
+          f" {build_s * 1e3:.0f} ms")
+    print(f"  verdict: median {med:.2f} ms per frame {'meets' if med <= 5.0 else 'MISSES'} the 5 ms target"
+          f" (99th percentile {p99:.2f} ms)")
+
+
+def fit_part() -> None:
+    """``stereo fit`` on 3 pairs at 640 x 480 (module docstring)."""
+    from focalnav.systems.stereo.files import DEFAULT_CONFIG
+
+    train = road_sequence(np.array(TRAIN_TIMES[:3]), seed=0, width=W, height=H, truth=False)
+    pairs = list(zip(train.left, train.right, strict=True))
+    rows = []
+    for cv in (False, True):
+        start = time.perf_counter()
+        cpu = time.process_time()
+        mapping, matches = fit_from_pairs(pairs, train.roi, DEFAULT_CONFIG, rng=0, cross_validation=cv)
+        rows.append((cv, time.perf_counter() - start, time.process_time() - cpu, mapping, len(matches)))
+    print(f"stereo fit, 3 obstacle-free pairs at {W} x {H}, ROI {train.roi}, plane check on\n")
+    for cv, wall, cpu, m, n in rows:
+        held = f"10-fold {m.loo_px:.3f} px ({m.verdict})" if cv else "no cross-validation"
+        print(f"  cross-validation {'on ' if cv else 'off'}: {wall:6.2f} s wall, {cpu:6.2f} s CPU; {n} points,"
+              f" fit {m.rms_px:.3f} px, {held}; verdict {'meets' if wall <= 30 else 'MISSES'} the 30 s target")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=5)
     parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--part", choices=("frame", "sequence", "fit", "all"), default="frame")
+    parser.add_argument("--seq-frames", type=int, default=100)
     args = parser.parse_args(argv)
     cv2.setNumThreads(1)
+    if args.part in ("sequence", "all"):
+        sequence_part(args.seq_frames)
+    if args.part in ("fit", "all"):
+        fit_part()
+    if args.part not in ("frame", "all"):
+        return 0
     pick = np.linspace(0, len(TIMING_TIMES) - 1, max(1, args.frames)).round().astype(int)
     seq = road_sequence(np.array(TIMING_TIMES)[pick], seed=0, width=W, height=H, truth=False)
     train = road_sequence(np.array(TRAIN_TIMES), seed=0, width=W, height=H, truth=False)

@@ -54,8 +54,11 @@ def test_fit_and_detect_on_images(pairs: list[Path], tmp_path: Path, capsys: pyt
     assert rep["n_points"] > 50 and rep["rms_px"] < 1.0 and rep["loo_px"] < 1.5 and rep["roi"] == [16, 100, 304, 200]
     assert _both(["detect", str(pairs[0]), str(pairs[1]), "--mapping", str(out), "--json"]) == 0
     clear = json.loads(capsys.readouterr().out)
-    assert clear["decision"] == "go" and all(r > 0.95 for r in clear["r"].values())
-    assert clear["score"] == "nprod" and clear["thresholds"] == {"left-front": 0.95, "front": 0.95, "right-front": 0.95}
+    assert clear["decision"] == "go" and all(r > 0.97 for r in clear["r"].values())
+    # the default is the normalised match score with its own T (not the paper's NProd at 0.95)
+    assert clear["score"] == "match-norm" and clear["thresholds"] == {"left-front": 0.97, "front": 0.97,
+                                                                      "right-front": 0.97}
+    assert set(clear["road_correction_px"]) == {"at_top", "per_row"}
     cfg = tmp_path / "match.toml"
     cfg.write_text('score = "match"\nregion_thresholds = [0.97, 0.96, 0.95]\n')
     assert _both(["detect", str(pairs[0]), str(pairs[1]), "--mapping", str(out), "--config", str(cfg)]) == 0
@@ -134,3 +137,111 @@ def test_bad_input_gives_one_line_errors(pairs: list[Path], tmp_path: Path, caps
     csv = tmp_path / "few.csv"
     csv.write_text("u_left,v_left,u_right,v_right\n1,2,3,4\n5,6,7,8\n")
     err(["fit", "--points", str(csv), "--out", str(tmp_path / "b.json")], "too few matched points")
+
+
+@pytest.fixture(scope="module")
+def fitted(pairs: list[Path], tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """One mapping (CLI defaults, no cross-validation) shared by the tests below (read only)."""
+    out = tmp_path_factory.mktemp("fit") / "m.json"
+    assert _both(["fit", *map(str, pairs[:4]), "--roi", ROI, "--out", str(out), "--no-cv"]) == 0
+    return out
+
+
+def test_fit_without_cv_and_overwrite(pairs: list[Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "m.json"
+    assert _both(["fit", *map(str, pairs[:4]), "--roi", ROI, "--out", str(out), "--no-cv"]) == 0
+    text = capsys.readouterr().out
+    assert "no cross-validation" in text and "plane check" in text
+    data = json.loads(out.read_text())
+    assert data["loo_px"] is None and len(data["homography"]) == 3
+    before = out.read_text()
+    assert _both(["fit", *map(str, pairs[:2]), "--roi", ROI, "--out", str(out), "--json", "--overwrite"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["verdict"] in ("good", "usable", "poor") and out.read_text() != before
+
+
+def test_calibrate_threshold_writes_a_config_detect_reads(pairs: list[Path], fitted: Path, tmp_path: Path,
+                                                          capsys: pytest.CaptureFixture[str]) -> None:
+    m = fitted
+    capsys.readouterr()
+    t = tmp_path / "t.toml"
+    clear = [str(p) for p in pairs[:4]]
+    assert _both(["calibrate-threshold", *clear, "--mapping", str(m), "--margin", "0.02", "--out", str(t),
+                  "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["pairs"] == 2 and rep["score"] == "match-norm"
+    for name, thr in rep["thresholds"].items():
+        assert thr == pytest.approx(max(rep["lowest"][name] - 0.02, 1e-6), abs=1e-6)
+    assert 'score = "match-norm"' in t.read_text()
+    assert _both(["detect", str(pairs[4]), str(pairs[5]), "--mapping", str(m), "--config", str(t), "--json"]) == 0
+    hit = json.loads(capsys.readouterr().out)
+    assert [hit["thresholds"][n] for n in ("left-front", "front", "right-front")] == \
+        pytest.approx(list(rep["thresholds"].values()), abs=1e-6)
+    assert _both(["calibrate-threshold", *clear, "--mapping", str(m), "--out", str(t)]) == 2
+    assert "already exists" in capsys.readouterr().err
+    assert _both(["calibrate-threshold", clear[0], "--mapping", str(m)]) == 2
+    assert "LEFT RIGHT" in capsys.readouterr().err
+
+
+def test_map_points_against_the_network(pairs: list[Path], fitted: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from focalnav.systems.stereo import StereoMapping
+
+    m = fitted
+    pts = tmp_path / "p.csv"
+    pts.write_text("x_left,y_left\n100,150\n200.5,180\n")
+    out = tmp_path / "o.csv"
+    assert _both(["map", "--mapping", str(m), str(pts), "--out", str(out)]) == 0
+    rows = np.loadtxt(out, delimiter=",", skiprows=1)
+    assert out.read_text().splitlines()[0] == "x_left,y_left,x_right,y_right"
+    want = StereoMapping.load(m)(np.array([[100, 150], [200.5, 180]], float))
+    assert np.allclose(rows[:, 2:], want, atol=1e-3) and np.allclose(rows[:, :2], [[100, 150], [200.5, 180]])
+    capsys.readouterr()
+    bad = tmp_path / "bad.csv"
+    bad.write_text("u,v\n1,2\n")
+    assert _both(["map", "--mapping", str(m), str(bad), "--out", str(tmp_path / "x.csv")]) == 2
+    assert "x_left,y_left" in capsys.readouterr().err
+    nan = tmp_path / "nan.csv"
+    nan.write_text("x_left,y_left\nnan,2\n")
+    assert _both(["map", "--mapping", str(m), str(nan), "--out", str(tmp_path / "y.csv")]) == 2
+    assert "finite" in capsys.readouterr().err
+
+
+def test_sequence_mode(pairs: list[Path], fitted: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import shutil
+
+    m = fitted
+    ld, rd = tmp_path / "L", tmp_path / "R"
+    ld.mkdir()
+    rd.mkdir()
+    for k, src in enumerate([0, 1, 2, 0]):  # clear, clear, obstacle, clear
+        shutil.copy(pairs[2 * src], ld / f"{k:06d}.png")
+        shutil.copy(pairs[2 * src + 1], rd / f"{k:06d}.png")
+    csv, plot = tmp_path / "s.csv", tmp_path / "s.png"
+    capsys.readouterr()
+    assert _both(["detect", "--left-dir", str(ld), "--right-dir", str(rd), "--mapping", str(m), "--json",
+                  "--csv", str(csv), "--plot", str(plot)]) == 0
+    recs = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert [r["frame"] for r in recs] == [0, 1, 2, 3] and recs[0]["left"] == "000000.png"
+    assert [r["decision"] for r in recs] == ["go", "go", "stop", "go"]
+    table = csv.read_text().splitlines()
+    assert len(table) == 5 and table[0].startswith("frame,left,right,r_left-front")
+    assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert _both(["detect", "--left-dir", str(ld), "--right-dir", str(rd), "--mapping", str(m), "--csv",
+                  str(csv)]) == 2
+    assert "already exists" in capsys.readouterr().err
+    (rd / "000003.png").unlink()
+    assert _both(["detect", "--left-dir", str(ld), "--right-dir", str(rd), "--mapping", str(m)]) == 2
+    assert "one folder only" in capsys.readouterr().err
+    assert _both(["detect", "--left-dir", str(ld), "--mapping", str(m)]) == 2
+    assert "--right-dir" in capsys.readouterr().err
+
+
+def test_detect_refuses_an_roi_outside_the_fit(pairs: list[Path], fitted: Path, tmp_path: Path,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    m = fitted
+    capsys.readouterr()
+    wide = ["detect", str(pairs[0]), str(pairs[1]), "--mapping", str(m), "--roi", "0,60,320,240"]
+    assert _both(wide) == 2
+    assert "outside the region the mapping was fitted in" in capsys.readouterr().err
+    assert _both([*wide, "--allow-extrapolation"]) == 0
+    assert "focalnav: warning:" in capsys.readouterr().err

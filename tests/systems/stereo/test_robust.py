@@ -7,11 +7,12 @@ simulated road; the perturbation test runs on seed 21, fixed here before it was 
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
+from focalnav.experiments.stereo.real_pair import DEFAULT_FOLDER, road_plane_pixels
+from focalnav.experiments.stereo.real_pair import LANE_ROI as KITTI_LANE
+from focalnav.experiments.stereo.real_pair import ROAD_ROI as KITTI_ROAD
 from focalnav.systems.stereo import (
     StereoConfig,
     StereoDetector,
@@ -22,16 +23,18 @@ from focalnav.systems.stereo import (
 )
 from focalnav.systems.stereo.files import DEFAULT_CONFIG
 from focalnav.systems.stereo.mapping import homography_ransac
-from focalnav.systems.stereo.scores import apply_tone_curve, normalised_match_scores, road_shift, tone_curve
+from focalnav.systems.stereo.scores import (
+    apply_tone_curve,
+    normalised_match_scores,
+    road_shift,
+    tone_curve,
+)
 from focalnav.systems.stereo.sim import road_sequence
 
 HELD_OUT_SEED = 21
 TRAIN_TIMES = (16.1, 16.7, 17.3, 17.9, 18.5, 19.1)
 CLEAR_TIMES = (16.0, 16.8, 17.6, 18.4, 19.2)
-KITTI = Path(__file__).resolve().parents[3].parent / "shared" / "data" / "real" / "stereo" / "kitti2015-0005_10"
-#: the lane from the van's bumper and wheels down to the image bottom; and its road-only part
-KITTI_LANE = (480, 205, 740, 372)
-KITTI_ROAD = (480, 280, 740, 372)
+KITTI = DEFAULT_FOLDER
 
 
 def test_homography_ransac_matches_opencv_and_rejects_a_second_plane() -> None:
@@ -137,26 +140,9 @@ def kitti():
     return left, right, gt, mapping, matches
 
 
-def _road_plane_pixels(gt: np.ndarray, roi) -> tuple[np.ndarray, np.ndarray]:
-    """Ground-truth pixels (N, 2) of the ROI on the road plane and their disparity (N,): a
-    plane d = a u + b v + c fitted to the ROI's ground truth by least squares, trimmed to the
-    pixels within 0.5 px of it, ten times (independent of the method under test)."""
-    x0, y0, x1, y1 = roi
-    vv, uu = np.nonzero(gt > 0)
-    sel = (uu >= x0) & (uu < x1) & (vv >= y0) & (vv < y1)
-    uu, vv = uu[sel], vv[sel]
-    d = gt[vv, uu]
-    A = np.c_[uu, vv, np.ones(len(uu))]
-    keep = np.ones(len(d), bool)
-    for _ in range(10):
-        coef, *_ = np.linalg.lstsq(A[keep], d[keep], rcond=None)
-        keep = np.abs(d - A @ coef) < 0.5
-    return np.c_[uu, vv][keep].astype(np.float64), d[keep]
-
-
 def test_kitti_fit_rejects_the_van_and_matches_ground_truth(kitti) -> None:
     left, right, gt, mapping, matches = kitti
-    pts, d = _road_plane_pixels(gt, KITTI_LANE)
+    pts, d = road_plane_pixels(gt, KITTI_LANE)
     assert len(pts) > 5000
     err = np.abs(mapping(pts)[:, 0] - (pts[:, 0] - d))
     assert np.median(err) <= 1.0, np.median(err)
