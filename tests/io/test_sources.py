@@ -334,3 +334,47 @@ def test_missing_rosbags_names_the_extra(tmp_path: Path, monkeypatch: pytest.Mon
     monkeypatch.setitem(sys.modules, "rosbags.highlevel", None)
     with pytest.raises(InputError, match=r"needs the optional package 'rosbags' \(pip install \"focalnav\[io\]\"\)"):
         open_source(bag).streams()
+
+
+def test_laser_range_on_a_bag_equals_the_png_route(tmp_path: Path, capsys) -> None:
+    from rosbags.rosbag2 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    from focalnav.cli.main import main
+
+    table = tmp_path / "table.csv"
+    table.write_text("position_px,distance_m\n0,0.06\n10,0.07\n50,0.08\n96,0.28\n128,0.56\n150,1.4\n")
+    cal = tmp_path / "cal.json"
+    assert main(["laser", "calibrate", str(table), "--out", str(cal), "--method", "pchip"]) == 0
+    frames = []
+    for k, cols in enumerate(((60, 259), (140, 179), (100, 219))):
+        rgb = np.full((120, 320, 3), 90, np.uint8)
+        for c in cols:  # a red halo around a white core, as a laser dot photographs
+            cv2.circle(rgb, (c, 80), 7, (255, 170, 170), -1)
+            cv2.circle(rgb, (c, 80), 4, (255, 255, 255), -1)
+        assert cv2.imwrite(str(tmp_path / f"f{k}.png"), rgb[..., ::-1])
+        frames.append(rgb)
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    types = store.types
+    with Writer(tmp_path / "bag", version=9) as writer:
+        conn = writer.add_connection("/webcam", "sensor_msgs/msg/Image", typestore=store)
+        for k, rgb in enumerate(frames):
+            header = types["std_msgs/msg/Header"](stamp=types["builtin_interfaces/msg/Time"](sec=k + 1, nanosec=0),
+                                                  frame_id="cam")
+            msg = types["sensor_msgs/msg/Image"](header=header, height=120, width=320, encoding="rgb8",
+                                                 is_bigendian=0, step=960, data=rgb.ravel())
+            writer.write(conn, (k + 1) * 10**9, store.serialize_cdr(msg, msg.__msgtype__))
+    capsys.readouterr()
+    outs = []
+    for inputs in ([str(tmp_path / f"f{k}.png") for k in range(3)], [f"bag:{tmp_path / 'bag'}:/webcam"]):
+        assert main(["laser", "range", *inputs, "--calibration", str(cal), "--json"]) == 0
+        outs.append(json.loads(capsys.readouterr().out))
+    assert [r.pop("image") for r in outs[1]] == [f"{tmp_path / 'bag'}:/webcam#{k}" for k in range(3)]
+    for r in outs[0]:
+        r.pop("image")
+    assert outs[0] == outs[1]
+    assert outs[0][0]["left"]["position_px"] == pytest.approx(60, abs=0.5)
+    grey = next(iter_images(f"bag:{tmp_path / 'bag'}:/webcam"))
+    colour = next(iter_images(f"bag:{tmp_path / 'bag'}:/webcam", colour=True))
+    np.testing.assert_array_equal(colour.image, frames[0])
+    np.testing.assert_allclose(grey.image, frames[0].astype(np.float64) @ [0.299, 0.587, 0.114], atol=1e-3)

@@ -124,6 +124,7 @@ def _cmd_detect(args: argparse.Namespace) -> int:
 
 
 def _cmd_range(args: argparse.Namespace) -> int:
+    from focalnav.io import is_recording, iter_images
     from focalnav.systems.laser.calibration import RigCalibration
     from focalnav.systems.laser.controller import decide
     from focalnav.systems.laser.ranging import range_frame, read_rgb
@@ -131,9 +132,13 @@ def _cmd_range(args: argparse.Namespace) -> int:
     rig = RigCalibration.load(args.calibration)
     rows = []
     for path in args.images:
-        fr = range_frame(read_rgb(path), rig, detector=args.detector)
-        dec = decide(*rig.obstacle_distances((fr.left, fr.right)), rng=0)
-        rows.append((path, fr, dec))
+        # a recording (video:clip.mp4, bag:run.bag:/camera, ...) is ranged frame by frame
+        frames = (((f.name, f.image) for f in iter_images(path, colour=True)) if is_recording(path)
+                  else [(path, read_rgb(path))])
+        for name, rgb in frames:
+            fr = range_frame(rgb, rig, detector=args.detector)
+            dec = decide(*rig.obstacle_distances((fr.left, fr.right)), rng=0)
+            rows.append((name, fr, dec))
     if args.json:
         print(json.dumps([{"image": str(p), "detector": fr.detection.detector,
                            "left": {**_estimate(fr.left), "col": _num(fr.detection.left_col)},
@@ -219,7 +224,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                                       " (H, W, 3) uint8 .npy) and range each with its pointer's calibration."
                                       " A dot nearer than the calibrated range counts as too near (the"
                                       " decision stops and turns); a missing dot sees nothing on its side.")
-    rng.add_argument("images", nargs="+", type=Path, metavar="IMAGE")
+    rng.add_argument("images", nargs="+", type=Path, metavar="IMAGE",
+                     help="colour images, or recordings ranged frame by frame: video:clip.mp4, bag:run.bag:/camera, ... (docs/data.md)")
     rng.add_argument("--calibration", type=Path, required=True, metavar="cal.json")
     rng.add_argument("--detector", choices=DETECTORS, default="robust",
                      help="robust (default) or faithful (the paper's Algorithms 1-2)")

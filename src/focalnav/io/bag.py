@@ -36,6 +36,7 @@ from focalnav.io.records import (
     RangeReading,
     StreamInfo,
     TimeWindow,
+    to_rgb8,
     windowed,
 )
 
@@ -62,8 +63,9 @@ _ENCODINGS: dict[str, tuple[Any, int]] = {
 }
 
 
-def image_from_msg(msg: Any, name: str) -> np.ndarray:
-    """(H, W) float32 grey levels of a ``sensor_msgs`` Image or CompressedImage message."""
+def image_from_msg(msg: Any, name: str, *, colour: bool = False) -> np.ndarray:
+    """(H, W) float32 grey levels of a ``sensor_msgs`` Image or CompressedImage message, or
+    with ``colour`` (H, W, 3) uint8 RGB (8-bit encodings only)."""
     if hasattr(msg, "encoding"):
         enc = msg.encoding.lower()
         if enc not in _ENCODINGS:
@@ -81,6 +83,8 @@ def image_from_msg(msg: Any, name: str) -> np.ndarray:
         arr = arr.astype(arr.dtype.newbyteorder("="))
         if enc.startswith("bgr"):
             arr = arr[..., [2, 1, 0, *([3] if channels == 4 else [])]]
+        if colour:
+            return to_rgb8(arr, name)
         return _to_grey(arr if channels > 1 else arr[..., 0], name)  # type: ignore[arg-type]
     cv2 = require("cv2", f"{name}: decoding a CompressedImage")
     buf = np.asarray(msg.data, np.uint8)
@@ -89,7 +93,7 @@ def image_from_msg(msg: Any, name: str) -> np.ndarray:
         raise InputError(f"{name}: compressed image ({msg.format!r}) could not be decoded")
     if arr.ndim == 3:
         arr = arr[..., [2, 1, 0, 3][:arr.shape[2]]]  # OpenCV's BGR(A) -> RGB(A)
-    return _to_grey(arr, name)  # type: ignore[arg-type]
+    return to_rgb8(arr, name) if colour else _to_grey(arr, name)  # type: ignore[arg-type]
 
 
 def _stamp(msg: Any, bag_ns: int) -> float:
@@ -115,11 +119,11 @@ def _pose_of(msg: Any, msgtype: str) -> tuple[Any, Any]:
     return pose.position, pose.orientation
 
 
-def _record(msg: Any, msgtype: str, bag_ns: int, index: int, name: str) -> Any:
+def _record(msg: Any, msgtype: str, bag_ns: int, index: int, name: str, colour: bool = False) -> Any:
     t = _stamp(msg, bag_ns)
     kind = MSG_KINDS[msgtype]
     if kind == "image":
-        return ImageFrame(t, image_from_msg(msg, f"{name}#{index}"), index, f"{name}#{index}")
+        return ImageFrame(t, image_from_msg(msg, f"{name}#{index}", colour=colour), index, f"{name}#{index}")
     if kind == "pose":
         p, q = _pose_of(msg, msgtype)
         return Pose(t, _vec(p), np.array([q.w, q.x, q.y, q.z], np.float64))
@@ -212,14 +216,14 @@ class RosBag(Source):
                 for topic, (msgtype, n) in sorted(topics.items()))
         return self._info
 
-    def read(self, stream: str, window: TimeWindow | None = None) -> Iterator:
+    def read(self, stream: str, window: TimeWindow | None = None, *, colour: bool = False) -> Iterator:
         info = self.stream(stream)
         if info.kind == "other":
             raise InputError(f"{self.path}: topic {info.name!r} is {info.detail}, which focalnav does"
                              f" not decode (decoded: {', '.join(sorted(MSG_KINDS))})")
-        return windowed(self._messages(info.name), window)
+        return windowed(self._messages(info.name, colour), window)
 
-    def _messages(self, topic: str) -> Iterator:
+    def _messages(self, topic: str, colour: bool = False) -> Iterator:
         reader = self._reader()
         try:
             conns = [c for c in reader.connections if c.topic == topic]
@@ -229,6 +233,6 @@ class RosBag(Source):
                 except Exception as exc:
                     raise InputError(f"{self.path}: message {index} of {topic!r} does not decode"
                                      f" as {conn.msgtype} ({exc})") from None
-                yield _record(msg, conn.msgtype, t_ns, index, f"{self.path}:{topic}")
+                yield _record(msg, conn.msgtype, t_ns, index, f"{self.path}:{topic}", colour)
         finally:
             reader.close()

@@ -46,6 +46,7 @@ from focalnav.io.records import (
     StereoFrame,
     StreamInfo,
     TimeWindow,
+    to_rgb8,
     trajectory_records,
 )
 
@@ -57,6 +58,7 @@ __all__ = [
     "KittiRaw",
     "TrajectoryFile",
     "TumRgbd",
+    "load_rgb",
     "read_kitti_calib",
     "read_kitti_timestamps",
 ]
@@ -118,10 +120,19 @@ def _windowed_items(items: Sequence, times: Sequence[float], window: TimeWindow 
     return [int(i) for i in np.flatnonzero(window.mask(np.asarray(times, float)))]
 
 
-def _frames(items: Sequence[tuple[float, Path]], window: TimeWindow | None) -> Iterator[ImageFrame]:
+def load_rgb(path: Path) -> np.ndarray:
+    """An 8-bit image file as (H, W, 3) uint8 RGB (grey repeated; InputError naming the file)."""
+    from focalnav.core.imageio import _load_npy, _load_pillow
+
+    load_image(path)  # the same checks (suffix, existence, decodability) and messages as grey
+    return to_rgb8(_load_npy(path) if path.suffix.lower() == ".npy" else _load_pillow(path), str(path))
+
+
+def _frames(items: Sequence[tuple[float, Path]], window: TimeWindow | None,
+            colour: bool = False) -> Iterator[ImageFrame]:
     for i in _windowed_items(items, [t for t, _ in items], window):
         t, path = items[i]
-        yield ImageFrame(float(t), load_image(path), i, str(path))
+        yield ImageFrame(float(t), load_rgb(path) if colour else load_image(path), i, str(path))
 
 
 def _pairs(items: Sequence[tuple[float, Path, Path]], window: TimeWindow | None) -> Iterator[StereoFrame]:
@@ -158,10 +169,10 @@ def _camera_streams(cams: dict[str, list[tuple[float, Path]]], stereo: dict[str,
 
 
 def _read_cameras(source: Source, stream: str, window: TimeWindow | None,
-                  stereo: dict[str, tuple[str, str]], pair: Callable) -> Iterator | None:
+                  stereo: dict[str, tuple[str, str]], pair: Callable, colour: bool = False) -> Iterator | None:
     """Frames of camera ``stream`` or pairs of stereo ``stream`` of ``source``; None for others."""
     if stream in source._cameras():  # type: ignore[attr-defined]
-        return _frames(source._camera(stream), window)  # type: ignore[attr-defined]
+        return _frames(source._camera(stream), window, colour)  # type: ignore[attr-defined]
     if stream in stereo:
         a, b = stereo[stream]
         return _pairs(pair(source._camera(a), source._camera(b)), window)  # type: ignore[attr-defined]
@@ -272,8 +283,8 @@ class KittiOdometry(Source):
             out.append(_info("poses", "pose", self.poses().timestamps, str(self.poses_path.name)))
         return tuple(out)
 
-    def read(self, stream: str, window: TimeWindow | None = None) -> Iterator:
-        frames = _read_cameras(self, stream, window, self.STEREO, _pair_up)
+    def read(self, stream: str, window: TimeWindow | None = None, *, colour: bool = False) -> Iterator:
+        frames = _read_cameras(self, stream, window, self.STEREO, _pair_up, colour)
         if frames is not None:
             return frames
         if stream == "poses":
@@ -413,8 +424,8 @@ class KittiRaw(Source):
                 out.append(_info(name, kind, t, "OXTS packets"))
         return tuple(out)
 
-    def read(self, stream: str, window: TimeWindow | None = None) -> Iterator:
-        frames = _read_cameras(self, stream, window, self.STEREO, _pair_frames)
+    def read(self, stream: str, window: TimeWindow | None = None, *, colour: bool = False) -> Iterator:
+        frames = _read_cameras(self, stream, window, self.STEREO, _pair_frames, colour)
         if frames is not None:
             return frames
         readers: dict[str, Callable] = {"oxts/gps": self.gps, "oxts/imu": self.imu, "oxts/attitude": self.attitude}
@@ -471,8 +482,8 @@ class EurocFolder(Source):
                              "state_groundtruth_estimate0/data.csv"))
         return tuple(out)
 
-    def read(self, stream: str, window: TimeWindow | None = None) -> Iterator:
-        frames = _read_cameras(self, stream, window, self.STEREO, _pair_up)
+    def read(self, stream: str, window: TimeWindow | None = None, *, colour: bool = False) -> Iterator:
+        frames = _read_cameras(self, stream, window, self.STEREO, _pair_up, colour)
         if frames is not None:
             return frames
         if stream == "imu0":
@@ -519,9 +530,9 @@ class TumRgbd(Source):
             out.append(_info("accelerometer", "imu", self.accelerometer().timestamps_s, "accelerometer.txt"))
         return tuple(out)
 
-    def read(self, stream: str, window: TimeWindow | None = None) -> Iterator:
+    def read(self, stream: str, window: TimeWindow | None = None, *, colour: bool = False) -> Iterator:
         if stream == "rgb":
-            return _frames(self._rgb(), window)
+            return _frames(self._rgb(), window, colour)
         if stream == "groundtruth":
             return trajectory_records(self.groundtruth(), window)
         if stream == "accelerometer":
@@ -559,9 +570,10 @@ class ImageFiles(Source):
         t = np.arange(len(self.files)) / self.fps
         return (_info("frames", "image", t, _image_size(self.files[0])),)
 
-    def read(self, stream: str = "frames", window: TimeWindow | None = None) -> Iterator:
+    def read(self, stream: str = "frames", window: TimeWindow | None = None, *,
+             colour: bool = False) -> Iterator:
         self.stream(stream)
-        return _frames([(k / self.fps, f) for k, f in enumerate(self.files)], window)
+        return _frames([(k / self.fps, f) for k, f in enumerate(self.files)], window, colour)
 
 
 class TrajectoryFile(Source):

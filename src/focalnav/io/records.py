@@ -42,6 +42,7 @@ __all__ = [
     "StreamInfo",
     "TimeWindow",
     "poses_to_trajectory",
+    "to_rgb8",
     "trajectory_records",
     "windowed",
 ]
@@ -65,7 +66,8 @@ class ImageFrame:
     ----------
     t_s : float, s
     image : ndarray of shape (H, W), float32, grey levels 0..255 (row, col) from the top-left
-        (colour sources are converted with ITU-R BT.601 luma, as :func:`focalnav.core.imageio.load_image`)
+        (colour sources are converted with ITU-R BT.601 luma, as :func:`focalnav.core.imageio.load_image`);
+        read with ``colour=True``: (H, W, 3) uint8 RGB (grey sources repeated in the 3 channels)
     index : int, the frame's position in its stream (0-based, before any window or stride)
     name : str, where it came from (a file path, ``video.mp4#17``, ``bag:/topic#3``)
     """
@@ -426,3 +428,18 @@ def poses_to_trajectory(poses: Iterable[Pose], *, what: str = "pose stream") -> 
         return Trajectory(np.array(t), np.array(p).reshape(-1, 3), np.array(q).reshape(-1, 4))
     except InputError as exc:
         raise InputError(f"{what}: {exc}") from None
+
+
+def to_rgb8(array: np.ndarray, name: str) -> np.ndarray:
+    """(H, W, 3) uint8 RGB of a decoded 8-bit image ((H, W) grey, (H, W, 3) RGB or (H, W, 4)
+    RGBA); InputError naming ``name`` for anything else (16-bit, float: not colour frames)."""
+    a = np.asarray(array)
+    if a.dtype != np.uint8:
+        raise InputError(f"{name}: expected an 8-bit image for colour frames, got dtype {a.dtype}")
+    if a.ndim == 3 and a.shape[2] == 1:
+        a = a[..., 0]
+    if a.ndim == 2:
+        a = np.repeat(a[..., None], 3, axis=2)
+    if a.ndim != 3 or a.shape[2] not in (3, 4):
+        raise InputError(f"{name}: expected a grey or colour image, got shape {a.shape}")
+    return np.ascontiguousarray(a[..., :3])

@@ -45,6 +45,7 @@ __all__ = [
     "evaluate_sources",
     "guess_kind",
     "inspect_source",
+    "is_recording",
     "is_source_spec",
     "iter_images",
     "iter_stereo",
@@ -216,13 +217,25 @@ def _image_source(items: str | os.PathLike[str] | Sequence[str | os.PathLike[str
 
 
 def iter_images(items: str | os.PathLike[str] | Sequence[str | os.PathLike[str]], *,
-                window: TimeWindow | None = None, stream: str | None = None) -> Iterator[ImageFrame]:
+                window: TimeWindow | None = None, stream: str | None = None,
+                colour: bool = False) -> Iterator[ImageFrame]:
     """Frames of image files (several paths), a folder, or one source spec (``video:run.mp4``,
     ``kitti:PATH:00``, ``bag:run.bag:/camera/image_raw``, ...), lazily, one at a time.
-    ``stream`` picks a stream by name (default: the spec's topic, else the first image stream)."""
+    ``stream`` picks a stream by name (default: the spec's topic, else the first image stream);
+    ``colour`` gives (H, W, 3) uint8 RGB frames instead of grey (8-bit sources only)."""
     source, parsed = _image_source(items)
     name = stream or _stream_of(source, parsed, "image")
+    if colour:
+        return source.read(name, window, colour=True)  # type: ignore[call-arg]
     return source.read(name, window)
+
+
+def is_recording(item: str | os.PathLike[str]) -> bool:
+    """Whether a command input is a recording to expand into frames (a source spec, or a
+    plain video / bag / data-set path) rather than one image file or a folder of images."""
+    s = os.fspath(item)
+    path = Path(s)
+    return is_source_spec(s) or (path.exists() and _guess_or_none(path) in _RECORDING_KINDS)
 
 
 def iter_stereo(spec: str | os.PathLike[str], *, window: TimeWindow | None = None,
@@ -308,12 +321,10 @@ def load_image_inputs(items: Sequence[str | os.PathLike[str]], *,
 
     out: list[ImageFrame] = []
     for item in items:
-        s = os.fspath(item)
-        path = Path(s)
-        if is_source_spec(s) or (path.exists() and _guess_or_none(path) in _RECORDING_KINDS):
-            out.extend(iter_images(s, window=window))
+        if is_recording(item):
+            out.extend(iter_images(item, window=window))
         else:
-            out.extend(ImageFiles(path).read("frames"))
+            out.extend(ImageFiles(Path(item)).read("frames"))
     if not out:
         raise InputError("no image frames in the inputs")
     return out

@@ -18,7 +18,7 @@ from focalnav.core.errors import InputError
 from focalnav.core.imageio import _to_grey
 from focalnav.io._deps import require
 from focalnav.io.base import Source, check_file
-from focalnav.io.records import WINDOW_TOLERANCE_S, ImageFrame, StreamInfo, TimeWindow
+from focalnav.io.records import WINDOW_TOLERANCE_S, ImageFrame, StreamInfo, TimeWindow, to_rgb8
 
 __all__ = ["VIDEO_SUFFIXES", "VideoFile"]
 
@@ -56,11 +56,12 @@ class VideoFile(Source):
         return (StreamInfo("frames", "image", max(count, 0), 0.0 if count > 0 else math.nan, end,
                            f"{size}, {fps:g} fps (container header)"),)
 
-    def read(self, stream: str = "frames", window: TimeWindow | None = None) -> Iterator[ImageFrame]:
+    def read(self, stream: str = "frames", window: TimeWindow | None = None, *,
+             colour: bool = False) -> Iterator[ImageFrame]:
         self.stream(stream)
-        return self._frames(window or TimeWindow())
+        return self._frames(window or TimeWindow(), colour)
 
-    def _frames(self, window: TimeWindow) -> Iterator[ImageFrame]:
+    def _frames(self, window: TimeWindow, colour: bool = False) -> Iterator[ImageFrame]:
         import cv2
 
         cap = self._open()
@@ -88,7 +89,9 @@ class VideoFile(Source):
                             raise InputError(f"{self.path}: frame {index} does not decode")
                         name = f"{self.path}#{index}"
                         rgb = bgr[..., ::-1] if bgr.ndim == 3 else bgr
-                        yield ImageFrame(float(t), _to_grey(np.ascontiguousarray(rgb), name), index, name)  # type: ignore[arg-type]
+                        rgb = np.ascontiguousarray(rgb)
+                        image = to_rgb8(rgb, name) if colour else _to_grey(rgb, name)  # type: ignore[arg-type]
+                        yield ImageFrame(float(t), image, index, name)
                         kept += 1
                     inside += 1
                 index += 1
