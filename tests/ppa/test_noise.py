@@ -327,3 +327,82 @@ def test_level3_chip_matches_step_by_step_model_near_the_knee() -> None:
     got = ppa.peek("E")
     assert (np.abs(a + a) > 129).mean() > 0.4  # the saturation path really runs
     assert (np.abs(got - ref) / np.spacing(np.abs(ref))).max() <= 2.0
+
+
+# ---------------------------------------------------------------- fused noisy macros (macro_write)
+def _noisy_twins(level: int, batch: int | None, **error) -> tuple[PPA, PPA]:
+    """Two chips of one seed: the fused macro kernel, and the micro-operation program with
+    each write's error applied by the step-by-step path (numpy sum + noisy_write)."""
+    rng = np.random.default_rng(11)
+    chips = []
+    for fused in (True, False):
+        ppa = PPA(ChipConfig(24, 70), batch=batch, error=ErrorModel(level=level, **error), rng=8)
+        if not fused:
+            ppa._noisy_macros = ppa._write_kernel = False  # the reference: one write at a time
+        chips.append(ppa)
+    shape = chips[0].shape
+    values = {r: rng.uniform(-125, 125, shape).astype(np.float32) for r in "ABCDEF"}
+    light = rng.uniform(0, 1, shape)
+    for ppa in chips:
+        ppa.capture(light)
+        for r, v in values.items():
+            ppa.load_analog(r, v)
+    return chips[0], chips[1]
+
+
+@pytest.mark.parametrize("level,error", [(1, {}), (2, {"transfer_loss": 0.07}), (3, {}),
+                                         (3, {"transfer_sigma": 0.0})])
+@pytest.mark.parametrize("batch", [None, 3])
+@pytest.mark.parametrize("seed", range(3))
+def test_fused_noisy_macros_bit_identical_to_the_program(level: int, error: dict,
+                                                         batch: int | None, seed: int) -> None:
+    """Random macro sequences (sources aliasing destinations, NEWS, IN and neighbour sources,
+    values past the knee, where() masks, global sums between) leave every register and every
+    later random draw exactly as the micro-operation program with per-write errors does."""
+    fused, ref = _noisy_twins(level, batch, **error)
+    rng = np.random.default_rng(seed)
+    regs = ["A", "B", "C", "D", "E", "F", "NEWS"]
+    for _ in range(60):
+        op = int(rng.integers(0, 12))
+        a, b, c = (str(x) for x in rng.choice(regs, 3))
+        src = str(rng.choice([*regs, "PIX", "IN", "XE", "XS"]))
+        d = str(rng.choice(["north", "east", "south", "west"]))
+        value = int(rng.integers(-128, 128))
+        if op in (4, 6) and not fused.flag_all:
+            op = 0  # abs / movx under a mask read unspecified NEWS (see the chip's docstring)
+        for ppa in (fused, ref):
+            _apply_macro(ppa, op, a, b, c, src, d, value)
+    for r in regs:
+        np.testing.assert_array_equal(fused.peek(r), ref.peek(r), err_msg=r)
+    assert fused.counts() == ref.counts()
+    np.testing.assert_array_equal(fused.global_sum("A"), ref.global_sum("A"))  # rng in step
+    np.testing.assert_array_equal(fused._transfer_bank.draw(fused._shape) if fused._transfer_bank else 0,
+                                  ref._transfer_bank.draw(ref._shape) if ref._transfer_bank else 0)
+
+
+def _apply_macro(ppa: PPA, op: int, a: str, b: str, c: str, src: str, d: str, value: int) -> None:
+    ppa.set_in(value)
+    if op == 0:
+        ppa.mov(a, src)
+    elif op == 1:
+        ppa.add(a, b, src)
+    elif op == 2:
+        ppa.sub(a, src, c)
+    elif op == 3:
+        ppa.bus(a, b, src)
+    elif op == 4 and "NEWS" not in (a, b):
+        ppa.abs(a, b)
+    elif op == 5 and a != "NEWS":
+        ppa.div2(a, src)
+    elif op == 6:
+        ppa.movx(a, src, d)
+    elif op == 7:
+        ppa.load(a, value)
+    elif op == 8 and a != b:
+        ppa.bus2(a, b, src, c)
+    elif op == 9:
+        ppa.where(b)
+    elif op == 10:
+        ppa.all()
+    elif op == 11:
+        ppa.global_sum(b)

@@ -40,8 +40,11 @@ unspecified (it is the macros' temporary, as in the SDK). Hence ``movx`` and ``a
 ``abs``'s own ``where(NEWS)``), give unspecified values there, as on the chip.
 
 At error level 0 each macro runs as fused array code whose result equals the
-micro-operation program exactly (tested); at levels 1-3 the micro-operations run one by one so
-that each write receives its error (see :mod:`focalnav.ppa.noise`).
+micro-operation program exactly (tested); at levels 1-3 each write of the program receives its
+error (see :mod:`focalnav.ppa.noise`), and a macro runs as one compiled call
+(:func:`focalnav.ppa.noise.macro_write`) that gives the program's values bit for bit (tested).
+Macros whose later micro-operations read ``IN`` or a neighbour source, ``abs`` under a mask and
+a proportional transfer error (``transfer_relative_sigma``) run the micro-operations one by one.
 
 Digital registers ``R0``-``R12`` and ``FLAG`` are bit-packed (see :mod:`focalnav.ppa.bits`);
 every digital operation is one instruction. Global operations (OR, count, sum, events,
@@ -61,7 +64,7 @@ from focalnav.core.arrays import check_real_array
 from focalnav.core.config import param, validate
 from focalnav.core.errors import InputError
 from focalnav.core.rng import RngLike, as_generator
-from focalnav.ppa import bits
+from focalnav.ppa import bits, noise
 from focalnav.ppa.costs import CostCounter, CostModel, InstructionCounts
 from focalnav.ppa.noise import ErrorModel, NoiseBank, noisy_write, saturated_bound
 
@@ -71,6 +74,9 @@ ANALOG_SOURCES = (*ANALOG_REGISTERS, "PIX", "IN", *NEIGHBOUR_SOURCES)
 DIGITAL_REGISTERS = (*(f"R{i}" for i in range(13)), "FLAG")
 DIRECTIONS = ("north", "east", "south", "west")
 ADC_MIN, ADC_MAX = -128, 127
+# sources whose value is drawn (IN) or derived from NEWS (X*) at each read: a fused macro reads
+# them only in its first write
+_READ_ONCE = frozenset(("IN", *NEIGHBOUR_SOURCES))
 
 
 @dataclass(frozen=True)
@@ -183,6 +189,13 @@ class PPA:
             self._fpn = None
             self._pixel_gain = None
         self._fpn_max = float(np.abs(self._fpn).max()) if self._fpn is not None else 0.0
+        # a bus write's error in one compiled call (not with an error proportional to the value)
+        self._write_kernel = level >= 1 and not self.error.transfer_relative_sigma
+        self._noisy_macros = fused and self._write_kernel
+        # IN planes, reused (a bus reads up to 4 sources); the value each holds at level 0
+        self._in_planes = [np.empty(self._shape, np.float32) for _ in range(4)]
+        self._in_held: list[int | None] = [None] * 4
+        self._in_next = 0
 
     # ------------------------------------------------------------------ helpers
     @property
@@ -265,10 +278,7 @@ class PPA:
         if name == "PIX":
             return self._pix
         if name == "IN":
-            plane = np.full(self._shape, np.float32(self._in_value))
-            if self._bank is not None and self.error.in_sigma > 0:
-                plane += self._noise() * np.float32(self.error.in_sigma)
-            return plane
+            return self._in_plane()
         direction = NEIGHBOUR_SOURCES.get(name)
         if direction is None:
             raise InputError(f"unknown analog source {name!r} (known: {', '.join(ANALOG_SOURCES)})")
@@ -276,6 +286,21 @@ class PPA:
         # delivers +analog_boundary there, as documented and as the fused movx computes
         return shift_analog(self._analog["NEWS"], direction, -self.config.analog_boundary,
                             np.empty(self._shape, np.float32))
+
+    def _in_plane(self) -> np.ndarray:
+        """The IN constant as a plane, with a fresh error draw per read at level >= 1 (one of
+        4 reused planes: valid until the 4th IN read after it)."""
+        k = self._in_next
+        self._in_next = (k + 1) % len(self._in_planes)
+        plane = self._in_planes[k]
+        if self._bank is not None and self.error.in_sigma > 0:
+            np.multiply(self._noise(), np.float32(self.error.in_sigma), out=plane)
+            plane += np.float32(self._in_value)
+            self._in_held[k] = None
+        elif self._in_held[k] != self._in_value:
+            plane.fill(np.float32(self._in_value))
+            self._in_held[k] = self._in_value
+        return plane
 
     def _source_bound(self, name: str) -> float:
         """An upper bound of |value| of analog source ``name``."""
@@ -320,6 +345,42 @@ class PPA:
             bound += noise_max
         noisy_write(value, noise=noise, fpn=self._fpn, scale=scale, saturation=saturation)
         return bound + self._fpn_max
+
+    def _after_write(self, bound: float) -> tuple[float, bool]:
+        """(bound of |value| after a write whose value had |value| <= ``bound``, whether the
+        write may pass the saturation knee) -- the kernel path's loose version of
+        :meth:`_perturb`'s bookkeeping (bounds only decide whether saturation is checked)."""
+        e = self.error
+        bound = bound * (1.0 - e.transfer_loss)
+        if self._transfer_bank is not None:
+            bound += self._transfer_bank.max_abs
+        reach = e.level >= 2 and bound > e.saturation_knee
+        if reach:
+            bound = saturated_bound(bound * (1 + 1e-6), e.saturation_knee, e.saturation_limit)
+        return bound + self._fpn_max, reach
+
+    def _kernel_write(self, op: int, dsts: tuple[str, str], srcs: Sequence[str], draws: int,
+                      reach: bool) -> None:
+        """Run macro ``op`` (see :func:`focalnav.ppa.noise.macro_write`) writing ``dsts[0]``
+        (NEWS, or bus2's first destination) and ``dsts[1]``, with ``draws`` transfer draws;
+        ``reach``: some write may pass the saturation knee (see :meth:`_after_write`)."""
+        planes = [self._source(x) for x in srcs]  # IN reads draw their error here, in order
+        tb = self._transfer_bank
+        offsets = [tb.next_offset() for _ in range(draws)] if tb is not None else ()
+        e = self.error
+        scratch = (self._scratch(), self._scratch(), self._scratch())
+        noise.macro_write(
+            op, planes, self._analog[dsts[0]], self._analog[dsts[1]],
+            bank=None if tb is None else tb.values, offsets=offsets, fpn=self._fpn,
+            mask=None if self._flag_all else self._flag_mask(), scratch=scratch,
+            scale=1.0 - e.transfer_loss,
+            saturation=(e.saturation_knee, e.saturation_limit) if reach else None,
+            boundary=self.config.analog_boundary)
+        for plane in scratch:
+            self._release(plane)
+
+    def _set_bound(self, dst: str, bound: float) -> None:
+        self._bound[dst] = bound if self._flag_all else max(self._bound[dst], bound)
 
     def _store(self, dst: str, value: np.ndarray, bound: float = np.inf) -> None:
         """Write ``value`` (a scratch plane this object owns) into ``dst`` where FLAG is set;
@@ -478,6 +539,12 @@ class PPA:
         self._check_analog_dst(dst)
         if not 1 <= len(srcs) <= 4:
             raise InputError(f"bus takes 1 to 4 sources, got {len(srcs)}")
+        if self._write_kernel:
+            bound, reach = self._after_write(sum(self._source_bound(x) for x in srcs))
+            self._kernel_write(noise.OP_BUS, (dst, dst), srcs, 1, reach)
+            self._set_bound(dst, bound)
+            self.counter.add("bus")
+            return
         value = self._neg_sum(srcs, self._scratch())
         self.counter.add("bus")
         self._commit(dst, value, sum(self._source_bound(x) for x in srcs))
@@ -491,6 +558,13 @@ class PPA:
         if not 1 <= len(srcs) <= 4:
             raise InputError(f"bus2 takes 1 to 4 sources, got {len(srcs)}")
         bound = 0.5 * sum(self._source_bound(x) for x in srcs)
+        if self._write_kernel:
+            bound, reach = self._after_write(bound)
+            self._kernel_write(noise.OP_BUS2, (dst0, dst1), srcs, 2, reach)
+            self._set_bound(dst0, bound)
+            self._set_bound(dst1, bound)
+            self.counter.add("bus")
+            return
         value = self._neg_sum(srcs, self._scratch())
         value *= np.float32(0.5)
         other = self._scratch()
@@ -543,6 +617,14 @@ class PPA:
             if value is not self._analog[dst]:
                 self._copy_into(dst, value)
             self.counter.add("bus", 2)
+        elif self._noisy_macros:
+            self._check_analog_dst(dst)
+            news, reach1 = self._after_write(self._source_bound(src))
+            bound, reach2 = self._after_write(news)
+            self._kernel_write(noise.OP_MOV, ("NEWS", dst), (src,), 2, reach1 or reach2)
+            self._set_bound("NEWS", news)
+            self._set_bound(dst, bound)
+            self.counter.add("bus", 2)
         else:
             self.bus("NEWS", src)
             self.bus(dst, "NEWS")
@@ -554,6 +636,14 @@ class PPA:
             out = np.add(self._source(a), self._source(b), out=self._scratch())
             self.counter.add("bus", 2)
             self._store(dst, out)
+        elif self._noisy_macros:
+            self._check_analog_dst(dst)
+            news, reach1 = self._after_write(self._source_bound(a) + self._source_bound(b))
+            bound, reach2 = self._after_write(news)
+            self._kernel_write(noise.OP_ADD, ("NEWS", dst), (a, b), 2, reach1 or reach2)
+            self._set_bound("NEWS", news)
+            self._set_bound(dst, bound)
+            self.counter.add("bus", 2)
         else:
             self.bus("NEWS", a, b)
             self.bus(dst, "NEWS")
@@ -565,6 +655,15 @@ class PPA:
             out = np.subtract(self._source(a), self._source(b), out=self._scratch())
             self.counter.add("bus", 2)
             self._store(dst, out)
+        elif self._noisy_macros and b not in _READ_ONCE:  # b is read by the second write
+            self._check_analog_dst(dst)
+            news, reach1 = self._after_write(self._source_bound(a))
+            bound, reach2 = self._after_write(
+                news + (news if b == "NEWS" else self._source_bound(b)))
+            self._kernel_write(noise.OP_SUB, ("NEWS", dst), (a, b), 2, reach1 or reach2)
+            self._set_bound("NEWS", news)
+            self._set_bound(dst, bound)
+            self.counter.add("bus", 2)
         else:
             self.bus("NEWS", a)
             self.bus(dst, "NEWS", b)
@@ -580,6 +679,18 @@ class PPA:
             self.counter.add("bus", 3)
             self.counter.add("where")
             self._store(dst, out)
+            self.all()
+        elif self._noisy_macros and self._flag_all and src not in _READ_ONCE:  # src read twice
+            self._check_analog_dst(dst)
+            source = self._source_bound(src)
+            news, reach1 = self._after_write(source)
+            first, reach2 = self._after_write(news)
+            second, reach3 = self._after_write(first if src == dst else source)
+            self._kernel_write(noise.OP_ABS, ("NEWS", dst), (src,), 3, reach1 or reach2 or reach3)
+            self._set_bound("NEWS", news)
+            self._set_bound(dst, max(first, second))
+            self.counter.add("bus", 3)
+            self.counter.add("where")
             self.all()
         else:
             self.bus("NEWS", src)
@@ -597,6 +708,15 @@ class PPA:
             out = np.multiply(self._source(src), np.float32(0.5), out=self._scratch())
             self.counter.add("bus", 2)
             self._store(dst, out)
+        elif self._noisy_macros:
+            self._check_analog_dst(dst)
+            news, reach1 = self._after_write(0.5 * self._source_bound(src))
+            bound, reach2 = self._after_write(news)
+            # bus2(NEWS, dst, src) draws twice (dst's value is overwritten), bus(dst, NEWS) once
+            self._kernel_write(noise.OP_DIV2, ("NEWS", dst), (src,), 3, reach1 or reach2)
+            self._set_bound("NEWS", news)
+            self._set_bound(dst, bound)
+            self.counter.add("bus", 2)
         else:
             self.bus2("NEWS", dst, src)
             self.bus(dst, "NEWS")
@@ -611,6 +731,15 @@ class PPA:
                                 self._scratch())
             self.counter.add("bus", 2)
             self._store(dst, out)
+        elif self._noisy_macros and dst != "NEWS":  # dst = NEWS would overwrite what it reads
+            self._check_analog_dst(dst)
+            news, reach1 = self._after_write(self._source_bound(src))
+            bound, reach2 = self._after_write(max(news, abs(self.config.analog_boundary)))
+            self._kernel_write(noise.OP_MOVX + DIRECTIONS.index(direction), ("NEWS", dst),
+                               (src,), 2, reach1 or reach2)
+            self._set_bound("NEWS", news)
+            self._set_bound(dst, bound)
+            self.counter.add("bus", 2)
         else:
             self.bus("NEWS", src)
             self.bus(dst, "X" + direction[0].upper())

@@ -31,10 +31,19 @@ bit-identical to the step-by-step numpy form, except that ``tanh`` of the satura
 float32 rational approximation whose results differ from numpy's float32 ``tanh`` by at most
 2 ulp of the stored value (3.1e-5 LSB at 256 LSB), and only for values beyond the knee
 (tested in ``tests/ppa/test_noise.py``).
+
+A whole macro (its 1-3 writes, e.g. ``add``: ``bus(NEWS, a, b); bus(d, NEWS)``) runs as one
+compiled call, :func:`macro_write`: one vectorised pass per write (sum, loss, draw, and the
+fixed pattern when no value can reach the knee), plus saturation and the fixed pattern on their
+own passes when one can. The values, the bounds-free decisions and the order of the random
+draws are those of the one-write-at-a-time path, bit for bit (tested against it). Writes under
+a where() mask and saturation are the slow parts (select and rational-tanh loops that LLVM
+vectorises poorly: ~4x and ~10x an unmasked write).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numba
@@ -95,6 +104,38 @@ _ZERO = np.float32(0.0)
 
 
 _BLOCK = 64  # PEs per block of the kernel (a quarter row): in L1 across its three loops
+_U = np.uint64  # unsigned indices: numba then emits no negative-index checks, LLVM vectorises
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
+def _saturate_blocks(values, knee, span):  # pragma: no cover - compiled
+    """Soft saturation in place, on the 64-PE blocks holding a value beyond ``knee`` (the
+    formula of :func:`_noisy_write_kernel`, written out so that the loop vectorises)."""
+    p1, p3, p5, p7, p9, p11, p13 = _TANH_P
+    q0, q2, q4, q6 = _TANH_Q
+    inv_span = np.float32(1.0) / span
+    size = _U(values.size)
+    for block in range((values.size + _BLOCK - 1) // _BLOCK):
+        start = _U(block * _BLOCK)
+        stop = min(start + _U(_BLOCK), size)
+        over = False
+        for j in range(start, stop):
+            over |= abs(values[j]) > knee
+        if over:
+            for j in range(start, stop):
+                v = values[j]
+                a = abs(v)
+                # the clamps as selects, not min/max (numba's NaN-aware min/max do not
+                # vectorise); the lower clamp only matters for |v| <= knee, not used
+                x = (a - knee) * inv_span
+                x = x if x > _ZERO else _ZERO
+                x = x if x < _TANH_CLAMP else _TANH_CLAMP
+                x2 = x * x
+                num = ((((((p13 * x2 + p11) * x2 + p9) * x2 + p7) * x2 + p5) * x2 + p3) * x2 + p1) * x
+                den = ((q6 * x2 + q4) * x2 + q2) * x2 + q0
+                s = knee + span * (num / den)
+                s = s if v > _ZERO else -s
+                values[j] = s if a > knee else v
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -102,9 +143,6 @@ def _noisy_write_kernel(value, noise, fpn, scale, knee, span):  # pragma: no cov
     # An argument that is None drops its step at compile time (numba prunes ``is None``
     # branches): each combination compiles to branch-free, vectorised loops. Saturation runs
     # only on blocks holding a value beyond the knee (images saturate in patches).
-    p1, p3, p5, p7, p9, p11, p13 = _TANH_P
-    q0, q2, q4, q6 = _TANH_Q
-    inv_span = np.float32(1.0) if span is None else np.float32(1.0) / span
     for start in range(0, value.size, _BLOCK):
         # views of the block: indices from 0 let LLVM drop numba's negative-index check
         val = value[start:start + _BLOCK]
@@ -120,20 +158,243 @@ def _noisy_write_kernel(value, noise, fpn, scale, knee, span):  # pragma: no cov
                 over |= abs(v) > knee
             val[i] = v
         if knee is not None and over:
-            for i in range(val.size):
-                v = val[i]
-                a = abs(v)
-                x = min(max((a - knee) * inv_span, _ZERO), _TANH_CLAMP)
-                x2 = x * x
-                num = ((((((p13 * x2 + p11) * x2 + p9) * x2 + p7) * x2 + p5) * x2 + p3) * x2 + p1) * x
-                den = ((q6 * x2 + q4) * x2 + q2) * x2 + q0
-                s = knee + span * (num / den)
-                s = s if v > _ZERO else -s
-                val[i] = s if a > knee else v
+            _saturate_blocks(val, knee, span)
         if fpn is not None:
             pattern = fpn[start:start + _BLOCK]
             for i in range(val.size):
                 val[i] = val[i] + pattern[i]
+
+
+# ---------------------------------------------------------------- whole macros in one call
+# Operation codes of :func:`macro_write` (the chip's macro table says which writes each is).
+OP_BUS, OP_BUS2, OP_MOV, OP_ADD, OP_SUB, OP_DIV2, OP_ABS = range(7)
+OP_MOVX = 8  # + direction index (north, east, south, west)
+_F_NOISE, _F_SCALE, _F_KNEE, _F_FPN, _F_MASK = 1, 2, 4, 8, 16
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
+def _error_values(target, x, sign, half, bank, off, fpn, flags, scale, knee):
+    # pragma: no cover - compiled
+    """target = x * sign [* 0.5] * scale + bank[off:] [+ fpn when no knee is checked];
+    whether a value before the fixed pattern passes ``knee``. Loop-invariant choices are
+    branches around the loops, not in them (LLVM then vectorises each loop); multiplications
+    by exactly 1 stand for skipped steps (bit-exact)."""
+    size = _U(target.size)
+    h = np.float32(0.5) if half else np.float32(1.0)
+    if not flags & _F_SCALE:
+        scale = np.float32(1.0)
+    limit = knee if flags & _F_KNEE else np.float32(np.inf)
+    early_fpn = (flags & _F_FPN) != 0 and not flags & _F_KNEE
+    over = False
+    if flags & _F_NOISE:
+        if early_fpn:
+            for j in range(size):
+                v = x[j] * sign * h * scale + bank[off + j]
+                over |= abs(v) > limit
+                target[j] = v + fpn[j]
+        else:
+            for j in range(size):
+                v = x[j] * sign * h * scale + bank[off + j]
+                over |= abs(v) > limit
+                target[j] = v
+    elif early_fpn:
+        for j in range(size):
+            v = x[j] * sign * h * scale
+            over |= abs(v) > limit
+            target[j] = v + fpn[j]
+    else:
+        for j in range(size):
+            v = x[j] * sign * h * scale
+            over |= abs(v) > limit
+            target[j] = v
+    return over
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
+def _neg_sum_into(target, a, b, c, d, nsrc):  # pragma: no cover - compiled
+    """target = -a - b [- c [- d]] in the program's order (nsrc 0: 0)."""
+    size = _U(target.size)
+    if nsrc == 0:
+        for j in range(size):
+            target[j] = _ZERO
+    elif nsrc == 2:
+        for j in range(size):
+            target[j] = -a[j] - b[j]
+    elif nsrc == 3:
+        for j in range(size):
+            target[j] = -a[j] - b[j] - c[j]
+    else:
+        for j in range(size):
+            target[j] = -a[j] - b[j] - c[j] - d[j]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
+def _bus_values(target, a, b, c, d, nsrc, half, bank, off, fpn, flags, scale, knee, sums):
+    # pragma: no cover - compiled
+    """target = (-(a + b + c + d)) [the first ``nsrc`` sources] [* 0.5 if ``half``] with the
+    error of a write before saturation (see :func:`_error_values`). Flat arrays; sources may
+    alias ``target``; ``sums`` (not ``target``) holds a sum of several sources -- an
+    in-place pass would fail LLVM's overlap check and run unvectorised."""
+    if nsrc == 1:
+        return _error_values(target, a, np.float32(-1.0), half, bank, off, fpn, flags, scale, knee)
+    _neg_sum_into(sums, a, b, c, d, nsrc)
+    return _error_values(target, sums, np.float32(1.0), half, bank, off, fpn, flags, scale, knee)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
+def _store_where(out, values, fpn, late_fpn, cond):  # pragma: no cover - compiled
+    """out = values [+ fpn] where ``cond`` (uint8: set; float: > 0), else unchanged."""
+    size = _U(out.size)
+    if late_fpn:
+        for j in range(size):
+            v = values[j] + fpn[j]
+            out[j] = v if cond[j] > 0 else out[j]
+    else:
+        for j in range(size):
+            out[j] = values[j] if cond[j] > 0 else out[j]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
+def _add_into(out, x):  # pragma: no cover - compiled
+    for j in range(_U(out.size)):
+        out[j] = out[j] + x[j]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
+def _write(out, a, b, c, d, nsrc, half, bank, off, fpn, flags, scale, knee, span, scratch,
+           cond, masked, sums):  # pragma: no cover - compiled
+    """One bus write with its error (see :func:`_noisy_write_kernel`: the same float32
+    operations in the same order) into ``out``, everywhere or (``masked``) where ``cond`` is
+    set (uint8 FLAG) or > 0 (float: ``abs``'s where(NEWS))."""
+    late_fpn = (flags & _F_KNEE) != 0 and (flags & _F_FPN) != 0  # added after saturation
+    if masked:
+        if _bus_values(scratch, a, b, c, d, nsrc, half, bank, off, fpn, flags, scale, knee, sums):
+            _saturate_blocks(scratch, knee, span)
+        _store_where(out, scratch, fpn, late_fpn, cond)
+        return
+    if _bus_values(out, a, b, c, d, nsrc, half, bank, off, fpn, flags, scale, knee, sums):
+        _saturate_blocks(out, knee, span)
+    if late_fpn:
+        _add_into(out, fpn)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
+def _shift_neg(out, news, direction, edge, height, width):  # pragma: no cover - compiled
+    """out = NEWS of the neighbour in ``direction`` (0 north .. 3 west), ``edge`` beyond."""
+    rows = news.size // width
+    for row in range(rows):
+        r = row % height
+        base = _U(row * width)
+        w = _U(width)
+        if direction == 0 or direction == 2:
+            inside = r > 0 if direction == 0 else r < height - 1
+            src = base - w if direction == 0 else base + w
+            for k in range(w):
+                out[base + k] = news[src + k] if inside else edge
+        elif direction == 1:  # east: col + 1
+            for k in range(w - _U(1)):
+                out[base + k] = news[base + k + _U(1)]
+            out[base + w - _U(1)] = edge
+        else:  # west: col - 1
+            out[base] = edge
+            for k in range(_U(1), w):
+                out[base + k] = news[base + k - _U(1)]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _macro_kernel(op, s0, s1, s2, s3, nsrc, news, dst, bank, o1, o2, o3, fpn, mask, flags,
+                  scale, knee, span, scratch, scratch2, sums, boundary, height, width):
+    # pragma: no cover - compiled
+    # The writes of the macro's micro-operation program, one whole-plane pass each, in the
+    # program's order (so sources that alias destinations read what the program reads).
+    s0, s1, s2, s3 = s0.reshape(s0.size), s1.reshape(s1.size), s2.reshape(s2.size), s3.reshape(s3.size)
+    news, dst, fpn = news.reshape(news.size), dst.reshape(dst.size), fpn.reshape(fpn.size)
+    mask, scratch, scratch2 = mask.reshape(mask.size), scratch.reshape(scratch.size), scratch2.reshape(scratch2.size)
+    sums = sums.reshape(sums.size)
+    scale, knee, span = np.float32(scale), np.float32(knee), np.float32(span)
+    o1, o2, o3 = _U(o1), _U(o2), _U(o3)
+    mode = (flags & _F_MASK) != 0  # masked by FLAG
+    if op == OP_BUS:
+        _write(dst, s0, s1, s2, s3, nsrc, False, bank, o1, fpn, flags, scale, knee, span,
+               scratch, mask, mode, sums)
+    elif op == OP_BUS2:  # both destinations get -(sum) / 2, each with its own error
+        _bus_values(scratch2, s0, s1, s2, s3, nsrc, True, bank, o1, fpn, 0, scale, knee, sums)
+        # -(-x) is exact: the halved sum, negated twice, is each write's value
+        for j in range(_U(scratch2.size)):
+            scratch2[j] = -scratch2[j]
+        _write(news, scratch2, s1, s2, s3, 1, False, bank, o1, fpn, flags, scale, knee, span,
+               scratch, mask, mode, sums)
+        _write(dst, scratch2, s1, s2, s3, 1, False, bank, o2, fpn, flags, scale, knee, span,
+               scratch, mask, mode, sums)
+    elif op >= OP_MOVX:
+        _write(news, s0, s1, s2, s3, 1, False, bank, o1, fpn, flags, scale, knee, span,
+               scratch, mask, mode, sums)
+        _shift_neg(scratch2, news, op - OP_MOVX, np.float32(-boundary), height, width)
+        _write(dst, scratch2, s1, s2, s3, 1, False, bank, o2, fpn, flags, scale, knee, span,
+               scratch, mask, mode, sums)
+    else:
+        # NEWS = -(s0 [+ s1]) (div2: halved); then dst = -(NEWS [+ s1]) -- div2's bus2 wrote
+        # dst once more in between (its draw o2 is spent, the value overwritten)
+        _write(news, s0, s1, s2, s3, 2 if op == OP_ADD else 1, op == OP_DIV2, bank, o1, fpn,
+               flags, scale, knee, span, scratch, mask, mode, sums)
+        _write(dst, news, s1, s2, s3, 2 if op == OP_SUB else 1, False, bank,
+               o3 if op == OP_DIV2 else o2, fpn, flags, scale, knee, span, scratch, mask, mode, sums)
+        if op == OP_ABS:  # where(NEWS); dst = -s0 there (s0 read after the write above)
+            _write(dst, s0, s1, s2, s3, 1, False, bank, o3, fpn, flags, scale, knee, span,
+                   scratch, news, True, sums)
+
+
+def macro_write(op: int, sources: Sequence[np.ndarray], news: np.ndarray, dst: np.ndarray, *,
+                bank: np.ndarray | None, offsets: Sequence[int], fpn: np.ndarray | None,
+                mask: np.ndarray | None, scratch: tuple[np.ndarray, np.ndarray, np.ndarray],
+                scale: float = 1.0, saturation: tuple[float, float] | None = None,
+                boundary: float = 0.0) -> None:
+    """One macro (or bus / bus2) with the error of each of its writes, in one compiled call:
+    the values of the micro-operation program of the chip's macro table, bit for bit.
+
+    Parameters
+    ----------
+    op : one of the ``OP_*`` codes (``OP_MOVX + d``, d = 0 north .. 3 west)
+    sources : 1-4 (B, H, W) float32 C-contiguous planes read (bus: 0-4)
+    news, dst : (B, H, W) float32 C-contiguous planes written in place (NEWS and the
+        destination; bus2: its two destinations; bus: ``news`` unused)
+    bank, offsets : pre-scaled transfer draws (1-D float32) and the start of each write's
+        slice, in the order of the writes (bank None: no transfer error)
+    fpn : (B, H, W) fixed pattern added after each write, or None
+    mask : (B * H, W) uint8 FLAG mask of the writes, or None (everywhere)
+    scratch : three (B, H, W) float32 planes the call may overwrite
+    scale : 1 - transfer loss; saturation : (knee, limit) or None
+    boundary : ``ChipConfig.analog_boundary`` (movx)
+    """
+    flags = 0
+    if bank is None:
+        bank = _NO_BANK
+    else:
+        flags |= _F_NOISE
+    if scale != 1.0:
+        flags |= _F_SCALE
+    knee = limit = 1.0
+    if saturation is not None:
+        flags |= _F_KNEE
+        knee, limit = saturation
+    if fpn is None:
+        fpn = dst
+    else:
+        flags |= _F_FPN
+    if mask is None:
+        mask = _NO_MASK
+    else:
+        flags |= _F_MASK
+    o = (*offsets, 0, 0, 0)
+    s = (*sources, dst, dst, dst, dst)
+    # span rounded to float32 in the kernel from the float64 difference, as noisy_write does
+    _macro_kernel(op, s[0], s[1], s[2], s[3], len(sources), news, dst, bank, o[0], o[1], o[2],
+                  fpn, mask, flags, scale, knee, limit - knee, scratch[0], scratch[1],
+                  scratch[2], boundary, dst.shape[-2], dst.shape[-1])
+
+
+_NO_BANK = np.zeros(1, np.float32)
+_NO_MASK = np.zeros((1, 1), np.uint8)
 
 
 def saturated_bound(bound: float, knee: float, limit: float) -> float:
@@ -189,11 +450,21 @@ class NoiseBank:
         self._next = 0
         self._rng = rng
 
-    def draw(self, shape: tuple[int, ...]) -> np.ndarray:
-        """An array of normals (std ``scale``) of ``shape`` (product ``size``); do not write it."""
+    @property
+    def values(self) -> np.ndarray:
+        """The whole bank, 1-D float32 (read-only use): a draw is ``values[o:o + size]``."""
+        return self._bank
+
+    def next_offset(self) -> int:
+        """Start of the next draw in :attr:`values` (the same sequence :meth:`draw` serves)."""
         if self._next >= self._offsets.size:
             self._offsets = self._rng.integers(0, self._bank.size - self._size, size=4096)
             self._next = 0
         start = int(self._offsets[self._next])
         self._next += 1
+        return start
+
+    def draw(self, shape: tuple[int, ...]) -> np.ndarray:
+        """An array of normals (std ``scale``) of ``shape`` (product ``size``); do not write it."""
+        start = self.next_offset()
         return self._bank[start:start + self._size].reshape(shape)
