@@ -242,22 +242,20 @@ def _bus_values(target, a, b, c, d, nsrc, half, bank, off, fpn, flags, scale, kn
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
-def _store_where(out, values, fpn, late_fpn, cond):  # pragma: no cover - compiled
-    """out = values [+ fpn] where ``cond`` (uint8: set; float: > 0), else unchanged."""
-    size = _U(out.size)
-    if late_fpn:
-        for j in range(size):
-            v = values[j] + fpn[j]
-            out[j] = v if cond[j] > 0 else out[j]
-    else:
-        for j in range(size):
-            out[j] = values[j] if cond[j] > 0 else out[j]
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
 def _add_into(out, x):  # pragma: no cover - compiled
     for j in range(_U(out.size)):
         out[j] = out[j] + x[j]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
+def _store_where(out, values, cond):  # pragma: no cover - compiled
+    """out = values where ``cond`` > 0 (uint8 FLAG or a float plane), else unchanged: a blend
+    of the bit patterns, branch-free (a select compiles to a branch, ~15x slower on masks)."""
+    o = out.view(np.uint32)
+    x = values.view(np.uint32)
+    for j in range(_U(out.size)):
+        keep = np.uint32(0) - np.uint32(cond[j] > 0)
+        o[j] = (o[j] & ~keep) | (x[j] & keep)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
@@ -270,7 +268,9 @@ def _write(out, a, b, c, d, nsrc, half, bank, off, fpn, flags, scale, knee, span
     if masked:
         if _bus_values(scratch, a, b, c, d, nsrc, half, bank, off, fpn, flags, scale, knee, sums):
             _saturate_blocks(scratch, knee, span)
-        _store_where(out, scratch, fpn, late_fpn, cond)
+        if late_fpn:
+            _add_into(scratch, fpn)
+        _store_where(out, scratch, cond)
         return
     if _bus_values(out, a, b, c, d, nsrc, half, bank, off, fpn, flags, scale, knee, sums):
         _saturate_blocks(out, knee, span)
