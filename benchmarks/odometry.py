@@ -8,10 +8,19 @@ times, per frame,
   error level 3 (noise needs the micro-op path),
 - the PX4FLOW-style flow sensor (64 x 64 binned, 8 x 8 blocks, +-8 px SAD),
 - the conventional OpenCV VO (feature tracking + 4-DOF similarity fit),
+- the odometry system's TrackingVO (the level-0 VO with its constant-velocity search start),
 
 and prints frames/s and the ratio to the level-0 VO measured in the same run. The issue's target:
 the simulated on-sensor VO at level 0 runs >= 200 frames/s on one core (real time for the paper's
-200 Hz flights). Timings are the best of ``--repeat`` passes over the frames: machines are shared.
+200 Hz flights). The peers are interleaved -- each repeat runs one pass of every peer, in turn,
+so that a change of the shared machine's load hits them all alike -- and each peer's best pass
+counts.
+
+``--speed-limit`` measures instead how fast the VO can be flown: sequences cut from the
+upsampled scikit-image moon photograph (4x, cubic) at constant image speeds (ramped up over 40
+frames, 30 deg course, 120 frames or fewer at the highest speeds), read by the plain search and by TrackingVO (prediction);
+the ratio of the measured to the true motion and the frames flagged saturated, and the speed in
+m/s at 5 m AGL and 200 Hz (the paper's flights) for each px/frame.
 """
 
 from __future__ import annotations
@@ -26,6 +35,7 @@ from focalnav.ppa.kernels.alignment import AlignmentVO
 from focalnav.systems.odometry import mission
 from focalnav.systems.odometry.opencv_vo import OpenCVVO
 from focalnav.systems.odometry.px4flow import PX4Flow
+from focalnav.systems.odometry.vo import TrackingVO
 
 
 def frames(n: int) -> tuple[list[np.ndarray], list[np.ndarray]]:
@@ -36,31 +46,82 @@ def frames(n: int) -> tuple[list[np.ndarray], list[np.ndarray]]:
     return irr, grey
 
 
-def frames_per_second(make, inputs: list[np.ndarray], repeat: int) -> float:
-    """Best frames/s over ``repeat`` passes, each with a fresh pipeline from ``make()``."""
-    best = 0.0
+def one_pass(make, inputs: list[np.ndarray]) -> float:
+    """Frames/s of one pass over ``inputs`` with a fresh pipeline from ``make()``."""
+    step = make()
+    start = time.perf_counter()
+    for x in inputs:
+        step(x)
+    return len(inputs) / (time.perf_counter() - start)
+
+
+def interleaved_rates(peers: dict, repeat: int) -> dict[str, float]:
+    """Best frames/s of each peer ``{name: (make, inputs)}`` over ``repeat`` rounds, every round
+    one pass of each peer in turn (interleaved)."""
+    best = dict.fromkeys(peers, 0.0)
     for _ in range(repeat):
-        step = make()
-        start = time.perf_counter()
-        for x in inputs:
-            step(x)
-        best = max(best, len(inputs) / (time.perf_counter() - start))
+        for name, (make, inputs) in peers.items():
+            best[name] = max(best[name], one_pass(make, inputs))
     return best
+
+
+def speed_limit(speeds=(1, 2, 4, 6, 8, 12, 16, 24), n: int = 120, ramp: int = 40) -> list[tuple]:
+    """(px/frame, ratio plain, saturated plain, ratio predicted, saturated predicted) per speed."""
+    import math
+
+    import cv2
+    from skimage import data
+
+    big = cv2.resize(data.moon(), None, fx=4, fy=4, interpolation=cv2.INTER_CUBIC).astype(np.float32)
+    h, w = big.shape
+    c = math.radians(30)
+    rows = []
+    for v in speeds:
+        m = min(n, ramp + int(1100 / v))  # stay inside the 2048 px photograph
+        speed = np.minimum(np.arange(m) / ramp, 1.0) * v
+        pos = np.cumsum(speed[:, None] * [math.cos(c), math.sin(c)], axis=0)
+        pos -= pos.mean(axis=0)
+        frames = [big[int(h / 2 - y) - 128:int(h / 2 - y) + 128, int(w / 2 + x) - 128:int(w / 2 + x) + 128] / 255.0
+                  for x, y in np.round(pos).astype(int)]
+        d = np.round(pos[-1]).astype(int) - np.round(pos[0]).astype(int)
+        true = np.array([-d[0], d[1]], float)  # content (col, row): the camera east / north, the content west / down
+        out = [v]
+        for predict in (False, True):
+            vo = TrackingVO(predict=predict)
+            steps = [vo.step(f) for f in frames]
+            total = np.sum([s.motion_px for s in steps], axis=0)
+            out += [float(total @ true / (true @ true)), sum(s.saturated for s in steps)]
+        rows.append(tuple(out))
+    return rows
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--frames", type=int, default=400, help="frames per pass (default 400: 2 s at 200 Hz)")
     ap.add_argument("--repeat", type=int, default=3, help="passes; the best counts (default 3)")
+    ap.add_argument("--speed-limit", action="store_true", help="measure the VO's speed limit instead")
     args = ap.parse_args(argv)
+    if args.speed_limit:
+        from focalnav.systems.odometry.geometry import metres_per_pixel
+
+        mps = float(metres_per_pixel(5.0)) * 200.0  # m/s per px/frame at 5 m, 200 Hz
+        print("px/frame  m/s@5m,200Hz  plain: read/true saturated  predicted: read/true saturated")
+        for v, r0, s0, r1, s1 in speed_limit():
+            print(f"{v:8g}  {v * mps:12.1f}  {r0:17.3f} {s0:9d}  {r1:21.3f} {s1:9d}")
+        return 0
+    import cv2
+
+    cv2.setNumThreads(1)  # one core, as the chip simulation
     irr, grey = frames(args.frames)
-    print(f"{len(irr)} frames of {irr[0].shape[1]} x {irr[0].shape[0]}, best of {args.repeat} passes, one core")
-    rates = {
-        "on-sensor VO, level 0": frames_per_second(lambda: AlignmentVO(noise_level=0).step, irr, args.repeat),
-        "on-sensor VO, level 3": frames_per_second(lambda: AlignmentVO(noise_level=3).step, irr, args.repeat),
-        "PX4FLOW-style": frames_per_second(lambda: PX4Flow(focal_px=274.5).step, grey, args.repeat),
-        "OpenCV VO": frames_per_second(lambda: OpenCVVO().step, grey, args.repeat),
-    }
+    print(f"{len(irr)} frames of {irr[0].shape[1]} x {irr[0].shape[0]}, best of {args.repeat} interleaved "
+          f"rounds, one core")
+    rates = interleaved_rates({
+        "on-sensor VO, level 0": (lambda: AlignmentVO(noise_level=0).step, irr),
+        "on-sensor VO, level 3": (lambda: AlignmentVO(noise_level=3).step, irr),
+        "TrackingVO, level 0": (lambda: TrackingVO(noise_level=0).step, irr),
+        "PX4FLOW-style": (lambda: PX4Flow(focal_px=274.5).step, grey),
+        "OpenCV VO": (lambda: OpenCVVO().step, grey),
+    }, args.repeat)
     base = rates["on-sensor VO, level 0"]
     for name, fps in rates.items():
         print(f"{name:24s} {fps:8.0f} frames/s   x{fps / base:5.2f} of on-sensor VO level 0")

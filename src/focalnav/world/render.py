@@ -733,3 +733,93 @@ def render_stereo(scene: Scene, rig: StereoRig, left_cam2world: Pose, **kw) -> t
         raise ConfigError(f"rig must be a StereoRig, got {type(rig).__name__}")
     left, right = rig.poses(left_cam2world)
     return render(scene, rig.camera, left, **kw), render(scene, rig.camera, right, **kw)
+
+
+# ---------------------------------------------------------------------------- lens model (optional)
+@dataclass(frozen=True)
+class LensModel:
+    """A real lens over the ideal pinhole: Brown radial distortion and vignetting.
+
+    A camera ray with undistorted normalised coordinates ``(x, y)`` (``r^2 = x^2 + y^2``) lands
+    at ``(x, y) (1 + k1 r^2 + k2 r^4)`` (OpenCV's model, ``k1 < 0`` barrel); the irradiance is
+    multiplied by ``cos(theta) ** vignetting_power`` (theta the ray's angle to the axis; 4 is
+    the natural cos^4 fall-off of a thin lens). All zero: the ideal pinhole (no lens applied).
+    """
+
+    k1: float = 0.0
+    k2: float = 0.0
+    vignetting_power: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("k1", "k2", "vignetting_power"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v)):
+                raise ConfigError(f"LensModel.{name} must be a finite number, got {v!r}")
+        if not (-1.0 <= self.k1 <= 1.0 and -1.0 <= self.k2 <= 1.0 and 0.0 <= self.vignetting_power <= 8.0):
+            raise ConfigError(f"LensModel out of range (k1, k2 in [-1, 1], vignetting_power in [0, 8]): {self}")
+
+    @property
+    def ideal(self) -> bool:
+        return self.k1 == 0 and self.k2 == 0 and self.vignetting_power == 0
+
+
+_LENS_MAPS: dict = {}
+
+
+def _lens_maps(camera: Camera, lens: LensModel) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """For each output (distorted) pixel: the undistorted normalised coordinates (H, W) x2 and
+    the vignetting gain (H, W) float32, and the margin (px) an ideal render needs around the
+    frame to cover them."""
+    key = (camera.width, camera.height, camera.fov_deg, lens)
+    if key in _LENS_MAPS:
+        return _LENS_MAPS[key]
+    xn, yn = camera.normalized_coords()
+    xd, yd = np.meshgrid(xn, yn)
+    rd = np.hypot(xd, yd)
+    # the radius r with r (1 + k1 r^2 + k2 r^4) = rd, by Newton from rd (monotone over the frame
+    # for the lenses LensModel allows up to where the derivative stays positive)
+    r = rd.copy()
+    for _ in range(50):
+        r2 = r * r
+        g = r * (1 + lens.k1 * r2 + lens.k2 * r2 * r2) - rd
+        dg = 1 + 3 * lens.k1 * r2 + 5 * lens.k2 * r2 * r2
+        if (dg <= 0).any():
+            raise ConfigError(f"{lens} folds the image inside the frame (distortion not monotone)")
+        r = r - g / dg
+    scale = np.divide(r, rd, out=np.ones_like(rd), where=rd > 0)
+    xu, yu = xd * scale, yd * scale
+    gain = (1.0 / np.sqrt(1.0 + xu * xu + yu * yu)) ** lens.vignetting_power  # cos(theta)^p
+    f = camera.focal_px
+    cx, cy = camera.principal_point
+    need = max(float(np.max(np.abs(xu * f))) - cx, float(np.max(np.abs(yu * f))) - cy, 0.0)
+    out = (xu, yu, gain.astype(np.float32), math.ceil(need) + 2)
+    if len(_LENS_MAPS) > 16:
+        _LENS_MAPS.clear()
+    _LENS_MAPS[key] = out
+    return out
+
+
+def render_through_lens(render_ideal, camera: Camera, lens: LensModel) -> np.ndarray:
+    """The irradiance (H, W) float32 that ``camera`` sees through ``lens``: ``render_ideal(cam)``
+    renders the ideal pinhole irradiance (h, w) for a camera of the same focal length
+    (``cam``, with a margin around ``camera``'s frame where the lens sees beyond it), which is
+    resampled bilinearly at each pixel's undistorted position and vignetted. An ideal lens
+    returns ``render_ideal(camera)`` unchanged."""
+    import cv2
+
+    if not isinstance(lens, LensModel):
+        raise ConfigError(f"lens must be a LensModel, got {type(lens).__name__}")
+    if lens.ideal:
+        return np.asarray(render_ideal(camera), np.float32)
+    xu, yu, gain, pad = _lens_maps(camera, lens)
+    f = camera.focal_px
+    wide_w, wide_h = camera.width + 2 * pad, camera.height + 2 * pad
+    wide = Camera(wide_w, wide_h, math.degrees(2 * math.atan((wide_w / 2) / f)), exposure=camera.exposure)
+    ideal = np.asarray(render_ideal(wide), np.float32)
+    if ideal.shape != (wide_h, wide_w):
+        raise ConfigError(f"render_ideal returned {ideal.shape}, expected {(wide_h, wide_w)}")
+    wcx, wcy = wide.principal_point
+    mx = (xu * wide.focal_px + wcx).astype(np.float32)
+    my = (yu * wide.focal_px + wcy).astype(np.float32)
+    out = cv2.remap(ideal, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101)
+    return (out * gain).astype(np.float32)

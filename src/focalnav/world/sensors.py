@@ -214,6 +214,14 @@ class IMUConfig:
     yaw) is the true attitude plus white noise of ``attitude_noise_deg`` (roll/pitch) and
     ``yaw_noise_deg`` (yaw, magnetometer-limited) -- the EKF output, not integrated gyro.
     The IMU sits at the body origin, aligned with the body axes.
+
+    Optional (default off, which leaves every draw as before): a constant roll/pitch bias per
+    episode (``attitude_bias_std_deg``, e.g. a mounting or accelerometer misalignment), a
+    constant yaw bias (``yaw_bias_std_deg``, magnetometer hard-iron) and a yaw drift at a
+    constant rate (``yaw_drift_std_deg_per_min``), each N(0, std) drawn at ``reset`` after the
+    gyro and accelerometer biases; and a latency of the attitude estimate
+    (``attitude_delay_s``: the attitude reported at t is the one at t - delay, linearly
+    interpolated between reads -- an EKF lag or an unsynchronised clock).
     """
 
     gyro_noise: float = param(0.003, "gyro white-noise std per sample (rad/s)", ge=0)
@@ -223,6 +231,10 @@ class IMUConfig:
     attitude_noise_deg: float = param(0.1, "roll/pitch estimate noise std (deg)", ge=0)
     yaw_noise_deg: float = param(0.5, "yaw estimate noise std (deg)", ge=0)
     rate_hz: float = param(0.0, "sample rate (Hz); 0 = every read", ge=0)
+    attitude_bias_std_deg: float = param(0.0, "roll/pitch estimate constant-bias std per episode (deg)", ge=0, le=30)
+    yaw_bias_std_deg: float = param(0.0, "yaw estimate constant-bias std per episode (deg)", ge=0, le=180)
+    yaw_drift_std_deg_per_min: float = param(0.0, "yaw estimate drift-rate std per episode (deg/min)", ge=0, le=360)
+    attitude_delay_s: float = param(0.0, "latency of the attitude estimate (s)", ge=0, le=10)
 
     def __post_init__(self) -> None:
         validate(self)
@@ -247,12 +259,41 @@ class IMU(_Sensor):
         super().__init__(config, sensor2body=sensor2body)
         self.gyro_bias = np.zeros(3)
         self.accel_bias = np.zeros(3)
+        self.attitude_bias = np.zeros(3)  # rad, roll / pitch / yaw (optional, see IMUConfig)
+        self.yaw_drift_rate = 0.0  # rad/s
+        self._history: list[tuple[float, float, float, float]] = []  # (t, roll, pitch, unwrapped yaw)
 
     def reset(self, rng: RngLike = None) -> None:
         super().reset(rng)
         g = as_generator(rng)
-        self.gyro_bias = self.config.gyro_bias_std * g.standard_normal(3)
-        self.accel_bias = self.config.accel_bias_std * g.standard_normal(3)
+        cfg = self.config
+        self.gyro_bias = cfg.gyro_bias_std * g.standard_normal(3)
+        self.accel_bias = cfg.accel_bias_std * g.standard_normal(3)
+        # drawn only when asked for, so that the default keeps every later draw as it was
+        self.attitude_bias = np.zeros(3)
+        if cfg.attitude_bias_std_deg:
+            self.attitude_bias[:2] = np.deg2rad(cfg.attitude_bias_std_deg) * g.standard_normal(2)
+        if cfg.yaw_bias_std_deg:
+            self.attitude_bias[2] = np.deg2rad(cfg.yaw_bias_std_deg) * g.standard_normal()
+        self.yaw_drift_rate = (np.deg2rad(cfg.yaw_drift_std_deg_per_min) / 60.0 * g.standard_normal()
+                               if cfg.yaw_drift_std_deg_per_min else 0.0)
+        self._history = []
+
+    def _true_attitude(self, state: Any) -> np.ndarray:
+        """(roll, pitch, yaw) at ``state.t - attitude_delay_s`` (the first read's before it)."""
+        delay = self.config.attitude_delay_s
+        now = np.array([state.roll, state.pitch, state.yaw], float)
+        if not delay:
+            return now
+        h = self._history
+        if h:
+            now[2] = h[-1][3] + (now[2] - h[-1][3] + np.pi) % (2 * np.pi) - np.pi  # unwrap against the last
+        h.append((float(state.t), *now))
+        want = float(state.t) - delay
+        while len(h) > 2 and h[1][0] <= want:
+            del h[0]  # keep one read at or before the wanted time
+        ts = np.array([x[0] for x in h])
+        return np.array([np.interp(want, ts, [x[i] for x in h]) for i in (1, 2, 3)])
 
     def _measure(self, scene: Scene, state: Any, rng: np.random.Generator) -> IMUReading:
         cfg = self.config
@@ -261,7 +302,10 @@ class IMU(_Sensor):
         gyro = np.asarray(state.angular_velocity_body) + self.gyro_bias + cfg.gyro_noise * rng.standard_normal(3)
         accel = specific + self.accel_bias + cfg.accel_noise * rng.standard_normal(3)
         att_std = np.deg2rad([cfg.attitude_noise_deg, cfg.attitude_noise_deg, cfg.yaw_noise_deg])
-        rpy = np.array([state.roll, state.pitch, state.yaw]) + att_std * rng.standard_normal(3)
+        rpy = self._true_attitude(state) + att_std * rng.standard_normal(3)
+        if self.yaw_drift_rate or self.attitude_bias.any():
+            rpy = rpy + self.attitude_bias
+            rpy[2] += self.yaw_drift_rate * (float(state.t) - (self._t0 if self._t0 is not None else float(state.t)))
         rpy[2] = (rpy[2] + np.pi) % (2 * np.pi) - np.pi
         return IMUReading(_readonly(gyro, (3,)), _readonly(accel, (3,)), _readonly(rpy, (3,)))
 

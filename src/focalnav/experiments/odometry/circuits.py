@@ -14,8 +14,10 @@ held at the start -- on a closed circuit its end-point error is small by constru
 corner yaw pauses, no sensor), and the GPS's own error against the truth (``gps.*``).
 
 v2 (replaces v1): the key-frame headings of the chip's rotation fused with the IMU yaw (v1
-rotated each increment by the current IMU yaw), the constant-velocity search start, truth as
-the primary reference, the baselines, chip error level 1 in the quick profile.
+rotated each increment by the current IMU yaw), the constant-velocity search start and
+sub-step refinement, truth as the primary reference, the baselines, chip error level 1, a real
+lens (distortion, vignetting: ``LENS``) and IMU attitude biases, drift and latency
+(``IMU_ERRORS``), on the evaluated and the calibration flights alike.
 
 Profiles
 --------
@@ -39,6 +41,13 @@ PROFILES = {
     "quick": {"laps": 2, "rate": 100.0, "heights": (4.0, 6.0), "leg": 20.0, "levels": (1,)},
     "full": {"laps": 4, "rate": 200.0, "heights": (3.0, 4.0, 5.0, 6.0, 7.0), "leg": 40.0, "levels": (1, 3)},
 }
+#: The harder hardware of v2 (issue 21 part 5; our choices, the paper states none): IMU attitude
+#: biases, a slow yaw drift and a 10 ms attitude latency (2 frames at 200 Hz)...
+IMU_ERRORS = {"attitude_bias_std_deg": 0.2, "yaw_bias_std_deg": 1.0, "yaw_drift_std_deg_per_min": 0.5,
+              "attitude_delay_s": 0.01}
+#: ...and a real lens: mild barrel distortion (k1 -0.1: ~4.5 % at the corners of the 50 deg
+#: field) and the natural cos^4 vignetting (0.48 at the corners).
+LENS = {"k1": -0.1, "k2": 0.0, "vignetting_power": 4.0}
 #: Table 1 (after scaling): circuit -> (track length diff %, mean abs error m, end m, end %).
 PAPER = {"1": (-5.12, 1.63, 0.61, 0.39), "2": (-3.01, 1.30, 1.07, 0.69), "3": (-3.40, 1.38, 1.43, 0.92),
          "4": (-4.15, 2.81, 3.76, 2.47), "combined": (-3.90, 1.63, 3.53, 0.57)}
@@ -56,9 +65,10 @@ def _trials(profile: str) -> Sequence[Trial]:
 def calibration(heights: tuple[float, ...], rate: float, leg: float, noise_level: int, baselines: bool = True):
     from focalnav.systems.odometry import vo as od
     from focalnav.systems.odometry.evaluate import calibrate
+    from focalnav.world.render import LensModel
 
     return calibrate(heights, frame_rate_hz=rate, leg_m=leg, config=od.OdometryConfig(noise_level=noise_level),
-                     baselines=baselines)
+                     baselines=baselines, imu=IMU_ERRORS, lens=LensModel(**LENS))
 
 
 @functools.lru_cache(maxsize=4)
@@ -66,11 +76,13 @@ def _run(laps: int, rate: float, heights: tuple[float, ...], leg: float, noise_l
     from focalnav.systems.odometry import mission
     from focalnav.systems.odometry import vo as od
     from focalnav.systems.odometry.evaluate import tracks
+    from focalnav.world.render import LensModel
     from focalnav.world.vehicles import rectangle_waypoints
 
     cal = calibration(heights, rate, leg, noise_level)  # shared with comparison-v2
     wp = rectangle_waypoints(laps=laps)
-    flight = mission.fly(waypoints=wp, start=(0.0, 0.0, 5.0, 0.0), frame_rate_hz=rate, seed=seed)
+    flight = mission.fly(waypoints=wp, start=(0.0, 0.0, 5.0, 0.0), frame_rate_hz=rate, seed=seed,
+                         imu=IMU_ERRORS, lens=LensModel(**LENS))
     meas = od.measure(flight, od.OdometryConfig(noise_level=noise_level))
     trk = tracks(flight, meas, cal)
     trk.update(baseline_tracks(flight, wp, SPEED_MPS))
@@ -244,7 +256,10 @@ EXPERIMENT = register(Experiment(
     figures=_figures,
     departures=(
         "Simulated flight: point-mass multirotor with wind gusts (0.3 m/s^2), setpoints slew-limited to "
-        "1.5 m/s^2; a flat field textured with scikit-image grass rendered by homography; ideal pinhole lens.",
+        "1.5 m/s^2; a flat field textured with scikit-image grass rendered by homography, seen through a lens "
+        "with barrel distortion (k1 = -0.1) and cos^4 vignetting (LENS; not corrected by the VO, as the paper's).",
+        "IMU: the attitude estimate with per-flight roll/pitch biases (0.2 deg std), a yaw bias (1 deg std), a "
+        "yaw drift (0.5 deg/min std) and a 10 ms latency on top of its white noise (IMU_ERRORS; our choices).",
         "GPS: simulated consumer receiver, 0.8 m per axis Gauss-Markov error with a 60 s correlation time at "
         "5 Hz (the paper's GPS quality is not stated). Metrics are given against the truth (primary) and GPS "
         "(as the paper: <span>.vs_gps.*), with the GPS's own error beside them.",

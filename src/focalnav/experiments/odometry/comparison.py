@@ -4,8 +4,9 @@ long complex path (Fig. 12). Every system is assessed against the truth (primary
 (``<system>.vs_gps.*``, as the paper), beside the no-motion and plan dead-reckoning baselines
 and the GPS's own error (``odometry-circuits-v2``'s :func:`span_metrics`).
 
-v2 (replaces v1): key-frame headings, constant-velocity search start, truth as the primary
-reference, the baselines, chip error level 1.
+v2 (replaces v1): key-frame headings, constant-velocity search start and sub-step refinement,
+truth as the primary reference, the baselines, chip error level 1, the real lens and IMU
+errors of ``odometry-circuits-v2`` (``LENS``, ``IMU_ERRORS``).
 
 Trials
 ------
@@ -32,6 +33,8 @@ import numpy as np
 
 from focalnav.experiments.odometry.circuits import (
     BASELINES,
+    IMU_ERRORS,
+    LENS,
     baseline_tracks,
     calibration,
     plot_tracks,
@@ -76,21 +79,24 @@ def _run(key: str, rate: float, heights: tuple[float, ...], leg: float, laps: in
     from focalnav.systems.odometry import mission
     from focalnav.systems.odometry import vo as od
     from focalnav.systems.odometry.evaluate import tracks
+    from focalnav.world.render import LensModel
     from focalnav.world.scenarios import get_scenario
     from focalnav.world.vehicles import rectangle_waypoints
 
     cal = calibration(heights, rate, leg, NOISE_LEVEL)
     cfg = od.OdometryConfig(noise_level=NOISE_LEVEL)
+    hard = {"imu": IMU_ERRORS, "lens": LensModel(**LENS)}
     if key == "rectangle-target":
         sc = get_scenario("odometry-rectangle-v1")
         wp = rectangle_waypoints(laps=laps)
-        flight = mission.fly(sc.id, waypoints=wp, start=(0.0, 0.0, 5.0, 0.0), frame_rate_hz=rate, seed=seed)
+        flight = mission.fly(sc.id, waypoints=wp, start=(0.0, 0.0, 5.0, 0.0), frame_rate_hz=rate, seed=seed,
+                             **hard)
         meas = od.measure(flight, cfg, target=True, px4flow=True, opencv_every=opencv_every)
         trk = tracks(flight, meas, cal, target_xy=sc.ground_field.target_xy)
     else:
         sc = get_scenario("odometry-complex-v1")
         wp = np.array(sc.waypoints)[:complex_legs] if complex_legs else np.array(sc.waypoints)
-        flight = mission.fly(sc.id, waypoints=wp, frame_rate_hz=rate, seed=seed)
+        flight = mission.fly(sc.id, waypoints=wp, frame_rate_hz=rate, seed=seed, **hard)
         meas = od.measure(flight, cfg)
         trk = tracks(flight, meas, cal)
     trk.update(baseline_tracks(flight, wp, sc.speed_mps))
@@ -177,7 +183,7 @@ EXPERIMENT = register(Experiment(
         "The OpenCV VO runs on every 4th frame (50 Hz) in the full profile, every 8th (12.5 Hz) quick, with its own constant "
         "scale factor; not in the paper.",
         "Baseline scale factors and f(h) come from the calibration flights (seeds 1000+), as in "
-        "odometry-circuits-v2; GPS and flight simulation as there; chip error level 1.",
+        "odometry-circuits-v2; GPS, flight simulation, lens and IMU errors as there; chip error level 1.",
         "Quick profile: one circuit and the first leg (~76 m) of the complex path at 100 Hz; full: "
         "two circuits and the whole ~790 m path at 200 Hz.",
     ),

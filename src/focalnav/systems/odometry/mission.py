@@ -66,6 +66,8 @@ class Flight:
     gps_times : (M,) s and gps_xyz : (M, 3) m, the fresh GPS fixes
     frame_steps : (F,) int, the steps with a camera frame
     waypoint_times : (K,) s, when each waypoint was reached
+    lens : the camera's lens model (:class:`~focalnav.world.render.LensModel`), None = the ideal
+        pinhole
     """
 
     scenario: str
@@ -81,6 +83,7 @@ class Flight:
     gps_xyz: np.ndarray
     frame_steps: np.ndarray
     waypoint_times: np.ndarray
+    lens: object = None
 
     @property
     def frame_times(self) -> np.ndarray:
@@ -94,10 +97,12 @@ class Flight:
 def fly(scenario: str = "odometry-rectangle-v1", *, seed: int = 0, waypoints: np.ndarray | None = None,
         start: tuple[float, float, float, float] | None = None, frame_rate_hz: float = 200.0,
         gust_accel_std: float = GUST_ACCEL_STD, gps: dict | None = None, speed_mps: float | None = None,
-        setpoint_accel: float = SETPOINT_ACCEL) -> Flight:
+        setpoint_accel: float = SETPOINT_ACCEL, imu: dict | None = None, lens=None) -> Flight:
     """Fly the scenario's multirotor mission (or ``waypoints`` (K, 3) from ``start`` (x, y, z,
     yaw)) with the stop-yaw-go controller (setpoints slew-limited to ``setpoint_accel``
-    m/s^2) until the last waypoint is reached."""
+    m/s^2) until the last waypoint is reached. ``imu``: IMU config overrides
+    (:class:`~focalnav.world.sensors.IMUConfig`: biases, drift, attitude delay); ``lens``: the
+    camera's :class:`~focalnav.world.render.LensModel` for :func:`render_frame` (None: ideal)."""
     from focalnav.world.scenarios import get_scenario
     from focalnav.world.sensors import make_sensor
     from focalnav.world.sim import simulate
@@ -116,7 +121,7 @@ def fly(scenario: str = "odometry-rectangle-v1", *, seed: int = 0, waypoints: np
     ctrl = MultirotorWaypointController(wp, speed=speed)
     smooth = _SmoothSetpoints(ctrl, setpoint_accel)
     mounts = {m.kind: m for m in sc.sensors}
-    sensors = {"imu": make_sensor("imu"),
+    sensors = {"imu": make_sensor("imu", **(imu or {})),
                "rangefinder": make_sensor("rangefinder", sensor2body=mounts["rangefinder"].sensor2body,
                                           rate_hz=mounts["rangefinder"].rate_hz),
                "gps": make_sensor("gps", **(gps or GPS_CONFIG))}
@@ -136,18 +141,30 @@ def fly(scenario: str = "odometry-rectangle-v1", *, seed: int = 0, waypoints: np
                   quat_wxyz=ep.quat_wxyz[:n], rpy_true=ep.truth["rpy"][:n], imu_rpy=r["imu.rpy"][:n],
                   imu_gyro=r["imu.gyro_body"][:n], range_m=r["rangefinder.range_m"][:n],
                   gps_times=ep.timestamps[:n][fresh], gps_xyz=r["gps.position_xyz"][:n][fresh],
-                  frame_steps=np.arange(0, n, frame_every), waypoint_times=reached)
+                  frame_steps=np.arange(0, n, frame_every), waypoint_times=reached, lens=lens)
 
 
 def render_frame(flight: Flight, step: int) -> np.ndarray:
-    """The downward camera's irradiance (H, W) float32 at loop step ``step``."""
+    """The downward camera's irradiance (H, W) float32 at loop step ``step`` (through the
+    flight's lens, when it has one)."""
     from focalnav.world.preview import render_views
     from focalnav.world.scenarios import get_scenario
 
     sc = get_scenario(flight.scenario)
     mount = sc.cameras[0]
     pose = Pose(matrix_from_quat_wxyz(flight.quat_wxyz[step]), flight.positions_xyz[step])
-    return render_views(sc, mount, pose, float(flight.times[step]), seed=flight.seed)[mount.name].irradiance
+    t = float(flight.times[step])
+    if flight.lens is None or sc.ground_field is None:
+        return render_views(sc, mount, pose, t, seed=flight.seed)[mount.name].irradiance
+    from focalnav.world.camera import Camera
+    from focalnav.world.ground import render_ground
+    from focalnav.world.preview import ground_image
+    from focalnav.world.render import render_through_lens
+
+    cam2world = pose.compose(mount.cam2body)
+    ground, lighting = ground_image(sc.id, flight.seed), sc.scene(flight.seed, t).lighting
+    return render_through_lens(lambda cam: render_ground(ground, cam, cam2world, lighting=lighting).irradiance,
+                               Camera(mount.width, mount.height, mount.fov_deg), flight.lens)
 
 
 __all__ = ["GPS_CONFIG", "GUST_ACCEL_STD", "SETPOINT_ACCEL", "Flight", "fly", "render_frame"]
