@@ -48,6 +48,7 @@ def test_world_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["world", "render", "proximity-train-room-a-v1", "--frames", "2", "--out", str(tmp_path / "w")]) == 0
     out = capsys.readouterr().out
     assert "2 frames in" in out and (tmp_path / "w" / "contact-sheet.png").exists()
+    assert f"frame folders (one per view): {tmp_path / 'w' / 'frames' / 'ppa'}" in out
     assert main(["world", "render", "no-such-v1", "--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("focalnav: error: unknown scenario 'no-such-v1'")

@@ -403,6 +403,7 @@ def _cmd_world_render(args: argparse.Namespace) -> int:
     result = render_preview(args.scenario, out, frames=args.frames, seed=args.seed,
                             overwrite=args.overwrite)
     print(f"{len(result.frame_paths)} frames in {result.out_dir}")
+    print(f"frame folders (one per view): {', '.join(str(d) for d in result.frame_dirs)}")
     print(f"contact sheet: {result.contact_sheet}")
     return EXIT_OK
 
