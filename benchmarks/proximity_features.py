@@ -1,10 +1,24 @@
-"""Benchmark of the 40-feature proximity pipeline on the simulated PPA vs the OpenCV baseline.
+"""Benchmark of the 40-feature proximity pipeline on the simulated PPA vs the conventional
+OpenCV/NumPy version of the same features.
 
-Run: ``python benchmarks/proximity_features.py [--frames N]``. Frames are rendered once by the
-world simulator (256 x 256, a proximity room); then, on one core, it times per frame: the
-simulated pipeline at error levels 0 and 3, for B = 1 and for a batch of B chips, and the
-conventional OpenCV/NumPy version of the same features on the same frames, with the ratios.
-Target (issue 4): level 0 <= 3 ms per frame and no slower than the OpenCV baseline.
+Run: ``python benchmarks/proximity_features.py [--frames N] [--repeat R]``. Frames are rendered
+once by the world simulator (256 x 256, a proximity room); then, on one core (OpenCV threads 1),
+every contestant runs over all frames once per repeat, the contestants interleaved within each
+repeat, and the best time per frame is kept (the machine is shared):
+
+- the simulated pipeline at error level 0 and 3, B = 1, and at level 0 for a batch of B chips
+  (time per frame and chip);
+- the baseline (``focalnav.systems.proximity.baseline.baseline_features``) with its corner
+  detector, the exact ``fast16_reference``;
+- the same baseline with OpenCV's FAST-9/16 (no non-maximum suppression, the equivalent
+  threshold, corners written into the same boolean plane) as the corner detector: the fastest
+  honest peer computing these features. Its corners are not bit-equal to the chip's (another
+  sampling pattern and arc, see ``focalnav.ppa.kernels.fast.opencv_fast_agreement``); the
+  script prints how many of its feature values equal the exact baseline's.
+
+Targets, each with a verdict computed from the measured numbers:
+- issue 20: level 0, B = 1 <= 0.7x the OpenCV-FAST baseline per frame;
+- issue 4: level 0, B = 1 <= 3 ms per frame.
 """
 
 from __future__ import annotations
@@ -12,54 +26,102 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from unittest import mock
 
 import cv2
 import numpy as np
 
 from focalnav.ppa.chip import ChipConfig
-from focalnav.systems.proximity.baseline import baseline_features
+from focalnav.ppa.kernels.fast import FAST_MARGIN, FastConfig, opencv_threshold
+from focalnav.systems.proximity import baseline
 from focalnav.systems.proximity.features import ProximityFeatures, scenario_frames
 
+TARGET_VS_OPENCV = 0.7
+TARGET_MS = 3.0
+DEFAULT_FAST = FastConfig()
 
-def per_frame(fn, n_frames: int, repeat: int, setup=None) -> float:
-    """Best time per frame of ``fn(state)`` over ``repeat`` runs, ``setup()`` untimed."""
-    best = np.inf
-    for _ in range(repeat):
-        state = setup() if setup else None
-        start = time.perf_counter()
-        fn(state)
-        best = min(best, (time.perf_counter() - start) / n_frames)
-    return best
+
+def opencv_fast_plane(image: np.ndarray, config: FastConfig = DEFAULT_FAST) -> np.ndarray:
+    """Corners of ``image`` (0..127 LSB, float) by OpenCV's FAST-9/16 at the equivalent
+    threshold, as the (H, W) bool plane ``fast16_reference`` returns (border cleared alike)."""
+    grey = np.clip(np.rint(image * np.float32(255.0 / 127.0)), 0, 255).astype(np.uint8)
+    detector = cv2.FastFeatureDetector_create(threshold=opencv_threshold(config),
+                                              nonmaxSuppression=False,
+                                              type=cv2.FastFeatureDetector_TYPE_9_16)
+    plane = np.zeros(image.shape, bool)
+    points = detector.detect(grey)
+    if points:
+        cols, rows = np.array([kp.pt for kp in points], np.float32).T
+        plane[rows.astype(np.intp), cols.astype(np.intp)] = True
+    if config.clear_border:
+        m = FAST_MARGIN
+        plane[:m] = plane[-m:] = False
+        plane[:, :m] = plane[:, -m:] = False
+    return plane
+
+
+def opencv_baseline(frames) -> tuple[np.ndarray, np.ndarray]:
+    """``baseline_features`` with OpenCV's FAST in place of the exact reference detector."""
+    with mock.patch.object(baseline, "fast16_reference", opencv_fast_plane):
+        return baseline.baseline_features(frames)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=12)
     parser.add_argument("--batch", type=int, default=8)
-    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--repeat", type=int, default=5)
     args = parser.parse_args(argv)
     cv2.setNumThreads(1)
     frames = scenario_frames("proximity-train-room-a-v1", args.frames)
-    results = {}
+    n = len(frames)
 
-    def run(pipeline: ProximityFeatures) -> None:
-        for f in frames:
-            pipeline.step(f if pipeline.batch is None else np.broadcast_to(f, (pipeline.batch, *f.shape)))
+    def chip_run(level: int, batch: int | None):
+        def run() -> None:
+            pipeline = ProximityFeatures(chip=ChipConfig(), error=level, batch=batch)
+            start = time.perf_counter()  # making a chip draws its noise bank: not per frame
+            for f in frames:
+                pipeline.step(f if batch is None else np.broadcast_to(f, (batch, *f.shape)))
+            return time.perf_counter() - start
+        return run
 
-    for level in (0, 3):
-        for batch in (None, args.batch):
-            # making a chip draws its noise bank: not part of the per-frame cost
-            results[(level, batch or 1)] = per_frame(
-                run, len(frames) * (batch or 1), args.repeat,
-                setup=lambda lv=level, b=batch: ProximityFeatures(chip=ChipConfig(), error=lv, batch=b))
-    base = per_frame(lambda _: baseline_features(frames), len(frames), args.repeat)
-    print(f"40-feature pipeline, 256 x 256, {len(frames)} rendered frames, one core (per frame)\n")
-    print(f"  OpenCV/NumPy baseline                 {base * 1e3:8.2f} ms")
-    for (level, batch), t in results.items():
-        print(f"  PPA simulation, level {level}, B = {batch:<3d}       {t * 1e3:8.2f} ms   "
-              f"baseline / PPA = {base / t:5.2f}")
-    print(f"\n  target: level 0, B = 1 <= 3 ms ({results[(0, 1)] * 1e3:.2f} ms) and no slower than"
-          f" the baseline ({'met' if results[(0, 1)] <= base else 'not met'})")
+    def timed(fn):
+        def run() -> float:
+            start = time.perf_counter()
+            fn()
+            return time.perf_counter() - start
+        return run
+
+    contestants = {
+        "PPA level 0, B = 1": (chip_run(0, None), n),
+        "PPA level 3, B = 1": (chip_run(3, None), n),
+        f"PPA level 0, B = {args.batch}": (chip_run(0, args.batch), n * args.batch),
+        "baseline, exact fast16_reference": (timed(lambda: baseline.baseline_features(frames)), n),
+        "baseline, OpenCV FAST": (timed(lambda: opencv_baseline(frames)), n),
+    }
+    for run, _ in contestants.values():  # warm-up (compilation, caches), untimed
+        run()
+    best = dict.fromkeys(contestants, np.inf)
+    for _ in range(args.repeat):  # interleaved: every contestant once per repeat
+        for name, (run, count) in contestants.items():
+            best[name] = min(best[name], run() / count)
+
+    exact, _ = baseline.baseline_features(frames)
+    with_cv, _ = opencv_baseline(frames)
+    same = float(np.mean(exact == with_cv))
+
+    peer = best["baseline, OpenCV FAST"]
+    print(f"40-feature pipeline, 256 x 256, {n} rendered frames, one core, best of {args.repeat}"
+          " interleaved repeats (time per frame)\n")
+    for name, t in best.items():
+        print(f"  {name:34s} {t * 1e3:8.2f} ms   / OpenCV-FAST baseline = {t / peer:5.2f}")
+    print(f"\n  the OpenCV-FAST baseline's feature values equal the exact baseline's: {same:.1%}")
+    ours = best["PPA level 0, B = 1"]
+    ratio = ours / peer
+    print(f"\n  target (issue 20): level 0, B = 1 <= {TARGET_VS_OPENCV}x the OpenCV-FAST baseline:"
+          f" {ratio:.2f}x -> {'met' if ratio <= TARGET_VS_OPENCV else 'NOT met'}")
+    print(f"  target (issue 4): level 0, B = 1 <= {TARGET_MS} ms: {ours * 1e3:.2f} ms ->"
+          f" {'met' if ours * 1e3 <= TARGET_MS else 'NOT met'}")
     return 0
 
 
