@@ -30,7 +30,7 @@ def files(tmp_path_factory: pytest.TempPathFactory, tiny_vofail_cnn) -> dict[str
 def test_predict_json_and_table(files, capsys: pytest.CaptureFixture[str]) -> None:
     argv = ["vofail", "predict", str(files["png"]), str(files["npy"]), "--model", str(files["model"])]
     assert main([*argv, "--json"]) == 0
-    got = json.loads(capsys.readouterr().out)
+    got = json.loads(capsys.readouterr().out)["images"]
     assert [g["image"] for g in got] == [str(files["png"]), str(files["npy"])]
     for rec, textured_left in zip(got, (True, False), strict=True):
         assert (rec["height_px"], rec["width_px"]) == (48, 108) and rec["grid_hw"] == [6, 5]
@@ -48,7 +48,7 @@ def test_predict_json_and_table(files, capsys: pytest.CaptureFixture[str]) -> No
         assert all(q["label"] == ("good" if q["p_good"] >= 0.5 else "poor") for q in rec["patches"])
     assert got[0]["n_good"] == 12
     assert main([*argv, "--stride", "4,12", "--threshold", "0.9", "--json"]) == 0
-    dense = json.loads(capsys.readouterr().out)[0]
+    dense = json.loads(capsys.readouterr().out)["images"][0]
     assert dense["stride_hw"] == [4, 12] and dense["grid_hw"] == [11, 8] and dense["threshold"] == 0.9
     assert main(argv) == 0
     out = capsys.readouterr().out.splitlines()
@@ -62,7 +62,7 @@ def test_grid_writes_overlays(files, tmp_path: Path, capsys: pytest.CaptureFixtu
     out = tmp_path / "over"
     argv = ["vofail", "predict", str(files["png"]), str(files["npy"]), "--model", str(files["model"])]
     assert main([*argv, "--grid", "--out", str(out), "--json"]) == 0
-    got = json.loads(capsys.readouterr().out)
+    got = json.loads(capsys.readouterr().out)["images"]
     assert [g["overlay"] for g in got] == [str(out / "half-vofail.png"), str(out / "mirror-vofail.png")]
     for name, good_left in (("half", True), ("mirror", False)):
         with Image.open(out / f"{name}-vofail.png") as im:
@@ -80,7 +80,7 @@ def test_grid_writes_overlays(files, tmp_path: Path, capsys: pytest.CaptureFixtu
     assert len(list((tmp_path / "runs").glob("vofail-predict-*/half-vofail.png"))) == 1
     # --scale 2: footprints of 4 x 12 image px, enlarged to the model's 8 x 24
     assert main([*argv[:3], "--model", str(files["model"]), "--scale", "2", "--json"]) == 0
-    rec = json.loads(capsys.readouterr().out)[0]
+    rec = json.loads(capsys.readouterr().out)["images"][0]
     assert rec["footprint_hw"] == [4, 12] and rec["patch_hw"] == [8, 24] and rec["grid_hw"] == [12, 9]
 
 
@@ -138,3 +138,44 @@ def test_without_torch_names_the_extra(files, capsys: pytest.CaptureFixture[str]
     status = main(["vofail", "predict", str(files["png"]), "--model", str(files["model"])])
     err = capsys.readouterr().err.strip().splitlines()
     assert status == 2 and len(err) == 1 and "pip install 'focalnav[torch]'" in err[0], err
+
+
+def test_json_prints_model_info_and_warns_on_stderr(files, tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                                    tiny_vofail_cnn, vofail_patches) -> None:
+    from focalnav.learn.vofail_cnn import ModelInfo, summarise_patches
+
+    x, _ = vofail_patches(160, 0)
+    info = ModelInfo(label="since-restart", label_definition="good = error since restart < 1 m",
+                     image_hw=(240, 320), camera={"f_px": 160.0, "pp_px": [159.5, 119.5], "height_m": 1.4,
+                                                  "pitch_deg": 8.0, "baseline_m": 0.24},
+                     training_courses=(1, 2), profile="quick", data_summary=summarise_patches(x))
+    smoke = tiny_vofail_cnn.with_info(info).save(tmp_path / "smoke.npz")
+    flat = tmp_path / "flat.npy"
+    np.save(flat, np.full((48, 108), 128, np.uint8))
+    like = tmp_path / "like.npy"  # 24 training patches tiled: training-like by construction
+    np.save(like, np.vstack([np.hstack(list(x[i:i + 4])) for i in range(0, 24, 4)]).astype(np.uint8))
+    assert main(["vofail", "predict", str(like), str(flat), "--model", str(smoke), "--json"]) == 0
+    cap = capsys.readouterr()
+    got = json.loads(cap.out)
+    m = got["model"]
+    assert m["label"] == "since-restart" and m["image_hw"] == [240, 320] and m["training_courses"] == [1, 2]
+    assert m["profile"] == "quick" and m["camera"]["height_m"] == 1.4 and m["patch_hw"] == [8, 24]
+    assert m["data_summary"]["n_patches"] == len(x) and "SMOKE MODEL" in m["warnings"][0]
+    err = cap.err.splitlines()
+    assert err[0].startswith("focalnav: warning: SMOKE MODEL")
+    # the flat image's std and gradient lie far below every training patch's; the half-textured one's do not
+    assert any(str(flat) in e and "std outside the training range" in e for e in err)
+    assert not any(str(like) in e for e in err)
+    assert got["images"][1]["warnings"] and not got["images"][0]["warnings"]
+    # a model file without the record (the tiny fixture's, like a format-1 file) says so
+    assert main(["vofail", "predict", str(flat), "--model", str(files["model"])]) == 0
+    err = capsys.readouterr().err
+    assert "does not record its training data" in err and "SMOKE" not in err
+
+
+def test_float_images_in_0_1_are_refused(files, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    unit = tmp_path / "unit.npy"
+    np.save(unit, np.random.default_rng(0).random((48, 108)).astype(np.float32))
+    assert main(["vofail", "predict", str(unit), "--model", str(files["model"])]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("focalnav: error:") and "multiply by 255" in err[0]

@@ -94,3 +94,48 @@ def test_config_and_input_checks():
         CNNConfig(width=10, cardinality=4)
     with pytest.raises(InputError, match="y_train"):
         train_cnn(np.zeros((4, 8, 8)), np.zeros(3, bool))
+
+
+def test_model_info_round_trips_and_old_files_load_unknown(tmp_path, tiny_vofail_cnn, vofail_patches):
+    import json
+
+    from focalnav.learn.vofail_cnn import ModelInfo, load_cnn, patch_statistics, summarise_patches
+
+    x, _ = vofail_patches(160, 0)
+    summary = summarise_patches(x)
+    # against an independent computation: numpy std / percentiles, scipy.ndimage-free gradients
+    xf = x.astype(np.float64)
+    grad = np.sqrt(((xf[:, :-1, 1:] - xf[:, :-1, :-1]) ** 2 + (xf[:, 1:, :-1] - xf[:, :-1, :-1]) ** 2).mean(axis=(1, 2)))
+    np.testing.assert_allclose(patch_statistics(x)[:, 2], grad, rtol=1e-9)
+    assert summary["std"]["p50"] == pytest.approx(np.median(xf.std(axis=(1, 2))), abs=1e-4)
+    assert summary["mean"]["p99"] == pytest.approx(np.percentile(xf.mean(axis=(1, 2)), 99), abs=1e-4)
+    info = ModelInfo(label="local", label_definition="good = ...", image_hw=(240, 320),
+                     camera={"f_px": 160.0, "pp_px": [159.5, 119.5], "height_m": 1.4, "pitch_deg": 8.0,
+                             "baseline_m": 0.24}, training_courses=(1, 2, 3), profile="full", data_summary=summary)
+    path = tiny_vofail_cnn.with_info(info).save(tmp_path / "m.npz")
+    again = load_cnn(path)
+    assert again.info == info and not again.info.is_smoke
+    # a format-1 file (no info) loads with every field unknown
+    with np.load(path) as z:
+        arrays = {k: z[k] for k in z.files}
+    header = json.loads(bytes(arrays["__header__"]).decode())
+    del header["info"]
+    header["format"] = "focalnav-vofail-cnn-1"
+    arrays["__header__"] = np.frombuffer(json.dumps(header).encode(), np.uint8)
+    np.savez(tmp_path / "old.npz", **arrays)
+    old = load_cnn(tmp_path / "old.npz")
+    assert old.info == ModelInfo() and old.info.profile == "unknown" and old.info.data_summary is None
+    np.testing.assert_array_equal(old.predict_proba(x[:5]), again.predict_proba(x[:5]))
+    # a malformed record is refused, naming the file and the field
+    header = {**header, "format": "focalnav-vofail-cnn-2", "info": {**info.as_dict(), "colour": "blue"}}
+    arrays["__header__"] = np.frombuffer(json.dumps(header).encode(), np.uint8)
+    np.savez(tmp_path / "bad.npz", **arrays)
+    with pytest.raises(InputError, match=r"bad\.npz.*unknown keys \['colour'\]"):
+        load_cnn(tmp_path / "bad.npz")
+    header["info"] = {**info.as_dict(), "data_summary": {"mean": {"p1": 5.0, "p99": 1.0}}}
+    arrays["__header__"] = np.frombuffer(json.dumps(header).encode(), np.uint8)
+    np.savez(tmp_path / "bad2.npz", **arrays)
+    with pytest.raises(InputError, match=r"bad2\.npz.*data_summary is malformed"):
+        load_cnn(tmp_path / "bad2.npz")
+    with pytest.raises(InputError, match="ModelInfo"):
+        tiny_vofail_cnn.with_info({"profile": "full"})

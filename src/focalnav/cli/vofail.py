@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -63,7 +64,7 @@ def _record(path: Path, pred, overlay: Path | None) -> dict:
             "patch_hw": list(pred.patch_hw), "footprint_hw": list(pred.footprint_hw),
             "stride_hw": list(pred.stride_hw), "grid_hw": list(pred.grid_hw), "threshold": pred.threshold,
             "n_good": int(pred.good.sum()), "n_poor": int((~pred.good).sum()),
-            "overlay": None if overlay is None else str(overlay),
+            "overlay": None if overlay is None else str(overlay), "warnings": list(pred.warnings),
             "patches": [{"row0": int(b[0]), "col0": int(b[1]), "row1": int(b[2]), "col1": int(b[3]),
                          "p_good": round(float(p), 6), "label": lab}
                         for b, p, lab in zip(pred.boxes, pred.p_good, pred.labels, strict=True)]}
@@ -75,6 +76,7 @@ def _cmd_predict(args: argparse.Namespace) -> int:
     from focalnav.systems.vofail.predict import (
         PatchGrid,
         load_model,
+        model_warnings,
         overlay_png,
         predict_patches,
     )
@@ -95,11 +97,12 @@ def _cmd_predict(args: argparse.Namespace) -> int:
         out = Path("runs") / f"vofail-predict-{datetime.now(UTC):%Y%m%dT%H%M%SZ}"
     if draw:  # refused before the model is read and the images are run
         check_targets(folders=[out], overwrite=args.overwrite)
+    images = [load_image(path) for path in args.images]  # a bad image is named before the model is
     model = load_model(args.model)
-    results = []
-    for path in args.images:
-        image = load_image(path)
-        results.append((path, image, predict_patches(image, model, grid, threshold=args.threshold, what=str(path))))
+    results = [(path, image, predict_patches(image, model, grid, threshold=args.threshold, what=str(path)))
+               for path, image in zip(args.images, images, strict=True)]
+    for warning in (*model_warnings(model), *(w for _, _, pred in results for w in pred.warnings)):
+        print(f"focalnav: warning: {warning}", file=sys.stderr)
     overlays: list[Path | None] = []
     if draw:
         with Outputs(folders=[out], overwrite=args.overwrite) as outputs:
@@ -108,7 +111,9 @@ def _cmd_predict(args: argparse.Namespace) -> int:
     else:
         overlays = [None] * len(results)
     if args.json:
-        print(json.dumps([_record(p, pred, ov) for (p, _, pred), ov in zip(results, overlays, strict=True)],
+        print(json.dumps({"model": {"file": str(args.model), "patch_hw": list(model.patch_shape),
+                                    **model.info.as_dict(), "warnings": list(model_warnings(model))},
+                          "images": [_record(p, pred, ov) for (p, _, pred), ov in zip(results, overlays, strict=True)]},
                          indent=2))
         return 0
     print("\n".join(_table(p, pred, ov) for (p, _, pred), ov in zip(results, overlays, strict=True)))
@@ -150,7 +155,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     pr.add_argument("--out", type=Path, metavar="DIR",
                     help="folder for the --grid drawings (implies --grid;"
                          " default runs/vofail-predict-<UTC timestamp>)")
-    pr.add_argument("--json", action="store_true", help="print JSON (every patch's box, p_good and label)")
+    pr.add_argument("--json", action="store_true",
+                    help="print JSON: {model: what the model was trained on (label, image size, camera, training"
+                         " courses, profile, data summary), images: [every patch's box, p_good and label, warnings]}")
     pr.set_defaults(handler=_cmd_predict)
 
 

@@ -6,7 +6,11 @@ The CNN follows the VO-failure paper's Table I where it can on a CPU: ResNeXt sp
 merge blocks (1x1 reduce, grouped 3x3, 1x1 expand, residual), global average pooling, dropout
 after the convolutions, label smoothing 0.1, Adam (lr 1e-4, weight decay 1e-4), and oversampling
 of the minority class with added Gaussian noise. Inputs are grey uint8 patches (P, h, w);
-labels are bool (True = good tracking). Models save as NPZ (``allow_pickle=False``).
+labels are bool (True = good tracking). Models save as NPZ (``allow_pickle=False``) with a
+JSON header that records what the model was trained on (:class:`ModelInfo`: label definition,
+image size, camera, training courses, profile and a summary of the training patches' statistics);
+files written before the header had it (format ``focalnav-vofail-cnn-1``) still load, with every
+field "unknown".
 """
 
 from __future__ import annotations
@@ -14,7 +18,7 @@ from __future__ import annotations
 import json
 import logging
 import zipfile
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -114,6 +118,99 @@ def fit_logistic(features: np.ndarray, y: np.ndarray, *, l2: float = 1e-3, itera
 
 
 # ------------------------------------------------------------------------------- the CNN
+#: Percentiles of each patch statistic kept in a model's data summary.
+SUMMARY_PERCENTILES = (1, 5, 50, 95, 99)
+#: Names of the columns of :func:`patch_statistics`.
+PATCH_STATISTICS = ("mean", "std", "grad_rms")
+_FORMATS = ("focalnav-vofail-cnn-1", "focalnav-vofail-cnn-2")
+
+
+def patch_statistics(patches: np.ndarray) -> np.ndarray:
+    """(P, 3) statistics of grey patches (P, h, w), grey levels: mean, standard deviation and
+    RMS gradient (sqrt of the mean of dx^2 + dy^2 over forward differences, grey levels per px,
+    the patch's gradient energy)."""
+    x = _patches(patches, "patches").astype(np.float64)
+    gx = np.diff(x, axis=2)[:, :-1, :]
+    gy = np.diff(x, axis=1)[:, :, :-1]
+    return np.column_stack([x.mean(axis=(1, 2)), x.std(axis=(1, 2)),
+                            np.sqrt((gx ** 2 + gy ** 2).mean(axis=(1, 2)))])
+
+
+def summarise_patches(patches: np.ndarray) -> dict:
+    """The data summary a model file keeps: ``n_patches`` and, per statistic of
+    :func:`patch_statistics`, its :data:`SUMMARY_PERCENTILES` over the patches
+    (``{"mean": {"p1": .., "p5": .., ...}, ...}``, grey levels)."""
+    st = patch_statistics(patches)
+    if len(st) == 0:
+        raise InputError("cannot summarise zero patches")
+    out: dict = {"n_patches": len(st)}
+    for j, name in enumerate(PATCH_STATISTICS):
+        out[name] = {f"p{q}": round(float(np.percentile(st[:, j], q)), 4) for q in SUMMARY_PERCENTILES}
+    return out
+
+
+@dataclass(frozen=True)
+class ModelInfo:
+    """What a model was trained on, saved in its file ("unknown" / None / () where not known,
+    e.g. in a file of format ``focalnav-vofail-cnn-1``).
+
+    Attributes
+    ----------
+    label : str, the label's name (``since-restart``, ``local``)
+    label_definition : str, in words (what "good" means)
+    image_hw : (H, W) px of the training images, or None
+    camera : dict or None: ``f_px``, ``pp_px`` (cx, cy), ``height_m``, ``pitch_deg``, ``baseline_m``
+    training_courses : tuple of int, course seeds of the training patches
+    profile : str, the experiment profile (``quick`` = a smoke model, ``full``)
+    data_summary : dict or None, :func:`summarise_patches` of the training patches
+    """
+
+    label: str = "unknown"
+    label_definition: str = "unknown"
+    image_hw: tuple[int, int] | None = None
+    camera: dict | None = None
+    training_courses: tuple[int, ...] = ()
+    profile: str = "unknown"
+    data_summary: dict | None = None
+
+    @property
+    def is_smoke(self) -> bool:
+        """True for a quick-profile (smoke-test) model."""
+        return self.profile == "quick"
+
+    def as_dict(self) -> dict:
+        d = asdict(self)
+        d["image_hw"] = None if self.image_hw is None else list(self.image_hw)
+        d["training_courses"] = list(self.training_courses)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: object) -> ModelInfo:
+        if not isinstance(d, dict):
+            raise InputError(f"model info must be a JSON object, got {type(d).__name__}")
+        unknown = sorted(set(d) - set(cls.__dataclass_fields__))
+        if unknown:
+            raise InputError(f"model info has unknown keys {unknown}")
+        hw = d.get("image_hw")
+        if hw is not None and not (isinstance(hw, list) and len(hw) == 2 and all(isinstance(v, int) for v in hw)):
+            raise InputError(f"model info image_hw must be two integers, got {hw!r}")
+        courses = d.get("training_courses", [])
+        if not (isinstance(courses, list) and all(isinstance(v, int) for v in courses)):
+            raise InputError(f"model info training_courses must be integers, got {courses!r}")
+        summary = d.get("data_summary")
+        if summary is not None:
+            try:
+                for name in PATCH_STATISTICS:
+                    lo, hi = float(summary[name]["p1"]), float(summary[name]["p99"])
+                    if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi):
+                        raise ValueError(f"{name} p1..p99 = {lo}..{hi}")
+            except (KeyError, TypeError, ValueError) as exc:
+                raise InputError(f"model info data_summary is malformed: {exc}") from None
+        return cls(label=str(d.get("label", "unknown")), label_definition=str(d.get("label_definition", "unknown")),
+                   image_hw=None if hw is None else (hw[0], hw[1]), camera=d.get("camera"),
+                   training_courses=tuple(courses), profile=str(d.get("profile", "unknown")), data_summary=summary)
+
+
 @dataclass(frozen=True)
 class CNNConfig:
     """The CNN and its training (paper Table I where given)."""
@@ -169,13 +266,21 @@ def _build(cfg: CNNConfig) -> Any:
 @dataclass(frozen=True)
 class TrainedCNN:
     """A trained CNN: ``config``, ``state`` (name -> float32 array), ``patch_shape`` (h, w),
-    and the training curve ``train_loss`` / ``val_accuracy`` per epoch (NaN without validation)."""
+    the training curve ``train_loss`` / ``val_accuracy`` per epoch (NaN without validation), and
+    ``info`` (:class:`ModelInfo`, what it was trained on; set with :meth:`with_info`)."""
 
     config: CNNConfig
     state: dict
     patch_shape: tuple[int, int]
     train_loss: tuple[float, ...]
     val_accuracy: tuple[float, ...]
+    info: ModelInfo = field(default_factory=ModelInfo)
+
+    def with_info(self, info: ModelInfo) -> TrainedCNN:
+        """This model with ``info`` recorded (saved by :meth:`save`)."""
+        if not isinstance(info, ModelInfo):
+            raise InputError(f"info must be a ModelInfo, got {type(info).__name__}")
+        return replace(self, info=info)
 
     def module(self) -> Any:
         torch = _torch()
@@ -200,7 +305,7 @@ class TrainedCNN:
 
     def save(self, path: str | Path) -> Path:
         """Write an NPZ file (no pickle): the weights and a JSON header."""
-        header = json.dumps({"format": "focalnav-vofail-cnn-1", "config": asdict(self.config),
+        header = json.dumps({"format": _FORMATS[-1], "config": asdict(self.config), "info": self.info.as_dict(),
                              "patch_shape": list(self.patch_shape), "train_loss": list(self.train_loss),
                              "val_accuracy": [None if np.isnan(v) else v for v in self.val_accuracy]})
         arrays = {f"w:{k}": np.asarray(v) for k, v in self.state.items()}
@@ -226,8 +331,13 @@ def load_cnn(path: str | Path) -> TrainedCNN:
         with np.load(path, allow_pickle=False) as z:
             header = json.loads(bytes(z["__header__"]).decode())
             state = {k[2:]: np.array(z[k]) for k in z.files if k.startswith("w:")}
-        if header.get("format") != "focalnav-vofail-cnn-1":
+        if header.get("format") not in _FORMATS:
             raise ValueError("not a focalnav VO-failure CNN")
+        # format 1 files predate the info: every field stays "unknown"
+        try:
+            info = ModelInfo.from_dict(header["info"]) if "info" in header else ModelInfo()
+        except InputError as exc:
+            raise InputError(f"model file {path}: {exc}") from None
         shape = header["patch_shape"]
         if (not isinstance(shape, list) or len(shape) != 2
                 or not all(isinstance(v, int) and not isinstance(v, bool) and 0 < v <= 4096 for v in shape)):
@@ -240,7 +350,7 @@ def load_cnn(path: str | Path) -> TrainedCNN:
                              " non-numeric values")
         cfg = CNNConfig(**header["config"])
         model = TrainedCNN(cfg, state, tuple(header["patch_shape"]), tuple(header["train_loss"]),
-                           tuple(np.nan if v is None else v for v in header["val_accuracy"]))
+                           tuple(np.nan if v is None else v for v in header["val_accuracy"]), info)
         model.module()  # the weights must fit the architecture
     except FocalnavError:
         raise

@@ -194,3 +194,37 @@ def test_load_model_round_trip_and_clear_errors(model, tmp_path: Path, monkeypat
     monkeypatch.setitem(sys.modules, "torch", None)  # import torch now raises ImportError
     with pytest.raises(FocalnavError, match=r"focalnav\[torch\]"):
         load_model(path)
+
+
+def test_float_unit_range_refused_but_mask_and_rgb_accepted() -> None:
+    rng = np.random.default_rng(1)
+    unit = rng.random((20, 30))
+    with pytest.raises(InputError, match=r"0\.\.1.*multiply by 255"):
+        as_grey(unit)
+    mask = (unit > 0.5).astype(np.float32)  # a 0/1 image decoded from a PNG is grey levels 0 and 1
+    np.testing.assert_array_equal(as_grey(mask), mask)
+    np.testing.assert_array_equal(as_grey(unit * 255), (unit * 255).astype(np.float32))
+    rgb = rng.integers(0, 256, (20, 30, 3), dtype=np.uint8)
+    # RGB -> BT.601 luma, against skimage's rgb2gray-free formula done independently in float64
+    expect = (0.299 * rgb[..., 0] + 0.587 * rgb[..., 1] + 0.114 * rgb[..., 2]).astype(np.float32)
+    np.testing.assert_allclose(as_grey(rgb), expect, atol=1e-3)
+    np.testing.assert_allclose(as_grey(np.dstack([rgb, np.full((20, 30), 255, np.uint8)])), expect, atol=1e-3)
+
+
+def test_warnings_on_inputs_unlike_the_training_data(model, vofail_patches) -> None:
+    from focalnav.learn.vofail_cnn import ModelInfo, summarise_patches
+    from focalnav.systems.vofail.predict import input_warnings, model_warnings
+
+    x, _ = vofail_patches(160, 0)
+    full = model.with_info(ModelInfo(profile="full", data_summary=summarise_patches(x)))
+    assert model_warnings(full) == ()
+    assert "SMOKE MODEL" in model_warnings(model.with_info(ModelInfo(profile="quick",
+                                                                     data_summary=summarise_patches(x))))[0]
+    assert "does not record" in model_warnings(model)[0]
+    assert input_warnings(x[:20], full) == ()  # training-like patches
+    flat = np.full((48, 96), 128, np.uint8)
+    w = predict_patches(flat, full, what="flat.png").warnings
+    assert w and all(s.startswith("flat.png:") for s in w) and any("grad_rms outside" in s for s in w)
+    bright = np.clip(flat.astype(float) + 120 + np.random.default_rng(0).normal(0, 30, flat.shape), 0, 255)
+    assert any(" mean outside" in s for s in predict_patches(bright, full).warnings)
+    assert predict_patches(flat, model).warnings == ()  # no summary: nothing to compare with

@@ -50,10 +50,10 @@ LABELS = ("local", "since-restart")
 
 def _trials(profile: str) -> Sequence[Trial]:
     p = PROFILES["quick" if profile == "quick" else "full"]
-    trials = [Trial(key="cnn", seed=0, params=dict(p))]
+    trials = [Trial(key="cnn", seed=0, params={**p, "profile": "quick" if profile == "quick" else "full"})]
     if profile != "quick":
         trials.append(Trial(key="cnn-paper-label", seed=0,
-                            params={**p, "label": "since-restart", "n_train": 10000, "epochs": 6}))
+                            params={**p, "profile": "full", "label": "since-restart", "n_train": 10000, "epochs": 6}))
     return trials
 
 
@@ -201,7 +201,14 @@ def _figures(rows, out_dir: Path) -> list[Path]:
             "Test patches the CNN is surest about (cf. paper Fig. 8): left column the four with the "
             "lowest predicted probability of good VO, right column the four with the highest; each "
             "title gives the prediction p and the patch's label from the later VO error.")))
-        model.save(out_dir / f"vofail-prediction-{key}-model.npz")  # for focalnav vofail predict
+        # the file records what the model was trained on, for focalnav vofail predict's warnings
+        from focalnav.experiments.vofail.dataset import run_dataset
+        from focalnav.systems.vofail.patches import training_info
+
+        cfg, log = run_dataset(float(params["distance_m"]), int(params["seeds"][0]))[:2]
+        info = training_info(log, x[_tr], str(params.get("label", "local")), cfg,
+                             profile=str(params.get("profile", "unknown")))
+        model.with_info(info).save(out_dir / f"vofail-prediction-{key}-model.npz")
     return out
 
 

@@ -22,10 +22,12 @@ from focalnav.systems.vofail.patches import (
     PatchSet,
     cut_patch,
     cut_patches,
+    label_definition,
     label_errors,
     lead_errors,
     project_points,
     split_by_place,
+    training_info,
 )
 from focalnav.systems.vofail.predict import (
     GOOD_RGB,
@@ -36,7 +38,9 @@ from focalnav.systems.vofail.predict import (
     cut_grid,
     draw_overlay,
     grid_boxes,
+    input_warnings,
     load_model,
+    model_warnings,
     predict_patches,
     write_overlay,
 )
@@ -90,9 +94,12 @@ __all__ = [
     "fit_similarity",
     "grid_boxes",
     "ground_regions",
+    "input_warnings",
+    "label_definition",
     "label_errors",
     "lead_errors",
     "load_model",
+    "model_warnings",
     "predict_patches",
     "project_points",
     "record_course_drive",
@@ -102,6 +109,7 @@ __all__ = [
     "similarity_fit",
     "split_by_place",
     "subpixel_disparity",
+    "training_info",
     "windowed_errors",
     "write_overlay",
 ]

@@ -255,6 +255,38 @@ def lead_errors(errors_m: np.ndarray, path_m: np.ndarray, lead_m: float) -> np.n
     return out
 
 
+def label_definition(label: str, config: VOFailConfig | None = None) -> str:
+    """The label ``label`` (``since-restart`` or ``local``) in words, as a model file records it."""
+    c = config or VOFailConfig()
+    if label == "since-restart":
+        return (f"good = VO position error since the last restart < {c.good_m:g} m at the place (the paper's label;"
+                f" VO restarted from the truth at {c.threshold_m:g} m error)")
+    if label == "local":
+        return (f"good = VO position error accumulated over the {c.local_window_m:g} m driven up to"
+                f" {c.local_lead_m:g} m before the place < {c.local_good_m:g} m (local-window label)")
+    raise InputError(f"label must be 'since-restart' or 'local', got {label!r}")
+
+
+def training_info(log: DriveLog, patches: np.ndarray, label: str, config: VOFailConfig | None = None, *,
+                  courses: tuple[int, ...] = (), profile: str = "unknown"):
+    """The :class:`~focalnav.learn.vofail_cnn.ModelInfo` of a model trained on ``patches``
+    (P, h, w) cut from drives like ``log`` (image size and camera taken from it)."""
+    from focalnav.learn.vofail_cnn import ModelInfo, summarise_patches
+
+    c = config or VOFailConfig()
+    cam = log.cam2world[0]
+    # pitch of the optical axis (camera +z) below the horizon; height of the camera over the ground
+    pitch = float(np.degrees(np.arcsin(np.clip(-cam[2, 2], -1, 1))))
+    height = float(cam[2, 3] - log.body_xyz[0, 2])
+    return ModelInfo(label=label, label_definition=label_definition(label, c),
+                     image_hw=(int(log.left.shape[1]), int(log.left.shape[2])),
+                     camera={"f_px": float(log.focal_px), "pp_px": [float(v) for v in log.principal_point],
+                             "height_m": round(height, 4), "pitch_deg": round(pitch, 3),
+                             "baseline_m": float(log.baseline_m)},
+                     training_courses=tuple(int(v) for v in courses), profile=str(profile),
+                     data_summary=summarise_patches(patches))
+
+
 def label_errors(log: DriveLog, run: VORun, config: VOFailConfig | None = None) -> np.ndarray:
     """The per-frame error (N,) m the patch labels use. ``label="local"``: the
     :func:`windowed_errors` over ``local_window_m`` ending ``local_lead_m`` before the frame
@@ -266,5 +298,5 @@ def label_errors(log: DriveLog, run: VORun, config: VOFailConfig | None = None) 
     return lead_errors(w, log.path_m, c.local_lead_m)
 
 
-__all__ = ["PatchSet", "cut_patch", "cut_patches", "label_errors", "lead_errors", "project_points",
-           "split_by_place"]
+__all__ = ["PatchSet", "cut_patch", "cut_patches", "label_definition", "label_errors", "lead_errors", "project_points",
+           "split_by_place", "training_info"]

@@ -20,7 +20,17 @@ an image of another resolution (``scale`` = 320 / image width).
 
 Images: (H, W) grey or (H, W, 3|4) RGB(A), uint8 (0..255), uint16 (scaled by 255 / 65535) or
 float (taken as grey levels 0..255, *not* 0..1); RGB is converted to grey with ITU-R BT.601
-luma (0.299 R + 0.587 G + 0.114 B) like :func:`focalnav.core.imageio.load_image`.
+luma (0.299 R + 0.587 G + 0.114 B) like :func:`focalnav.core.imageio.load_image`. A float
+image whose values all lie in 0..1 and are not all whole numbers (i.e. scaled to 0..1, not a
+0/1 mask decoded from a PNG) is **refused** rather than rescaled: a guess either way would be
+silently wrong for some image, and the message says to multiply by 255.
+
+Warnings (:func:`input_warnings`, ``PatchPredictions.warnings``): where the model file records
+a data summary (:class:`~focalnav.learn.vofail_cnn.ModelInfo`), an image more than half of
+whose patches have a mean, standard deviation or RMS gradient outside the 1st..99th percentile
+of the training patches gets a warning naming the statistic (the CNN's p(good) there is an
+extrapolation); a model trained with the quick profile gets a loud smoke-model warning; a
+model file without the record gets a warning that nothing can be checked.
 """
 
 from __future__ import annotations
@@ -33,7 +43,7 @@ import numpy as np
 
 from focalnav.core.config import param, validate
 from focalnav.core.errors import FocalnavError, InputError
-from focalnav.learn.vofail_cnn import TrainedCNN, load_cnn
+from focalnav.learn.vofail_cnn import PATCH_STATISTICS, TrainedCNN, load_cnn, patch_statistics
 
 #: Overlay colours (R, G, B) of p(good) = 0 (poor) and 1 (good); linear in between.
 POOR_RGB = (220, 40, 40)
@@ -125,6 +135,9 @@ def as_grey(image: object, what: str = "image") -> np.ndarray:
         raise InputError(f"{what} contains NaN or infinite values")
     if a.min() < 0 or a.max() > 255.001:
         raise InputError(f"{what} must hold grey levels 0..255, got {a.min():g}..{a.max():g}")
+    if np.issubdtype(np.asarray(image).dtype, np.floating) and a.max() <= 1.0 and (a != np.round(a)).any():
+        raise InputError(f"{what} holds float values in 0..1 ({a.min():g}..{a.max():g}); float images are read as"
+                         " grey levels 0..255: multiply by 255 (or save as 8-bit PNG)")
     return a
 
 
@@ -141,6 +154,7 @@ class PatchPredictions:
     boxes : ndarray (P, 4), int64, (row0, col0, row1, col1) image px, ends exclusive, row-major
     p_good : ndarray (P,), float64, predicted probability of good tracking (error < 1 m)
     threshold : float, a patch is "good" when p_good >= threshold
+    warnings : tuple of str, :func:`input_warnings` (input unlike the training data, smoke model)
     """
 
     image_hw: tuple[int, int]
@@ -151,6 +165,7 @@ class PatchPredictions:
     boxes: np.ndarray
     p_good: np.ndarray
     threshold: float = 0.5
+    warnings: tuple[str, ...] = ()
 
     def __len__(self) -> int:
         return len(self.p_good)
@@ -205,6 +220,47 @@ def cut_grid(image: object, boxes: np.ndarray, patch_hw: tuple[int, int], *, wha
     return out
 
 
+#: An image is warned about when more than this fraction of its patches lie outside the
+#: training 1st..99th percentile of a statistic.
+OUTSIDE_FRACTION_WARN = 0.5
+
+
+def model_warnings(model: TrainedCNN) -> tuple[str, ...]:
+    """Warnings about the model itself: a quick-profile (smoke) model, a file without a record
+    of what it was trained on."""
+    info = model.info
+    out = []
+    if info.is_smoke:
+        out.append("SMOKE MODEL: this model was trained with the quick profile (a few patches, a few epochs) to"
+                   " test the pipeline; its p(good) is NOT a prediction of VO failure -- use a full-profile model")
+    if info.data_summary is None:
+        out.append("the model file does not record its training data (label, camera, profile, patch statistics"
+                   " unknown: an old or hand-made file); inputs unlike the training data cannot be detected")
+    return tuple(out)
+
+
+def input_warnings(patches: np.ndarray, model: TrainedCNN, *, what: str = "image") -> tuple[str, ...]:
+    """Warnings when the patches (P, h, w) of one image are unlike the model's training patches:
+    for each statistic of :func:`~focalnav.learn.vofail_cnn.patch_statistics` (mean, std, RMS
+    gradient), more than :data:`OUTSIDE_FRACTION_WARN` of the patches outside the training
+    1st..99th percentile. Empty when the model records no data summary (see
+    :func:`model_warnings`)."""
+    summary = model.info.data_summary
+    if summary is None or len(patches) == 0:
+        return ()
+    st = patch_statistics(patches)
+    out = []
+    for j, name in enumerate(PATCH_STATISTICS):
+        lo, hi = float(summary[name]["p1"]), float(summary[name]["p99"])
+        outside = (st[:, j] < lo) | (st[:, j] > hi)
+        if outside.mean() > OUTSIDE_FRACTION_WARN:
+            out.append(f"{what}: {int(outside.sum())} of {len(st)} patches have a {name} outside the training range"
+                       f" ({lo:.1f}..{hi:.1f} grey levels, 1st..99th percentile; this image's median"
+                       f" {np.median(st[:, j]):.1f}): the image is unlike the training data, p(good) is an"
+                       " extrapolation")
+    return tuple(out)
+
+
 def predict_patches(image: object, model: TrainedCNN, grid: PatchGrid | None = None, *,
                     threshold: float = 0.5, what: str = "image") -> PatchPredictions:
     """p(good) of every patch of the grid over ``image``.
@@ -234,7 +290,7 @@ def predict_patches(image: object, model: TrainedCNN, grid: PatchGrid | None = N
     patches = cut_grid(grey, boxes, patch_hw, what=what)
     p = np.asarray(model.predict_proba(patches), np.float64)
     return PatchPredictions(tuple(grey.shape), patch_hw, g.footprint(patch_hw), g.stride(patch_hw),
-                            grid_hw, boxes, p, float(threshold))
+                            grid_hw, boxes, p, float(threshold), input_warnings(patches, model, what=what))
 
 
 def _colour(p: np.ndarray) -> np.ndarray:
@@ -300,4 +356,4 @@ def write_overlay(path: str | Path, image: object, pred: PatchPredictions) -> Pa
 
 
 __all__ = ["GOOD_RGB", "POOR_RGB", "PatchGrid", "PatchPredictions", "as_grey", "cut_grid", "draw_overlay",
-           "grid_boxes", "load_model", "overlay_png", "predict_patches", "write_overlay"]
+           "grid_boxes", "input_warnings", "load_model", "model_warnings", "overlay_png", "predict_patches", "write_overlay"]
