@@ -100,7 +100,8 @@ def _cmd_detect(args: argparse.Namespace) -> int:
     if args.csv is not None or args.plot is not None:
         raise InputError("--csv and --plot belong to sequence mode (--left-dir, --right-dir)")
     det, warnings = detect_files_checked(args.left, args.right, args.mapping, roi=roi, config=config,
-                                         debug_dir=args.debug, allow_extrapolation=args.allow_extrapolation)
+                                         debug_dir=args.debug, allow_extrapolation=args.allow_extrapolation,
+                                         overwrite=args.overwrite)
     _warn(warnings)
     pixels = None
     if det.check is not None:

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from focalnav.core.errors import InputError
-from focalnav.core.imageio import write_npz
+from focalnav.core.imageio import check_npz_headers, write_npz
 
 FORMAT = "focalnav-episode"
 FORMAT_VERSION = 1
@@ -170,6 +170,10 @@ def load_episode(path: str | Path) -> Episode:
     path = Path(path)
     if not path.is_file():
         raise InputError(f"episode file not found: {path}")
+    try:
+        check_npz_headers(path)  # a crafted member header must not allocate terabytes
+    except InputError as exc:
+        raise InputError(f"cannot read episode {exc}") from None
     try:
         with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as npz:
             data = {k: npz[k] for k in npz.files}

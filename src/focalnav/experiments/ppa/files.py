@@ -166,8 +166,14 @@ def run_kernel_on_files(kernel: str, paths: Sequence[str | os.PathLike[str]],
     # leave the first ones' .npz behind)
     check_targets(folders=[out], overwrite=overwrite)  # refuse before minutes of simulation
     for group in groups:
-        results.append(run_kernel(kernel, [images[k] for k in group], params=params,
-                                  noise_level=noise_level, seed=seed))
+        try:
+            results.append(run_kernel(kernel, [images[k] for k in group], params=params,
+                                      noise_level=noise_level, seed=seed))
+        except FocalnavError as exc:
+            if len(groups) == 1:
+                raise
+            # name the input(s), as a bad image file would be named
+            raise type(exc)(f"{', '.join(str(files[k]) for k in group)}: {exc}") from None
     for result, group, target in zip(results, groups, targets, strict=False):
         arrays = {str(k): np.asarray(v) for k, v in result.outputs.items()}
         if config is None:

@@ -16,6 +16,7 @@ import numpy as np
 from focalnav.core.config import load as load_config
 from focalnav.core.errors import InputError
 from focalnav.core.imageio import load_image
+from focalnav.core.output import Outputs, check_targets
 from focalnav.systems.stereo.config import Roi, StereoConfig, check_pair, check_roi
 from focalnav.systems.stereo.detector import (
     StereoDetection,
@@ -194,14 +195,18 @@ def detect_files(left: str | Path, right: str | Path, mapping_path: str | Path, 
 
 def detect_files_checked(left: str | Path, right: str | Path, mapping_path: str | Path, *, roi: Roi | None = None,
                          config: StereoConfig = DEFAULT_CONFIG, debug_dir: str | Path | None = None,
-                         allow_extrapolation: bool = False) -> tuple[StereoDetection, tuple[str, ...]]:
-    """:func:`detect_files` with the warnings of :func:`detector_for`."""
+                         allow_extrapolation: bool = False, overwrite: bool = False,
+                         ) -> tuple[StereoDetection, tuple[str, ...]]:
+    """:func:`detect_files` with the warnings of :func:`detector_for`. A ``debug_dir`` that
+    holds files is refused (before anything is read) unless ``overwrite``."""
+    if debug_dir is not None:
+        check_targets(folders=[debug_dir], overwrite=overwrite)
     a, b = check_pair(*load_pair(left, right))
     det, warnings = detector_for(mapping_path, a.shape, roi=roi, config=config,
                                  allow_extrapolation=allow_extrapolation)
     res = det.step(a, b, images=debug_dir is not None or config.score == "match-lr")
     if debug_dir is not None:
-        write_debug(debug_dir, res, b, det.roi)
+        write_debug(debug_dir, res, b, det.roi, overwrite=overwrite)
     return res, warnings
 
 
@@ -378,27 +383,26 @@ def sequence_plot(records: Sequence[FrameRecord], thresholds: Sequence[float], p
     return write_atomic(path, lambda fh: fh.write(buf.getvalue()))
 
 
-def write_debug(debug_dir: str | Path, det: StereoDetection, right: np.ndarray, roi: Roi) -> list[Path]:
-    """The remapped left image, the right ROI and their difference as PNG and NPZ files."""
+def write_debug(debug_dir: str | Path, det: StereoDetection, right: np.ndarray, roi: Roi, *,
+                overwrite: bool = False) -> list[Path]:
+    """The remapped left image, the right ROI and their difference as PNG and NPZ files, written
+    together (:class:`focalnav.core.output.Outputs`: a folder holding files is refused unless
+    ``overwrite``)."""
     import cv2
 
-    from focalnav.core.imageio import write_npz
-
     out = Path(debug_dir)
-    out.mkdir(parents=True, exist_ok=True)
     x0, y0, x1, y1 = roi
     images = {"remapped": det.remapped, "right-roi": right[y0:y1, x0:x1], "difference": det.difference}
     if det.check is not None:
         c = det.check
         images["pixels"] = np.select([c.counted, c.occluded, c.disagree], [255.0, 128.0, 64.0], 0.0)
     paths = []
-    for name, img in images.items():
-        ok, data = cv2.imencode(".png", np.clip(np.rint(img), 0, 255).astype(np.uint8))
-        if not ok:  # pragma: no cover
-            raise InputError(f"could not encode {name}.png")
-        path = out / f"{name}.png"
-        path.write_bytes(data.tobytes())
-        paths.append(path)
-    paths.append(write_npz(out / "debug.npz", {k.replace("-", "_"): np.asarray(v, np.float32)
-                                                for k, v in images.items()}))
+    with Outputs(folders=[out], overwrite=overwrite) as outputs:
+        for name, img in images.items():
+            ok, data = cv2.imencode(".png", np.clip(np.rint(img), 0, 255).astype(np.uint8))
+            if not ok:  # pragma: no cover
+                raise InputError(f"could not encode {name}.png")
+            paths.append(outputs.write_bytes(out / f"{name}.png", data.tobytes()))
+        paths.append(outputs.write_npz(out / "debug.npz", {k.replace("-", "_"): np.asarray(v, np.float32)
+                                                            for k, v in images.items()}))
     return paths

@@ -34,6 +34,9 @@ from focalnav.systems.stereo.matching import (
 
 MAPPING_FORMAT = "focalnav.StereoMapping"
 MAPPING_VERSION = 1
+#: Keys a mapping file may hold (StereoMapping.to_dict writes exactly these).
+_MAPPING_KEYS = frozenset({"format", "format_version", "net", "roi", "image_shape", "n_points", "rms_px",
+                           "loo_px", "homography", "plane_rms_px", "n_rejected"})
 
 
 def _rms(pred: np.ndarray, target: np.ndarray) -> float:
@@ -237,6 +240,10 @@ class StereoMapping:
     @classmethod
     def from_dict(cls, d: Any, *, source: str = "mapping") -> StereoMapping:
         check_format(d, MAPPING_FORMAT, MAPPING_VERSION, source)
+        unknown = sorted(set(d) - _MAPPING_KEYS)
+        if unknown:  # a misspelt key would otherwise be ignored
+            raise InputError(f"{source}: unknown key(s) {', '.join(map(repr, unknown))}"
+                             f" (known: {', '.join(sorted(_MAPPING_KEYS))})")
         try:
             net = MLP.from_dict(d["net"], source=f"{source}: net")
             if net.n_in != 2 or net.n_out != 2:
