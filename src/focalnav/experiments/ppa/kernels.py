@@ -176,7 +176,7 @@ def _run_trial(trial: Trial) -> list[Metric]:
 def _figures(rows, out_dir: Path) -> list[Path]:
     paths = []
     # chip time per kernel (level 0), mean over images
-    fig = new_figure(6.4, 3.2)
+    fig = new_figure(8.4, 3.4)
     ax = fig.add_subplot(1, 2, 1)
     times = {k: [r.value for r in rows if r.metric == "chip_time" and r.params.get("kernel") == k
                  and r.params.get("noise_level") == 0] for k in KERNEL_NAMES}
@@ -199,7 +199,7 @@ def _figures(rows, out_dir: Path) -> list[Path]:
     paths.append(save_png(fig, out_dir / "ppa-kernels-summary.png", caption=(
         "Left: each on-sensor kernel's estimated chip time per run (cost model, 10 MHz, one cycle per "
         "instruction) at error level 0, mean over the real images. Right: the fraction of pixels where "
-        "the simulated chip's output equals an independent reference (OpenCV / SciPy) as the analog "
+        "the simulated chip's output equals an independent reference (NumPy / scipy.ndimage) as the analog "
         "error level rises from 0 (none) to 3; 1 is perfect agreement.")))
     # a gallery on the camera image at level 0
     fig = new_figure(8.0, 2.4)
@@ -218,8 +218,9 @@ def _figures(rows, out_dir: Path) -> list[Path]:
         ax.set_axis_off()
     paths.append(save_png(fig, out_dir / "ppa-kernels-gallery.png", caption=(
         "What the kernels compute on one real camera image at error level 0: the image, its binary "
-        "edges, the motion mask between two frames (erosion steps), and flood-and-invert run four "
-        "times on the image with a ring target painted in, which leaves the target's inside filled.")))
+        "edges, the motion mask between two frames (erosion steps), and the mask flood-and-invert leaves "
+        "after four operations on the image with a ring target painted in: white only on the target's "
+        "rings, the rest of the image cleared.")))
     return paths
 
 

@@ -94,7 +94,7 @@ def _figures(rows, out_dir: Path) -> list[Path]:
     ax.bar(x - 0.2, ours, 0.4, label="ours (cost model)", color="#4a7ab0")
     ax.bar(x + 0.2, high, 0.4, label="paper, Table I", color="#d9a441")
     ax.bar(x + 0.2, low, 0.4, color="#b07a1a")
-    ax.set_xticks(x, [s.replace("_", "\n") for s in STAGES], fontsize=7)
+    ax.set_xticks(x, [s.replace("_", " ") for s in STAGES], fontsize=7, rotation=30, ha="right")
     ax.set_xlabel("pipeline stage")
     ax.set_ylabel("time per frame (us)")
     ax.set_yscale("log")

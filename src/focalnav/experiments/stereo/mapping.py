@@ -98,7 +98,7 @@ def _figures(rows, out_dir: Path) -> list[Path]:
     for off, metric, color in ((-0.2, "rms_px", "tab:blue"), (0.2, "loo_px", "tab:orange")):
         ax1.bar(x + off, [np.nanmean(vals[n].get(metric, [np.nan])) for n in names], 0.4,
                 color=color, label={"rms_px": "fit RMS", "loo_px": "leave-one-out"}[metric])
-    ax1.set_xticks(x, names, fontsize=7)
+    ax1.set_xticks(x, names, fontsize=7, rotation=30, ha="right")  # 9 pt names overlap when level
     ax1.set_xlabel("left -> right mapping")
     ax1.set_ylabel("error (px)")
     ax1.set_title("Table 1: mapping error", fontsize=9)
