@@ -37,6 +37,11 @@ def test_round_trip_through_the_reader(tmp_path: Path, episode: Episode, storage
     t0 = 1_700_000_000_000_000_000
     out = write_episode_rosbag(episode, tmp_path / "ep", t0_ns=t0, storage=storage)
     assert (out / "metadata.yaml").is_file()
+    # The storage file and the metadata name the final folder, never the temporary one.
+    assert sorted(p.name for p in out.iterdir()) == sorted(
+        ["metadata.yaml", f"ep.{'db3' if storage == 'sqlite3' else 'mcap'}"])
+    assert ".tmp" not in (out / "metadata.yaml").read_text(encoding="utf-8")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ep"]
     src = open_source(f"bag:{out}")
     streams = {s.name: s for s in src.streams()}
     n, f = len(episode), len(episode.frame_timestamps)

@@ -54,7 +54,8 @@ def write_episode_rosbag(episode: Episode, path: str | os.PathLike[str], *, fram
                          t0_ns: int = 0, storage: str = "sqlite3", overwrite: bool = False) -> Path:
     """Write ``episode`` as a ROS 2 bag folder at ``path`` (topics in the module doc).
 
-    The bag is written into a temporary sibling folder and renamed into place when complete,
+    The bag is written under its own name inside a temporary sibling folder and renamed into
+    place when complete (its storage file and metadata.yaml name the final folder),
     so ``path`` never holds half a bag; an existing ``path`` is refused unless ``overwrite``
     (then the old bag is removed only after the new one is in place).
 
@@ -77,7 +78,11 @@ def write_episode_rosbag(episode: Episode, path: str | os.PathLike[str], *, fram
     check_targets(folders=[path], overwrite=overwrite)
     if not path.parent.is_dir():
         raise InputError(f"cannot write {path}: folder {path.parent} does not exist")
-    tmp = temp_sibling(path)
+    # rosbags names the storage file and metadata after the bag folder, so the bag is built
+    # under its final name inside a temporary sibling folder, then moved into place.
+    staging = temp_sibling(path)
+    staging.mkdir()
+    tmp = staging / path.name
     types = store.types
     plugin = plugins.SQLITE3 if storage == "sqlite3" else plugins.MCAP
     try:
@@ -95,8 +100,7 @@ def write_episode_rosbag(episode: Episode, path: str | os.PathLike[str], *, fram
         else:
             os.replace(tmp, path)
     finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
+        shutil.rmtree(staging, ignore_errors=True)
     return path
 
 
