@@ -364,7 +364,14 @@ class PPA:
         """Run macro ``op`` (see :func:`focalnav.ppa.noise.macro_write`) writing ``dsts[0]``
         (NEWS, or bus2's first destination) and ``dsts[1]``, with ``draws`` transfer draws;
         ``reach``: some write may pass the saturation knee (see :meth:`_after_write`)."""
-        planes = [self._source(x) for x in srcs]  # IN reads draw their error here, in order
+        planes, borrowed = [], []
+        for x in srcs:  # IN reads draw their error here, in order
+            if x in NEIGHBOUR_SOURCES:  # into a pooled plane (a fresh one costs page faults)
+                borrowed.append(shift_analog(self._analog["NEWS"], NEIGHBOUR_SOURCES[x],
+                                             -self.config.analog_boundary, self._scratch()))
+                planes.append(borrowed[-1])
+            else:
+                planes.append(self._source(x))
         tb = self._transfer_bank
         offsets = [tb.next_offset() for _ in range(draws)] if tb is not None else ()
         e = self.error
@@ -376,7 +383,7 @@ class PPA:
             scale=1.0 - e.transfer_loss,
             saturation=(e.saturation_knee, e.saturation_limit) if reach else None,
             boundary=self.config.analog_boundary)
-        for plane in scratch:
+        for plane in (*scratch, *borrowed):
             self._release(plane)
 
     def _set_bound(self, dst: str, bound: float) -> None:

@@ -109,8 +109,7 @@ _U = np.uint64  # unsigned indices: numba then emits no negative-index checks, L
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
 def _saturate_blocks(values, knee, span):  # pragma: no cover - compiled
-    """Soft saturation in place, on the 64-PE blocks holding a value beyond ``knee`` (the
-    formula of :func:`_noisy_write_kernel`, written out so that the loop vectorises)."""
+    """Soft saturation in place, on the 64-PE blocks holding a value beyond ``knee``."""
     p1, p3, p5, p7, p9, p11, p13 = _TANH_P
     q0, q2, q4, q6 = _TANH_Q
     inv_span = np.float32(1.0) / span
@@ -125,11 +124,7 @@ def _saturate_blocks(values, knee, span):  # pragma: no cover - compiled
             for j in range(start, stop):
                 v = values[j]
                 a = abs(v)
-                # the clamps as selects, not min/max (numba's NaN-aware min/max do not
-                # vectorise); the lower clamp only matters for |v| <= knee, not used
-                x = (a - knee) * inv_span
-                x = x if x > _ZERO else _ZERO
-                x = x if x < _TANH_CLAMP else _TANH_CLAMP
+                x = min(max((a - knee) * inv_span, _ZERO), _TANH_CLAMP)
                 x2 = x * x
                 num = ((((((p13 * x2 + p11) * x2 + p9) * x2 + p7) * x2 + p5) * x2 + p3) * x2 + p1) * x
                 den = ((q6 * x2 + q4) * x2 + q2) * x2 + q0
