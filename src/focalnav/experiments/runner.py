@@ -7,6 +7,7 @@ the report layer, so it does not import it: the caller passes ``report_writer`` 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import time
@@ -416,8 +417,15 @@ def _empty_store_file(store_path: Path) -> bool:
 
 def _new_store(out: Path, store_path: Path, profile: str,
                experiments: Sequence[Experiment]) -> ResultStore:
+    created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
-    store = ResultStore.create(store_path)
+    try:
+        store = ResultStore.create(store_path)
+    except BaseException:
+        if created:  # a failed start (disk full) leaves no empty run folder behind
+            with contextlib.suppress(OSError):
+                out.rmdir()
+        raise
     try:
         store.set_meta(META_PROFILE, profile)
         store.set_meta(META_EXPERIMENTS, json.dumps([e.id for e in experiments]))
