@@ -304,3 +304,55 @@ def test_killed_pool_run_resumes_to_the_same_tables(tmp_path: Path) -> None:
     subprocess.run([sys.executable, str(script), str(tmp_path / "whole"), "plain", ""], env=env, check=True,
                    timeout=120)
     assert _rows(tmp_path / "run") == _rows(tmp_path / "whole")
+
+
+_ORPHAN_SCRIPT = """
+import os, sys, time
+from focalnav.experiments import registry
+from focalnav.experiments.backends import LocalPoolBackend
+from focalnav.experiments.registry import Experiment, Metric, Trial
+
+def run_trial(trial):
+    with open(sys.argv[1], "w") as fh:
+        fh.write(str(os.getpid()))
+    time.sleep(120)  # a long trial: the worker must not finish it once the parent is gone
+    return [Metric("x", 1.0)]
+
+exp = registry.register(Experiment(id="orphan-test-v1", title="t", summary="s", paper=None,
+                                   trials=lambda profile: [Trial("t0")], run_trial=run_trial))
+with LocalPoolBackend(1) as backend:
+    list(backend.run(exp, [Trial("t0")]))
+"""
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="SIGKILL and getppid re-parenting are POSIX")
+def test_pool_worker_stops_within_1s_when_the_parent_is_killed(tmp_path: Path) -> None:
+    import subprocess
+    import time
+
+    pid_file = tmp_path / "worker.pid"
+    with subprocess.Popen([sys.executable, "-c", _ORPHAN_SCRIPT, str(pid_file)]) as parent:
+        deadline = time.monotonic() + 60
+        while not (pid_file.exists() and pid_file.read_text()):
+            assert time.monotonic() < deadline, "the worker never started its trial"
+            assert parent.poll() is None, "the parent exited early"
+            time.sleep(0.05)
+        worker = int(pid_file.read_text())
+        parent.kill()
+        parent.wait()
+        t_kill = time.monotonic()
+
+    def alive(pid: int) -> bool:
+        try:
+            with open(f"/proc/{pid}/stat") as fh:  # a zombie (exited, not yet reaped) is not running
+                return fh.read().split(")")[-1].split()[0] != "Z"
+        except FileNotFoundError:
+            return False
+
+    if not Path("/proc").is_dir():
+        pytest.skip("needs /proc to watch the worker")
+    while alive(worker) and time.monotonic() - t_kill < 5:
+        time.sleep(0.02)
+    stopped_after = time.monotonic() - t_kill
+    assert not alive(worker)
+    assert stopped_after < 1.0, f"worker outlived its parent by {stopped_after:.2f} s"

@@ -133,3 +133,38 @@ def test_newer_schema_refused(tmp_path: Path) -> None:
     conn.close()
     with pytest.raises(FocalnavError, match="schema version 99"):
         ResultStore.open(path)
+
+
+def test_a_failed_write_reports_its_cause_not_the_rollback(tmp_path: Path) -> None:
+    """SQLite rolls back by itself on a full disk; the store must not then fail on its own
+    ROLLBACK ("no transaction is active") and hide the cause."""
+
+    store = ResultStore.create(tmp_path / "results.sqlite")
+
+    class FullDisk:
+        def __init__(self, conn: sqlite3.Connection) -> None:
+            self.conn = conn
+
+        def execute(self, *args: object) -> object:
+            return self.conn.execute(*args)
+
+        def executemany(self, *args: object) -> object:
+            self.conn.execute("ROLLBACK")  # what SQLite does on SQLITE_FULL
+            raise sqlite3.OperationalError("database or disk is full")
+
+        @property
+        def in_transaction(self) -> bool:
+            return self.conn.in_transaction
+
+        def close(self) -> None:
+            self.conn.close()
+
+    real = store._conn
+    store._conn = FullDisk(real)  # type: ignore[assignment]
+    with pytest.raises(FocalnavError, match="disk is full") as info:
+        store.record_figures("exp-v1", ["a.png"])
+    assert "rollback" not in str(info.value)
+    store._conn = real
+    store.record_figures("exp-v1", ["a.png"])  # still valid and writable afterwards
+    assert [f.path for f in store.figures("exp-v1")] == ["a.png"]
+    store.close()
