@@ -132,3 +132,28 @@ def test_killed_process_resumes_to_the_same_tables(tmp_path: Path) -> None:
     subprocess.run([sys.executable, str(script), str(tmp_path / "whole"), "plain", ""], env=env, check=True,
                    timeout=120)
     assert _table(tmp_path / "run") == _table(tmp_path / "whole")
+
+
+@pytest.mark.parametrize("resume", [False, True])
+def test_a_zero_byte_store_blocks_neither_out_nor_resume(tmp_path: Path, register_fake, resume: bool) -> None:
+    """An older focalnav that failed before its first write left an empty results.sqlite."""
+    register_fake()
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "results.sqlite").write_bytes(b"")
+    summary = reproduce(out, only=["fake-exp-v1"], resume=resume)
+    assert summary.ok and summary.n_trials > 0
+    assert (out / "results.sqlite").stat().st_size > 0
+
+
+def test_a_run_folder_holding_user_files_is_refused(tmp_path: Path, register_fake) -> None:
+    from focalnav.core.output import OutputExistsError
+
+    register_fake()
+    out = tmp_path / "r"
+    out.mkdir()
+    (out / "report.html").write_text("mine")
+    with pytest.raises(OutputExistsError, match="not empty"):
+        reproduce(out, only=["fake-exp-v1"])
+    assert sorted(p.name for p in out.iterdir()) == ["report.html"]
+    assert reproduce(out, only=["fake-exp-v1"], overwrite=True).ok
