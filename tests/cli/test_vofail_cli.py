@@ -179,3 +179,29 @@ def test_float_images_in_0_1_are_refused(files, tmp_path: Path, capsys: pytest.C
     assert main(["vofail", "predict", str(unit), "--model", str(files["model"])]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("focalnav: error:") and "multiply by 255" in err[0]
+
+
+def test_label_writes_npz_and_json_and_refuses_to_overwrite(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    t = np.arange(120) * 0.1
+    x = np.arange(120) * 0.1
+    for name, xyz in (("gt", np.column_stack([x, 0 * x, 0 * x])), ("vo", np.column_stack([1.2 * x, 0 * x, 0 * x]))):
+        (tmp_path / f"{name}.txt").write_text("".join(f"{a:.6f} {p[0]:.6f} {p[1]:.6f} {p[2]:.6f} 0 0 0 1\n"
+                                                      for a, p in zip(t, xyz, strict=True)))
+    (tmp_path / "img").mkdir()
+    for a in t[::3]:
+        Image.fromarray(np.full((48, 128), 100, np.uint8)).save(tmp_path / "img" / f"{a:.6f}.png")
+    argv = ["vofail", "label", "--trajectory", str(tmp_path / "vo.txt"), "--reference", str(tmp_path / "gt.txt"),
+            "--images", str(tmp_path / "img"), "--out", str(tmp_path / "own"), "--align", "none",
+            "--restart-m", "1", "--lead-m", "1", "--window-m", "2", "--local-good-m", "0.5"]
+    assert main(argv) == 0
+    out = capsys.readouterr()
+    assert "wrote" in out.out and "focalnav: warning:" in out.err
+    summary = json.loads((tmp_path / "own.json").read_text())
+    with np.load(tmp_path / "own.npz") as z:
+        assert z["patches"].shape[1:] == (16, 96) and summary["patches"] == len(z["patches"])
+        assert summary["since_restart"]["good"] == int(z["good_since_restart"].sum())
+    assert summary["restarts"] >= 1 and summary["settings"]["lead_m"] == 1.0
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("focalnav: error:") and "own." in err[0]
+    assert main([*argv, "--overwrite"]) == 0

@@ -120,6 +120,41 @@ def _cmd_predict(args: argparse.Namespace) -> int:
     return 0
 
 
+def _patch_hw(text: str) -> tuple[int, int]:
+    try:
+        h, w = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected HxW (e.g. 16x96), got {text!r}") from None
+    return (h, w)
+
+
+def _cmd_label(args: argparse.Namespace) -> int:
+    from focalnav.core.output import check_targets
+    from focalnav.systems.vofail.label import label_own_run, write_own_run_labels
+
+    base = args.out.with_suffix("") if args.out.suffix.lower() == ".npz" else args.out
+    check_targets([base.with_name(base.name + ".npz"), base.with_name(base.name + ".json")],
+                  overwrite=args.overwrite)  # refused before any work
+    settings = {"trajectory": str(args.trajectory), "reference": str(args.reference), "images": str(args.images),
+                "format": args.format, "reference_format": args.reference_format or args.format,
+                "max_dt_s": args.max_dt, "align": args.align, "restart_m": args.restart_m, "good_m": args.good_m,
+                "window_m": args.window_m, "local_good_m": args.local_good_m, "lead_m": args.lead_m,
+                "patch_hw": list(args.patch), "row_fraction": args.row}
+    labels = label_own_run(args.trajectory, args.reference, args.images, fmt=args.format,
+                           reference_fmt=args.reference_format, max_dt=args.max_dt, align=args.align,
+                           restart_m=args.restart_m, good_m=args.good_m, window_m=args.window_m,
+                           local_good_m=args.local_good_m, lead_m=args.lead_m, patch_hw=args.patch,
+                           row_fraction=args.row)
+    for warning in labels.warnings:
+        print(f"focalnav: warning: {warning}", file=sys.stderr)
+    npz, js = write_own_run_labels(labels, args.out, overwrite=args.overwrite, settings=settings)
+    s = labels.summary()
+    print(f"{len(labels)} patches, {labels.restarts} restarts; since-restart: {s['since_restart']['good']} good,"
+          f" {s['since_restart']['poor']} poor; local: {s['local']['good']} good, {s['local']['poor']} poor"
+          f" ({len(labels) - s['local']['n']} undefined)\n  wrote {npz}\n  wrote {js}")
+    return 0
+
+
 def _probability(text: str) -> float:
     try:
         v = float(text)
@@ -159,6 +194,32 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                     help="print JSON: {model: what the model was trained on (label, image size, camera, training"
                          " courses, profile, data summary), images: [every patch's box, p_good and label, warnings]}")
     pr.set_defaults(handler=_cmd_predict)
+    la = vsub.add_parser(
+        "label", help="label patches of your own VO run (e.g. DSO) against a reference trajectory",
+        description="Pair the images (file name = timestamp), the VO poses and the reference poses by"
+                    " nearest stamp, label each image's patch by the VO error lead-m of driving later with"
+                    " the paper's since-restart label and the local-window label, and write OUT.npz"
+                    " (patches, labels, errors) and OUT.json (class balance, settings).")
+    la.add_argument("--trajectory", type=Path, required=True, metavar="VO.txt", help="the VO's trajectory file")
+    la.add_argument("--reference", type=Path, required=True, metavar="GT.txt", help="the reference trajectory")
+    la.add_argument("--images", type=Path, required=True, metavar="DIR",
+                    help="the camera images, named by timestamp (TUM) or pose index (KITTI 000042.png)")
+    la.add_argument("--out", type=Path, required=True, metavar="OUT", help="writes OUT.npz and OUT.json")
+    la.add_argument("--format", choices=("tum", "kitti", "euroc"), default="tum", help="trajectory format")
+    la.add_argument("--reference-format", choices=("tum", "kitti", "euroc"), help="default: --format")
+    la.add_argument("--max-dt", type=float, default=0.02, metavar="S", help="stamp pairing tolerance (s)")
+    la.add_argument("--align", choices=("sim3", "none"), default="sim3",
+                    help="fit the whole VO run to the reference first (sim3: monocular VO has no scale)")
+    la.add_argument("--restart-m", type=float, default=5.0, help="VO restarted beyond this error (m; paper 5)")
+    la.add_argument("--good-m", type=float, default=1.0, help="since-restart label: good below this (m; paper 1)")
+    la.add_argument("--window-m", type=float, default=5.0, help="local label: error over this much driving (m)")
+    la.add_argument("--local-good-m", type=float, default=0.5, help="local label: good below this (m)")
+    la.add_argument("--lead-m", type=float, default=5.0,
+                    help="a patch is labelled by the frame this much driving later (m)")
+    la.add_argument("--patch", type=_patch_hw, default=(16, 96), metavar="HxW", help="patch size (px)")
+    la.add_argument("--row", type=float, default=0.75, metavar="F",
+                    help="patch centre at this fraction of the image height (default 0.75)")
+    la.set_defaults(handler=_cmd_label)
 
 
 __all__ = ["add_commands"]
