@@ -165,3 +165,28 @@ def test_kitti_detect_flags_the_van_not_the_road(kitti) -> None:
     # the paper's score at its T on the same lane: the van is not flagged
     paper = detect(left, right, build_remap_table(mapping, KITTI_LANE, left.shape), StereoConfig())
     assert not paper.obstacle[1], paper.r
+
+
+def test_shifted_remap_matches_a_float_remap() -> None:
+    """The fixed-point shift of the table's maps against cv2.remap of the shifted float source."""
+    cv2 = pytest.importorskip("cv2")
+    from focalnav.systems.stereo import StereoMapping, remap
+    from focalnav.systems.stereo.scores import shifted_remap
+
+    rng = np.random.default_rng(5)
+    left = cv2.GaussianBlur(rng.uniform(0, 255, (120, 160)).astype(np.float32), (0, 0), 2.0)
+    H = np.array([[1.0, 0.0, -12.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    pl = np.c_[rng.uniform(20, 140, 60), rng.uniform(40, 110, 60)]
+    from focalnav.systems.stereo import fit_mapping
+
+    net = fit_mapping(pl, apply_homography(H, pl), StereoConfig(), rng=0, cross_validation=False)
+    assert isinstance(net, StereoMapping)
+    table = build_remap_table(net, (30, 40, 130, 110), left.shape)
+    coef = np.array([1.3, -0.01])
+    got, valid = shifted_remap(left, table, coef)
+    su = table.source[..., 0] + (coef[0] + coef[1] * np.arange(table.source.shape[0]))[:, None].astype(np.float32)
+    want = cv2.remap(left, su.astype(np.float32), np.ascontiguousarray(table.source[..., 1]), cv2.INTER_LINEAR)
+    assert valid.mean() > 0.9
+    assert np.abs(got - want)[valid].mean() < 0.1 and np.abs(got - want)[valid].max() < 1.0
+    same, _ = shifted_remap(left, table, np.zeros(2))
+    assert np.array_equal(same, remap(left, table, backend="opencv"))

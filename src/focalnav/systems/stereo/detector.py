@@ -29,12 +29,14 @@ from focalnav.systems.stereo.remap_table import RemapTable, build_remap_table, r
 from focalnav.systems.stereo.scores import (
     DisparityCheck,
     RoadShift,
+    apply_luts,
     disparity_check,
     match_scores,
     normalised_match_scores,
     nprod,
     road_shift,
     shifted_remap,
+    tone_luts,
 )
 
 
@@ -104,21 +106,35 @@ def detect(left: Any, right: Any, table: RemapTable, config: StereoConfig = Ster
     With ``score="match-norm"`` the pair's road-disparity correction (:func:`road_shift`) is
     estimated, passed through ``road_filter`` (default: used as is; :class:`StereoDetector`
     pools recent frames), the left image remapped again with it when it moves any row by
-    0.1 px or more, and the normalised match score taken (:func:`normalised_match_scores`)."""
+    0.25 px or more, and the normalised match score taken (:func:`normalised_match_scores`)."""
     left, right = check_pair(left, right)
     start = time.perf_counter()
-    x = remap(left, table, backend=config.remap_backend)
     x0, y0, x1, y1 = table.roi
+    x = None if config.score == "match-norm" else remap(left, table, backend=config.remap_backend)
     y = right[y0:y1, x0:x1]
     check = shift = coef = None
     valid = table.valid
     if config.score == "match-norm":
-        shift = road_shift(x, y, table.valid, max_shift=config.norm_shift_px, bands=config.norm_bands,
-                           sigma=config.match_sigma)
+        # tone curves and road correction from every third row (a cheap partial remap); a
+        # small shift does not change a region's grey-level distribution
+        import cv2
+
+        rows = np.arange(0, y1 - y0, 3)
+        m1, m2 = table.cv_maps
+        part = cv2.remap(left, np.ascontiguousarray(m1[rows]), np.ascontiguousarray(m2[rows]), cv2.INTER_LINEAR,
+                         borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+        pv, py = table.valid[rows], y[rows]
+        luts = tone_luts(part, py, pv, table.roi)
+        shift = road_shift(apply_luts(part, luts, table.roi, pv), py, pv, max_shift=config.norm_shift_px,
+                           bands=config.norm_bands, sigma=0.0, normalise=False, row_step=1, rows=rows,
+                           height=y1 - y0)
         coef = shift.coef if road_filter is None else np.asarray(road_filter(shift), np.float64)
-        if np.abs(coef[0]).max() >= 0.1 or abs(coef[0] + coef[1] * (y1 - y0 - 1)) >= 0.1:
+        if abs(coef[0]) >= 0.25 or abs(coef[0] + coef[1] * (y1 - y0 - 1)) >= 0.25:  # less: the 3 x 3 test absorbs it
             x, valid = shifted_remap(left, table, coef)
-        r = normalised_match_scores(x, y, valid, table.roi, sigma=config.match_sigma, grey=config.match_grey)
+        else:
+            x = remap(left, table, backend=config.remap_backend)
+        r = normalised_match_scores(x, y, valid, table.roi, sigma=config.match_sigma, grey=config.match_grey,
+                                    luts=luts)
     elif config.score == "match":
         r = match_scores(x, y, table.valid, table.roi, sigma=config.match_sigma, grey=config.match_grey)
     elif config.score == "match-lr":

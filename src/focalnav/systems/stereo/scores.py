@@ -327,29 +327,49 @@ class RoadShift:
         return self.coef[0] + self.coef[1] * np.asarray(rows, np.float64)
 
 
+def grey_quantiles(values: np.ndarray, percents: Any) -> np.ndarray:
+    """Percentiles (%) of grey levels ``values`` (1-D, nominally 0..255) from a histogram of
+    1/4-grey-level bins, linearly interpolated within a bin: within 0.25 grey levels of
+    ``np.percentile`` and a fraction of its cost (a sort). Values outside -64..320 are clipped."""
+    v = np.asarray(values, np.float32).ravel()
+    q = np.asarray(percents, np.float64) / 100.0
+    if v.size == 0:
+        raise InputError("grey_quantiles needs at least one value")
+    idx = np.clip(((v + 64.0) * 4.0).astype(np.int64), 0, 1535)
+    cdf = np.cumsum(np.bincount(idx, minlength=1536)) / v.size
+    k = np.searchsorted(cdf, q, side="left").clip(0, 1535)
+    before = np.where(k > 0, cdf[np.maximum(k - 1, 0)], 0.0)
+    width = np.maximum(cdf[k] - before, 1e-12)
+    return (k + np.clip((q - before) / width, 0.0, 1.0)) / 4.0 - 64.0
+
+
 def _gain_offset(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
     """``g``, ``o`` with ``g x + o`` matching ``y`` in median and interquartile range (robust to
     an obstacle on a minority of the pixels); (1, 0) without enough spread."""
     if x.size < 8:
         return 1.0, 0.0
-    qx = np.percentile(x, (25, 50, 75))
-    qy = np.percentile(y, (25, 50, 75))
+    qx = grey_quantiles(x, (25, 50, 75))
+    qy = grey_quantiles(y, (25, 50, 75))
     sx, sy = qx[2] - qx[0], qy[2] - qy[0]
     g = float(np.clip(sy / sx, 0.5, 2.0)) if sx > 1e-3 and sy > 1e-3 else 1.0
     return g, float(qy[1] - g * qx[1])
 
 
 def road_shift(x: Any, y: Any, valid: np.ndarray, *, max_shift: int = 4, bands: int = 6,
-               sigma: float = 1.0, cap: float = 12.0) -> RoadShift:
+               sigma: float = 1.0, cap: float = 12.0, normalise: bool = True,
+               row_step: int = 3, rows: np.ndarray | None = None, height: int | None = None) -> RoadShift:
     """How far the remapped left ``x`` must move along the rows to meet the right ``y`` (both
     (h, w) over the ROI), per band of rows and as a line over the rows.
 
     A rig that pitches (suspension, a slope) changes a rectified road's disparity by an amount
     linear in the image row; the learned mapping does not know. Per band of ``h / bands`` rows
-    (every second row), after a gain/offset fit (:func:`_gain_offset`) of ``x`` to ``y``,
+    (every third row), after a gain/offset fit (:func:`_gain_offset`) of ``x`` to ``y``
+    (``normalise``; off when ``x`` is already mapped onto ``y``'s grey levels),
     the mean truncated absolute difference ``min(|x(u + s) - y(u)|, cap)`` of the smoothed
     views is computed for ``s = -max_shift..max_shift`` over the valid pixels and the minimum
-    refined by a parabola; truncation keeps an obstacle on part of a band from moving it. A
+    refined by a parabola; truncation keeps an obstacle on part of a band from moving it.
+    ``rows``, ``height``: ``x``, ``y`` are given rows ``rows`` (ROI rows) of an ROI ``height``
+    rows high (a subsampled remap; use ``row_step=1`` then). A
     band whose minimum lies at the search's edge is dropped (NaN). The line is a least-squares
     fit to the bands left, refitted once without bands more than 1 px off it; with fewer than
     two bands it is constant (one band) or zero."""
@@ -361,7 +381,11 @@ def road_shift(x: Any, y: Any, valid: np.ndarray, *, max_shift: int = 4, bands: 
     if xf.shape != yf.shape or valid.shape != xf.shape:
         raise InputError(f"road_shift needs X, Y and the mask of one shape, got {xf.shape}, {yf.shape},"
                          f" {valid.shape}")
-    h, w = xf.shape
+    w = xf.shape[1]
+    h = xf.shape[0] if height is None else int(height)
+    in_rows = np.arange(xf.shape[0]) if rows is None else np.asarray(rows, np.int64)
+    if len(in_rows) != xf.shape[0]:
+        raise InputError(f"road_shift: {len(in_rows)} row indices for {xf.shape[0]} rows")
     S = int(max_shift)
     bands = max(1, min(int(bands), h))
     edges = np.linspace(0, h, bands + 1).round().astype(int)
@@ -372,23 +396,36 @@ def road_shift(x: Any, y: Any, valid: np.ndarray, *, max_shift: int = 4, bands: 
     if sigma > 0:
         xf = cv2.GaussianBlur(xf, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
         yf = cv2.GaussianBlur(yf, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
-    for k in range(bands):
-        r = slice(edges[k], edges[k + 1], 2)
-        xb, yb, vb = xf[r], yf[r], valid[r]
-        if vb.sum() < 16:
+    # every third row; per band a gain/offset of x to y, then all bands at once per shift
+    pick = np.arange(0, xf.shape[0], max(1, int(row_step)))
+    band_of = np.searchsorted(edges, in_rows[pick], side="right") - 1
+    xs, ys, vs = xf[pick].copy(), yf[pick], valid[pick]
+    for k in range(bands if normalise else 0):
+        sel = band_of == k
+        m = vs[sel]
+        if m.sum() < 16:
             continue
-        g, o = _gain_offset(xb[vb][::3], yb[vb][::3])
-        xb = g * xb + o
-        yc, vc = yb[:, S:w - S], vb[:, S:w - S]
-        cost = np.empty(2 * S + 1)
-        for i, s in enumerate(range(-S, S + 1)):
-            m = vc & vb[:, S + s:w - S + s]
-            n = m.sum()
-            cost[i] = np.inf if n == 0 else float(np.minimum(np.abs(xb[:, S + s:w - S + s] - yc), cap)[m].sum()) / n
-        j = int(np.argmin(cost))
-        if 0 < j < 2 * S and np.isfinite(cost[j - 1:j + 2]).all():
-            den = cost[j - 1] - 2 * cost[j] + cost[j + 1]
-            frac = 0.0 if den <= 0 else float(np.clip(0.5 * (cost[j - 1] - cost[j + 1]) / den, -0.5, 0.5))
+        g, o = _gain_offset(xs[sel][m][::7], ys[sel][m][::7])
+        xs[sel] = g * xs[sel] + o
+    yc, vc = ys[:, S:w - S], vs[:, S:w - S]
+    starts = np.r_[0, np.nonzero(np.diff(band_of))[0] + 1]
+    present = band_of[starts]
+    cost = np.full((2 * S + 1, bands), np.inf)
+    vcf, vsf = vc.astype(np.float32), vs.astype(np.float32)
+    for i, s in enumerate(range(-S, S + 1)):
+        m = vcf * vsf[:, S + s:w - S + s]
+        d = cv2.min(cv2.absdiff(np.ascontiguousarray(xs[:, S + s:w - S + s]), np.ascontiguousarray(yc)),
+                    float(cap)) * m
+        num = np.add.reduceat(d.sum(1, dtype=np.float64), starts)
+        den = np.add.reduceat(m.sum(1, dtype=np.float64), starts)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cost[i, present] = np.where(den >= 16, num / np.maximum(den, 1), np.inf)
+    for k in range(bands):
+        c = cost[:, k]
+        j = int(np.argmin(c))
+        if 0 < j < 2 * S and np.isfinite(c[j - 1:j + 2]).all():
+            den = c[j - 1] - 2 * c[j] + c[j + 1]
+            frac = 0.0 if den <= 0 else float(np.clip(0.5 * (c[j - 1] - c[j + 1]) / den, -0.5, 0.5))
             shifts[k] = j - S + frac
     ok = np.isfinite(shifts)
     if ok.sum() >= 2:
@@ -405,17 +442,25 @@ def road_shift(x: Any, y: Any, valid: np.ndarray, *, max_shift: int = 4, bands: 
 
 def shifted_remap(left: np.ndarray, table: RemapTable, coef: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The left image remapped through ``table`` with the road correction ``coef`` (see
-    :class:`RoadShift`) added to every source column: ((h, w) float32, valid (h, w) bool)."""
+    :class:`RoadShift`) added to every source column: ((h, w) float32, valid (h, w) bool).
+
+    The correction is added to the table's OpenCV fixed-point maps (1/32 px steps, as
+    ``remap(backend="opencv")``): integer arithmetic on the maps, then one ``cv2.remap``."""
     import cv2
 
     W = table.image_shape[1]
     h = table.source.shape[0]
-    add = (coef[0] + coef[1] * np.arange(h, dtype=np.float64)).astype(np.float32)[:, None]
-    su = table.source[..., 0] + add
-    sv = table.source[..., 1]
+    add = coef[0] + coef[1] * np.arange(h, dtype=np.float64)
+    m1, m2 = table.cv_maps
+    # map1 holds the integer (u, v), map2 the fractions as v_frac * 32 + u_frac (INTER_BITS = 5)
+    total = m1[..., 0].astype(np.int32) * 32 + (m2 & 31).astype(np.int32) + np.rint(add * 32).astype(np.int32)[:, None]
+    n1 = m1.copy()
+    n1[..., 0] = (total >> 5).astype(np.int16)
+    n2 = ((m2 & ~np.uint16(31)) | (total & 31).astype(np.uint16)).astype(np.uint16)
+    su = table.source[..., 0] + add.astype(np.float32)[:, None]
     valid = table.valid & (su >= 0) & (su <= W - 1)
-    out = cv2.remap(np.ascontiguousarray(left, np.float32), np.ascontiguousarray(su), np.ascontiguousarray(sv),
-                    cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+    out = cv2.remap(np.ascontiguousarray(left, np.float32), n1, n2, cv2.INTER_LINEAR,
+                    borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
     return np.where(valid, out, np.float32(0.0)), valid
 
 
@@ -431,8 +476,8 @@ def tone_curve(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     minority of the pixels. Too few samples: the identity."""
     if x.size < 16:
         return np.array([0.0, 255.0]), np.array([0.0, 255.0])
-    qx = np.percentile(x, TONE_QUANTILES)
-    qy = np.percentile(y, TONE_QUANTILES)
+    qx = grey_quantiles(x, TONE_QUANTILES)
+    qy = grey_quantiles(y, TONE_QUANTILES)
     qx = np.maximum.accumulate(qx + 1e-3 * np.arange(len(qx)))  # strictly increasing for interp
     return qx, np.maximum.accumulate(qy)
 
@@ -448,22 +493,46 @@ def apply_tone_curve(x: np.ndarray, qx: np.ndarray, qy: np.ndarray) -> np.ndarra
     return out
 
 
-def normalised_match_scores(x: Any, y: Any, valid: np.ndarray, roi: Roi, *, sigma: float = 1.0,
-                            grey: float = 4.0) -> np.ndarray:
-    """The match score (:func:`match_scores`) after mapping each sub-region's grey levels of
-    ``x`` onto ``y``'s by a tone curve (:func:`tone_curve`, over its valid pixels): a camera
-    pair whose gains, black levels or responses differ scores like an identical pair.
-    Returns the scores (3,)."""
-    xf = np.array(check_real_array(x, "X"), np.float32)
-    yf = np.ascontiguousarray(check_real_array(y, "Y"), np.float32)
+def tone_luts(x: Any, y: Any, valid: np.ndarray, roi: Roi) -> np.ndarray:
+    """Per sub-region tone curve (:func:`tone_curve`, from every 5th valid pixel) of ``x`` onto
+    ``y`` (both (h, w) over ``roi``) as lookup tables (3, 1536) float32 over the grey levels
+    -64..320 in 1/4 steps (:func:`apply_luts`)."""
+    xf = check_real_array(x, "X")
+    yf = check_real_array(y, "Y")
     valid = np.asarray(valid, bool)
     if xf.shape != yf.shape or valid.shape != xf.shape:
-        raise InputError(f"match score needs X, Y and the mask of one shape, got {xf.shape}, {yf.shape},"
+        raise InputError(f"tone curves need X, Y and the mask of one shape, got {xf.shape}, {yf.shape},"
                          f" {valid.shape}")
     x0 = roi[0]
-    for a, _, b, _ in subregions(roi):
+    grid = np.arange(1536, dtype=np.float64) / 4.0 - 64.0
+    luts = np.empty((3, 1536), np.float32)
+    for k, (a, _, b, _) in enumerate(subregions(roi)):
         cols = slice(a - x0, b - x0)
         m = valid[:, cols]
-        qx, qy = tone_curve(xf[:, cols][m][::2], yf[:, cols][m][::2])
-        xf[:, cols] = np.where(m, apply_tone_curve(xf[:, cols], qx, qy), 0.0)
-    return match_scores(xf, yf, valid, roi, sigma=sigma, grey=grey)
+        luts[k] = apply_tone_curve(grid, *tone_curve(xf[:, cols][m][::5], yf[:, cols][m][::5]))
+    return luts
+
+
+def apply_luts(x: np.ndarray, luts: np.ndarray, roi: Roi, valid: np.ndarray) -> np.ndarray:
+    """``x`` (h, w) over ``roi`` through its sub-regions' tables (:func:`tone_luts`; grey
+    levels rounded to 1/4), 0 where not ``valid``: (h, w) float32."""
+    x0 = roi[0]
+    which = np.empty(x.shape[1], np.int64)
+    for k, (a, _, b, _) in enumerate(subregions(roi)):
+        which[a - x0:b - x0] = k
+    idx = np.clip(((np.asarray(x, np.float32) + np.float32(64.0)) * np.float32(4.0) + np.float32(0.5))
+                  .astype(np.int64), 0, 1535)
+    out = luts.ravel()[idx + 1536 * which[None, :]]
+    out[~np.asarray(valid, bool)] = 0.0
+    return out
+
+
+def normalised_match_scores(x: Any, y: Any, valid: np.ndarray, roi: Roi, *, sigma: float = 1.0,
+                            grey: float = 4.0, luts: np.ndarray | None = None) -> np.ndarray:
+    """The match score (:func:`match_scores`) after mapping each sub-region's grey levels of
+    ``x`` onto ``y``'s by a tone curve (:func:`tone_luts`; ``luts`` given: those): a camera
+    pair whose gains, black levels or responses differ scores like an identical pair.
+    Returns the scores (3,)."""
+    valid = np.asarray(valid, bool)
+    luts = tone_luts(x, y, valid, roi) if luts is None else luts
+    return match_scores(apply_luts(x, luts, roi, valid), y, valid, roi, sigma=sigma, grey=grey)
