@@ -108,6 +108,7 @@ def world(tmp_path_factory: pytest.TempPathFactory) -> Path:
     _vofail_model(root / "nan-model.npz", patch_shape=[16, 16], weight=float("nan"))
     _vofail_model(root / "zero-patch.npz", patch_shape=[0, 16], weight=0.0)
     _vofail_model(root / "neg-patch.npz", patch_shape=[-4, 16], weight=0.0)
+    (root / "kernel.txt").write_text("garbage kernel\n")
     return root
 
 
@@ -119,6 +120,13 @@ IMAGE_COMMANDS = {
     "stereo-fit": ["stereo", "fit", "{img}", "b.png", "--roi", "0,0,40,40", "--out", "new-map.json"],
     "stereo-detect": ["stereo", "detect", "{img}", "b.png", "--mapping", "map.json", "--roi", "0,0,40,40"],
     "vofail-predict": ["vofail", "predict", "{img}", "--model", "nan-model.npz"],
+    # commands added while issue 19 was open
+    "ppa-export": ["ppa", "export", "edges", "{img}", "--out", "new-kernel.txt"],
+    "laser-calibrate-frames": ["laser", "calibrate-frames", "{img}", "a.png", "--distances", "0.5,1",
+                               "--out", "new-lf"],
+    "laser-detect": ["laser", "detect", "{img}"],
+    "stereo-calibrate-threshold": ["stereo", "calibrate-threshold", "{img}", "b.png", "--mapping", "map.json",
+                                   "--roi", "0,0,40,40", "--out", "new-th.json"],
 }
 BAD_IMAGES = {"png-header-20000": "bomb.png", "npy-header-7TiB": "huge.npy", "npy-object": "obj.npy",
               "gif-as-png": "gif.png", "tiff-as-jpg": "tiff.jpg"}
@@ -189,6 +197,23 @@ ROWS: list[tuple[str, list[str], tuple[str, ...]]] = [
     ("stereo-detect-debug-folder", ["stereo", "detect", "a.png", "b.png", "--mapping", "map.json",
                                     "--roi", "0,0,40,40", "--debug", "d"], ("d", "not empty")),
     ("laser-calibrate-out-exists", ["laser", "calibrate", "table.csv", "--out", "t.tum"], ("t.tum",)),
+    # commands added while issue 19 was open: existing targets, bad text, bad files
+    ("ppa-run-kernel-garbage", ["ppa", "run-kernel", "kernel.txt", "a.png", "--out", "new-k"], ("kernel.txt",)),
+    ("ppa-export-out-exists", ["ppa", "export", "edges", "a.png", "--out", "t.tum"], ("t.tum", "already exists")),
+    ("proximity-estimate-no-model", ["proximity", "estimate", "a.png", "b.png"], ("--model",)),
+    ("world-record-out-exists", ["world", "record", "proximity-test-room-v1", "--out", "ep.npz",
+                                 "--duration", "0.1"], ("ep.npz", "already exists")),
+    ("world-record-out-suffix", ["world", "record", "proximity-test-room-v1", "--out", "t.tum",
+                                 "--duration", "0.1"], ("t.tum",)),
+    ("stereo-threshold-out-exists", ["stereo", "calibrate-threshold", "a.png", "b.png", "--mapping", "map.json",
+                                     "--roi", "0,0,40,40", "--out", "t.tum"], ("t.tum", "already exists")),
+    ("stereo-map-unknown-column", ["stereo", "map", "points-col.csv", "--mapping", "map.json", "--out", "new.csv"],
+     ("points-col.csv",)),
+    ("export-rosbag-folder", ["export", "ep.npz", "--rosbag", "o"], ("o", "not empty")),
+    ("vofail-label-latin1", ["vofail", "label", "--trajectory", "latin.tum", "--reference", "ref.tum",
+                             "--images", "o", "--out", "new-label"], ("o",)),
+    ("inspect-latin1", ["inspect", "latin.tum"], ("latin.tum", "UTF-8", "line 3")),
+    ("inspect-huge-episode", ["inspect", "huge-ep.npz"], ("huge-ep.npz",)),
 ]
 for command, template in IMAGE_COMMANDS.items():
     for klass, name in BAD_IMAGES.items():
