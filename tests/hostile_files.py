@@ -68,3 +68,21 @@ def not_utf8(path: Path, head: str = "t,roll,pitch,yaw\n0,0,0,0\n") -> Path:
     """A text file with valid first lines and then Latin-1 bytes on line 3."""
     path.write_bytes(head.encode() + b"1,0,0,\xe9\xff\n")
     return path
+
+
+def tree_hashes(root: Path) -> dict[str, str]:
+    """Every entry under ``root`` -> sha256 of a file's bytes, ``link:<target>`` for a symbolic
+    link (not followed) or ``dir``: equal before and after means nothing was added or changed."""
+    import hashlib
+    import os
+
+    out = {}
+    for p in sorted(root.rglob("*")):
+        rel = str(p.relative_to(root))
+        if p.is_symlink():
+            out[rel] = "link:" + os.readlink(p)
+        elif p.is_file():
+            out[rel] = hashlib.sha256(p.read_bytes()).hexdigest()
+        else:
+            out[rel] = "dir"
+    return out

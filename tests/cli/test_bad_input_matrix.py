@@ -10,7 +10,6 @@ encodings, existing targets, links, ranges) for every other command.
 
 from __future__ import annotations
 
-import hashlib
 import importlib.util
 import json
 import os
@@ -222,17 +221,7 @@ for command, template in IMAGE_COMMANDS.items():
 KNOWN_GAPS: dict[str, str] = {}
 
 
-def _snapshot(root: Path) -> dict[str, str]:
-    out = {}
-    for p in sorted(root.rglob("*")):
-        rel = str(p.relative_to(root))
-        if p.is_symlink():
-            out[rel] = "link:" + os.readlink(p)
-        elif p.is_file():
-            out[rel] = hashlib.sha256(p.read_bytes()).hexdigest()
-        else:
-            out[rel] = "dir"
-    return out
+_snapshot = hostile.tree_hashes
 
 
 @pytest.fixture(scope="module")

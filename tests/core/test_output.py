@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-import hashlib
+import importlib.util
 import json
-import os
 from pathlib import Path
 
 import numpy as np
@@ -20,19 +19,10 @@ from focalnav.core.output import (
     write_text_atomic,
 )
 
-
-def _tree(root: Path) -> dict[str, str]:
-    """Every file under root (links included, not followed) -> sha256 of its bytes / link text."""
-    out = {}
-    for p in sorted(root.rglob("*")):
-        rel = str(p.relative_to(root))
-        if p.is_symlink():
-            out[rel] = "link:" + os.readlink(p)
-        elif p.is_file():
-            out[rel] = hashlib.sha256(p.read_bytes()).hexdigest()
-        else:
-            out[rel] = "dir"
-    return out
+_spec = importlib.util.spec_from_file_location("hostile_files", Path(__file__).parents[1] / "hostile_files.py")
+hostile = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(hostile)
+_tree = hostile.tree_hashes
 
 
 def test_existing_file_refused_and_kept(tmp_path):
