@@ -108,6 +108,7 @@ def world(tmp_path_factory: pytest.TempPathFactory) -> Path:
     _vofail_model(root / "zero-patch.npz", patch_shape=[0, 16], weight=0.0)
     _vofail_model(root / "neg-patch.npz", patch_shape=[-4, 16], weight=0.0)
     (root / "kernel.txt").write_text("garbage kernel\n")
+    hostile.not_utf8(root / "latin.json", '{"format": "x",\n')
     return root
 
 
@@ -200,6 +201,10 @@ ROWS: list[tuple[str, list[str], tuple[str, ...]]] = [
     ("ppa-run-kernel-garbage", ["ppa", "run-kernel", "kernel.txt", "a.png", "--out", "new-k"], ("kernel.txt",)),
     ("ppa-export-out-exists", ["ppa", "export", "edges", "a.png", "--out", "t.tum"], ("t.tum", "already exists")),
     ("proximity-estimate-no-model", ["proximity", "estimate", "a.png", "b.png"], ("--model",)),
+    ("proximity-estimate-huge-model", ["proximity", "estimate", "a.png", "b.png", "--model", "huge-ep.npz"],
+     ("huge-ep.npz",)),
+    ("proximity-estimate-latin1-model", ["proximity", "estimate", "a.png", "b.png", "--model", "latin.json"],
+     ("latin.json",)),
     ("world-record-out-exists", ["world", "record", "proximity-test-room-v1", "--out", "ep.npz",
                                  "--duration", "0.1"], ("ep.npz", "already exists")),
     ("world-record-out-suffix", ["world", "record", "proximity-test-room-v1", "--out", "t.tum",

@@ -386,12 +386,13 @@ class LayerRecurrentNet:
             raise InputError(f"{path}: network file not found")
         suffix = path.suffix.lower()
         if suffix == ".json":
-            try:
-                text = path.read_text(encoding="utf-8")
-            except (OSError, UnicodeDecodeError) as exc:
-                raise InputError(f"{path}: cannot read ({exc})") from None
-            return cls.from_json(text, source=str(path))
+            from focalnav.core.textio import read_text
+
+            return cls.from_json(read_text(path, what="network file"), source=str(path))
         if suffix == ".npz":
+            from focalnav.core.imageio import check_npz_headers
+
+            check_npz_headers(path)  # a crafted member header must not allocate terabytes
             try:
                 with np.load(path, allow_pickle=False) as z:
                     d: dict[str, Any] = {}
