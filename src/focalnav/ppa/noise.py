@@ -36,9 +36,9 @@ A whole macro (its 1-3 writes, e.g. ``add``: ``bus(NEWS, a, b); bus(d, NEWS)``) 
 compiled call, :func:`macro_write`: one vectorised pass per write (sum, loss, draw, and the
 fixed pattern when no value can reach the knee), plus saturation and the fixed pattern on their
 own passes when one can. The values, the bounds-free decisions and the order of the random
-draws are those of the one-write-at-a-time path, bit for bit (tested against it). Writes under
-a where() mask and saturation are the slow parts (select and rational-tanh loops that LLVM
-vectorises poorly: ~4x and ~10x an unmasked write).
+draws are those of the one-write-at-a-time path, bit for bit (tested against it); 1.7-3x
+faster than it inside the knee (benchmarks/README.md). Saturation is the slow part: the
+rational-tanh loop costs ~5 ns per saturating PE, ~10x an unsaturated write.
 """
 
 from __future__ import annotations
