@@ -115,8 +115,8 @@ def detect(left: Any, right: Any, table: RemapTable, config: StereoConfig = Ster
     check = shift = coef = None
     valid = table.valid
     if config.score == "match-norm":
-        # tone curves and road correction from every third row (a cheap partial remap); a
-        # small shift does not change a region's grey-level distribution
+        # tone curves from every third row (a cheap partial remap), the road correction from every
+        # sixth; a small shift does not change a region's grey-level distribution
         import cv2
 
         rows = np.arange(0, y1 - y0, 3)
@@ -124,17 +124,17 @@ def detect(left: Any, right: Any, table: RemapTable, config: StereoConfig = Ster
         part = cv2.remap(left, np.ascontiguousarray(m1[rows]), np.ascontiguousarray(m2[rows]), cv2.INTER_LINEAR,
                          borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
         pv, py = table.valid[rows], y[rows]
-        luts = tone_luts(part, py, pv, table.roi)
+        luts = tone_luts(part, py, pv, table.roi, checked=True)
         shift = road_shift(apply_luts(part, luts, table.roi, pv), py, pv, max_shift=config.norm_shift_px,
-                           bands=config.norm_bands, sigma=0.0, normalise=False, row_step=1, rows=rows,
-                           height=y1 - y0)
+                           bands=config.norm_bands, sigma=0.0, normalise=False, row_step=2, rows=rows,
+                           height=y1 - y0, checked=True)
         coef = shift.coef if road_filter is None else np.asarray(road_filter(shift), np.float64)
         if abs(coef[0]) >= 0.25 or abs(coef[0] + coef[1] * (y1 - y0 - 1)) >= 0.25:  # less: the 3 x 3 test absorbs it
             x, valid = shifted_remap(left, table, coef)
         else:
             x = remap(left, table, backend=config.remap_backend)
         r = normalised_match_scores(x, y, valid, table.roi, sigma=config.match_sigma, grey=config.match_grey,
-                                    luts=luts)
+                                    luts=luts, checked=True)
     elif config.score == "match":
         r = match_scores(x, y, table.valid, table.roi, sigma=config.match_sigma, grey=config.match_grey)
     elif config.score == "match-lr":

@@ -23,6 +23,13 @@ from focalnav.systems.stereo.config import Roi, check_pair, subregions
 from focalnav.systems.stereo.remap_table import RemapTable, remap
 
 
+def _as_f32(a: Any, what: str, checked: bool) -> np.ndarray:
+    """``a`` as a contiguous float32 array; validated (:func:`check_real_array`) unless
+    ``checked`` (arrays the detector made itself from checked images: the per-frame path skips
+    the repeated NaN scans)."""
+    return np.ascontiguousarray(a if checked else check_real_array(a, what), np.float32)
+
+
 def nprod(x: Any, y: Any, mask: np.ndarray | None = None) -> float:
     """Normalised product correlation ``sum(X Y) / sqrt(sum(X^2) sum(Y^2))`` over ``mask``.
 
@@ -45,12 +52,12 @@ def nprod(x: Any, y: Any, mask: np.ndarray | None = None) -> float:
     return float((x * y).sum() / np.sqrt(sxx * syy))
 
 
-def _disagreement(x: Any, y: Any, valid: np.ndarray, *, sigma: float, grey: float) -> tuple[np.ndarray, np.ndarray]:
+def _disagreement(x: Any, y: Any, valid: np.ndarray, *, sigma: float, grey: float,
+                  checked: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """(disagreeing (h, w) bool, counted (h, w) bool) of the match score (:func:`match_scores`)."""
     import cv2
 
-    xf = np.ascontiguousarray(check_real_array(x, "X"), np.float32)
-    yf = np.ascontiguousarray(check_real_array(y, "Y"), np.float32)
+    xf, yf = _as_f32(x, "X", checked), _as_f32(y, "Y", checked)
     valid = np.asarray(valid, bool)
     if xf.shape != yf.shape or valid.shape != xf.shape:
         raise InputError(f"match score needs X, Y and the mask of one shape, got {xf.shape}, {yf.shape},"
@@ -79,7 +86,7 @@ def _fractions(mask: np.ndarray, ok: np.ndarray, roi: Roi) -> np.ndarray:
 
 
 def match_scores(x: Any, y: Any, valid: np.ndarray, roi: Roi, *, sigma: float = 1.0,
-                 grey: float = 4.0) -> np.ndarray:
+                 grey: float = 4.0, checked: bool = False) -> np.ndarray:
     """focalnav's robust score per sub-region (``score="match"``): 1 - the fraction of pixels
     where the remapped left ``x`` and the right ``y`` (both (h, w) over ``roi``) disagree.
 
@@ -90,7 +97,7 @@ def match_scores(x: Any, y: Any, valid: np.ndarray, roi: Roi, *, sigma: float = 
     mapping misplaces by up to a pixel still agree, while an obstacle (which does not follow
     the road mapping) disagrees over its area. Pixels count where the table is valid on the
     whole smoothing + 3 x 3 support. A sub-region without such pixels scores NaN."""
-    bad, ok = _disagreement(x, y, valid, sigma=sigma, grey=grey)
+    bad, ok = _disagreement(x, y, valid, sigma=sigma, grey=grey, checked=checked)
     return _fractions(bad, ok, roi)
 
 
@@ -331,16 +338,28 @@ def grey_quantiles(values: np.ndarray, percents: Any) -> np.ndarray:
     """Percentiles (%) of grey levels ``values`` (1-D, nominally 0..255) from a histogram of
     1/4-grey-level bins, linearly interpolated within a bin: within 0.25 grey levels of
     ``np.percentile`` and a fraction of its cost (a sort). Values outside -64..320 are clipped."""
-    v = np.asarray(values, np.float32).ravel()
+    return grouped_grey_quantiles([values], percents)[0]
+
+
+def grouped_grey_quantiles(groups: Any, percents: Any) -> np.ndarray:
+    """:func:`grey_quantiles` of each 1-D array in ``groups`` (one histogram pass for all):
+    (len(groups), len(percents))."""
     q = np.asarray(percents, np.float64) / 100.0
-    if v.size == 0:
-        raise InputError("grey_quantiles needs at least one value")
-    idx = np.clip(((v + 64.0) * 4.0).astype(np.int64), 0, 1535)
-    cdf = np.cumsum(np.bincount(idx, minlength=1536)) / v.size
-    k = np.searchsorted(cdf, q, side="left").clip(0, 1535)
-    before = np.where(k > 0, cdf[np.maximum(k - 1, 0)], 0.0)
-    width = np.maximum(cdf[k] - before, 1e-12)
-    return (k + np.clip((q - before) / width, 0.0, 1.0)) / 4.0 - 64.0
+    sizes = [np.size(g) for g in groups]
+    if min(sizes, default=0) == 0:
+        raise InputError("grey_quantiles needs at least one value per group")
+    idx = np.concatenate([np.clip(((np.asarray(g, np.float32).ravel() + np.float32(64.0)) * np.float32(4.0))
+                                  .astype(np.int32), 0, 1535) + 1536 * k for k, g in enumerate(groups)])
+    counts = np.bincount(idx, minlength=1536 * len(groups)).reshape(len(groups), 1536)
+    cdf = np.cumsum(counts, axis=1) / np.asarray(sizes, np.float64)[:, None]
+    out = np.empty((len(groups), len(q)))
+    for g in range(len(groups)):
+        c = cdf[g]
+        k = np.searchsorted(c, q, side="left").clip(0, 1535)
+        before = np.where(k > 0, c[np.maximum(k - 1, 0)], 0.0)
+        width = np.maximum(c[k] - before, 1e-12)
+        out[g] = (k + np.clip((q - before) / width, 0.0, 1.0)) / 4.0 - 64.0
+    return out
 
 
 def _gain_offset(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
@@ -357,7 +376,8 @@ def _gain_offset(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
 
 def road_shift(x: Any, y: Any, valid: np.ndarray, *, max_shift: int = 4, bands: int = 6,
                sigma: float = 1.0, cap: float = 12.0, normalise: bool = True,
-               row_step: int = 3, rows: np.ndarray | None = None, height: int | None = None) -> RoadShift:
+               row_step: int = 3, rows: np.ndarray | None = None, height: int | None = None,
+               checked: bool = False) -> RoadShift:
     """How far the remapped left ``x`` must move along the rows to meet the right ``y`` (both
     (h, w) over the ROI), per band of rows and as a line over the rows.
 
@@ -375,8 +395,7 @@ def road_shift(x: Any, y: Any, valid: np.ndarray, *, max_shift: int = 4, bands: 
     two bands it is constant (one band) or zero."""
     import cv2
 
-    xf = np.ascontiguousarray(check_real_array(x, "X"), np.float32)
-    yf = np.ascontiguousarray(check_real_array(y, "Y"), np.float32)
+    xf, yf = _as_f32(x, "X", checked), _as_f32(y, "Y", checked)
     valid = np.asarray(valid, bool)
     if xf.shape != yf.shape or valid.shape != xf.shape:
         raise InputError(f"road_shift needs X, Y and the mask of one shape, got {xf.shape}, {yf.shape},"
@@ -493,12 +512,11 @@ def apply_tone_curve(x: np.ndarray, qx: np.ndarray, qy: np.ndarray) -> np.ndarra
     return out
 
 
-def tone_luts(x: Any, y: Any, valid: np.ndarray, roi: Roi) -> np.ndarray:
+def tone_luts(x: Any, y: Any, valid: np.ndarray, roi: Roi, *, checked: bool = False) -> np.ndarray:
     """Per sub-region tone curve (:func:`tone_curve`, from every 5th valid pixel) of ``x`` onto
     ``y`` (both (h, w) over ``roi``) as lookup tables (3, 1536) float32 over the grey levels
     -64..320 in 1/4 steps (:func:`apply_luts`)."""
-    xf = check_real_array(x, "X")
-    yf = check_real_array(y, "Y")
+    xf, yf = _as_f32(x, "X", checked), _as_f32(y, "Y", checked)
     valid = np.asarray(valid, bool)
     if xf.shape != yf.shape or valid.shape != xf.shape:
         raise InputError(f"tone curves need X, Y and the mask of one shape, got {xf.shape}, {yf.shape},"
@@ -506,10 +524,19 @@ def tone_luts(x: Any, y: Any, valid: np.ndarray, roi: Roi) -> np.ndarray:
     x0 = roi[0]
     grid = np.arange(1536, dtype=np.float64) / 4.0 - 64.0
     luts = np.empty((3, 1536), np.float32)
-    for k, (a, _, b, _) in enumerate(subregions(roi)):
+    samples = []
+    for a, _, b, _ in subregions(roi):
         cols = slice(a - x0, b - x0)
         m = valid[:, cols]
-        luts[k] = apply_tone_curve(grid, *tone_curve(xf[:, cols][m][::5], yf[:, cols][m][::5]))
+        samples += [xf[:, cols][m][::5], yf[:, cols][m][::5]]
+    enough = [s.size >= 16 for s in samples[::2]]
+    q = grouped_grey_quantiles([s if s.size else np.zeros(1) for s in samples], TONE_QUANTILES)
+    for k in range(3):
+        if not enough[k]:  # too few pixels: the identity (as tone_curve)
+            luts[k] = grid
+            continue
+        qx = np.maximum.accumulate(q[2 * k] + 1e-3 * np.arange(q.shape[1]))
+        luts[k] = apply_tone_curve(grid, qx, np.maximum.accumulate(q[2 * k + 1]))
     return luts
 
 
@@ -517,22 +544,22 @@ def apply_luts(x: np.ndarray, luts: np.ndarray, roi: Roi, valid: np.ndarray) -> 
     """``x`` (h, w) over ``roi`` through its sub-regions' tables (:func:`tone_luts`; grey
     levels rounded to 1/4), 0 where not ``valid``: (h, w) float32."""
     x0 = roi[0]
-    which = np.empty(x.shape[1], np.int64)
+    which = np.empty(x.shape[1], np.int32)
     for k, (a, _, b, _) in enumerate(subregions(roi)):
-        which[a - x0:b - x0] = k
-    idx = np.clip(((np.asarray(x, np.float32) + np.float32(64.0)) * np.float32(4.0) + np.float32(0.5))
-                  .astype(np.int64), 0, 1535)
-    out = luts.ravel()[idx + 1536 * which[None, :]]
+        which[a - x0:b - x0] = 1536 * k
+    scaled = (np.asarray(x, np.float32) + np.float32(64.0)) * np.float32(4.0) + np.float32(0.5)
+    idx = np.clip(scaled, 0, 1535, out=scaled).astype(np.int32) + which[None, :]
+    out = np.take(luts.ravel(), idx)
     out[~np.asarray(valid, bool)] = 0.0
     return out
 
 
 def normalised_match_scores(x: Any, y: Any, valid: np.ndarray, roi: Roi, *, sigma: float = 1.0,
-                            grey: float = 4.0, luts: np.ndarray | None = None) -> np.ndarray:
+                            grey: float = 4.0, luts: np.ndarray | None = None, checked: bool = False) -> np.ndarray:
     """The match score (:func:`match_scores`) after mapping each sub-region's grey levels of
     ``x`` onto ``y``'s by a tone curve (:func:`tone_luts`; ``luts`` given: those): a camera
     pair whose gains, black levels or responses differ scores like an identical pair.
     Returns the scores (3,)."""
     valid = np.asarray(valid, bool)
-    luts = tone_luts(x, y, valid, roi) if luts is None else luts
-    return match_scores(apply_luts(x, luts, roi, valid), y, valid, roi, sigma=sigma, grey=grey)
+    luts = tone_luts(x, y, valid, roi, checked=checked) if luts is None else luts
+    return match_scores(apply_luts(x, luts, roi, valid), y, valid, roi, sigma=sigma, grey=grey, checked=checked)
