@@ -145,3 +145,76 @@ def test_odometry_run_from_the_real_px4_log(frames, tmp_path, capsys):
     assert "no valid rangefinder reading" in capsys.readouterr().err
     assert main(args) == 2
     assert "exists" in capsys.readouterr().err
+
+
+def _tum_folder(root: Path, frames: list[str], t0: float = 1305031102.0, dt: float = 0.01) -> Path:
+    """The frames as a TUM RGB-D folder: rgb/<stamp>.png (lossless) listed in rgb.txt."""
+    (root / "rgb").mkdir(parents=True)
+    lines = ["# timestamp filename"]
+    for k, f in enumerate(frames):
+        t = t0 + k * dt
+        cv2.imwrite(str(root / "rgb" / f"{t:.6f}.png"), np.load(f).astype(np.uint8))
+        lines.append(f"{t:.6f} rgb/{t:.6f}.png")
+    (root / "rgb.txt").write_text("\n".join(lines) + "\n")
+    return root
+
+
+def test_odometry_run_on_a_source_uses_its_frame_times(frames, tmp_path, capsys):
+    """A TUM folder given as ``tum:DIR``: the same track as the files, at the recording's stamps."""
+    root = _tum_folder(tmp_path / "fr1", frames)
+    ref, out = tmp_path / "files.tum", tmp_path / "src.tum"
+    assert main(["odometry", "run", *frames, "--height-m", "5", "--fps", "100", "--out", str(ref)]) == 0
+    assert main(["odometry", "run", f"tum:{root}", "--height-m", "5", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "12 frames" in text and "frame times from the recording's own clock" in text
+    a, b = read_trajectory(ref), read_trajectory(out)
+    np.testing.assert_allclose(b.timestamps, 1305031102.0 + 0.01 * np.arange(12), atol=1e-6)
+    np.testing.assert_allclose(b.positions_xyz, a.positions_xyz, atol=1e-9)
+    # --fps overrides the recording's clock; --frame-times too
+    assert main(["odometry", "run", str(root), "--height-m", "5", "--fps", "100", "--out", str(tmp_path / "f.tum")]) == 0
+    np.testing.assert_allclose(read_trajectory(tmp_path / "f.tum").timestamps, a.timestamps)
+    times = tmp_path / "times.txt"
+    times.write_text("".join(f"{2 + 0.5 * k}\n" for k in range(12)))
+    assert main(["odometry", "run", f"tum:{root}", "--height-m", "5", "--frame-times", str(times),
+                 "--out", str(tmp_path / "t.tum")]) == 0
+    np.testing.assert_allclose(read_trajectory(tmp_path / "t.tum").timestamps, 2 + 0.5 * np.arange(12))
+
+
+def test_odometry_run_on_a_video(frames, tmp_path, capsys):
+    path = tmp_path / "down.avi"
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 50.0, (128, 128), isColor=False)
+    for f in frames:
+        writer.write(np.load(f).astype(np.uint8))
+    writer.release()
+    out = tmp_path / "v.tum"
+    assert main(["odometry", "run", f"video:{path}", "--height-m", "5", "--out", str(out),
+                 "--quality", str(tmp_path / "q.csv")]) == 0
+    assert "12 frames" in capsys.readouterr().out
+    tr = read_trajectory(out)
+    np.testing.assert_allclose(tr.timestamps, np.arange(12) / 50.0, atol=1e-6)  # the container's times
+    m = 5.0 / 64 * np.tan(np.radians(25))
+    assert abs(tr.positions_xyz[-1, 0] - 11 * m) < 2 * m  # MJPG is lossy: roughly the same forward motion
+    assert len((tmp_path / "q.csv").read_text().splitlines()) == 13
+
+
+@pytest.mark.parametrize(("spec", "needle"), [
+    ("euroc:{tmp}/nowhere", "no such file or folder"),
+    ("video:", "has no path after video:"),
+    ("video:{tmp}/junk.mp4", "junk.mp4"),
+    ("bag:{tmp}/none.bag:/camera", "no such file or folder"),
+])
+def test_odometry_run_bad_source_is_one_line(tmp_path, capsys, spec, needle):
+    out = tmp_path / "x.tum"
+    (tmp_path / "junk.mp4").write_bytes(b"not a video")
+    assert main(["odometry", "run", spec.format(tmp=tmp_path), "--height-m", "5", "--out", str(out)]) == 2
+    cap = capsys.readouterr()
+    err = cap.err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("focalnav: error: ") and needle in err[0], err
+    assert cap.out == "" and not out.exists()
+
+
+def test_odometry_run_help_names_sources_and_their_times(capsys):
+    with pytest.raises(SystemExit):
+        main(["odometry", "run", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "video:clip.mp4" in text and "uses its own timestamps" in text

@@ -205,3 +205,99 @@ def test_label_writes_npz_and_json_and_refuses_to_overwrite(tmp_path: Path, caps
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("focalnav: error:") and "own." in err[0]
     assert main([*argv, "--overwrite"]) == 0
+
+
+def _tum_folder(root: Path, images: list[np.ndarray], t0: float = 1305031102.0, dt: float = 0.1) -> Path:
+    """Grey images as a TUM RGB-D folder: rgb/<stamp>.png (lossless) listed in rgb.txt."""
+    (root / "rgb").mkdir(parents=True)
+    lines = ["# timestamp filename"]
+    for k, img in enumerate(images):
+        t = t0 + k * dt
+        Image.fromarray(img).save(root / "rgb" / f"{t:.6f}.png")
+        lines.append(f"{t:.6f} rgb/{t:.6f}.png")
+    (root / "rgb.txt").write_text("\n".join(lines) + "\n")
+    return root
+
+
+def test_predict_reads_recordings_frame_by_frame(files, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import cv2
+
+    grey = np.asarray(Image.open(files["png"]).convert("L"))
+    root = _tum_folder(tmp_path / "fr1", [grey, grey[:, ::-1].copy()])
+    model = ["--model", str(files["model"])]
+    assert main(["vofail", "predict", str(files["png"]), str(files["npy"]), *model, "--json"]) == 0
+    want = json.loads(capsys.readouterr().out)["images"]
+    assert main(["vofail", "predict", f"tum:{root}", *model, "--json"]) == 0
+    got = json.loads(capsys.readouterr().out)["images"]
+    assert [Path(g["image"]).name for g in got] == ["1305031102.000000.png", "1305031102.100000.png"]
+    for g, w in zip(got, want, strict=True):  # lossless frames: the very same predictions
+        assert [p["p_good"] for p in g["patches"]] == [p["p_good"] for p in w["patches"]]
+    video = tmp_path / "clip.avi"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (108, 48), isColor=False)
+    for _ in range(3):
+        writer.write(grey)
+    writer.release()
+    out = tmp_path / "ov"
+    assert main(["vofail", "predict", f"video:{video}", *model, "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert text.startswith(f"{video}#0: 48 x 108 px, 30 patches") and f"{video}#2:" in text
+    assert sorted(p.name for p in out.iterdir()) == [f"clip-{k:06d}-vofail.png" for k in range(3)]
+
+
+@pytest.mark.parametrize("spec, message", [
+    ("euroc:{tmp}/nowhere", "no such file or folder (euroc source)"),
+    ("video:", "has no path after video:"),
+    ("video:{tmp}/junk.mp4", "junk.mp4"),
+])
+def test_predict_bad_source_is_one_line(files, tmp_path: Path, capsys: pytest.CaptureFixture[str], spec, message) -> None:
+    (tmp_path / "junk.mp4").write_bytes(b"not a video")
+    status = main(["vofail", "predict", spec.format(tmp=tmp_path), "--model", str(files["model"]),
+                   "--out", str(tmp_path / "o")])
+    cap = capsys.readouterr()
+    err = cap.err.strip().splitlines()
+    assert status == 2 and len(err) == 1 and err[0].startswith("focalnav: error: ") and cap.out == ""
+    assert message.format(tmp=tmp_path) in err[0], err
+    assert not (tmp_path / "o").exists()
+
+
+def _label_run(tmp_path: Path) -> tuple[list[str], np.ndarray]:
+    t = np.arange(120) * 0.1
+    x = np.arange(120) * 0.1
+    for name, xyz in (("gt", np.column_stack([x, 0 * x, 0 * x])), ("vo", np.column_stack([1.2 * x, 0 * x, 0 * x]))):
+        (tmp_path / f"{name}.txt").write_text("".join(f"{a:.6f} {p[0]:.6f} {p[1]:.6f} {p[2]:.6f} 0 0 0 1\n"
+                                                      for a, p in zip(t, xyz, strict=True)))
+    argv = ["vofail", "label", "--trajectory", str(tmp_path / "vo.txt"), "--reference", str(tmp_path / "gt.txt"),
+            "--align", "none", "--restart-m", "1", "--lead-m", "1", "--window-m", "2", "--local-good-m", "0.5"]
+    return argv, t[::3]
+
+
+def test_label_takes_a_recording_with_its_own_stamps(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    argv, stamps = _label_run(tmp_path)
+    rng = np.random.default_rng(5)
+    images = [rng.integers(0, 256, (48, 128), dtype=np.uint8) for _ in stamps]
+    (tmp_path / "img").mkdir()
+    for a, img in zip(stamps, images, strict=True):
+        Image.fromarray(img).save(tmp_path / "img" / f"{a:.6f}.png")
+    root = _tum_folder(tmp_path / "tum", images, t0=0.0, dt=0.3)
+    assert main([*argv, "--images", str(tmp_path / "img"), "--out", str(tmp_path / "folder")]) == 0
+    assert main([*argv, "--images", f"tum:{root}", "--out", str(tmp_path / "tum-run")]) == 0
+    capsys.readouterr()
+    with np.load(tmp_path / "folder.npz") as a, np.load(tmp_path / "tum-run.npz") as b:
+        assert len(a["patches"]) > 5
+        for key in ("patches", "stamp_s", "target_stamp_s", "good_since_restart", "good_local", "image_names"):
+            np.testing.assert_array_equal(a[key], b[key])
+    assert json.loads((tmp_path / "tum-run.json").read_text())["settings"]["images"] == f"tum:{root}"
+
+
+@pytest.mark.parametrize("spec, message", [
+    ("euroc:{tmp}/nowhere", "no such file or folder (euroc source)"),
+    ("video:{tmp}/junk.mp4", "junk.mp4"),
+])
+def test_label_bad_source_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str], spec, message) -> None:
+    argv, _ = _label_run(tmp_path)
+    (tmp_path / "junk.mp4").write_bytes(b"not a video")
+    assert main([*argv, "--images", spec.format(tmp=tmp_path), "--out", str(tmp_path / "own")]) == 2
+    cap = capsys.readouterr()
+    err = cap.err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("focalnav: error: ") and message.format(tmp=tmp_path) in err[0], err
+    assert not (tmp_path / "own.npz").exists()

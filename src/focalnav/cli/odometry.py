@@ -1,6 +1,6 @@
 """``focalnav odometry`` and ``focalnav eval``: the odometry system on a user's own data.
 
-- ``focalnav odometry run FRAMES... --out track.tum [--imu IMU.csv | --ulog LOG.ulg] (--height H.csv |
+- ``focalnav odometry run FRAMES...|SOURCE --out track.tum [--imu IMU.csv | --ulog LOG.ulg] (--height H.csv |
   --height-m H) [--fps 200 | --frame-times T.txt] [--time-offset S] [--sensor chip|px4flow] ...``:
   the simulated on-sensor alignment VO on a downward image sequence, post-processed by the
   paper's equations (1)-(5), written as TUM.
@@ -146,10 +146,17 @@ def add_commands(sub) -> None:
     odo = sub.add_parser("odometry", help="the odometry system: on-sensor VO on your own downward images")
     odo_sub = odo.add_subparsers(dest="odometry_command", required=True)
     run = odo_sub.add_parser("run", help="on-sensor image-alignment VO (simulated chip) on an image sequence")
-    run.add_argument("frames", nargs="+", help="downward grey or colour images (png, jpg, npy), in time order")
+    run.add_argument("frames", nargs="+", metavar="FRAMES",
+                     help="downward grey or colour images (png, jpg, npy) or folders of them, in time order; or"
+                          " one recording: video:clip.mp4, bag:run.bag:/camera, euroc:DIR, tum:DIR, kitti:DIR:00,"
+                          " ... (docs/data.md), read frame by frame")
     _sensor_args(run)
-    run.add_argument("--fps", type=float, default=200.0, help="frame rate, 0.001 to 100000 Hz (frame k at k / fps s; default 200)")
-    run.add_argument("--frame-times", help="file of frame times (one per line, or a CSV with a t column)")
+    run.add_argument("--fps", type=float,
+                     help="frame rate, 0.001 to 100000 Hz (frame k at k / fps s); default: a recording's own frame"
+                          " times, else 200")
+    run.add_argument("--frame-times",
+                     help="file of frame times (one per line, or a CSV with a t column); without it (and without"
+                          " --fps) a recording (video:, bag:, euroc:, tum:, kitti:) uses its own timestamps")
     run.add_argument("--noise", type=int, default=0, help="chip error-model level 0-3 (default 0)")
     run.add_argument("--sensor", choices=("chip", "px4flow"), default="chip",
                      help="the on-sensor VO or the PX4FLOW-style baseline on the same frames")

@@ -1,6 +1,6 @@
 """``focalnav vofail``: the VO-failure CNN on a user's own images.
 
-- ``focalnav vofail predict IMAGE... --model MODEL.npz [--stride R[,C]] [--scale S]
+- ``focalnav vofail predict IMAGE...|SOURCE... --model MODEL.npz [--stride R[,C]] [--scale S]
   [--threshold T] [--grid] [--out DIR] [--json]``
 
 Prints, per image, p(good) (predicted probability that VO tracking stays good) of a grid of
@@ -35,7 +35,7 @@ def _span(a: int, b: int) -> str:
     return f"{a}-{b - 1}"
 
 
-def _table(path: Path, pred, overlay: Path | None) -> str:
+def _table(path: str, pred, overlay: Path | None) -> str:
     h, w = pred.image_hw
     fh, fw = pred.footprint_hw
     sh, sw = pred.stride_hw
@@ -59,7 +59,7 @@ def _table(path: Path, pred, overlay: Path | None) -> str:
     return "\n".join(lines)
 
 
-def _record(path: Path, pred, overlay: Path | None) -> dict:
+def _record(path: str, pred, overlay: Path | None) -> dict:
     return {"image": str(path), "height_px": pred.image_hw[0], "width_px": pred.image_hw[1],
             "patch_hw": list(pred.patch_hw), "footprint_hw": list(pred.footprint_hw),
             "stride_hw": list(pred.stride_hw), "grid_hw": list(pred.grid_hw), "threshold": pred.threshold,
@@ -71,8 +71,10 @@ def _record(path: Path, pred, overlay: Path | None) -> dict:
 
 
 def _cmd_predict(args: argparse.Namespace) -> int:
-    from focalnav.core.imageio import load_image
+    from itertools import chain
+
     from focalnav.core.output import Outputs, check_targets
+    from focalnav.io import is_recording, iter_image_inputs
     from focalnav.systems.vofail.predict import (
         PatchGrid,
         load_model,
@@ -86,37 +88,47 @@ def _cmd_predict(args: argparse.Namespace) -> int:
     except ConfigError as exc:
         raise InputError(f"--stride/--scale: {exc}") from None
     draw = args.grid or args.out is not None
-    names = {}
+    names: dict[str, str] = {}
+
+    def overlay_name(stem: str, what: str) -> str:
+        name = f"{stem}-vofail.png"
+        if draw and name in names and names[name] != what:
+            raise InputError(f"{names[name]} and {what} would both draw {name}; give images different names")
+        names[name] = what
+        return name
+
     for path in args.images:
-        name = f"{path.stem}-vofail.png"
-        if draw and name in names and names[name] != path:
-            raise InputError(f"{names[name]} and {path} would both draw {name}; give images different names")
-        names[name] = path
+        if not is_recording(path):  # recordings name their frames <recording>-<frame>, checked as read
+            overlay_name(Path(path).stem, str(path))
     out = args.out
     if draw and out is None:
         out = Path("runs") / f"vofail-predict-{datetime.now(UTC):%Y%m%dT%H%M%SZ}"
     if draw:  # refused before the model is read and the images are run
         check_targets(folders=[out], overwrite=args.overwrite)
-    images = [load_image(path) for path in args.images]  # a bad image is named before the model is
+    # image files, folders or recordings (video:, bag:...:/camera, kitti:, euroc:, ...), one frame at a time
+    frames = iter_image_inputs(args.images)
+    first = next(frames, None)  # a bad first image is named before the model is
+    if first is None:
+        raise InputError("no image frames in the inputs")
     model = load_model(args.model)
-    results = [(path, image, predict_patches(image, model, grid, threshold=args.threshold, what=str(path)))
-               for path, image in zip(args.images, images, strict=True)]
-    for warning in (*model_warnings(model), *(w for _, _, pred in results for w in pred.warnings)):
+    results = []  # (name, predictions, overlay); the images themselves are not kept
+    with Outputs(folders=[out] if draw else [], overwrite=args.overwrite) as outputs:
+        for frame in chain([first], frames):
+            pred = predict_patches(frame.image, model, grid, threshold=args.threshold, what=frame.name)
+            overlay = None
+            if draw:
+                overlay = outputs.write_bytes(out / overlay_name(frame.stem, frame.name),
+                                              overlay_png(frame.image, pred))
+            results.append((frame.name, pred, overlay))
+    for warning in (*model_warnings(model), *(w for _, pred, _ in results for w in pred.warnings)):
         print(f"focalnav: warning: {warning}", file=sys.stderr)
-    overlays: list[Path | None] = []
-    if draw:
-        with Outputs(folders=[out], overwrite=args.overwrite) as outputs:
-            overlays = [outputs.write_bytes(out / f"{p.stem}-vofail.png", overlay_png(img, pred))
-                        for p, img, pred in results]
-    else:
-        overlays = [None] * len(results)
     if args.json:
         print(json.dumps({"model": {"file": str(args.model), "patch_hw": list(model.patch_shape),
                                     **model.info.as_dict(), "warnings": list(model_warnings(model))},
-                          "images": [_record(p, pred, ov) for (p, _, pred), ov in zip(results, overlays, strict=True)]},
+                          "images": [_record(p, pred, ov) for p, pred, ov in results]},
                          indent=2))
         return 0
-    print("\n".join(_table(p, pred, ov) for (p, _, pred), ov in zip(results, overlays, strict=True)))
+    print("\n".join(_table(p, pred, ov) for p, pred, ov in results))
     return 0
 
 
@@ -175,7 +187,10 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                     " tiles from the top-left, plus a row/column flush with the bottom/right edge where"
                     " the stride leaves a margin) and print the CNN's probability of good VO tracking"
                     " per patch. Needs PyTorch (pip install 'focalnav[torch]').")
-    pr.add_argument("images", nargs="+", type=Path, metavar="IMAGE", help="PNG, JPEG or .npy (grey or RGB)")
+    pr.add_argument("images", nargs="+", type=Path, metavar="IMAGE",
+                    help="PNG, JPEG or .npy (grey or RGB), folders of them, or recordings read frame by frame:"
+                         " video:clip.mp4, bag:run.bag:/camera, kitti:DIR:00, euroc:DIR, ... (docs/data.md);"
+                         " a recording's frames are named <recording>-<frame>")
     pr.add_argument("--model", type=Path, required=True, metavar="MODEL.npz",
                     help="a VO-failure CNN saved by TrainedCNN.save (NPZ, no pickle)")
     pr.add_argument("--stride", type=_stride, metavar="R[,C]",
@@ -202,8 +217,10 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                     " (patches, labels, errors) and OUT.json (class balance, settings).")
     la.add_argument("--trajectory", type=Path, required=True, metavar="VO.txt", help="the VO's trajectory file")
     la.add_argument("--reference", type=Path, required=True, metavar="GT.txt", help="the reference trajectory")
-    la.add_argument("--images", type=Path, required=True, metavar="DIR",
-                    help="the camera images, named by timestamp (TUM) or pose index (KITTI 000042.png)")
+    la.add_argument("--images", type=Path, required=True, metavar="DIR|SOURCE",
+                    help="the camera images: a folder named by timestamp (TUM) or pose index (KITTI 000042.png),"
+                         " or a recording whose own frame times are used (euroc:DIR, tum:DIR, kitti:DIR:00,"
+                         " video:clip.mp4, bag:run.bag:/camera; docs/data.md), read frame by frame")
     la.add_argument("--out", type=Path, required=True, metavar="OUT", help="writes OUT.npz and OUT.json")
     la.add_argument("--format", choices=("tum", "kitti", "euroc"), default="tum", help="trajectory format")
     la.add_argument("--reference-format", choices=("tum", "kitti", "euroc"), help="default: --format")

@@ -8,7 +8,7 @@ when a reader needs them.
 Modules: ``records`` (records, series, :class:`TimeWindow`), ``base`` (:class:`Source`),
 ``folders`` (KITTI odometry, KITTI raw, EuRoC, TUM RGB-D, image and trajectory files), ``bag``
 (ROS 1/2 bags), ``ulog`` (PX4 logs), ``video`` (OpenCV), ``source`` (specs and the helpers the
-commands call: :func:`resolve_trajectory`, :func:`iter_images`, :func:`iter_stereo`,
+commands call: :func:`resolve_trajectory`, :func:`iter_images`, :func:`iter_image_inputs`, :func:`iter_stereo`,
 :func:`evaluate_sources`).
 """
 
@@ -40,9 +40,11 @@ from focalnav.io.source import (
     SourceSpec,
     evaluate_sources,
     guess_kind,
+    has_frame_times,
     inspect_source,
     is_recording,
     is_source_spec,
+    iter_image_inputs,
     iter_images,
     iter_stereo,
     load_image_inputs,
@@ -74,9 +76,11 @@ __all__ = [
     "TimeWindow",
     "evaluate_sources",
     "guess_kind",
+    "has_frame_times",
     "inspect_source",
     "is_recording",
     "is_source_spec",
+    "iter_image_inputs",
     "iter_images",
     "iter_stereo",
     "load_image_inputs",

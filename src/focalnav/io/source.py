@@ -44,9 +44,11 @@ __all__ = [
     "SourceSpec",
     "evaluate_sources",
     "guess_kind",
+    "has_frame_times",
     "inspect_source",
     "is_recording",
     "is_source_spec",
+    "iter_image_inputs",
     "iter_images",
     "iter_stereo",
     "load_image_inputs",
@@ -308,6 +310,35 @@ def inspect_source(spec: str | os.PathLike[str]) -> SourceContents:
 
 #: Spec kinds that hold a sequence of frames (expanded by :func:`load_image_inputs`).
 _RECORDING_KINDS = ("video", "bag", "kitti", "kitti-raw", "euroc", "tum")
+
+
+def iter_image_inputs(items: str | os.PathLike[str] | Sequence[str | os.PathLike[str]], *,
+                      window: TimeWindow | None = None) -> Iterator[ImageFrame]:
+    """What :func:`load_image_inputs` returns, lazily, one decoded frame at a time (for
+    ``odometry run``, ``vofail predict``). Every input is opened (specs parsed, folders listed)
+    before this returns, so a bad spec or an empty folder is named at once; frames are decoded
+    as they are asked for."""
+    from itertools import chain
+
+    from focalnav.io.folders import ImageFiles
+
+    if isinstance(items, (str, os.PathLike)):
+        items = [items]
+    streams = [iter_images(item, window=window) if is_recording(item) else ImageFiles(Path(item)).read("frames")
+               for item in items]
+    if not streams:
+        raise InputError("no images given")
+    return chain.from_iterable(streams)
+
+
+def has_frame_times(items: str | os.PathLike[str] | Sequence[str | os.PathLike[str]]) -> bool:
+    """Whether the inputs are one recording that has its own frame clock (a video, bag, KITTI,
+    EuRoC or TUM source), so its :attr:`ImageFrame.t_s` are real times; image files and
+    ``images:`` folders are numbered frames (frame k at k s), not timed."""
+    if isinstance(items, (str, os.PathLike)):
+        items = [items]
+    items = list(items)
+    return len(items) == 1 and is_recording(items[0]) and parse_source(items[0]).kind in _RECORDING_KINDS
 
 
 def load_image_inputs(items: Sequence[str | os.PathLike[str]], *,

@@ -10,7 +10,9 @@ constant factor each, from the flight nearest 5 m (the paper's PX4FLOW had no f(
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -173,7 +175,8 @@ def _post_process(times, motion, new_key, rotation, rpy, heights, *, fov_deg, wi
 
 def _sensors(times, *, imu_csv, attitude_units, height_csv, height_m, ulog, time_offset, range_min_m,
              range_max_m, range_offset_m, tilt_compensation):
-    """Attitude (F, 3) or None and heights (F,) at the frame times from the files given."""
+    """Attitude (F, 3) or None and heights (F,) at the frame times from the files given;
+    ``times`` None: only check the options and read the files (before a recording is run)."""
     from focalnav.core.errors import InputError
     from focalnav.systems.odometry import inputs
 
@@ -190,10 +193,14 @@ def _sensors(times, *, imu_csv, attitude_units, height_csv, height_m, ulog, time
     src = imu_csv or ulog
     if ulog is not None:
         (ta, ra), rng = inputs.read_ulog_inputs(ulog)
-        rpy = inputs.attitude_at(times, ta + time_offset, ra, ulog)
+        rpy = None if times is None else inputs.attitude_at(times, ta + time_offset, ra, ulog)
     elif imu_csv is not None:
         ta, ra = inputs.read_attitude_csv(imu_csv, units=attitude_units)
-        rpy = inputs.attitude_at(times, ta + time_offset, ra, imu_csv)
+        rpy = None if times is None else inputs.attitude_at(times, ta + time_offset, ra, imu_csv)
+    if times is None:
+        if height_csv is not None:
+            inputs.read_height_csv(height_csv, min_m=range_min_m, max_m=range_max_m)
+        return None, None
     if height_m is not None:
         if not (np.isfinite(height_m) and height_m > 0):
             raise InputError(f"--height-m must be > 0, got {height_m}")
@@ -212,10 +219,12 @@ def _sensors(times, *, imu_csv, attitude_units, height_csv, height_m, ulog, time
 #: frame rate a camera can have, a height a UAS flies at (the paper's flights: 0.5-30 m).
 MIN_FPS, MAX_FPS = 1e-3, 1e5
 MAX_HEIGHT_M = 1000.0
+#: The frame rate of image files when neither --fps nor --frame-times is given.
+DEFAULT_FPS = 200.0
 
 
 def run_frames(frames, out, *, imu_csv=None, height_csv=None, height_m: float | None = None, ulog=None,
-               fps: float = 200.0, t0: float = 0.0, frame_times=None, time_offset: float = 0.0,
+               fps: float | None = None, t0: float = 0.0, frame_times=None, time_offset: float = 0.0,
                attitude_units: str = "rad", mount_yaw_deg: float = 0.0, range_min_m: float = 0.0,
                range_max_m: float = float("inf"), range_offset_m: float = 0.0, tilt_compensation: bool = True,
                fov_deg: float = geo.FOV_DEG, noise_level: int = 0, f_of_h: geo.ScaleFunction | None = None,
@@ -226,7 +235,9 @@ def run_frames(frames, out, *, imu_csv=None, height_csv=None, height_m: float | 
 
     Parameters
     ----------
-    frames : sequence of image paths (png/jpg/npy grey or colour, 0..255), in time order
+    frames : image paths (png/jpg/npy grey or colour, 0..255) or folders of them, in time order;
+        or one recording, a source spec (``video:run.mp4``, ``bag:run.bag:/camera``,
+        ``euroc:DIR``, ``tum:DIR``, ``kitti:DIR:00``; :mod:`focalnav.io`), read frame by frame
     out : path of the TUM file to write (refused if it exists, unless ``overwrite``)
     imu_csv : attitude CSV (:func:`~focalnav.systems.odometry.inputs.read_attitude_csv`:
         ``t,roll,pitch,yaw`` in ``attitude_units`` or ``t,qw,qx,qy,qz``); or ``ulog``, a PX4 log
@@ -234,7 +245,9 @@ def run_frames(frames, out, *, imu_csv=None, height_csv=None, height_m: float | 
     height_csv : rangefinder CSV ``t,height_m[,valid]``, or ``height_m`` constant; readings
         outside (``range_min_m``, ``range_max_m``] are invalid; ``range_offset_m`` is added;
         tilt-compensated by ``cos(roll) cos(pitch)`` when the attitude is known
-    frame_times : a file of frame times (one per frame); else frame k is at ``t0 + k / fps`` s
+    frame_times : a file of frame times (one per frame); else, with ``fps`` given, frame k is at
+        ``t0 + k / fps`` s; else a recording's own frame times (video container, bag stamps,
+        ``times.txt``, EuRoC/TUM stamps); else (image files) ``t0 + k / 200`` s
     time_offset : s added to every sensor time to put it on the frames' clock
     mount_yaw_deg : the camera's rotation about the body z from the nominal downward mount
         (image columns to the body's right), anticlockwise seen from above
@@ -243,17 +256,15 @@ def run_frames(frames, out, *, imu_csv=None, height_csv=None, height_m: float | 
         saturation flags written here when given
     """
     from focalnav.core.errors import InputError
-    from focalnav.core.imageio import load_image
     from focalnav.core.output import check_targets, write_text_atomic
     from focalnav.core.trajectory import write_trajectory
+    from focalnav.io import has_frame_times, is_recording, iter_image_inputs
+    from focalnav.io.folders import ImageFiles
     from focalnav.systems.odometry import inputs
 
-    paths = list(frames)
-    if len(paths) < 2:
-        raise InputError("need at least 2 frames")
     if sensor not in ("chip", "px4flow"):
         raise InputError(f"sensor must be chip or px4flow, got {sensor!r}")
-    if not (np.isfinite(fps) and MIN_FPS <= fps <= MAX_FPS):
+    if fps is not None and not (np.isfinite(fps) and MIN_FPS <= fps <= MAX_FPS):
         raise InputError(f"--fps must be > 0 ({MIN_FPS:g} to {MAX_FPS:g} frames per second), got {fps}")
     if not (np.isfinite(fov_deg) and 0 < fov_deg < 180):
         raise InputError(f"--fov-deg must be between 0 and 180 degrees (exclusive), got {fov_deg}")
@@ -262,45 +273,82 @@ def run_frames(frames, out, *, imu_csv=None, height_csv=None, height_m: float | 
     if not np.isfinite(time_offset):
         raise InputError(f"--time-offset must be a number, got {time_offset}")
     check_targets([p for p in (out, quality_csv) if p is not None], overwrite=overwrite)
-    times = (inputs.read_frame_times(frame_times, len(paths)) if frame_times is not None
-             else t0 + np.arange(len(paths)) / fps)
-    rpy, heights = _sensors(times, imu_csv=imu_csv, attitude_units=attitude_units, height_csv=height_csv,
-                            height_m=height_m, ulog=ulog, time_offset=time_offset, range_min_m=range_min_m,
-                            range_max_m=range_max_m, range_offset_m=range_offset_m,
-                            tilt_compensation=tilt_compensation)
-    first = load_image(paths[0])
-    h, w = first.shape
-    n = len(paths)
-    motion = np.zeros((n, 2))
-    rotation = np.zeros(n)
-    new_key = np.zeros(n, bool)
-    strength = np.ones(n)
-    saturated = np.zeros(n, bool)
-    chip = []
-    if sensor == "chip":
-        vo = od.TrackingVO(height=h, width=w, noise_level=noise_level, seed=seed, predict=predict)
-    else:
-        from focalnav.systems.odometry.px4flow import PX4Flow
+    items = [frames] if isinstance(frames, (str, os.PathLike)) else list(frames)
+    # image files and folders: the count is known, so the times and the sensors are checked before
+    # any frame is run; a recording (video:, bag:, kitti:, euroc:, tum:, ...) is read frame by frame
+    # and its times are known only at its end
+    recording = any(is_recording(i) for i in items)
+    timed = has_frame_times(items)  # one recording with its own clock
+    files = None if recording else ImageFiles([Path(i) for i in items]).files
+    if files is not None and len(files) < 2:
+        raise InputError("need at least 2 frames")
+    sensor_kw = dict(imu_csv=imu_csv, attitude_units=attitude_units, height_csv=height_csv, height_m=height_m,
+                     ulog=ulog, time_offset=time_offset, range_min_m=range_min_m, range_max_m=range_max_m,
+                     range_offset_m=range_offset_m, tilt_compensation=tilt_compensation)
+    if recording:  # the argument checks of _sensors, before the whole recording is run
+        _sensors(None, **sensor_kw)
 
-        flow = PX4Flow(focal_px=w / 2 / np.tan(np.radians(fov_deg) / 2))
-    for k, p in enumerate(paths):
-        img = first if k == 0 else load_image(p)
+    def frame_times_of(n: int, own: np.ndarray | None) -> np.ndarray:
+        if frame_times is not None:
+            return inputs.read_frame_times(frame_times, n)
+        if fps is None and own is not None:
+            if not (np.isfinite(own).all() and (np.diff(own) > 0).all()):
+                raise InputError(f"{items[0]}: the recording's frame times are not strictly increasing;"
+                                 " give --fps or --frame-times")
+            return own
+        return t0 + np.arange(n) / (DEFAULT_FPS if fps is None else fps)
+
+    if files is not None:
+        times = frame_times_of(len(files), None)
+        rpy, heights = _sensors(times, **sensor_kw)
+        stream = ImageFiles(files).read("frames")
+    else:
+        stream = iter_image_inputs(items)
+    motion, rotation, new_key, strength, saturated, chip, own_t = [], [], [], [], [], [], []
+    h = w = None
+    for frame in stream:
+        img = frame.image
+        if h is None:
+            h, w = img.shape
+            if sensor == "chip":
+                vo = od.TrackingVO(height=h, width=w, noise_level=noise_level, seed=seed, predict=predict)
+            else:
+                from focalnav.systems.odometry.px4flow import PX4Flow
+
+                flow = PX4Flow(focal_px=w / 2 / np.tan(np.radians(fov_deg) / 2))
         if img.shape != (h, w):
-            raise InputError(f"{p}: frame of {img.shape[0]} x {img.shape[1]} px, the first is {h} x {w}")
+            raise InputError(f"{frame.name}: frame of {img.shape[0]} x {img.shape[1]} px, the first is {h} x {w}")
+        own_t.append(frame.t_s)
         if sensor == "chip":
             st = vo.step(np.clip(img, 0, None) / 255.0)
-            motion[k], rotation[k], new_key[k] = st.motion_px, st.rotation_rad, st.new_key
-            strength[k], saturated[k] = st.strength, st.saturated
+            motion.append(st.motion_px)
+            rotation.append(st.rotation_rad)
+            new_key.append(st.new_key)
+            strength.append(st.strength)
+            saturated.append(st.saturated)
             chip.append(st.chip_time_s)
         else:
             grey = np.clip(np.round(img), 0, 255).astype(np.uint8)
-            motion[k] = flow.step(grey).flow_px
-            new_key[k] = True  # frame to frame: each frame is its own reference
+            motion.append(flow.step(grey).flow_px)
+            rotation.append(0.0)
+            new_key.append(True)  # frame to frame: each frame is its own reference
+            strength.append(1.0)
+            saturated.append(False)
+    n = len(own_t)
+    if n < 2:
+        raise InputError(f"need at least 2 frames, got {n}")
+    motion, rotation = np.array(motion, float).reshape(n, 2), np.array(rotation, float)
+    new_key, strength, saturated = np.array(new_key, bool), np.array(strength, float), np.array(saturated, bool)
+    if files is None:
+        times = frame_times_of(n, np.array(own_t) if timed else None)
+        rpy, heights = _sensors(times, **sensor_kw)
     if sensor == "px4flow":
         motion = np.nan_to_num(motion)
     traj, notes = _post_process(times, motion, new_key, rotation, rpy, heights, fov_deg=fov_deg, width_px=w,
                                 f_of_h=f_of_h, mount_yaw_rad=np.radians(mount_yaw_deg),
                                 imu_yaw_std_rad=np.radians(imu_yaw_std_deg))
+    if files is None and timed and frame_times is None and fps is None:
+        notes += (f"frame times from the recording's own clock ({times[0]:.6f} to {times[-1]:.6f} s)",)
     if saturated.any():
         notes += (f"{int(saturated.sum())} frame(s) with the search still moving in its last iteration: the "
                   f"motion there may be under-read (too fast)",)

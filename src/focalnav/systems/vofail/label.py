@@ -3,7 +3,8 @@ output), its reference (ground truth) and the camera images, in place of our sim
 
 Association: every image's timestamp is its file name's stem read as a number (TUM
 ``1305031102.175304.png``; KITTI ``000042.png`` is pose 42, the timestamp
-:func:`~focalnav.core.trajectory.read_poses` gives KITTI pose k); images, VO poses and
+:func:`~focalnav.core.trajectory.read_poses` gives KITTI pose k), or for a recording given as
+a source spec (``euroc:DIR``, ``tum:DIR``, ``video:clip.mp4``, ...) its frames' own times; images, VO poses and
 reference poses are paired by nearest stamp within ``max_dt`` (evo's rule,
 :func:`~focalnav.core.trajectory.associate`). With ``align="sim3"`` (default; a monocular VO
 such as DSO has no metric scale) the whole VO trajectory is first fitted to the reference by
@@ -120,7 +121,10 @@ def label_own_run(trajectory: str | Path, reference: str | Path, images: str | P
                   restart_m: float = 5.0, good_m: float = 1.0, window_m: float = 5.0, local_good_m: float = 0.5,
                   lead_m: float = 5.0, patch_hw: tuple[int, int] = (16, 96), row_fraction: float = 0.75) -> OwnRunLabels:
     """Labelled patches of a user's VO run (module docstring). Files: ``trajectory`` (VO) and
-    ``reference`` in ``fmt`` / ``reference_fmt`` (tum, kitti, euroc), ``images`` a folder."""
+    ``reference`` in ``fmt`` / ``reference_fmt`` (tum, kitti, euroc); ``images`` a folder (stamps
+    from the file names), or a recording's source spec (``euroc:DIR``, ``tum:DIR``,
+    ``kitti:DIR:00``, ``video:clip.mp4``, ``bag:run.bag:/camera``; :mod:`focalnav.io`) whose own
+    frame times are the stamps, read one frame at a time."""
     from focalnav.core.imageio import load_image
 
     rfmt = reference_fmt or fmt
@@ -140,16 +144,31 @@ def label_own_run(trajectory: str | Path, reference: str | Path, images: str | P
     h, w = (int(v) for v in patch_hw)
     if h < 4 or w < 4:
         raise InputError(f"patch must be at least 4 x 4 px, got {h} x {w}")
-    folder = Path(images)
-    if not folder.is_dir():
-        raise InputError(f"images folder {folder} does not exist or is not a folder")
-    files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
-    if not files:
-        raise InputError(f"images folder {folder} holds no images ({', '.join(IMAGE_SUFFIXES)})")
-    files = sorted(files, key=_stamp)  # by time, not by name ("10.0.png" sorts before "2.0.png")
-    stamps = np.array([_stamp(p) for p in files])
-    if len(np.unique(stamps)) != len(stamps):
-        raise InputError(f"images folder {folder}: two image files have the same timestamp")
+    def cut(img: np.ndarray, what: object) -> np.ndarray:
+        if img.shape[0] < h or img.shape[1] < w:
+            raise InputError(f"{what}: image of {img.shape[0]} x {img.shape[1]} px is smaller than a patch"
+                             f" of {h} x {w} px")
+        r0 = int(np.clip(round(row_fraction * img.shape[0] - h / 2), 0, img.shape[0] - h))
+        c0 = (img.shape[1] - w) // 2
+        return np.clip(np.rint(img[r0:r0 + h, c0:c0 + w]), 0, 255).astype(np.uint8)
+
+    from focalnav.io import has_frame_times, is_source_spec, iter_images, parse_source
+
+    frames = None
+    if has_frame_times(images):  # a recording (euroc:, tum:, kitti:, video:, bag:): its own frame times
+        frames = iter_images(images)  # opened (a bad spec named) now, decoded one frame at a time below
+        folder = Path(images)
+    else:
+        folder = parse_source(images).path if is_source_spec(images) else Path(images)  # images:DIR
+        if not folder.is_dir():
+            raise InputError(f"images folder {folder} does not exist or is not a folder")
+        files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+        if not files:
+            raise InputError(f"images folder {folder} holds no images ({', '.join(IMAGE_SUFFIXES)})")
+        files = sorted(files, key=_stamp)  # by time, not by name ("10.0.png" sorts before "2.0.png")
+        stamps = np.array([_stamp(p) for p in files])
+        if len(np.unique(stamps)) != len(stamps):
+            raise InputError(f"images folder {folder}: two image files have the same timestamp")
     vo, ref = read_poses(trajectory, fmt), read_poses(reference, rfmt)
     warnings = [*vo.warnings, *ref.warnings]
     ri, vi = associate(ref, vo, max_dt=max_dt)
@@ -172,6 +191,20 @@ def label_own_run(trajectory: str | Path, reference: str | Path, images: str | P
     back = np.searchsorted(path, path - window_m + 1e-12, side="right") - 1
     back[path < window_m - 1e-12] = -1
     e_local = reanchored_errors(ref_se3, vo_se3, back)
+    if frames is not None:  # every frame's patch (small) is cut as it is read; the images are not kept
+        stamp_list, names, cuts = [], [], []
+        for frame in frames:
+            cuts.append(cut(frame.image, frame.name))
+            stamp_list.append(frame.t_s)
+            names.append(frame.name)
+        if not cuts:
+            raise InputError(f"{images}: the recording holds no image frames")
+        stamps = np.array(stamp_list)
+        order = np.argsort(stamps, kind="stable")
+        stamps, cuts = stamps[order], [cuts[i] for i in order]
+        files = [Path(names[i]) for i in order]
+        if len(np.unique(stamps)) != len(stamps):
+            raise InputError(f"{images}: two frames of the recording have the same timestamp")
     # images -> nearest associated frame; the label comes from lead_m of driving later
     j = np.clip(np.searchsorted(t, stamps), 1, len(t) - 1)
     near = np.where(np.abs(t[j - 1] - stamps) <= np.abs(t[j] - stamps), j - 1, j)
@@ -189,13 +222,7 @@ def label_own_run(trajectory: str | Path, reference: str | Path, images: str | P
         raise InputError(f"no image of {folder} has a pose within {max_dt} s and {lead_m:g} m of driving after it")
     patches = np.empty((len(keep), h, w), np.uint8)
     for i, k in enumerate(keep):
-        img = load_image(files[k])
-        if img.shape[0] < h or img.shape[1] < w:
-            raise InputError(f"{files[k]}: image of {img.shape[0]} x {img.shape[1]} px is smaller than a patch"
-                             f" of {h} x {w} px")
-        r0 = int(np.clip(round(row_fraction * img.shape[0] - h / 2), 0, img.shape[0] - h))
-        c0 = (img.shape[1] - w) // 2
-        patches[i] = np.clip(np.rint(img[r0:r0 + h, c0:c0 + w]), 0, 255).astype(np.uint8)
+        patches[i] = cuts[k] if frames is not None else cut(load_image(files[k]), files[k])
     tk = target[keep]
     er, el = e_restart[tk], e_local[tk]
     good_r, good_l = er < good_m, np.isfinite(el) & (el < local_good_m)
