@@ -120,10 +120,16 @@ def span_metrics(prefix: str, flight, trk: dict, name: str, paper: tuple | None,
     out: list[Metric] = []
     for ref, tag, what in ((e.vs_truth, "", "vs the truth"), (e.vs_gps, ".vs_gps", "vs GPS")):
         n = f"{note} (paper: vs GPS); here {what}"
+        # The paper measured against GPS, so the vs-GPS error of the circuits combined is the
+        # comparable headline; the truth rows above it are the primary reference.
+        headline = ("circuits combined: mean abs. error vs GPS (the paper's reference)"
+                    if prefix == "combined" and tag == ".vs_gps" and name == "vo" else "")
         out += [Metric(f"{prefix}{tag}.length_diff_pct", ref.length_diff_pct, "%", pp[0], n),
-                Metric(f"{prefix}{tag}.mean_abs_error_m", ref.mean_abs_error_m, "m", pp[1], n),
-                Metric(f"{prefix}{tag}.end_point_m", ref.end_point_m, "m", pp[2], n),
-                Metric(f"{prefix}{tag}.end_point_pct", ref.end_point_pct, "%", pp[3], n)]
+                Metric(f"{prefix}{tag}.mean_abs_error_m", ref.mean_abs_error_m, "m", pp[1], n,
+                       better="lower", headline=headline),
+                Metric(f"{prefix}{tag}.end_point_m", ref.end_point_m, "m", pp[2], n, better="lower"),
+                Metric(f"{prefix}{tag}.end_point_pct", ref.end_point_pct, "%", pp[3], n,
+                       better="lower")]
     for base in BASELINES:
         b = od.evaluate(flight, trk[base], t0=t0, t1=t1, reanchor=reanchor).vs_truth
         why = BASELINE_NOTES[base]
