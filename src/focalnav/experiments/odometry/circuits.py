@@ -21,8 +21,9 @@ lens (distortion, vignetting: ``LENS``) and IMU attitude biases, drift and laten
 
 Profiles
 --------
-- ``quick``: 2 circuits at 100 Hz, calibration at 4 and 6 m on 20 m legs at 100 Hz, chip error
-  level 1.
+- ``quick`` (a smoke test): 1 circuit at 50 Hz, calibration at 4 and 6 m on 20 m legs at 50 Hz,
+  chip error level 1 (the VO's search starts from the predicted shift, so 50 Hz's larger
+  steps stay inside its range).
 - ``full``: the paper's 4 circuits at 200 Hz, calibration at 3-7 m on 40 m legs at 200 Hz, at
   chip error levels 1 and 3.
 """
@@ -38,7 +39,7 @@ import numpy as np
 from focalnav.experiments.registry import Experiment, Metric, Trial, register
 
 PROFILES = {
-    "quick": {"laps": 2, "rate": 100.0, "heights": (4.0, 6.0), "leg": 20.0, "levels": (1,)},
+    "quick": {"laps": 1, "rate": 50.0, "heights": (4.0, 6.0), "leg": 20.0, "levels": (1,)},
     "full": {"laps": 4, "rate": 200.0, "heights": (3.0, 4.0, 5.0, 6.0, 7.0), "leg": 40.0, "levels": (1, 3)},
 }
 #: The harder hardware of v2 (issue 21 part 5; our choices, the paper states none): IMU attitude

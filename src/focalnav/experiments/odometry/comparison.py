@@ -18,8 +18,8 @@ Trials
   known location implies.
 - ``complex``: ``odometry-complex-v1``'s ~790 m path, on-sensor VO only.
 
-Profiles: ``quick`` flies one circuit at 100 Hz (OpenCV VO on every 8th frame) and the first
-leg of the complex path (~76 m) at 100 Hz; ``full`` flies two circuits (the paper's Table 2
+Profiles: ``quick`` (a smoke test) flies one circuit at 50 Hz (OpenCV VO on every 4th frame) and
+the first leg of the complex path (~76 m) at 50 Hz; ``full`` flies two circuits (the paper's Table 2
 flight is ~316 m) and the whole complex path, at 200 Hz (OpenCV VO on every 4th frame).
 """
 
@@ -44,7 +44,7 @@ from focalnav.experiments.odometry.circuits import (
 from focalnav.experiments.registry import Experiment, Metric, Trial, register
 
 PROFILES = {
-    "quick": {"laps": 1, "rate": 100.0, "complex_legs": 1, "heights": (4.0, 6.0), "leg": 20.0, "cv_every": 8},
+    "quick": {"laps": 1, "rate": 50.0, "complex_legs": 1, "heights": (4.0, 6.0), "leg": 20.0, "cv_every": 4},
     "full": {"laps": 2, "rate": 200.0, "complex_legs": 0, "heights": (3.0, 4.0, 5.0, 6.0, 7.0), "leg": 40.0,
              "cv_every": 4},
 }
@@ -180,7 +180,7 @@ EXPERIMENT = register(Experiment(
         "Target correction resets the position to the one implied by the target's known location and its "
         "pixel position (the paper assumed zero error at detection); detections must leave a survivor box "
         "of 6-90 px.",
-        "The OpenCV VO runs on every 4th frame (50 Hz) in the full profile, every 8th (12.5 Hz) quick, with its own constant "
+        "The OpenCV VO runs on every 4th frame (50 Hz) in the full profile, every 4th of 50 (12.5 Hz) quick, with its own constant "
         "scale factor; not in the paper.",
         "Baseline scale factors and f(h) come from the calibration flights (seeds 1000+), as in "
         "odometry-circuits-v2; GPS, flight simulation, lens and IMU errors as there; chip error level 1.",
