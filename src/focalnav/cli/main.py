@@ -100,8 +100,8 @@ def _build_parser() -> argparse.ArgumentParser:
                                      " report.html into a new run folder.")
     prof = rep.add_mutually_exclusive_group()
     prof.add_argument("--quick", dest="profile", action="store_const", const="quick",
-                      help="laptop scale, a smoke test (default): every experiment took 17 min"
-                           " in one worker on a loaded 2-core machine")
+                      help="laptop scale, a smoke test (default): every experiment took 6 min 40 s"
+                           " in one worker on an idle 2-core machine (longer when it is busy)")
     prof.add_argument("--full", dest="profile", action="store_const", const="full",
                       help="paper scale")
     rep.set_defaults(profile=None)
