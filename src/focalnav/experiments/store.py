@@ -56,6 +56,20 @@ FORMAT = "focalnav-results"
 SCHEMA_VERSION = 2
 READABLE_SCHEMA_VERSIONS = (1, 2)
 
+#: The trials table of the current schema (also what the v1 -> v2 migration rebuilds).
+_TRIALS_TABLE = """CREATE TABLE trials (
+    experiment_id TEXT NOT NULL,
+    trial_key TEXT NOT NULL,
+    run_id INTEGER NOT NULL,
+    status TEXT NOT NULL CHECK (status IN ('ok', 'failed', 'skipped')),
+    error TEXT,
+    seed INTEGER NOT NULL,
+    params TEXT NOT NULL,
+    elapsed_s REAL NOT NULL,
+    finished TEXT NOT NULL,
+    PRIMARY KEY (experiment_id, trial_key)
+)"""
+
 _SCHEMA = """
 CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE TABLE runs (
@@ -76,18 +90,7 @@ CREATE TABLE experiments (
     departures TEXT NOT NULL,
     n_trials INTEGER NOT NULL
 );
-CREATE TABLE trials (
-    experiment_id TEXT NOT NULL,
-    trial_key TEXT NOT NULL,
-    run_id INTEGER NOT NULL,
-    status TEXT NOT NULL CHECK (status IN ('ok', 'failed', 'skipped')),
-    error TEXT,
-    seed INTEGER NOT NULL,
-    params TEXT NOT NULL,
-    elapsed_s REAL NOT NULL,
-    finished TEXT NOT NULL,
-    PRIMARY KEY (experiment_id, trial_key)
-);
+""" + _TRIALS_TABLE + """;
 CREATE TABLE results (
     experiment_id TEXT NOT NULL,
     trial_key TEXT NOT NULL,
@@ -125,18 +128,7 @@ _MIGRATE_1_TO_2 = (
     "ALTER TABLE results ADD COLUMN scale TEXT NOT NULL DEFAULT 'run'",
     "ALTER TABLE results ADD COLUMN headline TEXT NOT NULL DEFAULT ''",
     "ALTER TABLE trials RENAME TO trials_v1",
-    """CREATE TABLE trials (
-    experiment_id TEXT NOT NULL,
-    trial_key TEXT NOT NULL,
-    run_id INTEGER NOT NULL,
-    status TEXT NOT NULL CHECK (status IN ('ok', 'failed', 'skipped')),
-    error TEXT,
-    seed INTEGER NOT NULL,
-    params TEXT NOT NULL,
-    elapsed_s REAL NOT NULL,
-    finished TEXT NOT NULL,
-    PRIMARY KEY (experiment_id, trial_key)
-)""",
+    _TRIALS_TABLE,
     "INSERT INTO trials SELECT * FROM trials_v1 ORDER BY rowid",
     "DROP TABLE trials_v1",
     "UPDATE meta SET value = '2' WHERE key = 'schema_version'",
