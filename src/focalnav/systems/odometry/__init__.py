@@ -14,7 +14,6 @@ from focalnav.systems.odometry.evaluate import (
     as_trajectory,
     calibrate,
     gps_trajectory,
-    read_csv_columns,
     run_frames,
     tracks,
 )
@@ -30,6 +29,7 @@ from focalnav.systems.odometry.geometry import (
     metres_per_pixel,
     rotation_motion,
 )
+from focalnav.systems.odometry.inputs import read_csv_columns
 from focalnav.systems.odometry.mission import (
     GPS_CONFIG,
     GUST_ACCEL_STD,

@@ -113,41 +113,6 @@ class FramesRun:
     saturated_frames: int = 0
 
 
-def read_csv_columns(path, columns: tuple[str, ...], what: str) -> dict[str, np.ndarray]:
-    """Columns of a CSV file with a header row (comma separated); errors name the file."""
-    from pathlib import Path
-
-    from focalnav.core.errors import InputError
-    from focalnav.core.textio import read_text
-
-    p = Path(path)
-    lines = [ln.strip() for ln in read_text(p, what=f"{what} file").splitlines()
-             if ln.strip() and not ln.lstrip().startswith("#")]
-    if len(lines) < 2:
-        raise InputError(f"{p}: the {what} file needs a header row and at least one data row")
-    header = [h.strip().lower() for h in lines[0].split(",")]
-    missing = [c for c in columns if c not in header]
-    if missing:
-        raise InputError(f"{p}: the {what} file lacks column(s) {', '.join(missing)} "
-                         f"(header: {', '.join(header)}; expected {', '.join(columns)})")
-    rows = []
-    for i, ln in enumerate(lines[1:], start=2):
-        parts = ln.split(",")
-        if len(parts) != len(header):
-            raise InputError(f"{p}: row {i} has {len(parts)} fields, the header {len(header)}")
-        try:
-            rows.append([float(parts[header.index(c)]) for c in columns])
-        except ValueError:
-            raise InputError(f"{p}: row {i}: not a number in {ln[:60]!r}") from None
-    a = np.array(rows)
-    if not np.isfinite(a).all():
-        raise InputError(f"{p}: NaN or infinite values in the {what} file")
-    t = a[:, 0]
-    if len(t) > 1 and not (np.diff(t) > 0).all():
-        raise InputError(f"{p}: timestamps (column {columns[0]}) must be strictly increasing")
-    return {c: a[:, k] for k, c in enumerate(columns)}
-
-
 def _post_process(times, motion, new_key, rotation, rpy, heights, *, fov_deg, width_px, f_of_h, mount_yaw_rad,
                   imu_yaw_std_rad) -> tuple[Trajectory, tuple[str, ...]]:
     """Eqs. (1)-(5) on per-frame chip output: the key-frame headings from the chip's rotation
@@ -388,5 +353,5 @@ def run_readings(readings_csv, out, *, imu_csv=None, height_csv=None, height_m: 
     return FramesRun(traj, out, len(rd.times), int(rd.new_key.sum()), float("nan"), notes, 0)
 
 
-__all__ = ["Calibration", "FramesRun", "as_trajectory", "calibrate", "gps_trajectory", "read_csv_columns", "run_frames",
+__all__ = ["Calibration", "FramesRun", "as_trajectory", "calibrate", "gps_trajectory", "run_frames",
            "run_readings", "tracks"]

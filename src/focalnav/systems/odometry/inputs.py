@@ -22,16 +22,14 @@ ATTITUDE_UNITS = ("rad", "deg")
 _FRD_TO_FLU = np.diag([1.0, -1.0, -1.0])
 
 
-def _csv(path, what: str) -> tuple[list[str], np.ndarray, list[int]]:
-    """Header (lower case) and numeric rows of a CSV file with a header row; errors name the file
-    and line."""
+def _csv(path, what: str, time_col: str = "t") -> tuple[list[str], np.ndarray, list[int]]:
+    """Header (lower case) and numeric rows of a CSV file with a header row, its ``time_col``
+    finite and strictly increasing; errors name the file and line. The one CSV reader of the
+    odometry inputs (:func:`read_csv_columns` is its public form)."""
+    from focalnav.core.textio import read_text
+
     p = Path(path)
-    try:
-        text = p.read_text()
-    except OSError as exc:
-        raise InputError(f"cannot read {what} file {p}: {exc.strerror or exc}") from None
-    except UnicodeDecodeError:
-        raise InputError(f"{p}: not a text {what} file") from None
+    text = read_text(p, what=f"{what} file")
     body = [(i, ln.strip()) for i, ln in enumerate(text.splitlines(), start=1)
             if ln.strip() and not ln.lstrip().startswith("#")]
     if len(body) < 2:
@@ -48,15 +46,27 @@ def _csv(path, what: str) -> tuple[list[str], np.ndarray, list[int]]:
             raise InputError(f"{p}:{lineno}: not a number in {ln[:60]!r}") from None
         lines.append(lineno)
     a = np.array(rows, float)
-    t = a[:, header.index("t")] if "t" in header else None
-    if t is None:
-        raise InputError(f"{p}: the {what} file lacks column(s) t, the time (header: {', '.join(header)})")
+    if time_col not in header:
+        raise InputError(f"{p}: the {what} file lacks column(s) {time_col}, the time (header: {', '.join(header)})")
+    t = a[:, header.index(time_col)]
     if not np.isfinite(t).all():
         raise InputError(f"{p}:{lines[int(np.flatnonzero(~np.isfinite(t))[0])]}: time is NaN or infinite")
     bad = np.flatnonzero(np.diff(t) <= 0)
     if len(bad):
-        raise InputError(f"{p}:{lines[bad[0] + 1]}: times (column t) must be strictly increasing")
+        raise InputError(f"{p}:{lines[bad[0] + 1]}: times (column {time_col}) must be strictly increasing")
     return header, a, lines
+
+
+def read_csv_columns(path, columns: tuple[str, ...], what: str) -> dict[str, np.ndarray]:
+    """``columns`` of a CSV file with a header row (comma separated, ``#`` comments), each (N,);
+    the first is the time, finite and strictly increasing; the others finite. Errors name the
+    file and line."""
+    header, a, lines = _csv(path, what, time_col=columns[0])
+    idx = _need(path, header, tuple(columns), what)
+    bad = np.flatnonzero(~np.isfinite(a[:, idx]).all(axis=1))
+    if len(bad):
+        raise InputError(f"{path}:{lines[bad[0]]}: NaN or infinite value in the {what} file")
+    return {c: a[:, i] for c, i in zip(columns, idx, strict=True)}
 
 
 def _need(path, header: list[str], names: tuple[str, ...], what: str) -> list[int]:
@@ -70,11 +80,10 @@ def _need(path, header: list[str], names: tuple[str, ...], what: str) -> list[in
 def read_frame_times(path, n_frames: int) -> np.ndarray:
     """Frame times (s): one number per line (``#`` comments), or a CSV with a ``t`` column
     (KITTI's ``times.txt`` and PX4 camera-trigger exports both fit). One per frame, increasing."""
+    from focalnav.core.textio import read_text
+
     p = Path(path)
-    try:
-        text = p.read_text()
-    except OSError as exc:
-        raise InputError(f"cannot read frame-times file {p}: {exc.strerror or exc}") from None
+    text = read_text(p, what="frame-times file")
     rows = [(i, ln.strip()) for i, ln in enumerate(text.splitlines(), start=1)
             if ln.strip() and not ln.lstrip().startswith("#")]
     if rows and not rows[0][1].replace(".", "", 1).lstrip("+-").replace("e", "", 1).replace("-", "").isdigit():
@@ -234,5 +243,5 @@ def read_chip_readings(path) -> ChipReadings:
 
 
 __all__ = ["ATTITUDE_UNITS", "ChipReadings", "RangeReadings", "attitude_at", "heights_at", "read_attitude_csv",
-           "read_chip_readings", "read_frame_times", "read_height_csv", "read_ulog_inputs", "rpy_from_quat_enu",
+           "read_chip_readings", "read_csv_columns", "read_frame_times", "read_height_csv", "read_ulog_inputs", "rpy_from_quat_enu",
            "rpy_from_quat_ned"]
