@@ -24,8 +24,9 @@ IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".npy")
 _LUMA_601 = np.array([0.299, 0.587, 0.114], dtype=np.float64)
 
 
-def _to_grey(array: np.ndarray, path: Path) -> np.ndarray:
-    """Convert a decoded array to (H, W) float32 grey levels 0..255 (see :func:`load_image`)."""
+def to_grey(array: np.ndarray, path: str | os.PathLike[str]) -> np.ndarray:
+    """Convert a decoded array (from :func:`decode_image_file`, a bag or a video) to (H, W)
+    float32 grey levels 0..255 by the rules of :func:`load_image`; ``path`` names the source in errors."""
     if array.dtype == np.bool_:
         array = array.astype(np.uint8) * 255
     if not (np.issubdtype(array.dtype, np.integer) or np.issubdtype(array.dtype, np.floating)):
@@ -231,6 +232,20 @@ def load_image(path: str | os.PathLike[str]) -> np.ndarray:
         file.
     """
     path = Path(path)
+    return to_grey(decode_image_file(path), path)
+
+
+def decode_image_file(path: str | os.PathLike[str]) -> np.ndarray:
+    """Decode an image file as stored, with the checks of :func:`load_image` (suffix,
+    existence, size, corruption; InputError naming the file).
+
+    Returns
+    -------
+    array : ndarray
+        (H, W), (H, W, 1), (H, W, 3) or (H, W, 4); uint8/uint16 for PNG/JPEG (palette, CMYK
+        and similar modes converted to RGB), any numeric dtype for ``.npy``.
+    """
+    path = Path(path)
     suffix = path.suffix.lower()
     if suffix not in IMAGE_SUFFIXES:
         raise InputError(
@@ -240,8 +255,7 @@ def load_image(path: str | os.PathLike[str]) -> np.ndarray:
         raise InputError(f"{path}: no such file")
     if not path.is_file():
         raise InputError(f"{path}: not a regular file")
-    array = _load_npy(path) if suffix == ".npy" else _load_pillow(path)
-    return _to_grey(array, path)
+    return _load_npy(path) if suffix == ".npy" else _load_pillow(path)
 
 
 def save_npz(path: str | os.PathLike[str], /, **arrays: np.ndarray) -> Path:

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from focalnav.core.errors import InputError
-from focalnav.core.imageio import _to_grey
+from focalnav.core.imageio import to_grey
 from focalnav.io._deps import require
 from focalnav.io.base import Source
 from focalnav.io.records import (
@@ -85,7 +85,7 @@ def image_from_msg(msg: Any, name: str, *, colour: bool = False) -> np.ndarray:
             arr = arr[..., [2, 1, 0, *([3] if channels == 4 else [])]]
         if colour:
             return to_rgb8(arr, name)
-        return _to_grey(arr if channels > 1 else arr[..., 0], name)  # type: ignore[arg-type]
+        return to_grey(arr if channels > 1 else arr[..., 0], name)
     cv2 = require("cv2", f"{name}: decoding a CompressedImage")
     buf = np.asarray(msg.data, np.uint8)
     arr = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED) if len(buf) else None
@@ -93,7 +93,7 @@ def image_from_msg(msg: Any, name: str, *, colour: bool = False) -> np.ndarray:
         raise InputError(f"{name}: compressed image ({msg.format!r}) could not be decoded")
     if arr.ndim == 3:
         arr = arr[..., [2, 1, 0, 3][:arr.shape[2]]]  # OpenCV's BGR(A) -> RGB(A)
-    return to_rgb8(arr, name) if colour else _to_grey(arr, name)  # type: ignore[arg-type]
+    return to_rgb8(arr, name) if colour else to_grey(arr, name)
 
 
 def _stamp(msg: Any, bag_ns: int) -> float:

@@ -122,10 +122,11 @@ def _windowed_items(items: Sequence, times: Sequence[float], window: TimeWindow 
 
 def load_rgb(path: Path) -> np.ndarray:
     """An 8-bit image file as (H, W, 3) uint8 RGB (grey repeated; InputError naming the file)."""
-    from focalnav.core.imageio import _load_npy, _load_pillow
+    from focalnav.core.imageio import decode_image_file, to_grey
 
-    load_image(path)  # the same checks (suffix, existence, decodability) and messages as grey
-    return to_rgb8(_load_npy(path) if path.suffix.lower() == ".npy" else _load_pillow(path), str(path))
+    array = decode_image_file(path)
+    to_grey(array, path)  # the same checks (dtype, shape, finite values) and messages as grey
+    return to_rgb8(array, str(path))
 
 
 def _frames(items: Sequence[tuple[float, Path]], window: TimeWindow | None,

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from focalnav.core.errors import InputError
-from focalnav.core.imageio import _to_grey
+from focalnav.core.imageio import to_grey
 from focalnav.io._deps import require
 from focalnav.io.base import Source, check_file
 from focalnav.io.records import WINDOW_TOLERANCE_S, ImageFrame, StreamInfo, TimeWindow, to_rgb8
@@ -90,7 +90,7 @@ class VideoFile(Source):
                         name = f"{self.path}#{index}"
                         rgb = bgr[..., ::-1] if bgr.ndim == 3 else bgr
                         rgb = np.ascontiguousarray(rgb)
-                        image = to_rgb8(rgb, name) if colour else _to_grey(rgb, name)  # type: ignore[arg-type]
+                        image = to_rgb8(rgb, name) if colour else to_grey(rgb, name)
                         yield ImageFrame(float(t), image, index, name)
                         kept += 1
                     inside += 1

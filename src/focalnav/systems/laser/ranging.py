@@ -68,15 +68,10 @@ def range_frame(rgb: Any, calibration: RigCalibration | Calibration, *, detector
 def read_rgb(path: str | os.PathLike[str]) -> np.ndarray:
     """Read a colour image (PNG/JPEG via Pillow, or an (H, W, 3) uint8 .npy) as (H, W, 3)
     uint8; raises InputError naming the file for a missing, corrupt or grey image."""
-    from focalnav.core.imageio import IMAGE_SUFFIXES, _load_npy, _load_pillow
+    from focalnav.core.imageio import decode_image_file
 
     path = Path(path)
-    if path.suffix.lower() not in IMAGE_SUFFIXES:
-        raise InputError(f"{path}: unsupported image type {path.suffix or '(no suffix)'!r}"
-                         f" (supported: {', '.join(IMAGE_SUFFIXES)})")
-    if not path.is_file():
-        raise InputError(f"{path}: no such file")
-    arr = _load_npy(path) if path.suffix.lower() == ".npy" else _load_pillow(path)
+    arr = decode_image_file(path)
     if arr.ndim != 3 or arr.shape[2] not in (3, 4):
         raise InputError(f"{path}: expected a colour image (H, W, 3), got shape {arr.shape}")
     if arr.dtype != np.uint8:
