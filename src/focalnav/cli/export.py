@@ -1,7 +1,8 @@
 """``focalnav export``: episodes and run folders to the formats robotics tools read.
 
 - ``focalnav export EPISODE.npz --mcap out.mcap [--no-frames]``: poses, camera frames, sensor
-  readings and ground truth as MCAP (open it in Foxglove);
+  readings and ground truth as MCAP (open it in Foxglove); ``--mcap-profile ros2`` writes ROS 2
+  messages (CDR, ``ros2msg`` schemas) instead, for ROS 2 tools;
 - ``focalnav export EPISODE.npz --tum out.txt | --kitti out.txt | --euroc out.csv``: the true
   trajectory (several outputs may be given at once);
 - ``focalnav export RUN_DIR --mcap out.mcap``: a run folder's log and stored trials as MCAP.
@@ -17,6 +18,7 @@ from pathlib import Path
 from focalnav.core.errors import InputError
 
 _TRAJ = ("tum", "kitti", "euroc")
+MCAP_PROFILES = ("foxglove", "ros2")  # focalnav.export.trajectories.MCAP_PROFILES (not imported: --help stays cheap)
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
@@ -28,6 +30,9 @@ def _cmd_export(args: argparse.Namespace) -> int:
     if src.is_dir():
         if set(outputs) != {"mcap"} or rosbag is not None:
             raise InputError(f"{src} is a run folder: only --mcap applies to it")
+        if args.mcap_profile != "foxglove":
+            raise InputError(f"{src} is a run folder: --mcap-profile {args.mcap_profile} applies to episodes only"
+                             " (a run folder's log is written with Foxglove's schemas)")
         from focalnav.export.mcap_log import write_run_mcap
 
         print(write_run_mcap(src, outputs["mcap"], overwrite=args.overwrite))
@@ -42,7 +47,8 @@ def _cmd_export(args: argparse.Namespace) -> int:
     episode = load_episode(src)
     written = write_episode_trajectories(
         episode, {fmt: outputs[fmt] for fmt in _TRAJ if fmt in outputs},
-        mcap=outputs.get("mcap"), frames=not args.no_frames, overwrite=args.overwrite) if outputs else []
+        mcap=outputs.get("mcap"), frames=not args.no_frames, overwrite=args.overwrite,
+        mcap_profile=args.mcap_profile) if outputs else []
     if rosbag is not None:
         from focalnav.export.rosbag import write_episode_rosbag
 
@@ -62,6 +68,10 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     ex.add_argument("source", type=Path, metavar="EPISODE.npz|RUN_DIR")
     ex.add_argument("--mcap", type=Path, metavar="OUT.mcap",
                     help='MCAP file (needs pip install "focalnav[mcap]")')
+    ex.add_argument("--mcap-profile", choices=MCAP_PROFILES, default="foxglove",
+                    help="foxglove: Foxglove's JSON schemas, PNG frames (default); ros2: ROS 2 messages"
+                         ' in CDR with ros2msg schemas (sensor_msgs, tf2_msgs, geometry_msgs; needs'
+                         ' pip install "focalnav[mcap,io]"; docs/ecosystem.md)')
     ex.add_argument("--rosbag", type=Path, metavar="OUT_DIR",
                     help='ROS 2 bag folder (needs pip install "focalnav[io]"; docs/data.md)')
     ex.add_argument("--rosbag-storage", choices=("sqlite3", "mcap"), default="sqlite3",

@@ -313,16 +313,25 @@ def enu_to_geodetic(xyz: np.ndarray, datum: tuple[float, float, float] = DEFAULT
 
 
 def png_message(image: np.ndarray, *, ns: int, frame_id: str, scale: float | None = None) -> dict[str, Any]:
-    """A ``foxglove.CompressedImage`` PNG message of ``image``.
+    """A ``foxglove.CompressedImage`` PNG message of ``image`` (:func:`encode_png`)."""
+    return {"timestamp": _stamp(ns), "frame_id": frame_id, "format": "png",
+            "data": base64.b64encode(encode_png(image, scale=scale)).decode("ascii")}
+
+
+def encode_png(image: np.ndarray, *, scale: float | None = None) -> bytes:
+    """PNG bytes of ``image`` (RGB(A) order in the file, as PNG stores it).
 
     Parameters
     ----------
     image : ndarray of shape (H, W) or (H, W, C) with C in (1, 3, 4)
         uint8 or uint16 (lossless), bool (0/255), or float with ``scale`` (pixel =
         round(value * scale) clipped to 0..255; grey or RGB).
-    ns : int, time stamp, ns
-    frame_id : str
     scale : float, needed for float images
+
+    Raises
+    ------
+    InputError
+        Another shape or dtype, or a float image without a finite scale > 0.
     """
     import cv2
 
@@ -344,8 +353,7 @@ def png_message(image: np.ndarray, *, ns: int, frame_id: str, scale: float | Non
     ok, data = cv2.imencode(".png", np.ascontiguousarray(a))
     if not ok:  # pragma: no cover - OpenCV failing on a uint8/uint16 image
         raise InputError(f"could not encode a {a.shape} {a.dtype} frame as PNG")
-    return {"timestamp": _stamp(ns), "frame_id": frame_id, "format": "png",
-            "data": base64.b64encode(data.tobytes()).decode("ascii")}
+    return data.tobytes()
 
 
 def decode_png_message(message: Mapping[str, Any]) -> np.ndarray:
@@ -817,5 +825,5 @@ def read_mcap(path: str | Path) -> tuple[dict[str, TopicMessages], dict[str, dic
 
 
 __all__ = ["DEFAULT_DATUM", "LOG_LEVELS", "SCHEMAS", "TopicMessages", "calibration_message",
-           "camera_mounts", "decode_image", "decode_png_message", "enu_to_geodetic", "float_png_scale",
+           "camera_mounts", "decode_image", "decode_png_message", "encode_png", "enu_to_geodetic", "float_png_scale",
            "image_message", "png_message", "read_mcap", "write_episode_mcap", "write_run_mcap"]
