@@ -123,6 +123,12 @@ def test_laser_episode_poses_tf_ranges_frames_and_calibration(tmp_path: Path, la
     assert list(c.d) == [0.0] * 5 and list(c.r) == np.eye(3).ravel().tolist()
     # what the Foxglove profile has and ROS 2 has no message for is left out, not mislabelled
     assert not any(t.startswith("/truth") for t in topics)
+    # a second reader: rosbags' AnyReader (through focalnav's bag source) opens the bare file
+    from focalnav.io import open_source, resolve_trajectory
+
+    path = tmp_path / "ep.mcap"
+    assert {s.name for s in open_source(f"bag:{path}").streams()} == set(topics)
+    assert np.array_equal(resolve_trajectory(f"bag:{path}:/pose").positions_xyz, ep.positions_xyz)
 
 
 def test_gps_imu_and_rangefinder(tmp_path: Path) -> None:
