@@ -156,3 +156,31 @@ def test_to_dict_keys() -> None:
                  "op:global_or": 1, "total": 4, "cycles": 4}
     assert list(d)[-2:] == ["total", "cycles"]
     assert InstructionCounts().to_dict() == {"total": 0, "cycles": 0}
+
+
+def test_since_equals_a_fresh_counter_of_the_difference() -> None:
+    """since() (computed in place, issue 20) equals the snapshot of a new counter holding the
+    difference, for random instruction mixes, including after a reset."""
+    rng = np.random.default_rng(5)
+    names = list(INSTRUCTION_NAMES)
+    model = CostModel(clock_hz=7e6, global_sum_s=3e-6)
+    for case in range(20):
+        counter = CostCounter(model)
+        first = {n: int(rng.integers(0, 5)) for n in rng.choice(names, 4)}
+        for n, k in first.items():
+            counter.add(n, k)
+        before = counter.snapshot()
+        if case % 5 == 4:
+            counter.reset()
+        later = {n: int(rng.integers(1, 5)) for n in rng.choice(names, 3)}
+        for n, k in later.items():
+            counter.add(n, k)
+        expected = CostCounter(model)
+        totals = {n: counter.counts.get(n, 0) - before.by_name.get(n, 0)
+                  for n in set(counter.counts) | set(before.by_name)}
+        expected.counts.update({n: v for n, v in totals.items() if v})
+        got = counter.since(before)
+        assert got == expected.snapshot()
+        assert got.chip_time_s == pytest.approx(
+            sum(v * (model.op_cost(n).cycles / model.clock_hz + model.op_cost(n).extra_s)
+                for n, v in totals.items()), rel=1e-12)

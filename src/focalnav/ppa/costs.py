@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from collections import Counter
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 from focalnav.core.config import param, validate
 
@@ -48,7 +49,10 @@ class CostModel:
         return _op_costs(self)[name]
 
 
+@lru_cache(maxsize=64)
 def _op_costs(model: CostModel) -> dict[str, OpCost]:
+    """Cost of each instruction name under ``model`` (cached: a frozen model's table never
+    changes; callers must not mutate the dict)."""
     analog = OpCost("analog", model.analog_cycles)
     digital = OpCost("digital", model.digital_cycles)
     flag = OpCost("flag", model.flag_cycles)
@@ -123,23 +127,24 @@ class CostCounter:
         self.counts.clear()
 
     def snapshot(self) -> InstructionCounts:
-        by_kind: Counter[str] = Counter()
+        return self._summary(dict(self.counts))
+
+    def _summary(self, by_name: dict[str, int]) -> InstructionCounts:
+        by_kind: dict[str, int] = {}
         cycles = 0
         extra = 0.0
-        for name, n in self.counts.items():
+        for name, n in by_name.items():
             cost = self._costs[name]
-            by_kind[cost.kind] += n
+            by_kind[cost.kind] = by_kind.get(cost.kind, 0) + n
             cycles += cost.cycles * n
             extra += cost.extra_s * n
         return InstructionCounts(
-            by_name=dict(self.counts), by_kind=dict(by_kind), cycles=cycles,
+            by_name=by_name, by_kind=by_kind, cycles=cycles,
             chip_time_s=cycles / self.model.clock_hz + extra)
 
     def since(self, before: InstructionCounts) -> InstructionCounts:
         """Counts accumulated after ``before`` was taken."""
-        now = self.snapshot()
-        diff = Counter(now.by_name)
-        diff.subtract(before.by_name)
-        tmp = CostCounter(self.model)
-        tmp.counts = Counter({k: v for k, v in diff.items() if v})
-        return tmp.snapshot()
+        old = before.by_name
+        diff = {k: v - old.get(k, 0) for k, v in self.counts.items()}
+        diff.update({k: -v for k, v in old.items() if k not in self.counts})  # after a reset()
+        return self._summary({k: v for k, v in diff.items() if v})

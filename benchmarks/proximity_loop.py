@@ -1,0 +1,131 @@
+"""Benchmark of the closed proximity loop: real-time factor of the avoidance trial at 50 Hz,
+and where each step's host time goes (render, features, networks, physics and the rest).
+
+Run: ``python benchmarks/proximity_loop.py [--duration S] [--repeat R] [--levels 0 3]``.
+Each repeat runs :func:`focalnav.systems.proximity.avoid.run_avoidance_trial` (RC car,
+``proximity-test-room-v1``, networks mode, seed 0) once per error level, the levels interleaved
+within a repeat, on one core (OpenCV threads 1); the best repeat per level is kept (the machine
+is shared). The three networks are untrained ``layrecnet``s (12 hidden units, mask 1111, weights
+drawn from a fixed seed): a step costs what a trained one costs, and their readings only steer
+the car. Stage times come from wrappers around the calls the loop makes (the renderer's entry
+point, ``ProximityFeatures.step``, ``LayerRecurrentNet.step``); "physics and rest" is the
+trial's wall time minus those (vehicle dynamics, collision checks, IR sensors, controller,
+bookkeeping).
+
+Real-time factor = simulated seconds / wall seconds (> 1: faster than real time).
+
+Targets (issue 20), each with a verdict computed from the measured number:
+- level 0: >= 3x real time at 50 Hz;
+- level 3: >= 1x real time at 50 Hz.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from contextlib import ExitStack
+from unittest import mock
+
+import cv2
+import numpy as np
+
+from focalnav.learn.recurrent import LayerRecurrentNet, n_params_for
+from focalnav.systems.proximity import avoid
+from focalnav.systems.proximity.features import ProximityFeatures, mask_features
+from focalnav.systems.proximity.train import TrainedProximityNet
+
+TARGETS = {0: 3.0, 3: 1.0}  # error level -> real-time factor at least
+RATE_HZ = 50.0
+N_HIDDEN = 12
+MASK = "1111"
+
+
+def untrained_nets(seed: int = 0) -> tuple[TrainedProximityNet, ...]:
+    """Three networks (left, centre, right) with small seeded random weights."""
+    rng = np.random.default_rng(seed)
+    n_in = mask_features(np.zeros(40), MASK).size
+    nets = []
+    for side in ("left", "centre", "right"):
+        params = rng.normal(0.0, 0.1, n_params_for(n_in, N_HIDDEN, 1))
+        net = LayerRecurrentNet(n_in, N_HIDDEN, 1, params, input_min=np.zeros(n_in),
+                                input_max=np.full(n_in, 20.0), target_min=np.array([0.1]),
+                                target_max=np.array([0.8]))
+        nets.append(TrainedProximityNet(net=net, side=side, mask=MASK, n_hidden=N_HIDDEN, sample=0,
+                                        lead=0, trainer="none", train_mse=np.nan, test_mse=(),
+                                        mean_test_mse=np.nan, epochs=0, train_s=0.0,
+                                        n_train_sequences=0))
+    return tuple(nets)
+
+
+def timed_trial(level: int, nets, duration_s: float, seed: int) -> dict[str, float]:
+    """One trial at error ``level``: wall seconds per stage, the total and the simulated time."""
+    spent = dict.fromkeys(("render", "features", "nets"), 0.0)
+
+    def wrap(key, fn):
+        def timed(*args, **kwargs):
+            start = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                spent[key] += time.perf_counter() - start
+        return timed
+
+    import focalnav.world.preview as preview
+    import focalnav.world.render as render
+
+    with ExitStack() as stack:
+        # whichever entry point the loop renders through (render_views or render itself)
+        stack.enter_context(mock.patch.object(preview, "render_views", wrap("render", preview.render_views)))
+        stack.enter_context(mock.patch.object(render, "render", wrap("render", render.render)))
+        stack.enter_context(mock.patch.object(ProximityFeatures, "step", wrap("features", ProximityFeatures.step)))
+        stack.enter_context(mock.patch.object(LayerRecurrentNet, "step", wrap("nets", LayerRecurrentNet.step)))
+        start = time.perf_counter()
+        trial = avoid.run_avoidance_trial("car", nets, seed=seed, duration_s=duration_s, error=level,
+                                          rate_hz=RATE_HZ)
+        total = time.perf_counter() - start
+    spent["physics and rest"] = total - sum(spent.values())
+    spent["total"] = total
+    spent["simulated"] = len(trial.timestamps) / RATE_HZ
+    spent["steps"] = len(trial.timestamps)
+    return spent
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--duration", type=float, default=4.0, help="simulated seconds per trial")
+    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--levels", type=int, nargs="+", default=[0, 3], choices=range(4))
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+    cv2.setNumThreads(1)
+    nets = untrained_nets()
+    timed_trial(args.levels[0], nets, 0.1, args.seed)  # warm-up: imports, numba cache, textures
+    best: dict[int, dict[str, float]] = {}
+    for _ in range(args.repeat):
+        for level in args.levels:
+            t = timed_trial(level, nets, args.duration, args.seed)
+            if level not in best or t["total"] < best[level]["total"]:
+                best[level] = t
+    print(f"Closed proximity loop, RC car, networks mode, {RATE_HZ:.0f} Hz, {args.duration:g} s "
+          f"simulated, best of {args.repeat}, one core\n")
+    stages = ("render", "features", "nets", "physics and rest")
+    head = f"{'level':>5} {'steps':>5} " + " ".join(f"{s:>16}" for s in stages) + f" {'ms/step':>8} {'x real time':>11}"
+    print(head + "\n" + "-" * len(head))
+    for level in args.levels:
+        t = best[level]
+        n = t["steps"]
+        cells = " ".join(f"{t[s] / n * 1e3:13.2f} ms" for s in stages)
+        print(f"{level:>5} {n:>5.0f} {cells} {t['total'] / n * 1e3:8.2f} {t['simulated'] / t['total']:11.2f}")
+    print("\nTargets (issue 20):")
+    for level in args.levels:
+        if level in TARGETS:
+            rt = best[level]["simulated"] / best[level]["total"]
+            ok = rt >= TARGETS[level]
+            print(f"  level {level}: >= {TARGETS[level]:g}x real time at {RATE_HZ:.0f} Hz: {rt:.2f}x "
+                  f"({'met' if ok else 'NOT met'})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
