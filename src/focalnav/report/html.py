@@ -224,7 +224,7 @@ SYSTEMS = {"proximity": "Proximity (on-sensor features + networks)",
 
 
 def system_of(experiment_id: str) -> str:
-    """The system an experiment belongs to: its id's first word (``laser-avoidance-v3`` ->
+    """The system an experiment belongs to: its id's first word (``laser-avoidance-v4`` ->
     ``laser``)."""
     return experiment_id.split("-", 1)[0]
 

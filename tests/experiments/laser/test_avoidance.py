@@ -1,4 +1,4 @@
-"""laser-avoidance-v3: trial lists, a short run trial, the pooled summary and the figures."""
+"""laser-avoidance-v4: trial lists, a short run trial, the pooled summary and the figures."""
 
 from __future__ import annotations
 
@@ -6,19 +6,21 @@ import math
 
 from focalnav.experiments.laser import avoidance as la
 from focalnav.experiments.registry import Trial
+from focalnav.systems.laser.avoid import FIRST_OBSTACLE_ID
 
 
 def test_trial_lists() -> None:
     quick, full = la._trials("quick"), la._trials("full")
     runs = [t for t in full if "pipeline" in t.params]
-    assert len(runs) == 3 * 25 and sum(t.params["lighting"] == "dark" for t in runs) == 3 * 5
+    assert len(runs) == 4 * 25 and sum(t.params["lighting"] == "dark" for t in runs) == 4 * 5
     assert [t.key for t in full if "summary" in t.params] == [
-        "summary/faithful", "summary/best_no_memory", "summary/best"]
+        "summary/faithful", "summary/best_no_memory", "summary/best", "summary/no_reaction"]
     assert len(next(t for t in full if t.key == "summary/best").params["runs"]) == 25
-    assert len(quick) == 3 * 4 + 3 and any(t.params.get("lighting") == "dark" for t in quick)
-    # only the best pipeline remembers obstacles; the other two decide as the paper does
+    assert len(quick) == 4 * 4 + 4 and any(t.params.get("lighting") == "dark" for t in quick)
+    # only the best pipeline remembers obstacles; the others decide as the paper does (or not at all)
     assert {t.params["pipeline"]: t.params["memory_s"] for t in runs} == {
-        "faithful": 0.0, "best_no_memory": 0.0, "best": la.MEMORY_S}
+        "faithful": 0.0, "best_no_memory": 0.0, "best": la.MEMORY_S, "no_reaction": 0.0}
+    assert [n for n in la.PIPELINES if not la.reacts(n)] == ["no_reaction"]
     assert la.MEMORY_S > 0 and la.decisions("best").memory_s == la.MEMORY_S
     assert la.pipeline("best").calibration is la.pipeline("best_no_memory").calibration
     assert len({t.key for t in full}) == len(full)
@@ -52,3 +54,20 @@ def test_short_trial_summary_and_figures(result_rows, tmp_path) -> None:
     figs = la._figures(rows, tmp_path)
     assert [p.name for p in figs] == ["laser-avoidance-fig3.png", "laser-avoidance-fig4.png"]
     assert all(p.stat().st_size > 1000 for p in figs)
+
+
+def test_no_reaction_baseline_drives_blind_where_the_pipeline_avoids() -> None:
+    # seed 0: an obstacle lies on the route within the first 4 s
+    blind = la.run("no_reaction", "normal", 0, 4.5)
+    best = la.run("best", "normal", 0, 4.5)
+    assert blind.decisions == 0 and blind.collided and blind.collision_object >= FIRST_OBSTACLE_ID
+    assert best.decisions >= 1 and not best.collided
+    # the baseline still ranges its dots: the same detector and table as best
+    assert len(blind.waypoint_times) >= 1
+    summary = Trial("summary/no_reaction", {"summary": "no_reaction", "runs": [{"seed": 0, "lighting": "normal"}],
+                                            "duration_s": 4.5}, 0)
+    metrics = {m.name: m for m in la._run_trial(summary)}
+    assert metrics["success_pct_no_reaction"].value == 0.0
+    # a baseline is never compared with the paper and carries no headline
+    assert all(m.paper is None and not m.headline for m in metrics.values())
+    assert all(m.note.startswith("baseline, no reaction") for m in metrics.values())

@@ -1,11 +1,11 @@
-"""``laser-avoidance-v3``: the laser robot's obstacle-course runs (paper section 4.2, Table 2,
+"""``laser-avoidance-v4``: the laser robot's obstacle-course runs (paper section 4.2, Table 2,
 Fig. 3-4).
 
 Each ``run/<pipeline>/<k>`` trial is one :func:`focalnav.systems.laser.avoid.run_laser_trial`
 on the laser course (``laser-course-v2``: the pointers turned outwards) with three seeded
 obstacles on the route, in normal lighting or (every fifth run) in bad lighting. Three
 pipelines, all calibrated on the simulated robot by the paper's procedure (Table 1's twelve
-distances):
+distances), and a do-nothing baseline:
 
 - ``faithful``: Algorithms 1-2 (colour range test, ``lo_x`` / ``hi_x``) and the global
   Lagrange polynomial; the paper's decisions;
@@ -14,7 +14,10 @@ distances):
   ``best``);
 - ``best``: the same detector and PCHIP, the decisions also using the obstacle memory of
   :mod:`focalnav.systems.laser.controller` (ranged dots and side-sonar echoes of the last
-  :data:`MEMORY_S` s; in-place turns and backing up checked against it). Ours, not the paper's.
+  :data:`MEMORY_S` s; in-place turns and backing up checked against it). Ours, not the paper's;
+- ``no_reaction``: the baseline. The robot drives its route blind (the robust detector and
+  PCHIP still range the dots, so waypoints are scored, but no decision is taken): how many runs
+  survive, and how many obstacles are "avoided", by the route alone.
 
 v1 -> v2: the course scenario is ``laser-course-v2`` (the same course; its pointers are the
 outward beams v1 already used, so those runs are unchanged), and the ``best`` row gained the
@@ -24,6 +27,8 @@ v2 -> v3: decisions fail safe (a dot nearer than the calibrated range counts as 
 not the table's first distance); each pointer has its own table measured on the simulated rig
 (:func:`focalnav.systems.laser.sim.measure_rig`), and the robust detector (rewritten: laser
 profile tests) keeps to each pointer's calibrated image line.
+
+v3 -> v4: the ``no_reaction`` baseline rows (the three pipelines' runs are unchanged).
 
 ``summary/<pipeline>`` pools that pipeline's runs (cached in the process; rerun otherwise)
 into the paper's figures: runs without a collision (paper: 23 of 25, 92 %), obstacles
@@ -53,8 +58,10 @@ from focalnav.systems.laser.sim import SCENARIOS
 PROFILES = {"quick": {"runs": 4, "duration_s": 15.0}, "full": {"runs": 25, "duration_s": 40.0}}
 #: name -> (detector, calibration method, obstacle memory s; 0 = the paper's decisions)
 PIPELINES = {"faithful": ("faithful", "lagrange", 0.0), "best_no_memory": ("robust", "pchip", 0.0),
-             "best": ("robust", "pchip", 8.0)}
+             "best": ("robust", "pchip", 8.0), "no_reaction": ("robust", "pchip", 0.0)}
 MEMORY_S = PIPELINES["best"][2]
+#: The pipelines that take no decision (do-nothing baselines, not compared with the paper).
+BASELINES = ("no_reaction",)
 #: Paper Table 2 and section 4.2.
 PAPER = {"runs": 25, "success": 23, "objects": 14, "avoided": 13, "waypoints": 950,
          "miscalculated": 33, "rms_pct": 3.63, "rms_uncorrected_pct": 4.7}
@@ -92,6 +99,11 @@ def pipeline(name: str) -> Pipeline:
     return dataclasses.replace(_calibrated(detector, method), name=name)
 
 
+def reacts(name: str) -> bool:
+    """Whether pipeline ``name`` takes avoidance decisions (False for the baselines)."""
+    return name not in BASELINES
+
+
 def decisions(name: str) -> LaserDecisionConfig:
     """The decision settings of pipeline ``name`` (the defaults, with its memory)."""
     return LaserDecisionConfig(memory_s=PIPELINES[name][2])
@@ -100,7 +112,7 @@ def decisions(name: str) -> LaserDecisionConfig:
 @functools.lru_cache(maxsize=256)
 def run(name: str, lighting: str, seed: int, duration_s: float) -> LaserRun:
     return run_laser_trial(pipeline(name), lighting=lighting, seed=seed, duration_s=duration_s,
-                           decision=decisions(name))
+                           decision=decisions(name), react=reacts(name))
 
 
 def pooled(runs: Sequence[LaserRun]) -> dict[str, float]:
@@ -146,7 +158,7 @@ def _run_trial(trial: Trial) -> list[Metric]:
         n = int(s["runs"])
         scale = "" if n == PAPER["runs"] else f" (paper over {PAPER['runs']} runs; ours over {n})"
         sfx = f"_{name}"
-        return [
+        listed = [
             Metric("success_pct" + sfx, s["success_pct"], "%", paper=100 * PAPER["success"] / PAPER["runs"], better="higher",
                    headline="runs without a collision (paper: 23 of 25)",
                    note=f"{int(s['success'])}/{n} runs without a collision; paper 23/25 (Table 2)"),
@@ -163,6 +175,12 @@ def _run_trial(trial: Trial) -> list[Metric]:
                    note="rms relative error of waypoint distances; paper 3.63 % (4.7 % before its table fix)"),
             *_by_lighting(runs, sfx),
         ]
+        if reacts(name):
+            return listed
+        # a do-nothing baseline: shown beside the pipelines, never compared with the paper
+        return [dataclasses.replace(m, paper=None, paper_kind="point", paper_high=None, scale="run",
+                                    headline="", note=f"baseline, no reaction: {m.note}" if m.note
+                                    else "baseline, no reaction") for m in listed]
     r = run(str(p["pipeline"]), str(p["lighting"]), int(trial.seed), float(p["duration_s"]))
     s = pooled([r])
     return [Metric("success", 0.0 if r.collided else 1.0, "", note="no collision in the run"),
@@ -259,14 +277,15 @@ def _figures(rows, out_dir: Path) -> list[Path]:
 
 
 EXPERIMENT = register(Experiment(
-    id="laser-avoidance-v3",
+    id="laser-avoidance-v4",
     title="Laser robot on its obstacle course: success, waypoints, distance error (Table 2, Fig. 3-4)",
     summary=("The tracked robot with a webcam and two red laser pointers drives around a 5 x 5 m "
              "course with obstacles on its route, in normal and bad lighting; it stops at 0.3 m "
              "and turns by the two dots' distances (backing up on equal ones, side and rear "
              "sonar). Three pipelines side by side: faithful (Algorithms 1-2 + global Lagrange), "
              "best_no_memory (robust detector + PCHIP) and best (robust + PCHIP, the decisions "
-             "also using a short memory of the obstacles ranged). Paper: 23 of 25 runs "
+             "also using a short memory of the obstacles ranged), beside a no-reaction baseline "
+             "(the robot driving its route blind). Paper: 23 of 25 runs "
              "succeeded, 13 of 14 objects avoided, 33 of 950 waypoints miscalculated, rms "
              "distance error 3.63 %."),
     paper="laser-pointer-monocular-navigation",

@@ -194,6 +194,6 @@ EXPERIMENT = register(Experiment(
         "The webcam (bloom, gamma 2.2, noise, converged auto-exposure) is our model; the "
         "renderer's dots alone have halos too thin for Algorithm 1's neighbour test.",
         "Held-out errors are per dot on static walls; the paper's 3.63 % is over waypoints of "
-        "its runs (laser-avoidance-v3 measures that).",
+        "its runs (laser-avoidance-v4 measures that).",
     ),
 ))

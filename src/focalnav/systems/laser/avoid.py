@@ -299,8 +299,11 @@ def run_laser_trial(pipeline: Pipeline, *, lighting: str = "normal", seed: int =
                     duration_s: float = 40.0, waypoint_every_s: float = 1.0,
                     decision: LaserDecisionConfig | None = None,
                     webcam: WebcamConfig | None = None, n_objects: int = N_OBJECTS,
-                    dynamics: Dynamics | None = None) -> LaserRun:
-    """Run one avoidance trial (see the module docstring; ``dynamics``: :class:`Dynamics`)."""
+                    dynamics: Dynamics | None = None, react: bool = True) -> LaserRun:
+    """Run one avoidance trial (see the module docstring; ``dynamics``: :class:`Dynamics`).
+
+    ``react=False`` is the do-nothing baseline: the robot follows its route and the pipeline
+    still ranges the dots (waypoints are scored), but no decision is ever taken."""
     if lighting not in SCENARIOS:
         raise InputError(f"lighting must be one of {sorted(SCENARIOS)}, got {lighting!r}")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
@@ -367,7 +370,9 @@ def run_laser_trial(pipeline: Pipeline, *, lighting: str = "normal", seed: int =
     ctrl = LaserAvoidController(cruise, lambda: latest["d"], lambda v, w: TwistCommand(v=v, omega=w),
                                 decision, rng=component_seed(seed, 43), beams=beams,
                                 sonar_mounts=sonar_mounts)
-    if dyn.latency_s > 0:
+    if not react:
+        ctrl_run = cruise
+    elif dyn.latency_s > 0:
         ctrl_run = _DelayedCommands(ctrl, dyn.latency_s, TwistCommand(v=0.0, omega=0.0))
     else:
         ctrl_run = ctrl
