@@ -229,3 +229,80 @@ def test_a_version_1_store_is_read_and_migrated_on_resume(tmp_path, register_fak
     with ResultStore.open(out / "results.sqlite") as store:
         assert store.schema_version == 2
         assert sorted({r.trial_key for r in store.rows()}) == ["t0", "t1"]
+
+
+def _looping_experiment(exp_id: str = "loop-exp-v1"):
+    """Two trials, each a 4-epoch loop reporting through core.progress.ProgressLog every step
+    (every_s = 0), as the trainings and data collection do every 10 s."""
+    import logging
+
+    from focalnav.core.progress import ProgressLog
+    from focalnav.experiments.registry import Experiment, Metric, Trial
+
+    def run_trial(trial: Trial):
+        p = ProgressLog(logging.getLogger("focalnav.test.loop"), f"loop {trial.key}", 4, unit="epochs",
+                        every_s=0.0)
+        for k in range(1, 5):
+            p.update(k, f"loss {1.0 / k:.2f}")
+        p.finish("converged")
+        return [Metric("epochs", 4.0)]
+
+    return Experiment(id=exp_id, title="Loops", summary="Trainings with progress.", paper=None,
+                      trials=lambda profile: [Trial("a"), Trial("b")], run_trial=run_trial)
+
+
+def test_progress_inside_trials_reaches_the_events_the_log_and_the_live_line(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> None:
+    import io
+    import sys
+
+    from focalnav.cli.main import main
+    from focalnav.experiments import registry
+
+    registry.register(_looping_experiment())
+    try:
+        events: list[Progress] = []
+        out = tmp_path / "run"
+        reproduce(out, only=["loop-exp-v1"], progress=events.append)
+        kinds = [(e.status, e.trial_index, e.trial_key) for e in events]
+        # start, 5 records of trial a (4 updates + finish), a ok, 5 of b, b ok: each record
+        # attributed to the trial that was running
+        assert kinds == [("start", 0, ""), *[("working", 1, "a")] * 5, ("ok", 1, "a"),
+                         *[("working", 2, "b")] * 5, ("ok", 2, "b")]
+        working = [e for e in events if e.status == "working"]
+        assert working[1].detail.startswith("loop a: 2/4 epochs (50 %), ") and working[1].detail.endswith("; loss 0.50")
+        assert working[4].detail.startswith("loop a: done, 4/4 epochs in ")
+        assert working[1].format().startswith("[1/1 loop-exp-v1] trial 1/2 running a: loop a: 2/4 epochs (50 %)")
+        log = (out / "log.txt").read_text()
+        assert "loop b: 3/4 epochs (75 %)" in log and "loop a: done, 4/4 epochs" in log
+        # the handler is gone after the run: a record now reaches nobody's callback
+        import logging
+
+        from focalnav.experiments.runner import _ProgressRecords
+
+        assert not any(isinstance(h, _ProgressRecords) for h in logging.getLogger("focalnav").handlers)
+
+        # the console: plain lines in a pipe, one live line on a terminal, none with -q
+        assert main(["reproduce", "--only", "loop-exp-v1", "--out", str(tmp_path / "pipe")]) == 0
+        err = capsys.readouterr().err.splitlines()
+        assert next(line for line in err if "running" in line).startswith(
+            "[1/1 loop-exp-v1] trial 1/2 running a: loop a: 1/4 epochs (25 %)")
+        assert sum("running" in line for line in err) == 10
+
+        class Terminal(io.StringIO):
+            def isatty(self) -> bool:
+                return True
+
+        term = Terminal()
+        monkeypatch.setattr(sys, "stderr", term)
+        assert main(["reproduce", "--only", "loop-exp-v1", "--out", str(tmp_path / "tty")]) == 0
+        screen = term.getvalue()
+        first = screen.index("[1/1 loop-exp-v1] trial 1/2 running a: loop a: 1/4")
+        last_a = screen.index("trial 1/2 ok a")
+        assert "\n" not in screen[first:last_a]  # rewritten in place, not one line per record
+        assert screen[first - 1] == "\r" and "running b: loop b: done" in screen
+        monkeypatch.undo()
+        assert main(["reproduce", "--only", "loop-exp-v1", "--out", str(tmp_path / "quiet"), "-q"]) == 0
+        assert "running" not in capsys.readouterr().err
+    finally:
+        registry.unregister("loop-exp-v1")

@@ -12,7 +12,7 @@ import json
 import logging
 import time
 import traceback
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TextIO
@@ -20,7 +20,10 @@ from typing import TextIO
 from focalnav import __version__
 from focalnav.core.errors import FocalnavError
 from focalnav.core.output import check_targets
-from focalnav.core.progress import format_duration  # re-exported: runner.format_duration
+from focalnav.core.progress import (
+    PROGRESS_ATTR,
+    format_duration,  # re-exported: runner.format_duration
+)
 from focalnav.experiments import registry
 from focalnav.experiments.backends import DEFAULT_MAX_RETRIES, Backend, make_backend
 from focalnav.experiments.registry import PROFILES, Experiment, Trial
@@ -38,7 +41,8 @@ logger = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class Progress:
-    """A progress event: an experiment starts (``trial_index == 0``) or a trial finished.
+    """A progress event: an experiment starts (``trial_index == 0``), a trial finished, or a
+    long loop inside the running trial reported its progress (``"working"``).
 
     Attributes
     ----------
@@ -46,14 +50,18 @@ class Progress:
         1-based position of the experiment in the run, and the number of experiments.
     experiment_id : str
     trial_index, n_trials : int
-        1-based position of the finished trial (0 when the experiment starts), and the
-        experiment's number of trials.
+        1-based position of the finished trial (of the running one for ``"working"``; 0 when
+        the experiment starts), and the experiment's number of trials.
     trial_key : str
-        Key of the finished trial ("" when the experiment starts).
+        Key of the finished (or running) trial ("" when the experiment starts).
     status : str
         ``"start"``, ``"ok"``, ``"failed"``, ``"skipped"`` (it cannot run here: a missing
         extra or data; ``reason`` says which), ``"stored"`` (a resumed run found the trial
-        already stored and did not run it again) or ``"figures"``.
+        already stored and did not run it again), ``"figures"``, or ``"working"``: a training or
+        data collection inside the running trial logged a progress record
+        (:class:`focalnav.core.progress.ProgressLog`; ``detail`` is its line). Only trials run in
+        this process report ``"working"`` (the ``local`` backend with one worker, the default);
+        a pool's workers are other processes.
     trial_s : float
         Wall time of the trial, s (0 for other events).
     elapsed_s : float
@@ -63,6 +71,9 @@ class Progress:
         trials run so far times the trials left (None before the first one finished).
     reason : str
         Why a trial was skipped ("" otherwise).
+    detail : str
+        The progress line of a ``"working"`` event, e.g. ``"adam (649 parameters, 40
+        sequences): 120/400 epochs (30 %), 12.0 s elapsed, ETA 28.0 s; loss 0.031"`` ("" otherwise).
     """
 
     experiment_index: int
@@ -76,6 +87,7 @@ class Progress:
     elapsed_s: float
     eta_s: float | None = None
     reason: str = ""
+    detail: str = ""
 
     def format(self) -> str:
         """One line for a terminal, e.g. ``[1/2 ppa-kernels-v1] trial 3/12 ok edges/camera``."""
@@ -86,6 +98,8 @@ class Progress:
             body = f"trial {self.trial_index}/{self.n_trials} already stored {self.trial_key}"
         elif self.status == "figures":
             body = "figures"
+        elif self.status == "working":
+            body = f"trial {self.trial_index}/{self.n_trials} running {self.trial_key}: {self.detail}"
         elif self.status == "skipped":
             body = (f"trial {self.trial_index}/{self.n_trials} skipped: {self.reason}"
                     f" {self.trial_key}")
@@ -447,7 +461,7 @@ def _run_experiment(exp: Experiment, index: int, n_exp: int, profile: str, out: 
     n_todo = [0]
 
     def emit(j: int, n: int, key: str, status: str, trial_s: float = 0.0,
-             reason: str = "") -> None:
+             reason: str = "", detail: str = "") -> None:
         if progress is None:
             return
         eta = None
@@ -455,7 +469,7 @@ def _run_experiment(exp: Experiment, index: int, n_exp: int, profile: str, out: 
             left = max(n_todo[0] - len(trial_times), 0)
             eta = left * sum(trial_times) / len(trial_times) / max(executor.workers, 1)
         progress(Progress(index, n_exp, exp.id, j, n, key, status, trial_s,
-                          time.perf_counter() - t_run, eta, reason))
+                          time.perf_counter() - t_run, eta, reason, detail))
 
     try:
         trials = registry.check_trials(exp, exp.trials(profile))
@@ -490,6 +504,61 @@ def _run_experiment(exp: Experiment, index: int, n_exp: int, profile: str, out: 
     n_todo[0] = len(todo)
     exp_failures: list[tuple[int, str]] = []
     exp_skips: list[tuple[int, str]] = []
+
+    def working(text: str) -> None:  # in-process trials finish in order: the next one runs
+        j, trial = todo[min(len(trial_times), len(todo) - 1)]
+        emit(j, len(trials), trial.key, "working", detail=text)
+
+    with _forward_progress(working if progress is not None and todo else None):
+        _collect(exp, trials, todo, executor, store, log, emit, trial_times, deaths, exp_failures, exp_skips)
+    failures.extend(m for _, m in sorted(exp_failures))
+    skips.extend(m for _, m in sorted(exp_skips))
+    n_run = len(todo)
+    if exp.figures is not None:
+        rows = sort_rows(store.rows(exp.id), {t.key: i for i, t in enumerate(trials)})
+        if rows:
+            _draw_figures(exp, rows, out, store, log, figure_errors)
+            emit(len(trials), len(trials), "", "figures")
+        else:
+            log(f"{exp.id}: no results, no figures")
+    return n_run
+
+
+class _ProgressRecords(logging.Handler):
+    """Hands the library's progress records (:data:`~focalnav.core.progress.PROGRESS_ATTR`)
+    to ``callback(line)``; other records are left to the other handlers."""
+
+    def __init__(self, callback: Callable[[str], None]) -> None:
+        super().__init__(logging.INFO)
+        self.callback = callback
+
+    def emit(self, record: logging.LogRecord) -> None:
+        if getattr(record, PROGRESS_ATTR, False):
+            try:
+                self.callback(record.getMessage())
+            except Exception:  # pragma: no cover - a broken printer must not fail the trial
+                self.handleError(record)
+
+
+@contextlib.contextmanager
+def _forward_progress(callback: Callable[[str], None] | None) -> Iterator[None]:
+    """While the block runs, progress records of the library's loggers go to ``callback``."""
+    if callback is None:
+        yield
+        return
+    handler = _ProgressRecords(callback)
+    library = logging.getLogger(LIBRARY_LOGGER)
+    library.addHandler(handler)
+    try:
+        yield
+    finally:
+        library.removeHandler(handler)
+
+
+def _collect(exp: Experiment, trials: Sequence[Trial], todo: list[tuple[int, Trial]], executor: Backend,
+             store: ResultStore, log: _Log, emit: Callable[..., None], trial_times: list[float],
+             deaths: list[str], exp_failures: list[tuple[int, str]], exp_skips: list[tuple[int, str]]) -> None:
+    """Run ``todo`` on ``executor``, storing each result as it comes and emitting its event."""
     for res in executor.run(exp, [t for _, t in todo]):
         j, trial = todo[res.index]
         dt = res.elapsed_s
@@ -523,17 +592,6 @@ def _run_experiment(exp: Experiment, index: int, n_exp: int, profile: str, out: 
             continue
         log(f"{exp.id}/{trial.key}: ok in {dt:.3f} s, {len(metrics)} metrics")
         emit(j, len(trials), trial.key, "ok", dt)
-    failures.extend(m for _, m in sorted(exp_failures))
-    skips.extend(m for _, m in sorted(exp_skips))
-    n_run = len(todo)
-    if exp.figures is not None:
-        rows = sort_rows(store.rows(exp.id), {t.key: i for i, t in enumerate(trials)})
-        if rows:
-            _draw_figures(exp, rows, out, store, log, figure_errors)
-            emit(len(trials), len(trials), "", "figures")
-        else:
-            log(f"{exp.id}: no results, no figures")
-    return n_run
 
 
 def _draw_figures(exp: Experiment, rows: Sequence[ResultRow], out: Path, store: ResultStore,
