@@ -1,28 +1,40 @@
-"""``vofail-prediction-v2``: predict good or poor VO tracking from distant image patches (the
-VO-failure paper's Sec. IV, Table I, Figs. 7-8): the ResNeXt-style CNN against a majority-class
-baseline and texture statistics + logistic regression, on places never seen in training.
+"""``vofail-prediction-v3``: predict good or poor VO tracking from distant image patches on
+courses never seen in training (the VO-failure paper's Sec. IV, Table I, Figs. 7-8): the
+ResNeXt-style CNN beside every baseline in one table. Replaces ``vofail-prediction-v2``
+(whose test places were near-copies of training places on one repeating course).
 
-One trial builds the ``vofail-dataset-v2`` patches of one or more drives, splits them by whole
-road blocks (10 m; the same blocks for every seed, so no place leaks), trains the CNN on (a
-seeded subset of) the training patches, validates each epoch, and reports test accuracy,
-balanced accuracy, ROC AUC and the confusion matrix of all three classifiers. The labels are
-vofail-dataset-v2's local ones (VO error over the 5 m driven while the place was 2.5-7.5 m
-ahead < 0.5 m); trial
-``cnn-paper-label`` (full profile) trains on the paper's label (error since restart < 1 m)
-instead, for comparison. The figures step writes the trained CNN as an NPZ model file
-(``vofail-prediction-<trial>-model.npz``, no pickle) for ``focalnav vofail predict``.
+One trial is one label x one training seed. It takes the ``vofail-dataset-v3`` patches of the
+training courses (a seeded subset), validates on the validation courses, and scores on each
+held-out test course: balanced accuracy (the headline: the classes are unbalanced), accuracy,
+ROC AUC and the class balance, for
+
+- the CNN (:mod:`focalnav.learn.vofail_cnn`),
+- the training majority class,
+- nearest neighbour on block-averaged patch pixels (no learning),
+- grey histogram + gradient energy at two scales + class-balanced logistic regression,
+- the per-region lookup: an **oracle reference**, told the terrain class of each test patch.
+
+Labels: ``since-restart`` (the paper's: VO error since the last restart < 1 m, restarts at
+5 m; the headline) and ``local`` (the VO error over the 5 m driven while the place was 2.5-7.5 m
+ahead < 0.5 m). With ``place_split`` (training seed 0 of the full profile) the trial also gives
+the second, easier number: a within-course split of the training courses by 10 m road blocks
+(dealt per terrain, 5 m guard), trained and tested on the same courses.
+
+The figures step writes each seed-0 CNN as ``vofail-prediction-v3-<label>-model.npz`` for
+``focalnav vofail predict``.
 
 Profiles
 --------
-- ``quick``: the first 120 m at seed 0 (a smoke test: few places, 5 m blocks, 2 m guard); 1500
-  training patches, 6 epochs at lr 1e-3 (the paper's 1e-4 learns too little in 6 epochs).
-- ``full``: the whole 400 m route at seeds 0, 1, 2 (10 m blocks, 5 m guard); 20,000 training
-  patches, 12 epochs at the paper's lr 1e-4; ``cnn-paper-label``: 10,000 patches, 6 epochs.
+- ``quick`` (smoke test; training courses only): train on 25 m of course 2, validate on course
+  1, "test" on course 3; 800 patches, 3 epochs, both labels, one seed.
+- ``full``: 100 m of training courses 1-6, validation 7-8, test 101-103; 4000 training
+  patches (seeded subset of ~20,000), 6 epochs at lr 1e-3, training seeds 0, 1, 2, both labels.
 """
 
 from __future__ import annotations
 
 import functools
+import logging
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -37,69 +49,29 @@ from focalnav.experiments.registry import (
     install_hint,
     register,
 )
+from focalnav.experiments.vofail.dataset import course, profile
+
+logger = logging.getLogger(__name__)
 
 PROFILES = {
-    "quick": {"distance_m": 120.0, "seeds": [0], "n_train": 1500, "n_eval": 1500, "epochs": 6, "lr": 1e-3,
-              "label": "local", "block_m": 5.0, "guard_m": 2.0},
-    "full": {"distance_m": 400.0, "seeds": [0, 1, 2], "n_train": 20000, "n_eval": 10000, "epochs": 12, "lr": 1e-4,
-             "label": "local", "block_m": 10.0, "guard_m": 5.0},
+    "quick": {"n_train": 800, "n_eval": 800, "epochs": 3, "lr": 1e-3, "seeds": (0,)},
+    "full": {"n_train": 4000, "n_eval": 2000, "epochs": 6, "lr": 1e-3, "seeds": (0, 1, 2)},
 }
 PAPER_TEST_ACCURACY = 0.86
-LABELS = ("local", "since-restart")
+LABELS = ("since-restart", "local")
+#: Methods in the table; the oracle is told the region and is not a baseline to beat.
+METHODS = ("cnn", "nearest_neighbour", "texture_logistic", "majority", "region_oracle")
+BASELINES = ("nearest_neighbour", "texture_logistic", "majority")
+PLACE_BLOCK_M, PLACE_GUARD_M = 10.0, 5.0
 
 
-def _trials(profile: str) -> Sequence[Trial]:
-    p = PROFILES["quick" if profile == "quick" else "full"]
-    trials = [Trial(key="cnn", seed=0, params={**p, "profile": "quick" if profile == "quick" else "full"})]
-    if profile != "quick":
-        trials.append(Trial(key="cnn-paper-label", seed=0,
-                            params={**p, "profile": "full", "label": "since-restart", "n_train": 10000, "epochs": 6}))
-    return trials
-
-
-def _subset(idx: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
-    return np.sort(rng.choice(idx, n, replace=False)) if len(idx) > n else idx
-
-
-@functools.lru_cache(maxsize=2)
-def run_prediction(distance_m: float, seeds: tuple[int, ...], n_train: int, n_eval: int, epochs: int,
-                   lr: float, seed: int, label: str = "local", block_m: float = 10.0, guard_m: float = 5.0):
-    """(patches x, labels y, (train, val, test) indices, trained CNN, {name: p_good on test},
-    {cnn.train, cnn.val: p_good}) (cached). ``label``: ``local`` (vofail-dataset-v2's) or
-    ``since-restart`` (the paper's: error since the last restart < 1 m)."""
-    from focalnav.experiments.vofail.dataset import run_dataset
-    from focalnav.learn import vofail_cnn as vc
-    from focalnav.systems.vofail.patches import split_by_place
-
-    if label not in LABELS:
-        raise InputError(f"label must be one of {LABELS}, got {label!r}")
-    xs, ys, ss, rs = [], [], [], []
-    for s in seeds:
-        cfg, _log, run, _local, ps, _splits = run_dataset(distance_m, s)
-        xs.append(ps.patches)
-        ys.append(ps.good if label == "local" else run.restarts.errors_m[ps.target_frame] < cfg.good_m)
-        ss.append(ps.target_path_m)
-        rs.append(np.array(ps.region))
-    x, y, s_m, region = np.concatenate(xs), np.concatenate(ys), np.concatenate(ss), np.concatenate(rs)
-    # the same blocks for every seed (the layout is shared), dealt per region, guarded
-    tr, va, te = split_by_place(s_m, block_m=block_m, rng=0, strata=region, guard_m=guard_m)
-    if min(len(tr), len(va), len(te)) == 0 or y[tr].all() or not y[tr].any():
-        raise InputError(f"a {distance_m:g} m drive gives too few places for train/val/test splits with both "
-                         f"labels in training ({len(tr)}/{len(va)}/{len(te)} patches); drive farther")
-    rng = np.random.default_rng(seed)
-    tr, va, te = _subset(tr, n_train, rng), _subset(va, n_eval, rng), _subset(te, n_eval, rng)
-    logit = vc.fit_logistic(vc.texture_features(x[tr]), y[tr])
-    preds = {"logistic": logit.predict_proba(vc.texture_features(x[te])),
-             "majority": vc.majority_predict(y[tr], len(te)).astype(float)}
-    extra: dict[str, np.ndarray] = {}
-    model = None
-    if have_torch():  # without PyTorch (an extra) the baselines still run; the CNN rows say why not
-        ccfg = vc.CNNConfig(width=16, cardinality=4, blocks=2, epochs=epochs, lr=lr, seed=seed)  # CPU-sized
-        model = vc.train_cnn(x[tr], y[tr], x[va], y[va], ccfg)
-        preds["cnn"] = model.predict_proba(x[te])
-        extra = {"cnn.train": model.predict_proba(x[tr]), "cnn.val": model.predict_proba(x[va])}
-    extra["region"] = region
-    return x, y, (tr, va, te), model, preds, extra
+def _trials(profile_name: str) -> Sequence[Trial]:
+    name = "quick" if profile_name == "quick" else "full"
+    p, courses = PROFILES[name], profile(name)
+    return [Trial(key=f"{label}/seed{s}", seed=s, params={
+        **{k: v for k, v in p.items() if k != "seeds"}, "label": label, "profile": name,
+        "distance_m": courses["distance_m"], "train": list(courses["train"]), "val": list(courses["val"]),
+        "test": list(courses["test"]), "place_split": name == "full" and s == 0}) for label in LABELS for s in p["seeds"]]
 
 
 def have_torch() -> bool:
@@ -112,68 +84,226 @@ def have_torch() -> bool:
 NO_TORCH = "not run: PyTorch is not installed; " + install_hint("torch")
 
 
+def _subset(idx: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+    return np.sort(rng.choice(idx, n, replace=False)) if len(idx) > n else idx
+
+
+def _pool(datas, label: str, parts=None):
+    """Concatenated (x, y, region) of course data ``datas`` (with optional index arrays)."""
+    parts = parts or [np.arange(len(d)) for d in datas]
+    x = np.concatenate([d.patches[i] for d, i in zip(datas, parts, strict=True)])
+    y = np.concatenate([d.labels(label)[i] for d, i in zip(datas, parts, strict=True)])
+    r = np.concatenate([d.region[i] for d, i in zip(datas, parts, strict=True)])
+    return x, y, r
+
+
+def _fit_all(x, y, reg, xv, yv, *, epochs: int, lr: float, seed: int, label: str):
+    """Fit every method on (x, y); returns {name: predict(x_test, region_test) -> p_good}, the CNN
+    (None without PyTorch)."""
+    from focalnav.learn import vofail_baselines as vb
+    from focalnav.learn import vofail_cnn as vc
+
+    logit = vc.fit_logistic(vb.texture_stat_features(x), y)
+    preds = {
+        "nearest_neighbour": lambda q, _r: vb.nearest_neighbour_proba(x, y, q, rng=seed),
+        "texture_logistic": lambda q, _r: logit.predict_proba(vb.texture_stat_features(q)),
+        "majority": lambda q, _r: vc.majority_predict(y, len(q)).astype(float),
+        "region_oracle": lambda q, r: vb.region_lookup_proba(reg, y, r),
+    }
+    model = None
+    if have_torch():
+        model = _train_cached(x, y, xv, yv, vc.CNNConfig(width=16, cardinality=4, blocks=2, epochs=epochs, lr=lr,
+                                                         seed=seed), label)
+        preds["cnn"] = lambda q, _r: model.predict_proba(q)
+    return preds, model
+
+
+def _train_cached(x, y, xv, yv, cfg, label: str):
+    """train_cnn, kept on disk under FOCALNAV_CACHE_DIR (a resumed run or the figures step in
+    another process reuses it; the key hashes the training data)."""
+    import hashlib
+    from dataclasses import asdict
+
+    from focalnav.core.cache import cache_entry
+    from focalnav.learn import vofail_cnn as vc
+
+    h = hashlib.sha256()
+    for a in (x, y, xv, yv):
+        h.update(np.ascontiguousarray(a).tobytes())
+    entry = cache_entry("vofail-cnn", {"version": 1, "config": asdict(cfg), "data": h.hexdigest(), "label": label})
+    if entry is not None and (entry / "model.npz").exists():
+        return vc.load_cnn(entry / "model.npz")
+    model = vc.train_cnn(x, y, xv, yv, cfg)
+    if entry is not None:
+        model.save(entry / "model.npz")
+    return model
+
+
+@functools.lru_cache(maxsize=4)
+def run_prediction(label: str, seed: int, train: tuple[int, ...], val: tuple[int, ...], test: tuple[int, ...],
+                   distance_m: float, n_train: int, n_eval: int, epochs: int, lr: float, place_split: bool):
+    """Everything one trial scores (cached): a dict with ``train`` / ``val`` index info, the
+    CNN (or None), per test course ``{course: (y, region, {method: p_good})}``, the training
+    patches and, with ``place_split``, ``place`` = (y, {method: p_good}) of the within-course
+    split, and ``warnings`` (empty or one-class split parts)."""
+    from focalnav.learn.vofail_baselines import split_warnings
+    from focalnav.systems.vofail.patches import split_by_place
+
+    if label not in LABELS:
+        raise InputError(f"label must be one of {LABELS}, got {label!r}")
+    rng = np.random.default_rng(seed)
+    tr = [course(c, distance_m) for c in train]
+    x, y, reg = _pool(tr, label)
+    xv, yv, _ = _pool([course(c, distance_m) for c in val], label)
+    warns = split_warnings({"train": y, "val": yv})
+    if not len(y) or y.all() or not y.any():
+        raise InputError(f"the training courses {train} give {len(y)} patches with one class only ({label} label)")
+    i, iv = _subset(np.arange(len(y)), n_train, rng), _subset(np.arange(len(yv)), n_eval, rng)
+    fits, model = _fit_all(x[i], y[i], reg[i], xv[iv], yv[iv], epochs=epochs, lr=lr, seed=seed, label=label)
+    per_course = {}
+    for c in test:
+        d = course(c, distance_m)
+        j = _subset(np.arange(len(d)), n_eval, rng)
+        yt, rt = d.labels(label)[j], d.region[j]
+        warns += split_warnings({f"test course {c}": yt})
+        per_course[c] = (yt, rt, {m: f(d.patches[j], rt) for m, f in fits.items()})
+    out = {"n_train": len(i), "n_val": len(iv), "train_good": float(y[i].mean()), "model": model,
+           "x_train": x[i], "courses": per_course}
+    if place_split:
+        parts = [split_by_place(d.target_path_m, block_m=PLACE_BLOCK_M, rng=0, strata=d.region, guard_m=PLACE_GUARD_M)
+                 for d in tr]
+        px, py, pr = _pool(tr, label, [p[0] for p in parts])
+        pvx, pvy, _ = _pool(tr, label, [p[1] for p in parts])
+        ptx, pty, ptr = _pool(tr, label, [p[2] for p in parts])
+        warns += split_warnings({"place train": py, "place test": pty})
+        k, kv, kt = (_subset(np.arange(len(v)), n, rng) for v, n in ((py, n_train), (pvy, n_eval), (pty, 3 * n_eval)))
+        pfits, _ = _fit_all(px[k], py[k], pr[k], pvx[kv], pvy[kv], epochs=epochs, lr=lr, seed=seed, label=label)
+        out["place"] = (pty[kt], {m: f(ptx[kt], ptr[kt]) for m, f in pfits.items()})
+    for w in warns:
+        logger.warning("vofail-prediction-v3 (%s, seed %d): %s", label, seed, w)
+    out["warnings"] = tuple(warns)
+    return out
+
+
 def _key(trial: Trial) -> tuple:
     p = trial.params
-    return (float(p["distance_m"]), tuple(int(s) for s in p["seeds"]), int(p["n_train"]), int(p["n_eval"]),
-            int(p["epochs"]), float(p["lr"]), int(trial.seed), str(p.get("label", "local")),
-            float(p.get("block_m", 10.0)), float(p.get("guard_m", 5.0)))
+    return (str(p["label"]), int(trial.seed), tuple(p["train"]), tuple(p["val"]), tuple(p["test"]),
+            float(p["distance_m"]), int(p["n_train"]), int(p["n_eval"]), int(p["epochs"]), float(p["lr"]),
+            bool(p.get("place_split", False)))
+
+
+def summarise(per_course: dict) -> dict[str, dict[str, float]]:
+    """method -> {balanced_accuracy, accuracy: mean over test courses; roc_auc: pooled}."""
+    from focalnav.learn.vofail_cnn import classification_metrics
+
+    out: dict[str, dict[str, float]] = {}
+    methods = sorted({m for _y, _r, p in per_course.values() for m in p})
+    for m in methods:
+        ms = [classification_metrics(y, p[m]) for y, _r, p in per_course.values()]
+        y_all = np.concatenate([y for y, _r, _p in per_course.values()])
+        p_all = np.concatenate([p[m] for _y, _r, p in per_course.values()])
+        out[m] = {"balanced_accuracy": float(np.nanmean([v["balanced_accuracy"] for v in ms])),
+                  "accuracy": float(np.mean([v["accuracy"] for v in ms])),
+                  "roc_auc": classification_metrics(y_all, p_all)["roc_auc"]}
+    return out
 
 
 def _run_trial(trial: Trial) -> list[Metric]:
     from focalnav.learn.vofail_cnn import classification_metrics
 
-    _x, y, (tr, va, te), model, preds, extra = run_prediction(*_key(trial))
-    p = trial.params
-    out = [Metric("patches.train", float(len(tr)), "",
-                  note=f"place-disjoint {p.get('block_m', 10.0):g} m blocks dealt by region, "
-                       f"{p.get('guard_m', 5.0):g} m guard (subset)"),
-           Metric("patches.val", float(len(va)), ""), Metric("patches.test", float(len(te)), ""),
-           Metric("test.good_fraction", float(y[te].mean()), "", note="label balance of the test places")]
-    if model is None:
+    r = run_prediction(*_key(trial))
+    label = str(trial.params["label"])
+    paper_label = label == "since-restart"
+    out = [Metric("patches.train", float(r["n_train"]), "", note=f"seeded subset of training courses "
+                  f"{', '.join(map(str, trial.params['train']))}"),
+           Metric("patches.val", float(r["n_val"]), ""),
+           Metric("train.good_fraction", r["train_good"], "", note=f"class balance, {label} label"),
+           Metric("split_warnings", float(len(r["warnings"])), "", note="; ".join(r["warnings"])[:300])]
+    for c, (y, _reg, preds) in r["courses"].items():
+        out += [Metric(f"course{c}.patches", float(len(y)), "", note="held-out test course"),
+                Metric(f"course{c}.good_fraction", float(y.mean()) if len(y) else float("nan"), "",
+                       note="class balance")]
+        for m, p in preds.items():
+            v = classification_metrics(y, p)
+            out += [Metric(f"course{c}.{m}.balanced_accuracy", v["balanced_accuracy"], ""),
+                    Metric(f"course{c}.{m}.accuracy", v["accuracy"], "")]
+    s = summarise(r["courses"])
+    if "cnn" not in s:
         nan = float("nan")
-        out += [Metric("cnn.test.accuracy", nan, "", PAPER_TEST_ACCURACY, NO_TORCH, better="higher",
-                       headline="CNN test accuracy on unseen places (paper: 86 %)"),
-                Metric("cnn.test.balanced_accuracy", nan, "", note=NO_TORCH),
-                Metric("cnn.test.roc_auc", nan, "", note=NO_TORCH)]
-    for name in ("cnn", "logistic", "majority"):
-        if name not in preds:
-            continue
-        m = classification_metrics(y[te], preds[name])
-        paper = PAPER_TEST_ACCURACY if name == "cnn" else None
-        out += [Metric(f"{name}.test.accuracy", m["accuracy"], "", paper, "paper: 86 % test accuracy (CNN)",
-                       better="higher" if paper is not None else "",
-                       headline="CNN test accuracy on unseen places (paper: 86 %)" if paper is not None else ""),
-                Metric(f"{name}.test.balanced_accuracy", m["balanced_accuracy"], ""),
-                Metric(f"{name}.test.roc_auc", m["roc_auc"], "")]
-        if name == "cnn":
-            out += [Metric(f"cnn.test.{k}", float(m[k]), "", note="confusion matrix, positive = good")
-                    for k in ("tp", "fn", "fp", "tn")]
-    region = extra["region"][te]
-    for g in sorted(set(region.tolist())):
-        m = region == g
-        key = str(g).replace(" ", "_")
-        out += [Metric(f"region.{key}.test_patches", float(m.sum()), ""),
-                Metric(f"region.{key}.test_good_fraction", float(y[te][m].mean()), "")]
-        for name in ("cnn", "logistic"):
-            if name in preds:
-                out.append(Metric(f"region.{key}.{name}.accuracy", float(((preds[name][m] >= 0.5) == y[te][m]).mean()),
-                                  "", note="test accuracy on this region's places"))
-    if model is None:  # the baselines ran; the CNN is skipped, not failed
+        out += [Metric("cnn.test.balanced_accuracy", nan, "", note=NO_TORCH),
+                Metric("cnn.test.accuracy", nan, "", note=NO_TORCH)]
+    for m, v in s.items():
+        tag = " (ORACLE reference: told the region)" if m == "region_oracle" else ""
+        cnn_paper = m == "cnn" and paper_label
+        out += [Metric(f"{m}.test.balanced_accuracy", v["balanced_accuracy"], "", better="higher" if m == "cnn" else "",
+                       note="mean over the test courses" + tag,
+                       headline="CNN balanced accuracy on held-out courses, paper's label" if cnn_paper else ""),
+                Metric(f"{m}.test.accuracy", v["accuracy"], "", PAPER_TEST_ACCURACY if cnn_paper else None,
+                       "paper: 86 % test accuracy (CNN, real data)" if cnn_paper else "mean over the test courses" + tag,
+                       better="higher" if cnn_paper else ""),
+                Metric(f"{m}.test.roc_auc", v["roc_auc"], "", note="pooled over the test courses" + tag)]
+    if "cnn" in s:
+        best = max(BASELINES, key=lambda m: s[m]["balanced_accuracy"])
+        out.append(Metric("cnn.margin_over_best_baseline", s["cnn"]["balanced_accuracy"] - s[best]["balanced_accuracy"],
+                          "", note=f"best non-oracle baseline: {best}; acceptance >= 0.03"))
+    if "place" in r:
+        y, preds = r["place"]
+        out.append(Metric("place.test.patches", float(len(y)), "", note="within-course split of the training courses"))
+        out.append(Metric("place.test.good_fraction", float(y.mean()) if len(y) else float("nan"), ""))
+        for m, p in preds.items():
+            out.append(Metric(f"place.{m}.balanced_accuracy", classification_metrics(y, p)["balanced_accuracy"], "",
+                              note=f"{PLACE_BLOCK_M:g} m blocks dealt per terrain, {PLACE_GUARD_M:g} m guard, "
+                                   "same courses as training (easier)"))
+    if r["model"] is None:
         raise TrialSkipped(install_hint("torch") + " to train the CNN", out)
-    for split, idx in (("train", tr), ("val", va)):
-        out.append(Metric(f"cnn.{split}.accuracy", classification_metrics(y[idx], extra[f"cnn.{split}"])["accuracy"], ""))
-    out.append(Metric("cnn.final_train_loss", model.train_loss[-1], "", note="label-smoothed cross-entropy"))
+    out.append(Metric("cnn.final_train_loss", r["model"].train_loss[-1], "", note="label-smoothed cross-entropy"))
+    out.append(Metric("cnn.final_val_accuracy", r["model"].val_accuracy[-1], "", note="validation courses"))
     return out
 
 
 def _figures(rows, out_dir: Path) -> list[Path]:
     from focalnav.experiments.figures import new_figure, save_png
 
-    trials = {(r.trial_key, r.seed): r.params for r in rows if r.metric == "patches.train"}
+    vals: dict[tuple[str, str], list[float]] = {}
+    params = {}
+    for row in rows:
+        name = row.metric.split(".")
+        if len(name) == 3 and name[0].startswith("course") and name[2] == "balanced_accuracy" \
+                and np.isfinite(row.value):
+            vals.setdefault((str(row.params["label"]), name[1]), []).append(row.value)
+        if row.metric == "patches.train":
+            params[(row.trial_key, row.seed)] = row.params
     out: list[Path] = []
-    for (key, seed), params in sorted(trials.items()):
-        x, y, (_tr, _va, te), model, preds, _extra = run_prediction(*_key(Trial(key=key, params=params, seed=seed)))
-        if model is None:  # no PyTorch: no CNN to draw
+    if vals:
+        fig = new_figure(8.0, 3.6)
+        ax = fig.add_subplot(1, 1, 1)
+        for j, label in enumerate(LABELS):
+            ms = [m for m in METHODS if (label, m) in vals]
+            xs = np.arange(len(ms)) + (j - 0.5) * 0.38
+            ax.bar(xs, [np.mean(vals[label, m]) for m in ms], 0.36,
+                   yerr=[np.std(vals[label, m]) if len(vals[label, m]) > 1 else 0.0 for m in ms], label=label)
+            ax.set_xticks(np.arange(len(ms)), [m.replace("_", " ") for m in ms], fontsize=9)
+        ax.axhline(0.5, color="k", lw=0.8)
+        ax.set_xlabel("method (region oracle: told the terrain, a reference only)")
+        ax.set_ylabel("balanced accuracy (fraction)")
+        ax.legend(fontsize=9)
+        out.append(save_png(fig, out_dir / "vofail-prediction-v3-table.png", caption=(
+            "Balanced accuracy on the held-out test courses for each method and label: bar = mean over "
+            "test courses x training seeds, error bar = their standard deviation; 0.5 (black line) is "
+            "chance. The region oracle is told each patch's terrain class and is a reference, not a "
+            "baseline. Labels: since-restart is the paper's (VO error since the last restart < 1 m), "
+            "local the 5 m window label.")))
+    from focalnav.systems.vofail.courses import CAMERA
+    from focalnav.world.offroad import camera_rays
+
+    _rays, f_px, pp = camera_rays(CAMERA["width"], CAMERA["height"], CAMERA["fov_deg"])
+
+    for (key, seed), p in sorted(params.items()):
+        if seed != 0:
+            continue
+        r = run_prediction(*_key(Trial(key=key, params=p, seed=seed)))
+        model = r["model"]
+        if model is None:
             continue
         fig = new_figure(5.0, 3.2)
         ax = fig.add_subplot(1, 1, 1)
@@ -182,66 +312,49 @@ def _figures(rows, out_dir: Path) -> list[Path]:
         ax.plot(ep, model.val_accuracy, label="validation accuracy")
         ax.set_xlabel("epoch")
         ax.set_ylabel("loss (cross-entropy) / accuracy (fraction)")
-        ax.legend(fontsize=7)
-        ax.set_title("CNN training curve (Fig. 7 analogue)", fontsize=8)
-        out.append(save_png(fig, out_dir / f"vofail-prediction-{key}-training.png", caption=(
-            "The failure-prediction CNN's training (cf. paper Fig. 7): training loss per epoch and the "
-            "accuracy on the validation patches; the validation accuracy should rise and level off "
-            "above the majority-class rate given in the table.")))
-        p = preds["cnn"]
-        order = np.argsort(p)
-        fig = new_figure(8.0, 3.2)
-        for j, (title, pick) in enumerate((("predicted poor", order[:4]), ("predicted good", order[::-1][:4]))):
-            for i, k in enumerate(pick):
-                ax = fig.add_subplot(4, 2, 2 * i + j + 1)
-                ax.imshow(x[te[k]], cmap="gray", vmin=0, vmax=255)
-                ax.set_axis_off()
-                ax.set_title(f"{title} p={p[k]:.2f} label={'good' if y[te[k]] else 'poor'}", fontsize=6)
-        out.append(save_png(fig, out_dir / f"vofail-prediction-{key}-examples.png", caption=(
-            "Test patches the CNN is surest about (cf. paper Fig. 8): left column the four with the "
-            "lowest predicted probability of good VO, right column the four with the highest; each "
-            "title gives the prediction p and the patch's label from the later VO error.")))
-        # the file records what the model was trained on, for focalnav vofail predict's warnings
-        from focalnav.experiments.vofail.dataset import run_dataset
-        from focalnav.systems.vofail.patches import training_info
+        ax.legend(fontsize=9)
+        tag = str(p["label"])
+        out.append(save_png(fig, out_dir / f"vofail-prediction-v3-{tag}-training.png", caption=(
+            f"The failure-prediction CNN's training on the {tag} label (cf. paper Fig. 7): training loss "
+            "per epoch and the accuracy on the validation courses.")))
+        from focalnav.learn.vofail_cnn import ModelInfo, summarise_patches
+        from focalnav.systems.vofail.courses import course_config
+        from focalnav.systems.vofail.patches import label_definition
 
-        cfg, log = run_dataset(float(params["distance_m"]), int(params["seeds"][0]))[:2]
-        info = training_info(log, x[_tr], str(params.get("label", "local")), cfg,
-                             profile=str(params.get("profile", "unknown")))
-        model.with_info(info).save(out_dir / f"vofail-prediction-{key}-model.npz")
+        cam = {"f_px": float(f_px), "pp_px": [float(v) for v in pp], "height_m": CAMERA["height_m"],
+               "pitch_deg": CAMERA["pitch_deg"], "baseline_m": CAMERA["baseline_m"]}
+        info = ModelInfo(label=tag, label_definition=label_definition(tag, course_config(float(p["distance_m"]))),
+                         image_hw=(CAMERA["height"], CAMERA["width"]), camera=cam,
+                         training_courses=tuple(int(c) for c in p["train"]), profile=str(p["profile"]),
+                         data_summary=summarise_patches(r["x_train"]))
+        model.with_info(info).save(out_dir / f"vofail-prediction-v3-{tag}-model.npz")
     return out
 
 
 EXPERIMENT = register(Experiment(
-    id="vofail-prediction-v2",
-    title="Predicting VO failure from distant patches: ResNeXt-style CNN vs baselines (VO-failure paper Sec. IV, Figs. 7-8)",
-    summary=("Patches of vofail-dataset-v2 (later vehicle positions back-projected into earlier images, "
-             "labelled good when the stereo VO error over the 5 m driven while the place was 2.5-7.5 m ahead "
-             "was below 0.5 m) "
-             "train a small ResNeXt-style "
-             "CNN (grouped convolutions, global average pooling, dropout, label smoothing 0.1, Adam with "
-             "weight decay 1e-4, noisy minority oversampling). It is compared with the majority class and "
-             "texture statistics + logistic regression on test places never seen in training. The paper "
-             "reports 86 % test accuracy on ~150,000 real test patches."),
+    id="vofail-prediction-v3",
+    title="Predicting VO failure on held-out off-road courses: CNN vs nearest neighbour, texture + logistic, "
+          "majority and a region oracle (VO-failure paper Sec. IV, Fig. 7)",
+    summary=("Patches of vofail-dataset-v3 (later positions back-projected into earlier images of procedural "
+             "off-road courses) train a small ResNeXt-style CNN on training courses 1-6 (validation 7-8); it is "
+             "scored on held-out courses 101-103, fixed before any tuning, beside the training majority class, "
+             "a nearest neighbour on patch pixels, grey histogram + gradient energy logistic regression and a "
+             "per-region oracle reference, by balanced accuracy for the paper's label (VO error since the last "
+             "restart < 1 m) and a local-window label, over three training seeds. A within-course place split "
+             "of the training courses gives a second, easier number. The paper reports 86 % test accuracy."),
     paper="predicting-vo-failure-offroad",
     trials=_trials,
     run_trial=_run_trial,
     figures=_figures,
     departures=(
-        "Data: the simulated vofail-dataset-v2 (stereo ORB VO standing in for DSO), not the paper's "
-        "real off-road drives; far fewer patches.",
-        "Labels: the local VO error over the 5 m driven while the place was 2.5-7.5 m ahead (< 0.5 m = "
-        "good), not the "
-        "error since the last restart (< 1 m), which with our gradually drifting feature VO depends on "
-        "the history since the restart more than on the place; the full profile's trial "
-        "cnn-paper-label trains and tests on the paper's label for comparison.",
-        "The CNN is a small ResNeXt-style net (16-channel stem, 2 blocks of cardinality 4) sized for a "
-        "CPU, on 16 x 96 grey patches; the paper's network depth and input size are larger.",
-        "Quick profile: 1500 training patches, 6 epochs at lr 1e-3 (the paper's 1e-4 needs far more "
-        "epochs) on the first 120 m; the full profile uses the paper's lr 1e-4 for 12 epochs on 20,000 "
-        "patches of three drives (CPU time). Batch size 64 (paper 256) for more updates per epoch; "
-        "plain dropout (paper: concrete dropout); no pre-training (paper: SE-ResNeXt-50 ImageNet weights).",
-        "The logistic baseline weights the classes equally (balanced); the majority baseline predicts "
-        "the training majority.",
+        "Data: simulated vofail-dataset-v3 courses (stereo ORB VO standing in for DSO), 100 m each; far "
+        "fewer patches than the paper's ~600,000.",
+        "The CNN is a small ResNeXt-style net (16-channel stem, 2 blocks of cardinality 4) on 16 x 96 grey "
+        "patches, trained from scratch (paper: SE-ResNeXt-50 with ImageNet weights) for 6 epochs at lr 1e-3 "
+        "on 4000 patches (paper lr 1e-4; CPU time), batch 64, plain dropout.",
+        "Scored by balanced accuracy (mean over the test courses) as the headline, since the classes are "
+        "unbalanced; accuracy beside it for the paper's 86 %.",
+        "Quick profile (smoke test): 25 m of training courses 1-3 (train 2, validate 1, score 3); the "
+        "held-out courses are never used outside the full profile.",
     ),
 ))

@@ -12,11 +12,13 @@ Frames: world x forward along the course, y left, z up (m); camera x right, y do
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from focalnav.core.errors import InputError
 from focalnav.core.rng import as_generator
-from focalnav.systems.vofail.drive import DriveLog
+from focalnav.systems.vofail.drive import DriveLog, VOFailConfig
 from focalnav.world.offroad import (
     COURSE_FAMILY_ID,
     Course,
@@ -83,5 +85,161 @@ def record_course_drive(course: Course | int, distance_m: float, *, camera_noise
                     c.terrain_at(body[:, 0]), f, pp, CAMERA["baseline_m"])
 
 
-__all__ = ["CAMERA", "COURSE_FAMILY_ID", "SPEED_MPS", "TEST_COURSE_SEEDS", "TRAIN_COURSE_SEEDS",
-           "VAL_COURSE_SEEDS", "course_split", "record_course_drive"]
+def course_config(distance_m: float, *, seed: int = 0) -> VOFailConfig:
+    """The pipeline settings of the v3 courses: the paper's restarts (Sim(3) calibration after
+    3 m, restart at 5 m error, since-restart label < 1 m), the local label of v2 (5 m window
+    ending 2.5 m before the place, < 0.5 m), the calibration scale bounded to [1/1.1, 1.1] with
+    the collinear fallback below a 5 % spread, and patches every 0.25 m seen from images 0.6 m
+    apart up to 10 m back (v2: 0.1 m / 0.3 m; neighbouring patches are near-copies, so fewer
+    carry almost the same information). ``seed`` seeds RANSAC."""
+    return VOFailConfig(seed=int(seed), distance_m=float(distance_m), calib_scale_bound=0.1,
+                        calib_collinear_ratio=0.05, sample_m=0.25, back_step_m=0.6)
+
+
+#: Sliding window of the per-region drift (m of driving): regions are 15-30 m long, so a
+#: window must fit inside one to measure its terrain alone.
+DRIFT_WINDOW_M = 10.0
+#: Bump when :func:`course_data`'s output changes (its disk-cache key).
+COURSE_DATA_VERSION = "vofail-course-data-1"
+
+
+@dataclass(frozen=True)
+class CourseData:
+    """One v3 course driven, VO run and cut into patches labelled with both labels (no images
+    kept: a 100 m drive's images are ~60 MB).
+
+    Attributes
+    ----------
+    course : int, the course seed; split : ``train``, ``val``, ``test`` or ``unused``
+    distance_m : float, distance driven (m)
+    patches : ndarray (P, h, w), uint8, grey patches back-projected from later positions
+    target_path_m, back_m : ndarray (P,), the place's distance along the route and how far back
+        the source image was (m)
+    region : ndarray (P,) str, terrain class at the place
+    good_since_restart : ndarray (P,) bool, the paper's label (error since restart < 1 m)
+    good_local : ndarray (P,) bool, the local label (5 m window error < 0.5 m)
+    frame_path_m : ndarray (N,), distance driven at each frame (m)
+    frame_region : ndarray (N,) str, terrain under the vehicle
+    errors_m : ndarray (N,), VO error since the last restart, after calibration (m)
+    tracked : ndarray (N,) bool, PnP tracked
+    drift_pct : ndarray (N,), raw VO error over the last :data:`DRIFT_WINDOW_M` in % of it
+        (NaN where that window is not wholly inside one region)
+    sub_distance_m : ndarray (S,), distance driven by each sub-trajectory (m); sub_failed (S,) bool
+    calib_methods : tuple of str, the similarity-fit method of each calibration;
+        calib_clipped : int, how many calibrations the scale bound clipped
+    vo_seconds : float, VO compute time
+    """
+
+    course: int
+    split: str
+    distance_m: float
+    patches: np.ndarray
+    target_path_m: np.ndarray
+    back_m: np.ndarray
+    region: np.ndarray
+    good_since_restart: np.ndarray
+    good_local: np.ndarray
+    frame_path_m: np.ndarray
+    frame_region: np.ndarray
+    errors_m: np.ndarray
+    tracked: np.ndarray
+    drift_pct: np.ndarray
+    sub_distance_m: np.ndarray
+    sub_failed: np.ndarray
+    calib_methods: tuple[str, ...]
+    calib_clipped: int
+    vo_seconds: float
+
+    def __len__(self) -> int:
+        return len(self.good_local)
+
+    def labels(self, label: str) -> np.ndarray:
+        """(P,) bool labels of ``label`` (``since-restart`` or ``local``)."""
+        if label == "since-restart":
+            return self.good_since_restart
+        if label == "local":
+            return self.good_local
+        raise InputError(f"label must be 'since-restart' or 'local', got {label!r}")
+
+
+_ARRAYS = ("patches", "target_path_m", "back_m", "region", "good_since_restart", "good_local", "frame_path_m",
+           "frame_region", "errors_m", "tracked", "drift_pct", "sub_distance_m", "sub_failed")
+
+
+def region_window_drift(path_m: np.ndarray, regions: np.ndarray, windowed_m: np.ndarray,
+                        window_m: float) -> np.ndarray:
+    """(N,) % drift ``100 windowed_m / window_m`` at frames whose window (the frames back to
+    the last one at least ``window_m`` earlier) lies wholly in the frame's region; NaN elsewhere."""
+    s = np.asarray(path_m, float)
+    reg = np.asarray(regions)
+    w = np.asarray(windowed_m, float)
+    j = np.searchsorted(s, s - window_m, side="right") - 1
+    out = np.full(len(s), np.nan)
+    for k in np.flatnonzero((j >= 0) & np.isfinite(w)):
+        if (reg[j[k]:k + 1] == reg[k]).all():
+            out[k] = 100.0 * w[k] / window_m
+    return out
+
+
+def course_data(course: int, distance_m: float, *, noise_seed: int = 0) -> CourseData:
+    """Drive ``distance_m`` of v3 course ``course`` (camera noise seed ``noise_seed``, also
+    RANSAC's), run the sub-pixel stereo VO with the paper's restarts (:func:`course_config`)
+    and cut patches labelled with both labels. Kept on disk when ``FOCALNAV_CACHE_DIR`` is set
+    (:mod:`focalnav.core.cache`), so parallel experiment workers and a resumed run reuse it."""
+    import json
+
+    from focalnav.core.cache import cache_entry
+    from focalnav.systems.vofail.patches import cut_patches, label_errors
+    from focalnav.systems.vofail.restarts import run_vo, windowed_errors
+    from focalnav.systems.vofail.stereo_vo import StereoVOConfig
+
+    cfg = course_config(distance_m, seed=noise_seed)
+    entry = cache_entry("vofail-course-data", {"version": COURSE_DATA_VERSION, "course": int(course),
+                                               "distance_m": float(distance_m), "noise_seed": int(noise_seed)})
+    if entry is not None and (entry / "data.npz").exists():
+        with np.load(entry / "data.npz", allow_pickle=False) as z:
+            arrays = {k: z[k] for k in _ARRAYS}
+            meta = json.loads(str(z["meta"]))
+        return CourseData(course=int(course), split=course_split(int(course)), distance_m=float(distance_m),
+                          calib_methods=tuple(meta["calib_methods"]), calib_clipped=int(meta["calib_clipped"]),
+                          vo_seconds=float(meta["vo_seconds"]), **arrays)
+    log = record_course_drive(int(course), float(distance_m), noise_seed=noise_seed)
+    run = run_vo(log, cfg, StereoVOConfig(subpixel="parabola"))
+    ps = cut_patches(log, label_errors(log, run, cfg), run.restarts.sub_id, cfg)
+    rr = run.restarts
+    regions = np.array(log.regions)
+    drift = region_window_drift(log.path_m, regions, windowed_errors(run.raw_cam2world, log.cam2world, log.path_m,
+                                                                     DRIFT_WINDOW_M, run.restarted), DRIFT_WINDOW_M)
+    out = CourseData(
+        course=int(course), split=course_split(int(course)), distance_m=float(distance_m), patches=ps.patches,
+        target_path_m=ps.target_path_m, back_m=ps.back_m, region=np.array(ps.region, dtype=str),
+        good_since_restart=rr.errors_m[ps.target_frame] < cfg.good_m, good_local=ps.good,
+        frame_path_m=log.path_m, frame_region=regions.astype(str), errors_m=rr.errors_m, tracked=run.tracked,
+        drift_pct=drift, sub_distance_m=rr.distance_m, sub_failed=rr.failed,
+        calib_methods=tuple(f.method for f in rr.calibrations),
+        calib_clipped=int(sum(f.scale_clipped for f in rr.calibrations)), vo_seconds=float(run.seconds))
+    if entry is not None:
+        from focalnav.core.imageio import save_npz
+
+        meta = {"calib_methods": list(out.calib_methods), "calib_clipped": out.calib_clipped,
+                "vo_seconds": out.vo_seconds}
+        save_npz(entry / "data.npz", meta=np.array(json.dumps(meta)), **{k: getattr(out, k) for k in _ARRAYS})
+    return out
+
+
+__all__ = [
+    "CAMERA",
+    "COURSE_DATA_VERSION",
+    "COURSE_FAMILY_ID",
+    "DRIFT_WINDOW_M",
+    "SPEED_MPS",
+    "TEST_COURSE_SEEDS",
+    "TRAIN_COURSE_SEEDS",
+    "VAL_COURSE_SEEDS",
+    "CourseData",
+    "course_config",
+    "course_data",
+    "course_split",
+    "record_course_drive",
+    "region_window_drift",
+]
