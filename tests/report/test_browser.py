@@ -308,3 +308,33 @@ def test_the_layout_check_fails_narrow_figures_wide_tables_and_a_low_summary(
     assert any("figure 0 is 120 px wide" in p for p in problems)
     assert any("tables overflow the page" in p for p in problems)
     assert any("summary table is not in the first screen" in p for p in problems)
+
+
+#: A real run folder whose report the next test opens: ``FOCALNAV_REPORT_RUN=runs/quick
+#: pytest tests/report/test_browser.py -k real_run`` (a quick run takes minutes, so the suite
+#: does not make one; without the variable the test is not collected at all).
+REAL_RUN = os.environ.get("FOCALNAV_REPORT_RUN")
+
+if REAL_RUN:
+    def test_a_real_run_report_renders_and_fits(browser: Browser, tmp_path: Path) -> None:
+        """The report of a real run (``reproduce --quick --only ...``): no console error, every
+        figure decoded and >= 300 px wide, no table overflowing, the summary in the first screen,
+        every figure with a caption; the screenshot lands beside the report
+        (``report-1400x900.png``)."""
+        run = Path(REAL_RUN)
+        report = run / "report.html" if (run / "report.html").is_file() else write_report(run)
+        browser.load(report.resolve().as_uri())
+        dom = browser.evaluate(_DOM_CHECK)
+        assert browser.console_errors() == []
+        assert check_layout(dom) == []
+        assert dom["images"] > 0 and dom["imagesRendered"] == dom["images"]
+        assert len(dom["captions"]) == dom["images"] and all(c.strip() for c in dom["captions"])
+        from focalnav.experiments.runner import META_PROFILE
+        from focalnav.experiments.store import STORE_NAME, ResultStore
+
+        with ResultStore.open(run / STORE_NAME, readonly=True) as store:
+            quick = store.meta().get(META_PROFILE) == "quick"
+        assert dom["paperRows"] > 0
+        if quick:  # quick rows are smoke tests, never judged against the paper
+            assert set(dom["verdicts"]) == {"smoke"}
+        (run / "report-1400x900.png").write_bytes(browser.screenshot())
