@@ -60,7 +60,7 @@ from focalnav.systems.proximity.features import (
     mask_features,
 )
 from focalnav.systems.proximity.train import TrainedProximityNet, train_proximity_nets
-from focalnav.systems.proximity.trial import IR_NAMES
+from focalnav.systems.proximity.trial import IR_NAMES, camera_irradiance
 from focalnav.world.scenarios import get_scenario
 from focalnav.world.sensors import make_sensor
 from focalnav.world.sim import simulate
@@ -252,8 +252,6 @@ def run_avoidance_trial(vehicle: str, models: Sequence[TrainedProximityNet] | st
             return np.clip(d, ir_cfg.min_range_m, ir_cfg.max_range_m)
 
     if mode == "networks":
-        from focalnav.world.preview import render_views
-
         cam = next(m for m in sc.cameras if m.name == "ppa")
         pipeline = ProximityFeatures(feature_config, error=error)
         pipeline.reset(seed=seed)
@@ -261,7 +259,7 @@ def run_avoidance_trial(vehicle: str, models: Sequence[TrainedProximityNet] | st
             m.net.reset()
 
         def frame_fn(t: float, st: VehicleState) -> dict[str, np.ndarray]:
-            irradiance = render_views(sc, cam, st.body2world, t, seed=scene_seed)[cam.name].irradiance
+            irradiance = camera_irradiance(sc, cam, st.body2world, t, seed=scene_seed)
             v = np.asarray(pipeline.step(irradiance).vector, dtype=np.float64)
             latest["r"] = np.array([float(np.ravel(m.net.step(mask_features(v[None], m.mask)[0]))[0])
                                     for m in nets])
@@ -269,14 +267,13 @@ def run_avoidance_trial(vehicle: str, models: Sequence[TrainedProximityNet] | st
 
     elif mode == "optic-flow":
         from focalnav.systems.proximity.flow import flow_nearness
-        from focalnav.world.preview import render_views
 
         cam = next(m for m in sc.cameras if m.name == "ppa")
         previous: dict[str, object] = {}
         latest["n"] = np.zeros(3)
 
         def frame_fn(t: float, st: VehicleState) -> dict[str, np.ndarray]:
-            irradiance = render_views(sc, cam, st.body2world, t, seed=scene_seed)[cam.name].irradiance
+            irradiance = camera_irradiance(sc, cam, st.body2world, t, seed=scene_seed)
             if "image" in previous:
                 dt = t - float(previous["t"])
                 if dt > 0:
@@ -308,8 +305,10 @@ def run_avoidance_trial(vehicle: str, models: Sequence[TrainedProximityNet] | st
         v, w = rover_twist(r, config)
         return TwistCommand(v=v, omega=w)
 
-    ep = simulate(scene, veh, state, controller, rate_hz=rate_hz, duration_s=duration_s, sensors=sensors,
-                  seed=seed, frame_fn=frame_fn, stop_on_collision=True, metadata={"scenario": sc.id})
+    # only the oracle reads the IR sensors (each has its own seeded generator: leaving them out
+    # of the other modes changes nothing else)
+    ep = simulate(scene, veh, state, controller, rate_hz=rate_hz, duration_s=duration_s,
+                  sensors=sensors if mode == "oracle" else None, seed=seed, frame_fn=frame_fn, stop_on_collision=True, metadata={"scenario": sc.id})
     xy = np.asarray(ep.positions_xyz)[:, :2]
     traj = np.column_stack([xy, np.asarray(ep.truth["rpy"])[:, 2]]).astype(np.float64)
     speed = np.abs(np.asarray(ep.truth["speed"], dtype=np.float64))

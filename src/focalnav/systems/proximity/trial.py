@@ -109,6 +109,23 @@ class ProximityTrial:
 _ARRAYS = ("timestamps", "features", "ir", "ir_true", "pose", "speed", "collisions")
 
 
+def camera_irradiance(scenario, mount, body2world, t: float, *, seed: int) -> np.ndarray:
+    """Linear irradiance (H, W) float32 of single camera ``mount`` of ``scenario`` at
+    ``body2world`` and time ``t`` (s): ``render_views(...)[mount.name].irradiance`` without the
+    colour image render_views also makes (the loops here use only the irradiance; equal bit for
+    bit, tested). Scenarios with a ground field, lasers or a stereo mount go through
+    render_views."""
+    from focalnav.world.preview import render_views
+
+    if scenario.ground_field is not None or scenario.lasers or mount.baseline_m:
+        return render_views(scenario, mount, body2world, t, seed=seed)[mount.name].irradiance
+    from focalnav.world.camera import Camera
+    from focalnav.world.render import render
+
+    camera = Camera(mount.width, mount.height, mount.fov_deg)
+    return render(scenario.scene(seed, t), camera, body2world.compose(mount.cam2body)).irradiance
+
+
 def collect_trial(scenario_id: str, *, seed: int, duration_s: float, rate_hz: float = 50.0,
                   error: int = 0, start_yaw: float | None = None,
                   driver_config: DriverConfig | None = None,
@@ -143,10 +160,9 @@ def collect_trial(scenario_id: str, *, seed: int, duration_s: float, rate_hz: fl
     pipeline = ProximityFeatures(feature_config, error=error)
     pipeline.reset(seed=seed)
     vectors: list[np.ndarray] = []
-    from focalnav.world.preview import render_views
 
     def frame_fn(t: float, st: VehicleState) -> dict[str, np.ndarray]:
-        irradiance = render_views(sc, cam, st.body2world, t, seed=seed)[cam.name].irradiance
+        irradiance = camera_irradiance(sc, cam, st.body2world, t, seed=seed)
         vectors.append(pipeline.step(irradiance).vector)
         return {}  # features are kept here, not the frames (2500 x 256 KiB per trial)
 
@@ -215,4 +231,4 @@ def load_trial(path: str | Path) -> ProximityTrial:
         raise InputError(f"corrupt or invalid trial file {path}: {exc} (delete it to recollect it)") from None
 
 
-__all__ = ["IR_NAMES", "ProximityTrial", "collect_trial", "load_trial", "mirror_trial", "save_trial"]
+__all__ = ["IR_NAMES", "ProximityTrial", "camera_irradiance", "collect_trial", "load_trial", "mirror_trial", "save_trial"]
