@@ -12,7 +12,7 @@ from focalnav.experiments import registry
 from focalnav.experiments.registry import Trial, check_metrics, check_trials
 
 
-@pytest.mark.parametrize("exp_id", ["odometry-circuits-v2", "odometry-comparison-v2"])
+@pytest.mark.parametrize("exp_id", ["odometry-circuits-v2", "odometry-comparison-v3"])
 def test_registered_with_valid_trials(exp_id):
     exp = registry.get(exp_id)
     assert exp.paper == "ppa-visual-odometry-uas" and exp.departures
@@ -25,8 +25,8 @@ def test_registered_with_valid_trials(exp_id):
 
 def test_v1_replaced():
     ids = {e.id for e in registry.all_experiments()}
-    assert {"odometry-circuits-v2", "odometry-comparison-v2"} <= ids
-    assert not ids & {"odometry-circuits-v1", "odometry-comparison-v1"}
+    assert {"odometry-circuits-v2", "odometry-comparison-v3"} <= ids
+    assert not ids & {"odometry-circuits-v1", "odometry-comparison-v1", "odometry-comparison-v2"}
 
 
 @pytest.fixture
@@ -91,7 +91,7 @@ def test_comparison_metrics_and_target_correction(tiny, tmp_path):
     from focalnav.experiments.odometry import comparison as ocmp
 
     trial = Trial("rectangle-target", {**tiny, "laps": 1}, 10)
-    exp = registry.get("odometry-comparison-v2")
+    exp = registry.get("odometry-comparison-v3")
     metrics = {m.name: m for m in check_metrics(exp, trial, ocmp._run_trial(trial))}
     assert metrics["vo.mean_abs_error_m"].paper == 1.27 and metrics["px4flow.vs_gps.mean_abs_error_m"].paper == 1.54
     assert metrics["target_detections"].value > 0  # the tiny circuit passes over the target

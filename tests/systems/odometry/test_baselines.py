@@ -55,3 +55,29 @@ def test_opencv_vo_tracks_a_sequence():
     np.testing.assert_allclose(total, [-58.0, -29.0], atol=0.5)
     with pytest.raises(InputError, match="differs"):
         vo.step(np.zeros((64, 64), np.uint8))
+
+
+def _opencv_total(flight, every: int = 2) -> np.ndarray:
+    from focalnav.systems.odometry.mission import render_frame
+
+    vo, total = OpenCVVO(), np.zeros(2)
+    for k in range(0, len(flight.frame_steps), every):
+        grey = np.clip(np.round(render_frame(flight, int(flight.frame_steps[k])) * 255), 0, 255).astype(np.uint8)
+        total += vo.step(grey).motion_px
+    return total
+
+
+@pytest.mark.slow
+def test_opencv_vo_through_the_v2_lens_reads_the_motion_of_the_ideal_lens():
+    """Through the v2 lens (barrel distortion, cos^4 vignetting) the key-frame fits lose their
+    inliers within ~30 px; a fit below ``min_inliers`` must not be integrated (it was: 12 m flown
+    read as ~68 % of the ideal lens's reading). Reference: the same flight through the ideal
+    lens (the lens shrinks the motion off-centre by ~1 %, so 3 % tolerance)."""
+    from focalnav.systems.odometry.mission import fly
+    from focalnav.world.render import LensModel
+
+    kw = dict(waypoints=np.array([[12.0, 0.0, 5.0]]), start=(0.0, 0.0, 5.0, 0.0), frame_rate_hz=50, seed=3)
+    ideal = _opencv_total(fly(**kw))
+    lens = _opencv_total(fly(**kw, lens=LensModel(k1=-0.1, vignetting_power=4.0)))
+    assert np.hypot(*ideal) > 600  # ~12 m at 5 m AGL: a real sequence
+    np.testing.assert_allclose(np.hypot(*lens), np.hypot(*ideal), rtol=0.03)

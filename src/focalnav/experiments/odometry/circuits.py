@@ -80,7 +80,7 @@ def _run(laps: int, rate: float, heights: tuple[float, ...], leg: float, noise_l
     from focalnav.world.render import LensModel
     from focalnav.world.vehicles import rectangle_waypoints
 
-    cal = calibration(heights, rate, leg, noise_level)  # shared with comparison-v2
+    cal = calibration(heights, rate, leg, noise_level)  # shared with comparison-v3
     wp = rectangle_waypoints(laps=laps)
     flight = mission.fly(waypoints=wp, start=(0.0, 0.0, 5.0, 0.0), frame_rate_hz=rate, seed=seed,
                          imu=IMU_ERRORS, lens=LensModel(**LENS))

@@ -1,4 +1,4 @@
-"""``odometry-comparison-v2``: on-sensor VO, PX4FLOW-style flow, on-sensor VO with target
+"""``odometry-comparison-v3``: on-sensor VO, PX4FLOW-style flow, on-sensor VO with target
 correction and an OpenCV VO on the same flight (the VO paper's Table 2, Figs. 9-11), and the
 long complex path (Fig. 12). Every system is assessed against the truth (primary) and GPS
 (``<system>.vs_gps.*``, as the paper), beside the no-motion and plan dead-reckoning baselines
@@ -7,6 +7,11 @@ and the GPS's own error (``odometry-circuits-v2``'s :func:`span_metrics`).
 v2 (replaces v1): key-frame headings, constant-velocity search start and sub-step refinement,
 truth as the primary reference, the baselines, chip error level 1, the real lens and IMU
 errors of ``odometry-circuits-v2`` (``LENS``, ``IMU_ERRORS``).
+
+v3 (replaces v2; the OpenCV VO's numbers change, the other systems' do not): the OpenCV VO
+baseline no longer integrates a key-frame fit with fewer inliers than its own threshold (it
+re-keys on the last well-fitted frame instead: :mod:`focalnav.systems.odometry.opencv_vo`);
+through the v2 lens that bug made its track 1.4-2.5x too long.
 
 Trials
 ------
@@ -159,7 +164,7 @@ def _figures(rows, out_dir: Path) -> list[Path]:
 
 
 EXPERIMENT = register(Experiment(
-    id="odometry-comparison-v2",
+    id="odometry-comparison-v3",
     title="On-sensor VO vs PX4FLOW-style, target correction and OpenCV VO; complex path (VO paper Table 2, Fig. 12)",
     summary=("The same multirotor flights processed by four systems: the on-sensor alignment VO, a "
              "PX4FLOW-style block-matching flow sensor with its gyro compensation and the rangefinder, "
@@ -184,7 +189,7 @@ EXPERIMENT = register(Experiment(
         "scale factor; not in the paper.",
         "Baseline scale factors and f(h) come from the calibration flights (seeds 1000+), as in "
         "odometry-circuits-v2; GPS, flight simulation, lens and IMU errors as there; chip error level 1.",
-        "Quick profile: one circuit and the first leg (~76 m) of the complex path at 100 Hz; full: "
+        "Quick profile: one circuit and the first leg (~76 m) of the complex path at 50 Hz; full: "
         "two circuits and the whole ~790 m path at 200 Hz.",
     ),
 ))
