@@ -150,7 +150,7 @@ ROWS: list[tuple[str, list[str], tuple[str, ...]]] = [
      ("link.npy", "symbolic link")),
     ("vofail-out-folder", ["vofail", "predict", "a.png", "--model", "nan-model.npz", "--out", "o"],
      ("o", "not empty")),
-    ("reproduce-user-folder", ["reproduce", "--only", "proximity-approach-v1", "--out", "r", "-q"],
+    ("reproduce-user-folder", ["reproduce", "--only", "proximity-approach-v2", "--out", "r", "-q"],
      ("r", "not empty")),
     ("ppa-run-folder", ["ppa", "run", "edges", "a.png", "--out", "o"], ("o", "not empty")),
     # 2. tracebacks -> one line (encodings; the images are the IMAGE_COMMANDS rows)
@@ -185,7 +185,7 @@ ROWS: list[tuple[str, list[str], tuple[str, ...]]] = [
                                     "--roi", "0,0,40,40"], ("map-unknown.json", "surprise")),
     ("vofail-nan-weights", ["vofail", "predict", "a.png", "--model", "nan-model.npz"], ("nan-model.npz", "NaN")),
     ("proximity-latency-frames", ["proximity", "latency", "--frames", "100000000"], ("--frames",)),
-    ("reproduce-workers", ["reproduce", "--only", "proximity-approach-v1", "--workers", "100000",
+    ("reproduce-workers", ["reproduce", "--only", "proximity-approach-v2", "--workers", "100000",
                            "--out", "new-run", "-q"], ("--workers",)),
     ("world-render-frames", ["world", "render", "proximity-test-room-v1", "--frames", "100000",
                              "--out", "new-render"], ("frames",)),

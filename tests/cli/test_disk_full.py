@@ -81,7 +81,7 @@ def test_commands_on_a_full_disk_leave_nothing(full_disk: Path, tmp_path: Path,
                          "--height-m", "1"],  # 160 poses: more than the page left
         "ppa-run": ["ppa", "run", "edges", str(f["a"]), str(f["b"]), "--out", str(out / "ppa")],
         "world-render": ["world", "render", "proximity-test-room-v1", "--frames", "2", "--out", str(out / "w")],
-        "reproduce": ["reproduce", "--only", "proximity-approach-v1", "--out", str(out / "run"), "-q"],
+        "reproduce": ["reproduce", "--only", "proximity-approach-v2", "--out", str(out / "run"), "-q"],
     }
     failures, hit = [], []
     for name, argv in commands.items():

@@ -1,4 +1,5 @@
-"""proximity-approach-v1: trial list, and every predictor's metrics on short approaches."""
+"""proximity-approach-v2: trial list, every predictor's metrics on short approaches, the linear
+read-out against ridge solved as an augmented least-squares problem by scipy."""
 
 from __future__ import annotations
 
@@ -14,16 +15,55 @@ from focalnav.systems.proximity.train import constant_predictor
 
 def test_trials() -> None:
     quick = pa._trials("quick")
-    assert [t.key for t in quick] == ["networks", "constant", "nearest-neighbour"]
+    assert [t.key for t in quick] == ["networks", "constant", "nearest-neighbour", "linear"]
     assert all(t.params["quick_courses"] for t in quick)
-    assert not any(t.params["quick_courses"] for t in pa._trials("full"))
+    full = pa._trials("full")
+    assert not any(t.params["quick_courses"] for t in full)
     assert len(approach_courses()) == 10 and len(approach_courses(quick=True)) == 3
+    # v2: chip set-up v2 in the test room v2 (its own textures), with the box approaches
+    assert len(approach_courses(pa.SCENARIO)) == 12 and pa.SCENARIO == "proximity-test-room-v2"
+    for t in (*quick, *full):
+        spec = pa._spec_from(t.params)
+        assert spec.features == "v2" and spec.driver is not None and spec.driver.near_goal_p == 0.8
+    assert pa._spec_from(full[0].params) == pa.V2_FULL_SPEC
+
+
+def test_linear_matches_augmented_lstsq() -> None:
+    from scipy.linalg import lstsq
+
+    from focalnav.systems.proximity.data import Dataset
+    from focalnav.systems.proximity.trial import ProximityTrial
+
+    rng = np.random.default_rng(3)
+
+    def trial(seed: int, n: int) -> ProximityTrial:
+        r = np.random.default_rng(seed)
+        f = r.normal(2.0, 1.0, (n, 40)).astype(np.float32)
+        ir = np.clip(0.5 + 0.05 * f[:, :3].astype(np.float64) + 0.01 * r.normal(size=(n, 3)), 0.1, 0.8)
+        z = np.zeros((n, 3))
+        return ProximityTrial("proximity-train-room-a-v1", seed, 50.0, n / 50, 0, np.arange(n) / 50.0, f, ir, ir, z,
+                              np.zeros(n), np.zeros(n, bool))
+
+    data = Dataset(DatasetSpec(n_trials=2, n_train=2), (trial(1, 80), trial(2, 60)), ())
+    query = rng.normal(2.0, 1.0, (7, 40))
+    ours = pa.linear_outputs(data, query, lead=3, lam=10.0)
+    train = data.augmented().train
+    x = np.concatenate([t.features[:-3] for t in train]).astype(np.float64)
+    y = np.concatenate([t.ir[3:] for t in train])
+    mu, sd = x.mean(axis=0), x.std(axis=0)
+    a = (x - mu) / sd
+    # ridge = least squares on [A; sqrt(lam) I] w = [y - mean; 0] (an independent formulation)
+    w = lstsq(np.vstack([a, np.sqrt(10.0) * np.eye(40)]), np.vstack([y - y.mean(axis=0), np.zeros((40, 3))]))[0]
+    ref = (query - mu) / sd @ w + y.mean(axis=0)
+    np.testing.assert_allclose(ours, ref, rtol=0, atol=1e-9)
+    # a read-out that learnt something: it is not the constant
+    assert np.ptp(ours[:, 0]) > 0.01
 
 
 def test_predictors_on_short_approaches(monkeypatch) -> None:
     courses = approach_courses(quick=True)
     runs = tuple(drive_approach(ApproachCourse(c.name, c.target, c.start, c.speed, 0.3)) for c in courses[:2])
-    monkeypatch.setattr(pa, "approaches", lambda scenario, quick: runs)
+    monkeypatch.setattr(pa, "approaches", lambda scenario, quick, setup="v1", error=0: runs)
     spec = DatasetSpec(n_trials=1, n_train=1, min_duration_s=1.0, max_duration_s=1.0)
     base = {"n_hidden": 2, "epochs": 2, "scenario": pa.SCENARIO, "quick_courses": True, **pa._spec_params(spec)}
     out = {}

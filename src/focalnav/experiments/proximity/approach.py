@@ -1,7 +1,14 @@
-"""``proximity-approach-v1``: do the proximity networks measure distance? (open-loop approaches)
+"""``proximity-approach-v2``: do the proximity networks measure distance? (open-loop approaches)
 
-The networks of ``proximity-avoidance-v2`` (mask 1111, left / centre / right) read the
-features recorded while the vehicle is moved straight at the container and the walls of the
+v2 (replaces v1, which ran chip set-up v1 in ``proximity-test-room-v1``, whose textures are
+training room B's, with the networks of ``proximity-avoidance-v2``): chip set-up v2
+(:data:`~focalnav.systems.proximity.features.FEATURE_SETUPS`), the test room
+``proximity-test-room-v2`` (its own walls, floor and light, two boxes), networks trained on the
+v2 data set (:data:`~focalnav.experiments.proximity.mn.V2_FULL_SPEC`; a driver that goes near
+obstacles more often), and a linear (ridge) read-out beside them.
+
+Three networks (mask 1111, N hidden units, trainbr; left / centre / right) read the features
+recorded while the vehicle is moved straight at the container, the walls and a box of the
 test room at several headings and speeds
 (:func:`focalnav.systems.proximity.approach.approach_courses`, fixed before any result was
 seen); no controller is in the loop. Per predictor and side it reports the Spearman
@@ -12,16 +19,18 @@ controller's threshold). Beside the networks, in the same table:
 
 - ``constant``: the training mean of each side (what a network that learnt nothing would
   output): no correlation, and a false alarm at every far step if the mean is below 0.7 m;
-- ``nearest-neighbour``: the training target of the nearest training feature vector
-  (standardised 40 features, 5 neighbours averaged): a lookup without any dynamics.
+- ``nearest-neighbour``: the training target of the nearest training feature vectors
+  (standardised 40 features, 5 neighbours averaged): a lookup without any dynamics;
+- ``linear``: ridge regression (lambda 10 on standardised features) of the led target on the
+  40 features of the same step: a read-out without dynamics or hidden units.
 
 Profiles
 --------
-- ``quick``: the quick networks of ``proximity-avoidance-v2`` (N = 4, 10 epochs, 6 s of data)
-  on three approaches at 0.7 m/s (under 2 minutes): a smoke test, not a result.
-- ``full``: the full networks (N = 12, 60 epochs, the 50-trial data set) on 8 approaches at
-  0.7 and 1.2 m/s. Acceptance of issue 24: centre Spearman >= 0.7, left/right >= 0.5,
-  false-alarm rate <= 10%.
+- ``quick``: networks N = 4, 10 trainbr epochs on 6 s of v2 data, three approaches at 0.7 m/s
+  (under 2 minutes): a smoke test, not a result.
+- ``full``: networks N = 12, 60 trainbr epochs on the v2 data set (16 trials, 280 s of
+  driving), 12 approaches at 0.7 and 1.2 m/s. Acceptance of issue 24: centre Spearman >= 0.7,
+  left/right >= 0.5, false-alarm rate <= 10%.
 """
 
 from __future__ import annotations
@@ -31,9 +40,14 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from focalnav.experiments.proximity.avoidance import PROFILES as AVOIDANCE_PROFILES
 from focalnav.experiments.proximity.avoidance import avoidance_nets
-from focalnav.experiments.proximity.mn import _spec_from, _spec_params, dataset
+from focalnav.experiments.proximity.mn import (
+    V2_FULL_SPEC,
+    V2_QUICK_SPEC,
+    _spec_from,
+    _spec_params,
+    dataset,
+)
 from focalnav.experiments.registry import Experiment, Metric, Trial, register
 from focalnav.systems.proximity.approach import (
     ALARM_M,
@@ -46,25 +60,34 @@ from focalnav.systems.proximity.approach import (
     network_outputs,
 )
 from focalnav.systems.proximity.data import Dataset, DatasetSpec
+from focalnav.systems.proximity.features import feature_setup
 from focalnav.systems.proximity.train import SIDES, constant_predictor
 
-SCENARIO = "proximity-test-room-v1"
-PREDICTORS = ("networks", "constant", "nearest-neighbour")
+SCENARIO = "proximity-test-room-v2"
+PREDICTORS = ("networks", "constant", "nearest-neighbour", "linear")
 NEIGHBOURS = 5
+RIDGE_LAMBDA = 10.0
+PROFILES = {
+    "quick": {"spec": V2_QUICK_SPEC, "n_hidden": 4, "epochs": 10},
+    "full": {"spec": V2_FULL_SPEC, "n_hidden": 12, "epochs": 60},
+}
 
 
 def _trials(profile: str) -> Sequence[Trial]:
     quick = profile == "quick"
-    prof = AVOIDANCE_PROFILES["quick" if quick else "full"]
+    prof = PROFILES["quick" if quick else "full"]
     common = {"n_hidden": prof["n_hidden"], "epochs": prof["epochs"], "scenario": SCENARIO, "quick_courses": quick,
               **_spec_params(prof["spec"])}
     return [Trial(key=p, seed=0, params={"predictor": p, **common}) for p in PREDICTORS]
 
 
 @functools.lru_cache(maxsize=4)
-def approaches(scenario: str, quick: bool) -> tuple[Approach, ...]:
-    """The driven approaches (rendered once per process)."""
-    return tuple(drive_approach(c, scenario=scenario) for c in approach_courses(scenario, quick=quick))
+def approaches(scenario: str, quick: bool, setup: str = "v1", error: int = 0) -> tuple[Approach, ...]:
+    """The driven approaches on chip set-up ``setup`` at error level ``error`` (rendered once
+    per process)."""
+    cfg = feature_setup(setup)
+    return tuple(drive_approach(c, scenario=scenario, feature_config=cfg, error=error)
+                 for c in approach_courses(scenario, quick=quick))
 
 
 def nearest_neighbour_outputs(data: Dataset, features: np.ndarray, *, k: int = NEIGHBOURS) -> np.ndarray:
@@ -82,6 +105,21 @@ def nearest_neighbour_outputs(data: Dataset, features: np.ndarray, *, k: int = N
     return y[idx].mean(axis=1) if k > 1 else y[idx]
 
 
+def linear_outputs(data: Dataset, features: np.ndarray, *, lead: int = 3, lam: float = RIDGE_LAMBDA) -> np.ndarray:
+    """(T, 3) m: ridge regression (``lam`` on features standardised by the training set) of
+    each side's IR reading ``lead`` steps ahead on the 40 features of a step, fitted on the
+    training set with its mirrored copies; applied to each row of ``features`` (T, 40)."""
+    train = data.augmented().train
+    x = np.concatenate([t.features[:len(t) - lead] for t in train]).astype(np.float64)
+    y = np.concatenate([t.ir[lead:] for t in train])
+    mu, sd = x.mean(axis=0), x.std(axis=0)
+    sd[sd == 0] = 1.0
+    a = (x - mu) / sd
+    c = y.mean(axis=0)
+    w = np.linalg.solve(a.T @ a + lam * np.eye(a.shape[1]), a.T @ (y - c))
+    return ((np.asarray(features, np.float64) - mu) / sd) @ w + c
+
+
 def _outputs(predictor: str, spec: DatasetSpec, n_hidden: int, epochs: int, runs: Sequence[Approach]) -> list[np.ndarray]:
     if predictor == "networks":
         nets = avoidance_nets(spec, n_hidden, epochs)
@@ -91,14 +129,17 @@ def _outputs(predictor: str, spec: DatasetSpec, n_hidden: int, epochs: int, runs
         aug = data.augmented()
         const = np.array([constant_predictor(aug.train, side=s) for s in SIDES])
         return [np.broadcast_to(const, (len(a.timestamps), 3)) for a in runs]
+    if predictor == "linear":
+        return [linear_outputs(data, a.features) for a in runs]
     return [nearest_neighbour_outputs(data, a.features) for a in runs]
 
 
 def _run(trial: Trial) -> list[Metric]:
     p = trial.params
     predictor = str(p["predictor"])
-    runs = approaches(str(p["scenario"]), bool(p["quick_courses"]))
-    outs = _outputs(predictor, _spec_from(p), int(p["n_hidden"]), int(p["epochs"]), runs)
+    spec = _spec_from(p)
+    runs = approaches(str(p["scenario"]), bool(p["quick_courses"]), spec.features, spec.error)
+    outs = _outputs(predictor, spec, int(p["n_hidden"]), int(p["epochs"]), runs)
     lo, hi = SPEARMAN_RANGE_M
     metrics = []
     for side, col in SIDES.items():
@@ -117,14 +158,15 @@ def _run(trial: Trial) -> list[Metric]:
 
 
 EXPERIMENT = register(Experiment(
-    id="proximity-approach-v1",
+    id="proximity-approach-v2",
     title="Proximity networks on straight approaches: does the output follow distance?",
     summary=("Open loop: the vehicle is moved straight at the IR-dark container and the walls of the "
              "test room at several headings and speeds; the networks (mask 1111) read the features. "
              "Per side: Spearman correlation of output and true distance (0.1-0.8 m) and the "
              "false-alarm rate (output < 0.7 m while the true distance > 1 m), beside a constant "
-             "predictor (training mean) and a nearest-neighbour lookup. The paper gives no such "
-             "numbers; the quick profile is a smoke test."),
+             "predictor (training mean), a nearest-neighbour lookup and a linear read-out. Chip "
+             "set-up v2, test room v2, error level 0. The paper gives no such numbers; the quick "
+             "profile is a smoke test."),
     paper="proximity-estimation-on-sensor-features",
     trials=_trials,
     run_trial=_run,
@@ -135,5 +177,11 @@ EXPERIMENT = register(Experiment(
         "included (the IR sensors used for training cannot see it).",
         "The quick profile's networks (N = 4, 10 epochs, 6 s of data) are far too weak to "
         "follow distance; only the full profile's numbers mean anything.",
+        "The full profile's data set is 16 trials of 12-24 s (280 s of driving), not the "
+        "paper's 50 trials of 10-50 s: sized to run on a 2-core machine.",
+        "Error level 0 (a noise-free chip): level 1 costs ~0.6 s per frame in the simulated "
+        "egomotion search (231 noisy candidates), too slow for the data set here.",
+        "v2 replaces v1 (chip set-up v1, test room v1 with training room B's textures, "
+        "networks of proximity-avoidance-v2).",
     ),
 ))

@@ -30,6 +30,7 @@ Profiles
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import tempfile
 from collections.abc import Sequence
@@ -41,6 +42,7 @@ from focalnav.core.cache import cache_entry
 from focalnav.experiments.figures import new_figure, save_png
 from focalnav.experiments.registry import Experiment, Metric, Trial, register
 from focalnav.systems.proximity.data import Dataset, DatasetSpec, collect_dataset
+from focalnav.systems.proximity.driver import DriverConfig
 from focalnav.systems.proximity.train import (
     ALL_MASKS,
     TrainedProximityNet,
@@ -55,6 +57,17 @@ from focalnav.systems.proximity.train import (
 
 QUICK_SPEC = DatasetSpec(n_trials=6, n_train=3, min_duration_s=4.0, max_duration_s=6.0)
 FULL_SPEC = DatasetSpec()
+#: The driver of the v2 data sets: goals beside obstacles 80% of the time (default 50%), so
+#: more steps fall within the IR range (measured on driver-only runs, seeds 101-103 of both
+#: training rooms: 19/16/16% of steps in range left/centre/right vs 15/13/12%).
+V2_DRIVER = DriverConfig(near_goal_p=0.8)
+#: Data sets on chip set-up v2 (issue 24), error level 0. The "full" one is sized for a 2-core
+#: machine (16 trials of 12-24 s, 280 s of driving, 10 train / 6 test; the paper's 50 trials
+#: of 10-50 s would take hours here); seed 24 was fixed before any of it was collected.
+V2_QUICK_SPEC = DatasetSpec(n_trials=2, n_train=2, min_duration_s=3.0, max_duration_s=3.0, features="v2",
+                            driver=V2_DRIVER, seed=24)
+V2_FULL_SPEC = DatasetSpec(n_trials=16, n_train=10, min_duration_s=12.0, max_duration_s=24.0, features="v2",
+                           driver=V2_DRIVER, seed=24)
 PROFILES = {
     "quick": {"spec": QUICK_SPEC, "masks": ("1000", "0100", "0010", "0001", "1111"), "hidden": (4, 12),
               "samples": 1, "sides": ("left",), "epochs": 30, "trainer": "trainbr"},
@@ -80,14 +93,32 @@ def dataset(spec: DatasetSpec) -> Dataset:
 
 
 def _spec_params(spec: DatasetSpec) -> dict:
-    return {"n_trials": spec.n_trials, "n_train": spec.n_train, "min_duration_s": spec.min_duration_s,
-            "max_duration_s": spec.max_duration_s, "data_seed": spec.seed}
+    """Trial params naming ``spec``; the chip set-up, error level and driver appear only where
+    they differ from the first data set's, so earlier experiments keep their params."""
+    d = {"n_trials": spec.n_trials, "n_train": spec.n_train, "min_duration_s": spec.min_duration_s,
+         "max_duration_s": spec.max_duration_s, "data_seed": spec.seed}
+    if spec.features != "v1":
+        d["features"] = spec.features
+    if spec.error:
+        d["error"] = spec.error
+    if spec.driver is not None:  # the driver's fields that differ from the defaults
+        default = DriverConfig()
+        d["driver"] = {f.name: getattr(spec.driver, f.name) for f in dataclasses.fields(DriverConfig)
+                       if getattr(spec.driver, f.name) != getattr(default, f.name)}
+    if spec.scenarios != DatasetSpec().scenarios:
+        d["data_scenarios"] = list(spec.scenarios)
+    return d
 
 
 def _spec_from(params) -> DatasetSpec:
+    driver = None
+    if "driver" in params:
+        driver = DriverConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in dict(params["driver"]).items()})
     return DatasetSpec(n_trials=int(params["n_trials"]), n_train=int(params["n_train"]),
                        min_duration_s=float(params["min_duration_s"]), max_duration_s=float(params["max_duration_s"]),
-                       seed=int(params.get("data_seed", 0)))
+                       seed=int(params.get("data_seed", 0)), features=str(params.get("features", "v1")),
+                       error=int(params.get("error", 0)), driver=driver,
+                       **({"scenarios": tuple(params["data_scenarios"])} if "data_scenarios" in params else {}))
 
 
 def _trials(profile: str) -> Sequence[Trial]:

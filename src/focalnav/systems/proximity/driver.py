@@ -67,11 +67,17 @@ class DriverConfig:
     lookahead_m: float = 0.8
     near_goal_p: float = 0.5
     near_goal_m: tuple[float, float] = (0.3, 0.5)
+    #: reach radius (m) of a goal beside an obstacle; None: ``goal_reached_m``. With the default
+    #: 0.6 m the car turns to its next goal ~0.9-1.1 m from the obstacle, mostly outside the IR
+    #: sensors' 0.8 m (3% of the steps in range in training room B), so data sets for the
+    #: distance networks set it smaller.
+    near_goal_reached_m: float | None = None
 
     def __post_init__(self) -> None:
         if not (0 <= self.reaction_s <= 2 and self.steer_noise_rad >= 0 and self.n_rays >= 3
                 and 0 < self.min_speed <= self.max_speed and self.see_m > 0
-                and 0 <= self.near_goal_p <= 1 and 0 < self.near_goal_m[0] <= self.near_goal_m[1]):
+                and 0 <= self.near_goal_p <= 1 and 0 < self.near_goal_m[0] <= self.near_goal_m[1]
+                and (self.near_goal_reached_m is None or self.near_goal_reached_m > 0)):
             raise InputError(f"invalid DriverConfig: {self}")
 
 
@@ -108,6 +114,7 @@ class HumanDriver:
         self._speed_level = float(self._rng.uniform(0, 1))
         self._goal: np.ndarray | None = None
         self._goal_t = 0.0
+        self._goal_near = False
         self._reverse_until = -1.0
         self._reverse_steer = 0.0
         self._last_t: float | None = None
@@ -135,6 +142,7 @@ class HumanDriver:
         cfg = self.config
         m = cfg.goal_margin_m
         best = None
+        near = False
         tall = [b for b in self._boxes if b.size[2] > self.params.ground_clearance]
         if cfg.near_goal_p > 0 and self._rng.uniform() < cfg.near_goal_p:
             # a goal beside a box or wall: the car drives up to it (obstacles within IR range)
@@ -145,7 +153,7 @@ class HumanDriver:
                     continue
                 d = min(_box_distance(b, g) for b in tall) if tall else np.inf
                 if lo <= d <= hi:
-                    best = g
+                    best, near = g, True
                     break
         for _ in range(0 if best is not None else 50):
             g = np.array([self._rng.uniform(x0 + m, x1 - m), self._rng.uniform(y0 + m, y1 - m)])
@@ -157,6 +165,7 @@ class HumanDriver:
         if best is None:
             best = np.array([(x0 + x1) / 2, (y0 + y1) / 2])
         self._goal, self._goal_t = best, t
+        self._goal_near = near
         self.goals.append((float(best[0]), float(best[1])))
 
     # ------------------------------------------------------------------ control
@@ -206,7 +215,9 @@ class HumanDriver:
         looks = [pts for (ts, pts) in self._seen if ts <= t - cfg.reaction_s + 1e-9] or [self._seen[0][1]]
         points = np.concatenate(looks[::-1][::3])
         p = np.array(state.position[:2], float)
-        if self._goal is None or np.linalg.norm(self._goal - p) < cfg.goal_reached_m or \
+        reach = cfg.near_goal_reached_m if self._goal_near and cfg.near_goal_reached_m is not None \
+            else cfg.goal_reached_m
+        if self._goal is None or np.linalg.norm(self._goal - p) < reach or \
                 t - self._goal_t > cfg.replan_s:
             self._new_goal(p, t)
         assert self._goal is not None
