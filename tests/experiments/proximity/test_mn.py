@@ -1,4 +1,4 @@
-"""proximity-mn-study-v2: trials list and one tiny trial end to end (with figures)."""
+"""proximity-mn-study-v3: trials list and one tiny trial end to end (with figures)."""
 
 from __future__ import annotations
 
@@ -15,10 +15,24 @@ def test_quick_and_full_trials() -> None:
     assert len(quick) == 10 and len({t.key for t in quick}) == 10
     assert {t.params["mask"] for t in quick} == {"1000", "0100", "0010", "0001", "1111"}
     assert {t.params["n_hidden"] for t in quick} == {4, 12}
-    assert pm._spec_from(quick[0].params) == pm.QUICK_SPEC
+    assert pm._spec_from(quick[0].params) == pm.V2_QUICK_SPEC
     full = pm._trials("full")
-    assert len(full) == 15 * 7 * 3 * 2
-    assert {t.params["n_hidden"] for t in full} == set(range(4, 17, 2))
+    assert len(full) == 2 * 2 and {t.params["mask"] for t in full} == {"1111", "1000"}
+    assert {t.params["n_hidden"] for t in full} == {12}
+    # v3 runs on chip set-up v2 with the v2 driver; the spec survives the trial params
+    assert pm._spec_from(full[0].params) == pm.V2_FULL_SPEC and pm.V2_FULL_SPEC.features == "v2"
+
+
+def test_spec_params_round_trip() -> None:
+    from focalnav.systems.proximity.driver import DriverConfig
+
+    for spec in (pm.QUICK_SPEC, pm.FULL_SPEC, pm.V2_QUICK_SPEC, pm.V2_FULL_SPEC,
+                 DatasetSpec(error=1, features="v2", driver=DriverConfig(near_goal_m=(0.2, 0.4)),
+                             scenarios=("proximity-train-room-b-v1",))):
+        assert pm._spec_from(pm._spec_params(spec)) == spec
+    # the first data set's params are those of the earlier experiment versions (no new keys)
+    assert set(pm._spec_params(pm.FULL_SPEC)) == {"n_trials", "n_train", "min_duration_s", "max_duration_s",
+                                                  "data_seed"}
 
 
 def test_one_tiny_trial_end_to_end(result_rows, tmp_path) -> None:

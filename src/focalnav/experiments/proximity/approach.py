@@ -28,7 +28,7 @@ Profiles
 --------
 - ``quick``: networks N = 4, 10 trainbr epochs on 6 s of v2 data, three approaches at 0.7 m/s
   (under 2 minutes): a smoke test, not a result.
-- ``full``: networks N = 12, 60 trainbr epochs on the v2 data set (16 trials, 280 s of
+- ``full``: networks N = 12, 40 trainbr epochs on the v2 data set (16 trials, 280 s of
   driving), 12 approaches at 0.7 and 1.2 m/s. Acceptance of issue 24: centre Spearman >= 0.7,
   left/right >= 0.5, false-alarm rate <= 10%.
 """
@@ -69,7 +69,7 @@ NEIGHBOURS = 5
 RIDGE_LAMBDA = 10.0
 PROFILES = {
     "quick": {"spec": V2_QUICK_SPEC, "n_hidden": 4, "epochs": 10},
-    "full": {"spec": V2_FULL_SPEC, "n_hidden": 12, "epochs": 60},
+    "full": {"spec": V2_FULL_SPEC, "n_hidden": 12, "epochs": 40},
 }
 
 

@@ -1,10 +1,12 @@
-"""``proximity-mn-study-v2``: the proximity paper's M-N study (III-B, Fig. 7 and 8).
+"""``proximity-mn-study-v3``: the proximity paper's M-N study (III-B, Fig. 7 and 8).
 
-v2 (replaces v1, which reported the networks' test MSE alone): beside every network's test
-MSE stand the constant predictor's (the training set's mean target for that side, the
-baseline a network that learnt nothing scores) and the in-range MSE of both (pooled over the
-test steps whose true distance is below 0.8 m, where an obstacle is within the IR range: the
-targets sit at the 0.8 m maximum most of the time, so the plain MSE rewards predicting "far").
+v3 (replaces v2): chip set-up v2 and the v2 data set (:data:`V2_FULL_SPEC`, a driver that goes
+near obstacles more often), a full profile sized for a 2-core machine. v2 had added, beside
+every network's test MSE, the constant predictor's (the training set's mean target for that
+side, the baseline a network that learnt nothing scores) and the in-range MSE of both (pooled
+over the test steps whose true distance is below 0.8 m, where an obstacle is within the IR
+range: the targets sit at the 0.8 m maximum most of the time, so the plain MSE rewards
+predicting "far").
 
 Each trial trains one proximity network (:func:`focalnav.systems.proximity.train.train_proximity_nets`):
 feature mask M (which of parallax, band-pass, static corners, dynamic corners feed the
@@ -18,14 +20,14 @@ temporary folder).
 
 Profiles
 --------
-- ``quick``: 6 trials of 4-6 s (3 train, 3 test), masks 1000, 0100, 0010, 0001, 1111,
-  N in {4, 12}, 1 sample, left network, trainbr 30 epochs (10 trainings; about a minute on
-  2 cores including collection). Too little data to rank the masks reliably.
-- ``full``: the paper's design: 50 trials of 10-50 s (25 train, 25 test), all 15 masks,
-  N = 4, 6, ..., 16, 3 samples, left and right, trainbr 1000 epochs: 630 trainings. Expected
-  time: collection ~1500 s of driving at the simulator's rate (hours), and trainbr on 50
-  sequences of up to 2500 steps costs seconds to minutes per epoch at N = 16 -- days on one
-  core in all; run it sharded or on a cluster.
+- ``quick``: 4 trials of 3 s (2 train, 2 test; :data:`V2_QUICK_SPEC`), masks 1000, 0100,
+  0010, 0001, 1111, N in {4, 12}, 1 sample, left network, trainbr 30 epochs (10 trainings).
+  A smoke test: too little data to rank the masks.
+- ``full``: the v2 data set (16 trials of 12-24 s, 10 train / 6 test), masks 1111 and 1000,
+  N = 12, left and right, 1 sample, trainbr 40 epochs (4 trainings; the 1111 networks are
+  those of ``proximity-approach-v2``). The paper's design (:data:`PAPER_DESIGN`: all 15
+  masks, N = 4..16, 3 samples, 1000 epochs, 630 trainings on 50 trials of 10-50 s) would take
+  days on one core.
 """
 
 from __future__ import annotations
@@ -64,16 +66,22 @@ V2_DRIVER = DriverConfig(near_goal_p=0.8)
 #: Data sets on chip set-up v2 (issue 24), error level 0. The "full" one is sized for a 2-core
 #: machine (16 trials of 12-24 s, 280 s of driving, 10 train / 6 test; the paper's 50 trials
 #: of 10-50 s would take hours here); seed 24 was fixed before any of it was collected.
-V2_QUICK_SPEC = DatasetSpec(n_trials=2, n_train=2, min_duration_s=3.0, max_duration_s=3.0, features="v2",
+V2_QUICK_SPEC = DatasetSpec(n_trials=4, n_train=2, min_duration_s=3.0, max_duration_s=3.0, features="v2",
                             driver=V2_DRIVER, seed=24)
 V2_FULL_SPEC = DatasetSpec(n_trials=16, n_train=10, min_duration_s=12.0, max_duration_s=24.0, features="v2",
                            driver=V2_DRIVER, seed=24)
+#: v3 (chip set-up v2). ``full`` is sized for a 2-core machine: the mask using all four
+#: feature types and parallax alone (the pair of the paper's Fig. 8) at N = 12, left and right,
+#: 40 trainbr epochs; the paper's 15 masks x 7 sizes x 3 samples (630 trainings) are days here.
 PROFILES = {
-    "quick": {"spec": QUICK_SPEC, "masks": ("1000", "0100", "0010", "0001", "1111"), "hidden": (4, 12),
+    "quick": {"spec": V2_QUICK_SPEC, "masks": ("1000", "0100", "0010", "0001", "1111"), "hidden": (4, 12),
               "samples": 1, "sides": ("left",), "epochs": 30, "trainer": "trainbr"},
-    "full": {"spec": FULL_SPEC, "masks": ALL_MASKS, "hidden": tuple(range(4, 17, 2)), "samples": 3,
-             "sides": ("left", "right"), "epochs": 1000, "trainer": "trainbr"},
+    "full": {"spec": V2_FULL_SPEC, "masks": ("1111", "1000"), "hidden": (12,), "samples": 1,
+             "sides": ("left", "right"), "epochs": 40, "trainer": "trainbr"},
 }
+#: The paper's full design on the v1 data set (not run here; for a machine with the time).
+PAPER_DESIGN = {"spec": FULL_SPEC, "masks": ALL_MASKS, "hidden": tuple(range(4, 17, 2)), "samples": 3,
+                "sides": ("left", "right"), "epochs": 1000, "trainer": "trainbr"}
 
 
 #: Bumped when the collected data would change for the same spec (driver, renderer, features).
@@ -275,7 +283,7 @@ def _figures(rows, out_dir: Path) -> list[Path]:
 
 
 EXPERIMENT = register(Experiment(
-    id="proximity-mn-study-v2",
+    id="proximity-mn-study-v3",
     title="Proximity networks: feature mask M x hidden units N (paper III-B, Fig. 7/8)",
     summary=("Trains layer-recurrent proximity networks (trainbr, 3-step phase lead, mirrored "
              "augmentation) on the collected proximity data set for each feature mask M and "
@@ -290,12 +298,14 @@ EXPERIMENT = register(Experiment(
     run_trial=_run_trial,
     figures=_figures,
     departures=(
-        "Data come from the simulated rooms and the scripted driver (proximity-dataset-v1), "
-        "not the paper's recorded drives.",
-        "The quick profile uses 6 trials of 4-6 s, 5 masks, N in {4, 12}, 1 sample, the left "
-        "network and 30 trainbr epochs; only the full profile follows the paper's design.",
+        "Data come from the simulated rooms and the scripted driver on chip set-up v2 "
+        "(V2_FULL_SPEC), not the paper's recorded drives; 16 trials, not 50.",
+        "The quick profile uses 4 trials of 3 s, 5 masks, N in {4, 12}, 1 sample, the left "
+        "network and 30 trainbr epochs; the full profile trains 2 masks x N = 12 x 2 sides for 40 "
+        "epochs, not the paper's 15 x 7 x 3 grid.",
         "Test MSE is averaged over the test sequences and their mirrored copies.",
-        "v2 replaces v1: the constant-predictor and in-range MSEs are new; the networks are the same.",
+        "v3 replaces v2 (chip set-up v1, the v1 data set and driver); v2 had added the "
+        "constant-predictor and in-range MSEs to v1.",
         "Fig. 8 is redrawn by retraining the chosen networks when the figures are made in "
         "another process than the trials (deterministic, so the same networks).",
     ),
