@@ -1,4 +1,4 @@
-"""proximity-avoidance-v2: trial lists, baseline trials with known outcomes and the figures."""
+"""proximity-avoidance-v3: trial lists, baseline trials with known outcomes and the figures."""
 
 from __future__ import annotations
 
@@ -11,7 +11,10 @@ def test_trial_lists() -> None:
     quick = pa._trials("quick")
     assert len(quick) == 2 * 5 * 3 + 2 and len({t.key for t in quick}) == len(quick)
     assert {t.params["mode"] for t in quick} == {"networks", "oracle", "optic-flow", "ir-seeing", "none"}
-    assert pa._spec_from(quick[0].params) == pa.QUICK_SPEC
+    assert pa._spec_from(quick[0].params) == pa.V2_QUICK_SPEC
+    # v3: the test room with its own textures; networks on chip set-up v2
+    assert {t.params["scenario"] for t in quick} == {pa.FREE_ROAM, "proximity-test-room-v2"}
+    assert pa._spec_from(pa._trials("full")[0].params) == pa.V2_FULL_SPEC
     assert sum(t.params["scenario"] == pa.FREE_ROAM for t in quick) == 2
     full = pa._trials("full")
     assert len(full) == 2 * 5 * 30 + 2 * 5

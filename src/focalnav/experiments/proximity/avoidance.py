@@ -1,6 +1,10 @@
-"""``proximity-avoidance-v2``: closed-loop obstacle avoidance (proximity paper IV-B, Fig. 9).
+"""``proximity-avoidance-v3``: closed-loop obstacle avoidance (proximity paper IV-B, Fig. 9).
 
-v2 (replaces v1, whose single ``collided`` counted walls as well as the container): collisions
+v3 (replaces v2): the test room ``proximity-test-room-v2`` (its own textures and light),
+networks trained on chip set-up v2 data (:data:`~focalnav.experiments.proximity.mn.V2_FULL_SPEC`,
+those of ``proximity-approach-v2``), their features in the loop on the same set-up.
+
+v2 (replaced v1, whose single ``collided`` counted walls as well as the container): collisions
 with the container and with walls are separate metrics, a false-positive measure (lateral
 deviation and heading change while the container is more than 1 m away) is reported for
 every mode, and two more baselines run the same trials: no reaction and an IR sensor that
@@ -8,7 +12,7 @@ sees the container (upper bound). Speeds are the set-point profiles' (the car's 
 scripted), reported but not compared with the paper.
 
 Each trial runs :func:`focalnav.systems.proximity.avoid.run_avoidance_trial`: the RC car or the
-differential rover starts at (-2.5, 0) in ``proximity-test-room-v1`` with a seeded y / heading
+differential rover starts at (-2.5, 0) in ``proximity-test-room-v2`` with a seeded y / heading
 jitter and drives at the IR-dark container, the state-less reactive controller fed either by
 the three proximity networks (mask 1111), by the true IR sensors (the oracle, which cannot
 see the container), or -- a conventional baseline -- by the optic-flow balance controller on
@@ -24,16 +28,15 @@ in its note, what it hit (the paper: chair legs and low steps are missed).
 
 Profiles
 --------
-- ``quick``: networks (N = 4, trainbr 10 epochs) trained on a tiny data set (2 trials of 3 s,
-  both for training; collected once per process); 3 trials per vehicle and mode; car runs
-  4 s, rover 6 s, long enough to get past the container; one 10 s free-roaming run per
-  vehicle (about 90 s in all on 2 cores). The networks are far too poorly trained to avoid
-  anything: a smoke test, not a replication.
-- ``full``: networks (N = 12, trainbr 60 epochs) trained on the full proximity data set
-  (:data:`proximity_mn.FULL_SPEC`: 50 trials of 10-50 s; collecting it takes ~15 min on one
-  core, each network ~10-25 min); 30 trials per vehicle and mode, car 6 s, rover 8 s; 5
-  free-roaming runs of 60 s per vehicle. 60 epochs, not MATLAB's default maximum of 1000: an
-  epoch of Levenberg-Marquardt on 50 sequences of up to 2500 steps costs 10-25 s here.
+- ``quick``: networks (N = 4, trainbr 10 epochs) trained on a tiny v2 data set (the 2
+  training trials of 3 s of :data:`~focalnav.experiments.proximity.mn.V2_QUICK_SPEC`;
+  collected once per process); 3 trials per vehicle and mode; car runs 4 s, rover 6 s, long
+  enough to get past the container; one 10 s free-roaming run per vehicle. The networks are
+  far too poorly trained to avoid anything: a smoke test, not a replication.
+- ``full``: networks (N = 12, trainbr 40 epochs) trained on the v2 data set (16 trials of
+  12-24 s, 10 for training); 30 trials per vehicle and mode, car 6 s, rover 8 s; 5
+  free-roaming runs of 60 s per vehicle. 40 epochs, not MATLAB's default maximum of 1000: an
+  epoch of Levenberg-Marquardt on 20 sequences of ~900 steps costs ~10-30 s here.
 
 Set ``FOCALNAV_CACHE_DIR`` (``focalnav reproduce --cache DIR``) to keep the data set and the
 trained networks between runs (:mod:`focalnav.core.cache`).
@@ -48,7 +51,13 @@ from pathlib import Path
 import numpy as np
 
 from focalnav.experiments.figures import new_figure, save_png
-from focalnav.experiments.proximity.mn import FULL_SPEC, _spec_from, _spec_params, trained_net
+from focalnav.experiments.proximity.mn import (
+    V2_FULL_SPEC,
+    V2_QUICK_SPEC,
+    _spec_from,
+    _spec_params,
+    trained_net,
+)
 from focalnav.experiments.registry import Experiment, Metric, Trial, register
 from focalnav.systems.proximity.avoid import (
     BASELINE_MODES,
@@ -60,16 +69,19 @@ from focalnav.systems.proximity.avoid import (
     run_avoidance_trial,
 )
 from focalnav.systems.proximity.data import DatasetSpec
+from focalnav.systems.proximity.features import feature_setup
 
+#: The first quick data set (v2 and earlier; kept for the tests of those networks).
 QUICK_SPEC = DatasetSpec(n_trials=2, n_train=2, min_duration_s=3.0, max_duration_s=3.0)
+SCENARIO = "proximity-test-room-v2"
 FREE_ROAM = "proximity-free-roam-v1"
 #: Layout seed of the free-roam room every free-roaming trial drives: one with a chair (thin
 #: legs) and two low steps besides five boxes (the paper's failure cases; many seeds place none).
 FREE_ROAM_SCENE_SEED = 22
 PROFILES = {
-    "quick": {"spec": QUICK_SPEC, "n_hidden": 4, "epochs": 10, "trials": 3,
+    "quick": {"spec": V2_QUICK_SPEC, "n_hidden": 4, "epochs": 10, "trials": 3,
               "duration": {"car": 4.0, "rover": 6.0}, "roam_trials": 1, "roam_s": 10.0},
-    "full": {"spec": FULL_SPEC, "n_hidden": 12, "epochs": 60, "trials": 30,
+    "full": {"spec": V2_FULL_SPEC, "n_hidden": 12, "epochs": 40, "trials": 30,
              "duration": {"car": 6.0, "rover": 8.0}, "roam_trials": 5, "roam_s": 60.0},
 }
 #: Paper Fig. 9 (collisions as a rate per trial; speeds in m/s in x in (-1, 1)).
@@ -86,7 +98,7 @@ def _trials(profile: str) -> Sequence[Trial]:
             for k in range(prof["trials"]):
                 out.append(Trial(key=f"{vehicle}/{mode}/{k:02d}", seed=k,
                                  params={"vehicle": vehicle, "mode": mode, "duration_s": prof["duration"][vehicle],
-                                         "scenario": "proximity-test-room-v1", **common}))
+                                         "scenario": SCENARIO, **common}))
     for vehicle in ("car", "rover"):
         for k in range(prof["roam_trials"]):
             out.append(Trial(key=f"free-roam/{vehicle}/{k:02d}", seed=k,
@@ -105,10 +117,12 @@ def avoidance_nets(spec: DatasetSpec, n_hidden: int, epochs: int):
 def _run(vehicle: str, mode: str, seed: int, duration_s: float, spec: DatasetSpec, n_hidden: int,
          epochs: int, scenario: str = "proximity-test-room-v1") -> AvoidanceTrial:
     models = mode if mode in BASELINE_MODES else avoidance_nets(spec, n_hidden, epochs)
+    # the networks' chip set-up and error level (those of their training data)
+    chip = {"feature_config": feature_setup(spec.features), "error": spec.error}
     if scenario == FREE_ROAM:  # roam from the scenario's start, unjittered in y
         return run_avoidance_trial(vehicle, models, seed=seed, duration_s=duration_s, scenario=scenario,
-                                   y_jitter_m=0.0, yaw_jitter_rad=3.14159, scene_seed=FREE_ROAM_SCENE_SEED)
-    return run_avoidance_trial(vehicle, models, seed=seed, duration_s=duration_s, scenario=scenario)
+                                   y_jitter_m=0.0, yaw_jitter_rad=3.14159, scene_seed=FREE_ROAM_SCENE_SEED, **chip)
+    return run_avoidance_trial(vehicle, models, seed=seed, duration_s=duration_s, scenario=scenario, **chip)
 
 
 def _key(trial_params, seed: int) -> tuple:
@@ -243,7 +257,7 @@ def _figures(rows, out_dir: Path) -> list[Path]:
 
 
 EXPERIMENT = register(Experiment(
-    id="proximity-avoidance-v2",
+    id="proximity-avoidance-v3",
     title="Proximity networks in the loop: reactive obstacle avoidance (paper IV-B, Fig. 9)",
     summary=("The RC car (manual throttle profile, ~0.9-1.9 m/s) and the differential rover "
              "(0.64-0.74 m/s) drive at an IR-dark container in the test room; a state-less "
@@ -262,8 +276,10 @@ EXPERIMENT = register(Experiment(
         "do not avoid the container; only the full profile's networks are meant to.",
         "Controller gains, thresholds and the car's throttle profile are ours (the paper "
         "gives none); speeds are those set-points, so they are not compared with Fig. 9.",
-        "v2 replaces v1: v1's collided counted wall hits as container hits.",
-        "The full profile trains its networks for 60 trainbr epochs (MATLAB's default maximum "
+        "v3 replaces v2 (chip set-up v1 in test room v1); v2 replaced v1, whose collided "
+        "counted wall hits as container hits.",
+        "The full profile's networks are trained on 16 trials of 12-24 s (not 50 of 10-50 s) "
+        "for 40 trainbr epochs (MATLAB's default maximum "
         "is 1000; the paper does not say how many it took).",
         "Starts are jittered (y +-0.3 m, heading +-0.15 rad) from the seed; quick runs are "
         "short (car 4 s, rover 6 s) and 3 per vehicle and mode.",
