@@ -1,74 +1,66 @@
-"""vofail-dataset-v2 on a short drive: metrics present, consistent and deterministic."""
+"""vofail-dataset-v3: profiles use the fixed course seeds; trial metrics on synthetic course data."""
 
 from __future__ import annotations
 
-import math
-
+import numpy as np
 import pytest
 
 from focalnav.experiments.registry import Trial
 from focalnav.experiments.vofail import dataset as vd
+from focalnav.systems.vofail.courses import (
+    TEST_COURSE_SEEDS,
+    TRAIN_COURSE_SEEDS,
+    VAL_COURSE_SEEDS,
+    CourseData,
+)
 
 
-def test_trials_and_short_run():
-    assert [t.key for t in vd._trials("quick")] == ["drive/seed0"]
-    assert vd.EXPERIMENT.id == "vofail-dataset-v2"
-    assert len(vd._trials("full")) == 3
-    metrics = {m.name: m for m in vd._run_trial(Trial(key="drive/seed0", seed=0, params={"distance_m": 9.0}))}
-    assert metrics["frames"].value == 34
-    assert metrics["sub_trajectories"].value >= 1
-    n = metrics["patches"].value
-    # labels need 5 m of window and 2.5 m of lead: targets from 7.5 m on
-    assert n > 0 and metrics["patches"].paper == 600000.0
-    assert sum(metrics[f"split.{s}.patches"].value for s in ("train", "val", "test")) == n
-    assert 0.0 <= metrics["patches.good_fraction"].value <= 1.0
-    assert metrics["region.gravel.frames"].value == 34
-    assert math.isfinite(metrics["region.gravel.error_growth"].value)
-    # 9 m (gravel to 10 m): no frame has a whole 5 m window behind and 8 m ahead in one region, so no interior growth
-    assert math.isnan(metrics["region.gravel.local_error_growth"].value)
-    assert metrics["region.gravel.interior_frames"].value == 0
-    assert 0 <= metrics["local_error.median_m"].value < 0.5  # gravel: well tracked
-    assert all(math.isfinite(m.value) or m.name.startswith(("distance_before_error.median", "split."))
-               or m.name.endswith("local_error_growth") for m in metrics.values())
-    vd.run_dataset.cache_clear()
-    again = {m.name: m.value for m in vd._run_trial(Trial(key="drive/seed0", seed=0, params={"distance_m": 9.0}))}
-    assert again.keys() == metrics.keys()
-    for k, v in again.items():
-        if k != "vo_rate_fps":
-            assert v == metrics[k].value or (math.isnan(v) and math.isnan(metrics[k].value)), k
+def fake_course(course: int, distance_m: float = 80.0) -> CourseData:
+    """80 m: gravel to 40 m (textured patches, good), sand beyond (flat, poor on the local label);
+    the since-restart label is good on the first 50 m only (error growing with distance)."""
+    rng = np.random.default_rng(course)
+    s = np.repeat(np.arange(7.5, distance_m, 0.25), 3)
+    sand = s >= 40.0
+    x = np.where(sand[:, None, None], 150 + rng.normal(0, 1.5, (len(s), 16, 96)), 110 + rng.normal(0, 35, (len(s), 16, 96)))
+    fs = np.arange(0.0, distance_m, 4 / 15)
+    freg = np.where(fs >= 40.0, "sand", "gravel")
+    drift = np.where(freg == "sand", 12.0, 1.0) + 0.1 * course
+    drift[(fs < 10.0) | ((fs >= 40.0) & (fs < 50.0))] = np.nan  # no whole 10 m window in one region
+    return CourseData(course=course, split="train", distance_m=distance_m,
+                      patches=np.clip(x, 0, 255).astype(np.uint8), target_path_m=s, back_m=np.full(len(s), 3.0),
+                      region=np.where(sand, "sand", "gravel"), good_since_restart=s < 50.0, good_local=~sand,
+                      frame_path_m=fs, frame_region=freg, errors_m=0.03 * fs, tracked=np.ones(len(fs), bool),
+                      drift_pct=drift, sub_distance_m=np.array([40.0, distance_m - 40.0]),
+                      sub_failed=np.array([True, False]), calib_methods=("collinear-fallback", "umeyama"),
+                      calib_clipped=1, vo_seconds=2.0)
 
 
-def test_region_growth_uses_interior_frames_of_each_region():
-    from types import SimpleNamespace
+def test_profiles_use_the_fixed_course_seeds_and_quick_never_the_held_out_ones():
+    full = vd._trials("full")
+    assert [t.params["course"] for t in full] == [*TRAIN_COURSE_SEEDS, *VAL_COURSE_SEEDS, *TEST_COURSE_SEEDS]
+    assert {t.params["role"] for t in full if t.params["course"] in TEST_COURSE_SEEDS} == {"test"}
+    quick = vd._trials("quick")
+    assert all(t.params["course"] in TRAIN_COURSE_SEEDS for t in quick) and len(quick) == 3
+    assert vd.EXPERIMENT.id == "vofail-dataset-v3"
 
-    import numpy as np
 
-    from focalnav.systems.vofail.drive import VOFailConfig
-    from focalnav.world.scenarios import offroad_v2_layout
-
-    cfg = VOFailConfig(distance_m=120.0)
-    x = np.arange(0.0, 200.0, 0.25)
-    layout = offroad_v2_layout()
-    names = [next(n for n, a, b in layout if a <= v < b) for v in x]
-    log = SimpleNamespace(body_xyz=np.column_stack([x, 0 * x, 0 * x]), regions=tuple(names),
-                          path_m=x)
-    rate = {"gravel": 0.01, "low texture": 0.3, "repetitive": 0.1, "grass": 0.4, "dark": 0.1, "buildings": 0.005}
-    local = np.array([5.0 * rate[n] for n in names])
-    local[x < 5.0] = np.nan  # no 5 m window behind yet
-    local[39] = 99.0  # 9.75 m: gravel, but low texture 0.25 m ahead -- not an interior frame
-    n = len(x)
-    run = SimpleNamespace(restarts=SimpleNamespace(errors_m=0.02 * x, sub_id=np.zeros(n, int)),
-                          tracked=np.ones(n, bool))
-    g = vd.region_growth(cfg, log, run, local)
-    for name, r in rate.items():
-        assert g[name]["local_growth"] == pytest.approx(r), name
-        assert g[name]["restart_growth"] == pytest.approx(0.02)
-    # interior frames: [x - 5, x + 8] inside the frame's own segment (within the 0.5 m probe step)
-    inner = vd.interior(cfg, log)
-    for (name, a, b) in layout:
-        m = (x >= a) & (x < b)
-        if not m.any():
-            continue
-        expect = m & (x - 5.0 >= a) & (x + 8.0 < b)
-        assert (inner[m] == expect[m]).mean() > 0.9, name
-        assert not inner[m & ~((x - 5.5 >= a) & (x + 8.5 < b)) & ~expect].any()
+def test_trial_metrics_on_synthetic_course(monkeypatch, result_rows, tmp_path):
+    monkeypatch.setattr(vd, "course", fake_course)
+    t = Trial(key="course1", params={"course": 1, "distance_m": 80.0, "role": "train"})
+    m = {x.name: x.value for x in vd._run_trial(t)}
+    d = fake_course(1)
+    assert m["patches"] == len(d) and m["failures"] == 1 and m["distance_before_error.median_m"] == 40.0
+    assert m["patches.good_fraction.local"] == pytest.approx(d.good_local.mean())
+    assert m["patches.good_fraction.since_restart"] == pytest.approx((d.target_path_m < 50).mean())
+    assert m["patches.label_agreement"] == pytest.approx((d.good_local == d.good_since_restart).mean())
+    assert m["region.gravel.drift_pct"] == pytest.approx(1.1) and m["region.sand.drift_pct"] == pytest.approx(12.1)
+    assert m["region.gravel.drift_frames"] == np.isfinite(d.drift_pct[d.frame_region == "gravel"]).sum()
+    assert m["region.sand.good_fraction.local"] == 0.0 and "region.mud.drift_pct" not in m
+    assert m["calibrations.collinear_fallback"] == 1 and m["calibrations.scale_clipped"] == 1
+    # drift over several courses: the median over all their in-region frames
+    both = vd.drift_by_terrain([fake_course(1), fake_course(2)])
+    assert both["gravel"][0] == pytest.approx(np.median(np.r_[np.full(both["gravel"][1] // 2, 1.1),
+                                                               np.full(both["gravel"][1] // 2, 1.2)]))
+    assert np.isnan(both["mud"][0]) and both["mud"][1] == 0
+    rows = result_rows(vd.EXPERIMENT.id, "course1", vd._run_trial(t), params=t.params)
+    assert [p.name for p in vd._figures(rows, tmp_path)] == ["vofail-dataset-v3-drift.png"]

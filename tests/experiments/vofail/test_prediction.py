@@ -1,94 +1,88 @@
-"""vofail-prediction-v1 on a synthetic patch set (the real one is vofail-dataset-v1's)."""
+"""vofail-prediction-v3 on synthetic course data (the real data is vofail-dataset-v3's)."""
 
 from __future__ import annotations
 
-from types import SimpleNamespace
-
 import numpy as np
 import pytest
+from tests.experiments.vofail.test_dataset import fake_course
 
 from focalnav.core.errors import InputError
 from focalnav.experiments.registry import Trial, TrialSkipped
-from focalnav.experiments.vofail import dataset as vd
 from focalnav.experiments.vofail import prediction as vp
+from focalnav.systems.vofail.courses import TEST_COURSE_SEEDS, TRAIN_COURSE_SEEDS, VAL_COURSE_SEEDS
+
+PARAMS = {"n_train": 400, "n_eval": 300, "epochs": 6, "lr": 3e-3, "label": "local", "profile": "quick",
+          "distance_m": 80.0, "train": [1, 2], "val": [3], "test": [4, 5], "place_split": True}
 
 
-def _fake_dataset(distance_m: float, seed: int):
-    rng = np.random.default_rng(seed)
-    s = np.arange(0.0, distance_m, 0.25)
-    good = (s // 10) % 2 == 0  # alternating 10 m stretches of good and poor places
-    x = np.where(good[:, None, None], 128 + rng.normal(0, 40, (len(s), 8, 24)), 60 + rng.normal(0, 1, (len(s), 8, 24)))
-    region = np.where(good, "gravel", "grass")
-    ps = SimpleNamespace(patches=np.clip(x, 0, 255).astype(np.uint8), good=good, target_path_m=s, region=tuple(region),
-                         target_frame=np.arange(len(s)))
-    run = SimpleNamespace(restarts=SimpleNamespace(errors_m=np.where(good, 2.0, 0.5)))  # since-restart: inverted
-    cam = np.eye(4)
-    cam[2, 3] = 1.4
-    log = SimpleNamespace(left=np.zeros((1, 240, 320), np.uint8), cam2world=cam[None], body_xyz=np.zeros((1, 3)),
-                          focal_px=160.0, principal_point=(159.5, 119.5), baseline_m=0.24)
-    cfg = SimpleNamespace(block_m=20.0, guard_m=0.0, good_m=1.0, threshold_m=5.0, local_window_m=5.0,
-                          local_lead_m=2.5, local_good_m=0.5)
-    return cfg, log, run, None, ps, None
-
-
-def test_prediction_trial_on_synthetic_patches(monkeypatch, result_rows, tmp_path):
-    pytest.importorskip("torch")
-    monkeypatch.setattr(vd, "run_dataset", _fake_dataset)
+@pytest.fixture
+def synthetic(monkeypatch):
+    monkeypatch.setattr(vp, "course", fake_course)
     vp.run_prediction.cache_clear()
-    params = {"distance_m": 200.0, "seeds": [0], "n_train": 300, "n_eval": 200, "epochs": 3, "lr": 3e-3,
-              "block_m": 20.0, "guard_m": 0.0, "profile": "quick"}
-    try:
-        m = {x.name: x for x in vp._run_trial(Trial(key="cnn", seed=0, params=params))}
-        assert m["cnn.test.accuracy"].paper == 0.86
-        assert m["cnn.test.accuracy"].value > 0.8  # 3 short epochs; measured 0.87
-        assert m["logistic.test.balanced_accuracy"].value > 0.9
-        assert m["majority.test.balanced_accuracy"].value == 0.5
-        assert sum(m[f"cnn.test.{k}"].value for k in ("tp", "fn", "fp", "tn")) == m["patches.test"].value
-        assert m["patches.train"].value == 300
-        assert m["region.grass.cnn.accuracy"].value > 0.8 and m["region.gravel.test_good_fraction"].value == 1.0
-        paper = {x.name: x for x in vp._run_trial(Trial(key="cnn-paper-label", seed=0,
-                                                        params={**params, "label": "since-restart"}))}
-        assert paper["test.good_fraction"].value == pytest.approx(1 - m["test.good_fraction"].value)
-        # the figures step writes the trained model as an NPZ file that loads back identically
-        rows = result_rows(vp.EXPERIMENT.id, "cnn", m.values(), seed=0, params=params)
-        assert len(vp._figures(rows, tmp_path)) == 2
-        from focalnav.learn.vofail_cnn import load_cnn
-
-        x, _y, (_tr, _va, te), model, _p, _e = vp.run_prediction(*vp._key(Trial(key="cnn", seed=0, params=params)))
-        loaded = load_cnn(tmp_path / "vofail-prediction-cnn-model.npz")
-        np.testing.assert_array_equal(loaded.predict_proba(x[te[:20]]), model.predict_proba(x[te[:20]]))
-        # and records what it was trained on: a quick-profile (smoke) model of the local label
-        assert loaded.info.is_smoke and loaded.info.label == "local" and loaded.info.image_hw == (240, 320)
-        assert loaded.info.camera["height_m"] == 1.4 and "0.5 m" in loaded.info.label_definition
-        assert loaded.info.data_summary["n_patches"] == len(_tr)
-        with pytest.raises(InputError, match="too few places"):
-            vp._run_trial(Trial(key="cnn", seed=0, params={**params, "distance_m": 30.0}))
-    finally:
-        vp.run_prediction.cache_clear()
+    yield
+    vp.run_prediction.cache_clear()
 
 
 def test_profiles():
-    q, f = vp._trials("quick")[0].params, vp._trials("full")[0].params
-    assert q["lr"] == 1e-3 and f["lr"] == 1e-4 and f["seeds"] == [0, 1, 2]
-    assert [t.key for t in vp._trials("quick")] == ["cnn"]
-    assert [t.params["label"] for t in vp._trials("full")] == ["local", "since-restart"]
+    full = vp._trials("full")
+    assert [t.key for t in full] == [f"{lab}/seed{s}" for lab in ("since-restart", "local") for s in (0, 1, 2)]
+    p = full[0].params
+    assert (tuple(p["train"]), tuple(p["val"]), tuple(p["test"])) == (TRAIN_COURSE_SEEDS, VAL_COURSE_SEEDS,
+                                                                       TEST_COURSE_SEEDS)
+    assert [t.params["place_split"] for t in full] == [True, False, False] * 2
+    quick = vp._trials("quick")
+    assert len(quick) == 2 and not set(quick[0].params["test"]) & set(TEST_COURSE_SEEDS)
 
 
-def test_without_pytorch_the_baselines_still_run(result_rows, monkeypatch, tmp_path):
-    monkeypatch.setattr(vd, "run_dataset", _fake_dataset)
+def test_trial_on_synthetic_courses(synthetic, result_rows, tmp_path):
+    pytest.importorskip("torch")
+    m = {x.name: x for x in vp._run_trial(Trial(key="local/seed0", seed=0, params=PARAMS))}
+    assert m["patches.train"].value == 400 and m["course4.patches"].value == 300
+    # flat sand (poor) vs textured gravel (good): everything but the majority separates them
+    for name in ("cnn", "nearest_neighbour", "texture_logistic", "region_oracle"):
+        assert m[f"{name}.test.balanced_accuracy"].value > 0.9, name
+    assert m["majority.test.balanced_accuracy"].value == 0.5
+    assert m["cnn.test.balanced_accuracy"].value == pytest.approx(
+        np.mean([m["course4.cnn.balanced_accuracy"].value, m["course5.cnn.balanced_accuracy"].value]))
+    best = max(m[f"{b}.test.balanced_accuracy"].value for b in vp.BASELINES)
+    assert m["cnn.margin_over_best_baseline"].value == pytest.approx(m["cnn.test.balanced_accuracy"].value - best)
+    assert "ORACLE" in m["region_oracle.test.balanced_accuracy"].note
+    assert m["place.cnn.balanced_accuracy"].value > 0.9 and m["place.test.patches"].value > 0
+    assert m["split_warnings"].value == 0
+    # the paper's label (good on the first 50 m): the headline metric carries the paper's 86 %
+    p = {x.name: x for x in vp._run_trial(Trial(key="since-restart/seed0", seed=0,
+                                                 params={**PARAMS, "label": "since-restart", "place_split": False}))}
+    assert p["cnn.test.accuracy"].paper == 0.86 and m["cnn.test.accuracy"].paper is None
+    assert p["course4.good_fraction"].value == pytest.approx((fake_course(4).target_path_m < 50).mean(), abs=0.06)
+    assert "place.cnn.balanced_accuracy" not in p
+    # figures: the table and, per seed-0 trial, the training curve and a model file with its record
+    rows = result_rows(vp.EXPERIMENT.id, "local/seed0", m.values(), seed=0, params=PARAMS)
+    names = [f.name for f in vp._figures(rows, tmp_path)]
+    assert names == ["vofail-prediction-v3-table.png", "vofail-prediction-v3-local-training.png"]
+    from focalnav.learn.vofail_cnn import load_cnn
+
+    model = load_cnn(tmp_path / "vofail-prediction-v3-local-model.npz")
+    assert model.info.is_smoke and model.info.label == "local" and model.info.training_courses == (1, 2)
+    assert model.info.image_hw == (240, 320) and model.info.camera["height_m"] == 1.4
+    assert model.info.data_summary["n_patches"] == 400
+
+
+def test_one_class_training_courses_are_refused(synthetic, monkeypatch):
+    def all_good(c, d=80.0):
+        fc = fake_course(c, d)
+        return type(fc)(**{**fc.__dict__, "good_local": np.ones(len(fc), bool)})
+
+    monkeypatch.setattr(vp, "course", all_good)
+    with pytest.raises(InputError, match="one class only"):
+        vp._run_trial(Trial(key="local/seed0", seed=0, params=PARAMS))
+
+
+def test_without_pytorch_the_baselines_still_run(synthetic, monkeypatch, result_rows, tmp_path):
     monkeypatch.setattr(vp, "have_torch", lambda: False)
-    vp.run_prediction.cache_clear()
-    params = {"distance_m": 200.0, "seeds": [0], "n_train": 300, "n_eval": 200, "epochs": 3, "lr": 3e-3,
-              "block_m": 20.0, "guard_m": 0.0, "profile": "quick"}
-    try:
-        with pytest.raises(TrialSkipped, match=r"focalnav\[torch\]") as skipped:
-            vp._run_trial(Trial(key="cnn", seed=0, params=params))
-        m = {x.name: x for x in skipped.value.metrics}
-        assert np.isnan(m["cnn.test.accuracy"].value) and "focalnav[torch]" in m["cnn.test.accuracy"].note
-        assert m["cnn.test.accuracy"].paper == 0.86
-        assert m["logistic.test.balanced_accuracy"].value > 0.9 and "cnn.final_train_loss" not in m
-
-        rows = result_rows(vp.EXPERIMENT.id, "cnn", m.values(), seed=0, params=params)
-        assert vp._figures(rows, tmp_path) == []  # no CNN, no CNN figures; nothing raises
-    finally:
-        vp.run_prediction.cache_clear()
+    with pytest.raises(TrialSkipped, match=r"focalnav\[torch\]") as skipped:
+        vp._run_trial(Trial(key="local/seed0", seed=0, params={**PARAMS, "place_split": False}))
+    m = {x.name: x for x in skipped.value.metrics}
+    assert np.isnan(m["cnn.test.balanced_accuracy"].value) and "focalnav[torch]" in m["cnn.test.accuracy"].note
+    assert m["nearest_neighbour.test.balanced_accuracy"].value > 0.9 and "cnn.final_train_loss" not in m
+    rows = result_rows(vp.EXPERIMENT.id, "local/seed0", m.values(), seed=0, params=PARAMS)
+    assert [f.name for f in vp._figures(rows, tmp_path)] == ["vofail-prediction-v3-table.png"]

@@ -99,3 +99,45 @@ def test_drift_by_region_uses_whole_windows_inside_a_region():
     assert d["b"][0] == pytest.approx(10.0, rel=1e-6)
     assert d["a"][1] > 0 and d["b"][1] > 0
     assert np.isnan(drift_by_region(log, run, window_m=30.0)["a"][0])
+
+
+def test_region_window_drift_matches_a_brute_force_scan():
+    from focalnav.systems.vofail.courses import region_window_drift
+
+    rng = np.random.default_rng(3)
+    s = np.cumsum(rng.uniform(0.2, 0.3, 200))
+    reg = np.where(s < 12.0, "gravel", np.where(s < 30.0, "sand", "grass"))
+    w = rng.uniform(0, 1, 200)
+    w[:5] = np.nan
+    got = region_window_drift(s, reg, w, 10.0)
+    for k in range(200):
+        back = [j for j in range(k + 1) if s[j] <= s[k] - 10.0]
+        ok = back and np.isfinite(w[k]) and all(reg[i] == reg[k] for i in range(back[-1], k + 1))
+        if ok:
+            assert got[k] == pytest.approx(10.0 * w[k]), k
+        else:
+            assert np.isnan(got[k]), k
+    assert np.isfinite(got[reg == "sand"]).sum() > 0 and np.isnan(got[s < 10.0]).all()
+
+
+def test_course_data_labels_both_ways_and_round_trips_the_disk_cache(tmp_path, monkeypatch):
+    from focalnav.systems.vofail import courses as vc
+
+    monkeypatch.setenv("FOCALNAV_CACHE_DIR", str(tmp_path))
+    d = vc.course_data(2, 12.0)
+    assert d.split == "train" and len(d) > 0 and d.patches.shape[1:] == (16, 96)
+    # the local label needs 7.5 m of driving behind the place; the paper's label is the error since restart
+    assert d.target_path_m.min() >= 7.5 - 1e-9
+    frame = np.clip(np.searchsorted(d.frame_path_m, d.target_path_m - 1e-9), 0, len(d.frame_path_m) - 1)
+    np.testing.assert_array_equal(d.good_since_restart, d.errors_m[frame] < 1.0)
+    np.testing.assert_array_equal(d.labels("local"), d.good_local)
+    with pytest.raises(InputError, match="label must be"):
+        d.labels("paper")
+    assert set(d.region) <= {"gravel", "rock", "dirt", "sand", "grass", "mud"}
+    assert len(d.calib_methods) == len(d.sub_distance_m) and set(d.calib_methods) <= {"umeyama", "collinear-fallback"}
+    files = list(tmp_path.glob("vofail-course-data/*/data.npz"))
+    assert len(files) == 1
+    again = vc.course_data(2, 12.0)  # read back from the cache file
+    for k in ("patches", "good_local", "good_since_restart", "region", "drift_pct", "errors_m"):
+        np.testing.assert_array_equal(getattr(again, k), getattr(d, k), err_msg=k)
+    assert again.calib_methods == d.calib_methods and again.vo_seconds == d.vo_seconds
