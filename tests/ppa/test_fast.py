@@ -369,3 +369,31 @@ def test_fast16_reference_equals_the_cumsum_window_test(arc: int) -> None:
                             clear_border=clear)
         got = fast16_reference(image, config, boundary=boundary)
         np.testing.assert_array_equal(got, _cumsum_reference(image, config, boundary))
+
+
+@pytest.mark.parametrize("shape", [(1, 256, 256), (3, 37, 70), (2, 9, 130), (1, 5, 1), (2, 6, 8),
+                                   (1, 7, 65)])
+@pytest.mark.parametrize("polarities", [("bright", "dark"), ("bright",), ("dark",)])
+def test_packed_ring_tests_equal_plain_numpy(shape: tuple[int, int, int],
+                                             polarities: tuple[str, ...]) -> None:
+    """The compiled ring tests with packed words written directly (issue 20) equal the plain
+    numpy planes d = fl(sample - centre) > t / < -t packed by bits.pack, on odd and narrow
+    widths, ties at +-t and a non-zero boundary, call after call (reused buffers)."""
+    from focalnav.ppa import bits
+    from focalnav.ppa.kernels.fast import RING_OFFSETS, _passed_words
+
+    rng = np.random.default_rng(sum(shape))
+    for bnd, t in ((0.0, 10.0), (-3.0, 0.0), (20.0, 5.0)):
+        a = np.round(rng.uniform(0, 40, shape)).astype(np.float32)
+        a[..., ::3, :] += np.float32(0.5)
+        got = _passed_words(a, np.float32(bnd), np.float32(t), polarities)
+        nb, h, w = shape
+        pad = np.full((nb, h + 4, w + 4), np.float32(bnd), np.float32)
+        pad[:, 2:h + 2, 2:w + 2] = a
+        diffs = [pad[:, 2 + dr:2 + dr + h, 2 + dc:2 + dc + w] - a for dr, dc in RING_OFFSETS]
+        diffs.append(np.float32(bnd) - a)
+        d = np.stack(diffs)  # (17, B, H, W)
+        for pol in polarities:
+            plane = d > np.float32(t) if pol == "bright" else d < -np.float32(t)
+            assert (plane.sum() > 0) and (~plane).sum() > 0
+            np.testing.assert_array_equal(got[pol], bits.pack(plane), err_msg=f"{pol} {bnd} {t}")

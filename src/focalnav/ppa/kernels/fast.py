@@ -66,6 +66,7 @@ from __future__ import annotations
 import functools
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from focalnav.core.arrays import check_real_array
@@ -376,6 +377,73 @@ def _runs(bk: np.ndarray, arc: int) -> np.ndarray:
     return np.bitwise_or.reduce(run, axis=0)
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
+def _ring_tests(flat, q0, n, starts, bnd, t, bright, dark, do_bright, do_dark):
+    # pragma: no cover - compiled
+    """For each ring sample i (flat index offset ``starts[i] - q0`` in the padded chip plane
+    ``flat``) and i = 16 (the boundary value): d = fl(sample - centre) once, bright[i, j] =
+    d > t, dark[i, j] = d < -t for j < n -- numpy's three passes per plane in one."""
+    size = np.uint64(n)
+    nt = -t
+    for i in range(17):
+        b = bright[i]
+        k = dark[i]
+        if i < 16:
+            s = np.uint64(starts[i])
+            if do_bright and do_dark:
+                for j in range(size):
+                    d = flat[s + j] - flat[np.uint64(q0) + j]
+                    b[j] = d > t
+                    k[j] = d < nt
+            elif do_bright:
+                for j in range(size):
+                    b[j] = flat[s + j] - flat[np.uint64(q0) + j] > t
+            else:
+                for j in range(size):
+                    k[j] = flat[s + j] - flat[np.uint64(q0) + j] < nt
+        else:
+            for j in range(size):
+                d = bnd - flat[np.uint64(q0) + j]
+                if do_bright:
+                    b[j] = d > t
+                if do_dark:
+                    k[j] = d < nt
+
+
+_GATHER = np.uint64(0x0102040810204080)  # x * this >> 56: the low bits of x's 8 bytes, in order
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
+def _pack_tests(tests, size, h, w, w4, out, chip):  # pragma: no cover - compiled
+    """out[i, chip, k, r] = the packed bits (column c in bit c % 64) of test plane ``i`` of
+    ``tests`` (17 planes of ``size`` bytes 0/1 each, PE (r, c) at r * w4 + c; every byte up to
+    (h - 1) * w4 + 64 * nw of a plane readable): bits.pack and its
+    transpose in one pass, 8 columns per multiplication. Bits past ``w`` are 0."""
+    nw = (w + 63) // 64
+    for i in range(17):
+        plane = np.uint64(i * size)
+        for k in range(nw):
+            cnt = min(64, w - 64 * k)
+            tail = np.uint64(0xFFFFFFFFFFFFFFFF) if cnt == 64 else (np.uint64(1) << np.uint64(cnt)) - np.uint64(1)
+            for r in range(h):
+                base = plane + np.uint64(r * w4 + 64 * k)
+                word = np.uint64(0)
+                for g in range(8):
+                    x = np.uint64(0)
+                    for q in range(8):
+                        x |= np.uint64(tests[base + np.uint64(8 * g + q)]) << np.uint64(8 * q)
+                    word |= ((x * _GATHER) >> np.uint64(56)) << np.uint64(8 * g)
+                out[i, chip, k, r] = word & tail
+
+
+@functools.lru_cache(maxsize=4)
+def _test_buffers(size: int) -> np.ndarray:
+    """Scratch test planes of :func:`_passed_words`, (2, 17, size + 64): bytes 0/1 only, as
+    :func:`_pack_tests` needs (zeroed once; the bytes past the tests of a plane are never
+    written; the 64 spare bytes cover the last word's read on narrow arrays)."""
+    return np.zeros((2, 17, size + 64), bool)
+
+
 def _passed_words(a: np.ndarray, bnd: np.float32, t: np.float32,
                   polarities: tuple[str, ...]) -> dict[str, np.ndarray]:
     """Packed (17, B, nw, H) test bits per polarity: plane i < 16 for ring sample i (beyond the
@@ -384,7 +452,8 @@ def _passed_words(a: np.ndarray, bnd: np.float32, t: np.float32,
     d = fl(sample - centre); the program's bright test fl(fl(s - c) - t) > 0 is exactly
     d > t and its dark test fl(fl(c - s) - t) > 0 exactly d < -t (rounding is symmetric).
     The differences run on the flattened padded image, one plane at a time, so that each
-    operation is a contiguous 1-D loop over data that stays in cache.
+    operation is a contiguous 1-D loop over data that stays in cache (one compiled pass per
+    plane, :func:`_ring_tests`).
     """
     nb, h, w = a.shape
     w4 = w + 4
@@ -393,25 +462,17 @@ def _passed_words(a: np.ndarray, bnd: np.float32, t: np.float32,
     q0 = 2 * w4 + 2  # flat index of PE (0, 0) in a chip's padded plane
     n = (h + 1) * w4 + w + 2 - q0  # ... to PE (H - 1, W - 1)
     size = (h + 4) * w4
-    diff = np.empty(n, np.float32)
-    passed = {pol: np.empty((17, size), bool) for pol in polarities}  # one chip, reused
+    buffers = _test_buffers(size)  # (2, 17, size + 64) bool, reused: no page faults per frame
+    passed = {pol: buffers[k] for k, pol in enumerate(polarities)}  # one chip, reused
+    spare = buffers[1]  # stands for the polarity not asked for (then not written)
     out = {pol: np.empty((17, nb, bits.n_words(w), h), np.uint64) for pol in polarities}
+    starts = np.array([q0 + dr * w4 + dc for dr, dc in RING_OFFSETS], np.int64)
     for chip in range(nb):  # one chip at a time keeps the working set in cache
         flat = padded[chip].reshape(-1)
-        centre = flat[q0:q0 + n]
-        for i in range(17):
-            if i < 16:
-                dr, dc = RING_OFFSETS[i]
-                k = q0 + dr * w4 + dc
-                np.subtract(flat[k:k + n], centre, out=diff)
-            else:
-                np.subtract(bnd, centre, out=diff)
-            if "bright" in passed:
-                np.greater(diff, t, out=passed["bright"][i, :n])
-            if "dark" in passed:
-                np.less(diff, -t, out=passed["dark"][i, :n])
+        _ring_tests(flat, q0, n, starts, bnd, t, passed.get("bright", spare),
+                    passed.get("dark", spare), "bright" in passed, "dark" in passed)
         for pol, m in passed.items():  # index j holds PE (j // w4, j % w4)
-            out[pol][:, chip] = bits.pack(m.reshape(17, h + 4, w4)[:, :h, :w])
+            _pack_tests(m.reshape(-1).view(np.uint8), m.shape[1], h, w, w4, out[pol], chip)
     return out
 
 
