@@ -218,3 +218,147 @@ def test_odometry_run_help_names_sources_and_their_times(capsys):
         main(["odometry", "run", "--help"])
     text = " ".join(capsys.readouterr().out.split())
     assert "video:clip.mp4" in text and "uses its own timestamps" in text
+
+
+# ------------------------------------------------------------ the log's reference and flow sensor
+def _ulog_writer():
+    """tests/io/test_ulog.py's hand-made ULog writer (PX4's documented format), not a copy."""
+    import importlib.util
+    import sys
+
+    path = Path(__file__).resolve().parents[1] / "io" / "test_ulog.py"
+    spec = importlib.util.spec_from_file_location("_focalnav_test_ulog", path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod
+    spec.loader.exec_module(mod)
+    return mod._write_ulog
+
+
+def test_real_px4_log_local_position_as_reference_and_missing_topics(frames, tmp_path, capsys):
+    """px4-sample.ulg has vehicle_local_position but no GPS and no optical-flow topic (checked:
+    `ulog_streams`): the local position is the reference, the other two are refused plainly."""
+    pyulog = pytest.importorskip("pyulog")
+    times = tmp_path / "times.txt"
+    times.write_text("".join(f"{120.0 + k / 10.0!r}\n" for k in range(len(frames))))
+    out, ref = tmp_path / "t.tum", tmp_path / "ref.tum"
+    base = ["odometry", "run", *frames, "--frame-times", str(times), "--ulog", str(ULOG), "--range-offset-m", "5"]
+    assert main([*base, "--reference", "local-position", "--reference-out", str(ref), "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "track vs the log's local-position" in text
+    got = read_trajectory(ref)
+    # independently: pyulog's own parse of the topic, NED -> ENU, re-origined at the first frame
+    d = pyulog.ULog(str(ULOG), ["vehicle_local_position"]).data_list[0].data
+    t = d["timestamp"] * 1e-6
+    enu = np.column_stack([d["y"], d["x"], -d["z"]]).astype(float)
+    inside = (t >= 120.0) & (t <= 121.1)
+    assert inside.sum() >= 5
+    np.testing.assert_allclose(got.timestamps, t[inside], atol=1e-9)
+    origin = np.array([np.interp(120.0, t, enu[:, i]) for i in range(3)])
+    np.testing.assert_allclose(got.positions_xyz[:, :2], enu[inside, :2] - origin[:2], atol=1e-6)
+    assert main([*base, "--reference-out", str(tmp_path / "gps.tum"), "--out", str(tmp_path / "b.tum")]) == 2
+    assert "no gps topic in the log" in capsys.readouterr().err
+    assert main([*base, "--flow-out", str(tmp_path / "f.tum"), "--out", str(tmp_path / "c.tum")]) == 2
+    assert "no flow topic in the log" in capsys.readouterr().err
+    assert main([*base[:-4], "--height-m", "5", "--flow-out", str(tmp_path / "f.tum"),
+                 "--out", str(tmp_path / "d.tum")]) == 2
+    assert "give --ulog" in capsys.readouterr().err
+
+
+def test_written_log_gps_reference_and_flow_sensor_track(frames, tmp_path, capsys):
+    """A log written by hand: heading north (identity FRD->NED attitude), 2 m above the ground,
+    flying north at 1 m/s then east at 0.5 m/s, GPS fixes of that path (by the exporter's
+    independent ENU -> geodetic), and flow readings by MAVLink's convention (motion along +x body
+    gives positive flow about y; along +y body negative flow about x; a rotation shows in flow and
+    gyro alike)."""
+    pytest.importorskip("pyulog")
+    from focalnav.export.mcap_log import enu_to_geodetic
+
+    write = _ulog_writer()
+    dt, h = 0.02, 2.0
+    n = 60
+    ts = [int(1e6 * (10.0 + k * dt)) for k in range(n + 1)]
+    vel = np.array([[0.0, 1.0] if k < 30 else [0.5, 0.0] for k in range(n)])  # ENU (east, north)
+    path = np.vstack([[0.0, 0.0], np.cumsum(vel * dt, axis=0)])
+    lla = enu_to_geodetic(np.column_stack([path, np.full(n + 1, 30.0)]), (47.3977, 8.5456, 488.0))
+    flow_rows = []
+    for k in range(n):
+        fwd, right = vel[k, 1] * dt, vel[k, 0] * dt  # heading north: body x = north, body y = east
+        rot = 0.004 * (k % 3)  # a body rotation about x seen by flow and gyro alike
+        flow_rows.append((ts[k + 1], -right / h + rot, fwd / h, rot, 0.0, 0.0, h, int(dt * 1e6), 200))
+    log = tmp_path / "flight.ulg"
+    write(log, {
+        "vehicle_attitude": ([("uint64_t", "timestamp"), ("float", "q[0]"), ("float", "q[1]"), ("float", "q[2]"),
+                              ("float", "q[3]")], [(t, 1.0, 0.0, 0.0, 0.0) for t in ts]),
+        "distance_sensor": ([("uint64_t", "timestamp"), ("float", "min_distance"), ("float", "max_distance"),
+                             ("float", "current_distance"), ("int8_t", "signal_quality")],
+                            [(t, 0.1, 8.0, h, 100) for t in ts]),
+        "vehicle_gps_position": ([("uint64_t", "timestamp"), ("int32_t", "lat"), ("int32_t", "lon"),
+                                  ("int32_t", "alt"), ("uint8_t", "fix_type")],
+                                 [(ts[k], round(lla[k, 0] * 1e7), round(lla[k, 1] * 1e7), round(lla[k, 2] * 1e3), 3)
+                                  for k in range(0, n + 1, 5)]),
+        "optical_flow": ([("uint64_t", "timestamp"), ("float", "pixel_flow_x_integral"),
+                          ("float", "pixel_flow_y_integral"), ("float", "gyro_x_rate_integral"),
+                          ("float", "gyro_y_rate_integral"), ("float", "gyro_z_rate_integral"),
+                          ("float", "ground_distance_m"), ("uint32_t", "integration_timespan"),
+                          ("uint8_t", "quality")], flow_rows),
+    })
+    times = tmp_path / "times.txt"  # the 12 frames spread over the log's 1.2 s
+    times.write_text("".join(f"{10.0 + k * 0.1!r}\n" for k in range(len(frames))))
+    out, ref, flow = tmp_path / "t.tum", tmp_path / "gps.tum", tmp_path / "flow.tum"
+    assert main(["odometry", "run", *frames, "--frame-times", str(times), "--ulog", str(log), "--reference-out",
+                 str(ref), "--flow-out", str(flow), "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "flow sensor track vs the log's gps" in text
+    g = read_trajectory(ref)
+    truth_at = np.column_stack([np.interp(g.timestamps, np.array(ts) * 1e-6, path[:, i]) for i in range(2)])
+    np.testing.assert_allclose(g.positions_xyz[:, :2], truth_at, atol=0.02)  # 1e-7 deg rounding: ~1 cm
+    f = read_trajectory(flow)
+    f_truth = np.column_stack([np.interp(f.timestamps, np.array(ts) * 1e-6, path[:, i]) for i in range(2)])
+    np.testing.assert_allclose(f.positions_xyz[:, :2], f_truth, atol=1e-5)
+    # the last frame at 11.1 s: 30 steps north at 1 m/s, then 25 east at 0.5 m/s
+    np.testing.assert_allclose(f.positions_xyz[-1, :2], [25 * 0.5 * dt, 30 * dt], atol=1e-5)
+
+
+def test_target_correction_from_the_cli_equals_the_experiments(tmp_path, capsys):
+    """`--target-xy` runs target extraction on the chip after the VO and resets the position where
+    the ring target is seen: on rendered frames of a flight over the target of
+    ``odometry-rectangle-v1``, the CLI's track equals the experiments' own path (measure with
+    target=True, target_resets, vo_track) and the detections are the same frames."""
+    from focalnav.systems.odometry import mission
+    from focalnav.systems.odometry import vo as od
+    from focalnav.world.scenarios import get_scenario
+
+    target = np.array(get_scenario("odometry-rectangle-v1").ground_field.target_xy, float)
+    start = (target[0] - 3.0, target[1], 5.0, 0.0)
+    fl = mission.fly(waypoints=np.array([[target[0] + 2.0, target[1], 5.0]]), start=start, frame_rate_hz=25, seed=4)
+    meas = od.measure(fl, od.OdometryConfig(noise_level=0), target=True)
+    assert (meas.target_bbox[:, 0] >= 0).sum() >= 3  # the flight passes over the target
+    lib = od.vo_track(fl, meas, resets=od.target_resets(fl, meas, target))
+    rpy, h = od.frame_inputs(fl)
+    paths = []
+    for k, step in enumerate(fl.frame_steps):
+        p = tmp_path / f"f{k:03d}.npy"
+        np.save(p, mission.render_frame(fl, int(step)).astype(np.float64) * 255.0)  # exact: /255 gives it back
+        paths.append(str(p))
+    t = fl.frame_times
+    imu, hc = tmp_path / "imu.csv", tmp_path / "h.csv"
+    imu.write_text("t,roll,pitch,yaw\n" + "".join(f"{float(a)!r},{float(r[0])!r},{float(r[1])!r},{float(r[2])!r}\n" for a, r in zip(t, rpy, strict=True)))
+    hc.write_text("t,height_m\n" + "".join(f"{float(a)!r},{float(b)!r}\n" for a, b in zip(t, h, strict=True)))
+    out, plain = tmp_path / "t.tum", tmp_path / "plain.tum"
+    base = ["odometry", "run", *paths, "--frame-times", str(imu), "--imu", str(imu), "--height", str(hc),
+            "--no-tilt-compensation"]
+    rel = target - np.asarray(start[:2])  # the output frame: ENU about the first frame
+    assert main([*base, "--target-xy", f"{float(rel[0])!r},{float(rel[1])!r}", "--out", str(out)]) == 0
+    seen = np.flatnonzero(meas.target_bbox[:, 0] >= 0)
+    assert f"target correction: {len(seen)} frame(s)" in capsys.readouterr().out
+    assert main([*base, "--out", str(plain)]) == 0
+    got = read_trajectory(out).positions_xyz[:, :2] + np.asarray(start[:2])
+    np.testing.assert_allclose(got, lib, atol=1e-4)
+    truth = fl.positions_xyz[fl.frame_steps, :2]
+    without = read_trajectory(plain).positions_xyz[:, :2] + np.asarray(start[:2])
+    # at the detections the position is the one the target implies (within a few cm of the truth),
+    # not the integrated one
+    assert np.abs(got[seen] - without[seen]).max() > 1e-3
+    assert np.hypot(*(got[seen] - truth[seen]).T).max() < 0.1
+    assert main([*base, "--target-xy", "1", "--out", str(tmp_path / "x.tum")]) == 2
+    assert "--target-xy" in capsys.readouterr().err

@@ -1,9 +1,11 @@
 """``focalnav odometry`` and ``focalnav eval``: the odometry system on a user's own data.
 
 - ``focalnav odometry run FRAMES...|SOURCE --out track.tum [--imu IMU.csv | --ulog LOG.ulg] (--height H.csv |
-  --height-m H) [--fps 200 | --frame-times T.txt] [--time-offset S] [--sensor chip|px4flow] ...``:
+  --height-m H) [--fps 200 | --frame-times T.txt] [--time-offset S] [--sensor chip|px4flow]
+  [--target-xy X,Y] [--reference gps|local-position --reference-out REF.tum] [--flow-out F.tum] ...``:
   the simulated on-sensor alignment VO on a downward image sequence, post-processed by the
-  paper's equations (1)-(5), written as TUM.
+  paper's equations (1)-(5), written as TUM; with a PX4 log, its GPS/local position as a
+  reference and its optical-flow sensor as the PX4FLOW-style baseline beside it.
 - ``focalnav odometry readings SHIFTS.csv --out track.tum ...``: the same post-processing of a
   real chip's per-frame pixel shifts.
 - ``focalnav eval traj --ref REF --est EST [--format | --ref-format | --est-format tum|kitti|euroc]
@@ -46,7 +48,23 @@ def _sensor_kwargs(args: argparse.Namespace) -> dict:
                 time_offset=args.time_offset, attitude_units=args.attitude_units, mount_yaw_deg=args.mount_yaw_deg,
                 range_min_m=args.range_min_m, range_max_m=args.range_max_m, range_offset_m=args.range_offset_m,
                 tilt_compensation=not args.no_tilt_compensation, fov_deg=args.fov_deg, f_of_h=_f_of_h(args.f_h),
-                imu_yaw_std_deg=args.imu_yaw_std_deg, overwrite=args.overwrite)
+                imu_yaw_std_deg=args.imu_yaw_std_deg, overwrite=args.overwrite, reference=args.reference,
+                reference_out=args.reference_out, flow_out=args.flow_out)
+
+
+def _target_xy(text):
+    """``--target-xy 48,2`` -> (48.0, 2.0) (None when not given)."""
+    if text is None:
+        return None
+    from focalnav.core.errors import InputError
+
+    try:
+        xy = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        xy = ()
+    if len(xy) != 2 or not all(math.isfinite(v) for v in xy):
+        raise InputError(f"--target-xy: expected two numbers x,y in metres like 48,2, got {text!r}")
+    return xy
 
 
 def _print_run(args, res) -> None:
@@ -57,6 +75,11 @@ def _print_run(args, res) -> None:
           f"track {res.trajectory.length_m:.2f} m{chip}")
     for note in res.notes:
         print(f"note: {note}")
+    for what, e in (("track", res.reference_errors), ("flow sensor track", res.flow_errors)):
+        if e is not None:
+            print(f"{what} vs the log's {args.reference or 'gps'} ({e.n} positions, x-y): mean abs error "
+                  f"{e.mean_abs_error_m:.3f} m, end point {e.end_point_m:.3f} m, length {e.length_diff_pct:+.2f} % "
+                  f"(the reference's own error is not known)")
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -68,7 +91,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise InputError(f"--noise must be 0, 1, 2 or 3, got {args.noise}")
     res = run_frames(args.frames, args.out, fps=args.fps, frame_times=args.frame_times, noise_level=args.noise,
                      sensor=args.sensor, predict=not args.no_predict, quality_csv=args.quality,
-                     **_sensor_kwargs(args))
+                     target_xy=_target_xy(args.target_xy), **_sensor_kwargs(args))
     _print_run(args, res)
     return 0
 
@@ -100,6 +123,12 @@ def _sensor_args(p) -> None:
     p.add_argument("--imu-yaw-std-deg", type=float, default=0.5, help="IMU yaw noise for the heading fusion")
     p.add_argument("--fov-deg", type=float, default=50.0, help="horizontal field of view, degrees in (0, 180) (default 50)")
     p.add_argument("--f-h", help="the scaling f(h) as height:scale pairs, e.g. 3:1.02,5:1.0,7:0.97 (default 1)")
+    p.add_argument("--reference", choices=("gps", "local-position"),
+                   help="with --ulog: compare the track with the log's own position (default gps when --reference-out"
+                        " is given): GPS fixes with a 3-D fix, or the estimator's vehicle_local_position")
+    p.add_argument("--reference-out", help="with --ulog: write that reference (TUM, ENU, re-origined at the first frame)")
+    p.add_argument("--flow-out",
+                   help="with --ulog: write the log's optical-flow sensor track (PX4FLOW-style baseline; TUM)")
 
 
 def _clean(v):
@@ -162,6 +191,9 @@ def add_commands(sub) -> None:
                      help="the on-sensor VO or the PX4FLOW-style baseline on the same frames")
     run.add_argument("--no-predict", action="store_true", help="start the search at the last shift (no prediction)")
     run.add_argument("--quality", help="CSV to write: per-frame strength, key-frame and saturation flags")
+    run.add_argument("--target-xy", metavar="X,Y",
+                     help="a known ground target's position (m, in the output frame): target extraction on the chip"
+                          " resets the position where it is detected (the paper's target correction)")
     run.set_defaults(handler=_cmd_run)
     rd = odo_sub.add_parser("readings", help="eqs. (1)-(5) on a real chip's per-frame pixel shifts (CSV)")
     rd.add_argument("readings", help="CSV with t,dx,dy[,rotation_rad,new_key]")

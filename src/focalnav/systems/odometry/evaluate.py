@@ -111,10 +111,15 @@ class FramesRun:
     chip_time_s: float
     notes: tuple[str, ...]
     saturated_frames: int = 0
+    #: with a ``reference`` from the log: the track's errors against it (x, y; the reference's
+    #: own error is not known), and the log's flow sensor track's (``flow_out``) against it
+    reference_errors: object = None
+    flow_errors: object = None
+    target_resets: int = 0
 
 
 def _post_process(times, motion, new_key, rotation, rpy, heights, *, fov_deg, width_px, f_of_h, mount_yaw_rad,
-                  imu_yaw_std_rad) -> tuple[Trajectory, tuple[str, ...]]:
+                  imu_yaw_std_rad, boxes=None, target_xy=None) -> tuple[Trajectory, tuple[str, ...], int]:
     """Eqs. (1)-(5) on per-frame chip output: the key-frame headings from the chip's rotation
     (fused with the IMU yaw when ``rpy`` is given), the world-frame attitude correction with an
     IMU, none without."""
@@ -131,11 +136,19 @@ def _post_process(times, motion, new_key, rotation, rpy, heights, *, fov_deg, wi
         notes.append("no IMU: headings from the chip's own rotation, no tilt correction; x is the first frame's "
                      "forward axis")
     att = np.column_stack([att[:, :2], body_yaw])
+    resets = None
+    if target_xy is not None and boxes is not None:
+        # the box offset is seen in the camera's axes: the camera heading (the IMU's body yaw +
+        # the mount, as the experiments' target_resets; without an IMU the chip's own heading)
+        resets = od.resets_from_boxes(boxes, np.column_stack([att[:, :2], body_yaw + mount_yaw_rad]), heights,
+                                      target_xy,
+                                      f_of_h=f_of_h, fov_deg=fov_deg, width_px=width_px)
+        notes.append(f"target correction: {len(resets)} frame(s) with the target detected, position reset there")
     xy = geo.integrate_track(motion, att, heights, (0.0, 0.0), f_of_h=f_of_h,
                              imu_correction="world" if rpy is not None else "none", fov_deg=fov_deg,
-                             width_px=width_px, axes_yaw=axes)
+                             width_px=width_px, axes_yaw=axes, resets=resets or None)
     quats = np.array([quat_wxyz_from_matrix(rot_z(a)) for a in body_yaw])
-    return Trajectory(times, np.column_stack([xy, heights]), quats), tuple(notes)
+    return Trajectory(times, np.column_stack([xy, heights]), quats), tuple(notes), len(resets or {})
 
 
 def _sensors(times, *, imu_csv, attitude_units, height_csv, height_m, ulog, time_offset, range_min_m,
@@ -180,6 +193,100 @@ def _sensors(times, *, imu_csv, attitude_units, height_csv, height_m, ulog, time
     return rpy, inputs.heights_at(times, rng, rpy, path=src, tilt_compensation=tilt_compensation)
 
 
+def _target_xy(target_xy, sensor: str):
+    """(2,) float or None; refuses a malformed position and the flow sensor (no chip to extract on)."""
+    from focalnav.core.errors import InputError
+
+    if target_xy is None:
+        return None
+    xy = np.asarray(target_xy, float).ravel()
+    if xy.shape != (2,) or not np.isfinite(xy).all():
+        raise InputError(f"--target-xy must be two finite numbers x,y (m), got {target_xy!r}")
+    if sensor != "chip":
+        raise InputError("--target-xy needs the chip (target extraction runs on it): not with --sensor px4flow")
+    return xy
+
+
+def _check_log_outputs(ulog, reference, reference_out, flow_out) -> None:
+    from focalnav.core.errors import InputError
+    from focalnav.systems.odometry.inputs import REFERENCES
+
+    if reference is not None and reference not in REFERENCES:
+        raise InputError(f"--reference must be one of {', '.join(REFERENCES)}, got {reference!r}")
+    if (reference_out is not None or flow_out is not None or reference is not None) and ulog is None:
+        raise InputError("--reference, --reference-out and --flow-out read the PX4 log: give --ulog")
+
+
+def _detect_target(vo, cfg: od.OdometryConfig) -> tuple[int, int, int, int]:
+    """Target extraction on the chip after the VO (as :func:`~focalnav.systems.odometry.vo.measure`):
+    the survivor box (row0, col0, row1, col1) when of plausible size, else (-1, -1, -1, -1)."""
+    from focalnav.ppa.kernels.flood import flood_invert
+
+    _mask, box, _ = flood_invert(vo.ppa, cfg.target, src="A", image="R10", black="R11", filled="R12")
+    if box is not None:
+        side = max(box[2] - box[0], box[3] - box[1]) + 1
+        if cfg.target_min_px <= side <= cfg.target_max_px:
+            return tuple(int(v) for v in box)
+    return (-1, -1, -1, -1)
+
+
+def _log_outputs(traj: Trajectory, rpy, *, ulog, time_offset: float, reference: str | None, reference_out,
+                 flow_out):
+    """The log's own position (``reference``: gps | local-position) written as TUM on the frames'
+    clock, re-origined at the first frame, and the track's errors against it; the log's
+    optical-flow sensor integrated as the PX4FLOW-style baseline (``flow_out``) and its errors
+    against the reference. Returns (reference errors, flow errors, notes)."""
+    from focalnav.core.errors import InputError
+    from focalnav.core.trajectory import (
+        interpolate_positions,
+        path_length,
+        track_errors,
+        write_trajectory,
+    )
+    from focalnav.systems.odometry import inputs
+
+    if reference is None and reference_out is None and flow_out is None:
+        return None, None, ()
+    if ulog is None:
+        raise InputError("--reference-out and --flow-out read the PX4 log: give --ulog")
+    times, notes = traj.timestamps, []
+    t0, t1 = float(times[0]), float(times[-1])
+    ref = None
+    if reference_out is not None or reference is not None:
+        tr, pr = inputs.read_ulog_reference(ulog, reference or "gps")
+        tr = tr + time_offset
+        inside = (tr >= t0) & (tr <= t1)
+        if inside.sum() < 2:
+            raise InputError(f"{ulog}: fewer than 2 {reference or 'gps'} positions between {t0:.3f} and {t1:.3f} s "
+                             f"(after the time offset): the reference does not overlap the frames")
+        origin = np.array([np.interp(t0, tr, pr[:, i]) for i in range(3)])
+        pos = pr[inside] - origin
+        pos[:, 2] += traj.positions_xyz[0, 2]
+        ref = Trajectory(tr[inside], pos)
+        if reference_out is not None:
+            write_trajectory(reference_out, ref)
+    ref_err = flow_err = None
+    if ref is not None:
+        est = interpolate_positions(traj, ref.timestamps)
+        ref_err = track_errors(ref.positions_xyz[:, :2], est[:, :2], est_length_m=path_length(traj.positions_xyz[:, :2]),
+                               ref_length_m=path_length(ref.positions_xyz[:, :2]))
+    if flow_out is not None:
+        if rpy is None:
+            raise InputError("--flow-out needs the attitude (the flow is in the body frame): give --ulog")
+        yaw = rpy[:, 2]
+        tf, pf = inputs.flow_sensor_track(inputs.read_ulog_flow(ulog).shifted(time_offset),
+                                          lambda t: np.interp(t, times, yaw),
+                                          lambda t: np.interp(t, times, traj.positions_xyz[:, 2]), t0, t1)
+        flow = Trajectory(tf, np.column_stack([pf, np.interp(tf, times, traj.positions_xyz[:, 2])]))
+        write_trajectory(flow_out, flow)
+        notes.append(f"flow sensor track ({len(tf) - 1} readings) written to {flow_out}")
+        if ref is not None:
+            fe = interpolate_positions(flow, ref.timestamps)
+            flow_err = track_errors(ref.positions_xyz[:, :2], fe[:, :2], est_length_m=path_length(pf),
+                                     ref_length_m=path_length(ref.positions_xyz[:, :2]))
+    return ref_err, flow_err, tuple(notes)
+
+
 #: Physical ranges of run_frames' numbers (documented in ``focalnav odometry run --help``): a
 #: frame rate a camera can have, a height a UAS flies at (the paper's flights: 0.5-30 m).
 MIN_FPS, MAX_FPS = 1e-3, 1e5
@@ -194,7 +301,8 @@ def run_frames(frames, out, *, imu_csv=None, height_csv=None, height_m: float | 
                range_max_m: float = float("inf"), range_offset_m: float = 0.0, tilt_compensation: bool = True,
                fov_deg: float = geo.FOV_DEG, noise_level: int = 0, f_of_h: geo.ScaleFunction | None = None,
                sensor: str = "chip", predict: bool = True, imu_yaw_std_deg: float = 0.5, quality_csv=None,
-               overwrite: bool = False, seed: int = 0) -> FramesRun:
+               overwrite: bool = False, seed: int = 0, target_xy=None, reference: str | None = None,
+               reference_out=None, flow_out=None) -> FramesRun:
     """Run the simulated on-sensor VO (or the PX4FLOW-style baseline) on a user's downward image
     sequence, post-process it by eqs. (1)-(5) and write the track (TUM).
 
@@ -219,6 +327,15 @@ def run_frames(frames, out, *, imu_csv=None, height_csv=None, height_m: float | 
     sensor : ``chip`` (the on-sensor alignment VO) or ``px4flow`` (the PX4FLOW-style baseline)
     f_of_h : the scaling f(h) (default 1); quality_csv : per-frame strength / key-frame /
         saturation flags written here when given
+    target_xy : (x, y) m of a known ground target in the output frame (ENU about the start with
+        an attitude, else x along the first frame's forward axis): target extraction
+        (flood-and-invert) runs on the chip after the VO each frame and resets the position where
+        the target is detected (the paper's target correction; chip only)
+    reference, reference_out : the PX4 log's (``ulog``) own position, ``gps`` (fixes with a 3-D
+        fix, ENU about the first) or ``local-position`` (the estimator's), re-origined at the
+        first frame and written as TUM to ``reference_out``; the errors against it are returned
+    flow_out : the log's optical-flow sensor (``optical_flow`` / ``sensor_optical_flow``)
+        integrated as the PX4FLOW-style baseline on the same flight, written as TUM
     """
     from focalnav.core.errors import InputError
     from focalnav.core.output import check_targets, write_text_atomic
@@ -229,6 +346,7 @@ def run_frames(frames, out, *, imu_csv=None, height_csv=None, height_m: float | 
 
     if sensor not in ("chip", "px4flow"):
         raise InputError(f"sensor must be chip or px4flow, got {sensor!r}")
+    target_xy = _target_xy(target_xy, sensor)
     if fps is not None and not (np.isfinite(fps) and MIN_FPS <= fps <= MAX_FPS):
         raise InputError(f"--fps must be > 0 ({MIN_FPS:g} to {MAX_FPS:g} frames per second), got {fps}")
     if not (np.isfinite(fov_deg) and 0 < fov_deg < 180):
@@ -237,7 +355,8 @@ def run_frames(frames, out, *, imu_csv=None, height_csv=None, height_m: float | 
         raise InputError(f"--height-m must be > 0 and at most {MAX_HEIGHT_M:g} m, got {height_m}")
     if not np.isfinite(time_offset):
         raise InputError(f"--time-offset must be a number, got {time_offset}")
-    check_targets([p for p in (out, quality_csv) if p is not None], overwrite=overwrite)
+    check_targets([p for p in (out, quality_csv, reference_out, flow_out) if p is not None], overwrite=overwrite)
+    _check_log_outputs(ulog, reference, reference_out, flow_out)
     items = [frames] if isinstance(frames, (str, os.PathLike)) else list(frames)
     # image files and folders: the count is known, so the times and the sensors are checked before
     # any frame is run; a recording (video:, bag:, kitti:, euroc:, tum:, ...) is read frame by frame
@@ -269,8 +388,9 @@ def run_frames(frames, out, *, imu_csv=None, height_csv=None, height_m: float | 
         stream = ImageFiles(files).read("frames")
     else:
         stream = iter_image_inputs(items)
-    motion, rotation, new_key, strength, saturated, chip, own_t = [], [], [], [], [], [], []
+    motion, rotation, new_key, strength, saturated, chip, own_t, boxes = [], [], [], [], [], [], [], []
     h = w = None
+    cfg = od.OdometryConfig()
     for frame in stream:
         img = frame.image
         if h is None:
@@ -291,6 +411,8 @@ def run_frames(frames, out, *, imu_csv=None, height_csv=None, height_m: float | 
             new_key.append(st.new_key)
             strength.append(st.strength)
             saturated.append(st.saturated)
+            if target_xy is not None:
+                boxes.append(_detect_target(vo, cfg))
             chip.append(st.chip_time_s)
         else:
             grey = np.clip(np.round(img), 0, 255).astype(np.uint8)
@@ -309,14 +431,19 @@ def run_frames(frames, out, *, imu_csv=None, height_csv=None, height_m: float | 
         rpy, heights = _sensors(times, **sensor_kw)
     if sensor == "px4flow":
         motion = np.nan_to_num(motion)
-    traj, notes = _post_process(times, motion, new_key, rotation, rpy, heights, fov_deg=fov_deg, width_px=w,
-                                f_of_h=f_of_h, mount_yaw_rad=np.radians(mount_yaw_deg),
-                                imu_yaw_std_rad=np.radians(imu_yaw_std_deg))
+    traj, notes, n_resets = _post_process(times, motion, new_key, rotation, rpy, heights, fov_deg=fov_deg,
+                                          width_px=w, f_of_h=f_of_h, mount_yaw_rad=np.radians(mount_yaw_deg),
+                                          imu_yaw_std_rad=np.radians(imu_yaw_std_deg),
+                                          boxes=np.array(boxes).reshape(-1, 4) if boxes else None,
+                                          target_xy=target_xy)
     if files is None and timed and frame_times is None and fps is None:
         notes += (f"frame times from the recording's own clock ({times[0]:.6f} to {times[-1]:.6f} s)",)
     if saturated.any():
         notes += (f"{int(saturated.sum())} frame(s) with the search still moving in its last iteration: the "
                   f"motion there may be under-read (too fast)",)
+    ref_err, flow_err, log_notes = _log_outputs(traj, rpy, ulog=ulog, time_offset=time_offset, reference=reference,
+                                                reference_out=reference_out, flow_out=flow_out)
+    notes += log_notes
     write_trajectory(out, traj)
     if quality_csv is not None:
         rows = ["t,strength,new_key,saturated,dx,dy,rotation_rad"]
@@ -324,7 +451,7 @@ def run_frames(frames, out, *, imu_csv=None, height_csv=None, height_m: float | 
                  for t, s, nk, sa, m, r in zip(times, strength, new_key, saturated, motion, rotation, strict=True)]
         write_text_atomic(quality_csv, "\n".join(rows) + "\n")
     return FramesRun(traj, out, n, int(new_key.sum()), float(np.mean(chip[1:])) if len(chip) > 1 else float("nan"),
-                     notes, int(saturated.sum()))
+                     notes, int(saturated.sum()), ref_err, flow_err, n_resets)
 
 
 def run_readings(readings_csv, out, *, imu_csv=None, height_csv=None, height_m: float | None = None, ulog=None,
@@ -332,7 +459,8 @@ def run_readings(readings_csv, out, *, imu_csv=None, height_csv=None, height_m: 
                  range_min_m: float = 0.0, range_max_m: float = float("inf"), range_offset_m: float = 0.0,
                  tilt_compensation: bool = True, fov_deg: float = geo.FOV_DEG, width_px: int = geo.WIDTH_PX,
                  f_of_h: geo.ScaleFunction | None = None, imu_yaw_std_deg: float = 0.5,
-                 overwrite: bool = False) -> FramesRun:
+                 overwrite: bool = False, reference: str | None = None, reference_out=None,
+                 flow_out=None) -> FramesRun:
     """The paper's eqs. (1)-(5) applied offline to a real chip's per-frame pixel shifts
     (:func:`~focalnav.systems.odometry.inputs.read_chip_readings`), with the same sensor inputs
     as :func:`run_frames`; writes the track (TUM)."""
@@ -340,17 +468,21 @@ def run_readings(readings_csv, out, *, imu_csv=None, height_csv=None, height_m: 
     from focalnav.core.trajectory import write_trajectory
     from focalnav.systems.odometry import inputs
 
-    check_targets([out], overwrite=overwrite)
+    check_targets([p for p in (out, reference_out, flow_out) if p is not None], overwrite=overwrite)
+    _check_log_outputs(ulog, reference, reference_out, flow_out)
     rd = inputs.read_chip_readings(readings_csv)
     rpy, heights = _sensors(rd.times, imu_csv=imu_csv, attitude_units=attitude_units, height_csv=height_csv,
                             height_m=height_m, ulog=ulog, time_offset=time_offset, range_min_m=range_min_m,
                             range_max_m=range_max_m, range_offset_m=range_offset_m,
                             tilt_compensation=tilt_compensation)
-    traj, notes = _post_process(rd.times, rd.motion_px, rd.new_key, rd.rotation_rad, rpy, heights, fov_deg=fov_deg,
-                                width_px=width_px, f_of_h=f_of_h, mount_yaw_rad=np.radians(mount_yaw_deg),
-                                imu_yaw_std_rad=np.radians(imu_yaw_std_deg))
+    traj, notes, _ = _post_process(rd.times, rd.motion_px, rd.new_key, rd.rotation_rad, rpy, heights,
+                                   fov_deg=fov_deg, width_px=width_px, f_of_h=f_of_h,
+                                   mount_yaw_rad=np.radians(mount_yaw_deg), imu_yaw_std_rad=np.radians(imu_yaw_std_deg))
+    ref_err, flow_err, log_notes = _log_outputs(traj, rpy, ulog=ulog, time_offset=time_offset, reference=reference,
+                                                reference_out=reference_out, flow_out=flow_out)
     write_trajectory(out, traj)
-    return FramesRun(traj, out, len(rd.times), int(rd.new_key.sum()), float("nan"), notes, 0)
+    return FramesRun(traj, out, len(rd.times), int(rd.new_key.sum()), float("nan"), notes + log_notes, 0, ref_err,
+                     flow_err)
 
 
 __all__ = ["Calibration", "FramesRun", "as_trajectory", "calibrate", "gps_trajectory", "run_frames",

@@ -242,6 +242,119 @@ def read_chip_readings(path) -> ChipReadings:
     return ChipReadings(t, np.column_stack([dx, dy]), rot, nk)
 
 
-__all__ = ["ATTITUDE_UNITS", "ChipReadings", "RangeReadings", "attitude_at", "heights_at", "read_attitude_csv",
-           "read_chip_readings", "read_csv_columns", "read_frame_times", "read_height_csv", "read_ulog_inputs", "rpy_from_quat_enu",
-           "rpy_from_quat_ned"]
+# ---------------------------------------------------------------------------- ULog references, flow
+#: WGS84 (for the GPS fixes' local tangent plane).
+_WGS84_A, _WGS84_E2 = 6378137.0, 6.69437999014e-3
+REFERENCES = ("gps", "local-position")
+
+
+def geodetic_to_enu(lat_deg: np.ndarray, lon_deg: np.ndarray, alt_m: np.ndarray,
+                    datum: tuple[float, float, float]) -> np.ndarray:
+    """(N, 3) ENU metres of geodetic points about ``datum`` (lat deg, lon deg, alt m): the local
+    tangent plane scaled by the WGS84 meridian and prime-vertical radii at the datum (well under
+    a millimetre off within 1 km; the inverse of ``focalnav.export.mcap_log.enu_to_geodetic``)."""
+    lat0, lon0, alt0 = (float(v) for v in datum)
+    s2 = math.sin(math.radians(lat0)) ** 2
+    r_meridian = _WGS84_A * (1 - _WGS84_E2) / (1 - _WGS84_E2 * s2) ** 1.5
+    r_prime = _WGS84_A / math.sqrt(1 - _WGS84_E2 * s2)
+    east = np.radians(np.asarray(lon_deg, float) - lon0) * r_prime * math.cos(math.radians(lat0))
+    north = np.radians(np.asarray(lat_deg, float) - lat0) * r_meridian
+    return np.column_stack([east, north, np.asarray(alt_m, float) - alt0])
+
+
+def read_ulog_reference(path, kind: str = "gps") -> tuple[np.ndarray, np.ndarray]:
+    """A PX4 log's own position as a reference: times (N,) s and ENU positions (N, 3) m --
+    ``gps``: the fixes with ``fix_type`` >= 3 (3-D) on the tangent plane about the first of them;
+    ``local-position``: the estimator's ``vehicle_local_position`` (NED -> ENU)."""
+    from focalnav.io import ulog
+
+    if kind not in REFERENCES:
+        raise InputError(f"--reference must be one of {', '.join(REFERENCES)}, got {kind!r}")
+    log = ulog.UlogFile(path)
+    if kind == "local-position":
+        lp = ulog.read_local_position(log)
+        ned = lp.positions_xyz
+        return np.asarray(lp.timestamps, float), np.column_stack([ned[:, 1], ned[:, 0], -ned[:, 2]])
+    gps = ulog.read_gps(log)
+    good = gps.fix >= 3
+    if good.sum() < 2:
+        raise InputError(f"{path}: fewer than 2 GPS fixes with a 3-D fix (fix_type >= 3)")
+    i0 = int(np.flatnonzero(good)[0])
+    enu = geodetic_to_enu(gps.latitude_deg[good], gps.longitude_deg[good], gps.altitude_m[good],
+                          (gps.latitude_deg[i0], gps.longitude_deg[i0], gps.altitude_m[i0]))
+    return np.asarray(gps.timestamps_s, float)[good], enu
+
+
+@dataclass(frozen=True)
+class FlowReadings:
+    """An optical-flow sensor's readings (PX4 ``optical_flow`` / ``sensor_optical_flow``): times
+    (N,) s at the end of each integration; flow_rad (N, 2) and gyro_rad (N, 2) integrated about
+    body x, y (FRD, right-handed; gyro NaN where the sensor has none); distance_m (N,) (NaN where
+    unknown); quality (N,) 0..255."""
+
+    times: np.ndarray
+    flow_rad: np.ndarray
+    gyro_rad: np.ndarray
+    distance_m: np.ndarray
+    quality: np.ndarray
+
+    def shifted(self, dt: float) -> FlowReadings:
+        """The same readings with ``dt`` s added to the times (onto the frames' clock)."""
+        return FlowReadings(self.times + float(dt), self.flow_rad, self.gyro_rad, self.distance_m, self.quality)
+
+
+def read_ulog_flow(path) -> FlowReadings:
+    """The optical-flow topic of a PX4 log (:func:`focalnav.io.ulog.read_optical_flow`)."""
+    from focalnav.io import ulog
+
+    f = ulog.read_optical_flow(path)
+    return FlowReadings(np.asarray(f.timestamps_s, float), np.asarray(f.flow_xy_rad, float).reshape(-1, 2),
+                        np.asarray(f.gyro_xyz_rad, float).reshape(-1, 3)[:, :2], np.asarray(f.distance_m, float),
+                        np.asarray(f.quality, int))
+
+
+def flow_sensor_track(fl: FlowReadings, yaw_at, height_at, t_start: float, t_end: float) -> tuple[np.ndarray, np.ndarray]:
+    """The PX4FLOW-style track of a real flow sensor's readings: per reading the gyro-compensated
+    angular flow times the distance (the sensor's own, else ``height_at(t)``), MAVLink's
+    convention (motion along +x body gives positive flow about y, along +y negative flow about
+    x), rotated by ``yaw_at(t)`` (rad, world), summed from (0, 0) at ``t_start``. Readings of
+    quality 0 are skipped. Returns times (M,) s and positions (M, 2) m for the readings inside
+    (t_start, t_end], with (t_start, (0, 0)) first."""
+    keep = (fl.times > t_start) & (fl.times <= t_end)
+    t = fl.times[keep]
+    if len(t) == 0:
+        raise InputError(f"no optical-flow reading between {t_start:.3f} and {t_end:.3f} s (after the time "
+                         f"offset): the log's flow does not overlap the frames")
+    gyro = np.nan_to_num(fl.gyro_rad[keep])  # a sensor without gyro: uncompensated
+    net = fl.flow_rad[keep] - gyro
+    d = fl.distance_m[keep]
+    d = np.where(np.isfinite(d) & (d > 0), d, height_at(t))
+    fwd, left = net[:, 1] * d, net[:, 0] * d  # FRD right = -(flow_x) d, so FLU left = +flow_x d
+    ok = (fl.quality[keep] > 0) & np.isfinite(fwd) & np.isfinite(left)
+    yaw = yaw_at(t)
+    c, s = np.cos(yaw), np.sin(yaw)
+    step = np.column_stack([c * fwd - s * left, s * fwd + c * left]) * ok[:, None]
+    return np.concatenate([[t_start], t]), np.vstack([np.zeros((1, 2)), np.cumsum(step, axis=0)])
+
+
+__all__ = [
+    "ATTITUDE_UNITS",
+    "REFERENCES",
+    "ChipReadings",
+    "FlowReadings",
+    "RangeReadings",
+    "attitude_at",
+    "flow_sensor_track",
+    "geodetic_to_enu",
+    "heights_at",
+    "read_attitude_csv",
+    "read_chip_readings",
+    "read_csv_columns",
+    "read_frame_times",
+    "read_height_csv",
+    "read_ulog_flow",
+    "read_ulog_inputs",
+    "read_ulog_reference",
+    "rpy_from_quat_enu",
+    "rpy_from_quat_ned",
+]

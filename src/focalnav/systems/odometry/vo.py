@@ -239,14 +239,23 @@ def target_resets(flight: Flight, meas: Measurements, target_xy, *, f_of_h: Call
     """{frame: position} implied by each detection: the target's known ``target_xy`` minus the
     ground offset of the box centre from the image centre (by eq. (2) and the IMU yaw)."""
     rpy, h = frame_inputs(flight)
+    return resets_from_boxes(meas.target_bbox, rpy, h, target_xy, f_of_h=f_of_h, fov_deg=fov_deg)
+
+
+def resets_from_boxes(boxes: np.ndarray, rpy: np.ndarray, heights: np.ndarray, target_xy, *,
+                      f_of_h: Callable | None = None, fov_deg: float = FOV_DEG,
+                      width_px: int = WIDTH_PX) -> dict[int, np.ndarray]:
+    """{frame: (2,) position} implied by target detections: ``boxes`` (F, 4) int (row0, col0,
+    row1, col1; -1 = none), attitude ``rpy`` (F, 3) rad (the yaw in the output frame), heights
+    (F,) m, ``target_xy`` the target's known position (m, output frame)."""
     out = {}
-    for k in np.flatnonzero(meas.target_bbox[:, 0] >= 0):
-        r0, c0, r1, c1 = meas.target_bbox[k]
-        du = np.array([[(c0 + c1) / 2 - (WIDTH_PX - 1) / 2, (r0 + r1) / 2 - (WIDTH_PX - 1) / 2]])
-        m = metres_per_pixel(h[k:k + 1], fov_deg=fov_deg, f_of_h=f_of_h)
+    for k in np.flatnonzero(np.asarray(boxes)[:, 0] >= 0):
+        r0, c0, r1, c1 = boxes[k]
+        du = np.array([[(c0 + c1) / 2 - (width_px - 1) / 2, (r0 + r1) / 2 - (width_px - 1) / 2]])
+        m = metres_per_pixel(heights[k:k + 1], fov_deg=fov_deg, f_of_h=f_of_h, width_px=width_px)
         # the target sits at cam (x, y) = du m from the view centre: forward = -du_row m, left = -du_col m
         d_body = -image_motion_to_body(du, m)
-        d_body = d_body + np.array([[-h[k] * math.tan(rpy[k, 1]), h[k] * math.tan(rpy[k, 0])]])
+        d_body = d_body + np.array([[-heights[k] * math.tan(rpy[k, 1]), heights[k] * math.tan(rpy[k, 0])]])
         out[int(k)] = np.asarray(target_xy, float) - body_to_world(d_body, rpy[k:k + 1, 2])[0]
     return out
 
@@ -373,4 +382,4 @@ def circuit_spans(flight: Flight, corners_per_circuit: int = 4) -> list[tuple[fl
 
 
 __all__ = ["Measurements", "OdometryConfig", "SegmentErrors", "TrackedStep", "TrackingVO", "circuit_spans", "evaluate", "flow_track",
-           "frame_inputs", "gps_errors", "held_track", "measure", "opencv_track", "planned_track", "start_xy", "target_resets", "vo_track"]
+           "frame_inputs", "gps_errors", "held_track", "measure", "opencv_track", "planned_track", "resets_from_boxes", "start_xy", "target_resets", "vo_track"]
