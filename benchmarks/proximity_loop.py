@@ -4,7 +4,7 @@ and where each step's host time goes (render, features, networks, physics and th
 Run: ``python benchmarks/proximity_loop.py [--duration S] [--repeat R] [--levels 0 3]``.
 Each repeat runs :func:`focalnav.systems.proximity.avoid.run_avoidance_trial` (RC car,
 ``proximity-test-room-v1``, networks mode, seed 0) once per error level, the levels interleaved
-within a repeat, on one core (OpenCV threads 1); the best repeat per level is kept (the machine
+within a repeat, on one core (OpenCV threads 1); the repeat with the least CPU time per level is kept (the machine
 is shared). The three networks are untrained ``layrecnet``s (12 hidden units, mask 1111, weights
 drawn from a fixed seed): a step costs what a trained one costs, and their readings only steer
 the car. Stage times come from wrappers around the calls the loop makes (the renderer's entry
@@ -12,7 +12,11 @@ point, ``ProximityFeatures.step``, ``LayerRecurrentNet.step``); "physics and res
 trial's wall time minus those (vehicle dynamics, collision checks, IR sensors, controller,
 bookkeeping).
 
-Real-time factor = simulated seconds / wall seconds (> 1: faster than real time).
+Real-time factor = simulated seconds / seconds taken (> 1: faster than real time), printed
+for wall time and for the process's CPU time. The verdicts use CPU time: on a shared machine
+wall time also counts the time the process waited for a core, while CPU time is the one core's
+work (cache contention from other jobs still inflates it, so it errs on the slow side). On an
+idle machine the two agree.
 
 Targets (issue 20), each with a verdict computed from the measured number:
 - level 0: >= 3x real time at 50 Hz;
@@ -22,6 +26,7 @@ Targets (issue 20), each with a verdict computed from the measured number:
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from contextlib import ExitStack
@@ -59,16 +64,16 @@ def untrained_nets(seed: int = 0) -> tuple[TrainedProximityNet, ...]:
 
 
 def timed_trial(level: int, nets, duration_s: float, seed: int) -> dict[str, float]:
-    """One trial at error ``level``: wall seconds per stage, the total and the simulated time."""
+    """One trial at error ``level``: CPU seconds per stage, wall and CPU totals, simulated time."""
     spent = dict.fromkeys(("render", "features", "nets"), 0.0)
 
     def wrap(key, fn):
         def timed(*args, **kwargs):
-            start = time.perf_counter()
+            start = time.process_time()
             try:
                 return fn(*args, **kwargs)
             finally:
-                spent[key] += time.perf_counter() - start
+                spent[key] += time.process_time() - start
         return timed
 
     import focalnav.world.preview as preview
@@ -80,12 +85,13 @@ def timed_trial(level: int, nets, duration_s: float, seed: int) -> dict[str, flo
         stack.enter_context(mock.patch.object(render, "render", wrap("render", render.render)))
         stack.enter_context(mock.patch.object(ProximityFeatures, "step", wrap("features", ProximityFeatures.step)))
         stack.enter_context(mock.patch.object(LayerRecurrentNet, "step", wrap("nets", LayerRecurrentNet.step)))
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         trial = avoid.run_avoidance_trial("car", nets, seed=seed, duration_s=duration_s, error=level,
                                           rate_hz=RATE_HZ)
-        total = time.perf_counter() - start
-    spent["physics and rest"] = total - sum(spent.values())
+        total, cpu = time.perf_counter() - start, time.process_time() - cpu
+    spent["physics and rest"] = cpu - sum(spent.values())
     spent["total"] = total
+    spent["cpu"] = cpu
     spent["simulated"] = len(trial.timestamps) / RATE_HZ
     spent["steps"] = len(trial.timestamps)
     return spent
@@ -105,25 +111,29 @@ def main(argv: list[str] | None = None) -> int:
     for _ in range(args.repeat):
         for level in args.levels:
             t = timed_trial(level, nets, args.duration, args.seed)
-            if level not in best or t["total"] < best[level]["total"]:
+            if level not in best or t["cpu"] < best[level]["cpu"]:
                 best[level] = t
     print(f"Closed proximity loop, RC car, networks mode, {RATE_HZ:.0f} Hz, {args.duration:g} s "
           f"simulated, best of {args.repeat}, one core\n")
     stages = ("render", "features", "nets", "physics and rest")
-    head = f"{'level':>5} {'steps':>5} " + " ".join(f"{s:>16}" for s in stages) + f" {'ms/step':>8} {'x real time':>11}"
+    head = (f"{'level':>5} {'steps':>5} " + " ".join(f"{s:>16}" for s in stages)
+            + f" {'ms/step':>8} {'x real (wall)':>13} {'x real (CPU)':>12}")
+    print("stage columns: CPU time per step; ms/step: wall time per step")
     print(head + "\n" + "-" * len(head))
     for level in args.levels:
         t = best[level]
         n = t["steps"]
-        cells = " ".join(f"{t[s] / n * 1e3:13.2f} ms" for s in stages)
-        print(f"{level:>5} {n:>5.0f} {cells} {t['total'] / n * 1e3:8.2f} {t['simulated'] / t['total']:11.2f}")
+        cells = " ".join(f"{t[s] / n * 1e3:13.2f} ms" for s in stages)  # CPU time per step
+        print(f"{level:>5} {n:>5.0f} {cells} {t['total'] / n * 1e3:8.2f} "
+              f"{t['simulated'] / t['total']:13.2f} {t['simulated'] / t['cpu']:12.2f}")
     print("\nTargets (issue 20):")
     for level in args.levels:
         if level in TARGETS:
-            rt = best[level]["simulated"] / best[level]["total"]
+            rt = best[level]["simulated"] / best[level]["cpu"]
             ok = rt >= TARGETS[level]
-            print(f"  level {level}: >= {TARGETS[level]:g}x real time at {RATE_HZ:.0f} Hz: {rt:.2f}x "
-                  f"({'met' if ok else 'NOT met'})")
+            print(f"  level {level}: >= {TARGETS[level]:g}x real time at {RATE_HZ:.0f} Hz (CPU time): "
+                  f"{rt:.2f}x ({'met' if ok else 'NOT met'})")
+    print(f"\n  load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     return 0
 
 
