@@ -96,10 +96,15 @@ def test_estimate_prints_the_networks_outputs(tmp_path: Path, capsys: pytest.Cap
     assert len(capsys.readouterr().out.splitlines()) == 1 + 4  # header + one line per frame (the folder's PNGs)
 
 
-def test_estimate_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_estimate_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch) -> None:
+    from focalnav.systems.proximity import networks as pn
+
     frames = _frames(tmp_path, 2)
+    # without --model the shipped set is used; where it is missing the command says so
+    monkeypatch.setattr(pn, "default_network_set_path", lambda: tmp_path / "no-such-networks.json")
     assert main(["proximity", "estimate", *map(str, frames)]) == 2
-    assert "no proximity networks ship" in capsys.readouterr().err
+    assert "shipped proximity networks are missing" in capsys.readouterr().err
+    monkeypatch.undo()
     model = _network_set(tmp_path)
     text = model.read_text()
     bad = tmp_path / "altered.json"

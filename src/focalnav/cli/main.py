@@ -175,10 +175,13 @@ def _build_parser() -> argparse.ArgumentParser:
     est = prox_sub.add_parser("estimate", help="left/centre/right distance estimates per frame of your own images",
                               description="Run a set of three trained proximity networks on an ordered list of"
                                           " images (or a folder): one line per frame with the left, centre and"
-                                          " right estimates (m). No networks ship with the package yet; pass"
-                                          " a network file (focalnav.systems.proximity.networks) with --model.")
+                                          " right estimates (m). Default: the networks shipped with the"
+                                          " package (proximity-approach-v2's full profile, chip set-up v2);"
+                                          " --model FILE runs another network file"
+                                          " (focalnav.systems.proximity.networks).")
     est.add_argument("frames", nargs="+", type=Path, metavar="FRAMES")
-    est.add_argument("--model", type=Path, metavar="FILE", help="network set (.json) to use")
+    est.add_argument("--model", type=Path, metavar="FILE",
+                     help="network set (.json) to use (default: the shipped networks-v2.json)")
     est.add_argument("--json", action="store_true", help="print JSON instead of a table")
     est.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the chip's noise (default 0)")
 
@@ -370,12 +373,15 @@ def _cmd_proximity_features(args: argparse.Namespace) -> int:
 def _cmd_proximity_estimate(args: argparse.Namespace) -> int:
     import json
 
-    from focalnav.systems.proximity.networks import estimate_from_files
+    from focalnav.systems.proximity.networks import default_network_set_path, estimate_from_files
 
-    if args.model is None:
-        raise FocalnavError("no proximity networks ship with this version yet (they need a full-profile "
-                            "training, see docs/proximity.md); pass --model FILE")
-    est = estimate_from_files(args.frames, args.model, seed=args.seed)
+    model = args.model
+    if model is None:
+        model = default_network_set_path()
+        if not model.is_file():
+            raise FocalnavError(f"the shipped proximity networks are missing ({model}); pass --model FILE "
+                                "(docs/proximity.md says how to produce them)")
+    est = estimate_from_files(args.frames, model, seed=args.seed)
     if args.json:
         print(json.dumps([{"frame": f, "left_m": float(d[0]), "centre_m": float(d[1]), "right_m": float(d[2])}
                           for f, d in zip(est.files, est.distances, strict=True)], indent=1))

@@ -134,6 +134,26 @@ def _outputs(predictor: str, spec: DatasetSpec, n_hidden: int, epochs: int, runs
     return [nearest_neighbour_outputs(data, a.features) for a in runs]
 
 
+#: The command that reproduces the shipped network set (written into the file).
+EXPORT_COMMAND = ("FOCALNAV_CACHE_DIR=cache .venv/bin/python -c \"from focalnav.experiments.proximity.approach "
+                  "import export_networks; export_networks('src/focalnav/data/proximity/networks-v2.json', "
+                  "overwrite=True)\"")
+
+
+def export_networks(path, *, overwrite: bool = False):
+    """Write the full profile's three networks (mask 1111, N = 12, 40 trainbr epochs on
+    :data:`V2_FULL_SPEC`; trained, or loaded from the cache when ``FOCALNAV_CACHE_DIR`` holds
+    them) as a checksummed network set (:func:`~focalnav.systems.proximity.networks.save_network_set`)
+    with chip set-up v2 and error level 0. Returns the path."""
+    from focalnav.systems.proximity.networks import save_network_set
+
+    prof = PROFILES["full"]
+    spec = prof["spec"]
+    nets = avoidance_nets(spec, prof["n_hidden"], prof["epochs"])
+    return save_network_set(nets, path, setup=spec.features, error=spec.error, produced_by=EXPORT_COMMAND,
+                            overwrite=overwrite)
+
+
 def _run(trial: Trial) -> list[Metric]:
     p = trial.params
     predictor = str(p["predictor"])

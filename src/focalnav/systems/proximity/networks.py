@@ -11,8 +11,11 @@ File format (JSON, no pickle; ``format`` ``focalnav-proximity-networks``, ``vers
      "sha256": "..."}            # of the canonical JSON of the fields above
 
 A file whose checksum does not match its contents (edited, truncated, corrupt) is refused.
-No networks are shipped with the package yet: they must come from a full-profile training
-(``docs/proximity.md``), which this session could not run.
+
+The package ships one set, :func:`default_network_set_path` (``focalnav/data/proximity/
+networks-v2.json``): the networks of ``proximity-approach-v2``'s full profile (chip set-up
+v2, error level 0); its ``produced_by`` names the command that reproduces it
+(:func:`focalnav.experiments.proximity.approach.export_networks`).
 """
 
 from __future__ import annotations
@@ -103,6 +106,16 @@ def load_network_set(path: str | Path) -> NetworkSet:
     return NetworkSet(models, setup, int(doc.get("error", 0)), str(doc.get("produced_by", "")), str(doc["sha256"]))
 
 
+#: File name of the shipped network set under ``focalnav/data/proximity``.
+DEFAULT_NETWORKS = "networks-v2.json"
+
+
+def default_network_set_path() -> Path:
+    """Path of the network set shipped with the package (it may be missing in a source tree
+    where it was never produced: :func:`load_network_set` then says so)."""
+    return Path(__file__).resolve().parents[2] / "data" / "proximity" / DEFAULT_NETWORKS
+
+
 @dataclass(frozen=True)
 class Estimates:
     """Distance estimates of a frame sequence.
@@ -135,5 +148,5 @@ def estimate_from_files(paths: Sequence[str | Path], model: str | Path | Network
     return Estimates(tuple(f.name for f in inputs), out)
 
 
-__all__ = ["MAX_FILE_BYTES", "NETWORKS_FORMAT", "Estimates", "NetworkSet", "estimate_from_files",
-           "load_network_set", "save_network_set"]
+__all__ = ["DEFAULT_NETWORKS", "MAX_FILE_BYTES", "NETWORKS_FORMAT", "Estimates", "NetworkSet",
+           "default_network_set_path", "estimate_from_files", "load_network_set", "save_network_set"]
