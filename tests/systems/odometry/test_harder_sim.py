@@ -117,3 +117,70 @@ def test_imu_bias_drift_and_delay():
     np.testing.assert_allclose(dy, 0.0, atol=1e-9)
     with pytest.raises(ConfigError):
         IMUConfig(attitude_delay_s=-1.0)
+
+
+# ------------------------------------------------------ uneven lighting, texture octave, clocks
+def _leg(**kw):
+    from focalnav.systems.odometry.mission import fly
+
+    return fly(waypoints=np.array([[4.0, 0.0, 5.0]]), start=(0.0, 0.0, 5.0, 0.0), frame_rate_hz=50, seed=2, **kw)
+
+
+def test_field_effects_and_clock_offsets_off_are_bit_identical():
+    from focalnav.systems.odometry.mission import FieldEffects, render_frame
+
+    plain, off = _leg(), _leg(field=FieldEffects(), clock_offsets={"imu": 0.0})
+    assert off.field is None and off.clock_offsets == {}
+    for name in ("imu_rpy", "imu_gyro", "range_m", "positions_xyz"):
+        np.testing.assert_array_equal(getattr(off, name), getattr(plain, name))
+    np.testing.assert_array_equal(render_frame(off, 40), render_frame(plain, 40))
+
+
+def test_shadows_are_smooth_world_fixed_and_as_deep_as_asked():
+    from focalnav.systems.odometry.mission import FieldEffects, field_ground
+    from focalnav.world.preview import ground_image
+
+    base = ground_image("odometry-rectangle-v1", 2).image
+    lit = field_ground("odometry-rectangle-v1", 2, FieldEffects(shadow_depth=0.6, shadow_scale_m=6.0)).image
+    ok = base > 0.05
+    ratio = np.where(ok, lit / np.where(ok, base, 1), np.nan)
+    r = ratio[ok]
+    assert r.min() >= 0.4 - 1e-5 and r.max() <= 1 + 1e-5 and r.std() > 0.1  # 1 - 0.6 s, s in [0, 1]
+    # smooth at the field's 2.5 cm pixels, uncorrelated beyond a few shadow sizes (6 m = 240 px)
+    row = np.nan_to_num(ratio[1200], nan=float(np.nanmean(ratio[1200])))
+    row = row - row.mean()
+    corr = [float(row[:-lag] @ row[lag:] / (row @ row)) for lag in (10, 60, 1000)]
+    assert corr[0] > 0.95 and corr[1] > 0.5 and abs(corr[2]) < 0.5
+
+
+def test_coarse_octave_is_the_texture_tiled_larger():
+    """The field with a coarse octave is (1 - w) field + w (the texture tiled coarse_factor times
+    larger): w recovered by least squares against our own tiling by cv2.resize."""
+    from focalnav.systems.odometry.mission import FieldEffects, field_ground
+    from focalnav.world.preview import ground_image
+    from focalnav.world.scenarios import get_scenario
+    from focalnav.world.textures import get_texture
+
+    spec = get_scenario("odometry-rectangle-v1").ground_field
+    base = ground_image("odometry-rectangle-v1", 2)
+    got = field_ground("odometry-rectangle-v1", 2, FieldEffects(coarse_weight=0.4, coarse_factor=5.0)).image
+    tile = round(spec.texture_scale_m * 5.0 / base.metres_per_pixel)
+    coarse = cv2.resize(get_texture(spec.texture).image, (tile, tile), interpolation=cv2.INTER_AREA)
+    h, w = base.image.shape
+    coarse = np.tile(coarse, (h // tile + 1, w // tile + 1))[:h, :w]
+    inner = (got > 0.001) & (got < 0.999)  # away from the clip
+    a = (coarse - base.image)[inner]
+    w_hat = float(a @ (got - base.image)[inner] / (a @ a))
+    assert w_hat == pytest.approx(0.4, abs=2e-3)
+
+
+def test_clock_offsets_shift_the_sensor_readings():
+    plain, late = _leg(), _leg(clock_offsets={"rangefinder": 0.05, "imu": -0.02})
+    t = plain.times
+    np.testing.assert_array_equal(late.positions_xyz, plain.positions_xyz)  # the same flight
+    np.testing.assert_allclose(late.range_m, np.interp(t - 0.05, t, plain.range_m), atol=1e-12)
+    np.testing.assert_allclose(late.imu_gyro[:, 1], np.interp(t + 0.02, t, plain.imu_gyro[:, 1]), atol=1e-12)
+    d_yaw = np.angle(np.exp(1j * (late.imu_rpy[:, 2] - np.interp(t + 0.02, t, np.unwrap(plain.imu_rpy[:, 2])))))
+    assert np.abs(d_yaw).max() < 1e-9
+    with pytest.raises(ConfigError, match="unknown sensor"):
+        _leg(clock_offsets={"gps": 0.1})

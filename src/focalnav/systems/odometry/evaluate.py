@@ -41,16 +41,19 @@ def _gps_fit(flight: mission.Flight, track: np.ndarray) -> float:
 
 def calibrate(heights: tuple[float, ...] = (3.0, 4.0, 5.0, 6.0, 7.0), *, frame_rate_hz: float = 200.0,
               leg_m: float = 40.0, seed: int = 1000, config: od.OdometryConfig | None = None,
-              baselines: bool = True, opencv_every: int = 4, imu: dict | None = None, lens=None) -> Calibration:
+              baselines: bool = True, opencv_every: int = 4, imu: dict | None = None, lens=None,
+              field=None, clock_offsets: dict | None = None) -> Calibration:
     """Fly the calibration legs and fit f(h) (and the baselines' factors at the height nearest
     5 m). Seeds ``seed + k`` (disjoint from the evaluated flights' seeds); ``imu`` and ``lens``
-    as :func:`~focalnav.systems.odometry.mission.fly` (the same hardware as the evaluated flights)."""
+    as :func:`~focalnav.systems.odometry.mission.fly` (the same hardware as the evaluated flights), and
+    so are ``field`` and ``clock_offsets``."""
     scales = []
     base_k = int(np.argmin(np.abs(np.asarray(heights) - 5.0)))
     flow_scale = cv_scale = 1.0
     for k, h in enumerate(heights):
         fl = mission.fly(waypoints=np.array([[leg_m, 12.5, h]]), start=(0.0, 12.5, h, 0.0),
-                         frame_rate_hz=frame_rate_hz, seed=seed + k, imu=imu, lens=lens)
+                         frame_rate_hz=frame_rate_hz, seed=seed + k, imu=imu, lens=lens, field=field,
+                         clock_offsets=clock_offsets)
         with_base = baselines and k == base_k
         meas = od.measure(fl, config, px4flow=with_base, opencv_every=opencv_every if with_base else 0)
         scales.append(_gps_fit(fl, od.vo_track(fl, meas)))

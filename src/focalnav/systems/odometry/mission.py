@@ -5,8 +5,10 @@ downward camera's frames are rendered on demand (:func:`render_frame`).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
+from dataclasses import field as dataclass_field
 
 import numpy as np
 
@@ -52,6 +54,40 @@ class _SmoothSetpoints:
         return MultirotorCommand(float(self._v[0]), float(self._v[1]), cmd.vz, cmd.yaw_rate)
 
 
+@dataclass(frozen=True)
+class FieldEffects:
+    """A harder field for the downward camera (issue 21; our choices, the paper states none).
+
+    - uneven lighting: static shadows (clouds, trees) over the field, the irradiance multiplied by
+      ``1 - shadow_depth * s(x, y)``, ``s`` in [0, 1] a smooth seeded field whose blobs are
+      ~``shadow_scale_m`` across (world-fixed: they move through the image with the vehicle);
+    - height-varying texture scale: the field's texture blended (weight ``coarse_weight``) with
+      the same texture tiled ``coarse_factor`` times larger, so the pattern the camera resolves
+      changes with the height (fine detail blurs away higher up, the coarse octave remains).
+
+    All zero: the scenario's field unchanged.
+    """
+
+    shadow_depth: float = 0.0
+    shadow_scale_m: float = 6.0
+    coarse_weight: float = 0.0
+    coarse_factor: float = 8.0
+
+    def __post_init__(self) -> None:
+        if not (0.0 <= self.shadow_depth < 1.0 and 0.0 <= self.coarse_weight <= 1.0):
+            raise ConfigError(f"shadow_depth must be in [0, 1) and coarse_weight in [0, 1], got {self}")
+        if not (self.shadow_scale_m > 0 and self.coarse_factor >= 1):
+            raise ConfigError(f"shadow_scale_m must be > 0 and coarse_factor >= 1, got {self}")
+
+    @property
+    def none(self) -> bool:
+        return self.shadow_depth == 0 and self.coarse_weight == 0
+
+
+#: Sensors whose clock may be offset from the camera's (``fly(clock_offsets=...)``).
+CLOCKED_SENSORS = ("imu", "rangefinder")
+
+
 @dataclass(frozen=True, eq=False)
 class Flight:
     """One simulated flight without images (frames are rendered on demand).
@@ -68,6 +104,10 @@ class Flight:
     waypoint_times : (K,) s, when each waypoint was reached
     lens : the camera's lens model (:class:`~focalnav.world.render.LensModel`), None = the ideal
         pinhole
+    field : :class:`FieldEffects` of the rendered field (uneven lighting, a coarse texture
+        octave), None = the scenario's field as it is
+    clock_offsets : {"imu" | "rangefinder": s} the sensors' clock ahead of the camera's
+        (already applied to ``imu_rpy``/``imu_gyro``/``range_m``), {} = one clock
     """
 
     scenario: str
@@ -84,6 +124,8 @@ class Flight:
     frame_steps: np.ndarray
     waypoint_times: np.ndarray
     lens: object = None
+    field: FieldEffects | None = None
+    clock_offsets: dict = dataclass_field(default_factory=dict)
 
     @property
     def frame_times(self) -> np.ndarray:
@@ -97,12 +139,16 @@ class Flight:
 def fly(scenario: str = "odometry-rectangle-v1", *, seed: int = 0, waypoints: np.ndarray | None = None,
         start: tuple[float, float, float, float] | None = None, frame_rate_hz: float = 200.0,
         gust_accel_std: float = GUST_ACCEL_STD, gps: dict | None = None, speed_mps: float | None = None,
-        setpoint_accel: float = SETPOINT_ACCEL, imu: dict | None = None, lens=None) -> Flight:
+        setpoint_accel: float = SETPOINT_ACCEL, imu: dict | None = None, lens=None,
+        field: FieldEffects | None = None, clock_offsets: dict | None = None) -> Flight:
     """Fly the scenario's multirotor mission (or ``waypoints`` (K, 3) from ``start`` (x, y, z,
     yaw)) with the stop-yaw-go controller (setpoints slew-limited to ``setpoint_accel``
     m/s^2) until the last waypoint is reached. ``imu``: IMU config overrides
     (:class:`~focalnav.world.sensors.IMUConfig`: biases, drift, attitude delay); ``lens``: the
-    camera's :class:`~focalnav.world.render.LensModel` for :func:`render_frame` (None: ideal)."""
+    camera's :class:`~focalnav.world.render.LensModel` for :func:`render_frame` (None: ideal);
+    ``field``: :class:`FieldEffects` of the rendered field (None: as the scenario has it);
+    ``clock_offsets``: {"imu" | "rangefinder": s}, each sensor's clock ahead of the camera's by
+    that much -- the reading stamped t was taken at t - offset (None: one clock for all)."""
     from focalnav.world.scenarios import get_scenario
     from focalnav.world.sensors import make_sensor
     from focalnav.world.sim import simulate
@@ -137,16 +183,50 @@ def fly(scenario: str = "odometry-rectangle-v1", *, seed: int = 0, waypoints: np
     n = min(n, len(ep))
     r = ep.readings
     fresh = np.asarray(r["gps.fresh"][:n], bool)
-    return Flight(scenario=sc.id, seed=int(seed), times=ep.timestamps[:n], positions_xyz=ep.positions_xyz[:n],
-                  quat_wxyz=ep.quat_wxyz[:n], rpy_true=ep.truth["rpy"][:n], imu_rpy=r["imu.rpy"][:n],
-                  imu_gyro=r["imu.gyro_body"][:n], range_m=r["rangefinder.range_m"][:n],
+    offsets = _check_offsets(clock_offsets)
+    t = ep.timestamps[:n]
+    imu_rpy, imu_gyro, range_m = r["imu.rpy"][:n], r["imu.gyro_body"][:n], r["rangefinder.range_m"][:n]
+    if offsets.get("imu"):
+        imu_rpy = _on_other_clock(t, imu_rpy, offsets["imu"], unwrap=(2,))
+        imu_gyro = _on_other_clock(t, imu_gyro, offsets["imu"])
+    if offsets.get("rangefinder"):
+        range_m = _on_other_clock(t, range_m, offsets["rangefinder"])
+    return Flight(scenario=sc.id, seed=int(seed), times=t, positions_xyz=ep.positions_xyz[:n],
+                  quat_wxyz=ep.quat_wxyz[:n], rpy_true=ep.truth["rpy"][:n], imu_rpy=imu_rpy,
+                  imu_gyro=imu_gyro, range_m=range_m, field=None if field is None or field.none else field,
+                  clock_offsets=offsets,
                   gps_times=ep.timestamps[:n][fresh], gps_xyz=r["gps.position_xyz"][:n][fresh],
                   frame_steps=np.arange(0, n, frame_every), waypoint_times=reached, lens=lens)
 
 
+def _check_offsets(clock_offsets: dict | None) -> dict:
+    out = dict(clock_offsets or {})
+    bad = sorted(set(out) - set(CLOCKED_SENSORS))
+    if bad:
+        raise ConfigError(f"clock_offsets: unknown sensor(s) {', '.join(bad)} (known: {', '.join(CLOCKED_SENSORS)})")
+    for k, v in out.items():
+        if not (math.isfinite(v) and abs(v) <= 1.0):
+            raise ConfigError(f"clock_offsets[{k!r}] must be a finite number of seconds within +-1, got {v}")
+    return {k: float(v) for k, v in out.items() if v}
+
+
+def _on_other_clock(t: np.ndarray, values: np.ndarray, offset_s: float, unwrap: tuple[int, ...] = ()) -> np.ndarray:
+    """The readings a sensor whose clock is ``offset_s`` ahead stamps at ``t``: those taken at
+    ``t - offset_s`` (linear between loop steps, held at the ends; angles in ``unwrap`` columns
+    unwrapped first and wrapped back)."""
+    v = np.asarray(values, float)
+    flat = v.reshape(len(t), -1).copy()
+    for c in unwrap:
+        flat[:, c] = np.unwrap(flat[:, c])
+    out = np.column_stack([np.interp(t - offset_s, t, flat[:, c]) for c in range(flat.shape[1])])
+    for c in unwrap:
+        out[:, c] = np.angle(np.exp(1j * out[:, c]))
+    return out.reshape(v.shape)
+
+
 def render_frame(flight: Flight, step: int) -> np.ndarray:
     """The downward camera's irradiance (H, W) float32 at loop step ``step`` (through the
-    flight's lens, when it has one)."""
+    flight's lens and over its :class:`FieldEffects`, when it has them)."""
     from focalnav.world.preview import render_views
     from focalnav.world.scenarios import get_scenario
 
@@ -154,17 +234,52 @@ def render_frame(flight: Flight, step: int) -> np.ndarray:
     mount = sc.cameras[0]
     pose = Pose(matrix_from_quat_wxyz(flight.quat_wxyz[step]), flight.positions_xyz[step])
     t = float(flight.times[step])
-    if flight.lens is None or sc.ground_field is None:
+    if (flight.lens is None and flight.field is None) or sc.ground_field is None:
         return render_views(sc, mount, pose, t, seed=flight.seed)[mount.name].irradiance
     from focalnav.world.camera import Camera
     from focalnav.world.ground import render_ground
-    from focalnav.world.preview import ground_image
-    from focalnav.world.render import render_through_lens
+    from focalnav.world.render import LensModel, render_through_lens
 
     cam2world = pose.compose(mount.cam2body)
-    ground, lighting = ground_image(sc.id, flight.seed), sc.scene(flight.seed, t).lighting
+    ground, lighting = field_ground(sc.id, flight.seed, flight.field), sc.scene(flight.seed, t).lighting
     return render_through_lens(lambda cam: render_ground(ground, cam, cam2world, lighting=lighting).irradiance,
-                               Camera(mount.width, mount.height, mount.fov_deg), flight.lens)
+                               Camera(mount.width, mount.height, mount.fov_deg), flight.lens or LensModel())
 
 
-__all__ = ["GPS_CONFIG", "GUST_ACCEL_STD", "SETPOINT_ACCEL", "Flight", "fly", "render_frame"]
+@functools.lru_cache(maxsize=4)
+def field_ground(scenario_id: str, seed: int, effects: FieldEffects | None):
+    """The scenario's ground image (:func:`focalnav.world.preview.ground_image`) with ``effects``
+    applied (None or all zero: that image itself). Seeded by ``seed`` (the shadows draw from
+    ``seed + 7919``, apart from the field's own draws)."""
+    import cv2
+
+    from focalnav.world.ground import GroundImage
+    from focalnav.world.preview import ground_image
+    from focalnav.world.textures import get_texture
+
+    g = ground_image(scenario_id, seed)
+    if effects is None or effects.none:
+        return g
+    img = g.image.astype(np.float32)
+    h, w = img.shape
+    if effects.coarse_weight > 0:
+        from focalnav.world.scenarios import get_scenario
+
+        spec = get_scenario(scenario_id).ground_field
+        tile = max(2, round(spec.texture_scale_m * effects.coarse_factor / g.metres_per_pixel))
+        base = cv2.resize(get_texture(spec.texture).image, (tile, tile), interpolation=cv2.INTER_AREA)
+        coarse = np.tile(base, (-(-h // tile), -(-w // tile)))[:h, :w]
+        img = (1 - effects.coarse_weight) * img + effects.coarse_weight * coarse
+    if effects.shadow_depth > 0:
+        rng = np.random.default_rng(seed + 7919)
+        cells = max(1.0, effects.shadow_scale_m / g.metres_per_pixel)
+        noise = rng.standard_normal((max(2, round(h / cells)) + 1, max(2, round(w / cells)) + 1)).astype(np.float32)
+        smooth = cv2.resize(noise, (w, h), interpolation=cv2.INTER_CUBIC)
+        shade = np.clip(0.5 + 0.5 * smooth, 0.0, 1.0)  # ~half the field in some shadow
+        img = img * (1.0 - effects.shadow_depth * shade)
+    return GroundImage(np.clip(img, 0, 1).astype(np.float32), g.metres_per_pixel, g.center_xy, g.height, g.albedo,
+                       g.targets)
+
+
+__all__ = ["CLOCKED_SENSORS", "GPS_CONFIG", "GUST_ACCEL_STD", "SETPOINT_ACCEL", "FieldEffects", "Flight", "field_ground", "fly",
+           "render_frame"]
