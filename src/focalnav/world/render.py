@@ -37,6 +37,7 @@ import math
 import weakref
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from focalnav.core.errors import ConfigError
@@ -351,6 +352,40 @@ def _collect_faces(prep: _Prepared, o: np.ndarray) -> _Faces:
 
 # ----------------------------------------------------------------------------- the renderer
 
+@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
+def _point_samples(flat, base, size, log_n, u, v, level, out):  # pragma: no cover - compiled
+    """:func:`~focalnav.world.textures.sample_pyramid`'s "point" filter in one pass: the same
+    float32 operations per sample (u, v, level float32; base int32), no temporaries."""
+    size2 = np.float32(size * size)
+    below_one = np.float32(1.0 - 2.0 ** -24)
+    for j in range(u.size):
+        lv = min(np.int32(level[j] + np.float32(0.5)), log_n)
+        n = np.float32(size >> lv)  # = ldexp(float32(size), -lv), exact
+        start = (size2 - n * n) * np.float32(4.0)
+        start = start / np.float32(3.0)
+        uu = u[j]
+        vv = v[j]
+        uf = min(uu - np.floor(uu), below_one)
+        vf = min(vv - np.floor(vv), below_one)
+        off = np.floor(vf * n)
+        off = off * n
+        off = off + np.floor(uf * n)
+        off = off + start
+        out[j] = flat[np.int32(off) + base[j]]
+
+
+def _sample(flat, base, u, v, level, texture_filter: str) -> np.ndarray:
+    """Texture samples of the shading pass: the compiled point filter for float32 inputs,
+    sample_pyramid otherwise (bit-identical, tested)."""
+    if (texture_filter == "point" and u.dtype == v.dtype == level.dtype == np.float32
+            and base.dtype == np.int32 and u.shape == v.shape == level.shape == base.shape):
+        out = np.empty(u.shape, np.float32)
+        _point_samples(flat, base.reshape(-1), TEXTURE_SIZE, _LOG_N, u.reshape(-1), v.reshape(-1),
+                       level.reshape(-1), out.reshape(-1))
+        return out
+    return sample_pyramid(flat, base, TEXTURE_SIZE, u, v, level, filter=texture_filter)
+
+
 def render(scene: Scene, camera: Camera, cam2world: Pose, *, rgb: bool = False,
            laser_dots: tuple = (), texture_filter: str = "point",
            shadows: bool | None = None, lod_bias: float = 0.0) -> Frame:
@@ -503,8 +538,7 @@ def render(scene: Scene, camera: Camera, cam2world: Pose, *, rgb: bool = False,
         level += np.float32(lod_bias)
     np.clip(level, 0.0, _LOG_N, out=level)
     base = g[8].astype(np.int32)
-    tex = sample_pyramid(prep.atlas, base, TEXTURE_SIZE, U, V, level,
-                         filter=texture_filter)
+    tex = _sample(prep.atlas, base, U, V, level, texture_filter)
     shade = g[7]
     side_px = None
     if n_cyl:
