@@ -48,3 +48,27 @@ def test_driver_reaction_delay() -> None:
     cq = quick(0.02, st, {})
     cs = slow(0.02, st, {})
     assert cq.speed < 0 or abs(cq.steer) > abs(cs.steer) or cq.speed < cs.speed
+
+
+def test_near_goal_reach_radius() -> None:
+    # a goal 0.4 m ahead beside an obstacle: reached (replanned) under the default 0.6 m radius,
+    # kept under near_goal_reached_m = 0.15 until the car is that close
+    sc = get_scenario(ROOM_A)
+    scene = sc.scene(0)
+    state = VehicleState(position=sc.start[:3], yaw=0.0)
+    goal = np.array(state.position[:2]) + np.array([0.4, 0.0])
+    kept = {}
+    for name, cfg in {"default": DriverConfig(), "near": DriverConfig(near_goal_reached_m=0.15)}.items():
+        driver = HumanDriver(scene, seed=0, config=cfg, params=make_vehicle(sc.vehicle).params)
+        driver._goal, driver._goal_t, driver._goal_near = goal.copy(), 0.0, True
+        driver(0.0, state)
+        kept[name] = bool(np.array_equal(driver._goal, goal))
+    assert kept == {"default": False, "near": True}
+    # a goal in open space keeps the default radius whatever near_goal_reached_m says
+    driver = HumanDriver(scene, seed=0, config=DriverConfig(near_goal_reached_m=0.15),
+                         params=make_vehicle(sc.vehicle).params)
+    driver._goal, driver._goal_t, driver._goal_near = goal.copy(), 0.0, False
+    driver(0.0, state)
+    assert not np.array_equal(driver._goal, goal)
+    with pytest.raises(Exception, match="invalid DriverConfig"):
+        DriverConfig(near_goal_reached_m=0.0)
