@@ -76,7 +76,7 @@ class Approach:
 
 
 def approach_courses(scenario: str = "proximity-test-room-v1", *, quick: bool = False) -> tuple[ApproachCourse, ...]:
-    """The fixed approaches of ``proximity-approach-v1`` (set before any result was seen): at
+    """The fixed approaches of ``proximity-approach-v1``/``-v2`` (set before any result was seen): at
     the container from 2.3 m at headings 0 and +-15 deg, at the north and east walls, and,
     where the room has boxes, at its first box; speeds 0.7 and 1.2 m/s. ``quick`` keeps one
     speed and three approaches."""
