@@ -374,6 +374,34 @@ def _point_samples(flat, base, size, log_n, u, v, level, out):  # pragma: no cov
         out[j] = flat[np.int32(off) + base[j]]
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
+def _face_terms(tab, ff, xn, yn, z, u, v, lod, shade, base):  # pragma: no cover - compiled
+    """Per pixel p = (r, c) of face/side/sky index k = ff[p]: the texture coordinates
+    u = ((tab[0, k] * xn[c] + tab[1, k] * yn[r]) + tab[2, k]) * z[p] (v likewise from rows
+    3-5), the mip term tab[6, k], the shade tab[7, k] and the atlas base int32(tab[8, k]):
+    the float32 operations of the take-and-broadcast numpy form, in its order."""
+    h = yn.size
+    w = xn.size
+    for r in range(h):
+        y = yn[r]
+        for c in range(w):
+            p = r * w + c
+            k = ff[p]
+            x = xn[c]
+            zp = z[p]
+            a = tab[0, k] * x
+            a = a + tab[1, k] * y
+            a = a + tab[2, k]
+            u[p] = a * zp
+            b = tab[3, k] * x
+            b = b + tab[4, k] * y
+            b = b + tab[5, k]
+            v[p] = b * zp
+            lod[p] = tab[6, k]
+            shade[p] = tab[7, k]
+            base[p] = np.int32(tab[8, k])
+
+
 def _sample(flat, base, u, v, level, texture_filter: str) -> np.ndarray:
     """Texture samples of the shading pass: the compiled point filter for float32 inputs,
     sample_pyramid otherwise (bit-identical, tested)."""
@@ -517,29 +545,16 @@ def render(scene: Scene, camera: Camera, cam2world: Pose, *, rgb: bool = False,
     ibf = ibuf.ravel()
     ff = fbuf.ravel()
     z = np.float32(1.0) / np.maximum(ibf, np.float32(1e-30))
-    g = np.take(tab[:9], ff, axis=1)
-    g = g.reshape(9, H, W)
-    ycol = yn[:, None]
-    zz = z.reshape(H, W)
-    U = g[0] * xn
-    U += g[1] * ycol
-    U += g[2]
-    U *= zz
-    V = g[3] * xn
-    V += g[4] * ycol
-    V += g[5]
-    V *= zz
-    g = g.reshape(9, H * W)
-    U = U.ravel()
-    V = V.ravel()
+    # per pixel: texture coordinates, mip term, shade and atlas base of its face (one pass)
+    U, V, lod, shade = (np.empty(H * W, np.float32) for _ in range(4))
+    base = np.empty(H * W, np.int32)
+    _face_terms(tab, ff, xn, yn, z, U, V, lod, shade, base)
     with np.errstate(divide="ignore"):
-        level = g[6] - 2 * np.log2(np.maximum(ibf, np.float32(1e-30)))
+        level = lod - 2 * np.log2(np.maximum(ibf, np.float32(1e-30)))
     if lod_bias:
         level += np.float32(lod_bias)
     np.clip(level, 0.0, _LOG_N, out=level)
-    base = g[8].astype(np.int32)
     tex = _sample(prep.atlas, base, U, V, level, texture_filter)
-    shade = g[7]
     side_px = None
     if n_cyl:
         side_px = _shade_cylinder_sides(prep, ff, z, o, R, xn, yn, f, W, lighting, tex, shade,
