@@ -14,7 +14,10 @@ and prints frames/s and the ratio to the level-0 VO measured in the same run. Th
 the simulated on-sensor VO at level 0 runs >= 200 frames/s on one core (real time for the paper's
 200 Hz flights). The peers are interleaved -- each repeat runs one pass of every peer, in turn,
 so that a change of the shared machine's load hits them all alike -- and each peer's best pass
-counts.
+counts. Two rates per peer: frames per wall-clock second and frames per second of this
+process's CPU time (``time.process_time``: what one core would give it alone; on a shared,
+loaded machine the wall-clock rate measures the load). The verdict uses the CPU-time rate
+when the machine is loaded (1-minute load average above the cores) and says which.
 
 ``--speed-limit`` measures instead how fast the VO can be flown: sequences cut from the
 upsampled scikit-image moon photograph (4x, cubic) at constant image speeds (ramped up over 40
@@ -46,22 +49,24 @@ def frames(n: int) -> tuple[list[np.ndarray], list[np.ndarray]]:
     return irr, grey
 
 
-def one_pass(make, inputs: list[np.ndarray]) -> float:
-    """Frames/s of one pass over ``inputs`` with a fresh pipeline from ``make()``."""
+def one_pass(make, inputs: list[np.ndarray]) -> tuple[float, float]:
+    """Frames/s of one pass over ``inputs`` with a fresh pipeline from ``make()``: per wall-clock
+    second and per second of this process's CPU time."""
     step = make()
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     for x in inputs:
         step(x)
-    return len(inputs) / (time.perf_counter() - start)
+    return len(inputs) / (time.perf_counter() - start), len(inputs) / max(time.process_time() - cpu, 1e-9)
 
 
-def interleaved_rates(peers: dict, repeat: int) -> dict[str, float]:
-    """Best frames/s of each peer ``{name: (make, inputs)}`` over ``repeat`` rounds, every round
-    one pass of each peer in turn (interleaved)."""
-    best = dict.fromkeys(peers, 0.0)
+def interleaved_rates(peers: dict, repeat: int) -> dict[str, tuple[float, float]]:
+    """Best (wall, CPU-time) frames/s of each peer ``{name: (make, inputs)}`` over ``repeat``
+    rounds, every round one pass of each peer in turn (interleaved)."""
+    best = dict.fromkeys(peers, (0.0, 0.0))
     for _ in range(repeat):
         for name, (make, inputs) in peers.items():
-            best[name] = max(best[name], one_pass(make, inputs))
+            wall, cpu = one_pass(make, inputs)
+            best[name] = (max(best[name][0], wall), max(best[name][1], cpu))
     return best
 
 
@@ -109,10 +114,14 @@ def main(argv: list[str] | None = None) -> int:
         for v, r0, s0, r1, s1 in speed_limit():
             print(f"{v:8g}  {v * mps:12.1f}  {r0:17.3f} {s0:9d}  {r1:21.3f} {s1:9d}")
         return 0
+    import os
+
     import cv2
 
     cv2.setNumThreads(1)  # one core, as the chip simulation
     irr, grey = frames(args.frames)
+    load = os.getloadavg()[0]
+    cores = os.cpu_count() or 1
     print(f"{len(irr)} frames of {irr[0].shape[1]} x {irr[0].shape[0]}, best of {args.repeat} interleaved "
           f"rounds, one core")
     rates = interleaved_rates({
@@ -122,10 +131,16 @@ def main(argv: list[str] | None = None) -> int:
         "PX4FLOW-style": (lambda: PX4Flow(focal_px=274.5).step, grey),
         "OpenCV VO": (lambda: OpenCVVO().step, grey),
     }, args.repeat)
-    base = rates["on-sensor VO, level 0"]
-    for name, fps in rates.items():
-        print(f"{name:24s} {fps:8.0f} frames/s   x{fps / base:5.2f} of on-sensor VO level 0")
-    print(f"target >= 200 frames/s for the level-0 VO: {'met' if base >= 200 else 'NOT met'} ({base:.0f})")
+    base_wall, base_cpu = rates["on-sensor VO, level 0"]
+    print(f"{'':24s} {'wall':>8s}           {'CPU time':>8s}")
+    for name, (wall, cpu) in rates.items():
+        print(f"{name:24s} {wall:8.0f} frames/s {cpu:8.0f} frames/s   x{cpu / base_cpu:5.2f} of on-sensor VO level 0 "
+              f"(CPU time; wall x{wall / base_wall:4.2f})")
+    loaded = load > cores
+    base = base_cpu if loaded else base_wall
+    which = (f"CPU-time rate (load {load:.1f} on {cores} cores: the wall-clock rate measures the load)" if loaded
+             else f"wall-clock rate (load {load:.1f} on {cores} cores)")
+    print(f"target >= 200 frames/s for the level-0 VO: {'met' if base >= 200 else 'NOT met'} ({base:.0f}, {which})")
     return 0
 
 
