@@ -43,9 +43,10 @@ def pack(plane: np.ndarray) -> np.ndarray:
     plane = np.asarray(plane, dtype=bool)
     width = plane.shape[-1]
     padded_width = n_words(width) * WORD
-    if padded_width != width:
-        pad = [(0, 0)] * (plane.ndim - 1) + [(0, padded_width - width)]
-        plane = np.pad(plane, pad)
+    if padded_width != width:  # zero columns up to whole words (np.pad is ~10x slower)
+        wide = np.zeros((*plane.shape[:-1], padded_width), bool)
+        wide[..., :width] = plane
+        plane = wide
     packed = np.ascontiguousarray(np.packbits(plane, axis=-1, bitorder="little"))
     rows = packed.view("<u8").astype(np.uint64, copy=False)  # (..., H, nw)
     return np.ascontiguousarray(np.swapaxes(rows, -1, -2))
