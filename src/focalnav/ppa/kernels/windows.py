@@ -21,6 +21,7 @@ from __future__ import annotations
 import functools
 from collections.abc import Sequence
 
+import cv2
 import numpy as np
 
 from focalnav.core.errors import InputError
@@ -115,8 +116,10 @@ def _counts_fused(ppa: PPA, src: str, wins: tuple[Window, ...], tmp: str, use_ev
     h, w = ppa.config.height, ppa.config.width
     words = ppa.words[src]
     plane = bits.unpack(words, w)
-    for k, (r0, c0, r1, c1) in enumerate(wins):
-        counts[:, k] = np.count_nonzero(plane[:, r0:r1 + 1, c0:c1 + 1], axis=(1, 2))
+    r0, c0, r1, c1 = (np.array(x, np.intp) for x in zip(*wins, strict=True))
+    for b in range(plane.shape[0]):  # exact integer window sums from one integral image
+        s = cv2.integral(plane[b].view(np.uint8), sdepth=cv2.CV_32S)
+        counts[b] = s[r1 + 1, c1 + 1] - s[r0, c1 + 1] - s[r1 + 1, c0] + s[r0, c0]
     last = words & _rect_words(h, w, wins[-1])
     ppa.store_digital_words(tmp, last)
     n = len(wins)
