@@ -353,6 +353,33 @@ def _collect_faces(prep: _Prepared, o: np.ndarray) -> _Faces:
 # ----------------------------------------------------------------------------- the renderer
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
+def _raster_face(ct, rt, r0, r1, c0, c1, edges, ibuf, fbuf, k):  # pragma: no cover - compiled
+    """Depth test of one face over its pixel rectangle, in one pass: inverse depth
+    inv = ct[0, c] + rt[0, r]; a pixel is won where inv > ibuf and (``edges``) every edge
+    test ct[e, c] >= rt[e, r] (e = 1..4) holds; it then stores inv and ``k``."""
+    for r in range(r0, r1):
+        a = rt[0, r]
+        e1, e2, e3, e4 = rt[1, r], rt[2, r], rt[3, r], rt[4, r]
+        ib = ibuf[r]
+        fb = fbuf[r]
+        if edges:  # branch-free selects: the loops vectorise
+            for c in range(c0, c1):
+                inv = ct[0, c] + a
+                old = ib[c]
+                win = ((inv > old) & (ct[1, c] >= e1) & (ct[2, c] >= e2) & (ct[3, c] >= e3)
+                       & (ct[4, c] >= e4))
+                ib[c] = inv if win else old
+                fb[c] = k if win else fb[c]
+        else:
+            for c in range(c0, c1):
+                inv = ct[0, c] + a
+                old = ib[c]
+                win = inv > old
+                ib[c] = inv if win else old
+                fb[c] = k if win else fb[c]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
 def _point_samples(flat, base, size, log_n, u, v, level, out):  # pragma: no cover - compiled
     """:func:`~focalnav.world.textures.sample_pyramid`'s "point" filter in one pass: the same
     float32 operations per sample (u, v, level float32; base int32), no temporaries."""
@@ -506,6 +533,9 @@ def render(scene: Scene, camera: Camera, cam2world: Pose, *, rgb: bool = False,
                 continue
             ct = col_t[k]
             rt = row_t[k]
+            if not (bounded[k] and DISC[k] > 0):  # one compiled pass (same values)
+                _raster_face(ct, rt, r0, r1, c0, c1, bool(bounded[k]), ibuf, fbuf, k)
+                continue
             inv = ct[0, c0:c1][None, :] + rt[0, r0:r1][:, None]
             ib = ibuf[r0:r1, c0:c1]
             win = inv > ib
