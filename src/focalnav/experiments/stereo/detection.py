@@ -266,7 +266,7 @@ def _figures(rows, out_dir: Path) -> list[Path]:
         bottom = 0.8 if regional else max(0.0, min(lo, 0.9) - 0.02)  # the match score dips far; show T
         ax.set_ylim(bottom, 1.005)
         ax.set_xlabel("frame")
-        ax.set_ylabel("correlation R (1 = road as mapped)")
+        ax.set_ylabel("1 - obstacle fraction" if method.startswith("vdisp") else "R (1 = road as mapped)")
         clip = f" (axis cut at {bottom:g}; dips to {lo:.2f})" if lo < bottom else ""
         ax.set_title(f"{title}; shaded: obstacle on >= 10 % (truth), seed {seed}{clip}", fontsize=7)
         ax.legend(fontsize=6, loc="lower left", ncol=4)
