@@ -414,25 +414,23 @@ _GATHER = np.uint64(0x0102040810204080)  # x * this >> 56: the low bits of x's 8
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
-def _pack_tests(tests, size, h, w, w4, out, chip):  # pragma: no cover - compiled
-    """out[i, chip, k, r] = the packed bits (column c in bit c % 64) of test plane ``i`` of
-    ``tests`` (17 planes of ``size`` bytes 0/1 each, PE (r, c) at r * w4 + c; every byte up to
-    (h - 1) * w4 + 64 * nw of a plane readable): bits.pack and its
-    transpose in one pass, 8 columns per multiplication. Bits past ``w`` are 0."""
+def _pack_tests(tests, stride, h, w, w4, out, chip):  # pragma: no cover - compiled
+    """out[i, chip, k, r] = the packed bits (column c in bit c % 64) of test plane ``i``:
+    bits.pack and its transpose in one pass, 8 columns per multiplication. ``tests`` holds the
+    17 planes as uint64 words of 8 bytes 0/1 each, plane i from byte i * stride, PE (r, c) at
+    byte r * w4 + c of its plane (``stride`` and ``w4`` multiples of 8; every word up to
+    byte (h - 1) * w4 + 64 * nw of a plane readable). Bits past ``w`` are 0."""
     nw = (w + 63) // 64
     for i in range(17):
-        plane = np.uint64(i * size)
+        plane = i * stride
         for k in range(nw):
             cnt = min(64, w - 64 * k)
             tail = np.uint64(0xFFFFFFFFFFFFFFFF) if cnt == 64 else (np.uint64(1) << np.uint64(cnt)) - np.uint64(1)
             for r in range(h):
-                base = plane + np.uint64(r * w4 + 64 * k)
+                base = np.uint64((plane + r * w4 + 64 * k) // 8)
                 word = np.uint64(0)
                 for g in range(8):
-                    x = np.uint64(0)
-                    for q in range(8):
-                        x |= np.uint64(tests[base + np.uint64(8 * g + q)]) << np.uint64(8 * q)
-                    word |= ((x * _GATHER) >> np.uint64(56)) << np.uint64(8 * g)
+                    word |= ((tests[base + np.uint64(g)] * _GATHER) >> np.uint64(56)) << np.uint64(8 * g)
                 out[i, chip, k, r] = word & tail
 
 
@@ -456,11 +454,11 @@ def _passed_words(a: np.ndarray, bnd: np.float32, t: np.float32,
     plane, :func:`_ring_tests`).
     """
     nb, h, w = a.shape
-    w4 = w + 4
+    w4 = (w + 4 + 7) // 8 * 8  # padded row stride, a multiple of 8 (whole test words per row)
     padded = np.full((nb, h + 4, w4), bnd, np.float32)
     padded[:, 2:h + 2, 2:w + 2] = a
     q0 = 2 * w4 + 2  # flat index of PE (0, 0) in a chip's padded plane
-    n = (h + 1) * w4 + w + 2 - q0  # ... to PE (H - 1, W - 1)
+    n = (h - 1) * w4 + w  # ... to PE (H - 1, W - 1), + 1
     size = (h + 4) * w4
     buffers = _test_buffers(size)  # (2, 17, size + 64) bool, reused: no page faults per frame
     passed = {pol: buffers[k] for k, pol in enumerate(polarities)}  # one chip, reused
@@ -472,7 +470,7 @@ def _passed_words(a: np.ndarray, bnd: np.float32, t: np.float32,
         _ring_tests(flat, q0, n, starts, bnd, t, passed.get("bright", spare),
                     passed.get("dark", spare), "bright" in passed, "dark" in passed)
         for pol, m in passed.items():  # index j holds PE (j // w4, j % w4)
-            _pack_tests(m.reshape(-1).view(np.uint8), m.shape[1], h, w, w4, out[pol], chip)
+            _pack_tests(m.reshape(-1).view(np.uint64), m.shape[1], h, w, w4, out[pol], chip)
     return out
 
 
