@@ -33,3 +33,32 @@ def test_every_saved_figure_has_a_caption() -> None:
     assert not missing, f"save_png without a caption: {missing}"
     tracks = _calls("plot_tracks")
     assert tracks and all(_caption(c) is not None for _, c in tracks), "plot_tracks without a caption"
+
+
+def test_a_title_wider_than_its_axes_is_wrapped_to_fit(tmp_path: Path) -> None:
+    """save_png raises fonts to 9 pt, which pushes long titles past the figure's edge; it wraps
+    each such title at spaces until it fits its axes (measured by matplotlib's own layout)."""
+    from PIL import Image
+
+    from focalnav.experiments.figures import MIN_FONT_PT, new_figure, save_png
+
+    fig = new_figure(4.0, 5.0)
+    long = ("NN remap, match score (focalnav), own T per sub-region; shaded: obstacle on >= 10 % "
+            "(truth), seed 0 (axis cut at 0.8; dips to 0.16)")
+    top, bottom = fig.add_subplot(2, 1, 1), fig.add_subplot(2, 1, 2)
+    for ax in (top, bottom):
+        ax.plot([0, 1], [0, 1])
+        ax.set_xlabel("frame")
+        ax.set_ylabel("R")
+    top.set_title(long, fontsize=6)
+    bottom.set_title("short", fontsize=6)
+    path = save_png(fig, tmp_path / "t.png", caption="test")
+    assert top.title.get_fontsize() == MIN_FONT_PT
+    assert "\n" in top.title.get_text() and top.title.get_text().replace("\n", " ") == long
+    assert bottom.title.get_text() == "short"
+    fig.draw_without_rendering()
+    for ax in (top, bottom):
+        t, a = ax.title.get_window_extent(), ax.get_window_extent()
+        assert t.width <= a.width and t.x0 >= 0 and t.x1 <= fig.bbox.width, ax.title.get_text()
+    with Image.open(path) as im:
+        assert im.size == (600, 750)  # 4 x 5 in at 150 dpi

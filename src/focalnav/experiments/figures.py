@@ -49,6 +49,32 @@ def enforce_style(fig: Figure, *, legends_outside: bool = True) -> None:
     for text in fig.findobj(Text):
         if text.get_fontsize() < MIN_FONT_PT:
             text.set_fontsize(MIN_FONT_PT)
+    wrap_titles(fig)
+
+
+def wrap_titles(fig: Figure) -> int:
+    """Break each axes title wider than its axes into lines that fit (at spaces), so a title
+    raised to :data:`MIN_FONT_PT` is not cut off at the figure's edge or drawn over its
+    neighbours; constrained layout then makes room for the extra lines. Returns how many
+    titles were wrapped."""
+    import textwrap
+
+    fig.draw_without_rendering()  # lays out the raised fonts; extents below use its renderer
+    wrapped = 0
+    for ax in fig.axes:
+        title = ax.title
+        text = title.get_text()
+        if not text or not ax.get_visible():
+            continue
+        width = title.get_window_extent().width
+        room = ax.get_window_extent().width
+        if width <= room or room <= 0:
+            continue
+        chars = max(12, int(len(text.replace("\n", " ")) * room / width * 0.95))
+        title.set_text("\n".join(textwrap.fill(line, chars, break_on_hyphens=False, break_long_words=False)
+                                 for line in text.split("\n")))
+        wrapped += 1
+    return wrapped
 
 
 def save_png(fig: Figure, path: str | Path, *, dpi: int = DPI, caption: str = "",
