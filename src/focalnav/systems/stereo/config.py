@@ -9,6 +9,7 @@ exclusive, the same rectangle in both images; its column thirds are the sub-regi
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -105,7 +106,11 @@ class StereoConfig:
 # ----------------------------------------------------------------------------- inputs, ROI
 def as_grey(image: Any, what: str = "image") -> np.ndarray:
     """``image`` as a finite (H, W) float32 array (InputError naming ``what`` otherwise)."""
-    arr = check_real_array(image, what, ndim=2)
+    if isinstance(image, np.ndarray) and image.dtype in (np.float32, np.float64) and image.ndim == 2 \
+            and image.size and np.isfinite(image.min()) and np.isfinite(image.max()):
+        arr = image  # the per-frame path: min and max (NaN-propagating) instead of an isfinite mask
+    else:
+        arr = check_real_array(image, what, ndim=2)
     if arr.shape[0] < 2 or arr.shape[1] < 2:
         raise InputError(f"{what}: image too small, shape {arr.shape}")
     return np.ascontiguousarray(arr, dtype=np.float32)
@@ -152,6 +157,11 @@ def parse_roi(text: str) -> tuple[int, int, int, int]:
 
 def subregions(roi: Roi) -> tuple[Roi, Roi, Roi]:
     """The three sub-regions (left-front, front, right-front): the ROI's column thirds."""
+    return _subregions(tuple(int(v) for v in roi))  # type: ignore[arg-type]
+
+
+@lru_cache(maxsize=64)  # called several times per frame; np.linspace costs more than the rest
+def _subregions(roi: Roi) -> tuple[Roi, Roi, Roi]:
     x0, y0, x1, y1 = roi
     edges = np.linspace(x0, x1, 4).round().astype(int)
     return tuple((int(edges[i]), y0, int(edges[i + 1]), y1) for i in range(3))  # type: ignore[return-value]

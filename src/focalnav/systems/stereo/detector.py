@@ -13,10 +13,12 @@ the matches of frames it judged obstacle-free to its training set and refines th
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
+from weakref import WeakKeyDictionary
 
 import numpy as np
 
@@ -29,14 +31,17 @@ from focalnav.systems.stereo.remap_table import RemapTable, build_remap_table, r
 from focalnav.systems.stereo.scores import (
     DisparityCheck,
     RoadShift,
+    Workspace,
     apply_luts,
+    counted_mask,
     disparity_check,
     match_scores,
     normalised_match_scores,
     nprod,
     road_shift,
-    shifted_remap,
+    shifted_maps,
     tone_luts,
+    tone_sample_index,
 )
 
 
@@ -99,6 +104,107 @@ def _region_scores(x: np.ndarray, y: np.ndarray, valid: np.ndarray, roi: Roi) ->
                      for a, _, b, _ in subregions(roi)])
 
 
+@dataclass(frozen=True, eq=False)
+class _NormPlan:
+    """What the match-norm path precomputes once per remap table: the partial remap's rows
+    (every third ROI row), their fixed-point maps and valid mask, and the tone curves' samples."""
+
+    rows: np.ndarray
+    map1: np.ndarray
+    map2: np.ndarray
+    valid: np.ndarray
+    tone_index: tuple[np.ndarray, ...]
+    invalid: np.ndarray             # ~table.valid
+    local: threading.local          # .ws: this thread's Workspace; .ok: {sigma: counted_mask(table.valid)}
+
+    def workspace(self) -> Workspace:
+        ws = getattr(self.local, "ws", None)
+        if ws is None:
+            ws = self.local.ws = Workspace()
+        return ws
+
+    def ok(self, valid: np.ndarray, sigma: float) -> np.ndarray:
+        cache = getattr(self.local, "ok", None)
+        if cache is None:
+            cache = self.local.ok = {}
+        if sigma not in cache:
+            cache[sigma] = counted_mask(valid, sigma)
+        return cache[sigma]
+
+
+_PLANS: WeakKeyDictionary = WeakKeyDictionary()
+
+
+def _norm_plan(table: RemapTable) -> _NormPlan:
+    plan = _PLANS.get(table)
+    if plan is None:
+        rows = np.arange(0, table.roi[3] - table.roi[1], 3)
+        m1, m2 = table.cv_maps
+        pv = np.ascontiguousarray(table.valid[rows])
+        plan = _NormPlan(rows, np.ascontiguousarray(m1[rows]), np.ascontiguousarray(m2[rows]), pv,
+                         tone_sample_index(pv, table.roi), ~table.valid, threading.local())
+        _PLANS[table] = plan
+    return plan
+
+
+def _match_norm(left: np.ndarray, y: np.ndarray, table: RemapTable, config: StereoConfig, images: bool,
+                road_filter: Callable[[RoadShift], np.ndarray] | None
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, RoadShift, np.ndarray]:
+    """The match-norm score of one pair: (r, remapped left, its valid mask, shift, coef applied).
+
+    Tone curves from every third row, the road correction from every sixth (a small shift does
+    not change a region's grey-level distribution). When the previous frame needed no road
+    correction the full remap comes first and its rows serve as the partial remap (the same
+    maps, so the same values); else a partial remap, then the corrected one."""
+    import cv2
+
+    plan = _norm_plan(table)
+    ws = plan.workspace()
+    rows, pv, roi = plan.rows, plan.valid, table.roi
+    h = roi[3] - roi[1]
+    m1, m2 = table.cv_maps
+    full = xl = None
+    if config.remap_backend == "opencv" and not getattr(plan.local, "shifted", False):
+        # the table's maps send invalid pixels far outside, so BORDER_CONSTANT already zeroes
+        # them: remap(backend="opencv") without its np.where (tested equal)
+        full = cv2.remap(left, m1, m2, cv2.INTER_LINEAR, dst=None if images else ws.get("x", table.valid.shape),
+                         borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+        part = full[rows]
+    else:
+        part = cv2.remap(left, plan.map1, plan.map2, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                         borderValue=0.0)
+    py = y[rows]
+    luts = tone_luts(part, py, pv, roi, checked=True, index=plan.tone_index)
+    if full is not None:
+        xl = apply_luts(full, luts, roi, table.valid, ws=ws, invalid=plan.invalid)
+        part_l = xl[rows]
+    else:
+        part_l = apply_luts(part, luts, roi, pv)
+    shift = road_shift(part_l, py, pv, max_shift=config.norm_shift_px, bands=config.norm_bands, sigma=0.0,
+                       normalise=False, row_step=2, rows=rows, height=h, checked=True)
+    coef = shift.coef if road_filter is None else np.asarray(road_filter(shift), np.float64)
+    shifted = abs(coef[0]) >= 0.25 or abs(coef[0] + coef[1] * (h - 1)) >= 0.25  # less: the 3 x 3 test absorbs it
+    plan.local.shifted = shifted
+    sigma, grey = config.match_sigma, config.match_grey
+    if shifted:
+        n1, n2, valid = shifted_maps(table, coef, ws)
+        # pixels the shift moves outside the left image: apply_luts zeroes them (not valid)
+        x = cv2.remap(left, n1, n2, cv2.INTER_LINEAR, dst=None if images else ws.get("x", valid.shape),
+                      borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+        r = normalised_match_scores(x, y, valid, roi, sigma=sigma, grey=grey, luts=luts, checked=True, ws=ws)
+        if images:
+            x, valid = np.where(valid, x, np.float32(0.0)), valid.copy()  # the mask lives in the workspace
+        return r, x, valid, shift, coef
+    valid, ok = table.valid, plan.ok(table.valid, sigma)
+    if xl is not None:
+        return match_scores(xl, y, valid, roi, sigma=sigma, grey=grey, checked=True, ws=ws, ok=ok), full, \
+            valid, shift, coef
+    x = remap(left, table, backend=config.remap_backend) if full is None else full
+    r = normalised_match_scores(x, y, valid, roi, sigma=sigma, grey=grey, luts=luts, checked=True, ws=ws, ok=ok,
+                                invalid=plan.invalid)
+    return r, x, valid, shift, coef
+
+
 def detect(left: Any, right: Any, table: RemapTable, config: StereoConfig = StereoConfig(), *,  # noqa: B008
            images: bool = False, road_filter: Callable[[RoadShift], np.ndarray] | None = None) -> StereoDetection:
     """R per sub-region, obstacles (R < T) and the decision for one pair (module docstring).
@@ -115,26 +221,7 @@ def detect(left: Any, right: Any, table: RemapTable, config: StereoConfig = Ster
     check = shift = coef = None
     valid = table.valid
     if config.score == "match-norm":
-        # tone curves from every third row (a cheap partial remap), the road correction from every
-        # sixth; a small shift does not change a region's grey-level distribution
-        import cv2
-
-        rows = np.arange(0, y1 - y0, 3)
-        m1, m2 = table.cv_maps
-        part = cv2.remap(left, np.ascontiguousarray(m1[rows]), np.ascontiguousarray(m2[rows]), cv2.INTER_LINEAR,
-                         borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
-        pv, py = table.valid[rows], y[rows]
-        luts = tone_luts(part, py, pv, table.roi, checked=True)
-        shift = road_shift(apply_luts(part, luts, table.roi, pv), py, pv, max_shift=config.norm_shift_px,
-                           bands=config.norm_bands, sigma=0.0, normalise=False, row_step=2, rows=rows,
-                           height=y1 - y0, checked=True)
-        coef = shift.coef if road_filter is None else np.asarray(road_filter(shift), np.float64)
-        if abs(coef[0]) >= 0.25 or abs(coef[0] + coef[1] * (y1 - y0 - 1)) >= 0.25:  # less: the 3 x 3 test absorbs it
-            x, valid = shifted_remap(left, table, coef)
-        else:
-            x = remap(left, table, backend=config.remap_backend)
-        r = normalised_match_scores(x, y, valid, table.roi, sigma=config.match_sigma, grey=config.match_grey,
-                                    luts=luts, checked=True)
+        r, x, valid, shift, coef = _match_norm(left, y, table, config, images, road_filter)
     elif config.score == "match":
         r = match_scores(x, y, table.valid, table.roi, sigma=config.match_sigma, grey=config.match_grey)
     elif config.score == "match-lr":

@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any
 from weakref import WeakKeyDictionary
 
@@ -28,6 +29,34 @@ def _as_f32(a: Any, what: str, checked: bool) -> np.ndarray:
     ``checked`` (arrays the detector made itself from checked images: the per-frame path skips
     the repeated NaN scans)."""
     return np.ascontiguousarray(a if checked else check_real_array(a, what), np.float32)
+
+
+class Workspace:
+    """Reusable per-frame buffers by name (one per thread: a detector's per-frame path).
+
+    Why: at 640 x 480 each intermediate (h, w) float32 array is ~0.5 MB, above glibc's mmap
+    threshold, so a fresh NumPy/OpenCV result costs page faults that outweigh the arithmetic
+    (7 element-wise operations: 0.74 ms allocated, 0.19 ms into reused buffers)."""
+
+    def __init__(self) -> None:
+        self._buffers: dict[str, np.ndarray] = {}
+
+    def get(self, name: str, shape: tuple[int, ...], dtype: Any = np.float32) -> np.ndarray:
+        a = self._buffers.get(name)
+        if a is None or a.shape != tuple(shape) or a.dtype != np.dtype(dtype):
+            a = self._buffers[name] = np.empty(shape, dtype)
+        return a
+
+
+class _Fresh:
+    """The no-workspace stand-in: every buffer freshly allocated."""
+
+    @staticmethod
+    def get(name: str, shape: tuple[int, ...], dtype: Any = np.float32) -> np.ndarray:
+        return np.empty(shape, dtype)
+
+
+_FRESH = _Fresh()
 
 
 def nprod(x: Any, y: Any, mask: np.ndarray | None = None) -> float:
@@ -53,8 +82,11 @@ def nprod(x: Any, y: Any, mask: np.ndarray | None = None) -> float:
 
 
 def _disagreement(x: Any, y: Any, valid: np.ndarray, *, sigma: float, grey: float,
-                  checked: bool = False) -> tuple[np.ndarray, np.ndarray]:
-    """(disagreeing (h, w) bool, counted (h, w) bool) of the match score (:func:`match_scores`)."""
+                  checked: bool = False, ws: Workspace | None = None,
+                  ok: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(disagreeing (h, w) bool, counted (h, w) bool) of the match score (:func:`match_scores`).
+    ``ws``: buffers to reuse (the results then live in it until its next use); ``ok``: the
+    counted mask of ``valid``, precomputed (:func:`counted_mask`)."""
     import cv2
 
     xf, yf = _as_f32(x, "X", checked), _as_f32(y, "Y", checked)
@@ -62,31 +94,54 @@ def _disagreement(x: Any, y: Any, valid: np.ndarray, *, sigma: float, grey: floa
     if xf.shape != yf.shape or valid.shape != xf.shape:
         raise InputError(f"match score needs X, Y and the mask of one shape, got {xf.shape}, {yf.shape},"
                          f" {valid.shape}")
+    b = _FRESH if ws is None else ws
+    shape = xf.shape
     if sigma > 0:
-        xf = cv2.GaussianBlur(xf, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
-        yf = cv2.GaussianBlur(yf, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
+        xf = cv2.GaussianBlur(xf, (0, 0), sigma, dst=b.get("xs", shape), borderType=cv2.BORDER_REPLICATE)
+        yf = cv2.GaussianBlur(yf, (0, 0), sigma, dst=b.get("ys", shape), borderType=cv2.BORDER_REPLICATE)
     k3 = np.ones((3, 3), np.uint8)
-    d_xy = np.maximum(xf - cv2.dilate(yf, k3), cv2.erode(yf, k3) - xf)
-    d_yx = np.maximum(yf - cv2.dilate(xf, k3), cv2.erode(xf, k3) - yf)
+    t1, t2, t3 = b.get("t1", shape), b.get("t2", shape), b.get("t3", shape)
+    # d_xy = max(x - dilate(y), erode(y) - x), d_yx likewise; a pixel disagrees when min(d_xy, d_yx) > grey
+    np.subtract(xf, cv2.dilate(yf, k3, dst=t3), out=t1)
+    np.subtract(cv2.erode(yf, k3, dst=t3), xf, out=t2)
+    np.maximum(t1, t2, out=t1)
+    np.subtract(yf, cv2.dilate(xf, k3, dst=t3), out=t2)
+    np.subtract(cv2.erode(xf, k3, dst=t3), yf, out=t3)
+    np.maximum(t2, t3, out=t2)
+    np.minimum(t1, t2, out=t1)
+    if ok is None:
+        ok = counted_mask(valid, sigma)
+    bad = np.greater(t1, grey, out=b.get("bad", shape, bool))
+    bad &= ok
+    return bad, ok
+
+
+def counted_mask(valid: np.ndarray, sigma: float) -> np.ndarray:
+    """The pixels the match score counts: ``valid`` on the whole smoothing + 3 x 3 support."""
+    import cv2
+
     rad = 1 + (int(np.ceil(3 * sigma)) if sigma > 0 else 0)
-    ok = cv2.erode(valid.astype(np.uint8), np.ones((2 * rad + 1, 2 * rad + 1), np.uint8),
-                   borderType=cv2.BORDER_CONSTANT, borderValue=1).astype(bool)
-    return (np.minimum(d_xy, d_yx) > grey) & ok, ok
+    return cv2.erode(np.asarray(valid, np.uint8), np.ones((2 * rad + 1, 2 * rad + 1), np.uint8),
+                     borderType=cv2.BORDER_CONSTANT, borderValue=1).astype(bool)
 
 
-def _fractions(mask: np.ndarray, ok: np.ndarray, roi: Roi) -> np.ndarray:
-    """1 - the fraction of ``ok`` pixels set in ``mask`` per sub-region (NaN without ok pixels)."""
+def _fractions(mask: np.ndarray, ok: np.ndarray, roi: Roi, *, within: bool = False) -> np.ndarray:
+    """1 - the fraction of ``ok`` pixels set in ``mask`` per sub-region (NaN without ok pixels);
+    ``within``: ``mask`` is known to lie within ``ok``."""
     x0 = roi[0]
+    if not within:
+        mask = mask & ok
     out = []
     for a, _, b, _ in subregions(roi):
-        m = ok[:, a - x0:b - x0]
-        n = int(m.sum())
-        out.append(float("nan") if n == 0 else 1.0 - float(mask[:, a - x0:b - x0][m].sum()) / n)
+        n = int(np.count_nonzero(ok[:, a - x0:b - x0]))
+        k = int(np.count_nonzero(mask[:, a - x0:b - x0]))
+        out.append(float("nan") if n == 0 else 1.0 - float(k) / n)
     return np.array(out)
 
 
 def match_scores(x: Any, y: Any, valid: np.ndarray, roi: Roi, *, sigma: float = 1.0,
-                 grey: float = 4.0, checked: bool = False) -> np.ndarray:
+                 grey: float = 4.0, checked: bool = False, ws: Workspace | None = None,
+                 ok: np.ndarray | None = None) -> np.ndarray:
     """focalnav's robust score per sub-region (``score="match"``): 1 - the fraction of pixels
     where the remapped left ``x`` and the right ``y`` (both (h, w) over ``roi``) disagree.
 
@@ -97,8 +152,8 @@ def match_scores(x: Any, y: Any, valid: np.ndarray, roi: Roi, *, sigma: float = 
     mapping misplaces by up to a pixel still agree, while an obstacle (which does not follow
     the road mapping) disagrees over its area. Pixels count where the table is valid on the
     whole smoothing + 3 x 3 support. A sub-region without such pixels scores NaN."""
-    bad, ok = _disagreement(x, y, valid, sigma=sigma, grey=grey, checked=checked)
-    return _fractions(bad, ok, roi)
+    bad, ok = _disagreement(x, y, valid, sigma=sigma, grey=grey, checked=checked, ws=ws, ok=ok)
+    return _fractions(bad, ok, roi, within=True)
 
 
 # ----------------------------------------------------------------------------- disparity check
@@ -352,14 +407,13 @@ def grouped_grey_quantiles(groups: Any, percents: Any) -> np.ndarray:
                                   .astype(np.int32), 0, 1535) + 1536 * k for k, g in enumerate(groups)])
     counts = np.bincount(idx, minlength=1536 * len(groups)).reshape(len(groups), 1536)
     cdf = np.cumsum(counts, axis=1) / np.asarray(sizes, np.float64)[:, None]
-    out = np.empty((len(groups), len(q)))
-    for g in range(len(groups)):
-        c = cdf[g]
-        k = np.searchsorted(c, q, side="left").clip(0, 1535)
-        before = np.where(k > 0, c[np.maximum(k - 1, 0)], 0.0)
-        width = np.maximum(c[k] - before, 1e-12)
-        out[g] = (k + np.clip((q - before) / width, 0.0, 1.0)) / 4.0 - 64.0
-    return out
+    # searchsorted per group in one call: group g's cdf (in [0, 1]) and q lifted by 2 g
+    g = np.arange(len(groups))[:, None]
+    k = np.searchsorted((cdf + 2.0 * g).ravel(), (q[None, :] + 2.0 * g).ravel()).reshape(len(groups), len(q))
+    k = np.minimum(k - 1536 * g, 1535)
+    before = np.where(k > 0, cdf[g, np.maximum(k - 1, 0)], 0.0)
+    width = np.maximum(cdf[g, k] - before, 1e-12)
+    return (k + np.clip((q - before) / width, 0.0, 1.0)) / 4.0 - 64.0
 
 
 def _gain_offset(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
@@ -372,6 +426,15 @@ def _gain_offset(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
     sx, sy = qx[2] - qx[0], qy[2] - qy[0]
     g = float(np.clip(sy / sx, 0.5, 2.0)) if sx > 1e-3 and sy > 1e-3 else 1.0
     return g, float(qy[1] - g * qx[1])
+
+
+def _line(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Least-squares ``(c0, c1)`` of ``y = c0 + c1 x`` (closed form; ``np.polyfit``'s answer
+    without its cost); a single distinct x gives a constant."""
+    xm, ym = x.mean(), y.mean()
+    sxx = float(((x - xm) ** 2).sum())
+    c1 = float(((x - xm) * (y - ym)).sum()) / sxx if sxx > 0 else 0.0
+    return np.array([ym - c1 * xm, c1])
 
 
 def road_shift(x: Any, y: Any, valid: np.ndarray, *, max_shift: int = 4, bands: int = 6,
@@ -426,19 +489,23 @@ def road_shift(x: Any, y: Any, valid: np.ndarray, *, max_shift: int = 4, bands: 
             continue
         g, o = _gain_offset(xs[sel][m][::7], ys[sel][m][::7])
         xs[sel] = g * xs[sel] + o
+    n = w - 2 * S
     yc, vc = ys[:, S:w - S], vs[:, S:w - S]
     starts = np.r_[0, np.nonzero(np.diff(band_of))[0] + 1]
     present = band_of[starts]
     cost = np.full((2 * S + 1, bands), np.inf)
-    vcf, vsf = vc.astype(np.float32), vs.astype(np.float32)
-    for i, s in enumerate(range(-S, S + 1)):
-        m = vcf * vsf[:, S + s:w - S + s]
-        d = cv2.min(cv2.absdiff(np.ascontiguousarray(xs[:, S + s:w - S + s]), np.ascontiguousarray(yc)),
-                    float(cap)) * m
-        num = np.add.reduceat(d.sum(1, dtype=np.float64), starts)
-        den = np.add.reduceat(m.sum(1, dtype=np.float64), starts)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            cost[i, present] = np.where(den >= 16, num / np.maximum(den, 1), np.inf)
+    # OpenCV on column-offset views (no copies) and row sums in float64: a third of NumPy's time
+    rsum, rcnt = np.empty((len(xs), 2 * S + 1)), np.empty((len(xs), 2 * S + 1))
+    vsf, vcf, ycc = vs.astype(np.float32), np.ascontiguousarray(vc, np.float32), np.ascontiguousarray(yc)
+    for i in range(2 * S + 1):  # shift s = i - S
+        m = cv2.multiply(vsf[:, i:i + n], vcf)
+        d = cv2.multiply(cv2.min(cv2.absdiff(xs[:, i:i + n], ycc), float(cap)), m)
+        rsum[:, i] = cv2.reduce(d, 1, cv2.REDUCE_SUM, dtype=cv2.CV_64F)[:, 0]
+        rcnt[:, i] = cv2.reduce(m, 1, cv2.REDUCE_SUM, dtype=cv2.CV_64F)[:, 0]
+    num = np.add.reduceat(rsum, starts, axis=0)
+    den = np.add.reduceat(rcnt, starts, axis=0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cost[:, present] = np.where(den >= 16, num / np.maximum(den, 1), np.inf).T
     for k in range(bands):
         c = cost[:, k]
         j = int(np.argmin(c))
@@ -448,10 +515,10 @@ def road_shift(x: Any, y: Any, valid: np.ndarray, *, max_shift: int = 4, bands: 
             shifts[k] = j - S + frac
     ok = np.isfinite(shifts)
     if ok.sum() >= 2:
-        coef = np.polyfit(centres[ok], shifts[ok], 1)[::-1]
+        coef = _line(centres[ok], shifts[ok])
         near = ok & (np.abs(shifts - (coef[0] + coef[1] * centres)) <= 1.0)
         if near.sum() >= 2:
-            coef = np.polyfit(centres[near], shifts[near], 1)[::-1]
+            coef = _line(centres[near], shifts[near])
     elif ok.sum() == 1:
         coef = np.array([float(shifts[ok][0]), 0.0])
     else:
@@ -459,25 +526,64 @@ def road_shift(x: Any, y: Any, valid: np.ndarray, *, max_shift: int = 4, bands: 
     return RoadShift(centres, shifts, np.asarray(coef, np.float64))
 
 
+@dataclass(frozen=True, eq=False)
+class _ShiftBase:
+    """Table constants of :func:`shifted_remap`: the fixed-point source column in 1/32 px
+    (int32), map2's row-fraction bits, and the float source column."""
+
+    u32: np.ndarray
+    m2_hi: np.ndarray
+    su: np.ndarray
+
+
+_SHIFT_BASES: WeakKeyDictionary = WeakKeyDictionary()
+
+
+def _shift_base(table: RemapTable) -> _ShiftBase:
+    base = _SHIFT_BASES.get(table)
+    if base is None:
+        m1, m2 = table.cv_maps
+        # map1 holds the integer (u, v), map2 the fractions as v_frac * 32 + u_frac (INTER_BITS = 5)
+        base = _ShiftBase(m1[..., 0].astype(np.int32) * 32 + (m2 & 31).astype(np.int32),
+                          (m2 & ~np.uint16(31)).astype(np.uint16), np.ascontiguousarray(table.source[..., 0]))
+        _SHIFT_BASES[table] = base
+    return base
+
+
+def shifted_maps(table: RemapTable, coef: np.ndarray, ws: Workspace | None = None
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The table's OpenCV fixed-point maps with the road correction ``coef`` added to every
+    source column, and the valid mask (the shifted source inside the left image): (map1,
+    map2, valid (h, w) bool). ``ws``: buffers to reuse."""
+    b = _FRESH if ws is None else ws
+    W = table.image_shape[1]
+    base = _shift_base(table)
+    h, w = base.u32.shape
+    add = coef[0] + coef[1] * np.arange(h, dtype=np.float64)
+    total = np.add(base.u32, np.rint(add * 32).astype(np.int32)[:, None], out=b.get("total", (h, w), np.int32))
+    n1 = b.get("map1", (h, w, 2), np.int16)
+    n1[..., 1] = table.cv_maps[0][..., 1]
+    np.right_shift(total, 5, out=n1[..., 0], casting="unsafe")
+    n2 = b.get("map2", (h, w), np.uint16)
+    np.bitwise_and(total, 31, out=n2, casting="unsafe")
+    n2 |= base.m2_hi
+    su = np.add(base.su, add.astype(np.float32)[:, None], out=b.get("su", (h, w)))
+    valid = np.greater_equal(su, 0, out=b.get("valid", (h, w), bool))
+    valid &= table.valid
+    valid &= su <= W - 1
+    return n1, n2, valid
+
+
 def shifted_remap(left: np.ndarray, table: RemapTable, coef: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The left image remapped through ``table`` with the road correction ``coef`` (see
     :class:`RoadShift`) added to every source column: ((h, w) float32, valid (h, w) bool).
 
     The correction is added to the table's OpenCV fixed-point maps (1/32 px steps, as
-    ``remap(backend="opencv")``): integer arithmetic on the maps, then one ``cv2.remap``."""
+    ``remap(backend="opencv")``): integer arithmetic on the maps (:func:`shifted_maps`), then
+    one ``cv2.remap``."""
     import cv2
 
-    W = table.image_shape[1]
-    h = table.source.shape[0]
-    add = coef[0] + coef[1] * np.arange(h, dtype=np.float64)
-    m1, m2 = table.cv_maps
-    # map1 holds the integer (u, v), map2 the fractions as v_frac * 32 + u_frac (INTER_BITS = 5)
-    total = m1[..., 0].astype(np.int32) * 32 + (m2 & 31).astype(np.int32) + np.rint(add * 32).astype(np.int32)[:, None]
-    n1 = m1.copy()
-    n1[..., 0] = (total >> 5).astype(np.int16)
-    n2 = ((m2 & ~np.uint16(31)) | (total & 31).astype(np.uint16)).astype(np.uint16)
-    su = table.source[..., 0] + add.astype(np.float32)[:, None]
-    valid = table.valid & (su >= 0) & (su <= W - 1)
+    n1, n2, valid = shifted_maps(table, coef)
     out = cv2.remap(np.ascontiguousarray(left, np.float32), n1, n2, cv2.INTER_LINEAR,
                     borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
     return np.where(valid, out, np.float32(0.0)), valid
@@ -512,23 +618,37 @@ def apply_tone_curve(x: np.ndarray, qx: np.ndarray, qy: np.ndarray) -> np.ndarra
     return out
 
 
-def tone_luts(x: Any, y: Any, valid: np.ndarray, roi: Roi, *, checked: bool = False) -> np.ndarray:
+def tone_sample_index(valid: np.ndarray, roi: Roi) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Flat indices into (h, w) arrays over ``roi`` of the pixels :func:`tone_luts` samples:
+    per sub-region every 5th valid pixel (row-major within the sub-region)."""
+    valid = np.asarray(valid, bool)
+    h, w = valid.shape
+    x0 = roi[0]
+    flat = np.arange(h * w).reshape(h, w)
+    out = []
+    for a, _, b, _ in subregions(roi):
+        cols = slice(a - x0, b - x0)
+        out.append(np.ascontiguousarray(flat[:, cols][valid[:, cols]][::5]))
+    return tuple(out)  # type: ignore[return-value]
+
+
+def tone_luts(x: Any, y: Any, valid: np.ndarray, roi: Roi, *, checked: bool = False,
+              index: tuple[np.ndarray, ...] | None = None) -> np.ndarray:
     """Per sub-region tone curve (:func:`tone_curve`, from every 5th valid pixel) of ``x`` onto
     ``y`` (both (h, w) over ``roi``) as lookup tables (3, 1536) float32 over the grey levels
-    -64..320 in 1/4 steps (:func:`apply_luts`)."""
+    -64..320 in 1/4 steps (:func:`apply_luts`). ``index``: :func:`tone_sample_index` of
+    ``valid``, precomputed (a detector's fixed table)."""
     xf, yf = _as_f32(x, "X", checked), _as_f32(y, "Y", checked)
     valid = np.asarray(valid, bool)
     if xf.shape != yf.shape or valid.shape != xf.shape:
         raise InputError(f"tone curves need X, Y and the mask of one shape, got {xf.shape}, {yf.shape},"
                          f" {valid.shape}")
-    x0 = roi[0]
     grid = np.arange(1536, dtype=np.float64) / 4.0 - 64.0
     luts = np.empty((3, 1536), np.float32)
     samples = []
-    for a, _, b, _ in subregions(roi):
-        cols = slice(a - x0, b - x0)
-        m = valid[:, cols]
-        samples += [xf[:, cols][m][::5], yf[:, cols][m][::5]]
+    xr, yr = xf.ravel(), yf.ravel()
+    for i in tone_sample_index(valid, roi) if index is None else index:
+        samples += [xr[i], yr[i]]
     enough = [s.size >= 16 for s in samples[::2]]
     q = grouped_grey_quantiles([s if s.size else np.zeros(1) for s in samples], TONE_QUANTILES)
     for k in range(3):
@@ -540,26 +660,47 @@ def tone_luts(x: Any, y: Any, valid: np.ndarray, roi: Roi, *, checked: bool = Fa
     return luts
 
 
-def apply_luts(x: np.ndarray, luts: np.ndarray, roi: Roi, valid: np.ndarray) -> np.ndarray:
-    """``x`` (h, w) over ``roi`` through its sub-regions' tables (:func:`tone_luts`; grey
-    levels rounded to 1/4), 0 where not ``valid``: (h, w) float32."""
+@lru_cache(maxsize=16)
+def _lut_offsets(roi: Roi) -> np.ndarray:
+    """(w,) int32: the offset of each ROI column's sub-region table in the flattened LUTs."""
     x0 = roi[0]
-    which = np.empty(x.shape[1], np.int32)
+    which = np.empty(roi[2] - x0, np.int32)
     for k, (a, _, b, _) in enumerate(subregions(roi)):
         which[a - x0:b - x0] = 1536 * k
-    scaled = (np.asarray(x, np.float32) + np.float32(64.0)) * np.float32(4.0) + np.float32(0.5)
-    idx = np.clip(scaled, 0, 1535, out=scaled).astype(np.int32) + which[None, :]
-    out = np.take(luts.ravel(), idx)
-    out[~np.asarray(valid, bool)] = 0.0
+    which.setflags(write=False)
+    return which
+
+
+def apply_luts(x: np.ndarray, luts: np.ndarray, roi: Roi, valid: np.ndarray, *,
+               ws: Workspace | None = None, invalid: np.ndarray | None = None) -> np.ndarray:
+    """``x`` (h, w) over ``roi`` through its sub-regions' tables (:func:`tone_luts`; grey
+    levels rounded to 1/4), 0 where not ``valid``: (h, w) float32. ``ws``: buffers to reuse
+    (the result is its ``"lut"`` buffer); ``invalid``: ``~valid``, precomputed."""
+    b = _FRESH if ws is None else ws
+    x = np.asarray(x, np.float32)
+    # in place: the same float32 operations as (x + 64) * 4 + 0.5
+    scaled = np.add(x, np.float32(64.0), out=b.get("scaled", x.shape))
+    scaled *= np.float32(4.0)
+    scaled += np.float32(0.5)
+    np.clip(scaled, 0, 1535, out=scaled)
+    idx = b.get("idx", x.shape, np.int32)
+    np.copyto(idx, scaled, casting="unsafe")  # truncation, as astype(int32)
+    idx += _lut_offsets(tuple(roi))[None, :]
+    out = np.take(luts.ravel(), idx, out=b.get("lut", x.shape))
+    np.copyto(out, np.float32(0.0), where=~np.asarray(valid, bool) if invalid is None else invalid)
     return out
 
 
 def normalised_match_scores(x: Any, y: Any, valid: np.ndarray, roi: Roi, *, sigma: float = 1.0,
-                            grey: float = 4.0, luts: np.ndarray | None = None, checked: bool = False) -> np.ndarray:
+                            grey: float = 4.0, luts: np.ndarray | None = None, checked: bool = False,
+                            ws: Workspace | None = None, ok: np.ndarray | None = None,
+                            invalid: np.ndarray | None = None) -> np.ndarray:
     """The match score (:func:`match_scores`) after mapping each sub-region's grey levels of
     ``x`` onto ``y``'s by a tone curve (:func:`tone_luts`; ``luts`` given: those): a camera
     pair whose gains, black levels or responses differ scores like an identical pair.
-    Returns the scores (3,)."""
+    Returns the scores (3,). ``ws``, ``ok``, ``invalid``: reused buffers, the precomputed
+    :func:`counted_mask` and ``~valid`` (a detector's per-frame path)."""
     valid = np.asarray(valid, bool)
     luts = tone_luts(x, y, valid, roi, checked=checked) if luts is None else luts
-    return match_scores(apply_luts(x, luts, roi, valid), y, valid, roi, sigma=sigma, grey=grey, checked=checked)
+    return match_scores(apply_luts(x, luts, roi, valid, ws=ws, invalid=invalid), y, valid, roi, sigma=sigma,
+                        grey=grey, checked=checked, ws=ws, ok=ok)
