@@ -61,7 +61,7 @@ import base64
 import json
 import math
 import re
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
@@ -434,11 +434,22 @@ def _sensor_mount(config: Any) -> Any:
 
 
 class _Log:
-    """An MCAP writer with schemas and channels registered on first use."""
+    """An MCAP writer with schemas and channels registered on first use.
 
-    def __init__(self, fh: Any, writer_cls: Any) -> None:
+    The defaults are the Foxglove JSON profile; the ROS 2 profile
+    (:mod:`focalnav.export.mcap_ros2`) passes ``ros2msg`` schemas and a CDR encoder.
+    ``schema_data(name) -> bytes`` gives a schema's text, ``encode(message) -> bytes`` a message's.
+    """
+
+    def __init__(self, fh: Any, writer_cls: Any, *, profile: str = "", schema_encoding: str = "jsonschema",
+                 message_encoding: str = "json", schema_data: Callable[[str], bytes] | None = None,
+                 encode: Callable[[Any], bytes] | None = None) -> None:
         self.w = writer_cls(fh)
-        self.w.start(profile="", library=f"focalnav {__version__}")
+        self.w.start(profile=profile, library=f"focalnav {__version__}")
+        self.schema_encoding, self.message_encoding = schema_encoding, message_encoding
+        self.schema_data = schema_data or (lambda name: json.dumps(SCHEMAS[name], sort_keys=True).encode())
+        self.encode = encode or (
+            lambda m: json.dumps(m, allow_nan=False, separators=(",", ":")).encode())
         self.schemas: dict[str, int] = {}
         self.channels: dict[str, int] = {}
         self.seq: dict[int, int] = {}
@@ -447,18 +458,16 @@ class _Log:
         if topic not in self.channels:
             if schema not in self.schemas:
                 self.schemas[schema] = self.w.register_schema(
-                    name=schema, encoding="jsonschema",
-                    data=json.dumps(SCHEMAS[schema], sort_keys=True).encode())
+                    name=schema, encoding=self.schema_encoding, data=self.schema_data(schema))
             self.channels[topic] = self.w.register_channel(
-                topic=topic, message_encoding="json", schema_id=self.schemas[schema],
+                topic=topic, message_encoding=self.message_encoding, schema_id=self.schemas[schema],
                 metadata=dict(metadata or {}))
         return self.channels[topic]
 
-    def add(self, channel: int, ns: int, message: Mapping[str, Any]) -> None:
+    def add(self, channel: int, ns: int, message: Any) -> None:
         seq = self.seq.get(channel, 0)
         self.seq[channel] = seq + 1
-        data = json.dumps(message, allow_nan=False, separators=(",", ":")).encode()
-        self.w.add_message(channel_id=channel, log_time=ns, data=data, publish_time=ns,
+        self.w.add_message(channel_id=channel, log_time=ns, data=self.encode(message), publish_time=ns,
                            sequence=seq)
 
     def finish(self) -> None:

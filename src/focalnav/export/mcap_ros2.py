@@ -55,13 +55,13 @@ from typing import Any
 
 import numpy as np
 
-from focalnav import __version__
 from focalnav.core.errors import InputError
 from focalnav.export.mcap_log import (
     _RANGE_FIELDS,
     DEFAULT_DATUM,
     _atomic_open,
     _finish_atomic,
+    _Log,
     _mcap,
     _ns,
     _sensor_groups,
@@ -112,33 +112,12 @@ def png_format(stack: np.ndarray) -> str:
     return f"{enc}; png compressed"
 
 
-class _Ros2Log:
-    """An MCAP writer (profile ``ros2``) registering a ``ros2msg`` schema per message type."""
-
-    def __init__(self, fh: Any, writer_cls: Any, store: Any) -> None:
-        self.w = writer_cls(fh)
-        self.w.start(profile="ros2", library=f"focalnav {__version__}")
-        self.store = store
-        self.schemas: dict[str, int] = {}
-        self.channels: dict[str, int] = {}
-        self.seq: dict[int, int] = {}
-
-    def channel(self, topic: str, msgtype: str, metadata: Mapping[str, str] | None = None) -> int:
-        if topic not in self.channels:
-            if msgtype not in self.schemas:
-                text, _ = self.store.generate_msgdef(msgtype, ros_version=2)
-                self.schemas[msgtype] = self.w.register_schema(
-                    name=msgtype, encoding="ros2msg", data=text.encode())
-            self.channels[topic] = self.w.register_channel(
-                topic=topic, message_encoding="cdr", schema_id=self.schemas[msgtype],
-                metadata=dict(metadata or {}))
-        return self.channels[topic]
-
-    def add(self, channel: int, ns: int, msg: Any) -> None:
-        seq = self.seq.get(channel, 0)
-        self.seq[channel] = seq + 1
-        data = bytes(self.store.serialize_cdr(msg, msg.__msgtype__))
-        self.w.add_message(channel_id=channel, log_time=ns, data=data, publish_time=ns, sequence=seq)
+def _ros2_log(fh: Any, writer_cls: Any, store: Any) -> _Log:
+    """An MCAP writer in the ``ros2`` profile: each message type's ``.msg`` definition as its
+    ``ros2msg`` schema, messages CDR-serialised by ``store``."""
+    return _Log(fh, writer_cls, profile="ros2", schema_encoding="ros2msg", message_encoding="cdr",
+                schema_data=lambda msgtype: store.generate_msgdef(msgtype, ros_version=2)[0].encode(),
+                encode=lambda msg: bytes(store.serialize_cdr(msg, msg.__msgtype__)))
 
 
 class _Msgs:
@@ -218,7 +197,7 @@ def write_episode_mcap_ros2(episode: Episode, path: str | Path, *, frames: bool 
     tmp, fh = _atomic_open(path, overwrite)
     ok = False
     try:
-        log = _Ros2Log(fh, writer_cls, store)
+        log = _ros2_log(fh, writer_cls, store)
         log.w.add_metadata("focalnav.episode", {
             k: json.dumps(v, sort_keys=True) for k, v in episode.metadata.items()})
         pose_ch = log.channel("/pose", ROS2_TOPIC_TYPES["pose"])
@@ -279,14 +258,14 @@ def write_episode_mcap_ros2(episode: Episode, path: str | Path, *, frames: bool 
         if frames:
             for cam, stack in episode.frames.items():
                 _write_frames(log, m, cam, stack, fstamps, cameras.get(cam))
-        log.w.finish()
+        log.finish()
         ok = True
     finally:
         _finish_atomic(tmp, fh, path, ok)
     return path
 
 
-def _write_gps(log: _Ros2Log, m: _Msgs, ch: int, name: str, fields: Mapping[str, np.ndarray],
+def _write_gps(log: _Log, m: _Msgs, ch: int, name: str, fields: Mapping[str, np.ndarray],
                cfg: Mapping[str, Any], stamps: list[int], datum: tuple[float, float, float]) -> None:
     h2 = float(cfg.get("horizontal_std_m", 0.0)) ** 2
     v2 = float(cfg.get("vertical_std_m", 0.0)) ** 2
@@ -301,7 +280,7 @@ def _write_gps(log: _Ros2Log, m: _Msgs, ch: int, name: str, fields: Mapping[str,
             position_covariance=cov, position_covariance_type=_COV_DIAGONAL_KNOWN if cfg else _COV_UNKNOWN))
 
 
-def _write_frames(log: _Ros2Log, m: _Msgs, cam: str, stack: np.ndarray, fstamps: list[int],
+def _write_frames(log: _Log, m: _Msgs, cam: str, stack: np.ndarray, fstamps: list[int],
                   mount: tuple[Any, Any] | None) -> None:
     is_float = np.issubdtype(stack.dtype, np.floating)
     scale = float_png_scale(stack) if is_float else None
