@@ -186,7 +186,7 @@ def _figures(rows, out_dir: Path) -> list[Path]:
     trials = {(r.trial_key, r.seed): r.params for r in rows if r.metric in COLLIDED_METRICS}
     if not trials:
         return []
-    fig = new_figure(8.0, 3.6)
+    fig = new_figure(8.0, 3.0)  # two 6 x 4 m top views side by side, legends to the right
     axes = [fig.add_subplot(1, 2, i + 1) for i in range(2)]
     colors = {"networks": "tab:blue", "oracle": "tab:gray", "optic-flow": "tab:orange", "ir-seeing": "tab:green",
               "none": "tab:purple"}
@@ -198,9 +198,11 @@ def _figures(rows, out_dir: Path) -> list[Path]:
             a = _run(*_key(params, seed))  # cached in the process that ran the trials; else rerun
             lab = None if a.mode in labelled else a.mode
             labelled.add(a.mode)
-            ax.plot(a.trajectory[:, 0], a.trajectory[:, 1], color=colors[a.mode], lw=0.8, label=lab)
+            # no reaction drives straight on under the other lines: dashed and on top
+            style = {"ls": "--", "zorder": 3} if a.mode == "none" else {}
+            ax.plot(a.trajectory[:, 0], a.trajectory[:, 1], color=colors[a.mode], lw=0.8, label=lab, **style)
             if a.collided:
-                ax.plot(a.trajectory[-1, 0], a.trajectory[-1, 1], "x", color="tab:red", ms=5)
+                ax.plot(a.trajectory[-1, 0], a.trajectory[-1, 1], "x", color="tab:red", ms=5, zorder=4)
         ax.fill([-0.25, 0.25, 0.25, -0.25], [-0.175, -0.175, 0.175, 0.175], color="k", alpha=0.7)
         for x in (-1.0, 1.0):
             ax.axvline(x, color="k", ls=":", lw=0.6)
@@ -238,11 +240,14 @@ def _figures(rows, out_dir: Path) -> list[Path]:
                 cy, sn = np.cos(prim.yaw), np.sin(prim.yaw)
                 corners = np.array([[-sx, -sy], [sx, -sy], [sx, sy], [-sx, sy]]) @ np.array([[cy, sn], [-sn, cy]]) + c
                 ax.fill(corners[:, 0], corners[:, 1], color="k", alpha=0.25 if prim.object_id >= 60 else 0.6, lw=0)
+        n_hit = 0
         for (_, seed), params in sorted(roams.items()):
             a = _run(*_key(params, seed))
             ax.plot(a.trajectory[:, 0], a.trajectory[:, 1], lw=0.8, label=f"{a.vehicle} {seed}")
-            if a.collided:
-                ax.annotate(object_kind(a.collision_object), a.trajectory[-1, :2], fontsize=6, color="tab:red")
+            if a.collided:  # labels stacked above the mark, so nearby collisions stay readable
+                ax.annotate(f"{a.vehicle} {seed}: {object_kind(a.collision_object)}", a.trajectory[-1, :2],
+                            xytext=(4, 6 + 11 * n_hit), textcoords="offset points", fontsize=6, color="tab:red")
+                n_hit += 1
                 ax.plot(*a.trajectory[-1, :2], "x", color="tab:red", ms=5)
         ax.set_aspect("equal")
         ax.set_xlabel("x (m)")
