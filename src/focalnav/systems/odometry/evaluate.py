@@ -220,19 +220,6 @@ def _check_log_outputs(ulog, reference, reference_out, flow_out) -> None:
         raise InputError("--reference, --reference-out and --flow-out read the PX4 log: give --ulog")
 
 
-def _detect_target(vo, cfg: od.OdometryConfig) -> tuple[int, int, int, int]:
-    """Target extraction on the chip after the VO (as :func:`~focalnav.systems.odometry.vo.measure`):
-    the survivor box (row0, col0, row1, col1) when of plausible size, else (-1, -1, -1, -1)."""
-    from focalnav.ppa.kernels.flood import flood_invert
-
-    _mask, box, _ = flood_invert(vo.ppa, cfg.target, src="A", image="R10", black="R11", filled="R12")
-    if box is not None:
-        side = max(box[2] - box[0], box[3] - box[1]) + 1
-        if cfg.target_min_px <= side <= cfg.target_max_px:
-            return tuple(int(v) for v in box)
-    return (-1, -1, -1, -1)
-
-
 def _log_outputs(traj: Trajectory, rpy, *, ulog, time_offset: float, reference: str | None, reference_out,
                  flow_out):
     """The log's own position (``reference``: gps | local-position) written as TUM on the frames'
@@ -415,7 +402,7 @@ def run_frames(frames, out, *, imu_csv=None, height_csv=None, height_m: float | 
             strength.append(st.strength)
             saturated.append(st.saturated)
             if target_xy is not None:
-                boxes.append(_detect_target(vo, cfg))
+                boxes.append(od.detect_target(vo, cfg))
             chip.append(st.chip_time_s)
         else:
             grey = np.clip(np.round(img), 0, 255).astype(np.uint8)

@@ -200,12 +200,8 @@ def measure(flight: Flight, config: OdometryConfig | None = None, *, target: boo
         sat[k] = st.saturated
         if target:
             before = vo.ppa.counts()
-            _mask, box, _ = flood_invert(vo.ppa, cfg.target, src="A", image="R10", black="R11", filled="R12")
+            bbox[k] = detect_target(vo, cfg)
             out["tchip"][k] = vo.ppa.counter.since(before).chip_time_s
-            if box is not None:
-                side = max(box[2] - box[0], box[3] - box[1]) + 1
-                if cfg.target_min_px <= side <= cfg.target_max_px:
-                    bbox[k] = box
         if flow is not None or cv_vo is not None:
             grey = np.clip(np.round(img * 255.0), 0, 255).astype(np.uint8)
             if flow is not None:
@@ -220,6 +216,17 @@ def measure(flight: Flight, config: OdometryConfig | None = None, *, target: boo
                         vo_new_key=new_key, vo_chip_time_s=out["chip"], target_bbox=bbox,
                         target_chip_time_s=out["tchip"], flow_px=flow_px, flow_focal_px=f, cv_motion_px=cv_px,
                         vo_rotation_rad=rot, vo_saturated=sat)
+
+
+def detect_target(vo: TrackingVO, cfg: OdometryConfig) -> tuple[int, int, int, int]:
+    """Target extraction (flood-and-invert) on ``vo``'s chip after its step: the survivor box
+    (row0, col0, row1, col1) when of plausible size, else (-1, -1, -1, -1)."""
+    _mask, box, _ = flood_invert(vo.ppa, cfg.target, src="A", image="R10", black="R11", filled="R12")
+    if box is not None:
+        side = max(box[2] - box[0], box[3] - box[1]) + 1
+        if cfg.target_min_px <= side <= cfg.target_max_px:
+            return tuple(int(v) for v in box)
+    return (-1, -1, -1, -1)
 
 
 # ---------------------------------------------------------------------------- tracks
@@ -381,5 +388,5 @@ def circuit_spans(flight: Flight, corners_per_circuit: int = 4) -> list[tuple[fl
             for i in range(0, len(wt) - corners_per_circuit, corners_per_circuit)]
 
 
-__all__ = ["Measurements", "OdometryConfig", "SegmentErrors", "TrackedStep", "TrackingVO", "circuit_spans", "evaluate", "flow_track",
+__all__ = ["Measurements", "OdometryConfig", "SegmentErrors", "TrackedStep", "TrackingVO", "circuit_spans", "detect_target", "evaluate", "flow_track",
            "frame_inputs", "gps_errors", "held_track", "measure", "opencv_track", "planned_track", "resets_from_boxes", "start_xy", "target_resets", "vo_track"]
