@@ -27,6 +27,7 @@ EXPERIMENT_MODULES: tuple[str, ...] = (
     "focalnav.experiments.proximity.control_latency",
     "focalnav.experiments.stereo.mapping",
     "focalnav.experiments.stereo.detection",
+    "focalnav.experiments.stereo.robust",
     "focalnav.experiments.odometry.circuits",
     "focalnav.experiments.odometry.comparison",
     "focalnav.experiments.vofail.dataset",

@@ -28,9 +28,12 @@ from focalnav.core.rng import as_generator
 from focalnav.systems.stereo.config import Roi, check_roi, subregions
 from focalnav.world.camera import Camera
 from focalnav.world.render import render
+from focalnav.world.road import road_obstacles, road_scene
 from focalnav.world.scenarios import get_scenario, route_poses
 
 SCENARIO = "stereo-road-v1"
+#: the road scenarios :func:`road_sequence` renders (v2: v1's road with seeded, varied obstacles)
+SCENARIOS = ("stereo-road-v1", "stereo-road-v2")
 #: First object id that counts as an obstacle in the road scenario.
 OBSTACLE_ID = 10
 
@@ -96,7 +99,8 @@ def road_sequence(times_s: np.ndarray, *, seed: int = 0, noise_sigma: float = 2.
                   width: int | None = None, height: int | None = None, roi: Roi | None = None,
                   truth: bool = True, pitch_deg: float = 0.0, roll_deg: float = 0.0,
                   right_gain: float = 1.0, right_offset: float = 0.0,
-                  right_vignetting: float = 0.0) -> StereoSequence:
+                  right_vignetting: float = 0.0, scenario: str = SCENARIO,
+                  shadow_truth: bool = True) -> StereoSequence:
     """Render the road scenario at ``times_s`` (s) (module docstring).
 
     Parameters
@@ -114,8 +118,16 @@ def road_sequence(times_s: np.ndarray, *, seed: int = 0, noise_sigma: float = 2.
         difference: its irradiance times ``right_gain`` times ``1 - right_vignetting *
         (r / r_corner)^2`` (r from the image centre), plus ``right_offset`` grey levels, before
         noise and clipping. All default off: the images are then exactly those of v1.
+    scenario : ``"stereo-road-v1"`` (three boxes, the same on every seed) or ``"stereo-road-v2"``
+        (the same road, camera and route with seeded, varied obstacles:
+        :mod:`focalnav.world.road`)
+    shadow_truth : with ``truth``, also the shadow fractions (one more render per frame; off:
+        ``shadow_fraction`` is NaN)
     """
+    if scenario not in SCENARIOS:
+        raise InputError(f"unknown stereo road scenario {scenario!r} (known: {', '.join(SCENARIOS)})")
     sc = get_scenario(SCENARIO)
+    v2 = road_obstacles(seed) if scenario == "stereo-road-v2" else None
     mount = sc.cameras[0]
     times = np.asarray(times_s, dtype=np.float64).reshape(-1)
     if len(times) == 0 or not np.isfinite(times).all():
@@ -141,7 +153,7 @@ def road_sequence(times_s: np.ndarray, *, seed: int = 0, noise_sigma: float = 2.
     gen = as_generator(np.random.SeedSequence(seed, spawn_key=(81,)).generate_state(1)[0].item())
     lefts, rights, obst, shadow = [], [], [], []
     for t, body2world in zip(times, route_poses(sc, times), strict=True):
-        scene = sc.scene(seed, float(t))
+        scene = sc.scene(seed, float(t)) if v2 is None else road_scene(seed, float(t), v2)
         lf = render(scene, cam, body2world.compose(left2body))
         rf = render(scene, cam, body2world.compose(right2body))
         for frame, out in ((lf, lefts), (rf, rights)):
@@ -153,6 +165,9 @@ def road_sequence(times_s: np.ndarray, *, seed: int = 0, noise_sigma: float = 2.
             out.append(np.clip(img, 0, 255).astype(np.float32))
         if truth:
             obst.append(_fractions(rf.object_id >= OBSTACLE_ID, roi))
+            if not shadow_truth:
+                shadow.append(np.full(3, np.nan))
+                continue
             flat = dataclasses.replace(scene, lighting=dataclasses.replace(scene.lighting, shadows=False))
             lit = render(flat, cam, body2world.compose(right2body)).irradiance
             shaded = (lit - rf.irradiance > 0.02) & (rf.object_id < OBSTACLE_ID) & (rf.object_id > 0)
