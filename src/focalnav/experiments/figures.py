@@ -49,17 +49,22 @@ def enforce_style(fig: Figure, *, legends_outside: bool = True) -> None:
     for text in fig.findobj(Text):
         if text.get_fontsize() < MIN_FONT_PT:
             text.set_fontsize(MIN_FONT_PT)
-    wrap_titles(fig)
+    wrap_titles(fig, layout=False)  # the draw above placed the axes; titles are measured anew
 
 
-def wrap_titles(fig: Figure) -> int:
+def wrap_titles(fig: Figure, *, layout: bool = True) -> int:
     """Break each axes title wider than its axes into lines that fit (at spaces), so a title
     raised to :data:`MIN_FONT_PT` is not cut off at the figure's edge or drawn over its
     neighbours; constrained layout then makes room for the extra lines. Returns how many
-    titles were wrapped."""
+    titles were wrapped.
+
+    ``layout=False`` skips laying the figure out first (a full draw, seconds for a big figure)
+    where the caller just did: axes keep their places, and each title's width is measured at
+    its current font size either way."""
     import textwrap
 
-    fig.draw_without_rendering()  # lays out the raised fonts; extents below use its renderer
+    if layout:
+        fig.draw_without_rendering()
     wrapped = 0
     for ax in fig.axes:
         title = ax.title
