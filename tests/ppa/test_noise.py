@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from focalnav.ppa import PPA, ChipConfig, ErrorModel
+from focalnav.ppa import PPA, ChipConfig, ErrorModel, noise
 from focalnav.ppa.noise import NoiseBank, noisy_write, soft_saturate
 
 N_SIDE = 256
@@ -406,3 +406,48 @@ def _apply_macro(ppa: PPA, op: int, a: str, b: str, c: str, src: str, d: str, va
         ppa.all()
     elif op == 11:
         ppa.global_sum(b)
+
+
+@pytest.mark.parametrize("level", [2, 3])
+@pytest.mark.parametrize("seed", range(3))
+def test_register_bounds_stay_rigorous(level: int, seed: int) -> None:
+    """The |value| bounds that decide whether saturation is checked (loose ones, and those
+    measured after a write that had to check it, issue 20) never fall below a register's
+    largest |value|, through random macros whose values pass the knee, masks included."""
+    fused, _ = _noisy_twins(level, None)
+    rng = np.random.default_rng(100 + seed)
+    regs = ["A", "B", "C", "D", "E", "F", "NEWS"]
+    for _ in range(80):
+        op = int(rng.integers(0, 12))
+        a, b, c = (str(x) for x in rng.choice(regs, 3))
+        src = str(rng.choice([*regs, "PIX", "IN", "XE", "XS"]))
+        d = str(rng.choice(["north", "east", "south", "west"]))
+        if op in (4, 6) and not fused.flag_all:
+            op = 0
+        _apply_macro(fused, op, a, b, c, src, d, int(rng.integers(-128, 128)))
+        for r in regs:
+            top = float(np.abs(fused.peek(r)).max())
+            assert fused._bound[r] >= top, (r, fused._bound[r], top)
+
+
+def test_measured_bound_spares_the_next_saturation_check(monkeypatch) -> None:
+    """sub of two registers of |value| <= 60 whose loose bounds pass the knee checks
+    saturation; its result's bound is then measured, so abs of it checks none (same values
+    either way: test_fused_noisy_macros_bit_identical_to_the_program)."""
+    ppa = PPA(ChipConfig(16, 16), error=3, rng=2)
+    rng = np.random.default_rng(0)
+    for r in ("A", "B"):
+        ppa.load_analog(r, rng.uniform(-60, 60, (16, 16)).astype(np.float32))
+    ppa._bound["A"] = ppa._bound["B"] = 127.0  # as after a capture: loose
+    calls = []
+    real = noise.macro_write
+
+    def spy(*args, **kwargs):
+        calls.append(kwargs.get("saturation"))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(noise, "macro_write", spy)
+    ppa.sub("C", "A", "B")
+    assert ppa._bound["C"] == pytest.approx(float(np.abs(ppa.peek("C")).max()))
+    ppa.abs("D", "C")
+    assert calls[0] is not None and calls[1] is None

@@ -196,6 +196,7 @@ class PPA:
         self._in_planes = [np.empty(self._shape, np.float32) for _ in range(4)]
         self._in_held: list[int | None] = [None] * 4
         self._in_next = 0
+        self._measured: dict[str, float] = {}  # largest |value| of a kernel write's results
 
     # ------------------------------------------------------------------ helpers
     @property
@@ -385,9 +386,19 @@ class PPA:
             boundary=self.config.analog_boundary)
         for plane in (*scratch, *borrowed):
             self._release(plane)
+        self._measured.clear()
+        if reach:
+            # the bounds were loose enough that saturation had to be checked: measure the
+            # result (one read pass), so that macros reading it next can skip the check and
+            # its extra pass -- bounds decide only whether saturation is checked, never values
+            for d in set(dsts) - {"NEWS"}:
+                low, high = cv2.minMaxLoc(self._analog[d].reshape(self._flat_shape))[:2]
+                self._measured[d] = max(high, -low)
 
     def _set_bound(self, dst: str, bound: float) -> None:
-        self._bound[dst] = bound if self._flag_all else max(self._bound[dst], bound)
+        bound = bound if self._flag_all else max(self._bound[dst], bound)
+        measured = self._measured.pop(dst, None)  # the whole plane's largest |value|
+        self._bound[dst] = bound if measured is None else min(bound, measured)
 
     def _store(self, dst: str, value: np.ndarray, bound: float = np.inf) -> None:
         """Write ``value`` (a scratch plane this object owns) into ``dst`` where FLAG is set;
