@@ -72,19 +72,22 @@ def sequence_part(n_frames: int) -> None:
                                  disp12MaxDiff=1, uniquenessRatio=10, speckleWindowSize=100, speckleRange=2,
                                  mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
     r0, r1 = max(0, y0 - 2), min(H, y1 + 2)
-    ours, base, flagged = [], [], 0
+    ours, base, ours_cpu, base_cpu, flagged = [], [], [], [], 0
     det.step(seq.left[0], seq.right[0])  # warm-up, then reset the memory
     det.reset()
     for a, b in zip(seq.left, seq.right, strict=True):
-        t0 = time.perf_counter()
+        c0, t0 = time.thread_time(), time.perf_counter()
         res = det.step(a, b)
-        t1 = time.perf_counter()
+        c1, t1 = time.thread_time(), time.perf_counter()
         sgbm.compute(np.clip(a[r0:r1], 0, 255).astype(np.uint8), np.clip(b[r0:r1], 0, 255).astype(np.uint8))
-        t2 = time.perf_counter()
+        c2, t2 = time.thread_time(), time.perf_counter()
         ours.append(t1 - t0)
         base.append(t2 - t1)
+        ours_cpu.append(c1 - c0)
+        base_cpu.append(c2 - c1)
         flagged += bool(res.obstacle.any())
     ours_ms, base_ms = 1e3 * np.array(ours), 1e3 * np.array(base)
+    oc, bc = 1e3 * np.array(ours_cpu), 1e3 * np.array(base_cpu)
     med, p99 = np.median(ours_ms), np.percentile(ours_ms, 99)
     print(f"sequence mode, {W} x {H}, ROI {x1 - x0} x {y1 - y0} px, {n_frames} frames (t = {times[0]:.1f}-"
           f"{times[-1]:.1f} s, {flagged} with an obstacle flagged), one core, each frame timed\n")
@@ -93,10 +96,15 @@ def sequence_part(n_frames: int) -> None:
           f" {ours_ms.max():7.2f} ms")
     print(f"  {f'OpenCV StereoSGBM 3-way on rows {r0}-{r1} (the same rows)':<48s} {np.median(base_ms):7.2f} ms"
           f" {np.percentile(base_ms, 99):7.2f} ms {base_ms.max():7.2f} ms")
+    print(f"  {'the same, thread CPU time: StereoDetector step':<48s} {np.median(oc):7.2f} ms {np.percentile(oc, 99):7.2f} ms"
+          f" {oc.max():7.2f} ms")
+    print(f"  {'the same, thread CPU time: StereoSGBM':<48s} {np.median(bc):7.2f} ms {np.percentile(bc, 99):7.2f} ms"
+          f" {bc.max():7.2f} ms")
     print(f"\n  ratio of medians SGBM / ours: x{np.median(base_ms) / med:.1f}; remap table built once in"
           f" {build_s * 1e3:.0f} ms")
     print(f"  verdict: median {med:.2f} ms per frame {'meets' if med <= 5.0 else 'MISSES'} the 5 ms target"
-          f" (99th percentile {p99:.2f} ms)")
+          f" (99th percentile {p99:.2f} ms); thread CPU time median {np.median(oc):.2f} ms"
+          f" {'meets' if np.median(oc) <= 5.0 else 'MISSES'} it (wall time counts the waits of a loaded machine)")
 
 
 def fit_part() -> None:
