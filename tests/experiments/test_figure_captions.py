@@ -36,8 +36,9 @@ def test_every_saved_figure_has_a_caption() -> None:
 
 
 def test_a_title_wider_than_its_axes_is_wrapped_to_fit(tmp_path: Path) -> None:
-    """save_png raises fonts to 9 pt, which pushes long titles past the figure's edge; it wraps
-    each such title at spaces until it fits its axes (measured by matplotlib's own layout)."""
+    """save_png raises fonts to 9 pt, which pushes long titles past the figure's edge and long
+    y labels past its top; it wraps each such text at spaces until it fits its axes (measured by
+    matplotlib's own layout)."""
     from PIL import Image
 
     from focalnav.experiments.figures import MIN_FONT_PT, new_figure, save_png
@@ -49,16 +50,20 @@ def test_a_title_wider_than_its_axes_is_wrapped_to_fit(tmp_path: Path) -> None:
     for ax in (top, bottom):
         ax.plot([0, 1], [0, 1])
         ax.set_xlabel("frame")
-        ax.set_ylabel("R")
+    top.set_ylabel("R")
+    tall = "loss (cross-entropy) / accuracy (fraction) on the validation courses"
+    bottom.set_ylabel(tall, fontsize=6)
     top.set_title(long, fontsize=6)
     bottom.set_title("short", fontsize=6)
     path = save_png(fig, tmp_path / "t.png", caption="test")
     assert top.title.get_fontsize() == MIN_FONT_PT
     assert "\n" in top.title.get_text() and top.title.get_text().replace("\n", " ") == long
-    assert bottom.title.get_text() == "short"
+    assert bottom.title.get_text() == "short" and top.yaxis.label.get_text() == "R"
+    assert "\n" in bottom.yaxis.label.get_text() and bottom.yaxis.label.get_text().replace("\n", " ") == tall
     fig.draw_without_rendering()
     for ax in (top, bottom):
-        t, a = ax.title.get_window_extent(), ax.get_window_extent()
+        t, y, a = ax.title.get_window_extent(), ax.yaxis.label.get_window_extent(), ax.get_window_extent()
         assert t.width <= a.width and t.x0 >= 0 and t.x1 <= fig.bbox.width, ax.title.get_text()
+        assert y.height <= a.height and y.y0 >= 0 and y.y1 <= fig.bbox.height, ax.yaxis.label.get_text()
     with Image.open(path) as im:
         assert im.size == (600, 750)  # 4 x 5 in at 150 dpi

@@ -49,36 +49,51 @@ def enforce_style(fig: Figure, *, legends_outside: bool = True) -> None:
     for text in fig.findobj(Text):
         if text.get_fontsize() < MIN_FONT_PT:
             text.set_fontsize(MIN_FONT_PT)
-    wrap_titles(fig, layout=False)  # the draw above placed the axes; titles are measured anew
+    wrap_labels(fig, layout=False)  # the draw above placed the axes; texts are measured anew
 
 
-def wrap_titles(fig: Figure, *, layout: bool = True) -> int:
-    """Break each axes title wider than its axes into lines that fit (at spaces), so a title
-    raised to :data:`MIN_FONT_PT` is not cut off at the figure's edge or drawn over its
-    neighbours; constrained layout then makes room for the extra lines. Returns how many
-    titles were wrapped.
+def wrap_labels(fig: Figure, *, layout: bool = True) -> int:
+    """Break each axes title wider than its axes, and each y-axis label taller than its axes,
+    into lines that fit (at spaces), so text raised to :data:`MIN_FONT_PT` is not cut off at
+    the figure's edge or drawn over its neighbours; constrained layout then makes room for the
+    extra lines. Returns how many texts were wrapped.
 
     ``layout=False`` skips laying the figure out first (a full draw, seconds for a big figure)
-    where the caller just did: axes keep their places, and each title's width is measured at
-    its current font size either way."""
-    import textwrap
-
+    where the caller just did: axes keep their places, and each text is measured at its current
+    font size either way."""
     if layout:
         fig.draw_without_rendering()
     wrapped = 0
+    for _ in range(3):  # wrapping one text can narrow the others' axes: lay out and check again
+        changed = _wrap_pass(fig)
+        wrapped += changed
+        if not changed:
+            break
+        fig.draw_without_rendering()
+    return wrapped
+
+
+def _wrap_pass(fig: Figure) -> int:
+    import textwrap
+
+    wrapped = 0
     for ax in fig.axes:
-        title = ax.title
-        text = title.get_text()
-        if not text or not ax.get_visible():
+        if not ax.get_visible():
             continue
-        width = title.get_window_extent().width
-        room = ax.get_window_extent().width
-        if width <= room or room <= 0:
-            continue
-        chars = max(12, int(len(text.replace("\n", " ")) * room / width * 0.95))
-        title.set_text("\n".join(textwrap.fill(line, chars, break_on_hyphens=False, break_long_words=False)
-                                 for line in text.split("\n")))
-        wrapped += 1
+        box = ax.get_window_extent()
+        for text, length, room in ((ax.title, lambda b: b.width, box.width),
+                                   (ax.yaxis.label, lambda b: b.height, box.height)):
+            content = text.get_text()
+            if not content or not text.get_visible() or room <= 0:
+                continue
+            size = length(text.get_window_extent())
+            if size <= room:
+                continue
+            # characters per line in proportion to the longest line's share of the room
+            chars = max(12, int(max(len(line) for line in content.split("\n")) * room / size * 0.95))
+            text.set_text(textwrap.fill(content.replace("\n", " "), chars, break_on_hyphens=False,
+                                        break_long_words=False))
+            wrapped += 1
     return wrapped
 
 

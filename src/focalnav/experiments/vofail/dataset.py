@@ -129,6 +129,9 @@ def _figures(rows, out_dir: Path) -> list[Path]:
     ax.set_title("distance before VO error (Fig. 4 analogue)", fontsize=9)
     if ax.get_lines():
         ax.legend(fontsize=9)
+    else:  # an empty panel would read as a plotting failure
+        ax.text(0.5, 0.5, "no sub-trajectory failed\n(VO error never over 5 m on these courses)",
+                ha="center", va="center", transform=ax.transAxes, fontsize=9)
     drift = drift_by_terrain(train)
     names = [g for g in TERRAINS if drift[g][1]]
     ax2.bar(range(len(names)), [drift[g][0] for g in names])

@@ -311,6 +311,7 @@ def _figures(rows, out_dir: Path) -> list[Path]:
         ax.plot(ep, model.train_loss, label="train loss")
         ax.plot(ep, model.val_accuracy, label="validation accuracy")
         ax.set_xlabel("epoch")
+        ax.xaxis.get_major_locator().set_params(integer=True)  # whole epochs only
         ax.set_ylabel("loss (cross-entropy) / accuracy (fraction)")
         ax.legend(fontsize=9)
         tag = str(p["label"])
