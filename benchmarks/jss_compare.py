@@ -7,7 +7,8 @@ its cache folder); without it the script says so and exits 0. The instruction li
 its four compute lines repeated ``N`` times after one get_image. Both simulators are timed as
 whole runs of the text (parse, set-up, execution) with ``N`` and with 1 repetition, and the time
 of one repetition is their difference / (N - 1), so start-up and image loading cancel; minimum
-over repeats, interleaved. focalnav runs it through :func:`focalnav.ppa.sdk.run_program` at
+over repeats, interleaved; CPU time (this process's and the JSS child's, ``--clock cpu``, the
+default) or wall time (``--clock wall``). focalnav runs it through :func:`focalnav.ppa.sdk.run_program` at
 error levels 0 and 3 (JSS has no noise). Target (issue 20): level 3 <= 1.0x JSS.
 """
 
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import sys
 import tempfile
 import time
@@ -33,6 +35,15 @@ def program(repetitions: int) -> str:
     return "\n".join(["get_image(A, D);", *SOBEL * repetitions]) + "\n"
 
 
+def cpu_clock() -> float:
+    """CPU seconds of this process and its finished children (JSS runs as a child process)."""
+    total = 0.0
+    for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN):
+        usage = resource.getrusage(who)
+        total += usage.ru_utime + usage.ru_stime
+    return total
+
+
 def jss_executable() -> tuple[Path | None, str]:
     """The jss_dump driver named by FOCALNAV_JSS_BUILD, or None and why not."""
     value = os.environ.get("FOCALNAV_JSS_BUILD")
@@ -48,8 +59,14 @@ def jss_executable() -> tuple[Path | None, str]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=5)
-    parser.add_argument("--repetitions", type=int, default=21, help="N, copies of the list")
+    parser.add_argument("--repetitions", type=int, default=201,
+                        help="N, copies of the list (enough that N - 1 lists outweigh the noise "
+                             "of a run's start-up)")
+    parser.add_argument("--clock", choices=("cpu", "wall"), default="cpu",
+                        help="cpu: CPU time of this process and JSS's (robust to a busy machine; "
+                             "default)")
     args = parser.parse_args(argv)
+    clock = cpu_clock if args.clock == "cpu" else time.perf_counter
     exe, why = jss_executable()
     if exe is None:
         print(f"skipped: {why}")
@@ -83,12 +100,12 @@ def main(argv: list[str] | None = None) -> int:
             fn()
         for _ in range(args.repeat):
             for key, fn in runs.items():
-                start = time.perf_counter()
+                start = clock()
                 fn()
-                best[key] = min(best[key], time.perf_counter() - start)
+                best[key] = min(best[key], clock() - start)
     per = {who: (best[(who, n)] - best[(who, 1)]) / (n - 1) for who in ("jss", "L0", "L3")}
     print(f"Sobel-like instruction list (horizontal_sobel.txt), 256 x 256, one core, "
-          f"{n} vs 1 repetitions, best of {args.repeat}:")
+          f"{n} vs 1 repetitions, best of {args.repeat}, {args.clock} time:")
     for who, label in (("jss", "JSS (no noise)"), ("L0", "focalnav level 0"), ("L3", "focalnav level 3")):
         print(f"  {label:18} {per[who] * 1e3:8.3f} ms per list   ratio to JSS {per[who] / per['jss']:5.2f}")
     ratio = per["L3"] / per["jss"]

@@ -5,7 +5,8 @@ Run: ``python benchmarks/ppa.py [--quick]``. 256 x 256 chips, B = 1 and B = 64, 
 and 3, on two input sets: ``range`` (values within +-60 LSB: no write can reach the saturation
 knee) and ``knee`` (within +-120 LSB: sums pass the 128 LSB knee, so level 3 runs its soft
 saturation). For every operation the chip at level 0, at level 3 and the peer are timed in one
-loop, interleaved, minimum over repeats (the machine is shared), one core (OpenCV threads 1).
+loop, interleaved, minimum over repeats (the machine is shared), one core (OpenCV threads 1),
+in the process's CPU time by default (``--clock cpu``; ``--clock wall`` for wall time).
 
 Peers: the numpy/OpenCV call doing the same arithmetic; ``dnews all 4`` is ``cv2.dilate`` with
 the 4-neighbour cross *without* its centre (an OR of the 4 neighbours, zero beyond the edge);
@@ -22,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 import timeit
 
 import cv2
@@ -137,6 +139,9 @@ def peers(batch: int, amplitude: float):
     }
 
 
+CLOCK = [time.process_time]  # --clock: process CPU time (default) or wall time
+
+
 def interleaved(fns: dict[str, object], number: int, repeat: int) -> dict[str, float]:
     """Minimum seconds per call of each callable, timed round-robin ``repeat`` times."""
     for fn in fns.values():
@@ -144,7 +149,7 @@ def interleaved(fns: dict[str, object], number: int, repeat: int) -> dict[str, f
     best = dict.fromkeys(fns, np.inf)
     for _ in range(repeat):
         for key, fn in fns.items():
-            best[key] = min(best[key], timeit.timeit(fn, number=number) / number)
+            best[key] = min(best[key], timeit.timeit(fn, number=number, timer=CLOCK[0]) / number)
     return best
 
 
@@ -155,11 +160,14 @@ def verdict(ok: bool) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repeats (noisier)")
+    parser.add_argument("--clock", choices=("cpu", "wall"), default="cpu",
+                        help="cpu: this process's CPU time (robust to a busy machine; default)")
     args = parser.parse_args(argv)
+    CLOCK[0] = time.process_time if args.clock == "cpu" else time.perf_counter
     cv2.setNumThreads(1)
     repeat = 3 if args.quick else 7
     res: dict[tuple, float] = {}
-    print(f"PPA simulator benchmark, {H} x {W}, one core; times are per frame (total / B)\n")
+    print(f"PPA simulator benchmark, {H} x {W}, one core; {args.clock} times per frame (total / B)\n")
     header = (f"{'inputs':6} {'B':>3} {'class':8} {'operation':13} {'L0 us':>8} {'L3 us':>8} "
               f"{'peer us':>8} {'L0/peer':>8} {'L3/L0':>6}")
     print(header)

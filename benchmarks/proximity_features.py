@@ -4,7 +4,9 @@ OpenCV/NumPy version of the same features.
 Run: ``python benchmarks/proximity_features.py [--frames N] [--repeat R]``. Frames are rendered
 once by the world simulator (256 x 256, a proximity room); then, on one core (OpenCV threads 1),
 every contestant runs over all frames once per repeat, the contestants interleaved within each
-repeat, and the best time per frame is kept (the machine is shared):
+repeat, and the best time per frame is kept (the machine is shared). Times are the process's CPU
+time by default (``--clock cpu``: on a busy machine wall time also counts waiting for a core;
+``--clock wall`` for wall time):
 
 - the simulated pipeline at error level 0 and 3, B = 1, and at level 0 for a batch of B chips
   (time per frame and chip);
@@ -36,6 +38,7 @@ from focalnav.ppa.kernels.fast import FAST_MARGIN, FastConfig, opencv_threshold
 from focalnav.systems.proximity import baseline
 from focalnav.systems.proximity.features import ProximityFeatures, scenario_frames
 
+CLOCK = [time.process_time]  # --clock: process CPU time (default) or wall time
 TARGET_VS_OPENCV = 0.7
 TARGET_MS = 3.0
 DEFAULT_FAST = FastConfig()
@@ -71,7 +74,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--frames", type=int, default=12)
     parser.add_argument("--batch", type=int, default=8)
     parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--clock", choices=("cpu", "wall"), default="cpu",
+                        help="cpu: this process's CPU time (robust to a busy machine; default)")
     args = parser.parse_args(argv)
+    CLOCK[0] = time.process_time if args.clock == "cpu" else time.perf_counter
     cv2.setNumThreads(1)
     frames = scenario_frames("proximity-train-room-a-v1", args.frames)
     n = len(frames)
@@ -79,17 +85,17 @@ def main(argv: list[str] | None = None) -> int:
     def chip_run(level: int, batch: int | None):
         def run() -> None:
             pipeline = ProximityFeatures(chip=ChipConfig(), error=level, batch=batch)
-            start = time.perf_counter()  # making a chip draws its noise bank: not per frame
+            start = CLOCK[0]()  # making a chip draws its noise bank: not per frame
             for f in frames:
                 pipeline.step(f if batch is None else np.broadcast_to(f, (batch, *f.shape)))
-            return time.perf_counter() - start
+            return CLOCK[0]() - start
         return run
 
     def timed(fn):
         def run() -> float:
-            start = time.perf_counter()
+            start = CLOCK[0]()
             fn()
-            return time.perf_counter() - start
+            return CLOCK[0]() - start
         return run
 
     contestants = {
@@ -112,14 +118,14 @@ def main(argv: list[str] | None = None) -> int:
 
     peer = best["baseline, OpenCV FAST"]
     print(f"40-feature pipeline, 256 x 256, {n} rendered frames, one core, best of {args.repeat}"
-          " interleaved repeats (time per frame)\n")
+          f" interleaved repeats ({args.clock} time per frame)\n")
     for name, t in best.items():
         print(f"  {name:34s} {t * 1e3:8.2f} ms   / OpenCV-FAST baseline = {t / peer:5.2f}")
     print(f"\n  the OpenCV-FAST baseline's feature values equal the exact baseline's: {same:.1%}")
     ours = best["PPA level 0, B = 1"]
     ratio = ours / peer
     print(f"\n  target (issue 20): level 0, B = 1 <= {TARGET_VS_OPENCV}x the OpenCV-FAST baseline:"
-          f" {ratio:.2f}x -> {'met' if ratio <= TARGET_VS_OPENCV else 'NOT met'}")
+          f" {ratio:.3f}x -> {'met' if ratio <= TARGET_VS_OPENCV else 'NOT met'}")
     print(f"  target (issue 4): level 0, B = 1 <= {TARGET_MS} ms: {ours * 1e3:.2f} ms ->"
           f" {'met' if ours * 1e3 <= TARGET_MS else 'NOT met'}")
     return 0
