@@ -92,8 +92,8 @@ def _figures(rows, out_dir: Path) -> list[Path]:
     high = [PAPER_TABLE_I[s][2] for s in STAGES]
     x = np.arange(len(STAGES))
     ax.bar(x - 0.2, ours, 0.4, label="ours (cost model)", color="#4a7ab0")
-    ax.bar(x + 0.2, high, 0.4, label="paper, Table I", color="#d9a441")
-    ax.bar(x + 0.2, low, 0.4, color="#b07a1a")
+    ax.bar(x + 0.2, high, 0.4, label="paper, Table I (upper value)", color="#d9a441")
+    ax.bar(x + 0.2, low, 0.4, label="paper, Table I (lower value)", color="#b07a1a")
     ax.set_xticks(x, [s.replace("_", " ") for s in STAGES], fontsize=7, rotation=30, ha="right")
     ax.set_xlabel("pipeline stage")
     ax.set_ylabel("time per frame (us)")
