@@ -120,3 +120,44 @@ def test_bad_input(fused: bool) -> None:
     with pytest.raises(InputError, match="event_limit"):
         window_counts(ppa, "R1", WINDOWS, event_limit=-1)
     assert ppa.counts().total == 0
+
+
+@pytest.mark.parametrize("level", [1, 3])
+@pytest.mark.parametrize("batch", [None, 3])
+def test_digital_kernels_fused_at_every_error_level(level: int, batch) -> None:
+    """The digital-only kernels (window counts, window erosion steps, corner motion) run fused
+    at error levels 1-3 too (issue 20): results, every register and the instruction counts
+    equal the program's on a chip of the same level and seed, analog registers untouched."""
+    from focalnav.ppa.kernels.corner_motion import corner_motion
+    from focalnav.ppa.kernels.erosion import window_erosion_steps
+
+    rng = np.random.default_rng(level)
+    shape = SHAPE if batch is None else (batch, *SHAPE)
+    blobs = rng.random(shape) < 0.15
+    corners = rng.random(shape) < 0.05
+    prev = rng.random(shape) < 0.05
+    analog = rng.uniform(-50, 50, shape).astype(np.float32)
+    shift = [2, -1] if batch is None else rng.integers(-3, 4, (batch, 2))
+    out = []
+    for fused in (True, False):
+        ppa = PPA(ChipConfig(*SHAPE), batch=batch, error=level, rng=4, fused=fused)
+        for name, plane in (("R5", blobs), ("R12", corners), ("R0", prev)):
+            ppa.load_digital(name, plane)
+        ppa.load_analog("A", analog)
+        steps = window_erosion_steps(ppa, WINDOWS[:10], dregs=("R5", "R6", "R7", "R8"))
+        corner_motion(ppa, shift, corners="R12", previous="R0", static_dst="R9",
+                      dynamic_dst="R4", dilate_steps=1, tmp=("R3", "R2"))
+        counts = window_counts(ppa, "R9", WINDOWS, tmp="R11")
+        rates = window_fill_rates(ppa, "R4", WINDOWS, tmp="R10")
+        out.append((steps, counts, rates, {r: ppa.peek(r) for r in ppa.words}, ppa.counts(),
+                    ppa.peek("A")))
+    (s1, c1, f1, regs1, n1, a1), (s0, c0, f0, regs0, n0, a0) = out
+    np.testing.assert_array_equal(s1, s0)
+    np.testing.assert_array_equal(c1, c0)
+    np.testing.assert_array_equal(f1, f0)
+    for r in regs0:
+        np.testing.assert_array_equal(regs1[r], regs0[r], err_msg=r)
+    assert n1 == n0 and n0.total > 0
+    np.testing.assert_array_equal(a1, a0)
+    np.testing.assert_array_equal(a1, analog.reshape(a1.shape))
+    assert np.any(s0 > 0) and np.any(c0 > 0)

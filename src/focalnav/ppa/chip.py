@@ -162,6 +162,7 @@ class PPA:
         self._words_shape = bits.words_shape(self._shape)
         self._tail = bits.tail_mask(w)
         self._exact_tail = w % bits.WORD == 0
+        self._fused = bool(fused)
         self._fast = fused and self.error.level == 0
         self._analog = {name: np.zeros(self._shape, np.float32) for name in ANALOG_REGISTERS}
         self._pix = np.zeros(self._shape, np.float32)
@@ -212,6 +213,12 @@ class PPA:
     def fused_exact(self) -> bool:
         """True when kernels may run fused array code (error level 0 and fusion enabled)."""
         return self._fast
+
+    @property
+    def fused_digital(self) -> bool:
+        """True when kernels made of digital operations only may run fused array code: fusion
+        enabled, at any error level (digital operations have no error)."""
+        return self._fused
 
     @property
     def flag_all(self) -> bool:

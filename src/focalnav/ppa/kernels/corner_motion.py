@@ -27,8 +27,9 @@ Batches: all chips of a batch execute one instruction stream, so the shift steps
 union over the chips (per direction, the most any chip needs). A chip that needs fewer steps
 in a direction keeps its mask for the extra ones (its own controller would not issue them;
 the simulator restores that chip's ``shifted`` after the step). The counts are those of the
-union stream. At error level 0 (``ppa.fused_exact``) the same result, registers and counts
-come from array code on the packed words.
+union stream. With fusion enabled (``ppa.fused_digital``, at every error level: digital
+operations have no error) the same result, registers and counts come from array code on the
+packed words.
 """
 
 from __future__ import annotations
@@ -106,7 +107,7 @@ def corner_motion(ppa: PPA, shift: Sequence[int] | np.ndarray, *, corners: str =
     if not isinstance(dilate_steps, (int, np.integer)) or isinstance(dilate_steps, bool) or dilate_steps < 0:
         raise InputError(f"dilate_steps must be an integer >= 0, got {dilate_steps!r}")
     plan = shift_plan(_as_shifts(ppa, shift))
-    if ppa.fused_exact:
+    if ppa.fused_digital:  # digital only: exact at every error level
         _corner_motion_fused(ppa, plan, int(dilate_steps), corners, previous, static_dst,
                              dynamic_dst, shifted, dtmp)
         return

@@ -85,7 +85,7 @@ def window_erosion_steps(ppa: PPA, windows, *,
     """
     ra, rw_b, rc, rd = dregs
     n_chips = 1 if ppa.batch is None else ppa.batch
-    if ppa.fused_exact and windows:
+    if ppa.fused_digital and windows:  # digital only: exact at every error level
         steps = _all_windows_fused(ppa, [tuple(w) for w in windows], ra, rw_b, rc, rd)
         return steps[0] if ppa.batch is None else steps
     steps = np.zeros((n_chips, len(windows)), np.int64)

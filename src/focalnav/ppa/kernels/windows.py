@@ -12,8 +12,9 @@ of :func:`~focalnav.ppa.kernels.erosion.grid_windows`), in the order given:
 Registers: ``src`` is read only; digital ``tmp`` (default ``R11``) is overwritten and holds
 the last window's ``src AND rect`` afterwards; analog registers and FLAG are not touched.
 
-At error level 0 (``ppa.fused_exact``) the loop runs as array code on the unpacked plane with
-the same counts, the same instruction counts and the same final ``tmp``.
+With fusion enabled (``ppa.fused_digital``, at every error level: digital operations have no
+error) the loop runs as array code on the unpacked plane with the same counts, the same
+instruction counts and the same final ``tmp``.
 """
 
 from __future__ import annotations
@@ -94,7 +95,7 @@ def window_counts(ppa: PPA, src: str, windows: Sequence[Sequence[int]], *, tmp: 
     wins = _check_windows(ppa, windows)
     n_chips = 1 if ppa.batch is None else ppa.batch
     counts = np.zeros((n_chips, len(wins)), np.int64)
-    if ppa.fused_exact:
+    if ppa.fused_digital:  # digital only: exact at every error level
         _counts_fused(ppa, src, wins, tmp, use_events, int(event_limit), counts)
     else:
         for k, (r0, c0, r1, c1) in enumerate(wins):
