@@ -190,3 +190,32 @@ def test_shifted_remap_matches_a_float_remap() -> None:
     assert np.abs(got - want)[valid].mean() < 0.1 and np.abs(got - want)[valid].max() < 1.0
     same, _ = shifted_remap(left, table, np.zeros(2))
     assert np.array_equal(same, remap(left, table, backend="opencv"))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("roll", [1.0, -1.0])
+def test_default_score_is_robust_to_rig_roll(held_out, roll: float) -> None:
+    """The whole rig rolled by +-1 deg (road camber, suspension) with a 10 % gain / 10 grey-level
+    difference of the right camera, on held-out seed 21: the pair stays rectified, the road's
+    disparity tilts across the columns (about +-0.6 px at the ROI's sides here), which the
+    3 x 3 range test absorbs; no false alarm on the clear pairs, every box on >= 15 % flagged.
+    The baseline beside it: the plain match score flags the clear pairs."""
+    mapping, seqs = held_out
+    _, obst0 = seqs[0.0]
+    clear = road_sequence(np.array(CLEAR_TIMES), seed=HELD_OUT_SEED, truth=False, roll_deg=roll,
+                          right_gain=1.1, right_offset=-10.0)
+    obst = road_sequence(obst0.times_s, seed=HELD_OUT_SEED, roll_deg=roll, right_gain=1.1, right_offset=-10.0)
+    det = StereoDetector(mapping, clear.roi, clear.left.shape[1:], DEFAULT_CONFIG)
+    plain = StereoDetector(mapping, clear.roi, clear.left.shape[1:], StereoConfig(score="match", threshold=0.97))
+    plain_alarms = 0
+    for a, b in zip(clear.left, clear.right, strict=True):
+        res = det.step(a, b)
+        assert not res.obstacle.any(), (res.r, roll)
+        plain_alarms += bool(plain.step(a, b).obstacle.any())
+    assert plain_alarms == len(clear)
+    table = build_remap_table(mapping, obst.roi, obst.left.shape[1:])
+    big = obst.obstacle_fraction >= 0.15
+    assert big.any(axis=1).sum() >= 3
+    for k in range(len(obst)):
+        res = detect(obst.left[k], obst.right[k], table, DEFAULT_CONFIG)
+        assert res.obstacle[big[k]].all(), (obst.times_s[k], res.r, obst.obstacle_fraction[k])
