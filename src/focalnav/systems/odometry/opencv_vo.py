@@ -6,10 +6,11 @@ Lucas-Kanade tracking from the key-frame (``cv2.calcOpticalFlowPyrLK``, starting
 previous frame's positions), then ``cv2.estimateAffinePartial2D`` (RANSAC) mapping the current
 points onto the key-frame's: rotation, uniform scale and translation. The image motion of the
 content is that of the image centre, key-frame -> current. A new key-frame is taken when fewer
-than ``min_inliers`` inliers remain or the motion exceeds ``max_motion_px``.
+than ``rekey_inliers`` inliers remain or the motion exceeds ``max_motion_px``.
 
 A fit with fewer than ``min_inliers`` inliers is never integrated: the previous frame (the last
-one with a good fit) becomes the key-frame and the current frame is fitted against it instead.
+one with a good fit) becomes the key-frame and the current frame is fitted against it instead
+(re-keying at ``rekey_inliers`` makes that fallback rare).
 (Before this, the last fit of every key-frame -- often 10-12 inliers of 200, a wrong rotation
 and scale -- was integrated: through the v2 lens, whose distortion and vignetting thin the
 inliers within ~30 px of motion, that added a 25-45 px jump at most key-frames, a track ~1.4x
@@ -38,7 +39,8 @@ class OpenCVVOConfig:
     win_size: int = param(21, "Lucas-Kanade window (px)", ge=5, le=101)
     pyramid_levels: int = param(3, "Lucas-Kanade pyramid levels", ge=0, le=8)
     ransac_px: float = param(1.0, "RANSAC reprojection threshold (px)", gt=0)
-    min_inliers: int = param(30, "new key-frame below this many inliers", ge=3)
+    min_inliers: int = param(30, "a fit with fewer inliers is not used (re-key on the last good frame)", ge=3)
+    rekey_inliers: int = param(60, "new key-frame (after using this frame's fit) below this many inliers", ge=3)
     max_motion_px: float = param(60.0, "new key-frame beyond this motion from the key-frame (px)", gt=0)
 
     def __post_init__(self) -> None:
@@ -127,7 +129,8 @@ class OpenCVVO:
             self._u, self._pts, self._prev = u, nxt, img
         else:  # no usable fit even from the last good frame: the motion is lost for this frame
             motion = np.zeros(2)
-        new_key = inliers < cfg.min_inliers or float(np.hypot(*u)) > cfg.max_motion_px
+        # re-key while the fit is still good (the fallback above costs a second fit)
+        new_key = inliers < max(cfg.rekey_inliers, cfg.min_inliers) or float(np.hypot(*u)) > cfg.max_motion_px
         if new_key:
             self._new_key(img)
         return OpenCVVOStep(motion, rot, scale, inliers, bool(new_key))
