@@ -120,3 +120,15 @@ def test_estimate_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str], 
 
     with pytest.raises(FocalnavError, match="exists"):
         _network_set(tmp_path)  # never overwrites
+
+
+def test_estimate_uses_the_shipped_networks_by_default(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    from focalnav.systems.proximity.networks import default_network_set_path
+
+    frames = _frames(tmp_path, 3)
+    assert main(["proximity", "estimate", *map(str, frames), "--json"]) == 0
+    default = json.loads(capsys.readouterr().out)
+    assert main(["proximity", "estimate", *map(str, frames), "--json", "--model", str(default_network_set_path())]) == 0
+    assert json.loads(capsys.readouterr().out) == default and len(default) == 3
