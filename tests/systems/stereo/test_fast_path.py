@@ -8,7 +8,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from focalnav.systems.stereo import StereoConfig, StereoDetector, apply_homography, build_remap_table, detect
+from focalnav.systems.stereo import (
+    StereoConfig,
+    StereoDetector,
+    apply_homography,
+    build_remap_table,
+    detect,
+)
 from focalnav.systems.stereo.files import DEFAULT_CONFIG
 from focalnav.systems.stereo.mapping import fit_mapping
 from focalnav.systems.stereo.remap_table import remap
