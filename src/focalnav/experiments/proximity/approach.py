@@ -199,8 +199,9 @@ EXPERIMENT = register(Experiment(
         "follow distance; only the full profile's numbers mean anything.",
         "The full profile's data set is 16 trials of 12-24 s (280 s of driving), not the "
         "paper's 50 trials of 10-50 s: sized to run on a 2-core machine.",
-        "Error level 0 (a noise-free chip): level 1 costs ~0.6 s per frame in the simulated "
-        "egomotion search (231 noisy candidates), too slow for the data set here.",
+        "Error level 0 (a noise-free chip): a level-1 step costs ~7x a level-0 one (104 vs "
+        "15 ms on an idle core, most of it the noisy 231-candidate egomotion search); the "
+        "level-1 data set did not fit the session that produced the shipped networks.",
         "v2 replaces v1 (chip set-up v1, test room v1 with training room B's textures, "
         "networks of proximity-avoidance-v2).",
     ),

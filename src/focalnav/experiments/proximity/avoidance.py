@@ -36,7 +36,7 @@ Profiles
 - ``full``: networks (N = 12, trainbr 40 epochs) trained on the v2 data set (16 trials of
   12-24 s, 10 for training); 30 trials per vehicle and mode, car 6 s, rover 8 s; 5
   free-roaming runs of 60 s per vehicle. 40 epochs, not MATLAB's default maximum of 1000: an
-  epoch of Levenberg-Marquardt on 20 sequences of ~900 steps costs ~10-30 s here.
+  epoch of Levenberg-Marquardt on 20 sequences of ~800 steps costs ~3-4 s of CPU at N = 12.
 
 Set ``FOCALNAV_CACHE_DIR`` (``focalnav reproduce --cache DIR``) to keep the data set and the
 trained networks between runs (:mod:`focalnav.core.cache`).
