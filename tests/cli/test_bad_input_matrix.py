@@ -200,7 +200,9 @@ ROWS: list[tuple[str, list[str], tuple[str, ...]]] = [
     # commands added while issue 19 was open: existing targets, bad text, bad files
     ("ppa-run-kernel-garbage", ["ppa", "run-kernel", "kernel.txt", "a.png", "--out", "new-k"], ("kernel.txt",)),
     ("ppa-export-out-exists", ["ppa", "export", "edges", "a.png", "--out", "t.tum"], ("t.tum", "already exists")),
-    ("proximity-estimate-no-model", ["proximity", "estimate", "a.png", "b.png"], ("--model",)),
+    # without --model the shipped networks are used (the missing-file case: tests/cli/test_proximity_cli.py)
+    ("proximity-estimate-missing-frame", ["proximity", "estimate", "a.png", "no-such-frame.png"],
+     ("no-such-frame.png",)),
     ("proximity-estimate-huge-model", ["proximity", "estimate", "a.png", "b.png", "--model", "huge-ep.npz"],
      ("huge-ep.npz",)),
     ("proximity-estimate-latin1-model", ["proximity", "estimate", "a.png", "b.png", "--model", "latin.json"],
