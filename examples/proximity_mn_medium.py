@@ -1,18 +1,19 @@
 """A medium-scale proximity M-N study, between the quick smoke test and the paper's 630 trainings.
 
-``proximity-mn-study-v2``'s quick profile (6 short trials) is too small to rank the feature
-masks, and its full profile (50 trials of 10-50 s, 15 masks x 7 sizes x 3 samples x 2 sides,
-1000 trainbr epochs) takes days on one core. This script registers a variant of the same
-experiment -- same trial function, metrics and figures -- on a 20-trial data set (10 train,
-10 test, 10-20 s each), the four single-feature masks and M = 1111, N in {4, 12}, the left
-network, one initialisation, and runs it like ``focalnav reproduce`` into a run folder with
-a report::
+``proximity-mn-study-v3``'s quick profile (4 short trials) is too small to rank the feature
+masks, its full profile is cut to two masks for a 2-core machine, and the paper's design (50
+trials of 10-50 s, 15 masks x 7 sizes x 3 samples x 2 sides, 1000 trainbr epochs) takes days on
+one core. This script registers a variant of the same experiment -- same trial function,
+metrics and figures, chip set-up v2 and the v3 driver -- on a 20-trial data set (10 train, 10
+test, 10-20 s each), the four single-feature masks and M = 1111, N in {4, 12}, the left network,
+one initialisation, and runs it like ``focalnav reproduce`` into a run folder with a report::
 
     FOCALNAV_CACHE_DIR=.cache python examples/proximity_mn_medium.py --out runs/mn-medium --epochs 30
     FOCALNAV_CACHE_DIR=.cache python examples/proximity_mn_medium.py --data full --out runs/mn-full --epochs 30
 
 Medium: about 5 minutes of data collection and 3 minutes of training on an idle core; full (the
-paper's 50-trial data set): about 15 minutes of collection and 10-15 minutes of training. With
+paper's 50-trial data set): about 15 minutes of collection and 10-15 minutes of training
+(measured on chip set-up v1; set-up v2's wider egomotion search makes collection slower). With
 the cache set, an interrupted run resumes (``--resume``) without recollecting or retraining.
 """
 
@@ -29,7 +30,11 @@ from focalnav.experiments.runner import reproduce
 from focalnav.report.html import write_report
 from focalnav.systems.proximity.data import DatasetSpec
 
-MEDIUM_SPEC = DatasetSpec(n_trials=20, n_train=10, min_duration_s=10.0, max_duration_s=20.0)
+MEDIUM_SPEC = dataclasses.replace(mn.V2_FULL_SPEC, n_trials=20, n_train=10, min_duration_s=10.0,
+                                  max_duration_s=20.0)
+#: The paper-size data set (50 trials of 10-50 s) on chip set-up v2 with the v3 driver.
+PAPER_SPEC = dataclasses.replace(DatasetSpec(), features=mn.V2_FULL_SPEC.features,
+                                 driver=mn.V2_FULL_SPEC.driver, seed=mn.V2_FULL_SPEC.seed)
 MASKS = ("1000", "0100", "0010", "0001", "1111")
 HIDDEN = (4, 12)
 
@@ -42,7 +47,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--data", choices=("medium", "full"), default="medium",
                     help="medium: 20 trials of 10-20 s (default); full: the paper-size 50 trials of 10-50 s")
     args = ap.parse_args(argv)
-    spec = MEDIUM_SPEC if args.data == "medium" else mn.FULL_SPEC
+    spec = MEDIUM_SPEC if args.data == "medium" else PAPER_SPEC
 
     def trials(profile: str) -> list[Trial]:
         del profile
@@ -52,7 +57,7 @@ def main(argv: list[str] | None = None) -> int:
                 for mask in MASKS for n in HIDDEN]
 
     exp = register(dataclasses.replace(
-        mn.EXPERIMENT, id=f"proximity-mn-study-{args.data}-subset-v1", trials=trials,
+        mn.EXPERIMENT, id=f"proximity-mn-study-{args.data}-subset-v2", trials=trials,
         title=f"Proximity networks: 5 masks x N in {{4, 12}} on the {args.data} data set (examples/)",
         departures=(*mn.EXPERIMENT.departures,
                     f"Subset (examples/proximity_mn_medium.py): {spec.n_trials} trials of "
