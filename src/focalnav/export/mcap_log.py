@@ -489,6 +489,25 @@ def _sensor_groups(episode: Episode) -> dict[str, dict[str, np.ndarray]]:
     return groups
 
 
+def _episode_sensors(episode: Episode) -> list[tuple[str, dict[str, np.ndarray], str, dict[str, Any], Any]]:
+    """(name, fields, type, config, sensor-to-body mount or None) of each sensor with readings,
+    for both MCAP profiles."""
+    meta = dict(episode.metadata.get("sensors", {}) or {})
+    out = []
+    for name, fields in _sensor_groups(episode).items():
+        info = meta.get(name) if isinstance(meta.get(name), Mapping) else {}
+        out.append((name, fields, str(info.get("type", "")), dict(info.get("config") or {}),
+                    _sensor_mount(info.get("config"))))
+    return out
+
+
+def _episode_cameras(episode: Episode) -> dict[str, tuple[Any, Any]]:
+    """The scenario's camera mounts (:func:`camera_mounts`) of the views whose frames are that
+    camera's size (a view's calibration and mount only apply then)."""
+    return {cam: mc for cam, mc in camera_mounts(episode.metadata.get("scenario")).items()
+            if cam in episode.frames and episode.frames[cam].shape[1:3] == (mc[0].height, mc[0].width)}
+
+
 def _atomic_open(path: Path, overwrite: bool) -> tuple[Path, Any]:
     import os
 
@@ -557,15 +576,13 @@ def write_episode_mcap(episode: Episode, path: str | Path, *, frames: bool = Tru
         stamps = [_ns(t, t0_ns) for t in episode.timestamps]
         pose_ch = log.channel("/pose", "foxglove.PoseInFrame")
         tf_ch = log.channel("/tf", "foxglove.FrameTransform")
-        groups = _sensor_groups(episode)
-        sensor_meta = dict(episode.metadata.get("sensors", {}) or {})
+        sensors = _episode_sensors(episode)
+        groups = {name: fields for name, fields, *_ in sensors}
+        configs = {name: config for name, _, _, config, _ in sensors}
         sensor_ch: dict[str, tuple[int, str]] = {}
         mounts: dict[str, Any] = {}
         special: dict[str, tuple[int, str]] = {}  # GPS and motion capture: Foxglove's own schemas
-        for name, fields in groups.items():
-            info = sensor_meta.get(name) if isinstance(sensor_meta.get(name), Mapping) else {}
-            kind = str(info.get("type", ""))
-            mount = _sensor_mount(info.get("config"))
+        for name, fields, kind, _config, mount in sensors:
             if mount is not None:
                 mounts[name] = mount
             if kind == "GPS" and "position_xyz" in fields:
@@ -585,9 +602,7 @@ def write_episode_mcap(episode: Episode, path: str | Path, *, frames: bool = Tru
                 schema = "focalnav.Readings"
             sensor_ch[name] = (log.channel(topic, schema, {"sensor_type": kind}), schema)
         truth_ch = log.channel("/truth", "focalnav.Truth") if episode.truth else None
-        # a view's calibration and mount only where its frames are that camera's size
-        cameras = {cam: mc for cam, mc in camera_mounts(episode.metadata.get("scenario")).items()
-                   if cam in episode.frames and episode.frames[cam].shape[1:3] == (mc[0].height, mc[0].width)}
+        cameras = _episode_cameras(episode)
         if stamps and (cameras or mounts):
             static_ch = log.channel("/tf_static", "foxglove.FrameTransform")
             for child, (_camera, cam2body) in cameras.items():
@@ -597,7 +612,7 @@ def write_episode_mcap(episode: Episode, path: str | Path, *, frames: bool = Tru
         for name, (ch, schema) in special.items():
             fields = groups[name]
             if schema == "foxglove.LocationFix":
-                cfg = sensor_meta[name].get("config") or {}
+                cfg = configs[name]
                 h2, v2 = float(cfg.get("horizontal_std_m", 0.0)) ** 2, float(cfg.get("vertical_std_m", 0.0)) ** 2
                 fresh = np.asarray(fields.get("fresh", np.ones(len(stamps), bool)), bool)
                 geo = enu_to_geodetic(fields["position_xyz"], datum)

@@ -60,13 +60,12 @@ from focalnav.export.mcap_log import (
     _RANGE_FIELDS,
     DEFAULT_DATUM,
     _atomic_open,
+    _episode_cameras,
+    _episode_sensors,
     _finish_atomic,
     _Log,
     _mcap,
     _ns,
-    _sensor_groups,
-    _sensor_mount,
-    camera_mounts,
     encode_png,
     enu_to_geodetic,
     float_png_scale,
@@ -202,20 +201,15 @@ def write_episode_mcap_ros2(episode: Episode, path: str | Path, *, frames: bool 
             k: json.dumps(v, sort_keys=True) for k, v in episode.metadata.items()})
         pose_ch = log.channel("/pose", ROS2_TOPIC_TYPES["pose"])
         tf_ch = log.channel("/tf", ROS2_TOPIC_TYPES["tf"])
-        groups = _sensor_groups(episode)
-        sensor_meta = dict(episode.metadata.get("sensors", {}) or {})
         per_step: list[tuple[int, int | None, str, dict[str, np.ndarray]]] = []  # (channel, Range radiation type or None for an IMU, name, fields)
         mounts: dict[str, Any] = {}
-        for name, fields in groups.items():
-            info = sensor_meta.get(name) if isinstance(sensor_meta.get(name), Mapping) else {}
-            kind = str(info.get("type", ""))
-            mount = _sensor_mount(info.get("config"))
+        for name, fields, kind, config, mount in _episode_sensors(episode):
             if mount is not None:
                 mounts[name] = mount
             topic = f"/sensors/{name}"
             if kind == "GPS" and "position_xyz" in fields:
                 _write_gps(log, m, log.channel(topic, ROS2_TOPIC_TYPES["gps"], {"sensor_type": kind}),
-                           name, fields, dict(info.get("config") or {}), stamps, datum)
+                           name, fields, config, stamps, datum)
             elif kind == "MotionCapture" and {"position_xyz", "quat_wxyz"} <= set(fields):
                 ch = log.channel(topic, ROS2_TOPIC_TYPES["pose"], {"sensor_type": kind})
                 for k, ns in enumerate(stamps):
@@ -227,8 +221,7 @@ def write_episode_mcap_ros2(episode: Episode, path: str | Path, *, frames: bool 
                 radiation = _ULTRASOUND if kind == "Sonar" else _INFRARED
                 ch = log.channel(topic, ROS2_TOPIC_TYPES["range"], {"sensor_type": kind})
                 per_step.append((ch, radiation, name, fields))
-        cameras = {cam: mc for cam, mc in camera_mounts(episode.metadata.get("scenario")).items()
-                   if cam in episode.frames and episode.frames[cam].shape[1:3] == (mc[0].height, mc[0].width)}
+        cameras = _episode_cameras(episode)
         if stamps and (cameras or mounts):
             statics = [m.transform(stamps[0], "base_link", child, pose.translation,
                                    quat_wxyz_from_matrix(pose.rotation))
