@@ -12,7 +12,7 @@ from focalnav.world.scenarios import get_scenario
 from focalnav.world.vehicles import VehicleState
 
 
-@pytest.mark.parametrize("scenario_id", ["proximity-test-room-v1", "proximity-train-room-a-v1",
+@pytest.mark.parametrize("scenario_id", ["proximity-test-room-v1", "proximity-test-room-v2", "proximity-train-room-a-v1",
                                          "proximity-free-roam-v1"])
 def test_camera_irradiance_equals_render_views(scenario_id: str) -> None:
     sc = get_scenario(scenario_id)

@@ -29,7 +29,7 @@ from focalnav.systems.proximity.features import (
     mask_features,
 )
 from focalnav.systems.proximity.train import TrainedProximityNet
-from focalnav.systems.proximity.trial import IR_NAMES
+from focalnav.systems.proximity.trial import IR_NAMES, camera_irradiance
 from focalnav.world.scenarios import get_scenario
 from focalnav.world.vehicles import VehicleState
 
@@ -111,7 +111,6 @@ def drive_approach(course: ApproachCourse, *, scenario: str = "proximity-test-ro
                    seed: int = 0, error: int = 0, feature_config: ProximityFeatureConfig | None = None) -> Approach:
     """Drive ``course`` in ``scenario`` (layout ``seed``) and record features and truth. The
     chip's noise (``error`` level) is drawn from ``seed``."""
-    from focalnav.world.preview import render_views
     from focalnav.world.rangecast import RangeCaster
 
     sc = get_scenario(scenario)
@@ -127,7 +126,7 @@ def drive_approach(course: ApproachCourse, *, scenario: str = "proximity-test-ro
         t = k / rate_hz
         s = course.speed * t
         st = VehicleState(position=(x0 + s * np.cos(yaw), y0 + s * np.sin(yaw), 0.0), yaw=yaw)
-        irr = render_views(sc, cam, st.body2world, t, seed=seed)[cam.name].irradiance
+        irr = camera_irradiance(sc, cam, st.body2world, t, seed=seed)  # no colour image: unused
         v = pipeline.step(irr).vector
         o, d = _ir_rays(sc, st.body2world)
         ts.append(t)
