@@ -150,3 +150,23 @@ def test_missing_pyulog_names_the_extra(tmp_path: Path, monkeypatch: pytest.Monk
     path.write_bytes(b"")
     with pytest.raises(InputError, match=r"needs the optional package 'pyulog' \(pip install \"focalnav\[io\]\"\)"):
         ulog.UlogFile(path)
+
+
+
+@needs_sample
+def test_open_ulog_parses_an_unchanged_file_once(tmp_path: Path) -> None:
+    import os
+
+    copy = tmp_path / "log.ulg"
+    copy.write_bytes(SAMPLE.read_bytes())
+    first = ulog.open_ulog(copy)
+    assert ulog.open_ulog(str(copy)) is first  # the readers called in turn share one parse
+    assert ulog.open_ulog(first) is first
+    # the same file touched (another modification time) is parsed again
+    st = copy.stat()
+    os.utime(copy, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
+    again = ulog.open_ulog(copy)
+    assert again is not first and again.topics.keys() == first.topics.keys()
+    copy.write_bytes(b"not a log")  # rewritten: refused, not served from the cache
+    with pytest.raises(InputError, match=r"log\.ulg"):
+        ulog.open_ulog(copy)

@@ -23,6 +23,7 @@ Every function takes a path or a :class:`UlogFile` (parse once, read many topics
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 from collections.abc import Iterator
@@ -51,6 +52,7 @@ __all__ = [
     "STREAM_TOPICS",
     "UlogFile",
     "UlogSource",
+    "open_ulog",
     "read_attitude",
     "read_distance",
     "read_gps",
@@ -111,8 +113,24 @@ class UlogFile:
                          f" {', '.join(STREAM_TOPICS[kind])}; has: {', '.join(sorted(self.topics))})")
 
 
-def _log(source: str | os.PathLike[str] | UlogFile) -> UlogFile:
-    return source if isinstance(source, UlogFile) else UlogFile(source)
+def open_ulog(source: str | os.PathLike[str] | UlogFile) -> UlogFile:
+    """``source`` parsed (a :class:`UlogFile` is returned as is). The last few files parsed are
+    kept, keyed by path, size and modification time, so the readers called in turn on one log
+    (attitude, distance, GPS, flow) parse it once; treat the result as read-only."""
+    if isinstance(source, UlogFile):
+        return source
+    path = Path(source)
+    try:
+        st = path.resolve().stat()
+    except OSError:
+        return UlogFile(path)  # its own message for a missing or unreadable file
+    return _parsed(str(path.resolve()), st.st_size, st.st_mtime_ns, str(path))
+
+
+@functools.lru_cache(maxsize=2)
+def _parsed(resolved: str, size: int, mtime_ns: int, given: str) -> UlogFile:
+    del resolved, size, mtime_ns  # the cache key: the same file, unchanged
+    return UlogFile(given)
 
 
 def _col(log: UlogFile, topic: str, cols: dict[str, np.ndarray], *names: str) -> np.ndarray | None:
@@ -137,7 +155,7 @@ def _times(cols: dict[str, np.ndarray]) -> np.ndarray:
 def read_attitude(source: str | os.PathLike[str] | UlogFile, *, topic: str = "vehicle_attitude",
                   window: TimeWindow | None = None) -> AttitudeSeries:
     """``vehicle_attitude`` as an :class:`AttitudeSeries` (quat_wxyz body FRD -> NED)."""
-    log = _log(source)
+    log = open_ulog(source)
     cols = log.columns(topic)
     q = np.stack([_need(log, topic, cols, f"q[{i}]") for i in range(4)], axis=1)
     n = len(q)
@@ -150,7 +168,7 @@ def read_attitude(source: str | os.PathLike[str] | UlogFile, *, topic: str = "ve
 def read_imu(source: str | os.PathLike[str] | UlogFile, *, topic: str = "sensor_combined",
              window: TimeWindow | None = None) -> ImuSeries:
     """``sensor_combined`` gyro (rad/s) and accelerometer (m/s^2) as an :class:`ImuSeries`."""
-    log = _log(source)
+    log = open_ulog(source)
     cols = log.columns(topic)
     gyro = np.stack([_need(log, topic, cols, f"gyro_rad[{i}]") for i in range(3)], axis=1)
     acc = np.stack([_need(log, topic, cols, f"accelerometer_m_s2[{i}]") for i in range(3)], axis=1)
@@ -160,7 +178,7 @@ def read_imu(source: str | os.PathLike[str] | UlogFile, *, topic: str = "sensor_
 def read_distance(source: str | os.PathLike[str] | UlogFile, *, topic: str | None = None,
                   window: TimeWindow | None = None) -> RangeSeries:
     """Distance to the ground: ``distance_sensor``, else ``vehicle_local_position.dist_bottom``."""
-    log = _log(source)
+    log = open_ulog(source)
     topic = topic or log.first_topic("range")
     cols = log.columns(topic)
     t = _times(cols)
@@ -186,7 +204,7 @@ def read_distance(source: str | os.PathLike[str] | UlogFile, *, topic: str | Non
 def read_gps(source: str | os.PathLike[str] | UlogFile, *, topic: str | None = None,
              window: TimeWindow | None = None) -> GpsSeries:
     """GPS fixes (``vehicle_gps_position`` or ``sensor_gps``) as a :class:`GpsSeries`."""
-    log = _log(source)
+    log = open_ulog(source)
     topic = topic or log.first_topic("gps")
     cols = log.columns(topic)
     if "latitude_deg" in cols:
@@ -206,7 +224,7 @@ def read_local_position(source: str | os.PathLike[str] | UlogFile, *,
                         topic: str = "vehicle_local_position",
                         window: TimeWindow | None = None) -> Trajectory:
     """``vehicle_local_position`` x, y, z (m, NED) with the rotation of ``yaw`` about z."""
-    log = _log(source)
+    log = open_ulog(source)
     cols = log.columns(topic)
     t = _times(cols)
     p = np.stack([_need(log, topic, cols, k) for k in ("x", "y", "z")], axis=1)
@@ -223,7 +241,7 @@ def read_local_position(source: str | os.PathLike[str] | UlogFile, *,
 def read_optical_flow(source: str | os.PathLike[str] | UlogFile, *, topic: str | None = None,
                       window: TimeWindow | None = None) -> OpticalFlowSeries:
     """Optical-flow sensor readings (``optical_flow`` or ``sensor_optical_flow``)."""
-    log = _log(source)
+    log = open_ulog(source)
     topic = topic or log.first_topic("flow")
     cols = log.columns(topic)
     t = _times(cols)
@@ -262,7 +280,7 @@ def ulog_streams(source: str | os.PathLike[str] | UlogFile) -> tuple[StreamInfo,
     """Every topic of the log with its count and time span; ``kind`` is the stream a reader of
     this module makes of it (``vehicle_local_position`` is a pose; its ``dist_bottom`` is also
     read as a range when the log has no ``distance_sensor``)."""
-    log = _log(source)
+    log = open_ulog(source)
     out = []
     for name in sorted(log.topics):
         t = _times(log.topics[name])
@@ -276,7 +294,7 @@ def ulog_streams(source: str | os.PathLike[str] | UlogFile) -> tuple[StreamInfo,
 def read_stream(source: str | os.PathLike[str] | UlogFile, topic: str,
                 window: TimeWindow | None = None, *, kind: str | None = None) -> Iterator:
     """The records of ``topic`` (a stream of :func:`ulog_streams`) inside ``window``."""
-    log = _log(source)
+    log = open_ulog(source)
     log.columns(topic)
     kind = kind or _kind_of(topic)
     if kind not in _READERS:

@@ -203,7 +203,7 @@ def read_ulog_inputs(path) -> tuple[tuple[np.ndarray, np.ndarray], RangeReadings
     :mod:`focalnav.io.ulog` (pyulog; ``pip install "focalnav[io]"``)."""
     from focalnav.io import ulog
 
-    log = ulog.UlogFile(path)
+    log = ulog.open_ulog(path)
     att = ulog.read_attitude(log)
     rpy = rpy_from_quat_ned(att.quat_wxyz)
     rpy[:, 2] = np.unwrap(rpy[:, 2])
@@ -270,7 +270,7 @@ def read_ulog_reference(path, kind: str = "gps") -> tuple[np.ndarray, np.ndarray
 
     if kind not in REFERENCES:
         raise InputError(f"--reference must be one of {', '.join(REFERENCES)}, got {kind!r}")
-    log = ulog.UlogFile(path)
+    log = ulog.open_ulog(path)
     if kind == "local-position":
         lp = ulog.read_local_position(log)
         ned = lp.positions_xyz
