@@ -33,8 +33,15 @@ from focalnav.world.offroad import (
 TRAIN_COURSE_SEEDS = (1, 2, 3, 4, 5, 6)
 #: Courses for validation (early stopping, choices).
 VAL_COURSE_SEEDS = (7, 8)
-#: Held-out courses: only for the final table (never for tuning).
+#: Held-out courses of ``vofail-prediction-v3``: only for its final table. They have been
+#: looked at (v3's full run), so they can no longer be a final test: from v4 on they are
+#: validation courses (:data:`VAL_COURSE_SEEDS_V4`).
 TEST_COURSE_SEEDS = (101, 102, 103)
+#: Validation courses of v4 (early stopping, choices): v3's validation and v3's looked-at test.
+VAL_COURSE_SEEDS_V4 = (7, 8, 101, 102, 103)
+#: Held-out courses of ``vofail-prediction-v4``, fixed here before any v4 design run and never
+#: looked at while designing: only for v4's final table.
+TEST_COURSE_SEEDS_V4 = (201, 202, 203)
 
 #: The stereo camera of the course family (the ``vofail-offroad-v2`` mount's numbers).
 CAMERA = {"width": 320, "height": 240, "fov_deg": 90.0, "baseline_m": 0.24, "height_m": 1.4,
@@ -234,8 +241,10 @@ __all__ = [
     "DRIFT_WINDOW_M",
     "SPEED_MPS",
     "TEST_COURSE_SEEDS",
+    "TEST_COURSE_SEEDS_V4",
     "TRAIN_COURSE_SEEDS",
     "VAL_COURSE_SEEDS",
+    "VAL_COURSE_SEEDS_V4",
     "CourseData",
     "course_config",
     "course_data",
