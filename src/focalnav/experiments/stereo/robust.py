@@ -58,6 +58,9 @@ SCENARIO = "stereo-road-v2"
 TUNING_SEEDS = (100, 101)
 #: held-out seeds, fixed before any was run; their obstacles were not looked at while designing
 HELD_OUT_SEEDS = (200, 201, 202, 203, 204)
+#: stereo-robust-v2's held-out seeds, fixed (and committed) before any run of the v2 score; 100-101
+#: and 200-204 (looked at in v1's full profile) are tuning seeds from v2 on
+HELD_OUT_SEEDS_V2 = (300, 301, 302, 303, 304)
 #: the right camera's photometric difference (as calibrated) and the rig's pose while driving
 CONDITIONS = {
     "identical": {},
