@@ -101,6 +101,39 @@ def approach_courses(scenario: str = "proximity-test-room-v1", *, quick: bool = 
     return tuple(courses)
 
 
+#: The held-out approach set of ``proximity-approach-v3`` (issue 24), in
+#: ``proximity-test-room-v2``: fixed and committed before any predictor was run on it, after
+#: the courses of :func:`approach_courses` had been looked at (they are tuning data since).
+#: No heading, start or speed of it appears in :func:`approach_courses`.
+HELDOUT_V3_SCENARIO = "proximity-test-room-v2"
+
+
+def heldout_courses_v3(*, quick: bool = False) -> tuple[ApproachCourse, ...]:
+    """The held-out approaches of ``proximity-approach-v3`` in ``proximity-test-room-v2``
+    (see :data:`HELDOUT_V3_SCENARIO`): at the container from 2.1 m at headings +-8 and +-25 deg;
+    two passes beside it (0.45 m off its centre line, so the container sweeps through the left
+    or the right IR ray); at the south and west walls; at the second box; speeds 0.9 and
+    1.4 m/s. ``quick`` keeps one speed and three approaches (container +8 deg, a pass, the
+    south wall)."""
+    sc = get_scenario(HELDOUT_V3_SCENARIO)
+    boxes = [p for p in sc.scene(0).primitives if 20 <= getattr(p, "object_id", 0) < 40]
+    courses = []
+    for v in ((0.9,) if quick else (0.9, 1.4)):
+        for deg in ((8.0,) if quick else (8.0, -8.0, 25.0, -25.0)):
+            a = np.deg2rad(deg)
+            courses.append(ApproachCourse(f"container/{deg:+.0f}deg/{v}mps", "container",
+                                          (-2.1 * np.cos(a), -2.1 * np.sin(a), float(a)), v, 1.5))
+        # y = +0.45: the container passes on the vehicle's right (right ray); -0.45: on its left
+        for y0, side in (((0.45, "right"),) if quick else ((0.45, "right"), (-0.45, "left"))):
+            courses.append(ApproachCourse(f"pass-{side}/{v}mps", "container", (-2.2, y0, 0.0), v, 3.0))
+        courses.append(ApproachCourse(f"wall-south/{v}mps", "wall", (-0.8, 0.3, -np.pi / 2 + 0.4), v, 2.1))
+        if not quick:
+            courses.append(ApproachCourse(f"wall-west/{v}mps", "wall", (-1.0, -0.6, np.pi - 0.35), v, 1.75))
+            bx, by = boxes[1].center[:2]
+            courses.append(ApproachCourse(f"box-2/{v}mps", "box", (bx, by + 2.0, -np.pi / 2), v, 1.4))
+    return tuple(courses)
+
+
 def _ir_rays(scenario, body2world):
     mounts = {m.name: m for m in scenario.sensors}
     poses = [body2world.compose(mounts[n].sensor2body) for n in IR_NAMES]
@@ -193,6 +226,7 @@ def approach_scores(approaches: Sequence[Approach], outputs: Sequence[np.ndarray
 __all__ = [
     "ALARM_M",
     "FAR_M",
+    "HELDOUT_V3_SCENARIO",
     "SPEARMAN_RANGE_M",
     "Approach",
     "ApproachCourse",
@@ -200,5 +234,6 @@ __all__ = [
     "approach_courses",
     "approach_scores",
     "drive_approach",
+    "heldout_courses_v3",
     "network_outputs",
 ]
