@@ -1,0 +1,62 @@
+"""EnsembleNet: the mean of member networks, plain and mirrored, in batch and step mode."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from focalnav.core.errors import InputError
+from focalnav.learn import LayerRecurrentNet
+from focalnav.systems.proximity.approach import Approach, ApproachCourse, network_outputs
+from focalnav.systems.proximity.ensemble import ensemble_nets
+from focalnav.systems.proximity.train import TrainedProximityNet
+
+
+def _net(side: str, seed: int, mask: str = "1111") -> TrainedProximityNet:
+    n_in = 10 * mask.count("1")
+    net = LayerRecurrentNet.create(n_in, 3, 1, rng=np.random.default_rng(seed))
+    return TrainedProximityNet(net=net, side=side, mask=mask, n_hidden=3, sample=seed, lead=3, trainer="trainbr",
+                               train_mse=0.0, test_mse=(), mean_test_mse=float("nan"), epochs=0, train_s=0.0,
+                               n_train_sequences=0)
+
+
+def _mirror_by_hand(x: np.ndarray) -> np.ndarray:
+    # 4 feature types x 2 rows x 5 columns: reverse the columns (independent of features.mirror)
+    return x.reshape(*x.shape[:-1], 4, 2, 5)[..., ::-1].reshape(x.shape)
+
+
+def test_ensemble_is_the_mean_of_plain_and_mirrored_members() -> None:
+    sets = [[_net(s, 10 * k + i, mask="1111" if i != 1 else "1010") for i, s in enumerate(("left", "centre", "right"))]
+            for k in range(2)]
+    x = np.random.default_rng(5).uniform(0, 1, (1, 30, 40))
+    ens = ensemble_nets(sets, mirrored=True)
+    assert [e.side for e in ens] == ["left", "centre", "right"] and all(len(e.members) == 4 for e in ens)
+
+    def out(m, inp):
+        keep = np.concatenate([np.arange(10 * k, 10 * k + 10) for k in range(4) if m.mask[k] == "1"])
+        return m.net.forward(inp[..., keep])[0, :, 0]
+
+    xm = _mirror_by_hand(x)
+    want_left = np.mean([out(s[0], x) for s in sets] + [out(s[2], xm) for s in sets], axis=0)
+    want_centre = np.mean([out(s[1], x) for s in sets] + [out(s[1], xm) for s in sets], axis=0)
+    a = Approach(ApproachCourse("c", "wall", (0.0, 0.0, 0.0), 1.0, 1.0), np.arange(30) / 50.0,
+                 np.ones((30, 3)), x[0].astype(np.float32))
+    got = network_outputs(ens, a)
+    np.testing.assert_allclose(got[:, 0], want_left, atol=1e-6)
+    np.testing.assert_allclose(got[:, 1], want_centre, atol=1e-6)
+    # step mode (the closed loop) gives the batch result; members keep separate states even
+    # where one network serves two streams (centre plain + mirrored)
+    for e in ens:
+        e.net.reset()
+    stepped = np.array([[float(e.net.step(x[0, t])[0]) for e in ens] for t in range(30)])
+    np.testing.assert_allclose(stepped, got, atol=1e-6)
+    # without mirroring, one set is just the set
+    plain = ensemble_nets(sets[:1], mirrored=False)
+    np.testing.assert_allclose(network_outputs(plain, a), network_outputs(sets[0], a), atol=1e-9)
+
+
+def test_ensemble_refuses_bad_sets() -> None:
+    with pytest.raises(InputError, match="at least one"):
+        ensemble_nets([])
+    with pytest.raises(InputError, match="left, centre, right"):
+        ensemble_nets([[_net("left", 0), _net("left", 1), _net("right", 2)]])
