@@ -107,10 +107,20 @@ def _trials(profile: str) -> Sequence[Trial]:
     return out
 
 
-def avoidance_nets(spec: DatasetSpec, n_hidden: int, epochs: int):
-    """The three networks (left, centre, right; mask 1111, sample 0, trainbr) of the experiment."""
-    return tuple(trained_net(spec, "1111", n_hidden, 0, side, epochs, "trainbr")
+def avoidance_nets(spec: DatasetSpec, n_hidden: int, epochs: int, sample: int = 0):
+    """The three networks (left, centre, right; mask 1111, trainbr) of initialisation ``sample``."""
+    return tuple(trained_net(spec, "1111", n_hidden, sample, side, epochs, "trainbr")
                  for side in ("left", "centre", "right"))
+
+
+@functools.lru_cache(maxsize=8)
+def ensemble_avoidance_nets(spec: DatasetSpec, n_hidden: int, epochs: int, samples: int, mirrored: bool = True):
+    """Left, centre and right :class:`~focalnav.systems.proximity.ensemble.EnsembleNet`: the mean
+    of the :func:`avoidance_nets` of samples ``0 .. samples - 1`` (and, with ``mirrored``, of
+    their mirror twins)."""
+    from focalnav.systems.proximity.ensemble import ensemble_nets
+
+    return ensemble_nets([avoidance_nets(spec, n_hidden, epochs, s) for s in range(samples)], mirrored=mirrored)
 
 
 @functools.lru_cache(maxsize=256)
