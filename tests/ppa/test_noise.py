@@ -330,7 +330,8 @@ def test_level3_chip_matches_step_by_step_model_near_the_knee() -> None:
 
 
 # ---------------------------------------------------------------- fused noisy macros (macro_write)
-def _noisy_twins(level: int, batch: int | None, **error) -> tuple[PPA, PPA]:
+def _noisy_twins(level: int, batch: int | None, amplitude: float = 125.0,
+                 **error) -> tuple[PPA, PPA]:
     """Two chips of one seed: the fused macro kernel, and the micro-operation program with
     each write's error applied by the step-by-step path (numpy sum + noisy_write)."""
     rng = np.random.default_rng(11)
@@ -341,7 +342,7 @@ def _noisy_twins(level: int, batch: int | None, **error) -> tuple[PPA, PPA]:
             ppa._noisy_macros = ppa._write_kernel = False  # the reference: one write at a time
         chips.append(ppa)
     shape = chips[0].shape
-    values = {r: rng.uniform(-125, 125, shape).astype(np.float32) for r in "ABCDEF"}
+    values = {r: rng.uniform(-amplitude, amplitude, shape).astype(np.float32) for r in "ABCDEF"}
     light = rng.uniform(0, 1, shape)
     for ppa in chips:
         ppa.capture(light)
@@ -350,16 +351,20 @@ def _noisy_twins(level: int, batch: int | None, **error) -> tuple[PPA, PPA]:
     return chips[0], chips[1]
 
 
-@pytest.mark.parametrize("level,error", [(1, {}), (2, {"transfer_loss": 0.07}), (3, {}),
-                                         (3, {"transfer_sigma": 0.0})])
+@pytest.mark.parametrize("level,error,amplitude", [
+    (1, {}, 125.0), (2, {"transfer_loss": 0.07}, 125.0), (3, {}, 125.0),
+    (3, {"transfer_sigma": 0.0}, 125.0),
+    # inside the knee: the unmasked macros run as one pass per PE (noise._fused_macro)
+    (3, {}, 20.0), (2, {"transfer_loss": 0.07}, 20.0)])
 @pytest.mark.parametrize("batch", [None, 3])
 @pytest.mark.parametrize("seed", range(3))
-def test_fused_noisy_macros_bit_identical_to_the_program(level: int, error: dict,
+def test_fused_noisy_macros_bit_identical_to_the_program(level: int, error: dict, amplitude: float,
                                                          batch: int | None, seed: int) -> None:
     """Random macro sequences (sources aliasing destinations, NEWS, IN and neighbour sources,
-    values past the knee, where() masks, global sums between) leave every register and every
-    later random draw exactly as the micro-operation program with per-write errors does."""
-    fused, ref = _noisy_twins(level, batch, **error)
+    values past the knee or inside it, where() masks, global sums between) leave every register
+    and every later random draw exactly as the micro-operation program with per-write errors
+    does."""
+    fused, ref = _noisy_twins(level, batch, amplitude, **error)
     rng = np.random.default_rng(seed)
     regs = ["A", "B", "C", "D", "E", "F", "NEWS"]
     for _ in range(60):

@@ -296,6 +296,97 @@ def _shift_neg(out, news, direction, edge, height, width):  # pragma: no cover -
                 out[base + k] = news[base + k - _U(1)]
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False, inline="always")
+def _ev(x, sign, h, scale, bank, off, j, fpn):  # pragma: no cover - compiled
+    """One write's value at PE j: x * sign [* 0.5] * scale + draw [+ fpn], the float32
+    operations of :func:`_error_values` in its order (fpn None: no fixed pattern)."""
+    v = x * sign * h * scale + bank[off + j]
+    if fpn is not None:
+        v = v + fpn[j]
+    return v
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
+def _fused_macro(op, s0, s1, s2, s3, nsrc, news, dst, bank, o1, o2, o3, fpn, scale, scratch,
+                 boundary, height, width):  # pragma: no cover - compiled
+    """A macro with no saturation check and no mask in one pass per PE (movx: two, the second
+    reading the neighbour's NEWS in place): each PE goes through all of the program's writes
+    in their order while in registers. The writes are element-wise, so per PE the reads see
+    what the whole-plane passes of :func:`_macro_kernel` see, aliasing included; values bit
+    for bit those passes' (the same float32 operations in the same order)."""
+    size = _U(dst.size)
+    m1, one, half = np.float32(-1.0), np.float32(1.0), np.float32(0.5)
+    if op == OP_BUS:
+        if nsrc == 1:
+            for j in range(size):
+                dst[j] = _ev(s0[j], m1, one, scale, bank, o1, j, fpn)
+        elif nsrc == 2:
+            for j in range(size):
+                dst[j] = _ev(-s0[j] - s1[j], one, one, scale, bank, o1, j, fpn)
+        elif nsrc == 3:
+            for j in range(size):
+                dst[j] = _ev(-s0[j] - s1[j] - s2[j], one, one, scale, bank, o1, j, fpn)
+        else:
+            for j in range(size):
+                dst[j] = _ev(-s0[j] - s1[j] - s2[j] - s3[j], one, one, scale, bank, o1, j, fpn)
+    elif op == OP_MOV:
+        for j in range(size):
+            n = _ev(s0[j], m1, one, scale, bank, o1, j, fpn)
+            news[j] = n
+            dst[j] = _ev(n, m1, one, scale, bank, o2, j, fpn)
+    elif op == OP_ADD:
+        for j in range(size):
+            n = _ev(-s0[j] - s1[j], one, one, scale, bank, o1, j, fpn)
+            news[j] = n
+            dst[j] = _ev(n, m1, one, scale, bank, o2, j, fpn)
+    elif op == OP_SUB:
+        for j in range(size):
+            n = _ev(s0[j], m1, one, scale, bank, o1, j, fpn)
+            news[j] = n
+            dst[j] = _ev(-n - s1[j], one, one, scale, bank, o2, j, fpn)  # s1 read after NEWS
+    elif op == OP_DIV2:  # bus2's draw o2 is spent on a value bus(dst, NEWS) overwrites
+        for j in range(size):
+            n = _ev(s0[j], m1, half, scale, bank, o1, j, fpn)
+            news[j] = n
+            dst[j] = _ev(n, m1, one, scale, bank, o3, j, fpn)
+    elif op == OP_ABS:  # where(NEWS > 0): dst = -s0, s0 read after dst's first write
+        for j in range(size):
+            n = _ev(s0[j], m1, one, scale, bank, o1, j, fpn)
+            news[j] = n
+            dst[j] = _ev(n, m1, one, scale, bank, o2, j, fpn)
+            again = _ev(s0[j], m1, one, scale, bank, o3, j, fpn)
+            dst[j] = again if n > _ZERO else dst[j]
+    else:  # movx: NEWS = -s0 everywhere, then dst = -(the neighbour's NEWS, edge beyond)
+        for j in range(size):
+            news[j] = _ev(s0[j], m1, one, scale, bank, o1, j, fpn)
+        direction = op - OP_MOVX
+        edge = np.float32(-boundary)
+        w, h = _U(width), _U(height)
+        for row in range(size // w):
+            r = row % h
+            base = row * w
+            if direction == 0 or direction == 2:
+                inside = r > _U(0) if direction == 0 else r < h - _U(1)
+                src = base - w if direction == 0 else base + w
+                if inside:
+                    for k in range(w):
+                        dst[base + k] = _ev(news[src + k], m1, one, scale, bank, o2, base + k, fpn)
+                else:
+                    for k in range(w):
+                        dst[base + k] = _ev(edge, m1, one, scale, bank, o2, base + k, fpn)
+            elif direction == 1:  # east: col + 1
+                for k in range(w - _U(1)):
+                    dst[base + k] = _ev(news[base + k + _U(1)], m1, one, scale, bank, o2,
+                                        base + k, fpn)
+                last = base + w - _U(1)
+                dst[last] = _ev(edge, m1, one, scale, bank, o2, last, fpn)
+            else:  # west: col - 1
+                dst[base] = _ev(edge, m1, one, scale, bank, o2, base, fpn)
+                for k in range(_U(1), w):
+                    dst[base + k] = _ev(news[base + k - _U(1)], m1, one, scale, bank, o2,
+                                        base + k, fpn)
+
+
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _macro_kernel(op, s0, s1, s2, s3, nsrc, news, dst, bank, o1, o2, o3, fpn, mask, flags,
                   scale, knee, span, scratch, scratch2, sums, boundary, height, width):
@@ -309,6 +400,16 @@ def _macro_kernel(op, s0, s1, s2, s3, nsrc, news, dst, bank, o1, o2, o3, fpn, ma
     scale, knee, span = np.float32(scale), np.float32(knee), np.float32(span)
     o1, o2, o3 = _U(o1), _U(o2), _U(o3)
     mode = (flags & _F_MASK) != 0  # masked by FLAG
+    if not flags & (_F_KNEE | _F_MASK) and flags & _F_NOISE and op != OP_BUS2:
+        if not flags & _F_SCALE:
+            scale = np.float32(1.0)
+        if flags & _F_FPN:
+            _fused_macro(op, s0, s1, s2, s3, nsrc, news, dst, bank, o1, o2, o3, fpn, scale,
+                         scratch, boundary, height, width)
+        else:
+            _fused_macro(op, s0, s1, s2, s3, nsrc, news, dst, bank, o1, o2, o3, None, scale,
+                         scratch, boundary, height, width)
+        return
     if op == OP_BUS:
         _write(dst, s0, s1, s2, s3, nsrc, False, bank, o1, fpn, flags, scale, knee, span,
                scratch, mask, mode, sums)
