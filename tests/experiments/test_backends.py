@@ -356,3 +356,39 @@ def test_pool_worker_stops_within_1s_when_the_parent_is_killed(tmp_path: Path) -
     stopped_after = time.monotonic() - t_kill
     assert not alive(worker)
     assert stopped_after < 1.0, f"worker outlived its parent by {stopped_after:.2f} s"
+
+
+def test_progress_inside_pool_workers_reaches_the_events_with_its_trial(tmp_path: Path,
+                                                                         registered) -> None:
+    """Trials in worker processes report their loops' progress like in-process trials: each
+    record comes back over the worker's pipe, attributed to the trial that logged it."""
+    import logging
+
+    from focalnav.core.progress import ProgressLog
+
+    def run(trial: Trial) -> list[Metric]:
+        p = ProgressLog(logging.getLogger("focalnav.test.pool"), f"loop {trial.key}", 3,
+                        unit="epochs", every_s=0.0)
+        for k in range(1, 4):
+            p.update(k)
+        p.finish()
+        return [Metric("x", float(trial.params["x"]))]
+
+    registered(_fake("pool-progress-exp-v1", run, n=3))
+    events = []
+    summary = reproduce(tmp_path / "r", only=["pool-progress-exp-v1"], workers=2,
+                        progress=events.append)
+    assert summary.ok and summary.n_trials == 3
+    working = [e for e in events if e.status == "working"]
+    # 3 updates + the finish line per trial, each with the key of the trial that logged it
+    assert sorted((e.trial_key, e.trial_index) for e in working) == sorted(
+        [(f"t{i}", i + 1) for i in range(3)] * 4)
+    for e in working:
+        assert e.detail.startswith(f"loop {e.trial_key}: "), e.detail
+    # every trial's lines come before its result
+    for key in ("t0", "t1", "t2"):
+        done = next(k for k, e in enumerate(events) if e.trial_key == key and e.status == "ok")
+        assert all(k < done for k, e in enumerate(events) if e.trial_key == key and e.status == "working")
+    # nothing of it changes the stored results
+    assert _rows(tmp_path / "r") == [("pool-progress-exp-v1", f"t{i}", "x", float(i), "", None, "",
+                                      i, (("x", i),)) for i in range(3)]

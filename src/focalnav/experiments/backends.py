@@ -21,11 +21,15 @@ Backends
     dies while running a trial (killed, out of memory, a segfault) is replaced and the trial is
     run again, at most ``max_retries`` more times; after that the trial is stored as failed with
     the workers' exit codes. A trial that *raises* is not retried: it is stored as failed.
+    Progress records of long loops inside a worker's trial
+    (:class:`~focalnav.core.progress.ProgressLog`) come back to the parent over the worker's
+    pipe and reach ``run``'s ``working`` callback with the trial's index.
 ``ray``
     Each trial is a Ray task (``pip install "focalnav[ray]"``). Without ``address`` a local Ray
     instance is started (or the one this process already started with ``ray.init`` is used);
     with ``address`` the run joins that cluster. Ray retries a task whose worker died
-    ``max_retries`` times. Workers import the experiments of
+    ``max_retries`` times; progress records inside a Ray task stay in the worker's log (no
+    ``working`` callback). Workers import the experiments of
     :data:`~focalnav.experiments.EXPERIMENT_MODULES` themselves, so only registered experiment
     modules can run on Ray.
 
@@ -41,6 +45,7 @@ reach, e.g. a shared file system).
 
 from __future__ import annotations
 
+import logging
 import multiprocessing
 import os
 import signal
@@ -49,13 +54,14 @@ import threading
 import time
 import traceback
 from collections import deque
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
 from typing import Any
 
 from focalnav.core.cache import CACHE_ENV
 from focalnav.core.errors import FocalnavError
+from focalnav.core.progress import PROGRESS_ATTR
 from focalnav.experiments import registry
 from focalnav.experiments.registry import Experiment, Metric, Trial
 
@@ -63,6 +69,9 @@ from focalnav.experiments.registry import Experiment, Metric, Trial
 BACKENDS = ("local", "ray")
 #: Default number of extra attempts of a trial whose worker died.
 DEFAULT_MAX_RETRIES = 2
+#: The library's loggers are children of this one; during a run their INFO records (trial
+#: outcomes, data collection, trainings) also go to the run folder's ``log.txt``.
+LIBRARY_LOGGER = "focalnav"
 
 
 def max_workers() -> int:
@@ -172,8 +181,14 @@ class Backend:
     name = "backend"
     workers = 1
 
-    def run(self, exp: Experiment, trials: Sequence[Trial]) -> Iterator[TaskResult]:
-        """Yield one :class:`TaskResult` per trial of ``exp``, as each finishes."""
+    def run(self, exp: Experiment, trials: Sequence[Trial], *,
+            working: Callable[[int, str], None] | None = None) -> Iterator[TaskResult]:
+        """Yield one :class:`TaskResult` per trial of ``exp``, as each finishes.
+
+        ``working(index, line)``, where the backend supports it, receives the progress lines
+        that trial ``trials[index]`` logs in a worker process (trials run in this process log
+        them here, where the caller's logging handlers see them directly).
+        """
         raise NotImplementedError
 
     def close(self) -> None:
@@ -194,7 +209,9 @@ class InProcessBackend(Backend):
 
     name = "local"
 
-    def run(self, exp: Experiment, trials: Sequence[Trial]) -> Iterator[TaskResult]:
+    def run(self, exp: Experiment, trials: Sequence[Trial], *,
+            working: Callable[[int, str], None] | None = None) -> Iterator[TaskResult]:
+        # progress records of in-process trials reach the caller's logging handlers directly
         for i, trial in enumerate(trials):
             status, metrics, error, tb, dt = _compute(exp.run_trial, trial)
             yield TaskResult(i, trial, status, metrics, error, tb, dt)
@@ -229,11 +246,36 @@ def _die_with_parent(parent: int) -> None:  # pragma: no cover - runs in the chi
     threading.Thread(target=watch, name="focalnav-parent-watchdog", daemon=True).start()
 
 
+class _SendProgress(logging.Handler):
+    """In a pool worker: sends each progress record of the running trial to the parent as
+    ``(WORKING, index, line)`` (other records are left to the inherited handlers)."""
+
+    def __init__(self, conn: Connection) -> None:
+        super().__init__(logging.INFO)
+        self.conn = conn
+        self.index = -1
+
+    def emit(self, record: logging.LogRecord) -> None:
+        if self.index >= 0 and getattr(record, PROGRESS_ATTR, False):
+            try:
+                self.conn.send((WORKING, self.index, record.getMessage()))
+            except Exception:  # pragma: no cover - a lost progress line must not fail the trial
+                self.handleError(record)
+
+
+#: First item of a pool worker's progress message (a result's first item is the trial index).
+WORKING = "working"
+
+
 def _pool_worker(conn: Connection, parent: int) -> None:  # pragma: no cover - runs in the child
-    """A pool worker: receive ``(index, experiment_id, trial, env)``, send back the outcome."""
+    """A pool worker: receive ``(index, experiment_id, trial, env)``, send back the outcome;
+    while the trial runs, its progress records go back as ``(WORKING, index, line)``."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's; it stops us
     signal.signal(signal.SIGTERM, signal.SIG_DFL)  # the parent's SIGTERM handler is not ours
     _die_with_parent(parent)
+    sender = _SendProgress(conn)
+    library = logging.getLogger(LIBRARY_LOGGER)
+    library.addHandler(sender)  # the level is the parent's (a run sets INFO before forking us)
     while True:
         try:
             # A killed parent does not always give EOF here (forked siblings hold copies of its
@@ -247,7 +289,11 @@ def _pool_worker(conn: Connection, parent: int) -> None:  # pragma: no cover - r
         if msg is None:
             return
         index, experiment_id, trial, env = msg
-        outcome = execute_trial(experiment_id, trial, env)
+        sender.index = index
+        try:
+            outcome = execute_trial(experiment_id, trial, env)
+        finally:
+            sender.index = -1
         try:
             conn.send((index, outcome))
         except Exception as exc:  # e.g. metrics that do not pickle
@@ -316,7 +362,8 @@ class LocalPoolBackend(Backend):
     def _take_worker(self) -> _Worker:
         return self._idle.pop() if self._idle else _Worker(self._ctx)
 
-    def run(self, exp: Experiment, trials: Sequence[Trial]) -> Iterator[TaskResult]:
+    def run(self, exp: Experiment, trials: Sequence[Trial], *,
+            working: Callable[[int, str], None] | None = None) -> Iterator[TaskResult]:
         env = _worker_env()
         queue: deque[int] = deque(range(len(trials)))
         attempts = [0] * len(trials)
@@ -346,6 +393,10 @@ class LocalPoolBackend(Backend):
                             got = worker.conn.recv()
                         except (EOFError, OSError):
                             got = None
+                    if got is not None and got[0] == WORKING:  # a progress line: still busy
+                        if working is not None:
+                            working(i, got[2])
+                        continue
                     del busy[worker]
                     if got is not None:
                         self._idle.append(worker)
@@ -454,7 +505,8 @@ class RayBackend(Backend):
         self._remote = ray.remote(num_cpus=1, max_retries=self.max_retries,
                                   retry_exceptions=False)(execute_trial)
 
-    def run(self, exp: Experiment, trials: Sequence[Trial]) -> Iterator[TaskResult]:
+    def run(self, exp: Experiment, trials: Sequence[Trial], *,
+            working: Callable[[int, str], None] | None = None) -> Iterator[TaskResult]:
         ray = self._ray
         env = _worker_env()
         refs = {self._remote.remote(exp.id, t, env): i for i, t in enumerate(trials)}

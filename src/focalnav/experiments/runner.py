@@ -25,7 +25,12 @@ from focalnav.core.progress import (
     format_duration,  # re-exported: runner.format_duration
 )
 from focalnav.experiments import registry
-from focalnav.experiments.backends import DEFAULT_MAX_RETRIES, Backend, make_backend
+from focalnav.experiments.backends import (  # LIBRARY_LOGGER re-exported: runner.LIBRARY_LOGGER
+    DEFAULT_MAX_RETRIES,
+    LIBRARY_LOGGER,
+    Backend,
+    make_backend,
+)
 from focalnav.experiments.registry import PROFILES, Experiment, Trial
 from focalnav.experiments.store import STORE_NAME, ResultRow, ResultStore, params_json
 
@@ -33,9 +38,6 @@ from focalnav.experiments.store import STORE_NAME, ResultRow, ResultStore, param
 TRIALS_FAILED_KEY = "(trials)"
 LOG_NAME = "log.txt"
 FIGURES_DIR = "figures"
-#: The library's loggers are children of this one; during a run their INFO records (trial
-#: outcomes, data collection, trainings) also go to the run folder's ``log.txt``.
-LIBRARY_LOGGER = "focalnav"
 logger = logging.getLogger(__name__)
 
 
@@ -59,9 +61,9 @@ class Progress:
         extra or data; ``reason`` says which), ``"stored"`` (a resumed run found the trial
         already stored and did not run it again), ``"figures"``, or ``"working"``: a training or
         data collection inside the running trial logged a progress record
-        (:class:`focalnav.core.progress.ProgressLog`; ``detail`` is its line). Only trials run in
-        this process report ``"working"`` (the ``local`` backend with one worker, the default);
-        a pool's workers are other processes.
+        (:class:`focalnav.core.progress.ProgressLog`; ``detail`` is its line). Trials in this
+        process and in a local pool's workers (``workers > 1``: the records come back over the
+        worker's pipe) report ``"working"``; Ray tasks do not.
     trial_s : float
         Wall time of the trial, s (0 for other events).
     elapsed_s : float
@@ -509,8 +511,13 @@ def _run_experiment(exp: Experiment, index: int, n_exp: int, profile: str, out: 
         j, trial = todo[min(len(trial_times), len(todo) - 1)]
         emit(j, len(trials), trial.key, "working", detail=text)
 
+    def worker_working(index: int, text: str) -> None:  # a pool worker's trial todo[index]
+        j, trial = todo[index]
+        emit(j, len(trials), trial.key, "working", detail=text)
+
     with _forward_progress(working if progress is not None and todo else None):
-        _collect(exp, trials, todo, executor, store, log, emit, trial_times, deaths, exp_failures, exp_skips)
+        _collect(exp, trials, todo, executor, store, log, emit, trial_times, deaths, exp_failures,
+                 exp_skips, worker_working if progress is not None else None)
     failures.extend(m for _, m in sorted(exp_failures))
     skips.extend(m for _, m in sorted(exp_skips))
     n_run = len(todo)
@@ -557,9 +564,11 @@ def _forward_progress(callback: Callable[[str], None] | None) -> Iterator[None]:
 
 def _collect(exp: Experiment, trials: Sequence[Trial], todo: list[tuple[int, Trial]], executor: Backend,
              store: ResultStore, log: _Log, emit: Callable[..., None], trial_times: list[float],
-             deaths: list[str], exp_failures: list[tuple[int, str]], exp_skips: list[tuple[int, str]]) -> None:
-    """Run ``todo`` on ``executor``, storing each result as it comes and emitting its event."""
-    for res in executor.run(exp, [t for _, t in todo]):
+             deaths: list[str], exp_failures: list[tuple[int, str]], exp_skips: list[tuple[int, str]],
+             working: Callable[[int, str], None] | None = None) -> None:
+    """Run ``todo`` on ``executor``, storing each result as it comes and emitting its event;
+    ``working(index, line)`` gets the progress lines of trials running in worker processes."""
+    for res in executor.run(exp, [t for _, t in todo], working=working):
         j, trial = todo[res.index]
         dt = res.elapsed_s
         for death in res.worker_deaths:
