@@ -11,6 +11,7 @@ network on the rest.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -287,6 +288,22 @@ class StereoMapping:
         return cls.from_dict(data, source=str(path))
 
 
+def _one_blas_thread(fn):
+    """Run ``fn`` with one BLAS/OpenMP thread: the 2-4-2 net's matrices are tiny, and threaded
+    BLAS on them cost ~4x the CPU time of one thread on a 2-core machine (and the experiment
+    runner trains with one thread, so the CLI and tests now fit what the runner fits)."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        from threadpoolctl import threadpool_limits
+
+        with threadpool_limits(limits=1):
+            return fn(*args, **kwargs)
+
+    return wrapper
+
+
+@_one_blas_thread
 def fit_mapping(points_left: Any, points_right: Any, config: StereoConfig = StereoConfig(), *,  # noqa: B008
                 rng: RngLike = 0, roi: Roi | None = None, image_shape: tuple[int, int] | None = None,
                 cross_validation: bool = True) -> StereoMapping:
@@ -320,6 +337,7 @@ def consistent_matches(points_left: np.ndarray, points_right: np.ndarray, tol_px
     return np.linalg.norm(disp - med, axis=1) <= tol_px
 
 
+@_one_blas_thread
 def fit_from_pairs(pairs: Sequence[tuple[Any, Any]], roi: Roi, config: StereoConfig = StereoConfig(), *,  # noqa: B008
                    rng: RngLike = 0, cross_validation: bool = True) -> tuple[StereoMapping, Matches]:
     """Match corners in ``roi`` of every obstacle-free pair and fit the mapping on all matches.
