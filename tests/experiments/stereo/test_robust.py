@@ -1,5 +1,5 @@
-"""stereo-robust-v1: held-out seeds fixed and disjoint from the tuning ones, every condition
-and baseline present; the quick profile's smoke run (slow)."""
+"""stereo-robust-v2: held-out seeds fixed and disjoint from the tuning ones, every condition
+and baseline present, the counts behind the metrics; the quick profile's smoke run (slow)."""
 
 from __future__ import annotations
 
@@ -11,31 +11,47 @@ from focalnav.experiments.stereo import robust
 
 
 def test_held_out_seeds_are_fixed_and_disjoint() -> None:
-    assert robust.HELD_OUT_SEEDS == (200, 201, 202, 203, 204)  # fixed before any was run: do not change
-    assert not set(robust.HELD_OUT_SEEDS) & set(robust.TUNING_SEEDS)
-    exp = get_experiment("stereo-robust-v1")
+    # fixed (and committed) before any run of v2: do not change
+    assert robust.HELD_OUT_SEEDS_V2 == (300, 301, 302, 303, 304)
+    assert not set(robust.HELD_OUT_SEEDS_V2) & set(robust.TUNING_SEEDS_V2)
+    assert set(robust.TUNING_SEEDS_V2) >= set(robust.HELD_OUT_SEEDS) | set(robust.TUNING_SEEDS)
+    exp = get_experiment("stereo-robust-v2")
     full = exp.trials("full")
-    assert len(full) == len(robust.HELD_OUT_SEEDS) * len(robust.CONDITIONS) * len(robust.METHODS)
-    assert {t.seed for t in full} == set(robust.HELD_OUT_SEEDS)
-    assert {t.params["method"] for t in full} >= {"match-norm", "nprod", "always-go"}
+    assert len(full) == len(robust.HELD_OUT_SEEDS_V2) * len(robust.CONDITIONS)
+    assert {t.seed for t in full} == set(robust.HELD_OUT_SEEDS_V2)
+    assert {"match-norm", "match-norm-0.97", "nprod", "always-go", "vdisp-sgbm"} <= set(robust.METHODS)
     quick = exp.trials("quick")
-    assert {t.seed for t in quick} <= set(robust.HELD_OUT_SEEDS) and len(quick) == len(robust.METHODS)
+    assert {t.seed for t in quick} <= set(robust.HELD_OUT_SEEDS_V2) and len(quick) == 1
     both = robust.CONDITIONS["both"]
     assert both["roll_deg"] and both["pitch_deg"] and both["right_gain"] != 1 and both["right_offset"]
-    assert robust.frame_times(0.2)[-1] < 15.5 and len(robust.frame_times(0.2)) == 78
+    assert len(robust.frame_times(robust.FULL_STEP)) == 39 and robust.frame_times(0.2)[-1] < 15.5
+
+
+def test_counts_split_frames_by_coverage() -> None:
+    frac = np.array([0.0, 0.0, 0.05, 0.12, 0.15, 0.4, 0.9])
+    flagged = np.array([True, False, True, True, False, True, False])
+    c = robust._counts(flagged, frac)
+    # 0 and 0.0: clear (one flagged); 0.05 not scored; 0.12, 0.15, 0.4, 0.9 obstacle frames
+    assert c == {"tp": 2, "fp": 1, "fn": 2, "tn": 1, "big": 3, "big_missed": 2}
+    m = {x.name: x.value for x in robust._region_metrics("a/b", c)}
+    assert m["a/b/f1"] == pytest.approx(2 * 2 / (2 * 2 + 1 + 2))
+    assert m["a/b/miss15"] == pytest.approx(2 / 3) and m["a/b/false_alarm"] == 0.5
 
 
 @pytest.mark.slow
-def test_quick_trials_run_and_the_do_nothing_baseline_scores_as_it_must() -> None:
-    exp = get_experiment("stereo-robust-v1")
-    metrics = {t.params["method"]: {m.name: m.value for m in exp.run_trial(t)} for t in exp.trials("quick")}
-    go = metrics["always-go"]
-    for name in ("left-front", "front", "right-front"):
-        assert go[f"{name}/false_alarm"] == 0
-        if go[f"{name}/tp"] + go[f"{name}/fn"] > 0:
-            assert go[f"{name}/miss"] == 1.0
+def test_quick_trial_runs_and_the_do_nothing_baseline_scores_as_it_must() -> None:
+    exp = get_experiment("stereo-robust-v2")
+    (trial,) = exp.trials("quick")
+    m = {x.name: x.value for x in exp.run_trial(trial)}
+    for name in ("left-front", "front", "right-front", "all"):
+        assert m[f"always-go/{name}/false_alarm"] == 0
+        if m[f"always-go/{name}/tp"] + m[f"always-go/{name}/fn"] > 0:
+            assert m[f"always-go/{name}/miss"] == 1.0
         # every method is scored on the same frames
-        n = {m: d[f"{name}/tp"] + d[f"{name}/fn"] + d[f"{name}/fp"] + d[f"{name}/tn"] for m, d in metrics.items()}
+        n = {meth: sum(m[f"{meth}/{name}/{k}"] for k in ("tp", "fp", "fn", "tn")) for meth in robust.METHODS}
         assert len(set(n.values())) == 1
-    assert np.isfinite(metrics["match"]["front/threshold"])
-    assert metrics["match-norm"]["fit_matches"] > 100
+        # the OR of two detectors flags at least what each flags
+        assert m[f"match-norm-or-vdisp/{name}/tp"] >= max(m[f"match-norm/{name}/tp"], m[f"vdisp-sgbm/{name}/tp"])
+    for name in ("left-front", "front", "right-front"):
+        assert 0.5 < m[f"match-norm/{name}/threshold"] <= 1.0 and np.isfinite(m[f"match/{name}/threshold"])
+    assert m["fit_matches"] > 100

@@ -1,40 +1,55 @@
-"""``stereo-robust-v1``: the CLI's default score (match-norm) on held-out roads with varied
-obstacles, camera pairs that differ and a rig that pitches and rolls (issue 22).
+"""``stereo-robust-v2``: the CLI's default score (match-norm, thresholds from
+``calibrate-threshold``) on held-out roads with varied obstacles, camera pairs that differ and a
+rig that pitches and rolls (issue 22).
 
 Road: ``stereo-road-v2`` (:mod:`focalnav.world.road`): v1's road, camera (320 x 240, 0.3 m
 baseline) and route, with six seeded obstacle events per seed (boxes of varied size crossing
 the lane, boxes standing beside it, cars ahead that the ego car closes on, oncoming cars, low
-kerbs), all gone by 15.5 s. Seeds: the obstacle generator and this experiment were designed on
-:data:`TUNING_SEEDS` only; :data:`HELD_OUT_SEEDS` were fixed here before any was run, and their
-obstacles were not looked at while designing (no constant of any score was set on them; the
-match-norm threshold 0.97 comes from v1's tuning seed 11).
+kerbs), all gone by 15.5 s.
+
+Seeds: :data:`HELD_OUT_SEEDS_V2` (300-304) were fixed and committed before any run of this
+version; the obstacle generator was designed on 100-101 and v1 reported 200-204, so both are
+tuning seeds now (:data:`TUNING_SEEDS_V2`): the match-norm margin :data:`NORM_MARGIN` was set on
+them only.
+
+v1 -> v2: match-norm's T per sub-region now comes from obstacle-free pairs as calibrated (the
+``calibrate-threshold`` workflow, each pair scored on its own, lowest less :data:`NORM_MARGIN`)
+instead of the fixed 0.97 (kept as ``match-norm-0.97``); the OR of match-norm and v-disparity
+(``match-norm-or-vdisp``) added; the miss rate on frames with an obstacle on >= 15 % of a
+sub-region (the acceptance's case) reported per sub-region and pooled; one trial per seed and
+condition runs every method on the same rendered frames.
 
 Per seed and condition (:data:`CONDITIONS`): the rig "as calibrated" has the condition's
 photometric difference of the right camera (gain, offset, vignetting: a property of the pair)
 and the nominal pose; while driving, the whole rig is also pitched and rolled by the
 condition's angles (suspension, road camber). The 2-4-2 mapping is fitted (CLI defaults: plane
-check on) on six obstacle-free pairs as calibrated (t = 16.1-19.1 s); the evaluated frames are
-t = 0 .. 15.4 s (quick: every 0.8 s, one seed and one condition; full: every 0.2 s).
+check on) on six obstacle-free pairs as calibrated (t = 16.1-19.1 s); thresholds come from five
+others (t = 16.0-19.2 s); the evaluated frames are t = 0 .. 15.4 s (quick: every 0.8 s, one seed
+and one condition; full: every ``FULL_STEP`` s).
 
-Methods (one trial per seed x condition x method):
+Methods (:data:`METHODS`):
 
-- ``match-norm``: the CLI default (tone curve per sub-region + online road-disparity
+- ``match-norm``: the CLI default score (tone curve per sub-region + online road-disparity
   correction, sequence mode: one :class:`StereoDetector`, the median of its last 5
-  corrections), T = 0.97 fixed;
+  corrections), T per sub-region from the calibration pairs, lowest less :data:`NORM_MARGIN`;
+- ``match-norm-0.97``: the same score at v1's fixed T = 0.97 (the CLI's T without calibration);
 - ``nprod``: the paper's NProd, T = 0.95 (the paper's);
-- ``match``: the plain match score with a T per sub-region from five obstacle-free pairs as
-  calibrated (t = 16.0-19.2 s), lowest less 0.01 (the ``calibrate-threshold`` workflow);
+- ``match``: the plain match score, T per sub-region from the calibration pairs, lowest less
+  :data:`MATCH_MARGIN`;
 - ``always-go``: the do-nothing baseline (never flags);
-- ``vdisp-sgbm``: v-disparity with OpenCV SGBM (no mapping, no calibration of its own).
+- ``vdisp-sgbm``: v-disparity with OpenCV SGBM (no mapping, no calibration of its own);
+- ``match-norm-or-vdisp``: flagged where either ``match-norm`` or ``vdisp-sgbm`` flags.
 
 Truth (right view): a sub-region holds an obstacle when obstacle pixels cover >= 10 % of it,
-is clear when none are in it, not scored in between. Per trial and sub-region: F1, false-alarm
-rate (flagged clear frames / clear frames), miss rate (missed obstacle frames / obstacle
-frames) and the counts behind them.
+is clear when none are in it, not scored in between. Per method and sub-region: F1,
+false-alarm rate (flagged clear frames / clear frames), miss rate (missed obstacle frames /
+obstacle frames), the miss rate on frames with >= 15 % coverage (``miss15``) and the counts;
+pooled over the sub-regions (``all/...``) as well.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from collections.abc import Sequence
 
@@ -46,21 +61,24 @@ from focalnav.systems.stereo import (
     StereoConfig,
     StereoDetector,
     calibrate_region_thresholds,
+    detect,
     fit_from_pairs,
 )
 from focalnav.systems.stereo.baselines import VDisparityConfig, VDisparityDetector
 from focalnav.systems.stereo.files import DEFAULT_CONFIG
-from focalnav.systems.stereo.sim import SequenceRun, road_sequence, run_on_sequence, score_regions
+from focalnav.systems.stereo.sim import SequenceRun, road_sequence, run_on_sequence
 from focalnav.world.road import LAST_OBSTACLE_S
 
 SCENARIO = "stereo-road-v2"
-#: seeds the obstacle generator and this experiment were designed on (looked at)
+#: seeds the obstacle generator and stereo-robust-v1 were designed on (looked at)
 TUNING_SEEDS = (100, 101)
-#: held-out seeds, fixed before any was run; their obstacles were not looked at while designing
+#: stereo-robust-v1's held-out seeds (its full profile reported them: looked at, tuning seeds now)
 HELD_OUT_SEEDS = (200, 201, 202, 203, 204)
 #: stereo-robust-v2's held-out seeds, fixed (and committed) before any run of the v2 score; 100-101
 #: and 200-204 (looked at in v1's full profile) are tuning seeds from v2 on
 HELD_OUT_SEEDS_V2 = (300, 301, 302, 303, 304)
+#: what v2's constants (NORM_MARGIN) were set on
+TUNING_SEEDS_V2 = TUNING_SEEDS + HELD_OUT_SEEDS
 #: the right camera's photometric difference (as calibrated) and the rig's pose while driving
 CONDITIONS = {
     "identical": {},
@@ -69,13 +87,20 @@ CONDITIONS = {
     "both": {"right_gain": 0.9, "right_offset": 10.0, "right_vignetting": 0.2, "pitch_deg": -1.0, "roll_deg": -1.0},
 }
 _POSE_KEYS = ("pitch_deg", "roll_deg")
-METHODS = ("match-norm", "nprod", "match", "always-go", "vdisp-sgbm")
-PROFILES = {"quick": {"seeds": HELD_OUT_SEEDS[:1], "conditions": ("both",), "step": 0.8},
-            "full": {"seeds": HELD_OUT_SEEDS, "conditions": tuple(CONDITIONS), "step": 0.2}}
+METHODS = ("match-norm", "match-norm-0.97", "nprod", "match", "always-go", "vdisp-sgbm", "match-norm-or-vdisp")
+#: full-profile frame step (s): 0.4 s (39 frames per seed and condition) keeps the 20 renders of
+#: 50 frames inside this 2-core machine's time under load; v1 sampled every 0.2 s
+FULL_STEP = 0.4
+PROFILES = {"quick": {"seeds": HELD_OUT_SEEDS_V2[:1], "conditions": ("both",), "step": 0.8},
+            "full": {"seeds": HELD_OUT_SEEDS_V2, "conditions": tuple(CONDITIONS), "step": FULL_STEP}}
 TRAIN_TIMES = (16.1, 16.7, 17.3, 17.9, 18.5, 19.1)
 CALIB_TIMES = (16.0, 16.8, 17.6, 18.4, 19.2)
 MATCH_MARGIN = 0.01
+#: match-norm's calibrate-threshold margin (set on TUNING_SEEDS_V2 only)
+NORM_MARGIN = 0.01
 MIN_FRACTION = 0.10
+#: the acceptance's obstacle size: on >= 15 % of a sub-region
+BIG_FRACTION = 0.15
 
 
 def frame_times(step: float) -> tuple[float, ...]:
@@ -85,8 +110,8 @@ def frame_times(step: float) -> tuple[float, ...]:
 
 def _trials(profile: str) -> Sequence[Trial]:
     prof = PROFILES["quick" if profile == "quick" else "full"]
-    return [Trial(f"{m}/{c}/seed{s}", {"method": m, "condition": c, "step": prof["step"]}, seed=s)
-            for s in prof["seeds"] for c in prof["conditions"] for m in METHODS]
+    return [Trial(f"{c}/seed{s}", {"condition": c, "step": prof["step"]}, seed=s)
+            for s in prof["seeds"] for c in prof["conditions"]]
 
 
 def _photometric(condition: str) -> dict:
@@ -95,7 +120,8 @@ def _photometric(condition: str) -> dict:
 
 @functools.lru_cache(maxsize=8)
 def _calibrated(seed: int, condition: str):
-    """(mapping, clear calibration pairs) of the rig as calibrated (photometric part only)."""
+    """(mapping, matches fitted on, clear calibration pairs) of the rig as calibrated
+    (photometric part only)."""
     phot = _photometric(condition)
     train = road_sequence(np.array(TRAIN_TIMES), seed=seed, scenario=SCENARIO, shadow_truth=False, **phot)
     calib = road_sequence(np.array(CALIB_TIMES), seed=seed, scenario=SCENARIO, shadow_truth=False, **phot)
@@ -112,70 +138,131 @@ def _sequence(seed: int, condition: str, step: float):
                          **CONDITIONS[condition])
 
 
-def _run(method: str, seed: int, condition: str, step: float) -> tuple[SequenceRun, dict]:
+def calibrated_thresholds(table, calib, config: StereoConfig, margin: float) -> tuple[float, float, float]:
+    """T per sub-region as ``focalnav stereo calibrate-threshold`` sets it: each clear pair of
+    ``calib`` scored on its own (:func:`detect`, no memory), each sub-region's lowest less
+    ``margin``."""
+    r = np.array([detect(a, b, table, config).r for a, b in zip(calib.left, calib.right, strict=True)])
+    return calibrate_region_thresholds(r, margin=margin)
+
+
+def _runs(seed: int, condition: str, step: float) -> tuple[dict[str, SequenceRun], dict]:
+    """Every method's run over the sequence of ``seed`` / ``condition``, and the thresholds set."""
     seq = _sequence(seed, condition, step)
     shape = seq.left.shape[1:]
-    info: dict = {}
-    if method == "always-go":
-        n = len(seq)
-        return SequenceRun(np.ones((n, 3)), np.zeros((n, 3), bool), ("go",) * n, np.zeros(n)), info
-    if method == "vdisp-sgbm":
-        det = VDisparityDetector(seq.roi, shape, VDisparityConfig(matcher="sgbm"))
-        return run_on_sequence(det, seq.left, seq.right), info
+    n = len(seq)
     mapping, n_matches, calib = _calibrated(seed, condition)
-    info["matches"] = n_matches
-    if method == "match-norm":
-        config = DEFAULT_CONFIG
-    elif method == "nprod":
-        config = StereoConfig()
-    else:
-        probe = StereoDetector(mapping, seq.roi, shape, StereoConfig(score="match"))
-        t = calibrate_region_thresholds(run_on_sequence(probe, calib.left, calib.right).r, margin=MATCH_MARGIN)
-        config = StereoConfig(score="match", region_thresholds=t)
-        info["thresholds"] = t
-    det = StereoDetector(mapping, seq.roi, shape, config)
-    return run_on_sequence(det, seq.left, seq.right), info
+    info: dict = {"matches": n_matches, "thresholds": {}}
+    runs: dict[str, SequenceRun] = {
+        "always-go": SequenceRun(np.ones((n, 3)), np.zeros((n, 3), bool), ("go",) * n, np.zeros(n)),
+        "vdisp-sgbm": run_on_sequence(VDisparityDetector(seq.roi, shape, VDisparityConfig(matcher="sgbm")),
+                                      seq.left, seq.right),
+    }
+    table = StereoDetector(mapping, seq.roi, shape, DEFAULT_CONFIG).table
+    t_norm = calibrated_thresholds(table, calib, DEFAULT_CONFIG, NORM_MARGIN)
+    t_match = calibrated_thresholds(table, calib, StereoConfig(score="match"), MATCH_MARGIN)
+    info["thresholds"] = {"match-norm": t_norm, "match": t_match}
+    configs = {"match-norm": dataclasses.replace(DEFAULT_CONFIG, region_thresholds=t_norm),
+               "match-norm-0.97": DEFAULT_CONFIG,
+               "nprod": StereoConfig(),
+               "match": StereoConfig(score="match", region_thresholds=t_match)}
+    for name, config in configs.items():
+        runs[name] = run_on_sequence(StereoDetector(mapping, seq.roi, shape, config), seq.left, seq.right)
+    a, b = runs["match-norm"], runs["vdisp-sgbm"]
+    runs["match-norm-or-vdisp"] = SequenceRun(np.minimum(a.r, b.r), a.flagged | b.flagged, a.decisions,
+                                           a.times_s + b.times_s)
+    return runs, info
+
+
+def _counts(flagged: np.ndarray, fraction: np.ndarray) -> dict[str, int]:
+    pos, neg, big = fraction >= MIN_FRACTION, fraction == 0, fraction >= BIG_FRACTION
+    return {"tp": int((flagged & pos).sum()), "fp": int((flagged & neg).sum()), "fn": int((~flagged & pos).sum()),
+            "tn": int((~flagged & neg).sum()), "big": int(big.sum()), "big_missed": int((~flagged & big).sum())}
+
+
+def _region_metrics(prefix: str, c: dict[str, int]) -> list[Metric]:
+    pos, neg = c["tp"] + c["fn"], c["fp"] + c["tn"]
+    f1d = 2 * c["tp"] + c["fp"] + c["fn"]
+    return [Metric(f"{prefix}/f1", 2 * c["tp"] / f1d if f1d else float("nan"), "",
+                   note=f"{pos} obstacle frames, {neg} clear frames scored"),
+            Metric(f"{prefix}/false_alarm", c["fp"] / neg if neg else float("nan"), "",
+                   note=f"{c['fp']} of {neg} clear frames flagged"),
+            Metric(f"{prefix}/miss", c["fn"] / pos if pos else float("nan"), "",
+                   note=f"{c['fn']} of {pos} obstacle frames (>= {MIN_FRACTION:.0%}) missed"),
+            Metric(f"{prefix}/miss15", c["big_missed"] / c["big"] if c["big"] else float("nan"), "",
+                   note=f"{c['big_missed']} of {c['big']} frames with an obstacle on >= {BIG_FRACTION:.0%} missed"),
+            *(Metric(f"{prefix}/{k}", float(c[k]), "frames") for k in ("tp", "fp", "fn", "tn", "big", "big_missed"))]
 
 
 def _run_trial(trial: Trial) -> list[Metric]:
-    method, condition = str(trial.params["method"]), str(trial.params["condition"])
-    step = float(trial.params["step"])
+    condition, step = str(trial.params["condition"]), float(trial.params["step"])
     seq = _sequence(trial.seed, condition, step)
-    run, info = _run(method, trial.seed, condition, step)
-    scores = score_regions(run.flagged, seq.obstacle_fraction, np.zeros_like(seq.obstacle_fraction),
-                           min_fraction=MIN_FRACTION)
-    out = []
-    for name, s in zip(SUBREGIONS, scores, strict=True):
-        pos, neg = s.tp + s.fn, s.fp + s.tn
-        out += [Metric(f"{name}/f1", s.f1, "", note=f"{pos} obstacle frames, {neg} clear frames scored"),
-                Metric(f"{name}/false_alarm", s.fp / neg if neg else float("nan"), "",
-                       note=f"{s.fp} of {neg} clear frames flagged"),
-                Metric(f"{name}/miss", s.fn / pos if pos else float("nan"), "",
-                       note=f"{s.fn} of {pos} obstacle frames missed"),
-                Metric(f"{name}/tp", float(s.tp), "frames"), Metric(f"{name}/fp", float(s.fp), "frames"),
-                Metric(f"{name}/fn", float(s.fn), "frames"), Metric(f"{name}/tn", float(s.tn), "frames")]
-    if "thresholds" in info:
-        for name, t in zip(SUBREGIONS, info["thresholds"], strict=True):
-            out.append(Metric(f"{name}/threshold", float(t), "",
-                              note=f"from {len(CALIB_TIMES)} obstacle-free pairs as calibrated, lowest less"
-                                   f" {MATCH_MARGIN}"))
-    if "matches" in info:
-        out.append(Metric("fit_matches", float(info["matches"]), "", note="matches the mapping was fitted on"))
+    runs, info = _runs(trial.seed, condition, step)
+    out: list[Metric] = []
+    for method in METHODS:
+        flagged = np.asarray(runs[method].flagged, bool)
+        total = dict.fromkeys(("tp", "fp", "fn", "tn", "big", "big_missed"), 0)
+        for k, name in enumerate(SUBREGIONS):
+            c = _counts(flagged[:, k], seq.obstacle_fraction[:, k])
+            out += _region_metrics(f"{method}/{name}", c)
+            total = {key: total[key] + c[key] for key in total}
+        out += _region_metrics(f"{method}/all", total)
+    for method, ts in info["thresholds"].items():
+        margin = NORM_MARGIN if method == "match-norm" else MATCH_MARGIN
+        for name, t in zip(SUBREGIONS, ts, strict=True):
+            out.append(Metric(f"{method}/{name}/threshold", float(t), "",
+                              note=f"from {len(CALIB_TIMES)} obstacle-free pairs as calibrated, lowest less {margin}"))
+    out.append(Metric("fit_matches", float(info["matches"]), "", note="matches the mapping was fitted on"))
     return out
 
 
+_COUNTS = ("tp", "fp", "fn", "tn", "big", "big_missed")
+
+
+def pooled(rows) -> dict[tuple[str, str, str], dict[str, int]]:
+    """Counts pooled over seeds from stored :class:`ResultRow` s of this experiment:
+    ``{(condition, method, sub-region or "all"): {"tp", "fp", "fn", "tn", "big", "big_missed"}}``."""
+    out: dict[tuple[str, str, str], dict[str, int]] = {}
+    for row in rows:
+        parts = row.metric.rsplit("/", 2)
+        if len(parts) != 3 or parts[2] not in _COUNTS:
+            continue
+        condition = row.trial_key.split("/")[0]
+        c = out.setdefault((condition, parts[0], parts[1]), dict.fromkeys(_COUNTS, 0))
+        c[parts[2]] += int(row.value)
+    return out
+
+
+def markdown_table(rows, region: str = "all") -> str:
+    """The docs' table: per condition and method, F1 / false alarm / miss / miss on >= 15 %
+    (pooled over seeds) for ``region`` (a sub-region or ``"all"``: the three pooled)."""
+    pool = pooled(rows)
+    lines = ["| condition | method | F1 | false alarm | miss (>= 10 %) | miss (>= 15 %) |", "|---|---|---|---|---|---|"]
+    for condition in CONDITIONS:
+        for method in METHODS:
+            c = pool.get((condition, method, region))
+            if c is None:
+                continue
+            m = {x.name.rsplit("/", 1)[1]: x for x in _region_metrics("x/y", c)}
+            lines.append(f"| {condition} | {method} | {m['f1'].value:.2f} | {m['false_alarm'].value:.3f}"
+                         f" ({c['fp']}/{c['fp'] + c['tn']}) | {m['miss'].value:.2f} ({c['fn']}/{c['tp'] + c['fn']})"
+                         f" | {m['miss15'].value:.2f} ({c['big_missed']}/{c['big']}) |")
+    return "\n".join(lines)
+
+
 EXPERIMENT = register(Experiment(
-    id="stereo-robust-v1",
-    title="Stereo: the default score (match-norm) on held-out roads with varied obstacles, differing cameras, "
-          "pitch and roll",
+    id="stereo-robust-v2",
+    title="Stereo: the default score (match-norm, calibrated T) on held-out roads with varied obstacles, "
+          "differing cameras, pitch and roll",
     summary=("The CLI's default score, match-norm (per-sub-region tone curve and an online road-disparity "
-             "correction, T = 0.97), on stereo-road-v2: v1's simulated road with seeded obstacle events "
-             "(crossing boxes of varied size, boxes beside the lane, cars ahead and oncoming, low kerbs) "
-             "on held-out seeds 200-204, with the right camera's gain/offset/vignetting changed and the "
-             "rig pitched and rolled by 1 deg, beside the paper's NProd (T = 0.95), the plain match "
-             "score with thresholds from clear pairs, v-disparity (SGBM) and the do-nothing baseline "
-             "(always go). F1, false-alarm and miss rates per sub-region. The paper reports no such "
-             "figures."),
+             "correction) with T per sub-region from obstacle-free pairs (calibrate-threshold), on "
+             "stereo-road-v2 (seeded crossing and standing boxes, cars ahead and oncoming, low kerbs) on "
+             "held-out seeds 300-304, with the right camera's gain/offset/vignetting changed and the rig "
+             "pitched and rolled by 1 deg, beside match-norm at the fixed T = 0.97, the paper's NProd "
+             "(T = 0.95), the plain match score with thresholds from clear pairs, v-disparity (SGBM), "
+             "match-norm OR v-disparity, and the do-nothing baseline (always go). F1, false-alarm and miss "
+             "rates per sub-region, and the miss rate on obstacles covering >= 15 % of a sub-region. "
+             "The paper reports no such figures."),
     paper="nn-stereo-obstacle-detection",
     trials=_trials,
     run_trial=_run_trial,
@@ -188,3 +275,12 @@ EXPERIMENT = register(Experiment(
         "Quick profile: one seed, one condition, a frame every 0.8 s: a smoke test, not a result.",
     ),
 ))
+
+
+if __name__ == "__main__":  # python -m focalnav.experiments.stereo.robust RUN_DIR [REGION]
+    import sys
+
+    from focalnav.experiments.store import STORE_NAME, ResultStore
+
+    with ResultStore.open(f"{sys.argv[1]}/{STORE_NAME}") as store:
+        print(markdown_table(store.rows(EXPERIMENT.id), sys.argv[2] if len(sys.argv) > 2 else "all"))
