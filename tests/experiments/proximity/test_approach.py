@@ -78,3 +78,19 @@ def test_predictors_on_short_approaches(monkeypatch) -> None:
     assert out["constant"]["centre_false_alarm_rate"] == float(const < 0.7)
     nn = out["nearest-neighbour"]["centre_mean_output_far"]
     assert 0.1 <= nn <= 0.8  # an average of IR readings
+
+
+def test_v3_trials_and_heldout_courses() -> None:
+    from focalnav.experiments.proximity.avoidance import ENSEMBLE_NETS
+    from focalnav.systems.proximity.approach import heldout_courses_v3
+
+    quick, full = pa._trials_v3("quick"), pa._trials_v3("full")
+    assert [t.key for t in full] == list(pa.PREDICTORS_V3) and "networks-v2" in pa.PREDICTORS_V3
+    for t, prof in ((quick[0], ENSEMBLE_NETS["quick"]), (full[0], ENSEMBLE_NETS["full"])):
+        assert {k: t.params[k] for k in prof} == prof and t.params["courses"] == "heldout-v3"
+    assert pa._spec_from(full[0].params) == pa.V2_FULL_SPEC
+    # the held-out set shares no course (start, heading, speed) with v2's, which are tuning data
+    v3, v2 = heldout_courses_v3(), approach_courses(pa.SCENARIO)
+    assert len(v3) == 18 and len(heldout_courses_v3(quick=True)) == 3
+    assert not {(c.start, c.speed) for c in v3} & {(c.start, c.speed) for c in v2}
+    assert not {c.speed for c in v3} & {c.speed for c in v2}

@@ -73,3 +73,13 @@ def test_object_kinds() -> None:
 
     assert [object_kind(i) for i in (0, 11, 23, 40, 52, 61, 99)] == [
         "none", "wall", "box", "container", "chair leg", "low step", "other"]
+
+
+def test_v4_trials_name_the_ensemble() -> None:
+    full = pa._trials_v4("full")
+    assert len(full) == 2 * 5 * 30 + 2 * 5
+    assert all(t.params["samples"] == pa.ENSEMBLE_NETS["full"]["samples"] and t.params["mirrored"] for t in full)
+    key = pa._key(full[0].params, full[0].seed)
+    assert key[-2:] == (pa.ENSEMBLE_NETS["full"]["samples"], True) and key[5] == pa.ENSEMBLE_NETS["full"]["n_hidden"]
+    # v3's trials (one network per sensor) keep their keys
+    assert pa._key(pa._trials("full")[0].params, 0)[-2:] == (1, False)

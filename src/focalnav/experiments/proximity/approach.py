@@ -40,7 +40,11 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from focalnav.experiments.proximity.avoidance import avoidance_nets
+from focalnav.experiments.proximity.avoidance import (
+    ENSEMBLE_NETS,
+    avoidance_nets,
+    ensemble_avoidance_nets,
+)
 from focalnav.experiments.proximity.mn import (
     V2_FULL_SPEC,
     V2_QUICK_SPEC,
@@ -52,11 +56,13 @@ from focalnav.experiments.registry import Experiment, Metric, Trial, register
 from focalnav.systems.proximity.approach import (
     ALARM_M,
     FAR_M,
+    HELDOUT_V3_SCENARIO,
     SPEARMAN_RANGE_M,
     Approach,
     approach_courses,
     approach_scores,
     drive_approach,
+    heldout_courses_v3,
     network_outputs,
 )
 from focalnav.systems.proximity.data import Dataset, DatasetSpec
@@ -204,5 +210,99 @@ EXPERIMENT = register(Experiment(
         "level-1 data set did not fit the session that produced the shipped networks.",
         "v2 replaces v1 (chip set-up v1, test room v1 with training room B's textures, "
         "networks of proximity-avoidance-v2).",
+    ),
+))
+
+
+# ---------------------------------------------------------------------------- v3
+#: ``proximity-approach-v3`` (issue 24): the held-out approach set
+#: (:func:`~focalnav.systems.proximity.approach.heldout_courses_v3`, committed before any
+#: predictor ran on it), and networks averaged over initialisation samples and their mirror
+#: twins (:func:`~focalnav.experiments.proximity.avoidance.ensemble_avoidance_nets`), chosen on
+#: tuning data only (the held-out training-room trials and v2's approaches). Beside them the v2
+#: networks as shipped (``networks-v2``), the constant, the nearest neighbour and the linear
+#: read-out, on the same approaches.
+PREDICTORS_V3 = ("networks", "networks-v2", "constant", "nearest-neighbour", "linear")
+PROFILES_V3 = {"quick": {"spec": V2_QUICK_SPEC, **ENSEMBLE_NETS["quick"]},
+               "full": {"spec": V2_FULL_SPEC, **ENSEMBLE_NETS["full"]}}
+
+
+def _trials_v3(profile: str) -> Sequence[Trial]:
+    quick = profile == "quick"
+    prof = PROFILES_V3["quick" if quick else "full"]
+    common = {"n_hidden": prof["n_hidden"], "epochs": prof["epochs"], "samples": prof["samples"],
+              "mirrored": prof["mirrored"], "courses": "heldout-v3", "quick_courses": quick,
+              **_spec_params(prof["spec"])}
+    return [Trial(key=p, seed=0, params={"predictor": p, **common}) for p in PREDICTORS_V3]
+
+
+@functools.lru_cache(maxsize=4)
+def heldout_approaches_v3(quick: bool, setup: str = "v2", error: int = 0) -> tuple[Approach, ...]:
+    """The held-out approaches of v3 on chip set-up ``setup`` (rendered once per process)."""
+    cfg = feature_setup(setup)
+    return tuple(drive_approach(c, scenario=HELDOUT_V3_SCENARIO, feature_config=cfg, error=error)
+                 for c in heldout_courses_v3(quick=quick))
+
+
+def _run_v3(trial: Trial) -> list[Metric]:
+    from focalnav.systems.proximity.networks import default_network_set_path, load_network_set
+
+    p = trial.params
+    predictor = str(p["predictor"])
+    spec = _spec_from(p)
+    runs = heldout_approaches_v3(bool(p["quick_courses"]), spec.features, spec.error)
+    if predictor == "networks":
+        nets = ensemble_avoidance_nets(spec, int(p["n_hidden"]), int(p["epochs"]), int(p["samples"]),
+                                       bool(p["mirrored"]))
+        outs = [network_outputs(nets, a) for a in runs]
+        what = (f"networks: mean of {len(nets[0].members)} (N = {p['n_hidden']}, samples 0-{int(p['samples']) - 1}"
+                f"{', with mirror twins' if p['mirrored'] else ''})")
+    elif predictor == "networks-v2":
+        shipped = load_network_set(default_network_set_path())
+        outs = [network_outputs(shipped.networks, a) for a in runs]
+        what = "networks-v2: the shipped networks-v2.json (N = 12, sample 0, as in proximity-approach-v2)"
+    else:
+        outs = _outputs(predictor, spec, 0, 0, runs)
+        what = predictor
+    lo, hi = SPEARMAN_RANGE_M
+    metrics = []
+    for side, col in SIDES.items():
+        sc = approach_scores(runs, outs, col)
+        target = 0.7 if side == "centre" else 0.5
+        metrics += [
+            Metric(f"{side}_spearman", sc.spearman, "",
+                   note=f"{what}: output vs true distance over {sc.n_in_range} steps with {lo}-{hi} m; "
+                        f"issue-24 target >= {target} (full profile); NaN: constant output"),
+            Metric(f"{side}_false_alarm_rate", sc.false_alarm_rate, "fraction",
+                   note=f"{predictor}: output < {ALARM_M} m over {sc.n_far} steps with true distance > {FAR_M} m"),
+            Metric(f"{side}_mean_output_in_range", sc.mean_output_in_range, "m"),
+            Metric(f"{side}_mean_output_far", sc.mean_output_far, "m"),
+        ]
+    return metrics
+
+
+EXPERIMENT_V3 = register(Experiment(
+    id="proximity-approach-v3",
+    title="Proximity networks on held-out straight approaches: does the output follow distance?",
+    summary=("Open loop on a held-out approach set (fixed before any predictor ran on it): the vehicle "
+             "is moved straight at or past the IR-dark container, at two walls and a box of test room "
+             "v2 at headings and speeds that proximity-approach-v2 did not use. Per side: Spearman "
+             "correlation of output and true distance (0.1-0.8 m) and the false-alarm rate (output < "
+             "0.7 m while the true distance > 1 m), for the networks (mean over initialisation samples "
+             "and mirror twins), the shipped v2 networks, a constant, a nearest-neighbour lookup and a "
+             "linear read-out. Chip set-up v2, error level 0; the quick profile is a smoke test."),
+    paper="proximity-estimation-on-sensor-features",
+    trials=_trials_v3,
+    run_trial=_run_v3,
+    departures=(
+        "Not in the paper: it shows one estimate trace (Fig. 8) and the closed loop; this "
+        "experiment measures the estimate against distance directly.",
+        "The networks are averaged over initialisation samples and their mirror twins (the "
+        "paper runs one network per sensor): one network of 166 s of training driving overfits, "
+        "and which initialisation gives a good one is down to the draw.",
+        "The quick profile's networks (N = 4, 10 epochs, 6 s of data, one sample) are far too "
+        "weak to follow distance; only the full profile's numbers mean anything.",
+        "v3 adds the held-out courses; v2's courses were looked at while the v3 networks were "
+        "chosen, so they are tuning data now.",
     ),
 ))

@@ -1,4 +1,8 @@
-"""``proximity-avoidance-v3``: closed-loop obstacle avoidance (proximity paper IV-B, Fig. 9).
+"""``proximity-avoidance-v4``: closed-loop obstacle avoidance (proximity paper IV-B, Fig. 9).
+
+v4 (replaces v3): the networks in the loop are the mean over initialisation samples and mirror
+twins of N = 4 networks (:data:`ENSEMBLE_NETS`, those of ``proximity-approach-v3``); the
+baselines' trials are unchanged.
 
 v3 (replaces v2): the test room ``proximity-test-room-v2`` (its own textures and light),
 networks trained on chip set-up v2 data (:data:`~focalnav.experiments.proximity.mn.V2_FULL_SPEC`,
@@ -84,15 +88,26 @@ PROFILES = {
     "full": {"spec": V2_FULL_SPEC, "n_hidden": 12, "epochs": 40, "trials": 30,
              "duration": {"car": 6.0, "rover": 8.0}, "roam_trials": 5, "roam_s": 60.0},
 }
+#: The networks of v4 (and of ``proximity-approach-v3``), chosen on tuning data only (issue 24:
+#: the held-out training-room trials and proximity-approach-v2's courses): per sensor the mean
+#: of the mask-1111 networks of ``samples`` initialisations and their mirror twins
+#: (:func:`ensemble_avoidance_nets`); N = 4 overfits less than v3's N = 12 on 166 s of driving.
+ENSEMBLE_NETS = {
+    "quick": {"n_hidden": 4, "epochs": 10, "samples": 1, "mirrored": True},
+    "full": {"n_hidden": 4, "epochs": 40, "samples": 3, "mirrored": True},
+}
+PROFILES_V4 = {k: {**PROFILES[k], **ENSEMBLE_NETS[k]} for k in PROFILES}
 #: Paper Fig. 9 (collisions as a rate per trial; speeds in m/s in x in (-1, 1)).
 PAPER = {"car": {"container_collided": 2 / 30, "min_speed": 0.90, "max_speed": 1.87, "mean_speed": 1.15},
          "rover": {"container_collided": 0.0, "min_speed": 0.64, "max_speed": 0.74, "mean_speed": 0.71}}
 
 
-def _trials(profile: str) -> Sequence[Trial]:
-    prof = PROFILES["quick" if profile == "quick" else "full"]
+def _trials(profile: str, profiles: dict | None = None) -> Sequence[Trial]:
+    prof = (profiles or PROFILES)["quick" if profile == "quick" else "full"]
     out = []
     common = {"n_hidden": prof["n_hidden"], "epochs": prof["epochs"], **_spec_params(prof["spec"])}
+    if "samples" in prof:  # v4: the networks are a mean over samples and mirror twins
+        common.update(samples=prof["samples"], mirrored=prof["mirrored"])
     for vehicle in ("car", "rover"):
         for mode in MODES:
             for k in range(prof["trials"]):
@@ -125,8 +140,14 @@ def ensemble_avoidance_nets(spec: DatasetSpec, n_hidden: int, epochs: int, sampl
 
 @functools.lru_cache(maxsize=256)
 def _run(vehicle: str, mode: str, seed: int, duration_s: float, spec: DatasetSpec, n_hidden: int,
-         epochs: int, scenario: str = "proximity-test-room-v1") -> AvoidanceTrial:
-    models = mode if mode in BASELINE_MODES else avoidance_nets(spec, n_hidden, epochs)
+         epochs: int, scenario: str = "proximity-test-room-v1", samples: int = 1,
+         mirrored: bool = False) -> AvoidanceTrial:
+    if mode in BASELINE_MODES:
+        models = mode
+    elif samples == 1 and not mirrored:  # v3: one network per sensor
+        models = avoidance_nets(spec, n_hidden, epochs)
+    else:  # v4: the mean over samples and mirror twins
+        models = ensemble_avoidance_nets(spec, n_hidden, epochs, samples, mirrored)
     # the networks' chip set-up and error level (those of their training data)
     chip = {"feature_config": feature_setup(spec.features), "error": spec.error}
     if scenario == FREE_ROAM:  # roam from the scenario's start, unjittered in y
@@ -138,7 +159,8 @@ def _run(vehicle: str, mode: str, seed: int, duration_s: float, spec: DatasetSpe
 def _key(trial_params, seed: int) -> tuple:
     p = trial_params
     return (str(p["vehicle"]), str(p["mode"]), int(seed), float(p["duration_s"]), _spec_from(p),
-            int(p["n_hidden"]), int(p["epochs"]), str(p.get("scenario", "proximity-test-room-v1")))
+            int(p["n_hidden"]), int(p["epochs"]), str(p.get("scenario", "proximity-test-room-v1")),
+            int(p.get("samples", 1)), bool(p.get("mirrored", False)))
 
 
 def _free_roam_metrics(a: AvoidanceTrial) -> list[Metric]:
@@ -271,8 +293,12 @@ def _figures(rows, out_dir: Path) -> list[Path]:
     return paths
 
 
+def _trials_v4(profile: str) -> Sequence[Trial]:
+    return _trials(profile, PROFILES_V4)
+
+
 EXPERIMENT = register(Experiment(
-    id="proximity-avoidance-v3",
+    id="proximity-avoidance-v4",
     title="Proximity networks in the loop: reactive obstacle avoidance (paper IV-B, Fig. 9)",
     summary=("The RC car (manual throttle profile, ~0.9-1.9 m/s) and the differential rover "
              "(0.64-0.74 m/s) drive at an IR-dark container in the test room; a state-less "
@@ -283,16 +309,20 @@ EXPERIMENT = register(Experiment(
              "container is > 1 m away. Baselines in the same trials: no reaction, the true IR "
              "(blind to the container), an IR that sees it (upper bound), optic flow."),
     paper="proximity-estimation-on-sensor-features",
-    trials=_trials,
+    trials=_trials_v4,
     run_trial=_run_trial,
     figures=_figures,
     departures=(
+        "The networks in the loop are, per sensor, the mean of N = 4 networks of 3 "
+        "initialisations and their mirror twins (ENSEMBLE_NETS; v3: one N = 12 network per "
+        "sensor, as in the paper): one network of 166 s of training driving overfits.",
         "The quick profile trains N = 4 networks for 10 trainbr epochs on 6 s of data: they "
         "do not avoid the container; only the full profile's networks are meant to.",
         "Controller gains, thresholds and the car's throttle profile are ours (the paper "
         "gives none); speeds are those set-points, so they are not compared with Fig. 9.",
-        "v3 replaces v2 (chip set-up v1 in test room v1); v2 replaced v1, whose collided "
-        "counted wall hits as container hits.",
+        "v4 replaces v3 (one N = 12 network per sensor; its baselines' runs are the same); v3 "
+        "replaced v2 (chip set-up v1 in test room v1); v2 replaced v1, whose collided counted "
+        "wall hits as container hits.",
         "The full profile's networks are trained on 16 trials of 12-24 s (not 50 of 10-50 s) "
         "for 40 trainbr epochs (MATLAB's default maximum "
         "is 1000; the paper does not say how many it took).",
