@@ -226,6 +226,12 @@ class CNNConfig:
     batch_size: int = param(64, "mini-batch size", ge=1, le=65536)
     oversample_noise: float = param(4.0, "Gaussian noise on oversampled minority patches (grey levels)", ge=0)
     seed: int = param(0, "initialisation, shuffling and noise seed", ge=0)
+    augment: bool = param(False, "augment each batch: random left-right flip and a brightness gain in "
+                                 "[1 - gain_jitter, 1 + gain_jitter] (the courses' sun level varies)")
+    gain_jitter: float = param(0.2, "brightness gain jitter of the augmentation (fraction)", ge=0, lt=1)
+    cosine_lr: bool = param(False, "cosine learning-rate decay to zero over the training (else constant)")
+    keep_best: bool = param(False, "keep the weights of the epoch with the best validation balanced accuracy "
+                                   "(early stopping; else the last epoch's)")
 
     def __post_init__(self) -> None:
         validate(self)
@@ -275,6 +281,8 @@ class TrainedCNN:
     train_loss: tuple[float, ...]
     val_accuracy: tuple[float, ...]
     info: ModelInfo = field(default_factory=ModelInfo)
+    val_balanced_accuracy: tuple[float, ...] = ()
+    kept_epoch: int = 0
 
     def with_info(self, info: ModelInfo) -> TrainedCNN:
         """This model with ``info`` recorded (saved by :meth:`save`)."""
@@ -307,7 +315,10 @@ class TrainedCNN:
         """Write an NPZ file (no pickle): the weights and a JSON header."""
         header = json.dumps({"format": _FORMATS[-1], "config": asdict(self.config), "info": self.info.as_dict(),
                              "patch_shape": list(self.patch_shape), "train_loss": list(self.train_loss),
-                             "val_accuracy": [None if np.isnan(v) else v for v in self.val_accuracy]})
+                             "val_accuracy": [None if np.isnan(v) else v for v in self.val_accuracy],
+                             "val_balanced_accuracy": [None if np.isnan(v) else v
+                                                       for v in self.val_balanced_accuracy],
+                             "kept_epoch": int(self.kept_epoch)})
         arrays = {f"w:{k}": np.asarray(v) for k, v in self.state.items()}
         # atomic: an interrupted save never leaves a half-written model where a good one was
         return write_atomic(path, lambda fh: np.savez(fh, __header__=np.frombuffer(header.encode(), np.uint8),
@@ -350,7 +361,9 @@ def load_cnn(path: str | Path) -> TrainedCNN:
                              " non-numeric values")
         cfg = CNNConfig(**header["config"])
         model = TrainedCNN(cfg, state, tuple(header["patch_shape"]), tuple(header["train_loss"]),
-                           tuple(np.nan if v is None else v for v in header["val_accuracy"]), info)
+                           tuple(np.nan if v is None else v for v in header["val_accuracy"]), info,
+                           tuple(np.nan if v is None else float(v) for v in header.get("val_balanced_accuracy", [])),
+                           int(header.get("kept_epoch", 0)))
         model.module()  # the weights must fit the architecture
     except FocalnavError:
         raise
@@ -393,42 +406,62 @@ def train_cnn(x_train: np.ndarray, y_train: np.ndarray, x_val: np.ndarray | None
     x, y = oversample(x, y, rng, cfg.oversample_noise)
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
-    losses, accs = [], []
+    losses, accs, bals = [], [], []
+    best = (-np.inf, None, 0)
     try:
         with torch.random.fork_rng():
             torch.manual_seed(cfg.seed)
             net = _build(cfg)
             opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+            steps = cfg.epochs * int(np.ceil(len(x) / cfg.batch_size))
+            sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, max(steps, 1)) if cfg.cosine_lr else None
             lossf = torch.nn.CrossEntropyLoss(label_smoothing=cfg.label_smoothing)
-            xt = torch.from_numpy((x - 128.0) / 64.0)[:, None]
             yt = torch.from_numpy(y.astype(np.int64))
             progress = ProgressLog(logging.getLogger(__name__),
                                    f"CNN training ({len(x)} patches)", max(cfg.epochs, 1), unit="epochs")
             for epoch in range(cfg.epochs):
                 net.train()
-                order = torch.from_numpy(rng.permutation(len(x)))
+                order = rng.permutation(len(x))
                 total = 0.0
                 for i in range(0, len(x), cfg.batch_size):
                     b = order[i:i + cfg.batch_size]
                     if len(b) < 2:
                         continue
+                    xb = x[b]
+                    if cfg.augment:
+                        gain = rng.uniform(1.0 - cfg.gain_jitter, 1.0 + cfg.gain_jitter, len(b)).astype(np.float32)
+                        xb = np.clip(xb * gain[:, None, None], 0, 255)
+                        flip = rng.random(len(b)) < 0.5
+                        xb[flip] = xb[flip, :, ::-1]
                     opt.zero_grad()
-                    loss = lossf(net(xt[b]), yt[b])
+                    loss = lossf(net(torch.from_numpy((xb - 128.0) / 64.0)[:, None]), yt[b])
                     loss.backward()
                     opt.step()
+                    if sched is not None:
+                        sched.step()
                     total += float(loss.detach()) * len(b)
                 losses.append(total / len(x))
                 state = {k: v.detach().numpy().copy() for k, v in net.state_dict().items()}
                 if xv is not None:
                     model = TrainedCNN(cfg, state, x.shape[1:], (), ())
-                    accs.append(float(((model.predict_proba(xv) >= 0.5) == yv).mean()))
+                    m = classification_metrics(yv, model.predict_proba(xv))
+                    accs.append(m["accuracy"])
+                    bals.append(m["balanced_accuracy"])
+                    if cfg.keep_best and bals[-1] > best[0]:
+                        best = (bals[-1], state, epoch + 1)
                 else:
                     accs.append(float("nan"))
-                progress.update(epoch + 1, f"loss {losses[-1]:.4f}, validation accuracy {accs[-1]:.3f}")
+                    bals.append(float("nan"))
+                progress.update(epoch + 1, f"loss {losses[-1]:.4f}, validation accuracy {accs[-1]:.3f}, "
+                                           f"balanced {bals[-1]:.3f}")
             progress.finish()
     finally:
         torch.set_num_threads(threads)
-    return TrainedCNN(cfg, state, tuple(x.shape[1:]), tuple(losses), tuple(accs))
+    kept = len(losses)
+    if best[1] is not None:
+        state, kept = best[1], best[2]
+    return TrainedCNN(cfg, state, tuple(x.shape[1:]), tuple(losses), tuple(accs), val_balanced_accuracy=tuple(bals),
+                      kept_epoch=kept)
 
 
 def classification_metrics(y_true: np.ndarray, p_good: np.ndarray) -> dict[str, float]:

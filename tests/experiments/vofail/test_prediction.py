@@ -1,4 +1,4 @@
-"""vofail-prediction-v3 on synthetic course data (the real data is vofail-dataset-v3's)."""
+"""vofail-prediction-v4 on synthetic course data (the real data is vofail-dataset-v4's)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,11 @@ from tests.experiments.vofail.test_dataset import fake_course
 from focalnav.core.errors import InputError
 from focalnav.experiments.registry import Trial, TrialSkipped
 from focalnav.experiments.vofail import prediction as vp
-from focalnav.systems.vofail.courses import TEST_COURSE_SEEDS, TRAIN_COURSE_SEEDS, VAL_COURSE_SEEDS
+from focalnav.systems.vofail.courses import (
+    TEST_COURSE_SEEDS_V4,
+    TRAIN_COURSE_SEEDS,
+    VAL_COURSE_SEEDS_V4,
+)
 
 PARAMS = {"n_train": 400, "n_eval": 300, "epochs": 6, "lr": 3e-3, "label": "local", "profile": "quick",
           "distance_m": 80.0, "train": [1, 2], "val": [3], "test": [4, 5], "place_split": True}
@@ -27,11 +31,11 @@ def test_profiles():
     full = vp._trials("full")
     assert [t.key for t in full] == [f"{lab}/seed{s}" for lab in ("since-restart", "local") for s in (0, 1, 2)]
     p = full[0].params
-    assert (tuple(p["train"]), tuple(p["val"]), tuple(p["test"])) == (TRAIN_COURSE_SEEDS, VAL_COURSE_SEEDS,
-                                                                       TEST_COURSE_SEEDS)
+    assert (tuple(p["train"]), tuple(p["val"]), tuple(p["test"])) == (TRAIN_COURSE_SEEDS, VAL_COURSE_SEEDS_V4,
+                                                                       TEST_COURSE_SEEDS_V4)
     assert [t.params["place_split"] for t in full] == [True, False, False] * 2
     quick = vp._trials("quick")
-    assert len(quick) == 2 and not set(quick[0].params["test"]) & set(TEST_COURSE_SEEDS)
+    assert len(quick) == 2 and not set(quick[0].params["test"]) & set(TEST_COURSE_SEEDS_V4)
 
 
 def test_trial_on_synthetic_courses(synthetic, result_rows, tmp_path):
@@ -58,10 +62,10 @@ def test_trial_on_synthetic_courses(synthetic, result_rows, tmp_path):
     # figures: the table and, per seed-0 trial, the training curve and a model file with its record
     rows = result_rows(vp.EXPERIMENT.id, "local/seed0", m.values(), seed=0, params=PARAMS)
     names = [f.name for f in vp._figures(rows, tmp_path)]
-    assert names == ["vofail-prediction-v3-table.png", "vofail-prediction-v3-local-training.png"]
+    assert names == ["vofail-prediction-v4-table.png", "vofail-prediction-v4-local-training.png"]
     from focalnav.learn.vofail_cnn import load_cnn
 
-    model = load_cnn(tmp_path / "vofail-prediction-v3-local-model.npz")
+    model = load_cnn(tmp_path / "vofail-prediction-v4-local-model.npz")
     assert model.info.is_smoke and model.info.label == "local" and model.info.training_courses == (1, 2)
     assert model.info.image_hw == (240, 320) and model.info.camera["height_m"] == 1.4
     assert model.info.data_summary["n_patches"] == 400
@@ -85,4 +89,4 @@ def test_without_pytorch_the_baselines_still_run(synthetic, monkeypatch, result_
     assert np.isnan(m["cnn.test.balanced_accuracy"].value) and "focalnav[torch]" in m["cnn.test.accuracy"].note
     assert m["nearest_neighbour.test.balanced_accuracy"].value > 0.9 and "cnn.final_train_loss" not in m
     rows = result_rows(vp.EXPERIMENT.id, "local/seed0", m.values(), seed=0, params=PARAMS)
-    assert [f.name for f in vp._figures(rows, tmp_path)] == ["vofail-prediction-v3-table.png"]
+    assert [f.name for f in vp._figures(rows, tmp_path)] == ["vofail-prediction-v4-table.png"]

@@ -1,14 +1,17 @@
-"""``vofail-dataset-v3``: stereo VO with the paper's restarts over procedural off-road courses
+"""``vofail-dataset-v4``: stereo VO with the paper's restarts over procedural off-road courses
 of the ``vofail-offroad-v3`` family, its drift per terrain class, and the labelled patches of
 each course (the VO-failure paper's Sec. III-B/C, Fig. 4 analogue). Replaces
-``vofail-dataset-v2`` (one straight course whose ground repeated every 4 m).
+``vofail-dataset-v3`` (whose VO held its pose when lost, so the paper's label stayed poor on
+well-tracked ground after a bad patch; see :mod:`focalnav.systems.vofail.courses_v4`), which
+replaced ``vofail-dataset-v2`` (one straight course whose ground repeated every 4 m).
 
-One trial drives one course (:func:`focalnav.systems.vofail.courses.course_data`): the
+One trial drives one course (:func:`focalnav.systems.vofail.courses_v4.course_data_v4`): the
 forward stereo pair (320 x 240, 90 deg, 0.24 m baseline, 15 Hz, 4 m/s) over the course's
 terrain regions (gravel, rock, dirt, sand, grass swaying in the wind, dark mud; 15-30 m each,
 own look per region, lighting per course), the sub-pixel stereo VO (the stated substitute for
-DSO) Sim(3)-calibrated after 3 m (scale bounded to [1/1.1, 1.1]) and restarted from the truth
-at 5 m error, and patches of later places back-projected into earlier images (every 0.25 m,
+DSO) run once over the course, the paper's restarts applied to its frame-to-frame motion
+(calibrated after 3 m with the scale fixed at 1, a stereo VO being metric; restarted from the
+truth at 5 m error and, v4, where the VO reports itself lost), and patches of later places back-projected into earlier images (every 0.25 m,
 0.6 m apart, up to 10 m back) with both labels: the paper's (error since the last restart
 < 1 m) and the local-window label (the VO error over the 5 m driven while the place was
 2.5-7.5 m ahead < 0.5 m).
@@ -22,7 +25,8 @@ Profiles
 - ``quick`` (smoke test): 25 m of training courses 2, 1, 3 standing in for train, validation
   and test (course 1's first 25 m is all good on the local label); the held-out courses are
   never driven in the quick profile.
-- ``full``: 100 m of every course of the splits: training 1-6, validation 7-8, test 101-103.
+- ``full``: 100 m of every course of the v4 splits: training 1-6, validation 7, 8, 101-103
+  (v3's test courses, looked at in v3), held-out test 201-203.
 """
 
 from __future__ import annotations
@@ -34,13 +38,18 @@ from pathlib import Path
 import numpy as np
 
 from focalnav.experiments.registry import Experiment, Metric, Trial, register
-from focalnav.systems.vofail.courses import TEST_COURSE_SEEDS, TRAIN_COURSE_SEEDS, VAL_COURSE_SEEDS
+from focalnav.systems.vofail.courses import (
+    TEST_COURSE_SEEDS_V4,
+    TRAIN_COURSE_SEEDS,
+    VAL_COURSE_SEEDS_V4,
+)
 
 #: Course seeds per profile and split (the full profile's are those fixed in
 #: :mod:`focalnav.systems.vofail.courses`; the quick smoke test uses training courses only).
 PROFILES = {
     "quick": {"distance_m": 25.0, "train": (2,), "val": (1,), "test": (3,)},
-    "full": {"distance_m": 100.0, "train": TRAIN_COURSE_SEEDS, "val": VAL_COURSE_SEEDS, "test": TEST_COURSE_SEEDS},
+    "full": {"distance_m": 100.0, "train": TRAIN_COURSE_SEEDS, "val": VAL_COURSE_SEEDS_V4,
+             "test": TEST_COURSE_SEEDS_V4},
 }
 TERRAINS = ("gravel", "rock", "dirt", "sand", "grass", "mud")
 
@@ -58,11 +67,11 @@ def _trials(profile_name: str) -> Sequence[Trial]:
 
 @functools.lru_cache(maxsize=16)
 def course(course_seed: int, distance_m: float):
-    """:class:`~focalnav.systems.vofail.courses.CourseData` of one course (cached in this
-    process, and on disk under ``FOCALNAV_CACHE_DIR``)."""
-    from focalnav.systems.vofail.courses import course_data
+    """:class:`~focalnav.systems.vofail.courses.CourseData` of one course with the v4 labels
+    (cached in this process, and its drive and VO on disk under ``FOCALNAV_CACHE_DIR``)."""
+    from focalnav.systems.vofail.courses_v4 import course_data_v4
 
-    return course_data(int(course_seed), float(distance_m))
+    return course_data_v4(int(course_seed), float(distance_m))
 
 
 def drift_by_terrain(datas) -> dict[str, tuple[float, int]]:
@@ -80,15 +89,16 @@ def _run_trial(trial: Trial) -> list[Metric]:
     out = [
         Metric("frames", float(len(d.frame_path_m)), "", note="stereo pairs at 15 Hz"),
         Metric("sub_trajectories", float(len(d.sub_distance_m)), "", note="VO runs between restarts"),
-        Metric("failures", float(d.sub_failed.sum()), "", note="sub-trajectories ended by error > 5 m"),
+        Metric("failures", float(d.sub_failed.sum()), "", note="sub-trajectories ended by error > 5 m or lost"),
         Metric("distance_before_error.median_m", float(np.median(fail)) if len(fail) else float("nan"), "m",
                note="Fig. 4 analogue, failed sub-trajectories"),
-        Metric("vo_error.mean_m", float(d.errors_m.mean()), "m", note="since restart, after Sim(3) calibration"),
-        Metric("tracked_fraction", float(d.tracked.mean()), "", note="frames PnP tracked"),
+        Metric("vo_error.mean_m", float(d.errors_m.mean()), "m", note="since restart, after the 3 m calibration"),
+        Metric("tracked_fraction", float(d.tracked.mean()), "", note="frames the VO tracked (not lost)"),
         Metric("calibrations.collinear_fallback", float(sum(m == "collinear-fallback" for m in d.calib_methods)), "",
                note=f"of {len(d.calib_methods)} calibrations (spread across the route < 5 % of along it)"),
-        Metric("calibrations.scale_clipped", float(d.calib_clipped), "", note="scale outside [1/1.1, 1.1], clipped"),
-        Metric("vo_rate_fps", len(d.frame_path_m) / max(d.vo_seconds, 1e-9), "frames/s", note="stereo VO, this machine"),
+        Metric("calibrations.scale_clipped", float(d.calib_clipped), "", note="v4 fixes the scale at 1: always 0"),
+        Metric("vo_rate_fps", len(d.frame_path_m) / max(d.vo_seconds, 1e-9), "frames/s",
+               note="stereo VO, the machine that drove the course (NaN: not recorded)"),
         Metric("patches", float(len(d)), "", note="every 0.25 m, from images 0.6 m apart up to 10 m back"),
         Metric("patches.good_fraction.since_restart", float(d.good_since_restart.mean()) if len(d) else float("nan"),
                "", note="the paper's label: error since restart < 1 m (headline label)"),
@@ -141,7 +151,7 @@ def _figures(rows, out_dir: Path) -> list[Path]:
     ax2.set_ylabel("VO drift (% of 10 m driven)")
     ax2.set_yscale("log")
     ax2.set_title("drift per terrain, training courses", fontsize=9)
-    return [save_png(fig, out_dir / "vofail-dataset-v3-drift.png", caption=(
+    return [save_png(fig, out_dir / "vofail-dataset-v4-drift.png", caption=(
         "Left: for each course, the fraction of VO sub-trajectories (ended by an error > 5 m and a "
         "restart from the truth) that lasted at least a given distance (cf. paper Fig. 4; further "
         "right is better). Right: the median drift of the raw stereo VO per terrain class over the "
@@ -151,16 +161,17 @@ def _figures(rows, out_dir: Path) -> list[Path]:
 
 
 EXPERIMENT = register(Experiment(
-    id="vofail-dataset-v3",
+    id="vofail-dataset-v4",
     title="Stereo VO with restarts over procedural off-road courses: drift per terrain and patches with both labels "
           "(VO-failure paper Sec. III, Fig. 4)",
     summary=("Procedural off-road courses (vofail-offroad-v3: non-repeating ground in world coordinates, six terrain "
              "classes with their own look per region, sun level, cloud shadows, a tree line, an S-shaped route) "
              "are driven with a forward stereo camera at 15 Hz. A sub-pixel feature stereo VO runs over each; "
-             "each sub-trajectory is Sim(3)-calibrated after 3 m and restarted from ground truth when its error "
-             "exceeds 5 m (the paper's protocol). Later true positions are back-projected into earlier images and "
+             "each sub-trajectory is calibrated after 3 m (scale fixed at 1: stereo is metric) and restarted from "
+             "ground truth when its error exceeds 5 m (the paper's protocol) or the VO reports itself lost (as DSO "
+             "stops when it loses track). Later true positions are back-projected into earlier images and "
              "the patches labelled by the paper's label (error since restart < 1 m) and a local-window label. "
-             "Training courses 1-6, validation 7-8, held-out test courses 101-103."),
+             "Training courses 1-6, validation 7, 8, 101-103, held-out test courses 201-203."),
     paper="predicting-vo-failure-offroad",
     trials=_trials,
     run_trial=_run_trial,
@@ -168,15 +179,18 @@ EXPERIMENT = register(Experiment(
     departures=(
         "DSO is not available: a feature-based stereo VO with OpenCV (ORB, row-constrained stereo with "
         "parabola sub-pixel disparity, frame-to-frame matching, solvePnPRansac + LM) stands in; like a lost "
-        "tracker it holds its pose below 15 PnP inliers.",
+        "tracker it holds its pose below 15 PnP inliers; v4 runs it once per course and applies the restarts "
+        "to its frame-to-frame motion (the same as restarting a frame-to-frame VO from the truth).",
         "Simulated courses (procedural ground, kinematic poses at 4 m/s, exact ground truth; the paper's RTK "
         "GPS is ~30 cm); 100 m per course in the full profile (CPU time), the paper's are km-long real drives.",
-        "The Sim(3) calibration bounds the scale to [1/1.1, 1.1] (a metric stereo VO) and on a nearly straight "
-        "3 m stretch keeps the start orientation (collinear fallback, counted per course).",
+        "The calibration after 3 m fixes the scale at 1 (a metric stereo VO; the paper's monocular DSO needs "
+        "Sim(3)) and on a nearly straight 3 m stretch keeps the start orientation (collinear fallback, counted "
+        "per course). A lost VO (below 15 PnP inliers) also ends its sub-trajectory and labels the frame poor.",
         "Patches 16 x 96 px on 320 x 240 images (the paper's 100 x 600 on 800 x 600, scaled), every 0.25 m "
         "from images 0.6 m apart (fewer near-copies than every 0.1 m / 0.3 m).",
         "A second label beside the paper's: the VO error over the 5 m driven while the place was 2.5-7.5 m "
         "ahead < 0.5 m (our VO drifts gradually, so the error since a restart depends on the history).",
-        "Quick profile (smoke test): 25 m of training courses 1-3; full: 100 m of courses 1-8 and 101-103.",
+        "Quick profile (smoke test): 25 m of training courses 1-3; full: 100 m of courses 1-8, 101-103 and "
+        "201-203.",
     ),
 ))

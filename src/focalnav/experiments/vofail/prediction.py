@@ -1,9 +1,12 @@
-"""``vofail-prediction-v3``: predict good or poor VO tracking from distant image patches on
+"""``vofail-prediction-v4``: predict good or poor VO tracking from distant image patches on
 courses never seen in training (the VO-failure paper's Sec. IV, Table I, Figs. 7-8): the
-ResNeXt-style CNN beside every baseline in one table. Replaces ``vofail-prediction-v2``
-(whose test places were near-copies of training places on one repeating course).
+ResNeXt-style CNN beside every baseline in one table. Replaces ``vofail-prediction-v4`` (the
+v3 labels, a CNN trained 6 epochs at a constant rate whose last epoch was kept; its test
+courses 101-103 were looked at, so v4 validates on them and tests on 201-203), which replaced
+``vofail-prediction-v2`` (whose test places were near-copies of training places on one
+repeating course).
 
-One trial is one label x one training seed. It takes the ``vofail-dataset-v3`` patches of the
+One trial is one label x one training seed. It takes the ``vofail-dataset-v4`` patches of the
 training courses (a seeded subset), validates on the validation courses, and scores on each
 held-out test course: balanced accuracy (the headline: the classes are unbalanced), accuracy,
 ROC AUC and the class balance, for
@@ -14,21 +17,28 @@ ROC AUC and the class balance, for
 - grey histogram + gradient energy at two scales + class-balanced logistic regression,
 - the per-region lookup: an **oracle reference**, told the terrain class of each test patch.
 
-Labels: ``since-restart`` (the paper's: VO error since the last restart < 1 m, restarts at
-5 m; the headline) and ``local`` (the VO error over the 5 m driven while the place was 2.5-7.5 m
+Labels: ``since-restart`` (the paper's: VO error since the last restart < 1 m; v4 restarts at
+1 m and where the VO is lost, see :mod:`focalnav.systems.vofail.courses_v4`; the headline) and ``local`` (the VO error over the 5 m driven while the place was 2.5-7.5 m
 ahead < 0.5 m). With ``place_split`` (training seed 0 of the full profile) the trial also gives
 the second, easier number: a within-course split of the training courses by 10 m road blocks
 (dealt per terrain, 5 m guard), trained and tested on the same courses.
 
-The figures step writes each seed-0 CNN as ``vofail-prediction-v3-<label>-model.npz`` for
+The figures step writes each seed-0 CNN as ``vofail-prediction-v4-<label>-model.npz`` for
 ``focalnav vofail predict``.
+
+CNN training (v4): class balance by noisy minority oversampling (the paper), each batch
+augmented (random left-right flip, brightness gain 0.8-1.2: the courses' sun level varies),
+cosine learning-rate decay, and the weights of the epoch with the best balanced accuracy on
+the validation courses kept (early stopping). The baselines see the same patches; the texture
++ logistic model standardises its features, the nearest neighbour needs no tuning.
 
 Profiles
 --------
 - ``quick`` (smoke test; training courses only): train on 25 m of course 2, validate on course
   1, "test" on course 3; 800 patches, 3 epochs, both labels, one seed.
-- ``full``: 100 m of training courses 1-6, validation 7-8, test 101-103; 4000 training
-  patches (seeded subset of ~20,000), 6 epochs at lr 1e-3, training seeds 0, 1, 2, both labels.
+- ``full``: 100 m of training courses 1-6, validation 7, 8, 101-103, held-out test 201-203;
+  4000 training patches (seeded subset of ~25,000), 10 epochs from lr 2e-3 (cosine), training
+  seeds 0, 1, 2, both labels.
 """
 
 from __future__ import annotations
@@ -54,8 +64,8 @@ from focalnav.experiments.vofail.dataset import course, profile
 logger = logging.getLogger(__name__)
 
 PROFILES = {
-    "quick": {"n_train": 800, "n_eval": 800, "epochs": 3, "lr": 1e-3, "seeds": (0,)},
-    "full": {"n_train": 4000, "n_eval": 2000, "epochs": 6, "lr": 1e-3, "seeds": (0, 1, 2)},
+    "quick": {"n_train": 800, "n_eval": 800, "epochs": 3, "lr": 2e-3, "seeds": (0,)},
+    "full": {"n_train": 4000, "n_eval": 2000, "epochs": 10, "lr": 2e-3, "seeds": (0, 1, 2)},
 }
 PAPER_TEST_ACCURACY = 0.86
 LABELS = ("since-restart", "local")
@@ -113,7 +123,8 @@ def _fit_all(x, y, reg, xv, yv, *, epochs: int, lr: float, seed: int, label: str
     model = None
     if have_torch():
         model = _train_cached(x, y, xv, yv, vc.CNNConfig(width=16, cardinality=4, blocks=2, epochs=epochs, lr=lr,
-                                                         seed=seed), label)
+                                                         seed=seed, augment=True, cosine_lr=True, keep_best=True),
+                              label)
         preds["cnn"] = lambda q, _r: model.predict_proba(q)
     return preds, model
 
@@ -130,7 +141,7 @@ def _train_cached(x, y, xv, yv, cfg, label: str):
     h = hashlib.sha256()
     for a in (x, y, xv, yv):
         h.update(np.ascontiguousarray(a).tobytes())
-    entry = cache_entry("vofail-cnn", {"version": 1, "config": asdict(cfg), "data": h.hexdigest(), "label": label})
+    entry = cache_entry("vofail-cnn", {"version": 2, "config": asdict(cfg), "data": h.hexdigest(), "label": label})
     if entry is not None and (entry / "model.npz").exists():
         return vc.load_cnn(entry / "model.npz")
     model = vc.train_cnn(x, y, xv, yv, cfg)
@@ -180,7 +191,7 @@ def run_prediction(label: str, seed: int, train: tuple[int, ...], val: tuple[int
         pfits, _ = _fit_all(px[k], py[k], pr[k], pvx[kv], pvy[kv], epochs=epochs, lr=lr, seed=seed, label=label)
         out["place"] = (pty[kt], {m: f(ptx[kt], ptr[kt]) for m, f in pfits.items()})
     for w in warns:
-        logger.warning("vofail-prediction-v3 (%s, seed %d): %s", label, seed, w)
+        logger.warning("vofail-prediction-v4 (%s, seed %d): %s", label, seed, w)
     out["warnings"] = tuple(warns)
     return out
 
@@ -258,6 +269,13 @@ def _run_trial(trial: Trial) -> list[Metric]:
         raise TrialSkipped(install_hint("torch") + " to train the CNN", out)
     out.append(Metric("cnn.final_train_loss", r["model"].train_loss[-1], "", note="label-smoothed cross-entropy"))
     out.append(Metric("cnn.final_val_accuracy", r["model"].val_accuracy[-1], "", note="validation courses"))
+    m = r["model"]
+    if m.kept_epoch:
+        out.append(Metric("cnn.kept_epoch", float(m.kept_epoch), "", note="epoch with the best validation balanced "
+                                                                          "accuracy (early stopping)"))
+        if m.val_balanced_accuracy:
+            out.append(Metric("cnn.kept_val_balanced_accuracy", m.val_balanced_accuracy[m.kept_epoch - 1], "",
+                              note="validation courses"))
     return out
 
 
@@ -287,7 +305,7 @@ def _figures(rows, out_dir: Path) -> list[Path]:
         ax.set_xlabel("method (region oracle: told the terrain, a reference only)")
         ax.set_ylabel("balanced accuracy (fraction)")
         ax.legend(fontsize=9)
-        out.append(save_png(fig, out_dir / "vofail-prediction-v3-table.png", caption=(
+        out.append(save_png(fig, out_dir / "vofail-prediction-v4-table.png", caption=(
             "Balanced accuracy on the held-out test courses for each method and label: bar = mean over "
             "test courses x training seeds, error bar = their standard deviation; 0.5 (black line) is "
             "chance. The region oracle is told each patch's terrain class and is a reference, not a "
@@ -315,7 +333,7 @@ def _figures(rows, out_dir: Path) -> list[Path]:
         ax.set_ylabel("loss (cross-entropy) / accuracy (fraction)")
         ax.legend(fontsize=9)
         tag = str(p["label"])
-        out.append(save_png(fig, out_dir / f"vofail-prediction-v3-{tag}-training.png", caption=(
+        out.append(save_png(fig, out_dir / f"vofail-prediction-v4-{tag}-training.png", caption=(
             f"The failure-prediction CNN's training on the {tag} label (cf. paper Fig. 7): training loss "
             "per epoch and the accuracy on the validation courses.")))
         from focalnav.learn.vofail_cnn import ModelInfo, summarise_patches
@@ -328,18 +346,18 @@ def _figures(rows, out_dir: Path) -> list[Path]:
                          image_hw=(CAMERA["height"], CAMERA["width"]), camera=cam,
                          training_courses=tuple(int(c) for c in p["train"]), profile=str(p["profile"]),
                          data_summary=summarise_patches(r["x_train"]))
-        model.with_info(info).save(out_dir / f"vofail-prediction-v3-{tag}-model.npz")
+        model.with_info(info).save(out_dir / f"vofail-prediction-v4-{tag}-model.npz")
     return out
 
 
 EXPERIMENT = register(Experiment(
-    id="vofail-prediction-v3",
+    id="vofail-prediction-v4",
     title="Predicting VO failure on held-out off-road courses: CNN vs nearest neighbour, texture + logistic, "
           "majority and a region oracle (VO-failure paper Sec. IV, Fig. 7)",
-    summary=("Patches of vofail-dataset-v3 (later positions back-projected into earlier images of procedural "
-             "off-road courses) train a small ResNeXt-style CNN on training courses 1-6 (validation 7-8); it is "
-             "scored on held-out courses 101-103, fixed before any tuning, beside the training majority class, "
-             "a nearest neighbour on patch pixels, grey histogram + gradient energy logistic regression and a "
+    summary=("Patches of vofail-dataset-v4 (later positions back-projected into earlier images of procedural "
+             "off-road courses) train a small ResNeXt-style CNN on training courses 1-6 (validation 7, 8, "
+             "101-103; early stopping); it is scored on held-out courses 201-203, fixed before any v4 run, "
+             "beside the training majority class, a nearest neighbour on patch pixels, grey histogram + gradient energy logistic regression and a "
              "per-region oracle reference, by balanced accuracy for the paper's label (VO error since the last "
              "restart < 1 m) and a local-window label, over three training seeds. A within-course place split "
              "of the training courses gives a second, easier number. The paper reports 86 % test accuracy."),
@@ -348,11 +366,12 @@ EXPERIMENT = register(Experiment(
     run_trial=_run_trial,
     figures=_figures,
     departures=(
-        "Data: simulated vofail-dataset-v3 courses (stereo ORB VO standing in for DSO), 100 m each; far "
+        "Data: simulated vofail-dataset-v4 courses (stereo ORB VO standing in for DSO), 100 m each; far "
         "fewer patches than the paper's ~600,000.",
         "The CNN is a small ResNeXt-style net (16-channel stem, 2 blocks of cardinality 4) on 16 x 96 grey "
-        "patches, trained from scratch (paper: SE-ResNeXt-50 with ImageNet weights) for 6 epochs at lr 1e-3 "
-        "on 4000 patches (paper lr 1e-4; CPU time), batch 64, plain dropout.",
+        "patches, trained from scratch (paper: SE-ResNeXt-50 with ImageNet weights) for 10 epochs from lr 2e-3 "
+        "(cosine decay; paper lr 1e-4; CPU time) on 4000 patches, batch 64, plain dropout, flip and brightness "
+        "augmentation, the best validation epoch kept.",
         "Scored by balanced accuracy (mean over the test courses) as the headline, since the classes are "
         "unbalanced; accuracy beside it for the paper's 86 %.",
         "Quick profile (smoke test): 25 m of training courses 1-3 (train 2, validate 1, score 3); the "

@@ -55,7 +55,7 @@ class SimilarityFit:
 
 
 def fit_similarity(est: np.ndarray, ref: np.ndarray, *, scale_bound: float = 0.0,
-                   collinear_ratio: float = 0.0) -> SimilarityFit:
+                   collinear_ratio: float = 0.0, metric: bool = False) -> SimilarityFit:
     """Similarity ``ref ~ c R est + t`` by Umeyama, with a named fallback and a scale bound.
 
     On a collinear (straight) set the rotation about the line is undetermined: Umeyama is
@@ -63,7 +63,10 @@ def fit_similarity(est: np.ndarray, ref: np.ndarray, *, scale_bound: float = 0.0
     translation by least squares). A set counts as collinear when core's Umeyama rejects it or
     its second singular value is below ``collinear_ratio`` times the first (spread across the
     line relative to along it). ``scale_bound`` > 0 clips the scale to ``[1 / (1 + b), 1 + b]``
-    (a metric stereo VO should need no more) and refits the translation.
+    (a metric stereo VO should need no more) and refits the translation. ``metric`` fixes the
+    scale at 1 (an SE(3) fit, v4: a stereo VO is metric, and a scale fitted on 3 m of poorly
+    tracked ground, e.g. clipped to 1/1.1, adds 9 % of every later metre to the error);
+    ``raw_scale`` still reports the least-squares scale.
 
     Parameters
     ----------
@@ -84,6 +87,8 @@ def fit_similarity(est: np.ndarray, ref: np.ndarray, *, scale_bound: float = 0.0
     if not (collinear_ratio > 0 and sv[1] < collinear_ratio * sv[0]):
         try:
             rot, t, c = umeyama(est, ref, with_scale=True)
+            if metric:
+                rot, t, _ = umeyama(est, ref, with_scale=False)
             fit = (rot, float(c), "umeyama", t)
         except InputError:
             fit = None
@@ -94,6 +99,8 @@ def fit_similarity(est: np.ndarray, ref: np.ndarray, *, scale_bound: float = 0.0
         c = c if c > 0 else 1.0
         fit = (np.eye(3), c, "collinear-fallback", my - c * mx)
     rot, raw, method, t = fit
+    if metric:
+        return SimilarityFit(rot, np.asarray(my - rot @ mx, float), 1.0, method, raw, False)
     c = float(np.clip(raw, 1.0 / (1.0 + scale_bound), 1.0 + scale_bound)) if scale_bound > 0 else raw
     if c != raw:
         t = my - c * rot @ mx
@@ -128,7 +135,7 @@ class RestartRun:
     sub_id : ndarray (N,), int, sub-trajectory of each frame
     sub_start, sub_end : ndarray (S,), int, first and last frame of each sub-trajectory
     distance_m : ndarray (S,), distance driven in each sub-trajectory (m)
-    failed : ndarray (S,), bool, the sub-trajectory ended with error > threshold
+    failed : ndarray (S,), bool, the sub-trajectory ended with error > threshold (or lost)
     calibrations : tuple of SimilarityFit, one per sub-trajectory that reached ``calib_m``
     """
 
@@ -154,7 +161,8 @@ class RestartRun:
 
 def run_with_restarts(estimate: Callable[[int, bool], np.ndarray], truth_xyz: np.ndarray, *,
                       threshold_m: float = 5.0, calib_m: float = 3.0, scale_bound: float = 0.0,
-                      collinear_ratio: float = 0.0) -> RestartRun:
+                      collinear_ratio: float = 0.0, lost: np.ndarray | None = None,
+                      metric: bool = False) -> RestartRun:
     """Run an estimator with calibration and restarts.
 
     Parameters
@@ -164,7 +172,11 @@ def run_with_restarts(estimate: Callable[[int, bool], np.ndarray], truth_xyz: np
     truth_xyz : ndarray (N, 3), true positions (m)
     threshold_m : float, a sub-trajectory ends at the first frame with error > this (m)
     calib_m : float, after this much travel the sub-trajectory is similarity-calibrated (m)
-    scale_bound, collinear_ratio : passed to :func:`fit_similarity` (0, 0: the v2 fit)
+    scale_bound, collinear_ratio, metric : passed to :func:`fit_similarity` (0, 0, False: the v2 fit)
+    lost : ndarray (N,) bool, optional: frames where the estimator reported itself lost (v4). A
+        lost frame also ends its sub-trajectory as failed, and the estimator restarts from the
+        truth at the next frame -- as DSO, which the paper runs, stops estimating when it loses
+        track instead of holding a stale pose whose error then stays put on good ground
     """
     truth = check_real_array(truth_xyz, "truth_xyz", ndim=2).astype(float)
     if truth.shape[1] != 3 or len(truth) < 2:
@@ -172,6 +184,9 @@ def run_with_restarts(estimate: Callable[[int, bool], np.ndarray], truth_xyz: np
     if not threshold_m > 0 or not calib_m > 0:
         raise InputError(f"threshold_m and calib_m must be > 0, got {threshold_m}, {calib_m}")
     n = len(truth)
+    lost_f = np.zeros(n, bool) if lost is None else np.asarray(lost, bool)
+    if lost_f.shape != (n,):
+        raise InputError(f"lost must have shape ({n},), got {lost_f.shape}")
     path = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(truth, axis=0), axis=1))])
     raw = np.zeros((n, 3))
     est = np.zeros((n, 3))
@@ -188,19 +203,19 @@ def run_with_restarts(estimate: Callable[[int, bool], np.ndarray], truth_xyz: np
         restart = False
         if calib is None and path[k] - path[k0] >= calib_m:
             calib = fit_similarity(raw[k0:k + 1], truth[k0:k + 1], scale_bound=scale_bound,
-                                   collinear_ratio=collinear_ratio)
+                                   collinear_ratio=collinear_ratio, metric=metric)
             fits.append(calib)
         est[k] = p if calib is None else calib.scale * calib.rotation @ p + calib.translation
         err[k] = float(np.linalg.norm(est[k] - truth[k]))
         sub[k] = len(starts) - 1
-        if err[k] > threshold_m and k + 1 < n:
+        if (err[k] > threshold_m or lost_f[k]) and k + 1 < n:
             ends.append(k)
             failed.append(True)
             starts.append(k + 1)
             calib = None
             restart = True
     ends.append(n - 1)
-    failed.append(bool(err[n - 1] > threshold_m))
+    failed.append(bool(err[n - 1] > threshold_m or lost_f[n - 1]))
     s, e = np.array(starts), np.array(ends)
     return RestartRun(est, err, sub, s, e, path[e] - path[s], np.array(failed, bool), tuple(fits))
 
