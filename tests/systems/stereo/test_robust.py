@@ -79,8 +79,11 @@ def held_out():
     train = road_sequence(np.array(TRAIN_TIMES), seed=HELD_OUT_SEED, truth=False)
     mapping, _ = fit_from_pairs(list(zip(train.left, train.right, strict=True)), train.roi,
                                 StereoConfig(homography_px=1.0), rng=HELD_OUT_SEED, cross_validation=False)
-    probe = road_sequence(np.round(np.arange(6.0, 15.0, 0.4), 3), seed=HELD_OUT_SEED, noise_sigma=0.0)
-    obstacle_times = probe.times_s[(probe.obstacle_fraction >= 0.15).any(1)]
+    # the probe only picks candidate times: a quarter of the pixels and a lower cut (a superset
+    # of the >= 15 % frames; each test then asserts on the full-size frames' own truth)
+    probe = road_sequence(np.round(np.arange(6.0, 15.0, 0.4), 3), seed=HELD_OUT_SEED, noise_sigma=0.0,
+                          width=160, height=120)
+    obstacle_times = probe.times_s[(probe.obstacle_fraction >= 0.12).any(1)]
     out = {}
     for pitch in (0.0, 1.0, -1.0):
         clear = road_sequence(np.array(CLEAR_TIMES), seed=HELD_OUT_SEED, truth=False, pitch_deg=pitch)
