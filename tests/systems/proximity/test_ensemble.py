@@ -60,3 +60,23 @@ def test_ensemble_refuses_bad_sets() -> None:
         ensemble_nets([])
     with pytest.raises(InputError, match="left, centre, right"):
         ensemble_nets([[_net("left", 0), _net("left", 1), _net("right", 2)]])
+
+
+def test_ensemble_network_file_round_trip(tmp_path) -> None:
+    import json
+
+    from focalnav.systems.proximity.networks import load_network_set, save_network_set
+
+    sets = [[_net(s, 20 + 3 * k + i) for i, s in enumerate(("left", "centre", "right"))] for k in range(2)]
+    ens = ensemble_nets(sets)
+    path = save_network_set(ens, tmp_path / "nets.json", setup="v2", produced_by="test")
+    doc = json.loads(path.read_text())
+    assert doc["version"] == 2 and [len(s["members"]) for s in doc["sides"]] == [4, 4, 4]
+    back = load_network_set(path)
+    x = np.random.default_rng(9).uniform(0, 1, (25, 40)).astype(np.float32)
+    a = Approach(ApproachCourse("c", "wall", (0.0, 0.0, 0.0), 1.0, 1.0), np.arange(25) / 50.0, np.ones((25, 3)), x)
+    np.testing.assert_allclose(network_outputs(back.networks, a), network_outputs(ens, a), atol=1e-12)
+    doc["sides"][0]["members"][0]["mirrored"] = True  # an edit the checksum must catch
+    path.write_text(json.dumps(doc))
+    with pytest.raises(InputError, match="checksum"):
+        load_network_set(path)

@@ -10,6 +10,13 @@ File format (JSON, no pickle; ``format`` ``focalnav-proximity-networks``, ``vers
      "networks": [left, centre, right],   # each a save_trained_net document
      "sha256": "..."}            # of the canonical JSON of the fields above
 
+Version 2 (issue 24) holds, per side, the members of an
+:class:`~focalnav.systems.proximity.ensemble.EnsembleNet` (the estimate is their mean)::
+
+    {"format": ..., "version": 2, "setup": ..., "error": ..., "produced_by": ...,
+     "sides": [{"side": "left", "members": [{"mirrored": false, "network": {...}}, ...]}, ...],
+     "sha256": "..."}
+
 A file whose checksum does not match its contents (edited, truncated, corrupt) is refused.
 
 The package ships one set, :func:`default_network_set_path` (``focalnav/data/proximity/
@@ -44,18 +51,48 @@ MAX_FILE_BYTES = 8 * 1024 * 1024
 
 @dataclass(frozen=True, eq=False)
 class NetworkSet:
-    """Three networks (left, centre, right) and how their features are made."""
+    """Three networks (left, centre, right; each a TrainedProximityNet, or an EnsembleNet in
+    a version-2 file) and how their features are made."""
 
-    networks: tuple[TrainedProximityNet, TrainedProximityNet, TrainedProximityNet]
+    networks: tuple
     setup: str
     error: int
     produced_by: str
     sha256: str
 
 
-def _body(nets: Sequence[TrainedProximityNet], setup: str, error: int, produced_by: str) -> dict:
-    return {"format": NETWORKS_FORMAT, "version": 1, "setup": setup, "error": int(error),
-            "produced_by": produced_by, "networks": [trained_net_to_dict(m) for m in nets]}
+def _body(nets: Sequence, setup: str, error: int, produced_by: str) -> dict:
+    from focalnav.systems.proximity.ensemble import EnsembleNet
+
+    head = {"format": NETWORKS_FORMAT, "setup": setup, "error": int(error), "produced_by": produced_by}
+    if not any(isinstance(m, EnsembleNet) for m in nets):
+        return {**head, "version": 1, "networks": [trained_net_to_dict(m) for m in nets]}
+    sides = []
+    for m in nets:
+        members = m.members if isinstance(m, EnsembleNet) else ((m, False),)
+        sides.append({"side": m.side, "members": [{"mirrored": bool(mir), "network": trained_net_to_dict(n)}
+                                                   for n, mir in members]})
+    return {**head, "version": 2, "sides": sides}
+
+
+def _ensembles_from(doc: dict, path: Path) -> tuple:
+    from focalnav.systems.proximity.ensemble import EnsembleNet, _MeanNet
+
+    sides = doc.get("sides")
+    if not isinstance(sides, list) or len(sides) != 3:
+        raise InputError(f"{path}: expected 3 sides, got {type(sides).__name__}")
+    out = []
+    for i, sd in enumerate(sides):
+        members = sd.get("members") if isinstance(sd, dict) else None
+        if not isinstance(members, list) or not members:
+            raise InputError(f"{path}: side {i} has no members")
+        try:
+            ms = tuple((trained_net_from_dict(m["network"], source=f"{path} side {i} member {j}"), bool(m["mirrored"]))
+                       for j, m in enumerate(members))
+        except (KeyError, TypeError):
+            raise InputError(f"{path}: side {i}: members need 'network' and 'mirrored'") from None
+        out.append(EnsembleNet(str(sd.get("side")), _MeanNet(ms)))
+    return tuple(out)
 
 
 def _digest(body: dict) -> str:
@@ -64,8 +101,9 @@ def _digest(body: dict) -> str:
 
 def save_network_set(networks: Sequence[TrainedProximityNet], path: str | Path, *, setup: str = "v1",
                      error: int = 0, produced_by: str = "", overwrite: bool = False) -> Path:
-    """Write the three networks (sides left, centre, right) as one checksummed JSON file,
-    atomically; an existing file is refused unless ``overwrite``."""
+    """Write the three networks (sides left, centre, right; TrainedProximityNet, or
+    EnsembleNet for a version-2 file) as one checksummed JSON file, atomically; an existing
+    file is refused unless ``overwrite``."""
     nets = tuple(networks)
     if [m.side for m in nets] != ["left", "centre", "right"]:
         raise InputError("a network set needs three networks with sides left, centre, right")
@@ -90,15 +128,18 @@ def load_network_set(path: str | Path) -> NetworkSet:
         doc = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise InputError(f"{path}: cannot read network file ({exc})") from None
-    if not isinstance(doc, dict) or doc.get("format") != NETWORKS_FORMAT or doc.get("version") != 1:
-        raise InputError(f"{path}: not a {NETWORKS_FORMAT} file (version 1)")
+    if not isinstance(doc, dict) or doc.get("format") != NETWORKS_FORMAT or doc.get("version") not in (1, 2):
+        raise InputError(f"{path}: not a {NETWORKS_FORMAT} file (version 1 or 2)")
     body = {k: v for k, v in doc.items() if k != "sha256"}
     if doc.get("sha256") != _digest(body):
         raise InputError(f"{path}: checksum mismatch (the file was altered or is corrupt)")
-    nets = doc.get("networks")
-    if not isinstance(nets, list) or len(nets) != 3:
-        raise InputError(f"{path}: expected 3 networks, got {type(nets).__name__}")
-    models = tuple(trained_net_from_dict(d, source=f"{path} network {i}") for i, d in enumerate(nets))
+    if doc["version"] == 2:
+        models = _ensembles_from(doc, path)
+    else:
+        nets = doc.get("networks")
+        if not isinstance(nets, list) or len(nets) != 3:
+            raise InputError(f"{path}: expected 3 networks, got {type(nets).__name__}")
+        models = tuple(trained_net_from_dict(d, source=f"{path} network {i}") for i, d in enumerate(nets))
     if [m.side for m in models] != ["left", "centre", "right"]:
         raise InputError(f"{path}: networks must be left, centre, right, got {[m.side for m in models]}")
     setup = str(doc.get("setup"))
