@@ -306,3 +306,23 @@ EXPERIMENT_V3 = register(Experiment(
         "chosen, so they are tuning data now.",
     ),
 ))
+
+
+#: The command that reproduces the v3 network set (written into the file).
+EXPORT_COMMAND_V3 = ("FOCALNAV_CACHE_DIR=cache .venv/bin/python -c \"from focalnav.experiments.proximity.approach "
+                     "import export_networks_v3; export_networks_v3('src/focalnav/data/proximity/networks-v3.json', "
+                     "overwrite=True)\"")
+
+
+def export_networks_v3(path, *, overwrite: bool = False):
+    """Write the full profile's v3 networks (per sensor the mean of :data:`ENSEMBLE_NETS`
+    ``["full"]``'s networks on :data:`V2_FULL_SPEC`; trained, or loaded from the cache when
+    ``FOCALNAV_CACHE_DIR`` holds them) as a version-2 network set with chip set-up v2 and
+    error level 0. Returns the path."""
+    from focalnav.systems.proximity.networks import save_network_set
+
+    prof = PROFILES_V3["full"]
+    spec = prof["spec"]
+    nets = ensemble_avoidance_nets(spec, prof["n_hidden"], prof["epochs"], prof["samples"], prof["mirrored"])
+    return save_network_set(nets, path, setup=spec.features, error=spec.error, produced_by=EXPORT_COMMAND_V3,
+                            overwrite=overwrite)
