@@ -139,3 +139,20 @@ def test_model_info_round_trips_and_old_files_load_unknown(tmp_path, tiny_vofail
         load_cnn(tmp_path / "bad2.npz")
     with pytest.raises(InputError, match="ModelInfo"):
         tiny_vofail_cnn.with_info({"profile": "full"})
+
+
+def test_early_stopping_keeps_the_best_validation_epoch_and_round_trips(tmp_path, vofail_patches):
+    pytest.importorskip("torch")
+    x, y = vofail_patches(120, 0, 0.3)
+    xv, yv = vofail_patches(80, 1, 0.3)
+    cfg = CNNConfig(width=8, cardinality=2, blocks=1, epochs=4, lr=3e-3, batch_size=32, seed=0, augment=True,
+                    cosine_lr=True, keep_best=True)
+    model = train_cnn(x, y, xv, yv, cfg)
+    bal = np.array(model.val_balanced_accuracy)
+    assert len(bal) == 4 and model.kept_epoch == int(np.argmax(bal)) + 1  # first best on ties
+    # the kept weights are that epoch's: they score its validation balanced accuracy again
+    assert classification_metrics(yv, model.predict_proba(xv))["balanced_accuracy"] == pytest.approx(bal.max())
+    loaded = load_cnn(model.save(tmp_path / "m.npz"))
+    assert loaded.kept_epoch == model.kept_epoch and loaded.val_balanced_accuracy == pytest.approx(tuple(bal))
+    last = train_cnn(x, y, xv, yv, CNNConfig(width=8, cardinality=2, blocks=1, epochs=2, lr=3e-3, batch_size=32))
+    assert last.kept_epoch == 2  # without keep_best: the last epoch

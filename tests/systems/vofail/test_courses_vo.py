@@ -141,3 +141,41 @@ def test_course_data_labels_both_ways_and_round_trips_the_disk_cache(tmp_path, m
     for k in ("patches", "good_local", "good_since_restart", "region", "drift_pct", "errors_m"):
         np.testing.assert_array_equal(getattr(again, k), getattr(d, k), err_msg=k)
     assert again.calib_methods == d.calib_methods and again.vo_seconds == d.vo_seconds
+
+
+def test_v4_restarts_on_lost_frames_at_1_m_with_a_metric_calibration():
+    from focalnav.systems.vofail.courses import (
+        TEST_COURSE_SEEDS_V4,
+        TRAIN_COURSE_SEEDS,
+        VAL_COURSE_SEEDS_V4,
+    )
+    from focalnav.systems.vofail.courses_v4 import RESTART_M, course_split_v4, restarts_from_motion
+    from focalnav.systems.vofail.restarts import fit_similarity
+
+    assert not set(TEST_COURSE_SEEDS_V4) & (set(TRAIN_COURSE_SEEDS) | set(VAL_COURSE_SEEDS_V4))
+    assert [course_split_v4(s) for s in (1, 7, 101, 201, 999)] == ["train", "val", "val", "test", "unused"]
+    # a straight 40 m drive at 0.25 m per frame; the VO is exact but 5 % long from frame 40 on
+    n = 161
+    true = np.tile(np.eye(4), (n, 1, 1))
+    true[:, 0, 3] = 0.25 * np.arange(n)
+    step = np.where(np.arange(1, n) >= 40, 0.2625, 0.25)
+    raw = np.tile(np.eye(4), (n, 1, 1))
+    raw[1:, 0, 3] = np.cumsum(step)
+    lost = np.zeros(n, bool)
+    lost[100] = True
+    rr, started = restarts_from_motion(true, raw, lost, 40.0)
+    # the error grows 0.0125 m per frame from frame 40: past 1 m at frame 40 + 81 = 121 -- but the
+    # lost frame 100 restarts first, so no sub-trajectory reaches 1 m: restarts at 0 and 101 only
+    assert list(np.flatnonzero(started)) == [0, 101] and rr.failed.tolist() == [True, False]
+    assert rr.errors_m.max() < RESTART_M
+    lost[:] = False
+    rr, started = restarts_from_motion(true, raw, lost, 40.0)
+    first = int(np.flatnonzero(rr.errors_m > RESTART_M)[0])
+    assert started[first + 1] and rr.errors_m[first + 1] == pytest.approx(0.0, abs=1e-9)
+    assert all(f.scale == 1.0 and not f.scale_clipped for f in rr.calibrations)
+    # the metric fit: scale 1 and a translation by the mean offset, where the Sim(3) fit takes 1.05
+    est = np.column_stack([1.05 * np.arange(10.0), np.zeros(10), np.zeros(10)])
+    ref = np.column_stack([np.arange(10.0) + 0.3, np.zeros(10), np.zeros(10)])
+    f = fit_similarity(est, ref, collinear_ratio=0.05, metric=True)
+    assert f.scale == 1.0 and f.raw_scale == pytest.approx(1 / 1.05)
+    np.testing.assert_allclose(f.translation, ref.mean(0) - est.mean(0))
