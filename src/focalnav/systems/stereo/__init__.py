@@ -6,7 +6,7 @@ road mapping; remapped-left vs right scores per sub-region -> obstacles and turn
 # (the LUT of the remap) -> scores (NProd, match score, disparity check) -> detector (decisions,
 # StereoDetector, thresholds); points (point CSV files, the paper's Table 1) stands alone.
 # Built on them: files (a user's images and points), sim (the simulated road), baselines (IPM,
-# v-disparity).
+# v-disparity), fused (match-norm OR v-disparity).
 from focalnav.systems.stereo.baselines import (
     IpmConfig,
     IpmDetector,
@@ -45,6 +45,7 @@ from focalnav.systems.stereo.files import (
     read_config,
     write_debug,
 )
+from focalnav.systems.stereo.fused import FusedDetection, FusedDetector
 from focalnav.systems.stereo.mapping import (
     MAPPING_FORMAT,
     MAPPING_VERSION,
@@ -94,7 +95,7 @@ from focalnav.systems.stereo.sim import (
 
 __all__ = [
     "DECISIONS", "MAPPING_FORMAT", "MAPPING_VERSION", "POINT_COLUMNS", "SCORES", "SUBREGIONS",
-    "DisparityCheck", "FitReport", "IpmConfig", "IpmDetector", "Matches", "RegionScores",
+    "DisparityCheck", "FitReport", "FusedDetection", "FusedDetector", "IpmConfig", "IpmDetector", "Matches", "RegionScores",
     "RemapTable", "RoadCalibration", "Roi", "SequenceRun", "StereoConfig", "StereoDetection",
     "StereoDetector", "StereoMapping", "StereoSequence", "VDisparityConfig", "VDisparityDetector",
     "affine_fit", "apply_homography", "as_grey", "build_remap_table", "cached_sequence",

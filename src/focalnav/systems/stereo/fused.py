@@ -1,0 +1,81 @@
+"""The learned-mapping score fused with v-disparity: a sub-region holds an obstacle when either
+flags it (issue 22).
+
+The remap-and-compare scores (NProd, match, match-norm) see an obstacle where the remapped left
+and the right image disagree; a uniform or weakly textured face (a flat car's back, a box in a
+road-like texture) disagrees only along its edges, and a low kerb's top lies near the road
+plane, so on ``stereo-road-v2`` match-norm misses most such frames. v-disparity (OpenCV SGBM,
+:class:`~focalnav.systems.stereo.baselines.VDisparityDetector`) propagates the edges' disparity
+over the face and finds them, at ~5-10 times match-norm's time per frame; it needs a rectified
+pair (no calibration). :class:`FusedDetector` runs both on every frame: ``obstacle`` = match-norm's
+OR v-disparity's flag per sub-region; ``r`` is match-norm's score (its thresholds apply to it);
+:meth:`FusedDetector.step_both` also returns each detector's own result. This is
+``match-norm-or-vdisp`` of ``stereo-robust-v2``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from focalnav.systems.stereo.baselines import VDisparityConfig, VDisparityDetector
+from focalnav.systems.stereo.config import Roi, StereoConfig
+from focalnav.systems.stereo.detector import StereoDetection, StereoDetector, decide
+from focalnav.systems.stereo.files import DEFAULT_CONFIG
+from focalnav.systems.stereo.mapping import StereoMapping
+
+
+@dataclass(frozen=True)
+class FusedDetection:
+    """One frame of :class:`FusedDetector`: ``detection`` (``r``: match-norm's score per
+    sub-region (3,); ``obstacle``: either detector's flag; the decision from them; ``time_s``:
+    both detectors' time, s), ``norm`` and ``vdisp`` (each detector's own result) and
+    ``vdisp_fraction`` (3,): v-disparity's obstacle pixels / valid pixels per sub-region."""
+
+    detection: StereoDetection
+    norm: StereoDetection
+    vdisp: StereoDetection
+
+    @property
+    def vdisp_fraction(self) -> np.ndarray:
+        return 1.0 - self.vdisp.r
+
+
+@dataclass
+class FusedDetector:
+    """Sequence-mode match-norm (a :class:`StereoDetector` with ``config``) OR v-disparity
+    (``vdisp``, default SGBM) per sub-region of ``roi`` (x0, y0, x1, y1; px, right image) on
+    (H, W) pairs of ``image_shape``."""
+
+    mapping: StereoMapping
+    roi: Roi
+    image_shape: tuple[int, int]
+    config: StereoConfig = field(default_factory=lambda: DEFAULT_CONFIG)
+    vdisp: VDisparityConfig = field(default_factory=VDisparityConfig)
+
+    def __post_init__(self) -> None:
+        self._norm = StereoDetector(self.mapping, self.roi, self.image_shape, self.config)
+        self._vdisp = VDisparityDetector(self._norm.roi, self.image_shape, self.vdisp)
+        self.roi = self._norm.roi
+
+    def reset(self, *, seed: int = 0) -> None:
+        self._norm.reset(seed=seed)
+
+    def step_both(self, left: Any, right: Any) -> FusedDetection:
+        """Both detectors on one pair, and the fused result."""
+        a = self._norm.step(left, right)
+        b = self._vdisp.step(left, right)
+        obstacle = a.obstacle | b.obstacle
+        # the turn direction from the lower of the two scores (both: 1 = clear)
+        decision = decide(obstacle, np.minimum(a.r, b.r), self.config.front_action)
+        return FusedDetection(StereoDetection(a.r, obstacle, decision, a.time_s + b.time_s), a, b)
+
+    def step(self, left: Any, right: Any, *, images: bool = False) -> StereoDetection:
+        """The fused detection of one pair (``images`` is accepted for the detectors' common
+        interface; no images are returned)."""
+        return self.step_both(left, right).detection
+
+
+__all__ = ["FusedDetection", "FusedDetector"]

@@ -1,0 +1,49 @@
+"""FusedDetector: match-norm OR v-disparity, equal to the two detectors run separately."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from focalnav.systems.stereo import StereoDetector, fit_mapping
+from focalnav.systems.stereo.baselines import VDisparityDetector, road_homography
+from focalnav.systems.stereo.files import DEFAULT_CONFIG
+from focalnav.systems.stereo.fused import FusedDetector
+from focalnav.systems.stereo.sim import road_sequence
+
+
+@pytest.fixture(scope="module")
+def case():
+    pytest.importorskip("cv2")
+    # t = 17.4: no obstacle in the ROI; t = 13.4: a box close in front, right of centre
+    seq = road_sequence(np.array([17.4, 13.4]), seed=0)
+    cal = seq.calibration
+    # the road mapping from the true calibration (left -> right road-plane homography): a cheap fit
+    h = road_homography(cal.K, cal.right2road) @ np.linalg.inv(road_homography(cal.K, cal.left2road))
+    rng = np.random.default_rng(0)
+    x0, y0, x1, y1 = seq.roi
+    pl = np.c_[rng.uniform(x0, x1, 300), rng.uniform(y0, y1, 300)]
+    q = np.c_[pl, np.ones(len(pl))] @ h.T
+    mapping = fit_mapping(pl, q[:, :2] / q[:, 2:], DEFAULT_CONFIG, rng=0, cross_validation=False)
+    return seq, mapping
+
+
+def test_fused_is_the_or_of_the_two_detectors(case) -> None:
+    seq, mapping = case
+    shape = seq.left.shape[1:]
+    fused = FusedDetector(mapping, seq.roi, shape)
+    norm = StereoDetector(mapping, seq.roi, shape, DEFAULT_CONFIG)
+    vdisp = VDisparityDetector(seq.roi, shape)
+    for k in range(len(seq)):
+        got = fused.step_both(seq.left[k], seq.right[k])
+        a, b = norm.step(seq.left[k], seq.right[k]), vdisp.step(seq.left[k], seq.right[k])
+        np.testing.assert_array_equal(got.norm.r, a.r)
+        np.testing.assert_array_equal(got.vdisp.r, b.r)
+        np.testing.assert_array_equal(got.detection.obstacle, a.obstacle | b.obstacle)
+        np.testing.assert_array_equal(got.detection.r, a.r)
+        np.testing.assert_allclose(got.vdisp_fraction, 1.0 - b.r)
+    fused.reset()
+    clear, hit = (fused.step(seq.left[k], seq.right[k]) for k in range(2))
+    assert not clear.obstacle.any() and clear.decision == "go"
+    box = int(np.argmax(seq.obstacle_fraction[1]))
+    assert hit.obstacle[box] and hit.decision != "go"
