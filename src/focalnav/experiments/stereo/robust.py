@@ -58,6 +58,7 @@ import numpy as np
 from focalnav.experiments.registry import Experiment, Metric, Trial, register
 from focalnav.systems.stereo import (
     SUBREGIONS,
+    FusedDetector,
     StereoConfig,
     StereoDetector,
     calibrate_region_thresholds,
@@ -168,9 +169,9 @@ def _runs(seed: int, condition: str, step: float) -> tuple[dict[str, SequenceRun
                "match": StereoConfig(score="match", region_thresholds=t_match)}
     for name, config in configs.items():
         runs[name] = run_on_sequence(StereoDetector(mapping, seq.roi, shape, config), seq.left, seq.right)
-    a, b = runs["match-norm"], runs["vdisp-sgbm"]
-    runs["match-norm-or-vdisp"] = SequenceRun(np.minimum(a.r, b.r), a.flagged | b.flagged, a.decisions,
-                                           a.times_s + b.times_s)
+    runs["match-norm-or-vdisp"] = run_on_sequence(
+        FusedDetector(mapping, seq.roi, shape, configs["match-norm"], VDisparityConfig(matcher="sgbm")),
+        seq.left, seq.right)
     return runs, info
 
 
