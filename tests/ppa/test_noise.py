@@ -456,3 +456,14 @@ def test_measured_bound_spares_the_next_saturation_check(monkeypatch) -> None:
     assert ppa._bound["C"] == pytest.approx(float(np.abs(ppa.peek("C")).max()))
     ppa.abs("D", "C")
     assert calls[0] is not None and calls[1] is None
+
+
+def test_scaled_draw_equals_numpy_bit_for_bit() -> None:
+    """The IN plane's one compiled pass gives numpy's multiply-then-add float32 values."""
+    bank = np.random.default_rng(3).standard_normal(5000, dtype=np.float32)
+    out = np.empty((2, 7, 33), np.float32)
+    for sigma, value, off in ((0.5, -37, 11), (0.013, 127, 4000 - out.size)):
+        noise.scaled_draw(out, bank, off, sigma, value)
+        expected = bank[off:off + out.size].reshape(out.shape) * np.float32(sigma)
+        expected += np.float32(value)
+        assert np.array_equal(out.view(np.uint32), expected.view(np.uint32))

@@ -302,8 +302,9 @@ class PPA:
         self._in_next = (k + 1) % len(self._in_planes)
         plane = self._in_planes[k]
         if self._bank is not None and self.error.in_sigma > 0:
-            np.multiply(self._noise(), np.float32(self.error.in_sigma), out=plane)
-            plane += np.float32(self._in_value)
+            # = noise * in_sigma + value, float32, in one compiled pass
+            noise.scaled_draw(plane, self._bank.values, self._bank.next_offset(),
+                              self.error.in_sigma, self._in_value)
             self._in_held[k] = None
         elif self._in_held[k] != self._in_value:
             plane.fill(np.float32(self._in_value))

@@ -609,6 +609,16 @@ def _macro_kernel(op, s0, s1, s2, s3, nsrc, news, dst, bank, o1, o2, o3, fpn, ma
                    scratch, news, True, sums)
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
+def scaled_draw(out, bank, off, sigma, value):  # pragma: no cover - compiled
+    """out = bank[off:off + out.size] * sigma + value (float32, numpy's two passes' operations
+    in one): a constant with its error, e.g. the IN plane. ``out`` C-contiguous float32."""
+    flat = out.reshape(out.size)
+    sigma, value, off = np.float32(sigma), np.float32(value), _U(off)
+    for j in range(_U(flat.size)):
+        flat[j] = bank[off + j] * sigma + value
+
+
 def macro_write(op: int, sources: Sequence[np.ndarray], news: np.ndarray, dst: np.ndarray, *,
                 bank: np.ndarray | None, offsets: Sequence[int], fpn: np.ndarray | None,
                 mask: np.ndarray | None, scratch: tuple[np.ndarray, np.ndarray, np.ndarray],
