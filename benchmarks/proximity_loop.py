@@ -80,9 +80,11 @@ def timed_trial(level: int, nets, duration_s: float, seed: int) -> dict[str, flo
     import focalnav.world.render as render
 
     with ExitStack() as stack:
-        # whichever entry point the loop renders through (render_views or render itself)
+        # whichever entry point the loop renders through (render_views, render, render_irradiance)
         stack.enter_context(mock.patch.object(preview, "render_views", wrap("render", preview.render_views)))
         stack.enter_context(mock.patch.object(render, "render", wrap("render", render.render)))
+        stack.enter_context(mock.patch.object(render, "render_irradiance",
+                                              wrap("render", render.render_irradiance)))
         stack.enter_context(mock.patch.object(ProximityFeatures, "step", wrap("features", ProximityFeatures.step)))
         stack.enter_context(mock.patch.object(LayerRecurrentNet, "step", wrap("nets", LayerRecurrentNet.step)))
         start, cpu = time.perf_counter(), time.process_time()

@@ -10,7 +10,7 @@ from focalnav.core.errors import ConfigError, InputError
 from focalnav.core.geometry import FORWARD_CAM2BODY, Pose
 from focalnav.world.camera import Camera, StereoRig
 from focalnav.world.raycast import raycast
-from focalnav.world.render import Frame, render, render_stereo
+from focalnav.world.render import Frame, render, render_irradiance, render_stereo
 from focalnav.world.scene import Box, Cylinder, GroundPlane, Lighting, Material, Scene
 
 CAM = Camera(96, 72, 70.0)
@@ -168,6 +168,20 @@ def test_determinism() -> None:
     b = render(scene, CAM, pose, rgb=True, shadows=True)
     for name in ("irradiance", "depth", "object_id", "rgb"):
         assert np.array_equal(getattr(a, name), getattr(b, name))
+
+
+@pytest.mark.parametrize("shadows", [False, True])
+@pytest.mark.parametrize("texture_filter", ["point", "trilinear"])
+def test_render_irradiance_equals_render(shadows: bool, texture_filter: str) -> None:
+    """The image-only entry (no depth or object ids) gives render's irradiance bit for bit:
+    boxes, cylinders, ground, sky, shadows, both filters."""
+    scene = room()
+    for pose in (forward(0.0, 0.0, 0.3, 0.4), forward(-3.0, 1.0, 1.5, -2.0, 0.3)):
+        kw = {"texture_filter": texture_filter, "shadows": shadows}
+        full = render(scene, CAM, pose, **kw).irradiance
+        only = render_irradiance(scene, CAM, pose, **kw)
+        assert only.dtype == np.float32 and only.shape == full.shape
+        assert np.array_equal(only.view(np.uint32), full.view(np.uint32))
 
 
 def test_shadow_of_a_box_on_the_ground() -> None:

@@ -441,6 +441,17 @@ def _sample(flat, base, u, v, level, texture_filter: str) -> np.ndarray:
     return sample_pyramid(flat, base, TEXTURE_SIZE, u, v, level, filter=texture_filter)
 
 
+def render_irradiance(scene: Scene, camera: Camera, cam2world: Pose, *,
+                      texture_filter: str = "point", shadows: bool | None = None,
+                      lod_bias: float = 0.0) -> np.ndarray:
+    """``render(...).irradiance`` (bit for bit) without the ground truth (depth, object ids)
+    that :func:`render` also makes: for loops that use only the image (two full-image passes
+    fewer). Arguments as :func:`render`'s; returns (H, W) float32."""
+    return _render(scene, camera, cam2world, rgb=False, laser_dots=(),
+                   texture_filter=texture_filter, shadows=shadows, lod_bias=lod_bias,
+                   truth=False)
+
+
 def render(scene: Scene, camera: Camera, cam2world: Pose, *, rgb: bool = False,
            laser_dots: tuple = (), texture_filter: str = "point",
            shadows: bool | None = None, lod_bias: float = 0.0) -> Frame:
@@ -468,6 +479,13 @@ def render(scene: Scene, camera: Camera, cam2world: Pose, *, rgb: bool = False,
     -------
     Frame
     """
+    return _render(scene, camera, cam2world, rgb=rgb, laser_dots=laser_dots,
+                   texture_filter=texture_filter, shadows=shadows, lod_bias=lod_bias, truth=True)
+
+
+def _render(scene, camera, cam2world, *, rgb, laser_dots, texture_filter, shadows, lod_bias,
+            truth):
+    """:func:`render`; ``truth`` False: only the irradiance, returned as the array."""
     if not isinstance(camera, Camera):
         raise ConfigError(f"camera must be a Camera, got {type(camera).__name__}")
     if not math.isfinite(lod_bias):
@@ -605,6 +623,8 @@ def render(scene: Scene, camera: Camera, cam2world: Pose, *, rgb: bool = False,
     np.copyto(irr, np.float32(lighting.sky * lighting.brightness * camera.exposure),
               where=sky_mask)
     irr = irr.reshape(H, W)
+    if not truth:
+        return irr
     depth = np.full(H * W, np.inf, np.float32)
     np.divide(np.float32(1.0), ibf, out=depth, where=~sky_mask)
     depth = depth.reshape(H, W)
