@@ -120,10 +120,10 @@ def camera_irradiance(scenario, mount, body2world, t: float, *, seed: int) -> np
     if scenario.ground_field is not None or scenario.lasers or mount.baseline_m:
         return render_views(scenario, mount, body2world, t, seed=seed)[mount.name].irradiance
     from focalnav.world.camera import Camera
-    from focalnav.world.render import render
+    from focalnav.world.render import render_irradiance
 
     camera = Camera(mount.width, mount.height, mount.fov_deg)
-    return render(scenario.scene(seed, t), camera, body2world.compose(mount.cam2body)).irradiance
+    return render_irradiance(scenario.scene(seed, t), camera, body2world.compose(mount.cam2body))
 
 
 def collect_trial(scenario_id: str, *, seed: int, duration_s: float, rate_hz: float = 50.0,
