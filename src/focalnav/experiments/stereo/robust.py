@@ -78,6 +78,9 @@ HELD_OUT_SEEDS = (200, 201, 202, 203, 204)
 #: stereo-robust-v2's held-out seeds, fixed (and committed) before any run of the v2 score; 100-101
 #: and 200-204 (looked at in v1's full profile) are tuning seeds from v2 on
 HELD_OUT_SEEDS_V2 = (300, 301, 302, 303, 304)
+#: held-out seeds of a v3 (a change to the detectors after v2's full profile looked at 300-304),
+#: fixed (and committed) before any run of it; 300-304 are tuning seeds from v3 on
+HELD_OUT_SEEDS_V3 = (400, 401, 402, 403, 404)
 #: what v2's constants (NORM_MARGIN) were set on
 TUNING_SEEDS_V2 = TUNING_SEEDS + HELD_OUT_SEEDS
 #: the right camera's photometric difference (as calibrated) and the rig's pose while driving
