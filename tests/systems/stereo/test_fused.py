@@ -47,3 +47,31 @@ def test_fused_is_the_or_of_the_two_detectors(case) -> None:
     assert not clear.obstacle.any() and clear.decision == "go"
     box = int(np.argmax(seq.obstacle_fraction[1]))
     assert hit.obstacle[box] and hit.decision != "go"
+
+
+def test_half_size_vdisparity_sees_the_box_and_halves_the_disparity(case) -> None:
+    from focalnav.systems.stereo.fused import HALF_VDISP
+
+    seq, _ = case
+    shape = seq.left.shape[1:]
+    full = VDisparityDetector(seq.roi, shape)
+    half = VDisparityDetector(seq.roi, shape, HALF_VDISP)
+    clear_f = full.step(seq.left[0], seq.right[0], images=True)
+    clear_h = half.step(seq.left[0], seq.right[0], images=True)
+    # the ROI's disparity at half size: half the full-size one, on a grid half the size
+    assert clear_h.remapped.shape == ((clear_f.remapped.shape[0] + 1) // 2, (clear_f.remapped.shape[1] + 1) // 2)
+    rows_f = np.nanmedian(clear_f.remapped, axis=1)[::2][:len(clear_h.remapped)]
+    rows_h = np.nanmedian(clear_h.remapped, axis=1)
+    ok = np.isfinite(rows_f) & np.isfinite(rows_h)
+    assert ok.sum() > 20 and np.median(np.abs(2 * rows_h[ok] - rows_f[ok])) < 1.0
+    assert not clear_h.obstacle.any()
+    box = int(np.argmax(seq.obstacle_fraction[1]))
+    assert half.step(seq.left[1], seq.right[1]).obstacle[box]
+
+
+def test_bad_downsample_is_refused() -> None:
+    from focalnav.core.errors import ConfigError
+    from focalnav.systems.stereo.baselines import VDisparityConfig
+
+    with pytest.raises(ConfigError, match="downsample"):
+        VDisparityConfig(downsample=3)

@@ -134,9 +134,15 @@ class VDisparityConfig:
     min_fraction: float = param(0.05, "obstacle pixels (of valid ones) that flag a sub-region", gt=0, le=1)
     inlier_px: float = param(1.5, "RANSAC inlier distance of a row's peak to the road line (px)", gt=0)
     front_action: str = param("stop", "decision for an obstacle in front", choices=("stop", "turn"))
+    downsample: int = param(1, "match on the pair reduced by this factor (cv2.pyrDown per halving: 1, 2 or 4);"
+                            " the ROI, disparities and margin_px / inlier_px are then in reduced pixels", ge=1, le=4)
+    roi_rows: bool = param(False, "match only the ROI's rows (plus a block of context above and below) instead of"
+                           " the whole frame")
 
     def __post_init__(self) -> None:
         validate(self)
+        if self.downsample not in (1, 2, 4):
+            raise ConfigError(f"downsample must be 1, 2 or 4, got {self.downsample}")
         if self.num_disparities % 16:
             raise ConfigError(f"num_disparities must be a multiple of 16, got {self.num_disparities}")
         if self.block_size % 2 == 0:
@@ -209,14 +215,34 @@ class VDisparityDetector:
         d[raw[:, ::-1] <= 0] = np.nan
         return d
 
+    def _reduced(self, left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, Roi, int]:
+        """Disparity (reduced px) of the rows ``r0:`` of the reduced pair that cover the reduced
+        ROI, the reduced ROI and ``r0``: what :meth:`step` works on."""
+        import cv2
+
+        f = self.config.downsample
+        x0, y0, x1, y1 = self.roi
+        if f > 1:
+            for _ in range(f // 2):  # 2 -> once, 4 -> twice
+                left, right = cv2.pyrDown(left), cv2.pyrDown(right)
+            h, w = left.shape
+            x0, y0, x1, y1 = x0 // f, y0 // f, min(w, -(-x1 // f)), min(h, -(-y1 // f))
+        r0, r1 = 0, left.shape[0]
+        if self.config.roi_rows:
+            pad = self.config.block_size
+            r0, r1 = max(0, y0 - pad), min(left.shape[0], y1 + pad)
+        return self.disparity(left[r0:r1], right[r0:r1]), (x0, y0, x1, y1), r0
+
     def step(self, left: np.ndarray, right: np.ndarray, *, images: bool = False) -> StereoDetection:
         left, right = check_pair(left, right)
         if left.shape != self.image_shape:
             raise InputError(f"images are {left.shape}, the detector was set up for {self.image_shape}")
         start = time.perf_counter()
-        d = self.disparity(left, right)
-        x0, y0, x1, y1 = self.roi
-        band = d[y0:y1]
+        if self.config.downsample == 1 and not self.config.roi_rows:
+            d, (x0, y0, x1, y1), r0 = self.disparity(left, right), self.roi, 0
+        else:
+            d, (x0, y0, x1, y1), r0 = self._reduced(left, right)
+        band = d[y0 - r0:y1 - r0]
         n = self.config.num_disparities
         valid_band = np.isfinite(band)
         rows_idx = np.nonzero(valid_band)[0]
@@ -228,7 +254,7 @@ class VDisparityDetector:
         ok = np.isfinite(sub)
         obst = ok & (np.where(ok, sub, 0) > road + self.config.margin_px)
         frac = []
-        for a0, _, b0, _ in subregions(self.roi):
+        for a0, _, b0, _ in subregions((x0, y0, x1, y1)):
             o = obst[:, a0 - x0:b0 - x0]
             v = ok[:, a0 - x0:b0 - x0]
             frac.append(o.sum() / max(v.sum(), 1))
@@ -237,7 +263,7 @@ class VDisparityDetector:
         decision = decide(obstacle, 1.0 - frac_a, self.config.front_action)
         elapsed = time.perf_counter() - start
         return StereoDetection(1.0 - frac_a, obstacle, decision, elapsed,
-                               d[y0:y1, x0:x1] if images else None,
+                               band[:, x0:x1] if images else None,
                                obst.astype(np.float32) if images else None)
 
 

@@ -26,6 +26,15 @@ from focalnav.systems.stereo.detector import StereoDetection, StereoDetector, de
 from focalnav.systems.stereo.files import DEFAULT_CONFIG
 from focalnav.systems.stereo.mapping import StereoMapping
 
+#: a cheaper v-disparity for the fusion: SGBM on the pair halved (cv2.pyrDown) over the ROI's rows
+#: only (~3-4 times faster than the whole full-size frame); margin and inlier distance the same in
+#: full-size px (1 reduced px = 2), and a sub-region flagged at 12 % obstacle pixels instead of 5 %
+#: (the halved disparity is coarser: at 5 % it raised false alarms). Set on stereo-road-v2's tuning
+#: seeds 200-201 and 300-303 (stereo-robust-v3's held-out seeds are 400-404): there false alarms
+#: 1.5 % and misses on >= 15 % coverage 14 %, against the full-size SGBM's 0.6 % and 12 %.
+HALF_VDISP = VDisparityConfig(matcher="sgbm", downsample=2, num_disparities=32, margin_px=1.0, inlier_px=0.75,
+                              min_fraction=0.12, roi_rows=True)
+
 
 @dataclass(frozen=True)
 class FusedDetection:
@@ -78,4 +87,4 @@ class FusedDetector:
         return self.step_both(left, right).detection
 
 
-__all__ = ["FusedDetection", "FusedDetector"]
+__all__ = ["HALF_VDISP", "FusedDetection", "FusedDetector"]
