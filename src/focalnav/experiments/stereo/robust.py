@@ -1,16 +1,20 @@
-"""``stereo-robust-v2``: the CLI's default score (match-norm, thresholds from
-``calibrate-threshold``) on held-out roads with varied obstacles, camera pairs that differ and a
-rig that pitches and rolls (issue 22).
+"""``stereo-robust-v3``: the CLI's default score (match-norm, thresholds from
+``calibrate-threshold``) and its fusion with v-disparity on held-out roads with varied
+obstacles, camera pairs that differ and a rig that pitches and rolls (issue 22).
 
 Road: ``stereo-road-v2`` (:mod:`focalnav.world.road`): v1's road, camera (320 x 240, 0.3 m
 baseline) and route, with six seeded obstacle events per seed (boxes of varied size crossing
 the lane, boxes standing beside it, cars ahead that the ego car closes on, oncoming cars, low
 kerbs), all gone by 15.5 s.
 
-Seeds: :data:`HELD_OUT_SEEDS_V2` (300-304) were fixed and committed before any run of this
-version; the obstacle generator was designed on 100-101 and v1 reported 200-204, so both are
-tuning seeds now (:data:`TUNING_SEEDS_V2`): the match-norm margin :data:`NORM_MARGIN` was set on
-them only.
+Seeds: :data:`HELD_OUT_SEEDS_V3` (400-404) were fixed and committed before any run of v3; the
+obstacle generator was designed on 100-101, v1 reported 200-204 and v2 300-304, so all are
+tuning seeds now (:data:`TUNING_SEEDS_V3`): the match-norm margin :data:`NORM_MARGIN` was fixed
+before v2's held-out run, the half-size v-disparity (:data:`~focalnav.systems.stereo.fused.HALF_VDISP`)
+was set on 200-201 and 300-303.
+
+v2 -> v3: ``vdisp-half`` (SGBM v-disparity on the halved pair, the ROI's rows only) and
+``match-norm-or-vdisp-half`` (its fusion with match-norm) added; held-out seeds 400-404.
 
 v1 -> v2: match-norm's T per sub-region now comes from obstacle-free pairs as calibrated (the
 ``calibrate-threshold`` workflow, each pair scored on its own, lowest less :data:`NORM_MARGIN`)
@@ -38,7 +42,10 @@ Methods (:data:`METHODS`):
   :data:`MATCH_MARGIN`;
 - ``always-go``: the do-nothing baseline (never flags);
 - ``vdisp-sgbm``: v-disparity with OpenCV SGBM (no mapping, no calibration of its own);
-- ``match-norm-or-vdisp``: flagged where either ``match-norm`` or ``vdisp-sgbm`` flags.
+- ``match-norm-or-vdisp``: flagged where either ``match-norm`` or ``vdisp-sgbm`` flags
+  (:class:`~focalnav.systems.stereo.fused.FusedDetector`);
+- ``vdisp-half``: v-disparity with :data:`~focalnav.systems.stereo.fused.HALF_VDISP`;
+- ``match-norm-or-vdisp-half``: flagged where ``match-norm`` or ``vdisp-half`` flags.
 
 Truth (right view): a sub-region holds an obstacle when obstacle pixels cover >= 10 % of it,
 is clear when none are in it, not scored in between. Per method and sub-region: F1,
@@ -67,6 +74,7 @@ from focalnav.systems.stereo import (
 )
 from focalnav.systems.stereo.baselines import VDisparityConfig, VDisparityDetector
 from focalnav.systems.stereo.files import DEFAULT_CONFIG
+from focalnav.systems.stereo.fused import HALF_VDISP
 from focalnav.systems.stereo.sim import SequenceRun, road_sequence, run_on_sequence
 from focalnav.world.road import LAST_OBSTACLE_S
 
@@ -83,6 +91,8 @@ HELD_OUT_SEEDS_V2 = (300, 301, 302, 303, 304)
 HELD_OUT_SEEDS_V3 = (400, 401, 402, 403, 404)
 #: what v2's constants (NORM_MARGIN) were set on
 TUNING_SEEDS_V2 = TUNING_SEEDS + HELD_OUT_SEEDS
+#: what v3's constants (HALF_VDISP) were set on
+TUNING_SEEDS_V3 = TUNING_SEEDS_V2 + HELD_OUT_SEEDS_V2
 #: the right camera's photometric difference (as calibrated) and the rig's pose while driving
 CONDITIONS = {
     "identical": {},
@@ -91,12 +101,13 @@ CONDITIONS = {
     "both": {"right_gain": 0.9, "right_offset": 10.0, "right_vignetting": 0.2, "pitch_deg": -1.0, "roll_deg": -1.0},
 }
 _POSE_KEYS = ("pitch_deg", "roll_deg")
-METHODS = ("match-norm", "match-norm-0.97", "nprod", "match", "always-go", "vdisp-sgbm", "match-norm-or-vdisp")
+METHODS = ("match-norm", "match-norm-0.97", "nprod", "match", "always-go", "vdisp-sgbm", "match-norm-or-vdisp",
+           "vdisp-half", "match-norm-or-vdisp-half")
 #: full-profile frame step (s): 0.4 s (39 frames per seed and condition) keeps the 20 renders of
 #: 50 frames inside this 2-core machine's time under load; v1 sampled every 0.2 s
 FULL_STEP = 0.4
-PROFILES = {"quick": {"seeds": HELD_OUT_SEEDS_V2[:1], "conditions": ("both",), "step": 0.8},
-            "full": {"seeds": HELD_OUT_SEEDS_V2, "conditions": tuple(CONDITIONS), "step": FULL_STEP}}
+PROFILES = {"quick": {"seeds": HELD_OUT_SEEDS_V3[:1], "conditions": ("both",), "step": 0.8},
+            "full": {"seeds": HELD_OUT_SEEDS_V3, "conditions": tuple(CONDITIONS), "step": FULL_STEP}}
 TRAIN_TIMES = (16.1, 16.7, 17.3, 17.9, 18.5, 19.1)
 CALIB_TIMES = (16.0, 16.8, 17.6, 18.4, 19.2)
 MATCH_MARGIN = 0.01
@@ -175,6 +186,9 @@ def _runs(seed: int, condition: str, step: float) -> tuple[dict[str, SequenceRun
     runs["match-norm-or-vdisp"] = run_on_sequence(
         FusedDetector(mapping, seq.roi, shape, configs["match-norm"], VDisparityConfig(matcher="sgbm")),
         seq.left, seq.right)
+    runs["vdisp-half"] = run_on_sequence(VDisparityDetector(seq.roi, shape, HALF_VDISP), seq.left, seq.right)
+    runs["match-norm-or-vdisp-half"] = run_on_sequence(
+        FusedDetector(mapping, seq.roi, shape, configs["match-norm"], HALF_VDISP), seq.left, seq.right)
     return runs, info
 
 
@@ -255,17 +269,18 @@ def markdown_table(rows, region: str = "all") -> str:
 
 
 EXPERIMENT = register(Experiment(
-    id="stereo-robust-v2",
-    title="Stereo: the default score (match-norm, calibrated T) on held-out roads with varied obstacles, "
-          "differing cameras, pitch and roll",
+    id="stereo-robust-v3",
+    title="Stereo: the default score (match-norm, calibrated T) and its fusion with v-disparity on held-out "
+          "roads with varied obstacles, differing cameras, pitch and roll",
     summary=("The CLI's default score, match-norm (per-sub-region tone curve and an online road-disparity "
              "correction) with T per sub-region from obstacle-free pairs (calibrate-threshold), on "
              "stereo-road-v2 (seeded crossing and standing boxes, cars ahead and oncoming, low kerbs) on "
-             "held-out seeds 300-304, with the right camera's gain/offset/vignetting changed and the rig "
+             "held-out seeds 400-404, with the right camera's gain/offset/vignetting changed and the rig "
              "pitched and rolled by 1 deg, beside match-norm at the fixed T = 0.97, the paper's NProd "
              "(T = 0.95), the plain match score with thresholds from clear pairs, v-disparity (SGBM), "
-             "match-norm OR v-disparity, and the do-nothing baseline (always go). F1, false-alarm and miss "
-             "rates per sub-region, and the miss rate on obstacles covering >= 15 % of a sub-region. "
+             "match-norm OR v-disparity (full size, and SGBM on the halved pair), and the do-nothing "
+             "baseline (always go). F1, false-alarm and miss rates per sub-region, and the miss rate on "
+             "obstacles covering >= 15 % of a sub-region. "
              "The paper reports no such figures."),
     paper="nn-stereo-obstacle-detection",
     trials=_trials,
