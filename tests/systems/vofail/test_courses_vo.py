@@ -120,27 +120,33 @@ def test_region_window_drift_matches_a_brute_force_scan():
     assert np.isfinite(got[reg == "sand"]).sum() > 0 and np.isnan(got[s < 10.0]).all()
 
 
-def test_course_data_labels_both_ways_and_round_trips_the_disk_cache(tmp_path, monkeypatch):
-    from focalnav.systems.vofail import courses as vc
+def test_course_data_v4_labels_both_ways_and_round_trips_the_disk_cache(tmp_path, monkeypatch):
+    """v4 (the experiments' path; v3's ``course_data`` shares the drive, VO and patch code)."""
+    from focalnav.systems.vofail import courses_v4 as v4
 
     monkeypatch.setenv("FOCALNAV_CACHE_DIR", str(tmp_path))
-    d = vc.course_data(2, 12.0)
+    d = v4.course_data_v4(2, 12.0)
     assert d.split == "train" and len(d) > 0 and d.patches.shape[1:] == (16, 96)
-    # the local label needs 7.5 m of driving behind the place; the paper's label is the error since restart
+    # the local label needs 7.5 m of driving behind the place; the paper's label is the error
+    # since restart < 1 m on a frame where the VO is not lost
     assert d.target_path_m.min() >= 7.5 - 1e-9
     frame = np.clip(np.searchsorted(d.frame_path_m, d.target_path_m - 1e-9), 0, len(d.frame_path_m) - 1)
-    np.testing.assert_array_equal(d.good_since_restart, d.errors_m[frame] < 1.0)
+    np.testing.assert_array_equal(d.good_since_restart, (d.errors_m[frame] < 1.0) & d.tracked[frame])
+    assert (d.errors_m <= v4.RESTART_M + 0.5).all()  # restarted once past 1 m (one frame's step beyond)
     np.testing.assert_array_equal(d.labels("local"), d.good_local)
     with pytest.raises(InputError, match="label must be"):
         d.labels("paper")
     assert set(d.region) <= {"gravel", "rock", "dirt", "sand", "grass", "mud"}
-    assert len(d.calib_methods) == len(d.sub_distance_m) and set(d.calib_methods) <= {"umeyama", "collinear-fallback"}
-    files = list(tmp_path.glob("vofail-course-data/*/data.npz"))
+    assert set(d.calib_methods) <= {"umeyama", "collinear-fallback"} and d.calib_clipped == 0
+    files = list(tmp_path.glob("vofail-course-vo/*/vo.npz"))
     assert len(files) == 1
-    again = vc.course_data(2, 12.0)  # read back from the cache file
-    for k in ("patches", "good_local", "good_since_restart", "region", "drift_pct", "errors_m"):
+    again = v4.course_data_v4(2, 12.0)  # from the cache file
+    for k in ("patches", "good_local", "good_since_restart", "region", "drift_pct", "errors_m", "tracked"):
         np.testing.assert_array_equal(getattr(again, k), getattr(d, k), err_msg=k)
-    assert again.calib_methods == d.calib_methods and again.vo_seconds == d.vo_seconds
+    assert again.vo_seconds == pytest.approx(d.vo_seconds)
+    # a stricter lost rule only adds poor frames
+    strict = v4.course_data_v4(2, 12.0, lost_min_inliers=10_000)
+    assert not strict.tracked.any() and not strict.good_since_restart.any()
 
 
 def test_v4_restarts_on_lost_frames_at_1_m_with_a_metric_calibration():
