@@ -27,7 +27,8 @@ own, interleaved on the same frame with OpenCV StereoSGBM (3-way, 64 disparities
 the same rows (the ROI's rows plus the block's half-height); prints median and 99th
 percentile of both and a verdict against the 5 ms target; then the thread CPU time of a
 :class:`~focalnav.systems.stereo.fused.FusedDetector` step (match-norm OR whole-frame SGBM
-v-disparity) on the same frames, as a ratio to the match-norm step. ``--part fit``: ``stereo fit``'s
+v-disparity, and with ``HALF_VDISP``: the halved pair over the ROI's rows) on the same frames,
+as a ratio to the match-norm step. ``--part fit``: ``stereo fit``'s
 library call on 3 obstacle-free 640 x 480 pairs, with and without cross-validation, against
 the 30 s target.
 """
@@ -51,6 +52,7 @@ from focalnav.systems.stereo import (
     fit_from_pairs,
 )
 from focalnav.systems.stereo.baselines import IpmDetector, VDisparityConfig, VDisparityDetector
+from focalnav.systems.stereo.fused import HALF_VDISP
 from focalnav.systems.stereo.sim import road_sequence
 
 W, H = 640, 480
@@ -113,19 +115,21 @@ def sequence_part(n_frames: int) -> None:
     print(f"  verdict: median {med:.2f} ms per frame {'meets' if med <= 5.0 else 'MISSES'} the 5 ms target"
           f" (99th percentile {p99:.2f} ms); thread CPU time median {np.median(oc):.2f} ms"
           f" {'meets' if np.median(oc) <= 5.0 else 'MISSES'} it (wall time counts the waits of a loaded machine)")
-    # FusedDetector (match-norm OR SGBM v-disparity on the whole frame), after the loop above
-    fused = FusedDetector(mapping, seq.roi, (H, W), DEFAULT_CONFIG)
-    fused.step(seq.left[0], seq.right[0])
-    fused.reset()
-    fc = []
-    for a, b in zip(seq.left, seq.right, strict=True):
-        c0 = time.thread_time()
-        fused.step(a, b)
-        fc.append(time.thread_time() - c0)
-    fc_ms = 1e3 * np.array(fc)
-    print(f"  FusedDetector step (match-norm OR SGBM v-disparity, whole frame), thread CPU time: median"
-          f" {np.median(fc_ms):.2f} ms, p99 {np.percentile(fc_ms, 99):.2f} ms: x{np.median(fc_ms) / np.median(oc):.1f}"
-          f" the match-norm step's")
+    # FusedDetector (match-norm OR SGBM v-disparity), after the loop above: whole frame, and the
+    # halved pair over the ROI's rows (HALF_VDISP)
+    for label, vcfg in (("whole frame", VDisparityConfig()), ("HALF_VDISP: halved, ROI rows", HALF_VDISP)):
+        fused = FusedDetector(mapping, seq.roi, (H, W), DEFAULT_CONFIG, vcfg)
+        fused.step(seq.left[0], seq.right[0])
+        fused.reset()
+        fc = []
+        for a, b in zip(seq.left, seq.right, strict=True):
+            c0 = time.thread_time()
+            fused.step(a, b)
+            fc.append(time.thread_time() - c0)
+        fc_ms = 1e3 * np.array(fc)
+        print(f"  FusedDetector step (match-norm OR SGBM v-disparity, {label}), thread CPU time: median"
+              f" {np.median(fc_ms):.2f} ms, p99 {np.percentile(fc_ms, 99):.2f} ms:"
+              f" x{np.median(fc_ms) / np.median(oc):.1f} the match-norm step's")
 
 
 def fit_part() -> None:
