@@ -37,7 +37,8 @@ Profiles
 - ``quick`` (smoke test; training courses only): train on 25 m of course 2, validate on course
   1, "test" on course 3; 800 patches, 3 epochs, both labels, one seed.
 - ``full``: 100 m of training courses 1-6, validation 7, 8, 101-103, held-out test 201-203;
-  4000 training patches (seeded subset of ~25,000), 10 epochs from lr 2e-3 (cosine), training
+  4000 training patches (seeded subset of ~25,000), 5 epochs from lr 2e-3 (cosine; sized for the
+  shared 2-core CPU), training
   seeds 0, 1, 2, both labels.
 """
 
@@ -65,7 +66,7 @@ logger = logging.getLogger(__name__)
 
 PROFILES = {
     "quick": {"n_train": 800, "n_eval": 800, "epochs": 3, "lr": 2e-3, "seeds": (0,)},
-    "full": {"n_train": 4000, "n_eval": 2000, "epochs": 10, "lr": 2e-3, "seeds": (0, 1, 2)},
+    "full": {"n_train": 4000, "n_eval": 2000, "epochs": 5, "lr": 2e-3, "seeds": (0, 1, 2)},
 }
 PAPER_TEST_ACCURACY = 0.86
 LABELS = ("since-restart", "local")
@@ -369,7 +370,7 @@ EXPERIMENT = register(Experiment(
         "Data: simulated vofail-dataset-v4 courses (stereo ORB VO standing in for DSO), 100 m each; far "
         "fewer patches than the paper's ~600,000.",
         "The CNN is a small ResNeXt-style net (16-channel stem, 2 blocks of cardinality 4) on 16 x 96 grey "
-        "patches, trained from scratch (paper: SE-ResNeXt-50 with ImageNet weights) for 10 epochs from lr 2e-3 "
+        "patches, trained from scratch (paper: SE-ResNeXt-50 with ImageNet weights) for 5 epochs from lr 2e-3 "
         "(cosine decay; paper lr 1e-4; CPU time) on 4000 patches, batch 64, plain dropout, flip and brightness "
         "augmentation, the best validation epoch kept.",
         "Scored by balanced accuracy (mean over the test courses) as the headline, since the classes are "
