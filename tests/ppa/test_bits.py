@@ -85,3 +85,13 @@ def test_neighbour_or_equals_or_of_readers(width: int, boundary: bool, rng) -> N
             np.testing.assert_array_equal(bits.neighbour_or(words, width, dirs, boundary), expected)
     with pytest.raises(ValueError, match="no known direction"):
         bits.neighbour_or(words, width, (), boundary)
+
+
+@pytest.mark.parametrize("shape", [(1, 256, 256), (3, 24, 70), (2, 5, 64), (1, 7, 129)])
+def test_pack_positive_equals_pack_of_the_comparison(shape: tuple[int, int, int]) -> None:
+    """binarise's one-pass packing: zeros, -0.0 and NaN are not positive, as in numpy."""
+    v = np.random.default_rng(sum(shape)).standard_normal(shape).astype(np.float32)
+    v[np.abs(v) < 0.3] = 0.0
+    v.flat[::17] = np.nan
+    v.flat[::23] = -0.0
+    assert np.array_equal(bits.pack_positive(v), bits.pack(v > 0))

@@ -13,6 +13,7 @@ updates 64 PEs, so a digital instruction costs about a microsecond at 256 x 256.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 WORD = 64
@@ -50,6 +51,27 @@ def pack(plane: np.ndarray) -> np.ndarray:
     packed = np.ascontiguousarray(np.packbits(plane, axis=-1, bitorder="little"))
     rows = packed.view("<u8").astype(np.uint64, copy=False)  # (..., H, nw)
     return np.ascontiguousarray(np.swapaxes(rows, -1, -2))
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
+def _pack_positive(values, out):  # pragma: no cover - compiled
+    b_n, h, w = values.shape
+    for b in range(b_n):
+        for r in range(h):
+            for k in range(out.shape[1]):
+                word = np.uint64(0)
+                c0 = k * WORD
+                for c in range(c0, min(c0 + WORD, w)):
+                    word |= np.uint64(values[b, r, c] > 0) << np.uint64(c - c0)
+                out[b, k, r] = word
+
+
+def pack_positive(values: np.ndarray) -> np.ndarray:
+    """``pack(values > 0)`` of a (B, H, W) float32 plane in one compiled pass (no boolean plane);
+    returns (B, ceil(W / 64), H) uint64 words."""
+    out = np.empty(words_shape(values.shape), np.uint64)
+    _pack_positive(values, out)
+    return out
 
 
 def unpack(words: np.ndarray, width: int) -> np.ndarray:

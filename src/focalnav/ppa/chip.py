@@ -175,7 +175,11 @@ class PPA:
         self._pool: list[np.ndarray] = []
         self._flag_all = True
         self._flag_u8: np.ndarray | None = None
-        self._digital["FLAG"] = self._ones_words()
+        # FLAG after all(): one read-only array (FLAG's words are replaced, never written in
+        # place; a write into it would raise, not spread)
+        self._all_words = self._ones_words()
+        self._all_words.setflags(write=False)
+        self._digital["FLAG"] = self._all_words
         n = b * h * w
         level = self.error.level
         self._bank = NoiseBank(self._rng, n) if level >= 1 else None
@@ -817,7 +821,7 @@ class PPA:
 
     def all(self) -> None:
         """Set FLAG everywhere (analog writes unmasked)."""
-        self._digital["FLAG"] = self._ones_words()
+        self._digital["FLAG"] = self._all_words
         self._flag_all = True
         self._flag_u8 = None
         self.counter.add("all")
@@ -839,9 +843,10 @@ class PPA:
     def binarise(self, dst: str, src: str) -> None:
         """1-bit ADC: digital ``dst = src > 0`` (``where(src)``, copy FLAG, ``all()``)."""
         self._check_digital(dst)
-        self.where(src)
+        words = bits.pack_positive(self._source(src))  # what where(src) would put in FLAG
+        self.counter.add("where")
         self.counter.add("digital")
-        self._dwrite(dst, self._digital["FLAG"].copy())
+        self._dwrite(dst, words)
         self.all()
 
     def set(self, dst: str, value: bool) -> None:
