@@ -95,3 +95,18 @@ def test_pack_positive_equals_pack_of_the_comparison(shape: tuple[int, int, int]
     v.flat[::17] = np.nan
     v.flat[::23] = -0.0
     assert np.array_equal(bits.pack_positive(v), bits.pack(v > 0))
+
+
+@pytest.mark.parametrize("shape", [(1, 256, 256), (3, 24, 70), (1, 7, 129)])
+def test_clip_times_bits_equals_numpy(shape: tuple[int, int, int]) -> None:
+    """A masked global sum's plane: numpy's clip then product with the unpacked mask, bit for
+    bit (-0.0 outside the mask where the value is negative; NaN kept inside)."""
+    rng = np.random.default_rng(sum(shape))
+    v = rng.uniform(-300, 300, shape).astype(np.float32)
+    v.flat[::29] = np.nan
+    v.flat[::31] = -0.0
+    mask = rng.random(shape) > 0.4
+    words = bits.pack(mask)
+    expected = np.clip(v, -128, 127) * bits.unpack(words, shape[-1])
+    out = bits.clip_times_bits(v, words, -128, 127, np.empty_like(v))
+    assert np.array_equal(out.view(np.uint32), expected.view(np.uint32))

@@ -74,6 +74,27 @@ def pack_positive(values: np.ndarray) -> np.ndarray:
     return out
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
+def _clip_times_bits(values, words, lo, hi, out):  # pragma: no cover - compiled
+    b_n, h, w = values.shape
+    for b in range(b_n):
+        for r in range(h):
+            for c in range(w):
+                v = values[b, r, c]
+                v = lo if v < lo else (hi if v > hi else v)  # numpy's clip (NaN stays NaN)
+                bit = (words[b, c // WORD, r] >> np.uint64(c % WORD)) & np.uint64(1)
+                out[b, r, c] = v * np.float32(bit)
+
+
+def clip_times_bits(values: np.ndarray, words: np.ndarray, lo: float, hi: float,
+                    out: np.ndarray) -> np.ndarray:
+    """``out = np.clip(values, lo, hi) * unpack(words)`` for (B, H, W) float32 ``values`` and
+    their (B, nw, H) words, in one compiled pass, bit for bit numpy's two (a negative value
+    outside the mask gives -0.0 as numpy's product does); returns ``out``."""
+    _clip_times_bits(values, words, np.float32(lo), np.float32(hi), out)
+    return out
+
+
 def unpack(words: np.ndarray, width: int) -> np.ndarray:
     """Unpack uint64 words (..., nw, H) into a boolean plane (..., H, width)."""
     rows = np.ascontiguousarray(np.swapaxes(words, -1, -2)).astype("<u8", copy=False)

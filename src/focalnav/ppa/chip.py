@@ -1063,9 +1063,10 @@ class PPA:
             raise InputError(f"global_sum needs an analog register or PIX, got {src!r}")
         if mask is not None:
             words = self._check_digital(mask)
-        values = np.clip(self._source(src), ADC_MIN, ADC_MAX, out=self._scratch())  # no new plane
-        if mask is not None:
-            np.multiply(values, bits.unpack(words, self.config.width), out=values)  # 0 outside
+        if mask is None:
+            values = np.clip(self._source(src), ADC_MIN, ADC_MAX, out=self._scratch())  # no new plane
+        else:  # clipped, 0 outside the mask: one compiled pass
+            values = bits.clip_times_bits(self._source(src), words, ADC_MIN, ADC_MAX, self._scratch())
         res = values.sum(axis=(1, 2), dtype=np.float64)
         self._release(values)
         if self._bank is not None and self.error.global_sum_relative_sigma:
