@@ -202,6 +202,7 @@ class PPA:
         self._in_held: list[int | None] = [None] * 4
         self._in_next = 0
         self._measured: dict[str, float] = {}  # largest |value| of a kernel write's results
+        self._kernel_scratch: tuple[np.ndarray, ...] | None = None
 
     # ------------------------------------------------------------------ helpers
     @property
@@ -388,7 +389,10 @@ class PPA:
         tb = self._transfer_bank
         offsets = [tb.next_offset() for _ in range(draws)] if tb is not None else ()
         e = self.error
-        scratch = (self._scratch(), self._scratch(), self._scratch())
+        scratch = self._kernel_scratch
+        if scratch is None:  # the kernel's temporaries, free again when it returns
+            scratch = self._kernel_scratch = tuple(np.empty(self._shape, np.float32)
+                                                   for _ in range(3))
         noise.macro_write(
             op, planes, self._analog[dsts[0]], self._analog[dsts[1]],
             bank=None if tb is None else tb.values, offsets=offsets, fpn=self._fpn,
@@ -396,7 +400,7 @@ class PPA:
             scale=1.0 - e.transfer_loss,
             saturation=(e.saturation_knee, e.saturation_limit) if reach else None,
             boundary=self.config.analog_boundary)
-        for plane in (*scratch, *borrowed):
+        for plane in borrowed:
             self._release(plane)
         self._measured.clear()
         if reach:
