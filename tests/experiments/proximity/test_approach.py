@@ -94,3 +94,20 @@ def test_v3_trials_and_heldout_courses() -> None:
     assert len(v3) == 18 and len(heldout_courses_v3(quick=True)) == 3
     assert not {(c.start, c.speed) for c in v3} & {(c.start, c.speed) for c in v2}
     assert not {c.speed for c in v3} & {c.speed for c in v2}
+
+
+def test_v3_predictors_on_short_approaches(monkeypatch) -> None:
+    courses = approach_courses(quick=True)
+    runs = tuple(drive_approach(ApproachCourse(c.name, c.target, c.start, c.speed, 0.2)) for c in courses[:1])
+    monkeypatch.setattr(pa, "heldout_approaches_v3", lambda quick, setup="v2", error=0: runs)
+    spec = DatasetSpec(n_trials=1, n_train=1, min_duration_s=1.0, max_duration_s=1.0)
+    base = {"n_hidden": 2, "epochs": 2, "samples": 2, "mirrored": True, "courses": "heldout-v3", "quick_courses": True,
+            **pa._spec_params(spec)}
+    out = {p: {m.name: m for m in pa._run_v3(Trial(p, {"predictor": p, **base}))} for p in pa.PREDICTORS_V3}
+    assert all(len(v) == 12 for v in out.values())
+    assert "mean of 4" in out["networks"]["left_spearman"].note  # 2 samples + their mirror twins
+    assert "networks-v2.json" in out["networks-v2"]["left_spearman"].note
+    const = constant_predictor(pa.dataset(spec).augmented().train, side="left")
+    assert out["constant"]["left_mean_output_far"].value == pytest.approx(const)
+    for p in ("networks", "networks-v2", "linear"):  # real outputs, not the constant
+        assert out[p]["left_mean_output_far"].value != pytest.approx(const)
