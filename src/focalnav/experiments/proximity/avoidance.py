@@ -1,7 +1,7 @@
 """``proximity-avoidance-v4``: closed-loop obstacle avoidance (proximity paper IV-B, Fig. 9).
 
 v4 (replaces v3): the networks in the loop are the mean over initialisation samples and mirror
-twins of N = 4 networks (:data:`ENSEMBLE_NETS`, those of ``proximity-approach-v3``); the
+twins of N = 12 networks (:data:`ENSEMBLE_NETS`, those of ``proximity-approach-v3``); the
 baselines' trials are unchanged.
 
 v3 (replaces v2): the test room ``proximity-test-room-v2`` (its own textures and light),
@@ -88,13 +88,16 @@ PROFILES = {
     "full": {"spec": V2_FULL_SPEC, "n_hidden": 12, "epochs": 40, "trials": 30,
              "duration": {"car": 6.0, "rover": 8.0}, "roam_trials": 5, "roam_s": 60.0},
 }
-#: The networks of v4 (and of ``proximity-approach-v3``), chosen on tuning data only (issue 24:
-#: the held-out training-room trials and proximity-approach-v2's courses): per sensor the mean
-#: of the mask-1111 networks of ``samples`` initialisations and their mirror twins
-#: (:func:`ensemble_avoidance_nets`); N = 4 overfits less than v3's N = 12 on 166 s of driving.
+#: The networks of v4 (and of ``proximity-approach-v3``): per sensor the mean of the mask-1111
+#: networks of ``samples`` initialisations and their mirror twins (:func:`ensemble_avoidance_nets`).
+#: Chosen on tuning data only (issue 24: proximity-approach-v2's courses and the held-out
+#: training-room trials), before any predictor ran on v3's held-out courses, by the rule "most
+#: of the six approach targets met on v2's courses, ties by held-out-trial Spearman": N = 12,
+#: samples 0-1 with twins met all six; N = 4, samples 0-2 with twins ranked as well but gave
+#: 14-21% false alarms (docs/proximity.md).
 ENSEMBLE_NETS = {
     "quick": {"n_hidden": 4, "epochs": 10, "samples": 1, "mirrored": True},
-    "full": {"n_hidden": 4, "epochs": 40, "samples": 3, "mirrored": True},
+    "full": {"n_hidden": 12, "epochs": 40, "samples": 2, "mirrored": True},
 }
 PROFILES_V4 = {k: {**PROFILES[k], **ENSEMBLE_NETS[k]} for k in PROFILES}
 #: Paper Fig. 9 (collisions as a rate per trial; speeds in m/s in x in (-1, 1)).
@@ -313,9 +316,9 @@ EXPERIMENT = register(Experiment(
     run_trial=_run_trial,
     figures=_figures,
     departures=(
-        "The networks in the loop are, per sensor, the mean of N = 4 networks of 3 "
-        "initialisations and their mirror twins (ENSEMBLE_NETS; v3: one N = 12 network per "
-        "sensor, as in the paper): one network of 166 s of training driving overfits.",
+        "The networks in the loop are, per sensor, the mean of the N = 12 networks of 2 "
+        "initialisations and their mirror twins (ENSEMBLE_NETS; v3: one network per sensor, as "
+        "in the paper): one network of 166 s of training driving overfits.",
         "The quick profile trains N = 4 networks for 10 trainbr epochs on 6 s of data: they "
         "do not avoid the container; only the full profile's networks are meant to.",
         "Controller gains, thresholds and the car's throttle profile are ours (the paper "
