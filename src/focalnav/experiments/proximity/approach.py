@@ -258,7 +258,7 @@ def _run_v3(trial: Trial) -> list[Metric]:
         what = (f"networks: mean of {len(nets[0].members)} (N = {p['n_hidden']}, samples 0-{int(p['samples']) - 1}"
                 f"{', with mirror twins' if p['mirrored'] else ''})")
     elif predictor == "networks-v2":
-        shipped = load_network_set(default_network_set_path())
+        shipped = load_network_set(default_network_set_path().with_name("networks-v2.json"))  # not the default
         outs = [network_outputs(shipped.networks, a) for a in runs]
         what = "networks-v2: the shipped networks-v2.json (N = 12, sample 0, as in proximity-approach-v2)"
     else:
