@@ -385,6 +385,25 @@ def test_fused_noisy_macros_bit_identical_to_the_program(level: int, error: dict
                                   ref._transfer_bank.draw(ref._shape) if ref._transfer_bank else 0)
 
 
+@pytest.mark.parametrize("amplitude", [20.0, 125.0])
+@pytest.mark.parametrize("batch", [None, 2])
+def test_fused_macros_in_place_bit_identical(amplitude: float, batch: int | None) -> None:
+    """Macros whose destination is their source (abs(A, A) runs its own compiled loop, the
+    third write reading what the second wrote), as the one-write-at-a-time program."""
+    fused, ref = _noisy_twins(3, batch, amplitude)
+    for ppa in (fused, ref):
+        for _ in range(2):
+            ppa.abs("A", "A")
+            ppa.mov("B", "B")
+            ppa.add("C", "C", "C")
+            ppa.sub("D", "D", "E")
+            ppa.div2("E", "E")
+            ppa.movx("F", "F", "south")
+            ppa.bus("A", "A", "B")
+    for r in ("A", "B", "C", "D", "E", "F", "NEWS"):
+        np.testing.assert_array_equal(fused.peek(r), ref.peek(r), err_msg=r)
+
+
 def _apply_macro(ppa: PPA, op: int, a: str, b: str, c: str, src: str, d: str, value: int) -> None:
     ppa.set_in(value)
     if op == 0:

@@ -167,7 +167,7 @@ def _noisy_write_kernel(value, noise, fpn, scale, knee, span):  # pragma: no cov
 # Operation codes of :func:`macro_write` (the chip's macro table says which writes each is).
 OP_BUS, OP_BUS2, OP_MOV, OP_ADD, OP_SUB, OP_DIV2, OP_ABS = range(7)
 OP_MOVX = 8  # + direction index (north, east, south, west)
-_F_NOISE, _F_SCALE, _F_KNEE, _F_FPN, _F_MASK = 1, 2, 4, 8, 16
+_F_NOISE, _F_SCALE, _F_KNEE, _F_FPN, _F_MASK, _F_INPLACE = 1, 2, 4, 8, 16, 32
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
@@ -311,7 +311,7 @@ def _ev(x, sign, h, scale, bank, off, j, fpn):  # pragma: no cover - compiled
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
 def _fused_macro(op, s0, s1, s2, s3, nsrc, news, dst, bank, o1, o2, o3, fpn, scale, scratch,
-                 boundary, height, width):  # pragma: no cover - compiled
+                 boundary, height, width, inplace):  # pragma: no cover - compiled
     """A macro with no saturation check and no mask in one pass per PE (movx: two, the second
     reading the neighbour's NEWS in place): each PE goes through all of the program's writes
     in their order while in registers. The writes are element-wise, so per PE the reads see
@@ -352,13 +352,23 @@ def _fused_macro(op, s0, s1, s2, s3, nsrc, news, dst, bank, o1, o2, o3, fpn, sca
             n = _ev(s0[j], m1, half, scale, bank, o1, j, fpn)
             news[j] = n
             dst[j] = _ev(n, m1, one, scale, bank, o3, j, fpn)
+    elif op == OP_ABS and inplace:  # abs(d, d): the third write reads what the second wrote
+        for j in range(size):  # dst alone is read and written: LLVM vectorises (with s0 as
+            # another pointer to it, its overlap check fails and the loop runs scalar, ~5x slower)
+            n = _ev(dst[j], m1, one, scale, bank, o1, j, fpn)
+            news[j] = n
+            d = _ev(n, m1, one, scale, bank, o2, j, fpn)
+            again = _ev(d, m1, one, scale, bank, o3, j, fpn)
+            dst[j] = again if n > _ZERO else d
     elif op == OP_ABS:  # where(NEWS > 0): dst = -s0, s0 read after dst's first write
         for j in range(size):
             n = _ev(s0[j], m1, one, scale, bank, o1, j, fpn)
             news[j] = n
-            dst[j] = _ev(n, m1, one, scale, bank, o2, j, fpn)
-            again = _ev(s0[j], m1, one, scale, bank, o3, j, fpn)
-            dst[j] = again if n > _ZERO else dst[j]
+            d = _ev(n, m1, one, scale, bank, o2, j, fpn)
+            dst[j] = d
+            again = _ev(s0[j], m1, one, scale, bank, o3, j, fpn)  # s0 may be dst: reads d
+            dst[j] = again if n > _ZERO else d  # a select of two values (not of dst[j]: a
+            # select with a reloaded operand becomes a masked store, ~10x slower on AMD)
     else:  # movx: NEWS = -s0 everywhere, then dst = -(the neighbour's NEWS, edge beyond)
         for j in range(size):
             news[j] = _ev(s0[j], m1, one, scale, bank, o1, j, fpn)
@@ -574,10 +584,10 @@ def _macro_kernel(op, s0, s1, s2, s3, nsrc, news, dst, bank, o1, o2, o3, fpn, ma
                                   scale, knee, span, scratch, boundary, height, width)
         elif flags & _F_FPN:
             _fused_macro(op, s0, s1, s2, s3, nsrc, news, dst, bank, o1, o2, o3, fpn, scale,
-                         scratch, boundary, height, width)
+                         scratch, boundary, height, width, (flags & _F_INPLACE) != 0)
         else:
             _fused_macro(op, s0, s1, s2, s3, nsrc, news, dst, bank, o1, o2, o3, None, scale,
-                         scratch, boundary, height, width)
+                         scratch, boundary, height, width, (flags & _F_INPLACE) != 0)
         return
     if op == OP_BUS:
         _write(dst, s0, s1, s2, s3, nsrc, False, bank, o1, fpn, flags, scale, knee, span,
@@ -660,6 +670,8 @@ def macro_write(op: int, sources: Sequence[np.ndarray], news: np.ndarray, dst: n
         mask = _NO_MASK
     else:
         flags |= _F_MASK
+    if sources and sources[0] is dst:
+        flags |= _F_INPLACE
     o = (*offsets, 0, 0, 0)
     s = (*sources, dst, dst, dst, dst)
     # span rounded to float32 in the kernel from the float64 difference, as noisy_write does
