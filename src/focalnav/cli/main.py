@@ -177,12 +177,12 @@ def _build_parser() -> argparse.ArgumentParser:
                               description="Run a set of three trained proximity networks on an ordered list of"
                                           " images (or a folder): one line per frame with the left, centre and"
                                           " right estimates (m). Default: the networks shipped with the"
-                                          " package (proximity-approach-v2's full profile, chip set-up v2);"
+                                          " package (proximity-approach-v3's full profile, chip set-up v2);"
                                           " --model FILE runs another network file"
                                           " (focalnav.systems.proximity.networks).")
     est.add_argument("frames", nargs="+", type=Path, metavar="FRAMES")
     est.add_argument("--model", type=Path, metavar="FILE",
-                     help="network set (.json) to use (default: the shipped networks-v2.json)")
+                     help="network set (.json) to use (default: the shipped networks-v3.json)")
     est.add_argument("--json", action="store_true", help="print JSON instead of a table")
     est.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the chip's noise (default 0)")
 

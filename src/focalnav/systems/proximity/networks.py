@@ -19,10 +19,14 @@ Version 2 (issue 24) holds, per side, the members of an
 
 A file whose checksum does not match its contents (edited, truncated, corrupt) is refused.
 
-The package ships one set, :func:`default_network_set_path` (``focalnav/data/proximity/
-networks-v2.json``): the networks of ``proximity-approach-v2``'s full profile (chip set-up
-v2, error level 0); its ``produced_by`` names the command that reproduces it
-(:func:`focalnav.experiments.proximity.approach.export_networks`).
+The package ships two sets. The default, :func:`default_network_set_path` (``focalnav/data/
+proximity/networks-v3.json``, version 2): ``proximity-approach-v3``'s full-profile networks,
+per sensor the mean of the N = 12 networks of two initialisations and their mirror twins
+(better than v2 on the held-out approaches; docs/proximity.md), made by
+:func:`focalnav.experiments.proximity.approach.export_networks_v3`. ``networks-v2.json``
+(version 1): one network per sensor, ``proximity-approach-v2``'s
+(:func:`~focalnav.experiments.proximity.approach.export_networks`). Both: chip set-up v2,
+error level 0; ``produced_by`` names the command that reproduces the file.
 """
 
 from __future__ import annotations
@@ -148,7 +152,7 @@ def load_network_set(path: str | Path) -> NetworkSet:
 
 
 #: File name of the shipped network set under ``focalnav/data/proximity``.
-DEFAULT_NETWORKS = "networks-v2.json"
+DEFAULT_NETWORKS = "networks-v3.json"
 
 
 def default_network_set_path() -> Path:
