@@ -32,7 +32,8 @@ SCORE_HELP = ("match-norm (the default): the match score after a tone curve per 
               " rig pitch; T = 0.97. nprod: the paper's correlation of raw grey levels (insensitive: a box on"
               " 15-20 %% of a sub-region scores above 0.95); match: focalnav's misplacement-tolerant agreement"
               " score; match-lr: match, counting only the flagged pixels a disparity check confirms above the road."
-              " For nprod, match and match-lr set T on obstacle-free pairs (calibrate-threshold)")
+              " Set T on obstacle-free pairs of your rig (calibrate-threshold) for every score: for match-norm"
+              " 0.97 is a fallback, a calibrated T is more sensitive")
 
 
 def _num(v: float) -> float | None:

@@ -6,11 +6,13 @@ and the right image disagree; a uniform or weakly textured face (a flat car's ba
 road-like texture) disagrees only along its edges, and a low kerb's top lies near the road
 plane, so on ``stereo-road-v2`` match-norm misses most such frames. v-disparity (OpenCV SGBM,
 :class:`~focalnav.systems.stereo.baselines.VDisparityDetector`) propagates the edges' disparity
-over the face and finds them, at ~5-10 times match-norm's time per frame; it needs a rectified
+over the face and finds them, at ~10 times match-norm's time per frame on the whole frame (~2.3
+times with :data:`HALF_VDISP`, both with match-norm included); it needs a rectified
 pair (no calibration). :class:`FusedDetector` runs both on every frame: ``obstacle`` = match-norm's
 OR v-disparity's flag per sub-region; ``r`` is match-norm's score (its thresholds apply to it);
 :meth:`FusedDetector.step_both` also returns each detector's own result. This is
-``match-norm-or-vdisp`` of ``stereo-robust-v2``.
+``match-norm-or-vdisp`` (and, with :data:`HALF_VDISP`, ``match-norm-or-vdisp-half``) of
+``stereo-robust-v3``.
 """
 
 from __future__ import annotations
