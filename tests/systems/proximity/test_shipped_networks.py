@@ -1,5 +1,6 @@
-"""The network set shipped with the package (proximity-approach-v2's full profile): it loads,
-says how it was made, and follows distance on a rendered approach in the test room."""
+"""The network sets shipped with the package: the default networks-v3.json (proximity-approach-v3's
+full profile, a mean of networks per sensor) and networks-v2.json (one network per sensor): they
+load, say how they were made, and the default follows distance on a rendered approach."""
 
 from __future__ import annotations
 
@@ -12,27 +13,37 @@ from focalnav.systems.proximity.approach import (
     drive_approach,
     network_outputs,
 )
+from focalnav.systems.proximity.ensemble import EnsembleNet
 from focalnav.systems.proximity.features import feature_setup
 from focalnav.systems.proximity.networks import default_network_set_path, load_network_set
 
 
-def test_shipped_set_loads_and_names_its_origin() -> None:
-    nets = load_network_set(default_network_set_path())  # checksum verified on load
-    assert nets.setup == "v2" and nets.error == 0
-    assert "export_networks" in nets.produced_by
-    for m, side in zip(nets.networks, ("left", "centre", "right"), strict=True):
-        assert (m.side, m.mask, m.n_hidden, m.trainer, m.epochs) == (side, "1111", 12, "trainbr", 40)
-        assert m.net.n_params == n_params_for(40, 12, 1) < 700  # the paper: < 700 parameters each
-        assert np.isfinite(m.mean_test_mse)
+def test_shipped_sets_load_and_name_their_origin() -> None:
+    v3 = load_network_set(default_network_set_path())  # checksum verified on load
+    assert default_network_set_path().name == "networks-v3.json"
+    assert v3.setup == "v2" and v3.error == 0 and "export_networks_v3" in v3.produced_by
+    twin = {"left": "right", "centre": "centre", "right": "left"}
+    for e, side in zip(v3.networks, ("left", "centre", "right"), strict=True):
+        assert isinstance(e, EnsembleNet) and e.side == side
+        # samples 0 and 1 of this side, then the mirror side's two read mirrored features
+        assert [(m.side, m.sample, mir) for m, mir in e.members] == [
+            (side, 0, False), (side, 1, False), (twin[side], 0, True), (twin[side], 1, True)]
+        for m, _ in e.members:
+            assert (m.mask, m.n_hidden, m.trainer, m.epochs) == ("1111", 12, "trainbr", 40)
+            assert m.net.n_params == n_params_for(40, 12, 1) < 700  # the paper: < 700 parameters each
+    v2 = load_network_set(default_network_set_path().with_name("networks-v2.json"))
+    assert "export_networks(" in v2.produced_by
+    for m, side in zip(v2.networks, ("left", "centre", "right"), strict=True):
+        assert (m.side, m.mask, m.n_hidden, m.sample) == (side, "1111", 12, 0) and np.isfinite(m.mean_test_mse)
 
 
-def test_shipped_centre_network_follows_the_container() -> None:
-    # the straight approach at the IR-dark container (0 deg, 0.7 m/s) of the test room v2
-    course = approach_courses("proximity-test-room-v2", quick=True)[0]
-    assert course.target == "container"
+def test_shipped_centre_estimate_follows_the_container() -> None:
+    # the straight approach at the IR-dark container of test room v2 at 1.2 m/s (73 steps; a
+    # tuning course of proximity-approach-v2, not one of v3's held-out ones)
+    course = next(c for c in approach_courses("proximity-test-room-v2") if c.name == "container/+0deg/1.2mps")
     a = drive_approach(course, scenario="proximity-test-room-v2", feature_config=feature_setup("v2"))
     nets = load_network_set(default_network_set_path())
     s = approach_scores([a], [network_outputs(nets.networks, a)], 1)
-    assert s.n_in_range > 30
-    # measured 0.63 (50 in-range steps; mean output 0.35 m in range vs 0.74 m beyond 1 m)
+    assert s.n_in_range > 20
+    # measured 0.95 (29 in-range steps; mean output 0.48 m in range vs 0.75 m beyond 1 m)
     assert s.spearman > 0.5 and s.mean_output_in_range < s.mean_output_far - 0.2
