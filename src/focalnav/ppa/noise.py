@@ -299,7 +299,7 @@ def _shift_neg(out, news, direction, edge, height, width):  # pragma: no cover -
                 out[base + k] = news[base + k - _U(1)]
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False, inline="always")
+@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
 def _ev(x, sign, h, scale, bank, off, j, fpn):  # pragma: no cover - compiled
     """One write's value at PE j: x * sign [* 0.5] * scale + draw [+ fpn], the float32
     operations of :func:`_error_values` in its order (fpn None: no fixed pattern)."""
@@ -400,7 +400,7 @@ def _fused_macro(op, s0, s1, s2, s3, nsrc, news, dst, bank, o1, o2, o3, fpn, sca
                                         base + k, fpn)
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False, inline="always")
+@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
 def _sat_range(values, start, stop, knee, span):  # pragma: no cover - compiled
     """Soft saturation of values[start:stop] in place: :func:`_saturate_blocks`'s operations
     (an element inside the knee is kept as it is)."""
@@ -419,7 +419,7 @@ def _sat_range(values, start, stop, knee, span):  # pragma: no cover - compiled
         values[j] = t if a > knee else v
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False, inline="always")
+@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
 def _finish(values, start, stop, over, knee, span, fpn):  # pragma: no cover - compiled
     """The end of a write that checks saturation, on values[start:stop]: saturation where a
     value passed the knee, then the fixed pattern (fpn None: none)."""
@@ -524,7 +524,7 @@ def _fused_macro_knee(op, s0, s1, s2, s3, nsrc, news, dst, bank, o1, o2, o3, fpn
                 dst_bits[j] = (dst_bits[j] & ~keep) | (scratch_bits[j] & keep)
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False, inline="always")
+@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
 def _blk_scaled(target, x, sign, h, scale, bank, off, start, stop, knee):  # pragma: no cover
     """target[j] = x[j] * sign * h * scale + draw on [start, stop); whether one passed knee."""
     over = False
@@ -535,7 +535,7 @@ def _blk_scaled(target, x, sign, h, scale, bank, off, start, stop, knee):  # pra
     return over
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False, inline="always")
+@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
 def _blk_sum(target, a, b, c, d, nsrc, scale, bank, off, start, stop, knee):  # pragma: no cover
     """target[j] = (-a - b [- c [- d]]) * scale + draw on [start, stop) (``_neg_sum_into``
     then ``_error_values``' operations); whether one passed knee."""
