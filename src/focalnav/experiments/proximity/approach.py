@@ -166,6 +166,12 @@ def _run(trial: Trial) -> list[Metric]:
     spec = _spec_from(p)
     runs = approaches(str(p["scenario"]), bool(p["quick_courses"]), spec.features, spec.error)
     outs = _outputs(predictor, spec, int(p["n_hidden"]), int(p["epochs"]), runs)
+    return _score_metrics(runs, outs, predictor, predictor)
+
+
+def _score_metrics(runs: Sequence[Approach], outs: Sequence[np.ndarray], what: str, predictor: str) -> list[Metric]:
+    """Per side: Spearman, false-alarm rate and mean outputs of ``outs`` over ``runs``;
+    ``what`` describes the predictor in the Spearman note."""
     lo, hi = SPEARMAN_RANGE_M
     metrics = []
     for side, col in SIDES.items():
@@ -173,7 +179,7 @@ def _run(trial: Trial) -> list[Metric]:
         target = 0.7 if side == "centre" else 0.5
         metrics += [
             Metric(f"{side}_spearman", sc.spearman, "",
-                   note=f"{predictor}: output vs true distance over {sc.n_in_range} steps with {lo}-{hi} m; "
+                   note=f"{what}: output vs true distance over {sc.n_in_range} steps with {lo}-{hi} m; "
                         f"issue-24 target >= {target} (full profile); NaN: constant output"),
             Metric(f"{side}_false_alarm_rate", sc.false_alarm_rate, "fraction",
                    note=f"{predictor}: output < {ALARM_M} m over {sc.n_far} steps with true distance > {FAR_M} m"),
@@ -264,21 +270,7 @@ def _run_v3(trial: Trial) -> list[Metric]:
     else:
         outs = _outputs(predictor, spec, 0, 0, runs)
         what = predictor
-    lo, hi = SPEARMAN_RANGE_M
-    metrics = []
-    for side, col in SIDES.items():
-        sc = approach_scores(runs, outs, col)
-        target = 0.7 if side == "centre" else 0.5
-        metrics += [
-            Metric(f"{side}_spearman", sc.spearman, "",
-                   note=f"{what}: output vs true distance over {sc.n_in_range} steps with {lo}-{hi} m; "
-                        f"issue-24 target >= {target} (full profile); NaN: constant output"),
-            Metric(f"{side}_false_alarm_rate", sc.false_alarm_rate, "fraction",
-                   note=f"{predictor}: output < {ALARM_M} m over {sc.n_far} steps with true distance > {FAR_M} m"),
-            Metric(f"{side}_mean_output_in_range", sc.mean_output_in_range, "m"),
-            Metric(f"{side}_mean_output_far", sc.mean_output_far, "m"),
-        ]
-    return metrics
+    return _score_metrics(runs, outs, what, predictor)
 
 
 EXPERIMENT_V3 = register(Experiment(
