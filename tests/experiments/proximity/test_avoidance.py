@@ -1,4 +1,4 @@
-"""proximity-avoidance-v3: trial lists, baseline trials with known outcomes and the figures."""
+"""proximity-avoidance-v4 (and v3's trial lists): trial lists, baseline trials with known outcomes and the figures."""
 
 from __future__ import annotations
 

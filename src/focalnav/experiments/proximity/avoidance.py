@@ -36,9 +36,10 @@ Profiles
   training trials of 3 s of :data:`~focalnav.experiments.proximity.mn.V2_QUICK_SPEC`;
   collected once per process); 3 trials per vehicle and mode; car runs 4 s, rover 6 s, long
   enough to get past the container; one 10 s free-roaming run per vehicle. The networks are
-  far too poorly trained to avoid anything: a smoke test, not a replication.
-- ``full``: networks (N = 12, trainbr 40 epochs) trained on the v2 data set (16 trials of
-  12-24 s, 10 for training); 30 trials per vehicle and mode, car 6 s, rover 8 s; 5
+  far too poorly trained to avoid anything: a smoke test, not a replication (v4: one sample
+  with its mirror twin).
+- ``full``: networks (N = 12, trainbr 40 epochs; v4: samples 0-1 and their mirror twins
+  averaged per sensor) trained on the v2 data set (16 trials of 12-24 s, 10 for training); 30 trials per vehicle and mode, car 6 s, rover 8 s; 5
   free-roaming runs of 60 s per vehicle. 40 epochs, not MATLAB's default maximum of 1000: an
   epoch of Levenberg-Marquardt on 20 sequences of ~800 steps costs ~3-4 s of CPU at N = 12.
 
