@@ -4,12 +4,19 @@ Run: ``FOCALNAV_JSS_BUILD=/path/to/jss_dump python benchmarks/jss_compare.py [--
 ``FOCALNAV_JSS_BUILD`` is the ``jss_dump`` driver built by ``tests/ppa/sdk/jss_build.py`` (or
 its cache folder); without it the script says so and exits 0. The instruction list is JSS's
 ``examples/scamp5/horizontal_sobel.txt`` (a Sobel-like kernel: get_image, movx, 2 addx, sub2x),
-its four compute lines repeated ``N`` times after one get_image. Both simulators are timed as
-whole runs of the text (parse, set-up, execution) with ``N`` and with 1 repetition, and the time
-of one repetition is their difference / (N - 1), so start-up and image loading cancel; minimum
-over repeats, interleaved; CPU time (this process's and the JSS child's, ``--clock cpu``, the
-default) or wall time (``--clock wall``). focalnav runs it through :func:`focalnav.ppa.sdk.run_program` at
-error levels 0 and 3 (JSS has no noise). Target (issue 20): level 3 <= 1.0x JSS.
+in two forms: ``frame``, the kernel as it runs on a camera frame (``get_image(A, D)`` and the
+four compute lines) repeated ``N`` times, and ``chained``, the four compute lines repeated ``N``
+times after one get_image. Chained, the values grow with every repetition until every PE of
+every write is far past the saturation knee (and at level 0 overflow to inf/NaN): the worst case
+of the level-3 saturation path, not a kernel anyone runs; ``frame`` keeps the values of one
+Sobel pass on an image (saturating in patches only). Both simulators are timed as whole runs of
+the text (parse, set-up, execution) with ``N`` and with 1 repetition, and the time of one
+repetition is their difference / (N - 1), so start-up and image loading cancel; minimum over
+repeats, interleaved; CPU time (this process's and the JSS child's, ``--clock cpu``, the
+default) or wall time (``--clock wall``). focalnav runs it through
+:func:`focalnav.ppa.sdk.run_program` at error levels 0 and 3 (JSS has no noise), each
+``get_image`` capturing the same image. Target (issue 20): the Sobel-like kernel at level 3 <=
+1.0x JSS (the ``frame`` form; the ``chained`` ratio is printed beside it).
 """
 
 from __future__ import annotations
@@ -31,7 +38,11 @@ SOBEL = ["movx(B, A, west);", "addx(A, B, A, east);", "addx(B, B, A, south);",
          "sub2x(A, B, north, north, B);"]
 
 
-def program(repetitions: int) -> str:
+def program(repetitions: int, form: str = "chained") -> str:
+    """The instruction list: ``frame``: (get_image + the Sobel lines) x N; ``chained``:
+    get_image + (the Sobel lines) x N."""
+    if form == "frame":
+        return "\n".join(["get_image(A, D);", *SOBEL] * repetitions) + "\n"
     return "\n".join(["get_image(A, D);", *SOBEL * repetitions]) + "\n"
 
 
@@ -79,37 +90,52 @@ def main(argv: list[str] | None = None) -> int:
 
     image = cv2.resize(data.camera(), (256, 256), interpolation=cv2.INTER_AREA)  # uint8 grey
     n = args.repetitions
+    forms = ("frame", "chained")
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
         texts = {}
-        for reps in (1, n):
-            texts[reps] = program(reps)
-            (work / f"p{reps}.txt").write_text(texts[reps])
+        for form in forms:
+            for reps in (1, n):
+                texts[(form, reps)] = program(reps, form)
+                (work / f"{form}{reps}.txt").write_text(texts[(form, reps)])
 
-        def jss(reps: int) -> None:
-            jss_build.run_program(exe, work / f"p{reps}.txt", image, work / f"out{reps}")
+        def jss(form: str, reps: int) -> None:
+            jss_build.run_program(exe, work / f"{form}{reps}.txt", image, work / f"out{form}{reps}")
 
-        def ours(level: int, reps: int) -> None:
-            run_program(texts[reps], [image], noise_level=level)
+        def ours(level: int, form: str, reps: int) -> None:
+            run_program(texts[(form, reps)], [image] * reps, noise_level=level)
 
-        runs = {("jss", r): (lambda r=r: jss(r)) for r in (1, n)}
-        for level in (0, 3):
-            runs.update({(f"L{level}", r): (lambda lv=level, r=r: ours(lv, r)) for r in (1, n)})
+        runs = {}
+        for form in forms:
+            for r in (1, n):
+                runs[(form, "jss", r)] = lambda f=form, r=r: jss(f, r)
+                for level in (0, 3):
+                    runs[(form, f"L{level}", r)] = lambda lv=level, f=form, r=r: ours(lv, f, r)
         best = dict.fromkeys(runs, np.inf)
         for fn in runs.values():
             fn()
-        for _ in range(args.repeat):
-            for key, fn in runs.items():
-                start = clock()
-                fn()
-                best[key] = min(best[key], clock() - start)
-    per = {who: (best[(who, n)] - best[(who, 1)]) / (n - 1) for who in ("jss", "L0", "L3")}
+        with np.errstate(all="ignore"):  # chained level 0 overflows (see the docstring)
+            for _ in range(args.repeat):
+                for key, fn in runs.items():
+                    start = clock()
+                    fn()
+                    best[key] = min(best[key], clock() - start)
     print(f"Sobel-like instruction list (horizontal_sobel.txt), 256 x 256, one core, "
           f"{n} vs 1 repetitions, best of {args.repeat}, {args.clock} time:")
-    for who, label in (("jss", "JSS (no noise)"), ("L0", "focalnav level 0"), ("L3", "focalnav level 3")):
-        print(f"  {label:18} {per[who] * 1e3:8.3f} ms per list   ratio to JSS {per[who] / per['jss']:5.2f}")
-    ratio = per["L3"] / per["jss"]
-    print(f"\n  target: level 3 <= 1.0x JSS: {ratio:.2f}x ({'met' if ratio <= 1.0 else 'NOT met'})")
+    ratios = {}
+    for form in forms:
+        per = {who: (best[(form, who, n)] - best[(form, who, 1)]) / (n - 1)
+               for who in ("jss", "L0", "L3")}
+        print(f"\n  {form}: {'get_image + list, per frame' if form == 'frame' else 'list after list, every PE saturated (worst case)'}")
+        for who, label in (("jss", "JSS (no noise)"), ("L0", "focalnav level 0"),
+                           ("L3", "focalnav level 3")):
+            print(f"    {label:18} {per[who] * 1e3:8.3f} ms per list   ratio to JSS "
+                  f"{per[who] / per['jss']:5.2f}")
+        ratios[form] = per["L3"] / per["jss"]
+    ratio = ratios["frame"]
+    print(f"\n  target (issue 20): Sobel-like kernel at level 3 <= 1.0x JSS (per frame): {ratio:.2f}x "
+          f"({'met' if ratio <= 1.0 else 'NOT met'}); chained, every PE saturated: "
+          f"{ratios['chained']:.2f}x")
     return 0
 
 
