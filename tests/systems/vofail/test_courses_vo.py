@@ -155,11 +155,18 @@ def test_v4_restarts_on_lost_frames_at_1_m_with_a_metric_calibration():
         TRAIN_COURSE_SEEDS,
         VAL_COURSE_SEEDS_V4,
     )
-    from focalnav.systems.vofail.courses_v4 import RESTART_M, course_split_v4, restarts_from_motion
+    from focalnav.systems.vofail.courses_v4 import (
+        RESTART_M,
+        course_split_v4,
+        label_definition_v4,
+        restarts_from_motion,
+    )
     from focalnav.systems.vofail.restarts import fit_similarity
 
     assert not set(TEST_COURSE_SEEDS_V4) & (set(TRAIN_COURSE_SEEDS) | set(VAL_COURSE_SEEDS_V4))
     assert [course_split_v4(s) for s in (1, 7, 101, 201, 999)] == ["train", "val", "val", "test", "unused"]
+    assert "past 1 m" in label_definition_v4("since-restart") and "below 30 PnP" in label_definition_v4("since-restart")
+    assert "local" in label_definition_v4("local")
     # a straight 40 m drive at 0.25 m per frame; the VO is exact but 5 % long from frame 40 on
     n = 161
     true = np.tile(np.eye(4), (n, 1, 1))

@@ -338,12 +338,11 @@ def _figures(rows, out_dir: Path) -> list[Path]:
             f"The failure-prediction CNN's training on the {tag} label (cf. paper Fig. 7): training loss "
             "per epoch and the accuracy on the validation courses.")))
         from focalnav.learn.vofail_cnn import ModelInfo, summarise_patches
-        from focalnav.systems.vofail.courses import course_config
-        from focalnav.systems.vofail.patches import label_definition
+        from focalnav.systems.vofail.courses_v4 import label_definition_v4
 
         cam = {"f_px": float(f_px), "pp_px": [float(v) for v in pp], "height_m": CAMERA["height_m"],
                "pitch_deg": CAMERA["pitch_deg"], "baseline_m": CAMERA["baseline_m"]}
-        info = ModelInfo(label=tag, label_definition=label_definition(tag, course_config(float(p["distance_m"]))),
+        info = ModelInfo(label=tag, label_definition=label_definition_v4(tag, float(p["distance_m"])),
                          image_hw=(CAMERA["height"], CAMERA["width"]), camera=cam,
                          training_courses=tuple(int(c) for c in p["train"]), profile=str(p["profile"]),
                          data_summary=summarise_patches(r["x_train"]))

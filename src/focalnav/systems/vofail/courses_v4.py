@@ -165,6 +165,18 @@ def restarts_from_motion(true_c2w: np.ndarray, raw_c2w: np.ndarray, lost: np.nda
     return rr, started
 
 
+def label_definition_v4(label: str, distance_m: float = 100.0) -> str:
+    """The v4 label ``label`` (``since-restart`` or ``local``) in words, as a model file records it."""
+    from focalnav.systems.vofail.patches import label_definition
+
+    cfg = course_config(distance_m)
+    if label == "since-restart":
+        return (f"good = VO position error since the last restart < {cfg.good_m:g} m at the place, and the VO not"
+                f" lost there (the paper's label; v4: VO restarted from the truth past {RESTART_M:g} m error or where"
+                f" it is lost, below {LOST_MIN_INLIERS} PnP inliers; calibration after {cfg.calib_m:g} m, scale 1)")
+    return label_definition(label, cfg)
+
+
 def course_data_v4(course: int, distance_m: float, *, noise_seed: int = 0,
                    lost_min_inliers: int = LOST_MIN_INLIERS, metric: bool = True,
                    lead_m: float = 0.0, threshold_m: float | None = None) -> CourseData:
@@ -205,5 +217,13 @@ def course_data_v4(course: int, distance_m: float, *, noise_seed: int = 0,
         calib_clipped=int(sum(f.scale_clipped for f in rr.calibrations)), vo_seconds=float(v["vo_seconds"]))
 
 
-__all__ = ["COURSE_VO_VERSION", "LOST_MIN_INLIERS", "RESTART_M", "course_data_v4", "course_split_v4", "course_vo",
-           "restarts_from_motion"]
+__all__ = [
+    "COURSE_VO_VERSION",
+    "LOST_MIN_INLIERS",
+    "RESTART_M",
+    "course_data_v4",
+    "course_split_v4",
+    "course_vo",
+    "label_definition_v4",
+    "restarts_from_motion",
+]
