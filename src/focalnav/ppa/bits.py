@@ -79,11 +79,13 @@ def _clip_times_bits(values, words, lo, hi, out):  # pragma: no cover - compiled
     b_n, h, w = values.shape
     for b in range(b_n):
         for r in range(h):
-            for c in range(w):
-                v = values[b, r, c]
-                v = lo if v < lo else (hi if v > hi else v)  # numpy's clip (NaN stays NaN)
-                bit = (words[b, c // WORD, r] >> np.uint64(c % WORD)) & np.uint64(1)
-                out[b, r, c] = v * np.float32(bit)
+            for k in range(words.shape[1]):
+                word = words[b, k, r]
+                c0 = k * WORD
+                for i in range(min(WORD, w - c0)):  # bit i of the word: column c0 + i
+                    v = values[b, r, c0 + i]
+                    v = lo if v < lo else (hi if v > hi else v)  # numpy's clip (NaN stays NaN)
+                    out[b, r, c0 + i] = v * np.float32((word >> np.uint64(i)) & np.uint64(1))
 
 
 def clip_times_bits(values: np.ndarray, words: np.ndarray, lo: float, hi: float,
