@@ -112,9 +112,9 @@ def main(argv: list[str] | None = None) -> int:
                 for level in (0, 3):
                     runs[(form, f"L{level}", r)] = lambda lv=level, f=form, r=r: ours(lv, f, r)
         best = dict.fromkeys(runs, np.inf)
-        for fn in runs.values():
-            fn()
         with np.errstate(all="ignore"):  # chained level 0 overflows (see the docstring)
+            for fn in runs.values():  # warm-up
+                fn()
             for _ in range(args.repeat):
                 for key, fn in runs.items():
                     start = clock()
