@@ -27,6 +27,9 @@ def test_course_splits_are_disjoint_and_fixed():
     assert set(TRAIN_COURSE_SEEDS + VAL_COURSE_SEEDS).isdisjoint(TEST_COURSE_SEEDS)
     assert TEST_COURSE_SEEDS == (101, 102, 103)  # the hold-out named in docs/vofail.md
     assert [course_split(s) for s in (1, 7, 101, 55)] == ["train", "val", "test", "unused"]
+    from focalnav.systems.vofail.courses import TEST_COURSE_SEEDS_V4
+
+    assert TEST_COURSE_SEEDS_V4 == (201, 202, 203)  # v4's hold-out, named in docs/vofail.md
 
 
 def test_record_course_drive_is_seeded_and_checks_input():
