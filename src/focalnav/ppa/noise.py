@@ -33,11 +33,12 @@ float32 rational approximation whose results differ from numpy's float32 ``tanh`
 (tested in ``tests/ppa/test_noise.py``).
 
 A whole macro (its 1-3 writes, e.g. ``add``: ``bus(NEWS, a, b); bus(d, NEWS)``) runs as one
-compiled call, :func:`macro_write`. Unmasked, each PE goes through all the macro's writes in one
-pass (:func:`_fused_macro`; movx: two passes, the second reading the neighbour's NEWS) or, when a
-write may pass the knee, chunk by chunk of 1024 PEs, every write of the chunk (value and draw,
-saturation on the 64-PE blocks holding a value past the knee, fixed pattern) done while it is
-in L1 (:func:`_fused_macro_knee`). Under a where() mask the macro makes one pass per write. The
+compiled call, :func:`macro_write`. Unmasked and with no write able to pass the knee, each PE
+goes through all the macro's writes in one pass (:func:`_fused_macro`; movx: two passes, the
+second reading the neighbour's NEWS); otherwise the macro makes one pass per write (sum, loss,
+draw), plus saturation and the fixed pattern on their own passes when a value can pass the
+knee. (Running the knee case chunk by chunk in L1 was tried: no faster, and it doubled the
+compile time.) The
 values, the bounds-free decisions and the order of the random draws are those of the
 one-write-at-a-time path, bit for bit (tested against it). Saturation is the slow part: the
 rational-tanh loop costs ~1-2 ns per PE of a block it runs on, ~10x an unsaturated write.
@@ -106,7 +107,6 @@ _ZERO = np.float32(0.0)
 
 
 _BLOCK = 64  # PEs per block of the kernel (a quarter row): in L1 across its three loops
-_CHUNK = 1024  # PEs per chunk of the fused macros: the chunk of each plane a write reads in L1
 _U = np.uint64  # unsigned indices: numba then emits no negative-index checks, LLVM vectorises
 
 
@@ -400,165 +400,6 @@ def _fused_macro(op, s0, s1, s2, s3, nsrc, news, dst, bank, o1, o2, o3, fpn, sca
                                         base + k, fpn)
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
-def _sat_range(values, start, stop, knee, span):  # pragma: no cover - compiled
-    """Soft saturation of values[start:stop] in place: :func:`_saturate_blocks`'s operations
-    (an element inside the knee is kept as it is)."""
-    p1, p3, p5, p7, p9, p11, p13 = _TANH_P
-    q0, q2, q4, q6 = _TANH_Q
-    inv_span = np.float32(1.0) / span
-    for j in range(start, stop):
-        v = values[j]
-        a = abs(v)
-        x = min(max((a - knee) * inv_span, _ZERO), _TANH_CLAMP)
-        x2 = x * x
-        num = ((((((p13 * x2 + p11) * x2 + p9) * x2 + p7) * x2 + p5) * x2 + p3) * x2 + p1) * x
-        den = ((q6 * x2 + q4) * x2 + q2) * x2 + q0
-        t = knee + span * (num / den)
-        t = t if v > _ZERO else -t
-        values[j] = t if a > knee else v
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
-def _finish(values, start, stop, over, knee, span, fpn):  # pragma: no cover - compiled
-    """The end of a write that checks saturation, on values[start:stop]: saturation where a
-    value passed the knee, then the fixed pattern (fpn None: none)."""
-    if over:  # on the 64-PE blocks holding a value past the knee (images saturate in patches)
-        for first in range(start, stop, _U(_BLOCK)):
-            last = min(first + _U(_BLOCK), stop)
-            hit = False
-            for j in range(first, last):
-                hit |= abs(values[j]) > knee
-            if hit:
-                _sat_range(values, first, last, knee, span)
-    if fpn is not None:
-        for j in range(start, stop):
-            values[j] = values[j] + fpn[j]
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
-def _fused_macro_knee(op, s0, s1, s2, s3, nsrc, news, dst, bank, o1, o2, o3, fpn, scale, knee,
-                      span, scratch, boundary, height, width):  # pragma: no cover - compiled
-    """:func:`_fused_macro` for macros whose writes check saturation: block by block of 64 PEs
-    (in L1), each write of the program in its order (value and draw, saturation where a value
-    passed the knee, fixed pattern) before the next write reads the block; movx's second write
-    row by row after its first. Values bit for bit :func:`_macro_kernel`'s passes'."""
-    size = _U(dst.size)
-    m1, one, half = np.float32(-1.0), np.float32(1.0), np.float32(0.5)
-    if op >= OP_MOVX:
-        for start in range(_U(0), size, _U(_CHUNK)):
-            stop = min(start + _U(_CHUNK), size)
-            over = False
-            for j in range(start, stop):
-                v = _ev(s0[j], m1, one, scale, bank, o1, j, None)
-                news[j] = v
-                over |= abs(v) > knee
-            _finish(news, start, stop, over, knee, span, fpn)
-        direction = op - OP_MOVX
-        edge = np.float32(-boundary)
-        w, h = _U(width), _U(height)
-        for row in range(size // w):
-            r = row % h
-            base = row * w
-            end = base + w
-            over = False
-            if direction == 0 or direction == 2:
-                inside = r > _U(0) if direction == 0 else r < h - _U(1)
-                src = base - w if direction == 0 else base + w
-                if inside:
-                    for k in range(w):
-                        v = _ev(news[src + k], m1, one, scale, bank, o2, base + k, None)
-                        dst[base + k] = v
-                        over |= abs(v) > knee
-                else:
-                    for k in range(w):
-                        v = _ev(edge, m1, one, scale, bank, o2, base + k, None)
-                        dst[base + k] = v
-                        over |= abs(v) > knee
-            elif direction == 1:  # east: col + 1
-                for k in range(w - _U(1)):
-                    v = _ev(news[base + k + _U(1)], m1, one, scale, bank, o2, base + k, None)
-                    dst[base + k] = v
-                    over |= abs(v) > knee
-                v = _ev(edge, m1, one, scale, bank, o2, end - _U(1), None)
-                dst[end - _U(1)] = v
-                over |= abs(v) > knee
-            else:  # west: col - 1
-                v = _ev(edge, m1, one, scale, bank, o2, base, None)
-                dst[base] = v
-                over |= abs(v) > knee
-                for k in range(_U(1), w):
-                    v = _ev(news[base + k - _U(1)], m1, one, scale, bank, o2, base + k, None)
-                    dst[base + k] = v
-                    over |= abs(v) > knee
-            _finish(dst, base, end, over, knee, span, fpn)
-        return
-    second = o3 if op == OP_DIV2 else o2  # div2: bus2's draw o2 is spent, overwritten
-    h1 = half if op == OP_DIV2 else one
-    dst_bits, scratch_bits = dst.view(np.uint32), scratch.view(np.uint32)
-    for start in range(_U(0), size, _U(_CHUNK)):
-        stop = min(start + _U(_CHUNK), size)
-        if op == OP_BUS:
-            if nsrc == 1:
-                over = _blk_scaled(dst, s0, m1, one, scale, bank, o1, start, stop, knee)
-            else:
-                over = _blk_sum(dst, s0, s1, s2, s3, nsrc, scale, bank, o1, start, stop, knee)
-            _finish(dst, start, stop, over, knee, span, fpn)
-            continue
-        # NEWS first: mov/sub/abs -s0, add -(s0 + s1), div2 -s0 / 2
-        if op == OP_ADD:
-            over = _blk_sum(news, s0, s1, s2, s3, 2, scale, bank, o1, start, stop, knee)
-        else:
-            over = _blk_scaled(news, s0, m1, h1, scale, bank, o1, start, stop, knee)
-        _finish(news, start, stop, over, knee, span, fpn)
-        if op == OP_SUB:  # s1 read after NEWS's write (it may be NEWS)
-            over = _blk_sum(dst, news, s1, s2, s3, 2, scale, bank, second, start, stop, knee)
-        else:
-            over = _blk_scaled(dst, news, m1, one, scale, bank, second, start, stop, knee)
-        _finish(dst, start, stop, over, knee, span, fpn)
-        if op == OP_ABS:  # where(NEWS > 0): dst = -s0 there, s0 read after dst's write
-            over = _blk_scaled(scratch, s0, m1, one, scale, bank, o3, start, stop, knee)
-            _finish(scratch, start, stop, over, knee, span, fpn)
-            for j in range(start, stop):  # a blend of the bits (a select: a slow masked store)
-                keep = np.uint32(0) - np.uint32(news[j] > _ZERO)
-                dst_bits[j] = (dst_bits[j] & ~keep) | (scratch_bits[j] & keep)
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
-def _blk_scaled(target, x, sign, h, scale, bank, off, start, stop, knee):  # pragma: no cover
-    """target[j] = x[j] * sign * h * scale + draw on [start, stop); whether one passed knee."""
-    over = False
-    for j in range(start, stop):
-        v = x[j] * sign * h * scale + bank[off + j]
-        target[j] = v
-        over |= abs(v) > knee
-    return over
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
-def _blk_sum(target, a, b, c, d, nsrc, scale, bank, off, start, stop, knee):  # pragma: no cover
-    """target[j] = (-a - b [- c [- d]]) * scale + draw on [start, stop) (``_neg_sum_into``
-    then ``_error_values``' operations); whether one passed knee."""
-    over = False
-    one = np.float32(1.0)
-    if nsrc == 2:
-        for j in range(start, stop):
-            v = (-a[j] - b[j]) * one * one * scale + bank[off + j]
-            target[j] = v
-            over |= abs(v) > knee
-    elif nsrc == 3:
-        for j in range(start, stop):
-            v = (-a[j] - b[j] - c[j]) * one * one * scale + bank[off + j]
-            target[j] = v
-            over |= abs(v) > knee
-    else:
-        for j in range(start, stop):
-            v = (-a[j] - b[j] - c[j] - d[j]) * one * one * scale + bank[off + j]
-            target[j] = v
-            over |= abs(v) > knee
-    return over
-
-
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _macro_kernel(op, s0, s1, s2, s3, nsrc, news, dst, bank, o1, o2, o3, fpn, mask, flags,
                   scale, knee, span, scratch, scratch2, sums, boundary, height, width):
@@ -572,17 +413,10 @@ def _macro_kernel(op, s0, s1, s2, s3, nsrc, news, dst, bank, o1, o2, o3, fpn, ma
     scale, knee, span = np.float32(scale), np.float32(knee), np.float32(span)
     o1, o2, o3 = _U(o1), _U(o2), _U(o3)
     mode = (flags & _F_MASK) != 0  # masked by FLAG
-    if not flags & _F_MASK and flags & _F_NOISE and op != OP_BUS2:
+    if not flags & (_F_MASK | _F_KNEE) and flags & _F_NOISE and op != OP_BUS2:
         if not flags & _F_SCALE:
             scale = np.float32(1.0)
-        if flags & _F_KNEE:
-            if flags & _F_FPN:
-                _fused_macro_knee(op, s0, s1, s2, s3, nsrc, news, dst, bank, o1, o2, o3, fpn,
-                                  scale, knee, span, scratch, boundary, height, width)
-            else:
-                _fused_macro_knee(op, s0, s1, s2, s3, nsrc, news, dst, bank, o1, o2, o3, None,
-                                  scale, knee, span, scratch, boundary, height, width)
-        elif flags & _F_FPN:
+        if flags & _F_FPN:
             _fused_macro(op, s0, s1, s2, s3, nsrc, news, dst, bank, o1, o2, o3, fpn, scale,
                          scratch, boundary, height, width, (flags & _F_INPLACE) != 0)
         else:
