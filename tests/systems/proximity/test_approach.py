@@ -3,6 +3,8 @@ synthetic approach that must follow distance."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from scipy.stats import spearmanr
@@ -81,8 +83,9 @@ def test_trained_tiny_network_follows_distance_on_a_held_out_approach() -> None:
     must fall as the wall nears on an approach it never saw; an untrained one need not."""
     data = Dataset(DatasetSpec(n_trials=5, n_train=4, min_duration_s=2.0, max_duration_s=4.0),
                    tuple(_synthetic_approach(s, 150) for s in range(4)), (_synthetic_approach(9, 150),))
-    nets = tuple(train_proximity_nets(data, mask="1100", n_hidden=3, side=side, epochs=40)
-                 for side in ("left", "centre", "right"))
+    # only the centre column is scored: one trained network stands in for all three sides
+    centre = train_proximity_nets(data, mask="1100", n_hidden=3, side="centre", epochs=40)
+    nets = tuple(replace(centre, side=side) for side in ("left", "centre", "right"))
     held_out = data.test[0]
     a = Approach(ApproachCourse("held-out", "wall", (0.0, 0.0, 0.0), 1.0, 1.0), held_out.timestamps,
                  held_out.ir_true, held_out.features)
