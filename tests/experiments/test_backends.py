@@ -392,3 +392,28 @@ def test_progress_inside_pool_workers_reaches_the_events_with_its_trial(tmp_path
     # nothing of it changes the stored results
     assert _rows(tmp_path / "r") == [("pool-progress-exp-v1", f"t{i}", "x", float(i), "", None, "",
                                       i, (("x", i),)) for i in range(3)]
+
+
+@pytest.mark.xfail(strict=True, reason="forked pool workers inherit the runner's progress handler and call the"
+                   " parent's callback themselves, under another trial's key (patch: /tmp/rev22-backends.patch)")
+def test_pool_workers_do_not_call_the_parents_progress_callback(tmp_path: Path, registered) -> None:
+    """The progress callback runs in the parent only: a forked worker's copy of the runner's
+    handler must not call it (it would print on the shared terminal with a stale trial key)."""
+    import logging
+
+    from focalnav.core.progress import ProgressLog
+
+    def run(trial: Trial) -> list[Metric]:
+        ProgressLog(logging.getLogger("focalnav.test.pool"), f"loop {trial.key}", 1, every_s=0.0).update(1)
+        return [Metric("x", float(trial.params["x"]))]
+
+    parent, strays = os.getpid(), tmp_path / "strays.txt"
+
+    def progress(event) -> None:
+        if os.getpid() != parent:  # a worker process: record it where the parent can read it
+            with open(strays, "a") as f:
+                f.write(f"{os.getpid()} {event.trial_key} {event.detail}\n")
+
+    registered(_fake("pool-stray-progress-exp-v1", run, n=2))
+    assert reproduce(tmp_path / "r", only=["pool-stray-progress-exp-v1"], workers=2, progress=progress).ok
+    assert not strays.exists(), strays.read_text()
