@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from focalnav.core.errors import InputError
 from focalnav.experiments.registry import get as get_experiment
 from focalnav.experiments.stereo import robust
 
@@ -58,3 +59,27 @@ def test_quick_trial_runs_and_the_do_nothing_baseline_scores_as_it_must() -> Non
     for name in ("left-front", "front", "right-front"):
         assert 0.5 < m[f"match-norm/{name}/threshold"] <= 1.0 and np.isfinite(m[f"match/{name}/threshold"])
     assert m["fit_matches"] > 100
+
+
+def test_pooled_table_sums_seeds_and_refuses_bad_input(tmp_path) -> None:
+    from types import SimpleNamespace
+
+    # two seeds of one condition: counts of match-norm's front sub-region and its pooled "all"
+    def rows(seed: int, c: dict[str, int]) -> list[SimpleNamespace]:
+        return [SimpleNamespace(metric=f"match-norm/{region}/{k}", trial_key=f"both/seed{seed}", value=float(v))
+                for region in ("front", "all") for k, v in c.items()] + [
+            SimpleNamespace(metric="match-norm/front/threshold", trial_key=f"both/seed{seed}", value=0.98)]
+
+    got = rows(400, {"tp": 3, "fp": 1, "fn": 1, "tn": 9, "big": 2, "big_missed": 1}) + rows(
+        401, {"tp": 1, "fp": 0, "fn": 3, "tn": 10, "big": 3, "big_missed": 2})
+    assert robust.pooled(got)[("both", "match-norm", "front")] == {
+        "tp": 4, "fp": 1, "fn": 4, "tn": 19, "big": 5, "big_missed": 3}
+    # F1 = 2 * 4 / (8 + 1 + 4); false alarm 1/20; miss 4/8; miss on >= 15 % 3/5
+    assert robust.markdown_table(got, "front").splitlines()[2] == (
+        "| both | match-norm | 0.62 | 0.050 (1/20) | 0.50 (4/8) | 0.60 (3/5) |")
+    with pytest.raises(InputError, match="sub-region 'frnt'"):
+        robust.markdown_table(got, "frnt")
+    for argv in ([str(tmp_path)], [str(tmp_path), "frnt"], []):
+        with pytest.raises(SystemExit) as exc:
+            robust.main(argv)
+        assert exc.value.code == 2

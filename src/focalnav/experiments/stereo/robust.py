@@ -62,6 +62,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from focalnav.core.errors import FocalnavError, InputError
 from focalnav.experiments.registry import Experiment, Metric, Trial, register
 from focalnav.systems.stereo import (
     SUBREGIONS,
@@ -254,6 +255,8 @@ def pooled(rows) -> dict[tuple[str, str, str], dict[str, int]]:
 def markdown_table(rows, region: str = "all") -> str:
     """The docs' table: per condition and method, F1 / false alarm / miss / miss on >= 15 %
     (pooled over seeds) for ``region`` (a sub-region or ``"all"``: the three pooled)."""
+    if region not in (*SUBREGIONS, "all"):
+        raise InputError(f"unknown sub-region {region!r}: give one of {', '.join((*SUBREGIONS, 'all'))}")
     pool = pooled(rows)
     lines = ["| condition | method | F1 | false alarm | miss (>= 10 %) | miss (>= 15 %) |", "|---|---|---|---|---|---|"]
     for condition in CONDITIONS:
@@ -296,10 +299,28 @@ EXPERIMENT = register(Experiment(
 ))
 
 
-if __name__ == "__main__":  # python -m focalnav.experiments.stereo.robust RUN_DIR [REGION]
-    import sys
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m focalnav.experiments.stereo.robust RUN_DIR [REGION]``: the docs' table of a
+    stored run (bad input: one ``error:`` line, exit 2)."""
+    import argparse
 
     from focalnav.experiments.store import STORE_NAME, ResultStore
 
-    with ResultStore.open(f"{sys.argv[1]}/{STORE_NAME}") as store:
-        print(markdown_table(store.rows(EXPERIMENT.id), sys.argv[2] if len(sys.argv) > 2 else "all"))
+    parser = argparse.ArgumentParser(prog="python -m focalnav.experiments.stereo.robust",
+                                     description=markdown_table.__doc__.splitlines()[0])
+    parser.add_argument("run_dir", help="a reproduce --out folder holding a stereo-robust-v3 run")
+    parser.add_argument("region", nargs="?", default="all", choices=(*SUBREGIONS, "all"))
+    args = parser.parse_args(argv)
+    try:
+        with ResultStore.open(f"{args.run_dir}/{STORE_NAME}") as store:
+            rows = store.rows(EXPERIMENT.id)
+        if not rows:
+            raise InputError(f"{args.run_dir}: no {EXPERIMENT.id} results stored")
+        print(markdown_table(rows, args.region))
+    except FocalnavError as exc:
+        parser.exit(2, f"{parser.prog}: error: {exc}\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
