@@ -37,10 +37,9 @@ compiled call, :func:`macro_write`. Unmasked and with no write able to pass the 
 goes through all the macro's writes in one pass (:func:`_fused_macro`; movx: two passes, the
 second reading the neighbour's NEWS); otherwise the macro makes one pass per write (sum, loss,
 draw), plus saturation and the fixed pattern on their own passes when a value can pass the
-knee. (Running the knee case chunk by chunk in L1 was tried: no faster, and it doubled the
-compile time.) The
-values, the bounds-free decisions and the order of the random draws are those of the
-one-write-at-a-time path, bit for bit (tested against it). Saturation is the slow part: the
+knee (running that case chunk by chunk in L1 was tried: no faster, and it doubled the compile
+time). The values, the bounds-free decisions and the order of the random draws are those of
+the one-write-at-a-time path, bit for bit (tested against it). Saturation is the slow part: the
 rational-tanh loop costs ~1-2 ns per PE of a block it runs on, ~10x an unsaturated write.
 """
 
