@@ -10,9 +10,10 @@ forward stereo pair (320 x 240, 90 deg, 0.24 m baseline, 15 Hz, 4 m/s) over the 
 terrain regions (gravel, rock, dirt, sand, grass swaying in the wind, dark mud; 15-30 m each,
 own look per region, lighting per course), the sub-pixel stereo VO (the stated substitute for
 DSO) run once over the course, the paper's restarts applied to its frame-to-frame motion
-(calibrated after 3 m with the scale fixed at 1, a stereo VO being metric; restarted from the
-truth at 5 m error and, v4, where the VO reports itself lost), and patches of later places back-projected into earlier images (every 0.25 m,
-0.6 m apart, up to 10 m back) with both labels: the paper's (error since the last restart
+(calibrated after 3 m with the scale fixed at 1, a stereo VO being metric; v4 restarts from the
+truth past 1 m error -- the paper: 5 m -- and where the VO is lost, below 30 PnP inliers), and
+patches of later places back-projected into earlier images (every 0.25 m, 0.6 m apart, up to
+10 m back) with both labels: the paper's (error since the last restart
 < 1 m) and the local-window label (the VO error over the 5 m driven while the place was
 2.5-7.5 m ahead < 0.5 m).
 
@@ -89,7 +90,7 @@ def _run_trial(trial: Trial) -> list[Metric]:
     out = [
         Metric("frames", float(len(d.frame_path_m)), "", note="stereo pairs at 15 Hz"),
         Metric("sub_trajectories", float(len(d.sub_distance_m)), "", note="VO runs between restarts"),
-        Metric("failures", float(d.sub_failed.sum()), "", note="sub-trajectories ended by error > 5 m or lost"),
+        Metric("failures", float(d.sub_failed.sum()), "", note="sub-trajectories ended by error > 1 m or lost (v4)"),
         Metric("distance_before_error.median_m", float(np.median(fail)) if len(fail) else float("nan"), "m",
                note="Fig. 4 analogue, failed sub-trajectories"),
         Metric("vo_error.mean_m", float(d.errors_m.mean()), "m", note="since restart, after the 3 m calibration"),
@@ -134,13 +135,13 @@ def _figures(rows, out_dir: Path) -> list[Path]:
         dist = np.sort(d.sub_distance_m[d.sub_failed])
         if len(dist):
             ax.step(dist, 1.0 - np.arange(len(dist)) / len(dist), where="post", label=k)
-    ax.set_xlabel("distance before error > 5 m (m)")
+    ax.set_xlabel("distance before error > 1 m or lost (m)")
     ax.set_ylabel("fraction of failed sub-trajectories")
     ax.set_title("distance before VO error (Fig. 4 analogue)", fontsize=9)
     if ax.get_lines():
         ax.legend(fontsize=9)
     else:  # an empty panel would read as a plotting failure
-        ax.text(0.5, 0.5, "no sub-trajectory failed\n(VO error never over 5 m on these courses)",
+        ax.text(0.5, 0.5, "no sub-trajectory failed\n(VO error never over 1 m, never lost)",
                 ha="center", va="center", transform=ax.transAxes, fontsize=9)
     drift = drift_by_terrain(train)
     names = [g for g in TERRAINS if drift[g][1]]
@@ -152,8 +153,8 @@ def _figures(rows, out_dir: Path) -> list[Path]:
     ax2.set_yscale("log")
     ax2.set_title("drift per terrain, training courses", fontsize=9)
     return [save_png(fig, out_dir / "vofail-dataset-v4-drift.png", caption=(
-        "Left: for each course, the fraction of VO sub-trajectories (ended by an error > 5 m and a "
-        "restart from the truth) that lasted at least a given distance (cf. paper Fig. 4; further "
+        "Left: for each course, the fraction of VO sub-trajectories (ended by an error > 1 m or a "
+        "lost frame and a restart from the truth; the paper restarts at 5 m) that lasted at least a given distance (cf. paper Fig. 4; further "
         "right is better). Right: the median drift of the raw stereo VO per terrain class over the "
         "training courses, as the error over the last 10 m driven in % of 10 m, at frames whose 10 m "
         "lay in one region (log scale; the black line is the 3 % acceptance for well-textured "
@@ -168,7 +169,7 @@ EXPERIMENT = register(Experiment(
              "classes with their own look per region, sun level, cloud shadows, a tree line, an S-shaped route) "
              "are driven with a forward stereo camera at 15 Hz. A sub-pixel feature stereo VO runs over each; "
              "each sub-trajectory is calibrated after 3 m (scale fixed at 1: stereo is metric) and restarted from "
-             "ground truth when its error exceeds 5 m (the paper's protocol) or the VO reports itself lost (as DSO "
+             "ground truth when its error exceeds 1 m (v4; the paper's protocol: 5 m) or the VO is lost (as DSO "
              "stops when it loses track). Later true positions are back-projected into earlier images and "
              "the patches labelled by the paper's label (error since restart < 1 m) and a local-window label. "
              "Training courses 1-6, validation 7, 8, 101-103, held-out test courses 201-203."),
@@ -185,7 +186,10 @@ EXPERIMENT = register(Experiment(
         "GPS is ~30 cm); 100 m per course in the full profile (CPU time), the paper's are km-long real drives.",
         "The calibration after 3 m fixes the scale at 1 (a metric stereo VO; the paper's monocular DSO needs "
         "Sim(3)) and on a nearly straight 3 m stretch keeps the start orientation (collinear fallback, counted "
-        "per course). A lost VO (below 15 PnP inliers) also ends its sub-trajectory and labels the frame poor.",
+        "per course). A lost VO (v4: below 30 PnP inliers) also ends its sub-trajectory and labels the frame poor.",
+        "Restarts past 1 m error (the label's threshold) instead of the paper's 5 m: our VO recovers after "
+        "losing track and would carry a 1-5 m offset over well-tracked ground (DSO diverges); chosen on "
+        "training courses (docs/vofail.md).",
         "Patches 16 x 96 px on 320 x 240 images (the paper's 100 x 600 on 800 x 600, scaled), every 0.25 m "
         "from images 0.6 m apart (fewer near-copies than every 0.1 m / 0.3 m).",
         "A second label beside the paper's: the VO error over the 5 m driven while the place was 2.5-7.5 m "

@@ -1,6 +1,6 @@
 """``vofail-prediction-v4``: predict good or poor VO tracking from distant image patches on
 courses never seen in training (the VO-failure paper's Sec. IV, Table I, Figs. 7-8): the
-ResNeXt-style CNN beside every baseline in one table. Replaces ``vofail-prediction-v4`` (the
+ResNeXt-style CNN beside every baseline in one table. Replaces ``vofail-prediction-v3`` (the
 v3 labels, a CNN trained 6 epochs at a constant rate whose last epoch was kept; its test
 courses 101-103 were looked at, so v4 validates on them and tests on 201-203), which replaced
 ``vofail-prediction-v2`` (whose test places were near-copies of training places on one
