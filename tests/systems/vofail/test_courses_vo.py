@@ -124,7 +124,7 @@ def test_region_window_drift_matches_a_brute_force_scan():
 
 
 def test_course_data_v4_labels_both_ways_and_round_trips_the_disk_cache(tmp_path, monkeypatch):
-    """v4 (the experiments' path; v3's ``course_data`` shares the drive, VO and patch code)."""
+    """v4, the experiments' path (v3's ``course_data`` is removed)."""
     from focalnav.systems.vofail import courses_v4 as v4
 
     monkeypatch.setenv("FOCALNAV_CACHE_DIR", str(tmp_path))

@@ -49,13 +49,19 @@ CAMERA = {"width": 320, "height": 240, "fov_deg": 90.0, "baseline_m": 0.24, "hei
 SPEED_MPS = 4.0
 
 
-def course_split(seed: int) -> str:
-    """``train``, ``val`` or ``test`` for a course seed; other seeds are ``unused``."""
-    if seed in TEST_COURSE_SEEDS:
+def split_of(seed: int, test: tuple[int, ...], val: tuple[int, ...]) -> str:
+    """``test``, ``val`` (checked in that order) or ``train`` (:data:`TRAIN_COURSE_SEEDS`) for a
+    course seed given a version's test and validation seeds; other seeds are ``unused``."""
+    if seed in test:
         return "test"
-    if seed in VAL_COURSE_SEEDS:
+    if seed in val:
         return "val"
     return "train" if seed in TRAIN_COURSE_SEEDS else "unused"
+
+
+def course_split(seed: int) -> str:
+    """``train``, ``val`` or ``test`` for a course seed in v3; other seeds are ``unused``."""
+    return split_of(seed, TEST_COURSE_SEEDS, VAL_COURSE_SEEDS)
 
 
 def record_course_drive(course: Course | int, distance_m: float, *, camera_noise: float = 2.0,
@@ -106,14 +112,13 @@ def course_config(distance_m: float, *, seed: int = 0) -> VOFailConfig:
 #: Sliding window of the per-region drift (m of driving): regions are 15-30 m long, so a
 #: window must fit inside one to measure its terrain alone.
 DRIFT_WINDOW_M = 10.0
-#: Bump when :func:`course_data`'s output changes (its disk-cache key).
-COURSE_DATA_VERSION = "vofail-course-data-1"
 
 
 @dataclass(frozen=True)
 class CourseData:
-    """One v3 course driven, VO run and cut into patches labelled with both labels (no images
-    kept: a 100 m drive's images are ~60 MB).
+    """One course driven, VO run and cut into patches labelled with both labels (no images
+    kept: a 100 m drive's images are ~60 MB); v4's :func:`~focalnav.systems.vofail.courses_v4.course_data_v4`
+    builds it (v3's ``course_data``, removed once unused; last in commit b4ecbc2).
 
     Attributes
     ----------
@@ -169,10 +174,6 @@ class CourseData:
         raise InputError(f"label must be 'since-restart' or 'local', got {label!r}")
 
 
-_ARRAYS = ("patches", "target_path_m", "back_m", "region", "good_since_restart", "good_local", "frame_path_m",
-           "frame_region", "errors_m", "tracked", "drift_pct", "sub_distance_m", "sub_failed")
-
-
 def region_window_drift(path_m: np.ndarray, regions: np.ndarray, windowed_m: np.ndarray,
                         window_m: float) -> np.ndarray:
     """(N,) % drift ``100 windowed_m / window_m`` at frames whose window (the frames back to
@@ -188,55 +189,8 @@ def region_window_drift(path_m: np.ndarray, regions: np.ndarray, windowed_m: np.
     return out
 
 
-def course_data(course: int, distance_m: float, *, noise_seed: int = 0) -> CourseData:
-    """Drive ``distance_m`` of v3 course ``course`` (camera noise seed ``noise_seed``, also
-    RANSAC's), run the sub-pixel stereo VO with the paper's restarts (:func:`course_config`)
-    and cut patches labelled with both labels. Kept on disk when ``FOCALNAV_CACHE_DIR`` is set
-    (:mod:`focalnav.core.cache`), so parallel experiment workers and a resumed run reuse it."""
-    import json
-
-    from focalnav.core.cache import cache_entry
-    from focalnav.systems.vofail.patches import cut_patches, label_errors
-    from focalnav.systems.vofail.restarts import run_vo, windowed_errors
-    from focalnav.systems.vofail.stereo_vo import StereoVOConfig
-
-    cfg = course_config(distance_m, seed=noise_seed)
-    entry = cache_entry("vofail-course-data", {"version": COURSE_DATA_VERSION, "course": int(course),
-                                               "distance_m": float(distance_m), "noise_seed": int(noise_seed)})
-    if entry is not None and (entry / "data.npz").exists():
-        with np.load(entry / "data.npz", allow_pickle=False) as z:
-            arrays = {k: z[k] for k in _ARRAYS}
-            meta = json.loads(str(z["meta"]))
-        return CourseData(course=int(course), split=course_split(int(course)), distance_m=float(distance_m),
-                          calib_methods=tuple(meta["calib_methods"]), calib_clipped=int(meta["calib_clipped"]),
-                          vo_seconds=float(meta["vo_seconds"]), **arrays)
-    log = record_course_drive(int(course), float(distance_m), noise_seed=noise_seed)
-    run = run_vo(log, cfg, StereoVOConfig(subpixel="parabola"))
-    ps = cut_patches(log, label_errors(log, run, cfg), run.restarts.sub_id, cfg)
-    rr = run.restarts
-    regions = np.array(log.regions)
-    drift = region_window_drift(log.path_m, regions, windowed_errors(run.raw_cam2world, log.cam2world, log.path_m,
-                                                                     DRIFT_WINDOW_M, run.restarted), DRIFT_WINDOW_M)
-    out = CourseData(
-        course=int(course), split=course_split(int(course)), distance_m=float(distance_m), patches=ps.patches,
-        target_path_m=ps.target_path_m, back_m=ps.back_m, region=np.array(ps.region, dtype=str),
-        good_since_restart=rr.errors_m[ps.target_frame] < cfg.good_m, good_local=ps.good,
-        frame_path_m=log.path_m, frame_region=regions.astype(str), errors_m=rr.errors_m, tracked=run.tracked,
-        drift_pct=drift, sub_distance_m=rr.distance_m, sub_failed=rr.failed,
-        calib_methods=tuple(f.method for f in rr.calibrations),
-        calib_clipped=int(sum(f.scale_clipped for f in rr.calibrations)), vo_seconds=float(run.seconds))
-    if entry is not None:
-        from focalnav.core.imageio import save_npz
-
-        meta = {"calib_methods": list(out.calib_methods), "calib_clipped": out.calib_clipped,
-                "vo_seconds": out.vo_seconds}
-        save_npz(entry / "data.npz", meta=np.array(json.dumps(meta)), **{k: getattr(out, k) for k in _ARRAYS})
-    return out
-
-
 __all__ = [
     "CAMERA",
-    "COURSE_DATA_VERSION",
     "COURSE_FAMILY_ID",
     "DRIFT_WINDOW_M",
     "SPEED_MPS",
@@ -247,8 +201,8 @@ __all__ = [
     "VAL_COURSE_SEEDS_V4",
     "CourseData",
     "course_config",
-    "course_data",
     "course_split",
     "record_course_drive",
     "region_window_drift",
+    "split_of",
 ]

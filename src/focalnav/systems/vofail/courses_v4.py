@@ -45,12 +45,12 @@ from focalnav.core.geometry import Pose
 from focalnav.systems.vofail.courses import (
     DRIFT_WINDOW_M,
     TEST_COURSE_SEEDS_V4,
-    TRAIN_COURSE_SEEDS,
     VAL_COURSE_SEEDS_V4,
     CourseData,
     course_config,
     record_course_drive,
     region_window_drift,
+    split_of,
 )
 
 #: The v4 VO counts as lost below this many PnP inliers (v3's StereoVO holds its pose below 15;
@@ -64,11 +64,7 @@ COURSE_VO_VERSION = "vofail-course-vo-1"
 
 def course_split_v4(seed: int) -> str:
     """``train``, ``val`` or ``test`` of a course seed in v4; other seeds are ``unused``."""
-    if seed in TEST_COURSE_SEEDS_V4:
-        return "test"
-    if seed in VAL_COURSE_SEEDS_V4:
-        return "val"
-    return "train" if seed in TRAIN_COURSE_SEEDS else "unused"
+    return split_of(seed, TEST_COURSE_SEEDS_V4, VAL_COURSE_SEEDS_V4)
 
 
 _VO_ARRAYS = ("patches", "target_frame", "target_path_m", "back_m", "region", "path_m", "frame_region", "true_c2w",
