@@ -189,6 +189,15 @@ def test_v4_restarts_on_lost_frames_at_1_m_with_a_metric_calibration():
     first = int(np.flatnonzero(rr.errors_m > RESTART_M)[0])
     assert started[first + 1] and rr.errors_m[first + 1] == pytest.approx(0.0, abs=1e-9)
     assert all(f.scale == 1.0 and not f.scale_clipped for f in rr.calibrations)
+    with pytest.raises(InputError, match=r"\(N, 4, 4\).*\(161, 4, 4\) and \(160, 4, 4\)"):
+        restarts_from_motion(true, raw[:-1], lost, 40.0)
+    with pytest.raises(InputError, match="N, 4, 4"):
+        restarts_from_motion(true[:, :3], raw[:, :3], lost, 40.0)
+    from focalnav.systems.vofail.courses_v4 import course_data_v4
+
+    for bad in ({"lost_min_inliers": -1}, {"lost_min_inliers": 2.5}, {"lead_m": -1.0}, {"lead_m": float("nan")}):
+        with pytest.raises(InputError, match=next(iter(bad))):
+            course_data_v4(2, 12.0, **bad)  # refused before any driving
     # the metric fit: scale 1 and a translation by the mean offset, where the Sim(3) fit takes 1.05
     est = np.column_stack([1.05 * np.arange(10.0), np.zeros(10), np.zeros(10)])
     ref = np.column_stack([np.arange(10.0) + 0.3, np.zeros(10), np.zeros(10)])

@@ -41,6 +41,7 @@ import json
 
 import numpy as np
 
+from focalnav.core.errors import InputError
 from focalnav.core.geometry import Pose
 from focalnav.systems.vofail.courses import (
     DRIFT_WINDOW_M,
@@ -141,8 +142,10 @@ def restarts_from_motion(true_c2w: np.ndarray, raw_c2w: np.ndarray, lost: np.nda
     from focalnav.systems.vofail.restarts import run_with_restarts
 
     cfg = course_config(distance_m, seed=seed)
-    Q = np.asarray(true_c2w, float)
-    inc = np.linalg.inv(raw_c2w[:-1]) @ raw_c2w[1:]
+    Q, R = np.asarray(true_c2w, float), np.asarray(raw_c2w, float)
+    if Q.ndim != 3 or Q.shape[1:] != (4, 4) or R.shape != Q.shape or len(Q) < 1:
+        raise InputError(f"true_c2w and raw_c2w must both be (N, 4, 4) poses with N >= 1, got {Q.shape} and {R.shape}")
+    inc = np.linalg.inv(R[:-1]) @ R[1:]
     started = np.zeros(len(Q), bool)
     pose = [Q[0]]
 
@@ -185,6 +188,11 @@ def course_data_v4(course: int, distance_m: float, *, noise_seed: int = 0,
     from focalnav.systems.vofail.patches import lead_errors
     from focalnav.systems.vofail.restarts import windowed_errors
 
+    if isinstance(lost_min_inliers, bool) or not isinstance(lost_min_inliers, (int, np.integer)) \
+            or lost_min_inliers < 0:
+        raise InputError(f"lost_min_inliers must be an integer >= 0, got {lost_min_inliers!r}")
+    if not (np.isfinite(lead_m) and lead_m >= 0):
+        raise InputError(f"lead_m must be >= 0 m, got {lead_m!r}")
     cfg = course_config(distance_m, seed=noise_seed)
     v = course_vo(course, distance_m, noise_seed=noise_seed)
     lost = ~v["tracked"] | (v["inliers"] < lost_min_inliers)
