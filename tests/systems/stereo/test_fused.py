@@ -75,3 +75,13 @@ def test_bad_downsample_is_refused() -> None:
 
     with pytest.raises(ConfigError, match="downsample"):
         VDisparityConfig(downsample=3)
+
+
+def test_a_pair_of_another_size_is_refused(case) -> None:
+    from focalnav.core.errors import InputError
+
+    seq, mapping = case
+    fused = FusedDetector(mapping, seq.roi, seq.left.shape[1:])
+    small = seq.left[0][::2, ::2]
+    with pytest.raises(InputError, match=r"images are 160 x 120, the remap table was built for 320 x 240"):
+        fused.step(small, small)

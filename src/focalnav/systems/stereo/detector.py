@@ -214,6 +214,9 @@ def detect(left: Any, right: Any, table: RemapTable, config: StereoConfig = Ster
     pools recent frames), the left image remapped again with it when it moves any row by
     0.25 px or more, and the normalised match score taken (:func:`normalised_match_scores`)."""
     left, right = check_pair(left, right)
+    if left.shape != tuple(table.image_shape):  # else an IndexError deep in the remap
+        raise InputError(f"images are {left.shape[1]} x {left.shape[0]}, the remap table was built for"
+                         f" {table.image_shape[1]} x {table.image_shape[0]}")
     start = time.perf_counter()
     x0, y0, x1, y1 = table.roi
     x = None if config.score == "match-norm" else remap(left, table, backend=config.remap_backend)
