@@ -18,6 +18,10 @@ Each returns a :class:`~focalnav.systems.stereo.detector.StereoDetection` with a
   obstacle pixels where the disparity exceeds the road's at that row by more than
   ``margin_px``. A sub-region holds an obstacle when such pixels make up at least
   ``min_fraction`` of its pixels with a valid disparity; the score is 1 minus that fraction.
+  ``downsample`` (2 or 4: the pair reduced by ``cv2.pyrDown`` first) and ``roi_rows`` (match
+  only the ROI's rows and a block of context) make it cheaper
+  (:data:`~focalnav.systems.stereo.fused.HALF_VDISP`); the ROI, the disparities and the debug
+  images (``images=True``: the ROI's disparity and obstacle mask) are then in reduced pixels.
 """
 
 from __future__ import annotations
