@@ -394,8 +394,6 @@ def test_progress_inside_pool_workers_reaches_the_events_with_its_trial(tmp_path
                                       i, (("x", i),)) for i in range(3)]
 
 
-@pytest.mark.xfail(strict=True, reason="forked pool workers inherit the runner's progress handler and call the"
-                   " parent's callback themselves, under another trial's key (patch: /tmp/rev22-backends.patch)")
 def test_pool_workers_do_not_call_the_parents_progress_callback(tmp_path: Path, registered) -> None:
     """The progress callback runs in the parent only: a forked worker's copy of the runner's
     handler must not call it (it would print on the shared terminal with a stale trial key)."""

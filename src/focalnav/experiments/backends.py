@@ -263,6 +263,10 @@ class _SendProgress(logging.Handler):
                 self.handleError(record)
 
 
+#: A handler on the library logger with this attribute true runs in the parent only: a forked
+#: pool worker removes it (it calls the parent's callbacks).
+PARENT_ONLY_ATTR = "focalnav_parent_only"
+
 #: First item of a pool worker's progress message (a result's first item is the trial index).
 WORKING = "working"
 
@@ -275,6 +279,11 @@ def _pool_worker(conn: Connection, parent: int) -> None:  # pragma: no cover - r
     _die_with_parent(parent)
     sender = _SendProgress(conn)
     library = logging.getLogger(LIBRARY_LOGGER)
+    # a forked worker inherits the parent's handlers: those that call the parent's progress
+    # callbacks must not run here (they would report this trial under another, from this process)
+    for handler in list(library.handlers):
+        if getattr(handler, PARENT_ONLY_ATTR, False):
+            library.removeHandler(handler)
     library.addHandler(sender)  # the level is the parent's (a run sets INFO before forking us)
     while True:
         try:

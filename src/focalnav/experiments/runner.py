@@ -28,6 +28,7 @@ from focalnav.experiments import registry
 from focalnav.experiments.backends import (  # LIBRARY_LOGGER re-exported: runner.LIBRARY_LOGGER
     DEFAULT_MAX_RETRIES,
     LIBRARY_LOGGER,
+    PARENT_ONLY_ATTR,
     Backend,
     make_backend,
 )
@@ -538,6 +539,7 @@ class _ProgressRecords(logging.Handler):
     def __init__(self, callback: Callable[[str], None]) -> None:
         super().__init__(logging.INFO)
         self.callback = callback
+        setattr(self, PARENT_ONLY_ATTR, True)  # a forked pool worker drops it (it reports back over its pipe)
 
     def emit(self, record: logging.LogRecord) -> None:
         if getattr(record, PROGRESS_ATTR, False):
