@@ -8,6 +8,7 @@ import pytest
 from focalnav.core.errors import ConfigError, InputError
 from focalnav.learn.vofail_cnn import (
     CNNConfig,
+    augment_batch,
     classification_metrics,
     fit_logistic,
     load_cnn,
@@ -156,3 +157,18 @@ def test_early_stopping_keeps_the_best_validation_epoch_and_round_trips(tmp_path
     assert loaded.kept_epoch == model.kept_epoch and loaded.val_balanced_accuracy == pytest.approx(tuple(bal))
     last = train_cnn(x, y, xv, yv, CNNConfig(width=8, cardinality=2, blocks=1, epochs=2, lr=3e-3, batch_size=32))
     assert last.kept_epoch == 2  # without keep_best: the last epoch
+
+
+def test_augment_batch_scales_each_patch_then_flips_about_half():
+    x = np.random.default_rng(3).uniform(0, 255, (400, 4, 6)).astype(np.float32)
+    got = augment_batch(x, np.random.default_rng(7), 0.2)
+    # by hand, per patch, from the same draws (400 gains, then 400 flips)
+    r = np.random.default_rng(7)
+    gains, flips = r.uniform(0.8, 1.2, 400).astype(np.float32), r.random(400) < 0.5
+    for k in range(400):
+        want = np.clip(x[k] * gains[k], 0, 255)
+        np.testing.assert_array_equal(got[k], np.fliplr(want) if flips[k] else want)
+    assert got.dtype == np.float32 and got.max() <= 255 and 150 < flips.sum() < 250
+    assert 0.8 <= gains.min() and gains.max() <= 1.2 and np.ptp(gains) > 0.35
+    assert not np.shares_memory(got, x) and (x >= 0).all()  # the input is left alone
+    np.testing.assert_array_equal(augment_batch(x, np.random.default_rng(7), 0.0)[~flips], x[~flips])

@@ -386,6 +386,18 @@ def oversample(x: np.ndarray, y: np.ndarray, rng: np.random.Generator, noise: fl
     return np.concatenate([x, np.clip(xe, 0, 255)]), np.concatenate([y, y[extra]])
 
 
+def augment_batch(x: np.ndarray, rng: np.random.Generator, gain_jitter: float) -> np.ndarray:
+    """A training batch ``x`` (B, h, w) float32 grey levels, each patch scaled by a brightness
+    gain drawn uniformly from [1 - gain_jitter, 1 + gain_jitter] (clipped to 0..255), then half
+    of them (each with probability 0.5) flipped left-right; a new array (B, h, w) float32.
+    The draws are B gains, then B flips."""
+    gain = rng.uniform(1.0 - gain_jitter, 1.0 + gain_jitter, len(x)).astype(np.float32)
+    out = np.clip(x * gain[:, None, None], 0, 255)
+    flip = rng.random(len(x)) < 0.5
+    out[flip] = out[flip, :, ::-1]
+    return out
+
+
 def train_cnn(x_train: np.ndarray, y_train: np.ndarray, x_val: np.ndarray | None = None,
               y_val: np.ndarray | None = None, config: CNNConfig | None = None) -> TrainedCNN:
     """Train the CNN on patches ``x_train`` (N, h, w) grey levels with labels ``y_train`` (N,)
@@ -427,12 +439,7 @@ def train_cnn(x_train: np.ndarray, y_train: np.ndarray, x_val: np.ndarray | None
                     b = order[i:i + cfg.batch_size]
                     if len(b) < 2:
                         continue
-                    xb = x[b]
-                    if cfg.augment:
-                        gain = rng.uniform(1.0 - cfg.gain_jitter, 1.0 + cfg.gain_jitter, len(b)).astype(np.float32)
-                        xb = np.clip(xb * gain[:, None, None], 0, 255)
-                        flip = rng.random(len(b)) < 0.5
-                        xb[flip] = xb[flip, :, ::-1]
+                    xb = augment_batch(x[b], rng, cfg.gain_jitter) if cfg.augment else x[b]
                     opt.zero_grad()
                     loss = lossf(net(torch.from_numpy((xb - 128.0) / 64.0)[:, None]), yt[b])
                     loss.backward()
