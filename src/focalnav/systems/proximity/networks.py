@@ -70,7 +70,8 @@ def _body(nets: Sequence, setup: str, error: int, produced_by: str) -> dict:
 
     head = {"format": NETWORKS_FORMAT, "setup": setup, "error": int(error), "produced_by": produced_by}
     if not any(isinstance(m, EnsembleNet) for m in nets):
-        return {**head, "version": 1, "networks": [trained_net_to_dict(m) for m in nets]}
+        # key order as when networks-v2.json was written, so export_networks rebuilds it byte for byte
+        return {"format": NETWORKS_FORMAT, "version": 1, **head, "networks": [trained_net_to_dict(m) for m in nets]}
     sides = []
     for m in nets:
         members = m.members if isinstance(m, EnsembleNet) else ((m, False),)
