@@ -80,3 +80,33 @@ def test_ensemble_network_file_round_trip(tmp_path) -> None:
     path.write_text(json.dumps(doc))
     with pytest.raises(InputError, match="checksum"):
         load_network_set(path)
+
+
+def test_version_2_file_with_bad_structure_is_refused(tmp_path) -> None:
+    import copy
+    import json
+
+    from focalnav.systems.proximity import networks as pn
+
+    sets = [[_net(s, 40 + i) for i, s in enumerate(("left", "centre", "right"))]]
+    good = json.loads(pn.save_network_set(ensemble_nets(sets), tmp_path / "good.json", setup="v2").read_text())
+
+    def refused(edit, match: str) -> None:
+        doc = copy.deepcopy(good)
+        edit(doc)
+        body = {k: v for k, v in doc.items() if k != "sha256"}
+        path = tmp_path / "bad.json"
+        path.write_text(json.dumps({**body, "sha256": pn._digest(body)}))  # a valid checksum: the structure is wrong
+        with pytest.raises(InputError, match=match) as err:
+            pn.load_network_set(path)
+        assert str(path) in str(err.value)
+
+    refused(lambda d: d["sides"].pop(), "expected 3 sides")
+    refused(lambda d: d["sides"][1].update(members=[]), "side 1 has no members")
+    refused(lambda d: d["sides"][2]["members"][0].pop("network"), "members need 'network' and 'mirrored'")
+    refused(lambda d: d["sides"][0]["members"][1].update(mirrored="false"), "'mirrored' must be true or false")
+    refused(lambda d: d["sides"][0]["members"][0]["network"]["net"]["params"].pop(), "params must have shape")
+    refused(lambda d: d["sides"][0]["members"][0]["network"].update(mask="1000"), "takes 40 inputs, not 10")
+    refused(lambda d: d["sides"].reverse(), "left, centre, right")
+    refused(lambda d: d.update(error="1"), "error level must be an integer 0-3")
+    refused(lambda d: d.update(setup="v9"), "unknown feature set-up")

@@ -92,10 +92,12 @@ def _ensembles_from(doc: dict, path: Path) -> tuple:
         if not isinstance(members, list) or not members:
             raise InputError(f"{path}: side {i} has no members")
         try:
-            ms = tuple((trained_net_from_dict(m["network"], source=f"{path} side {i} member {j}"), bool(m["mirrored"]))
+            ms = tuple((trained_net_from_dict(m["network"], source=f"{path} side {i} member {j}"), m["mirrored"])
                        for j, m in enumerate(members))
         except (KeyError, TypeError):
             raise InputError(f"{path}: side {i}: members need 'network' and 'mirrored'") from None
+        if not all(isinstance(mir, bool) for _, mir in ms):  # bool("false") would be True
+            raise InputError(f"{path}: side {i}: 'mirrored' must be true or false")
         out.append(EnsembleNet(str(sd.get("side")), _MeanNet(ms)))
     return tuple(out)
 
@@ -133,7 +135,10 @@ def load_network_set(path: str | Path) -> NetworkSet:
         doc = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise InputError(f"{path}: cannot read network file ({exc})") from None
-    if not isinstance(doc, dict) or doc.get("format") != NETWORKS_FORMAT or doc.get("version") not in (1, 2):
+    from focalnav.systems.proximity.ensemble import EnsembleNet
+
+    if (not isinstance(doc, dict) or doc.get("format") != NETWORKS_FORMAT or isinstance(doc.get("version"), bool)
+            or doc.get("version") not in (1, 2)):
         raise InputError(f"{path}: not a {NETWORKS_FORMAT} file (version 1 or 2)")
     body = {k: v for k, v in doc.items() if k != "sha256"}
     if doc.get("sha256") != _digest(body):
@@ -147,9 +152,20 @@ def load_network_set(path: str | Path) -> NetworkSet:
         models = tuple(trained_net_from_dict(d, source=f"{path} network {i}") for i, d in enumerate(nets))
     if [m.side for m in models] != ["left", "centre", "right"]:
         raise InputError(f"{path}: networks must be left, centre, right, got {[m.side for m in models]}")
+    for m in models:  # each network's input size must match its mask (else it fails only when run)
+        for n, _ in (m.members if isinstance(m, EnsembleNet) else ((m, False),)):
+            if n.net.n_in != 10 * n.mask.count("1"):
+                raise InputError(f"{path}: a {n.side} network with mask {n.mask!r} takes {n.net.n_in} inputs, "
+                                 f"not {10 * n.mask.count('1')}")
     setup = str(doc.get("setup"))
-    feature_setup(setup)
-    return NetworkSet(models, setup, int(doc.get("error", 0)), str(doc.get("produced_by", "")), str(doc["sha256"]))
+    try:
+        feature_setup(setup)
+    except InputError as exc:
+        raise InputError(f"{path}: {exc}") from None
+    error = doc.get("error", 0)
+    if isinstance(error, bool) or not isinstance(error, int) or not 0 <= error <= 3:
+        raise InputError(f"{path}: error level must be an integer 0-3, got {error!r}")
+    return NetworkSet(models, setup, error, str(doc.get("produced_by", "")), str(doc["sha256"]))
 
 
 #: File name of the shipped network set under ``focalnav/data/proximity``.
