@@ -33,8 +33,10 @@ def test_shipped_sets_load_and_name_their_origin() -> None:
             assert m.net.n_params == n_params_for(40, 12, 1) < 700  # the paper: < 700 parameters each
     v2 = load_network_set(default_network_set_path().with_name("networks-v2.json"))
     assert "export_networks(" in v2.produced_by
-    for m, side in zip(v2.networks, ("left", "centre", "right"), strict=True):
+    for m, side, e in zip(v2.networks, ("left", "centre", "right"), v3.networks, strict=True):
         assert (m.side, m.mask, m.n_hidden, m.sample) == (side, "1111", 12, 0) and np.isfinite(m.mean_test_mse)
+        # v3's sample-0 member of a side is v2's network of that side (the same training)
+        np.testing.assert_array_equal(e.members[0][0].net.params, m.net.params)
 
 
 def test_shipped_centre_estimate_follows_the_container() -> None:
