@@ -76,8 +76,6 @@ from focalnav.systems.proximity.avoid import (
 from focalnav.systems.proximity.data import DatasetSpec
 from focalnav.systems.proximity.features import feature_setup
 
-#: The first quick data set (v2 and earlier; kept for the tests of those networks).
-QUICK_SPEC = DatasetSpec(n_trials=2, n_train=2, min_duration_s=3.0, max_duration_s=3.0)
 SCENARIO = "proximity-test-room-v2"
 FREE_ROAM = "proximity-free-roam-v1"
 #: Layout seed of the free-roam room every free-roaming trial drives: one with a chair (thin
