@@ -111,3 +111,27 @@ def test_v3_predictors_on_short_approaches(monkeypatch) -> None:
     assert out["constant"]["left_mean_output_far"].value == pytest.approx(const)
     for p in ("networks", "networks-v2", "linear"):  # real outputs, not the constant
         assert out[p]["left_mean_output_far"].value != pytest.approx(const)
+
+
+def test_heldout_courses_v3_are_pinned() -> None:
+    # the held-out set as committed in 7365cc7 (before any predictor ran on it) and scored by the
+    # full profile: a change here (or in test room v2's box layout) breaks the held-out claim
+    from focalnav.systems.proximity.approach import heldout_courses_v3
+
+    got = [(c.name, c.target, *(round(float(v), 4) for v in c.start), c.speed, c.length_m)
+           for c in heldout_courses_v3()[:9]]
+    assert got == [
+        ("container/+8deg/0.9mps", "container", -2.0796, -0.2923, 0.1396, 0.9, 1.5),
+        ("container/-8deg/0.9mps", "container", -2.0796, 0.2923, -0.1396, 0.9, 1.5),
+        ("container/+25deg/0.9mps", "container", -1.9032, -0.8875, 0.4363, 0.9, 1.5),
+        ("container/-25deg/0.9mps", "container", -1.9032, 0.8875, -0.4363, 0.9, 1.5),
+        ("pass-right/0.9mps", "container", -2.2, 0.45, 0.0, 0.9, 3.0),
+        ("pass-left/0.9mps", "container", -2.2, -0.45, 0.0, 0.9, 3.0),
+        ("wall-south/0.9mps", "wall", -0.8, 0.3, -1.1708, 0.9, 2.1),
+        ("wall-west/0.9mps", "wall", -1.0, -0.6, 2.7916, 0.9, 1.75),
+        ("box-2/0.9mps", "box", 1.4, 0.6, -1.5708, 0.9, 1.4),
+    ]
+    # the 1.4 m/s half repeats the same starts
+    assert [(c.start, c.length_m) for c in heldout_courses_v3()[9:]] == [
+        (c.start, c.length_m) for c in heldout_courses_v3()[:9]]
+    assert {c.speed for c in heldout_courses_v3()[9:]} == {1.4}
