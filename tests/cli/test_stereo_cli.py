@@ -245,3 +245,96 @@ def test_detect_refuses_an_roi_outside_the_fit(pairs: list[Path], fitted: Path, 
     assert "outside the region the mapping was fitted in" in capsys.readouterr().err
     assert _both([*wide, "--allow-extrapolation"]) == 0
     assert "focalnav: warning:" in capsys.readouterr().err
+
+
+def _untimed(text: str) -> str:
+    """The output with its timings (which differ between runs) blanked."""
+    import re
+
+    return re.sub(r'\d+\.\d+ ms|"time_ms": [\d.]+|,[\d.]+$', "T", text, flags=re.M)
+
+
+def _by(norm: bool, vdisp: bool) -> str | None:
+    """Which detector flagged a sub-region, written out here (not the library's helper)."""
+    return {(True, True): "both", (True, False): "match-norm", (False, True): "v-disparity"}.get((norm, vdisp))
+
+
+def test_fuse_flags_are_the_fused_detectors(pairs: list[Path], fitted: Path, tmp_path: Path,
+                                            capsys: pytest.CaptureFixture[str]) -> None:
+    """--fuse: per sub-region flags, their source and the decision as FusedDetector.step_both in
+    the library on the same pairs; --fuse none: the same output as no --fuse (timings aside)."""
+    import shutil
+
+    from focalnav.cli.stereo import FUSE
+    from focalnav.systems.stereo import SUBREGIONS, StereoMapping
+    from focalnav.systems.stereo.baselines import VDisparityConfig
+    from focalnav.systems.stereo.files import DEFAULT_CONFIG, load_pair, read_config
+    from focalnav.systems.stereo.fused import FUSE_VDISP, HALF_VDISP, FusedDetector
+
+    assert FUSE == ("none", *FUSE_VDISP)
+    mapping = StereoMapping.load(fitted)
+    ld, rd = tmp_path / "L", tmp_path / "R"
+    ld.mkdir()
+    rd.mkdir()
+    frames = [2, 0, 2]  # obstacle, clear, obstacle
+    for k, src in enumerate(frames):
+        shutil.copy(pairs[2 * src], ld / f"{k:06d}.png")
+        shutil.copy(pairs[2 * src + 1], rd / f"{k:06d}.png")
+    loaded = [load_pair(pairs[2 * s], pairs[2 * s + 1]) for s in frames]
+    shape = loaded[0][0].shape
+    capsys.readouterr()
+    for fuse, vdisp in (("vdisp", VDisparityConfig()), ("vdisp-half", HALF_VDISP)):
+        lib = FusedDetector(mapping, mapping.roi, shape, DEFAULT_CONFIG, vdisp=vdisp)
+        want = [lib.step_both(a, b) for a, b in loaded]
+        # one pair: a fresh detector, as the first frame of the sequence; T = 0.6 leaves the front
+        # (match-norm 0.68 here) to v-disparity alone
+        sources = set()
+        for t in (None, 0.6):
+            cfg = DEFAULT_CONFIG if t is None else read_config(None, threshold=t)
+            w = FusedDetector(mapping, mapping.roi, shape, cfg, vdisp=vdisp).step_both(*loaded[0])
+            extra = [] if t is None else ["--threshold", str(t)]
+            assert _both(["detect", str(pairs[4]), str(pairs[5]), "--mapping", str(fitted), "--fuse", fuse,
+                          "--json", *extra]) == 0
+            got = json.loads(capsys.readouterr().out)
+            by = [_by(a, b) for a, b in zip(w.norm.obstacle, w.vdisp.obstacle, strict=True)]
+            assert got["fuse"] == fuse and got["decision"] == w.detection.decision
+            assert [got["obstacle"][n] for n in SUBREGIONS] == w.detection.obstacle.tolist()
+            assert [got["flagged_by"][n] for n in SUBREGIONS] == by
+            assert [got["r"][n] for n in SUBREGIONS] == pytest.approx(w.norm.r, abs=1e-6)
+            assert [got["vdisp_fraction"][n] for n in SUBREGIONS] == pytest.approx(1 - w.vdisp.r, abs=1e-6)
+            sources.update(by)
+        assert {"both", "v-disparity", None} <= sources
+        # the sequence: one detector stepped over the frames
+        csv = tmp_path / f"{fuse}.csv"
+        assert _both(["detect", "--left-dir", str(ld), "--right-dir", str(rd), "--mapping", str(fitted),
+                      "--fuse", fuse, "--json", "--csv", str(csv)]) == 0
+        recs = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+        rows = csv.read_text().splitlines()
+        head = rows[0].split(",")
+        for rec, row, w in zip(recs, rows[1:], want, strict=True):
+            by = [_by(a, b) for a, b in zip(w.norm.obstacle, w.vdisp.obstacle, strict=True)]
+            assert [rec["flagged_by"][n] for n in SUBREGIONS] == by
+            assert [rec["obstacle"][n] for n in SUBREGIONS] == w.detection.obstacle.tolist()
+            assert rec["decision"] == w.detection.decision
+            cells = dict(zip(head, row.split(","), strict=True))
+            assert [cells[f"by_{n}"] or None for n in SUBREGIONS] == by
+        assert recs[0]["decision"] == "stop" and recs[1]["decision"] == "go"
+    # --fuse none is the default, byte for byte but for the timings
+    seq = ["detect", "--left-dir", str(ld), "--right-dir", str(rd), "--mapping", str(fitted)]
+    one = ["detect", str(pairs[4]), str(pairs[5]), "--mapping", str(fitted)]
+    for argv in (one, [*one, "--json"], seq, [*seq, "--json"]):
+        assert _both(argv) == 0
+        plain = capsys.readouterr().out
+        assert _both([*argv, "--fuse", "none"]) == 0
+        assert _untimed(capsys.readouterr().out) == _untimed(plain) and "flagged_by" not in plain
+    # refused, one line each, before anything is written
+    m = str(fitted)
+    for argv, needle in (([*one, "--fuse", "vdisp", "--score", "match"], "match-norm score only"),
+                         ([*seq, "--fuse", "vdisp-half", "--score", "nprod"], "match-norm score only"),
+                         ([*one, "--fuse", "vdisp", "--debug", str(tmp_path / "d")], "--debug"),
+                         ([*one, "--fuse", "sgbm"], "--fuse 'sgbm' is not one of none, vdisp, vdisp-half"),
+                         (["detect", "--left-dir", str(ld), "--mapping", m, "--fuse", "vdisp"], "--right-dir")):
+        assert _both(argv) == 2
+        lines = capsys.readouterr().err.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("focalnav: error:") and needle in lines[0], lines
+    assert not (tmp_path / "d").exists()

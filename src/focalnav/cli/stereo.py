@@ -2,7 +2,7 @@
 
 - ``focalnav stereo fit LEFT RIGHT [LEFT RIGHT ...] --roi x0,y0,x1,y1 --out mapping.json``
 - ``focalnav stereo fit --points POINTS.csv --out mapping.json``
-- ``focalnav stereo detect LEFT RIGHT --mapping mapping.json [--roi ...] [--score ...] [--json] [--debug DIR]``
+- ``focalnav stereo detect LEFT RIGHT --mapping mapping.json [--roi ...] [--score ...] [--fuse ...] [--json] [--debug DIR]``
 - ``focalnav stereo detect --left-dir L --right-dir R --mapping mapping.json [--csv OUT.csv] [--plot OUT.png]``
   (sequence mode: one line, or one JSON record with ``--json``, per frame)
 - ``focalnav stereo calibrate-threshold LEFT RIGHT [LEFT RIGHT ...] --mapping mapping.json [--out T.toml]``
@@ -26,6 +26,12 @@ from pathlib import Path
 from focalnav.core.errors import FocalnavError, InputError
 
 SCORES = ("nprod", "match", "match-lr", "match-norm")  # focalnav.systems.stereo.SCORES (not imported: lazy)
+FUSE = ("none", "vdisp", "vdisp-half")  # "none" + focalnav.systems.stereo.fused.FUSE_VDISP (not imported: lazy)
+FUSE_HELP = ("OR match-norm with SGBM v-disparity per sub-region (stereo-robust-v3's best recall): none (the"
+             " default: match-norm alone, ~4.4 ms per 640 x 480 frame); vdisp: SGBM on the whole frame (misses"
+             " 12-17 %% of frames with an obstacle on >= 15 %% of a sub-region where calibrated match-norm misses"
+             " 32-36 %%, at ~10 times its time per frame); vdisp-half: SGBM on the pair halved, the ROI's rows only"
+             " (misses 18-21 %%, ~2.3 times). Needs --score match-norm; each flag says which detector raised it")
 SCORE_HELP = ("match-norm (the default): the match score after a tone curve per sub-region maps the remapped left"
               " image's grey levels onto the right's and an online correction of the road's disparity (from the"
               " frame's road texture, pooled over recent frames): robust to camera gain/offset differences and"
@@ -93,13 +99,24 @@ def _cmd_detect(args: argparse.Namespace) -> int:
     from focalnav.systems.stereo.files import detect_files_checked
 
     config = _config(args)
+    if args.fuse not in FUSE:
+        raise InputError(f"--fuse {args.fuse!r} is not one of {', '.join(FUSE)}")
+    fuse = None if args.fuse == "none" else args.fuse
+    if fuse is not None and config.score != "match-norm":
+        raise InputError(f"--fuse {fuse} ORs v-disparity with the match-norm score only (stereo-robust-v3 evaluated"
+                         f" that); got score {config.score!r}: drop --score/the config's score or give --fuse none")
+    if fuse is not None and args.debug is not None:
+        raise InputError("--debug writes match-norm's images of one pair; it does not combine with --fuse"
+                         " (run it with --fuse none)")
     roi = parse_roi(args.roi) if args.roi is not None else None
     if args.left_dir is not None or args.right_dir is not None or args.source is not None:
-        return _detect_sequence(args, config, roi)
+        return _detect_sequence(args, config, roi, fuse)
     if args.left is None or args.right is None:
         raise InputError("give LEFT RIGHT images, or --left-dir and --right-dir for a sequence")
     if args.csv is not None or args.plot is not None:
         raise InputError("--csv and --plot belong to sequence mode (--left-dir, --right-dir)")
+    if fuse is not None:
+        return _detect_pair_fused(args, config, roi, fuse)
     det, warnings = detect_files_checked(args.left, args.right, args.mapping, roi=roi, config=config,
                                          debug_dir=args.debug, allow_extrapolation=args.allow_extrapolation,
                                          overwrite=args.overwrite)
@@ -136,7 +153,45 @@ def _cmd_detect(args: argparse.Namespace) -> int:
     return 0
 
 
-def _detect_sequence(args: argparse.Namespace, config, roi) -> int:
+def _by_text(names, by) -> str:
+    """`` [front: v-disparity; right-front: both]`` for the flagged sub-regions ('' if none)."""
+    flagged = [f"{n}: {b}" for n, b in zip(names, by, strict=True) if b is not None]
+    return f" [{'; '.join(flagged)}]" if flagged else ""
+
+
+def _detect_pair_fused(args: argparse.Namespace, config, roi, fuse: str) -> int:
+    from focalnav.systems.stereo import SUBREGIONS
+    from focalnav.systems.stereo.files import detect_files_fused
+    from focalnav.systems.stereo.fused import flagged_by
+
+    both, warnings = detect_files_fused(args.left, args.right, args.mapping, fuse, roi=roi, config=config,
+                                        allow_extrapolation=args.allow_extrapolation)
+    _warn(warnings)
+    det, by = both.detection, flagged_by(both)
+    if args.json:
+        out = {"r": {n: _num(r) for n, r in zip(SUBREGIONS, det.r, strict=True)},
+               "obstacle": {n: bool(o) for n, o in zip(SUBREGIONS, det.obstacle, strict=True)},
+               "flagged_by": dict(zip(SUBREGIONS, by, strict=True)),
+               "vdisp_fraction": {n: _num(v) for n, v in zip(SUBREGIONS, both.vdisp_fraction, strict=True)},
+               "fuse": fuse, "threshold": config.threshold, "score": config.score,
+               "thresholds": {n: float(t) for n, t in zip(SUBREGIONS, config.thresholds, strict=True)},
+               "decision": det.decision,
+               "time_ms": round(det.time_s * 1e3, 3)}
+        if both.norm.road_coef is not None:
+            out["road_correction_px"] = {"at_top": _num(both.norm.road_coef[0]),
+                                         "per_row": _num(both.norm.road_coef[1])}
+        print(json.dumps(out, indent=2))
+        return 0
+    parts = [f"{n} R={r:.4f}{f' obstacle ({b})' if b else ''}" for n, r, b in zip(SUBREGIONS, det.r, by, strict=True)]
+    ts = config.thresholds
+    tt = f"T = {ts[0]:g}" if len(set(ts.tolist())) == 1 else "T = " + "/".join(f"{t:g}" for t in ts)
+    frac = "/".join(f"{v:.3f}" for v in both.vdisp_fraction)
+    print(f"{'; '.join(parts)} ({config.score}, {tt}, OR v-disparity {fuse}: obstacle fraction {frac});"
+          f" decision {det.decision}")
+    return 0
+
+
+def _detect_sequence(args: argparse.Namespace, config, roi, fuse: str | None = None) -> int:
     from focalnav.core.output import check_targets, write_text_atomic
     from focalnav.systems.stereo import SUBREGIONS
     from focalnav.systems.stereo.files import detect_sequence, sequence_csv, sequence_plot
@@ -155,17 +210,22 @@ def _detect_sequence(args: argparse.Namespace, config, roi) -> int:
 
     def show(rec) -> None:
         if args.json:
-            print(json.dumps({"frame": rec.index, "left": rec.left, "right": rec.right,
-                              "r": {n: _num(r) for n, r in zip(SUBREGIONS, rec.r, strict=True)},
-                              "obstacle": {n: o for n, o in zip(SUBREGIONS, rec.obstacle, strict=True)},
-                              "decision": rec.decision, "time_ms": round(rec.time_s * 1e3, 3)}), flush=True)
+            out = {"frame": rec.index, "left": rec.left, "right": rec.right,
+                   "r": {n: _num(r) for n, r in zip(SUBREGIONS, rec.r, strict=True)},
+                   "obstacle": {n: o for n, o in zip(SUBREGIONS, rec.obstacle, strict=True)}}
+            if rec.by is not None:
+                out["flagged_by"] = dict(zip(SUBREGIONS, rec.by, strict=True))
+                out["vdisp_fraction"] = {n: _num(v) for n, v in zip(SUBREGIONS, rec.vdisp_fraction, strict=True)}
+            out.update({"decision": rec.decision, "time_ms": round(rec.time_s * 1e3, 3)})
+            print(json.dumps(out), flush=True)
         else:
             rs = " ".join(f"{r:.4f}{'*' if o else ''}" for r, o in zip(rec.r, rec.obstacle, strict=True))
-            print(f"{rec.index:5d} {rec.left}: {rs} {rec.decision} ({rec.time_s * 1e3:.2f} ms)", flush=True)
+            by = "" if rec.by is None else _by_text(SUBREGIONS, rec.by)
+            print(f"{rec.index:5d} {rec.left}: {rs} {rec.decision} ({rec.time_s * 1e3:.2f} ms){by}", flush=True)
 
     records, warnings = detect_sequence(args.left_dir, args.right_dir, args.mapping, roi=roi, config=config,
                                         allow_extrapolation=args.allow_extrapolation, on_frame=show,
-                                        source=args.source)
+                                        source=args.source, fuse=fuse)
     _warn(warnings)
     if args.csv is not None:
         write_text_atomic(args.csv, sequence_csv(records))
@@ -252,6 +312,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     det.add_argument("--threshold", type=float, metavar="T", help="threshold T for all sub-regions"
                      " (default 0.97 for match-norm; set it for other scores)")
     det.add_argument("--score", choices=SCORES, help=SCORE_HELP)
+    # checked in the handler, not by choices=: an unknown value is then one `focalnav: error:` line
+    det.add_argument("--fuse", default="none", metavar="{" + ",".join(FUSE) + "}", help=FUSE_HELP)
     det.add_argument("--config", type=Path, metavar="FILE", help="StereoConfig settings (TOML or JSON), e.g. the"
                      " thresholds calibrate-threshold writes")
     det.add_argument("--allow-extrapolation", action="store_true",

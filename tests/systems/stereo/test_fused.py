@@ -85,3 +85,32 @@ def test_a_pair_of_another_size_is_refused(case) -> None:
     small = seq.left[0][::2, ::2]
     with pytest.raises(InputError, match=r"images are 160 x 120, the remap table was built for 320 x 240"):
         fused.step(small, small)
+
+
+def test_around_an_existing_detector_is_the_same_detector(case) -> None:
+    from focalnav.systems.stereo.fused import HALF_VDISP
+
+    seq, mapping = case
+    shape = seq.left.shape[1:]
+    built = FusedDetector(mapping, seq.roi, shape, DEFAULT_CONFIG, vdisp=HALF_VDISP)
+    around = FusedDetector.around(StereoDetector(mapping, seq.roi, shape, DEFAULT_CONFIG), HALF_VDISP)
+    assert around.roi == built.roi and around.vdisp == HALF_VDISP and around.image_shape == shape
+    for k in range(len(seq)):
+        a, b = built.step_both(seq.left[k], seq.right[k]), around.step_both(seq.left[k], seq.right[k])
+        for x, y in ((a.norm, b.norm), (a.vdisp, b.vdisp), (a.detection, b.detection)):
+            np.testing.assert_array_equal(x.r, y.r)
+            np.testing.assert_array_equal(x.obstacle, y.obstacle)
+            assert x.decision == y.decision
+
+
+def test_flagged_by_names_the_detector() -> None:
+    from focalnav.systems.stereo.detector import StereoDetection
+    from focalnav.systems.stereo.fused import FusedDetection, flagged_by
+
+    def det(flags):
+        return StereoDetection(np.ones(3), np.array(flags), "go", 0.0)
+
+    norm, vdisp = det([True, False, True]), det([False, True, True])
+    both = FusedDetection(det([True, True, True]), norm, vdisp)
+    assert flagged_by(both) == ("match-norm", "v-disparity", "both")
+    assert flagged_by(FusedDetection(det([False] * 3), det([False] * 3), det([False] * 3))) == (None, None, None)

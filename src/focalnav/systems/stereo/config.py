@@ -170,3 +170,13 @@ def _subregions(roi: Roi) -> tuple[Roi, Roi, Roi]:
 def config_dict(config: StereoConfig) -> dict[str, Any]:
     """Plain dict of a config (for JSON output)."""
     return to_mapping(config)
+
+
+#: What the CLI uses where neither ``--config`` nor an option says otherwise (the library's
+#: StereoConfig() stays the paper's pipeline, which the reproduction runs): the normalised match
+#: score (robust to camera gain/offset and rig pitch, where the paper's NProd on raw grey levels
+#: scores a box on 15-20 % of a sub-region 0.995 against T = 0.95), its threshold (set on the
+#: tuning seed 11 of the simulated road: obstacle frames <= 0.96, clear frames >= 0.984) and the
+#: plane check of the fit (1 px: rejects an obstacle's matches).
+USER_DEFAULTS = {"score": "match-norm", "threshold": 0.97, "homography_px": 1.0}
+DEFAULT_CONFIG = StereoConfig(**USER_DEFAULTS)

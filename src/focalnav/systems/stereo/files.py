@@ -17,7 +17,14 @@ from focalnav.core.config import load as load_config
 from focalnav.core.errors import InputError
 from focalnav.core.imageio import load_image
 from focalnav.core.output import Outputs, check_targets
-from focalnav.systems.stereo.config import Roi, StereoConfig, check_pair, check_roi
+from focalnav.systems.stereo.config import (  # DEFAULT_CONFIG, USER_DEFAULTS: re-exported
+    DEFAULT_CONFIG,
+    USER_DEFAULTS,
+    Roi,
+    StereoConfig,
+    check_pair,
+    check_roi,
+)
 from focalnav.systems.stereo.detector import (
     StereoDetection,
     StereoDetector,
@@ -27,14 +34,8 @@ from focalnav.systems.stereo.detector import (
 from focalnav.systems.stereo.mapping import StereoMapping, fit_from_pairs, fit_mapping
 from focalnav.systems.stereo.points import load_points_csv
 
-#: What the CLI uses where neither ``--config`` nor an option says otherwise (the library's
-#: StereoConfig() stays the paper's pipeline, which the reproduction runs): the normalised match
-#: score (robust to camera gain/offset and rig pitch, where the paper's NProd on raw grey levels
-#: scores a box on 15-20 % of a sub-region 0.995 against T = 0.95), its threshold (set on the
-#: tuning seed 11 of the simulated road: obstacle frames <= 0.96, clear frames >= 0.984) and the
-#: plane check of the fit (1 px: rejects an obstacle's matches).
-USER_DEFAULTS = {"score": "match-norm", "threshold": 0.97, "homography_px": 1.0}
-DEFAULT_CONFIG = StereoConfig(**USER_DEFAULTS)
+# USER_DEFAULTS and DEFAULT_CONFIG live in config.py (fused.py needs them without importing this
+# module, which builds fused detectors); they are re-exported here, where they always were.
 
 
 def read_config(path: str | Path | None, **overrides) -> StereoConfig:
@@ -210,6 +211,47 @@ def detect_files_checked(left: str | Path, right: str | Path, mapping_path: str 
     return res, warnings
 
 
+def _fuse_config(fuse: str, config: StereoConfig):
+    """The v-disparity config of ``--fuse`` mode ``fuse`` (InputError for an unknown one, or a
+    score other than match-norm: the fusion was evaluated with match-norm only)."""
+    from focalnav.systems.stereo.fused import FUSE_VDISP
+
+    if fuse not in FUSE_VDISP:
+        raise InputError(f"unknown fusion {fuse!r}: choose none, {', '.join(FUSE_VDISP)}")
+    if config.score != "match-norm":
+        raise InputError(f"--fuse {fuse} ORs v-disparity with the match-norm score only (stereo-robust-v3"
+                         f" evaluated that); got score {config.score!r}")
+    return FUSE_VDISP[fuse]
+
+
+def fused_detector_for(mapping_path: str | Path, image_shape: tuple[int, int], fuse: str, *,
+                       roi: Roi | None = None, config: StereoConfig = DEFAULT_CONFIG,
+                       allow_extrapolation: bool = False):
+    """:func:`detector_for`'s match-norm detector (same checks, same warnings) ORed with the
+    v-disparity of ``fuse`` (``"vdisp"``: SGBM on the whole frame; ``"vdisp-half"``:
+    :data:`~focalnav.systems.stereo.fused.HALF_VDISP`) as a
+    :class:`~focalnav.systems.stereo.fused.FusedDetector`; returns it and the warnings."""
+    from focalnav.systems.stereo.fused import FusedDetector
+
+    vdisp = _fuse_config(fuse, config)
+    det, warnings = detector_for(mapping_path, image_shape, roi=roi, config=config,
+                                 allow_extrapolation=allow_extrapolation)
+    return FusedDetector.around(det, vdisp), warnings
+
+
+def detect_files_fused(left: str | Path, right: str | Path, mapping_path: str | Path, fuse: str, *,
+                       roi: Roi | None = None, config: StereoConfig = DEFAULT_CONFIG,
+                       allow_extrapolation: bool = False):
+    """One pair through :func:`fused_detector_for`'s detector: its
+    :class:`~focalnav.systems.stereo.fused.FusedDetection` (both detectors' results) and the
+    warnings. No debug images (each detector has its own)."""
+    _fuse_config(fuse, config)  # before anything is read
+    a, b = check_pair(*load_pair(left, right))
+    det, warnings = fused_detector_for(mapping_path, a.shape, fuse, roi=roi, config=config,
+                                       allow_extrapolation=allow_extrapolation)
+    return det.step_both(a, b), warnings
+
+
 def calibrate_threshold_files(images: Sequence[str | Path], mapping_path: str | Path, *, roi: Roi | None = None,
                               config: StereoConfig = DEFAULT_CONFIG, margin: float = 0.01,
                               allow_extrapolation: bool = False) -> tuple[tuple[float, float, float], np.ndarray]:
@@ -284,6 +326,10 @@ class FrameRecord:
     obstacle: tuple[bool, bool, bool]
     decision: str
     time_s: float
+    #: with ``fuse``: which detector flagged each sub-region (``match-norm``, ``v-disparity``,
+    #: ``both`` or None) and v-disparity's obstacle fraction per sub-region; None without
+    by: tuple[str | None, str | None, str | None] | None = None
+    vdisp_fraction: tuple[float, float, float] | None = None
 
 
 def sequence_pairs(left_dir: str | Path, right_dir: str | Path) -> list[tuple[Path, Path]]:
@@ -309,13 +355,18 @@ def detect_sequence(left_dir: str | Path, right_dir: str | Path, mapping_path: s
                     roi: Roi | None = None, config: StereoConfig = DEFAULT_CONFIG,
                     allow_extrapolation: bool = False,
                     on_frame: Callable[[FrameRecord], None] | None = None,
-                    source: str | None = None) -> tuple[list[FrameRecord], tuple[str, ...]]:
+                    source: str | None = None, fuse: str | None = None,
+                    ) -> tuple[list[FrameRecord], tuple[str, ...]]:
     """Sequence mode: one :class:`StereoDetector` (the remap table built once, the road
     correction pooled over recent frames) stepped over the pairs of two folders
     (:func:`sequence_pairs`), or of a stereo recording ``source`` (a :mod:`focalnav.io` spec:
     ``kitti:DIR:00``, ``kitti-raw:DIR``, ``euroc:DIR``; then the folders are not used);
     ``on_frame`` sees each record as it is made. Returns the records and the warnings of
-    :func:`detector_for`."""
+    :func:`detector_for`. ``fuse`` (``"vdisp"``, ``"vdisp-half"``; None: match-norm alone):
+    the :func:`fused_detector_for` detector, ``r`` match-norm's score, ``obstacle`` either
+    detector's flag, and each record's ``by`` and ``vdisp_fraction``."""
+    if fuse is not None:
+        _fuse_config(fuse, config)  # before anything is read
     if source is not None:
         from focalnav.io import iter_stereo
 
@@ -327,14 +378,27 @@ def detect_sequence(left_dir: str | Path, right_dir: str | Path, mapping_path: s
     records = []
     for k, (lp, rp, a, b) in enumerate(pairs):
         if det is None:
-            det, warnings = detector_for(mapping_path, a.shape, roi=roi, config=config,
-                                         allow_extrapolation=allow_extrapolation)
+            if fuse is not None:
+                det, warnings = fused_detector_for(mapping_path, a.shape, fuse, roi=roi, config=config,
+                                                   allow_extrapolation=allow_extrapolation)
+            else:
+                det, warnings = detector_for(mapping_path, a.shape, roi=roi, config=config,
+                                             allow_extrapolation=allow_extrapolation)
         elif a.shape != det.image_shape:
             raise InputError(f"{lp} is {a.shape[1]} x {a.shape[0]}, the sequence's first frame"
                              f" {det.image_shape[1]} x {det.image_shape[0]}")
-        res = det.step(a, b)
+        extra = {}
+        if fuse is not None:
+            from focalnav.systems.stereo.fused import flagged_by
+
+            both = det.step_both(a, b)
+            res = both.detection
+            extra = {"by": flagged_by(both), "vdisp_fraction": tuple(float(v) for v in both.vdisp_fraction)}
+        else:
+            res = det.step(a, b)
         rec = FrameRecord(k, lp.name, rp.name, tuple(float(v) for v in res.r),  # type: ignore[arg-type]
-                          tuple(bool(v) for v in res.obstacle), res.decision, res.time_s)  # type: ignore[arg-type]
+                          tuple(bool(v) for v in res.obstacle), res.decision, res.time_s,  # type: ignore[arg-type]
+                          **extra)
         records.append(rec)
         if on_frame is not None:
             on_frame(rec)
@@ -342,15 +406,20 @@ def detect_sequence(left_dir: str | Path, right_dir: str | Path, mapping_path: s
 
 
 def sequence_csv(records: Sequence[FrameRecord]) -> str:
-    """The records as CSV text: frame, left, right, r and obstacle per sub-region, decision, time_ms."""
+    """The records as CSV text: frame, left, right, r and obstacle per sub-region, decision, time_ms;
+    records of a fused run (``by`` set) add ``by_<sub-region>`` (match-norm, v-disparity, both or
+    empty) and ``vdisp_<sub-region>`` (v-disparity's obstacle fraction) before ``decision``."""
     from focalnav.systems.stereo.config import SUBREGIONS
 
+    fused = bool(records) and records[0].by is not None
+    extra = [*(f"by_{n}" for n in SUBREGIONS), *(f"vdisp_{n}" for n in SUBREGIONS)] if fused else []
     head = ["frame", "left", "right", *(f"r_{n}" for n in SUBREGIONS), *(f"obstacle_{n}" for n in SUBREGIONS),
-            "decision", "time_ms"]
+            *extra, "decision", "time_ms"]
     lines = [",".join(head)]
     for r in records:
+        cols = [*(b or "" for b in r.by), *(f"{v:.6f}" for v in r.vdisp_fraction)] if fused else []  # type: ignore[union-attr]
         lines.append(",".join([str(r.index), r.left, r.right, *(f"{v:.6f}" for v in r.r),
-                               *(str(int(o)) for o in r.obstacle), r.decision, f"{r.time_s * 1e3:.3f}"]))
+                               *(str(int(o)) for o in r.obstacle), *cols, r.decision, f"{r.time_s * 1e3:.3f}"]))
     return "\n".join(lines) + "\n"
 
 
@@ -373,10 +442,14 @@ def sequence_plot(records: Sequence[FrameRecord], thresholds: Sequence[float], p
         ax.axhline(thresholds[k], color="tab:red", lw=0.8, ls="--", label=f"T = {thresholds[k]:g}")
         flagged = r[:, k] < thresholds[k]
         ax.plot(np.nonzero(flagged)[0], r[flagged, k], "x", color="tab:red", ms=4)
+        if records and records[0].by is not None:  # a fused run: v-disparity's own flags too
+            vd = np.array([rec.by[k] in ("v-disparity", "both") for rec in records])  # type: ignore[index]
+            ax.plot(np.nonzero(vd)[0], r[vd, k], "^", mfc="none", color="tab:purple", ms=6, label="v-disparity")
         ax.set_ylabel(name)
         ax.legend(loc="lower left", fontsize=7)
     axes[-1].set_xlabel("frame")
-    fig.suptitle("stereo detect: score per sub-region (x: obstacle)")
+    fig.suptitle("stereo detect: score per sub-region (x: obstacle)" if not records or records[0].by is None
+                 else "stereo detect: match-norm score per sub-region (x: its obstacle; ^: v-disparity's)")
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=100)
     plt.close(fig)

@@ -23,9 +23,8 @@ from typing import Any
 import numpy as np
 
 from focalnav.systems.stereo.baselines import VDisparityConfig, VDisparityDetector
-from focalnav.systems.stereo.config import Roi, StereoConfig
+from focalnav.systems.stereo.config import DEFAULT_CONFIG, Roi, StereoConfig
 from focalnav.systems.stereo.detector import StereoDetection, StereoDetector, decide
-from focalnav.systems.stereo.files import DEFAULT_CONFIG
 from focalnav.systems.stereo.mapping import StereoMapping
 
 #: a cheaper v-disparity for the fusion: SGBM on the pair halved (cv2.pyrDown) over the ROI's rows
@@ -88,5 +87,36 @@ class FusedDetector:
         interface; no images are returned)."""
         return self.step_both(left, right).detection
 
+    @classmethod
+    def around(cls, norm: StereoDetector, vdisp: VDisparityConfig | None = None) -> FusedDetector:
+        """The fusion of an already built match-norm ``norm`` (its remap table reused, not built
+        again: the CLI's checks build it) with v-disparity ``vdisp`` (default: SGBM, whole frame);
+        the same detector as ``FusedDetector(norm.mapping, norm.roi, norm.image_shape,
+        norm.config, vdisp)``."""
+        self = cls.__new__(cls)
+        self.mapping, self.roi, self.image_shape, self.config = norm.mapping, norm.roi, norm.image_shape, norm.config
+        self.vdisp = VDisparityConfig() if vdisp is None else vdisp
+        self._norm = norm
+        self._vdisp = VDisparityDetector(norm.roi, norm.image_shape, self.vdisp)
+        return self
 
-__all__ = ["HALF_VDISP", "FusedDetection", "FusedDetector"]
+
+#: The CLI's ``--fuse`` choices (besides ``none``) and the v-disparity each one ORs with
+#: match-norm: ``vdisp`` = stereo-robust-v3's ``match-norm-or-vdisp``, ``vdisp-half`` = its
+#: ``match-norm-or-vdisp-half``.
+FUSE_VDISP = {"vdisp": VDisparityConfig(), "vdisp-half": HALF_VDISP}
+
+#: Which detector flagged a sub-region (:func:`flagged_by`); None: neither.
+FLAGGED_BY = ("match-norm", "v-disparity", "both")
+
+
+def flagged_by(result: FusedDetection) -> tuple[str | None, ...]:
+    """Per sub-region (3,): ``"match-norm"``, ``"v-disparity"``, ``"both"`` or None (not
+    flagged), from each detector's own flag."""
+    out: list[str | None] = []
+    for a, b in zip(result.norm.obstacle, result.vdisp.obstacle, strict=True):
+        out.append(FLAGGED_BY[2] if a and b else FLAGGED_BY[0] if a else FLAGGED_BY[1] if b else None)
+    return tuple(out)
+
+
+__all__ = ["FLAGGED_BY", "FUSE_VDISP", "HALF_VDISP", "FusedDetection", "FusedDetector", "flagged_by"]
