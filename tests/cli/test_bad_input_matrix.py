@@ -196,6 +196,10 @@ ROWS: list[tuple[str, list[str], tuple[str, ...]]] = [
     ("laser-calibration-latin1", ["laser", "distance", "10", "--calibration", "imu.csv"], ("imu.csv",)),
     ("stereo-detect-debug-folder", ["stereo", "detect", "a.png", "b.png", "--mapping", "map.json",
                                     "--roi", "0,0,40,40", "--debug", "d"], ("d", "not empty")),
+    ("stereo-detect-fuse-score", ["stereo", "detect", "a.png", "b.png", "--mapping", "map.json", "--roi", "0,0,40,40",
+                                  "--fuse", "vdisp", "--score", "match"], ("--fuse vdisp", "match-norm")),
+    ("stereo-detect-fuse-unknown", ["stereo", "detect", "a.png", "b.png", "--mapping", "map.json",
+                                    "--fuse", "sgbm"], ("--fuse", "sgbm")),
     ("laser-calibrate-out-exists", ["laser", "calibrate", "table.csv", "--out", "t.tum"], ("t.tum",)),
     # commands added while issue 19 was open: existing targets, bad text, bad files
     ("ppa-run-kernel-garbage", ["ppa", "run-kernel", "kernel.txt", "a.png", "--out", "new-k"], ("kernel.txt",)),
