@@ -52,6 +52,7 @@ def test_fit_and_detect_on_images(pairs: list[Path], tmp_path: Path, capsys: pyt
     assert _both(["fit", *map(str, pairs[:4]), "--roi", ROI, "--out", str(out), "--json"]) == 0
     rep = json.loads(capsys.readouterr().out)
     assert rep["n_points"] > 50 and rep["rms_px"] < 1.0 and rep["loo_px"] < 1.5 and rep["roi"] == [16, 100, 304, 200]
+    assert rep["verdict"] in ("good", "usable")
     assert _both(["detect", str(pairs[0]), str(pairs[1]), "--mapping", str(out), "--json"]) == 0
     clear = json.loads(capsys.readouterr().out)
     assert clear["decision"] == "go" and all(r > 0.97 for r in clear["r"].values())
@@ -155,9 +156,11 @@ def test_fit_without_cv_and_overwrite(pairs: list[Path], tmp_path: Path, capsys:
     data = json.loads(out.read_text())
     assert data["loo_px"] is None and len(data["homography"]) == 3
     before = out.read_text()
-    assert _both(["fit", *map(str, pairs[:2]), "--roi", ROI, "--out", str(out), "--json", "--overwrite"]) == 0
+    # (--no-cv: the cross-validated fit and its verdict are test_fit_and_detect_on_images')
+    assert _both(["fit", *map(str, pairs[:2]), "--roi", ROI, "--out", str(out), "--json", "--overwrite",
+                  "--no-cv"]) == 0
     rep = json.loads(capsys.readouterr().out)
-    assert rep["verdict"] in ("good", "usable", "poor") and out.read_text() != before
+    assert rep["loo_px"] is None and rep["n_points"] > 50 and out.read_text() != before
 
 
 def test_calibrate_threshold_writes_a_config_detect_reads(pairs: list[Path], fitted: Path, tmp_path: Path,
