@@ -32,10 +32,16 @@ still more than 1 m away: a reaction there is a false alarm, since the IR range 
 :func:`run_avoidance_trial` also drives other scenarios from a given start (the free-roaming
 run of the paper's IV-C uses ``proximity-free-roam-v1``); :func:`object_kind` names what a
 collision hit there (wall, box, chair leg, low step, container).
+
+Host time: each trial measures where its loop's time goes (:class:`StageTimes`, in
+:attr:`AvoidanceTrial.stage_times`): a few clock reads per step around the render, feature and
+network calls and around the whole simulated run. The clocks only read; the simulated output is
+the same bit for bit with them (tested).
 """
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -92,6 +98,62 @@ def object_kind(object_id: int) -> str:
     return "other"
 
 
+#: Stages of :class:`StageTimes`, in loop order.
+STAGES = ("render", "features", "networks", "rest")
+
+
+@dataclass(frozen=True)
+class StageTimes:
+    """Host time of one trial's closed loop, per simulated step (ms), by stage.
+
+    Stage times are the process's CPU time (:func:`time.process_time`: the work done, not the
+    time spent waiting for a core on a shared machine); ``wall_ms`` is elapsed time
+    (:func:`time.perf_counter`) of the same loop.
+
+    Attributes
+    ----------
+    render_ms : rendering the ``ppa`` camera's irradiance (networks and optic-flow modes; else 0)
+    features_ms : the 40 on-sensor features (networks mode) or the dense optic flow
+        (optic-flow mode); else 0
+    networks_ms : stepping the three proximity networks (networks mode; else 0)
+    rest_ms : everything else of the loop: vehicle dynamics, collision checks, IR sensors,
+        controller, bookkeeping (``total_ms`` minus the three stages above)
+    total_ms : the whole simulated run (:func:`~focalnav.world.sim.simulate`), CPU time
+    wall_ms : the same run, wall time
+    steps : int, simulated steps; rate_hz : the loop rate (Hz)
+    """
+
+    render_ms: float
+    features_ms: float
+    networks_ms: float
+    rest_ms: float
+    total_ms: float
+    wall_ms: float
+    steps: int
+    rate_hz: float
+
+    @classmethod
+    def from_seconds(cls, spent: dict[str, float], total_s: float, wall_s: float, steps: int,
+                     rate_hz: float) -> StageTimes:
+        """From seconds summed over ``steps`` steps (``spent``: render, features, networks)."""
+        per = 1e3 / max(int(steps), 1)
+        staged = spent["render"] + spent["features"] + spent["networks"]
+        return cls(render_ms=spent["render"] * per, features_ms=spent["features"] * per,
+                   networks_ms=spent["networks"] * per, rest_ms=(total_s - staged) * per,
+                   total_ms=total_s * per, wall_ms=wall_s * per, steps=int(steps), rate_hz=float(rate_hz))
+
+    @property
+    def realtime_cpu(self) -> float:
+        """Real-time factor at the loop rate from CPU time: simulated / host seconds (> 1 is
+        faster than real time)."""
+        return (1e3 / self.rate_hz) / self.total_ms if self.total_ms > 0 else float("inf")
+
+    @property
+    def realtime_wall(self) -> float:
+        """Real-time factor at the loop rate from wall time."""
+        return (1e3 / self.rate_hz) / self.wall_ms if self.wall_ms > 0 else float("inf")
+
+
 @dataclass(frozen=True, eq=False)
 class AvoidanceTrial:
     """One avoidance run.
@@ -109,6 +171,8 @@ class AvoidanceTrial:
     start : (x, y, yaw) of the start
     scenario : str, the scenario driven
     distance : float, m, path length driven
+    stage_times : :class:`StageTimes`, host time of the loop per step by stage (differs between
+        runs; not part of the simulated result)
     """
 
     vehicle: str
@@ -126,6 +190,7 @@ class AvoidanceTrial:
     start: tuple[float, float, float]
     scenario: str = SCENARIO
     distance: float = float("nan")
+    stage_times: StageTimes | None = None
 
     @property
     def collision_kind(self) -> str:
@@ -236,6 +301,9 @@ def run_avoidance_trial(vehicle: str, models: Sequence[TrainedProximityNet] | st
     mounts = {m.name: m for m in sc.sensors}
     sensors = {n: make_sensor("ir", sensor2body=mounts[n].sensor2body, rate_hz=mounts[n].rate_hz) for n in IR_NAMES}
     seen: list[np.ndarray] = []
+    # host CPU seconds by stage (StageTimes); a few process_time reads per step, nothing else
+    spent = dict.fromkeys(("render", "features", "networks"), 0.0)
+    clock = time.process_time
     latest = {"r": np.full(3, config.react_m + 0.1)}
     frame_fn = None
     seeing = None
@@ -259,10 +327,17 @@ def run_avoidance_trial(vehicle: str, models: Sequence[TrainedProximityNet] | st
             m.net.reset()
 
         def frame_fn(t: float, st: VehicleState) -> dict[str, np.ndarray]:
+            t0 = clock()
             irradiance = camera_irradiance(sc, cam, st.body2world, t, seed=scene_seed)
+            t1 = clock()
             v = np.asarray(pipeline.step(irradiance).vector, dtype=np.float64)
+            t2 = clock()
             latest["r"] = np.array([float(np.ravel(m.net.step(mask_features(v[None], m.mask)[0]))[0])
                                     for m in nets])
+            t3 = clock()
+            spent["render"] += t1 - t0
+            spent["features"] += t2 - t1
+            spent["networks"] += t3 - t2
             return {}
 
     elif mode == "optic-flow":
@@ -273,13 +348,17 @@ def run_avoidance_trial(vehicle: str, models: Sequence[TrainedProximityNet] | st
         latest["n"] = np.zeros(3)
 
         def frame_fn(t: float, st: VehicleState) -> dict[str, np.ndarray]:
+            t0 = clock()
             irradiance = camera_irradiance(sc, cam, st.body2world, t, seed=scene_seed)
+            spent["render"] += clock() - t0
+            t0 = clock()
             if "image" in previous:
                 dt = t - float(previous["t"])
                 if dt > 0:
                     latest["n"] = flow_nearness(previous["image"], irradiance, dt=dt, yaw_rate=st.yaw_rate,
                                                 fov_deg=cam.fov_deg).nearness
             previous["image"], previous["t"] = irradiance, t
+            spent["features"] += clock() - t0
             return {}
 
     def controller(t: float, st: VehicleState, readings) -> CarCommand | TwistCommand:
@@ -307,8 +386,10 @@ def run_avoidance_trial(vehicle: str, models: Sequence[TrainedProximityNet] | st
 
     # only the oracle reads the IR sensors (each has its own seeded generator: leaving them out
     # of the other modes changes nothing else)
+    wall0, cpu0 = time.perf_counter(), clock()
     ep = simulate(scene, veh, state, controller, rate_hz=rate_hz, duration_s=duration_s,
                   sensors=sensors if mode == "oracle" else None, seed=seed, frame_fn=frame_fn, stop_on_collision=True, metadata={"scenario": sc.id})
+    cpu_s, wall_s = clock() - cpu0, time.perf_counter() - wall0
     xy = np.asarray(ep.positions_xyz)[:, :2]
     traj = np.column_stack([xy, np.asarray(ep.truth["rpy"])[:, 2]]).astype(np.float64)
     speed = np.abs(np.asarray(ep.truth["speed"], dtype=np.float64))
@@ -329,9 +410,10 @@ def run_avoidance_trial(vehicle: str, models: Sequence[TrainedProximityNet] | st
         mean_speed=float(zs.mean()) if zs.size else float("nan"),
         passed=bool(traj[:, 0].max() >= ZONE_X[1]), trajectory=traj,
         timestamps=np.asarray(ep.timestamps, dtype=np.float64), readings=rd, start=(x0, y0, yaw0),
-        scenario=sc.id, distance=float(np.sum(np.hypot(*np.diff(xy, axis=0).T))) if len(xy) > 1 else 0.0)
+        scenario=sc.id, distance=float(np.sum(np.hypot(*np.diff(xy, axis=0).T))) if len(xy) > 1 else 0.0,
+        stage_times=StageTimes.from_seconds(spent, cpu_s, wall_s, len(ep.timestamps), rate_hz))
 
 
-__all__ = ["BASELINE_MODES", "CONTAINER_ID", "FALSE_POSITIVE_RANGE_M", "MODES", "SCENARIO", "VEHICLES", "ZONE_X",
-           "AvoidanceTrial", "container_distance", "false_positive_measures", "object_kind", "run_avoidance_trial",
+__all__ = ["BASELINE_MODES", "CONTAINER_ID", "FALSE_POSITIVE_RANGE_M", "MODES", "SCENARIO", "STAGES", "VEHICLES",
+           "ZONE_X", "AvoidanceTrial", "StageTimes", "container_distance", "false_positive_measures", "object_kind", "run_avoidance_trial",
            "start_pose", "train_avoidance_nets"]
