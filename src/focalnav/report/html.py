@@ -289,6 +289,31 @@ def _pivot_table(rows: Sequence[ResultRow]) -> str:
     return "".join(out)
 
 
+def _host_time_table(rows: Sequence[ResultRow]) -> str:
+    """The metrics that measure this machine (note "host time ..."), e.g. a closed loop's time
+    per stage: one line each, mean and range over trials. Not results: they differ per run."""
+    groups: dict[tuple[str, str], list[ResultRow]] = {}
+    for r in rows:
+        if r.note.startswith("host time"):
+            groups.setdefault((r.metric, r.unit), []).append(r)
+    if not groups:
+        return ""
+    out = ['<h3>Host time (this machine)</h3><p class="muted">Where the run\'s time went on the '
+           "machine that made this report; it differs between runs and machines and is not "
+           'compared with the paper.</p><div class="scroll"><table class="host-time"><thead><tr>'
+           "<th>metric</th><th>mean</th><th>min &ndash; max</th><th>trials</th><th>unit</th>"
+           "<th>note</th></tr></thead><tbody>"]
+    for (metric, unit), group in groups.items():
+        finite = [r.value for r in group if not math.isnan(r.value)]
+        span = (f"{format_value(min(finite))} &ndash; {format_value(max(finite))}"
+                if finite else "n/a")
+        out.append(f"<tr><td>{_e(metric)}</td><td class=\"num\">{_e(format_value(_mean([r.value for r in group])))}"
+                   f"</td><td class=\"num\">{span}</td><td class=\"num\">{len(group)}</td>"
+                   f"<td>{_e(unit)}</td><td>{_e(group[0].note)}</td></tr>")
+    out.append("</tbody></table></div>")
+    return "".join(out)
+
+
 def _figure_html(run_dir: Path, fig: FigureRecord) -> str:
     if fig.error is not None:
         return f'<p class="failed">Figure function failed: {_e(fig.error)}</p>'
@@ -367,7 +392,7 @@ def _experiment_section(run_dir: Path, store: ResultStore, exp: ExperimentRecord
              + (f" of {exp.n_trials}" if exp.n_trials != len(trials) else "")
              + "</p>",
              f"<p>{_e(exp.summary)}</p>",
-             _paper_table(rows, profile), _pivot_table(rows),
+             _paper_table(rows, profile), _pivot_table(rows), _host_time_table(rows),
              f"<details><summary>All stored rows ({len(rows)}), with notes, seeds and "
              "parameters</summary>", _metrics_table(rows), "</details>"]
     parts.append("<h3>Departures from the paper</h3>")

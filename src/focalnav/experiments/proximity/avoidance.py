@@ -43,6 +43,14 @@ Profiles
   free-roaming runs of 60 s per vehicle. 40 epochs, not MATLAB's default maximum of 1000: an
   epoch of Levenberg-Marquardt on 20 sequences of ~800 steps costs ~3-4 s of CPU at N = 12.
 
+Host time: each trial with the networks in the loop (approach and free roaming) also reports
+where its loop's time went, per simulated step (``loop_render_ms``, ``loop_features_ms``,
+``loop_networks_ms``, ``loop_rest_ms``, ``loop_total_ms``: CPU ms; ``loop_realtime``: real-time
+factor at 50 Hz from CPU time, ``loop_realtime_wall`` from wall time), from
+:class:`~focalnav.systems.proximity.avoid.StageTimes`. Their notes start with "host time": they
+differ between any two runs and machines and are not results (the backend-equality checks skip
+their values). Adding them changed no simulated output, so the id stays v4.
+
 Set ``FOCALNAV_CACHE_DIR`` (``focalnav reproduce --cache DIR``) to keep the data set and the
 trained networks between runs (:mod:`focalnav.core.cache`).
 """
@@ -165,6 +173,31 @@ def _key(trial_params, seed: int) -> tuple:
             int(p.get("samples", 1)), bool(p.get("mirrored", False)))
 
 
+#: Host-time metrics of a networks trial: name -> (StageTimes attribute, unit, what).
+HOST_TIME_METRICS = {
+    "loop_render_ms": ("render_ms", "ms", "rendering the ppa camera"),
+    "loop_features_ms": ("features_ms", "ms", "the 40 on-sensor features (PPA simulation)"),
+    "loop_networks_ms": ("networks_ms", "ms", "stepping the three proximity networks"),
+    "loop_rest_ms": ("rest_ms", "ms", "physics, collisions, controller and bookkeeping"),
+    "loop_total_ms": ("total_ms", "ms", "the whole loop"),
+    "loop_realtime": ("realtime_cpu", "x", "real-time factor at the loop rate (CPU time)"),
+    "loop_realtime_wall": ("realtime_wall", "x", "real-time factor at the loop rate (wall time)"),
+}
+
+
+def _host_time_metrics(a: AvoidanceTrial) -> list[Metric]:
+    """The loop's per-stage host time of a networks trial (notes start with "host time")."""
+    st = a.stage_times
+    if st is None or a.mode != "networks":
+        return []
+    out = []
+    for name, (attr, unit, what) in HOST_TIME_METRICS.items():
+        clock = "" if unit == "x" else ", CPU time per step"
+        out.append(Metric(name, float(getattr(st, attr)), unit,
+                          note=f"host time: {what}{clock} (differs between runs)"))
+    return out
+
+
 def _free_roam_metrics(a: AvoidanceTrial) -> list[Metric]:
     kind = object_kind(a.collision_object)
     t_end = float(a.timestamps[-1]) if len(a.timestamps) else 0.0
@@ -175,6 +208,7 @@ def _free_roam_metrics(a: AvoidanceTrial) -> list[Metric]:
         Metric("roam_time", t_end, "s"),
         Metric("roam_hit_chair_leg", float(kind == "chair leg"), "", note="paper IV-C: chair legs are missed"),
         Metric("roam_hit_low_step", float(kind == "low step"), "", note="paper IV-C: low steps are missed"),
+        *_host_time_metrics(a),
     ]
 
 
@@ -213,6 +247,7 @@ def _run_trial(trial: Trial) -> list[Metric]:
         Metric(f"{prefix}max_speed", a.max_speed, "m/s", note=speed_note),
         Metric(f"{prefix}mean_speed", a.mean_speed, "m/s", note=speed_note),
         Metric(f"{prefix}passed", float(a.passed), "", note="reached x >= 1 m"),
+        *_host_time_metrics(a),
     ]
 
 
