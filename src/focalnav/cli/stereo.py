@@ -30,8 +30,8 @@ FUSE = ("none", "vdisp", "vdisp-half")  # "none" + focalnav.systems.stereo.fused
 FUSE_HELP = ("OR match-norm with SGBM v-disparity per sub-region (stereo-robust-v3's best recall): none (the"
              " default: match-norm alone, ~4.4 ms per 640 x 480 frame); vdisp: SGBM on the whole frame (misses"
              " 12-17 %% of frames with an obstacle on >= 15 %% of a sub-region where calibrated match-norm misses"
-             " 32-36 %%, at ~10 times its time per frame); vdisp-half: SGBM on the pair halved, the ROI's rows only"
-             " (misses 18-21 %%, ~2.3 times). Needs --score match-norm; each flag says which detector raised it")
+             " 32-36 %%, at ~10-13 times its time per frame); vdisp-half: SGBM on the pair halved, the ROI's rows only"
+             " (misses 18-21 %%, ~2.3-2.5 times). Needs --score match-norm; each flag says which detector raised it")
 SCORE_HELP = ("match-norm (the default): the match score after a tone curve per sub-region maps the remapped left"
               " image's grey levels onto the right's and an online correction of the road's disparity (from the"
               " frame's road texture, pooled over recent frames): robust to camera gain/offset differences and"
