@@ -308,9 +308,10 @@ def test_fuse_flags_are_the_fused_detectors(pairs: list[Path], fitted: Path, tmp
             sources.update(by)
         assert {"both", "v-disparity", None} <= sources
         # the sequence: one detector stepped over the frames
-        csv = tmp_path / f"{fuse}.csv"
+        csv, plot = tmp_path / f"{fuse}.csv", tmp_path / f"{fuse}.png"
         assert _both(["detect", "--left-dir", str(ld), "--right-dir", str(rd), "--mapping", str(fitted),
-                      "--fuse", fuse, "--json", "--csv", str(csv)]) == 0
+                      "--fuse", fuse, "--json", "--csv", str(csv), "--plot", str(plot)]) == 0
+        assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         recs = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
         rows = csv.read_text().splitlines()
         head = rows[0].split(",")
