@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import tempfile
+import time
 from pathlib import Path
+from types import SimpleNamespace
+from unittest import mock
 
 import numpy as np
 import pytest
 
 from focalnav.core.errors import InputError
+from focalnav.systems.proximity import avoid
 from focalnav.systems.proximity.avoid import (
     ZONE_X,
     run_avoidance_trial,
@@ -51,10 +55,52 @@ def test_tiny_networks_trial() -> None:
         data = collect_dataset(spec, Path(tmp))
     nets = train_avoidance_nets(data, n_hidden=2, epochs=2)
     assert [m.side for m in nets] == ["left", "centre", "right"]
-    a = run_avoidance_trial("car", nets, seed=0, duration_s=0.6)
+    # the stage calls wrapped from outside (as benchmarks/proximity_loop.py once did): an
+    # independent measure of the same intervals
+    outer = dict.fromkeys(("render", "features", "networks"), 0.0)
+
+    def wrap(key, fn):
+        def timed(*args, **kwargs):
+            start = time.process_time()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                outer[key] += time.process_time() - start
+        return timed
+
+    import focalnav.world.render as render
+    from focalnav.learn.recurrent import LayerRecurrentNet
+    from focalnav.systems.proximity.features import ProximityFeatures
+
+    with (mock.patch.object(render, "render_irradiance", wrap("render", render.render_irradiance)),
+          mock.patch.object(ProximityFeatures, "step", wrap("features", ProximityFeatures.step)),
+          mock.patch.object(LayerRecurrentNet, "step", wrap("networks", LayerRecurrentNet.step))):
+        a = run_avoidance_trial("car", nets, seed=0, duration_s=0.6)
     _check_shapes(a)
     assert a.mode == "networks" and len(a.timestamps) <= 31
     assert np.all(np.isfinite(a.readings))
+    # host time per stage (CPU ms per step): the library's clock reads enclose the wrapped
+    # calls, so each stage is at least the wrapper's time and, the calls being nearly all of
+    # it, at most 1.25 x it + 0.2 ms per step (Camera and scene set-up; the feature masking and
+    # list building around the three network steps, ~0.1 ms)
+    st = a.stage_times
+    assert st.steps == len(a.timestamps) and st.rate_hz == 50.0
+    for key in ("render", "features", "networks"):
+        lib, wrapped = getattr(st, f"{key}_ms"), outer[key] * 1e3 / st.steps
+        assert 0 < wrapped <= lib + 1e-9 <= 1.25 * wrapped + 0.2, (key, lib, wrapped)
+    # the rest (physics, controller, bookkeeping) is what the whole run took beyond the stages:
+    # not negative, and the four add up to the total (to rounding, 1e-9 ms)
+    assert st.rest_ms > 0 and st.total_ms > st.render_ms + st.features_ms
+    assert st.render_ms + st.features_ms + st.networks_ms + st.rest_ms == pytest.approx(st.total_ms, abs=1e-9)
+    assert st.realtime_cpu == pytest.approx(20.0 / st.total_ms) and st.realtime_wall > 0
+    # the clock reads change nothing simulated: frozen clocks give the same trial bit for bit
+    frozen = SimpleNamespace(process_time=lambda: 0.0, perf_counter=lambda: 0.0)
+    with mock.patch.object(avoid, "time", frozen):
+        b = run_avoidance_trial("car", nets, seed=0, duration_s=0.6)
+    assert b.stage_times.total_ms == 0.0
+    for k in ("trajectory", "timestamps", "readings"):
+        assert getattr(a, k).tobytes() == getattr(b, k).tobytes(), k
+    assert (a.collided, a.collision_object, a.distance) == (b.collided, b.collision_object, b.distance)
     with pytest.raises(InputError):
         run_avoidance_trial("car", nets[:2], seed=0)
     with pytest.raises(InputError):
