@@ -7,10 +7,15 @@ Each repeat runs :func:`focalnav.systems.proximity.avoid.run_avoidance_trial` (R
 within a repeat, on one core (OpenCV threads 1); the repeat with the least CPU time per level is kept (the machine
 is shared). The three networks are untrained ``layrecnet``s (12 hidden units, mask 1111, weights
 drawn from a fixed seed): a step costs what a trained one costs, and their readings only steer
-the car. Stage times come from wrappers around the calls the loop makes (the renderer's entry
-point, ``ProximityFeatures.step``, ``LayerRecurrentNet.step``); "physics and rest" is the
-trial's wall time minus those (vehicle dynamics, collision checks, IR sensors, controller,
-bookkeeping).
+the car. Stage times are the trial's own (:class:`~focalnav.systems.proximity.avoid.StageTimes`,
+a few clock reads per step around the render, feature and network calls and around the
+simulated run; the numbers the report shows for ``proximity-avoidance-v4``); "physics and
+rest" is the run's CPU time minus those (vehicle dynamics, collision checks, IR sensors,
+controller, bookkeeping, the feature masking before the networks). Only the loop is timed:
+the trial's set-up (scene, the chip's fixed-pattern maps; ~0.2 s at level 3) is not. Until
+this change the benchmark wrapped the same calls with ``unittest.mock`` and timed the whole
+trial call; on one run (load 2.9) the wrapped and the trial's own stage times agreed within
+0.12 ms per step, the set-up then adding ~2.2 ms per step at level 3 in a 2 s trial.
 
 Real-time factor = simulated seconds / seconds taken (> 1: faster than real time), printed
 for wall time and for the process's CPU time. The verdicts use CPU time: on a shared machine
@@ -28,16 +33,13 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import time
-from contextlib import ExitStack
-from unittest import mock
 
 import cv2
 import numpy as np
 
 from focalnav.learn.recurrent import LayerRecurrentNet, n_params_for
 from focalnav.systems.proximity import avoid
-from focalnav.systems.proximity.features import ProximityFeatures, mask_features
+from focalnav.systems.proximity.features import mask_features
 from focalnav.systems.proximity.train import TrainedProximityNet
 
 TARGETS = {0: 3.0, 3: 1.0}  # error level -> real-time factor at least
@@ -64,39 +66,17 @@ def untrained_nets(seed: int = 0) -> tuple[TrainedProximityNet, ...]:
 
 
 def timed_trial(level: int, nets, duration_s: float, seed: int) -> dict[str, float]:
-    """One trial at error ``level``: CPU seconds per stage, wall and CPU totals, simulated time."""
-    spent = dict.fromkeys(("render", "features", "nets"), 0.0)
-
-    def wrap(key, fn):
-        def timed(*args, **kwargs):
-            start = time.process_time()
-            try:
-                return fn(*args, **kwargs)
-            finally:
-                spent[key] += time.process_time() - start
-        return timed
-
-    import focalnav.world.preview as preview
-    import focalnav.world.render as render
-
-    with ExitStack() as stack:
-        # whichever entry point the loop renders through (render_views, render, render_irradiance)
-        stack.enter_context(mock.patch.object(preview, "render_views", wrap("render", preview.render_views)))
-        stack.enter_context(mock.patch.object(render, "render", wrap("render", render.render)))
-        stack.enter_context(mock.patch.object(render, "render_irradiance",
-                                              wrap("render", render.render_irradiance)))
-        stack.enter_context(mock.patch.object(ProximityFeatures, "step", wrap("features", ProximityFeatures.step)))
-        stack.enter_context(mock.patch.object(LayerRecurrentNet, "step", wrap("nets", LayerRecurrentNet.step)))
-        start, cpu = time.perf_counter(), time.process_time()
-        trial = avoid.run_avoidance_trial("car", nets, seed=seed, duration_s=duration_s, error=level,
-                                          rate_hz=RATE_HZ)
-        total, cpu = time.perf_counter() - start, time.process_time() - cpu
-    spent["physics and rest"] = cpu - sum(spent.values())
-    spent["total"] = total
-    spent["cpu"] = cpu
-    spent["simulated"] = len(trial.timestamps) / RATE_HZ
-    spent["steps"] = len(trial.timestamps)
-    return spent
+    """One trial at error ``level``: CPU seconds per stage (the trial's
+    :class:`~focalnav.systems.proximity.avoid.StageTimes`), wall and CPU totals of the loop,
+    simulated time."""
+    trial = avoid.run_avoidance_trial("car", nets, seed=seed, duration_s=duration_s, error=level,
+                                      rate_hz=RATE_HZ)
+    st = trial.stage_times
+    n = st.steps
+    return {"render": st.render_ms * n / 1e3, "features": st.features_ms * n / 1e3,
+            "nets": st.networks_ms * n / 1e3, "physics and rest": st.rest_ms * n / 1e3,
+            "total": st.wall_ms * n / 1e3, "cpu": st.total_ms * n / 1e3,
+            "simulated": n / RATE_HZ, "steps": n}
 
 
 def main(argv: list[str] | None = None) -> int:
