@@ -96,7 +96,8 @@ def main(argv: list[str] | None = None) -> int:
             if level not in best or t["cpu"] < best[level]["cpu"]:
                 best[level] = t
     print(f"Closed proximity loop, RC car, networks mode, {RATE_HZ:.0f} Hz, {args.duration:g} s "
-          f"simulated, best of {args.repeat}, one core\n")
+          f"requested (a collision ends a run sooner: steps / {RATE_HZ:.0f} Hz is what was simulated), "
+          f"best of {args.repeat}, one core\n")
     stages = ("render", "features", "nets", "physics and rest")
     head = (f"{'level':>5} {'steps':>5} " + " ".join(f"{s:>16}" for s in stages)
             + f" {'ms/step':>8} {'x real (wall)':>13} {'x real (CPU)':>12}")
