@@ -216,10 +216,26 @@ def test_report_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> No
     _one_line_error(capsys, "results.sqlite", "not a focalnav results store")
 
 
-def test_usage_error_exits_2(capsys: pytest.CaptureFixture[str]) -> None:
+@pytest.mark.parametrize(("argv", "words"), [
+    (["reproduce", "--quick", "--full"], ["reproduce: argument --full: not allowed with argument --quick",
+                                          "'focalnav reproduce --help'"]),
+    (["reproduce", "--no-such-option"], ["unrecognized arguments: --no-such-option", "'focalnav --help'"]),
+    (["stereo", "detect", "l.png", "r.png", "--mapping", "m.json", "--score", "bogus"],
+     ["stereo detect: argument --score: invalid choice: 'bogus'", "'focalnav stereo detect --help'"]),
+    (["ppa", "run"], ["ppa run: the following arguments are required: KERNEL", "'focalnav ppa run --help'"]),
+    ([], ["the following arguments are required: COMMAND"]),
+])
+def test_usage_error_is_one_line_and_exits_2(argv: list[str], words: list[str],
+                                           capsys: pytest.CaptureFixture[str]) -> None:
+    """A usage error (argparse's) is one ``focalnav: error:`` line naming the command and where
+    its help is, like every other error; no usage block."""
     with pytest.raises(SystemExit) as info:
-        main(["reproduce", "--quick", "--full"])
+        main(argv)
     assert info.value.code == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and err[0].startswith("focalnav: error: "), err
+    for word in words:
+        assert word in err[0], (word, err[0])
 
 
 # -- ppa kernels / ppa run ----------------------------------------------------------------------

@@ -85,7 +85,9 @@ def _default_run_dir() -> Path:
 
 
 def _build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    from focalnav.cli.parser import Parser
+
+    parser = Parser(
         prog="focalnav",
         description="Lightweight vision-based robot navigation: reproduce the papers' experiments"
                     " and run on-sensor kernels on your own images.")

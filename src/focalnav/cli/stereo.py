@@ -350,7 +350,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 def run(argv: Sequence[str]) -> int:
     """``focalnav stereo ...`` on its own (``argv`` without the leading ``stereo``), with the
     same error handling as :func:`focalnav.cli.main.main`: one line on stderr, exit 2."""
-    parser = argparse.ArgumentParser(prog="focalnav")
+    from focalnav.cli.parser import Parser
+
+    parser = Parser(prog="focalnav")
     add_commands(parser.add_subparsers(dest="command", required=True))
     args = parser.parse_args(["stereo", *argv])
     try:
