@@ -105,3 +105,32 @@ def test_report_embeds_only_files_inside_the_run_folder(run_dir: Path, tmp_path:
     assert text.count("is outside the run folder; not embedded") == 3
     png = (run_dir / "figures" / "fake-exp-v1" / "double.png").read_bytes()
     assert base64.b64encode(png).decode() in text  # the real figure still is
+
+
+def test_summary_shows_a_headline_the_paper_gives_no_number_for(tmp_path: Path) -> None:
+    """A system whose headline metric has no paper value (the VO-failure CNN's balanced accuracy
+    on our courses: the paper's 86 % is another data set's accuracy) gets its row with our value,
+    "no paper value" and no verdict against the paper, not "no headline result"."""
+    from focalnav.experiments import registry
+    from focalnav.experiments.registry import Metric, Trial
+
+    exp = Experiment(id="unpaired-exp-v1", title="Unpaired headline", summary="A headline without a paper value.",
+                     paper=None, trials=lambda profile: [Trial("a", {}, 0), Trial("b", {}, 1)],
+                     run_trial=lambda t: [Metric("score", 0.6 if t.key == "a" else 0.8, "",
+                                                 headline="score on held-out data"),
+                                          Metric("other", 1.0)])
+    registry.register(exp)
+    try:
+        for profile, verdict_text in (("quick", "smoke test (quick profile): not judged"),
+                                      ("full", "no paper value to judge against")):
+            out = tmp_path / profile
+            assert reproduce(out, only=[exp.id], profile=profile).ok
+            text = write_report(out).read_text(encoding="utf-8")
+            summary = text[text.index('id="summary"'):]
+            summary = summary[:summary.index("</table>")]
+            row = next(r for r in summary.split("<tr")[1:] if "score on held-out data" in r)
+            assert "no paper value" in row and ">0.7</td>" in row, row  # the mean of 0.6 and 0.8
+            assert verdict_text in row, row
+            assert "no headline result" not in summary
+    finally:
+        registry.unregister(exp.id)

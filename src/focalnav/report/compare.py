@@ -23,6 +23,7 @@ VERDICTS = {
     "not-comparable": "not comparable at this scale",
     "smoke": "smoke test (quick profile): not judged",
     "na": "no value",
+    "no-paper": "no paper value to judge against",
 }
 
 

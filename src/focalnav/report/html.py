@@ -173,6 +173,19 @@ def _paper_groups(rows: Sequence[ResultRow]) -> dict[tuple, list[ResultRow]]:
     return groups
 
 
+def _unpaired_headline(store: ResultStore, exps: Sequence[ExperimentRecord]
+                       ) -> tuple[ExperimentRecord, list[ResultRow]] | None:
+    """The first experiment's headline metric that has no paper value, with its rows."""
+    for exp in exps:
+        groups: dict[tuple[str, str], list[ResultRow]] = {}
+        for r in store.rows(exp.experiment_id):
+            if r.headline and r.paper is None:
+                groups.setdefault((r.metric, r.unit), []).append(r)
+        if groups:
+            return exp, next(iter(groups.values()))
+    return None
+
+
 def _mean(values: Sequence[float]) -> float:
     finite = [v for v in values if not math.isnan(v)]
     return sum(finite) / len(finite) if finite else math.nan
@@ -248,6 +261,18 @@ def _summary_table(store: ResultStore, exps: Sequence[ExperimentRecord], profile
             if found:
                 break
         name = _e(SYSTEMS.get(system, system))
+        if found is None:  # a headline the paper gives no number for (e.g. another data set's)
+            unpaired = _unpaired_headline(store, by_system[system])
+            if unpaired is not None:
+                exp, group = unpaired
+                u = f" {group[0].unit}" if group[0].unit else ""
+                ours = format_value(_mean([r.value for r in group]))
+                code = "smoke" if profile == "quick" else "no-paper"
+                out.append(f'<tr data-verdict="{code}"><td>{name}</td><td>{_e(group[0].headline)}</td>'
+                           f'<td class="num muted">no paper value</td><td class="num">{_e(ours)}{_e(u)}</td>'
+                           f'{_verdict_cell(code)}<td><a href="#{_e(exp.experiment_id)}"><code>'
+                           f"{_e(exp.experiment_id)}</code></a></td></tr>")
+                continue
         if found is None:
             first = by_system[system][0].experiment_id
             out.append(f'<tr data-verdict="na"><td>{name}</td><td class="muted" colspan="3">no'
