@@ -45,7 +45,11 @@ def test_counts_split_frames_by_coverage() -> None:
 def test_quick_trial_runs_and_the_do_nothing_baseline_scores_as_it_must() -> None:
     exp = get_experiment("stereo-robust-v3")
     (trial,) = exp.trials("quick")
-    m = {x.name: x.value for x in exp.run_trial(trial)}
+    metrics = exp.run_trial(trial)
+    m = {x.name: x.value for x in metrics}
+    # the report's stereo headline: the default score's pooled miss rate on large obstacles, alone
+    assert {x.name for x in metrics if x.headline} == {"match-norm/all/miss15"}
+    assert next(x for x in metrics if x.headline).headline == robust.HEADLINE
     for name in ("left-front", "front", "right-front", "all"):
         assert m[f"always-go/{name}/false_alarm"] == 0
         if m[f"always-go/{name}/tp"] + m[f"always-go/{name}/fn"] > 0:

@@ -199,6 +199,13 @@ def _counts(flagged: np.ndarray, fraction: np.ndarray) -> dict[str, int]:
             "tn": int((~flagged & neg).sum()), "big": int(big.sum()), "big_missed": int((~flagged & big).sum())}
 
 
+#: The report's headline for the stereo system (issue 22's acceptance: large obstacles flagged by
+#: the default score under differing cameras and rig pose); no paper value (the paper has no such
+#: test). The report shows its mean over the trials (seeds x conditions).
+HEADLINE = ("default score (match-norm, calibrated T): share of frames with an obstacle on >= 15 % of a"
+            " sub-region missed, mean over trials (full profile: held-out seeds x camera conditions)")
+
+
 def _region_metrics(prefix: str, c: dict[str, int]) -> list[Metric]:
     pos, neg = c["tp"] + c["fn"], c["fp"] + c["tn"]
     f1d = 2 * c["tp"] + c["fp"] + c["fn"]
@@ -209,7 +216,8 @@ def _region_metrics(prefix: str, c: dict[str, int]) -> list[Metric]:
             Metric(f"{prefix}/miss", c["fn"] / pos if pos else float("nan"), "",
                    note=f"{c['fn']} of {pos} obstacle frames (>= {MIN_FRACTION:.0%}) missed"),
             Metric(f"{prefix}/miss15", c["big_missed"] / c["big"] if c["big"] else float("nan"), "",
-                   note=f"{c['big_missed']} of {c['big']} frames with an obstacle on >= {BIG_FRACTION:.0%} missed"),
+                   note=f"{c['big_missed']} of {c['big']} frames with an obstacle on >= {BIG_FRACTION:.0%} missed",
+                   headline=HEADLINE if prefix == "match-norm/all" else ""),
             *(Metric(f"{prefix}/{k}", float(c[k]), "frames") for k in ("tp", "fp", "fn", "tn", "big", "big_missed"))]
 
 
