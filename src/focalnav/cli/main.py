@@ -176,10 +176,11 @@ def _build_parser() -> argparse.ArgumentParser:
     feats.add_argument("--seed", type=int, default=0, metavar="N")
     feats.add_argument("--baseline", action="store_true", help="the conventional OpenCV version instead of the PPA")
     est = prox_sub.add_parser("estimate", help="left/centre/right distance estimates per frame of your own images",
-                              description="Run a set of three trained proximity networks on an ordered list of"
-                                          " images (or a folder): one line per frame with the left, centre and"
-                                          " right estimates (m). Default: the networks shipped with the"
-                                          " package (proximity-approach-v3's full profile, chip set-up v2);"
+                              description="Run a trained proximity network set (one network, or an ensemble, per IR"
+                                          " sensor) on an ordered list of images (or a folder): one line per"
+                                          " frame with the left, centre and right estimates (m). Default: the"
+                                          " networks shipped with the package (networks-v3.json: the ensemble"
+                                          " of proximity-approach-v3's full profile, chip set-up v2);"
                                           " --model FILE runs another network file"
                                           " (focalnav.systems.proximity.networks).")
     est.add_argument("frames", nargs="+", type=Path, metavar="FRAMES")

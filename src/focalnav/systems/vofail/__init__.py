@@ -1,5 +1,7 @@
-"""Predicting VO failure off-road (the VO-failure paper): run VO, restart it at 5 m error, label
-distant image patches by the VO error met there later, and train a CNN to predict failure ahead.
+"""Predicting VO failure off-road (the VO-failure paper): run VO with restarts, label distant
+image patches by the VO error met there later, and train a CNN to predict failure ahead. The
+functions exported here are v2/v3's (restart at 5 m error, as the paper); the current experiments
+use :mod:`focalnav.systems.vofail.courses_v4` (restart where the VO is lost or past 1 m).
 """
 
 from focalnav.systems.vofail.courses import (
