@@ -162,3 +162,26 @@ def test_match_score_fractions_against_a_direct_count() -> None:
     ok[:, :89] = True  # valid on the whole 3 x 3 support
     want = [1 - ((d > 4.0) & ok)[:, a:b].sum() / ok[:, a:b].sum() for a, b in ((0, 32), (32, 64), (64, 96))]
     assert np.allclose(r, want, rtol=0, atol=1e-12)
+
+
+def test_a_detector_given_the_mappings_table_steps_like_one_that_builds_it(rig) -> None:
+    """``StereoDetector(..., table=T)`` (stereo-robust-v3 shares one table among its detectors)
+    gives the same detections as a detector that builds its own, before and after ``reset``; a
+    table of another ROI or image size is refused."""
+    from focalnav.core.errors import InputError
+
+    net, table, pair = rig
+    own = StereoDetector(net, ROI, (180, 240), DEFAULT_CONFIG)
+    shared = StereoDetector(net, ROI, (180, 240), DEFAULT_CONFIG, table=table)
+    assert shared.table is table
+    for det in (own, shared):
+        det.reset()
+    for k in range(4):
+        left, right = pair(k, 2.0)
+        a, b = own.step(left, right), shared.step(left, right)
+        assert np.array_equal(a.r, b.r) and np.array_equal(a.obstacle, b.obstacle) and a.decision == b.decision
+    assert shared.table is table  # reset restores the given table
+    with pytest.raises(InputError, match="remap table is for ROI"):
+        StereoDetector(net, (20, 60, 200, 150), (180, 240), DEFAULT_CONFIG, table=table)
+    with pytest.raises(InputError, match="remap table is for ROI"):
+        StereoDetector(net, ROI, (200, 240), DEFAULT_CONFIG, table=table)

@@ -69,6 +69,7 @@ from focalnav.systems.stereo import (
     FusedDetector,
     StereoConfig,
     StereoDetector,
+    build_remap_table,
     calibrate_region_thresholds,
     detect,
     fit_from_pairs,
@@ -174,7 +175,7 @@ def _runs(seed: int, condition: str, step: float) -> tuple[dict[str, SequenceRun
         "vdisp-sgbm": run_on_sequence(VDisparityDetector(seq.roi, shape, VDisparityConfig(matcher="sgbm")),
                                       seq.left, seq.right),
     }
-    table = StereoDetector(mapping, seq.roi, shape, DEFAULT_CONFIG).table
+    table = build_remap_table(mapping.net, seq.roi, shape)  # one table for every detector below
     t_norm = calibrated_thresholds(table, calib, DEFAULT_CONFIG, NORM_MARGIN)
     t_match = calibrated_thresholds(table, calib, StereoConfig(score="match"), MATCH_MARGIN)
     info["thresholds"] = {"match-norm": t_norm, "match": t_match}
@@ -182,14 +183,17 @@ def _runs(seed: int, condition: str, step: float) -> tuple[dict[str, SequenceRun
                "match-norm-0.97": DEFAULT_CONFIG,
                "nprod": StereoConfig(),
                "match": StereoConfig(score="match", region_thresholds=t_match)}
+    def detector(config: StereoConfig) -> StereoDetector:
+        return StereoDetector(mapping, seq.roi, shape, config, table=table)
+
     for name, config in configs.items():
-        runs[name] = run_on_sequence(StereoDetector(mapping, seq.roi, shape, config), seq.left, seq.right)
+        runs[name] = run_on_sequence(detector(config), seq.left, seq.right)
     runs["match-norm-or-vdisp"] = run_on_sequence(
-        FusedDetector(mapping, seq.roi, shape, configs["match-norm"], VDisparityConfig(matcher="sgbm")),
+        FusedDetector.around(detector(configs["match-norm"]), VDisparityConfig(matcher="sgbm")),
         seq.left, seq.right)
     runs["vdisp-half"] = run_on_sequence(VDisparityDetector(seq.roi, shape, HALF_VDISP), seq.left, seq.right)
     runs["match-norm-or-vdisp-half"] = run_on_sequence(
-        FusedDetector(mapping, seq.roi, shape, configs["match-norm"], HALF_VDISP), seq.left, seq.right)
+        FusedDetector.around(detector(configs["match-norm"]), HALF_VDISP), seq.left, seq.right)
     return runs, info
 
 

@@ -248,20 +248,31 @@ class StereoDetector:
     With ``config.keep_learning`` the matches of every frame judged obstacle-free that lie
     within ``learn_tol_px`` of the current mapping are pooled (at most ``learn_pool``, oldest
     dropped) and every ``learn_every`` such frames the network
-    is refined for ``learn_epochs`` from its current weights and the table rebuilt."""
+    is refined for ``learn_epochs`` from its current weights and the table rebuilt.
+
+    ``table``: the remap table of ``mapping`` over ``roi`` if the caller already built it
+    (:func:`build_remap_table`; read-only arrays, so detectors of one mapping can share it), else
+    built here."""
 
     mapping: StereoMapping
     roi: Roi
     image_shape: tuple[int, int]
     config: StereoConfig = field(default_factory=StereoConfig)
+    table: RemapTable | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         self.roi = check_roi(self.roi, self.image_shape)
+        if self.table is None:
+            self.table = build_remap_table(self.mapping.net, self.roi, self.image_shape)
+        elif tuple(self.table.roi) != tuple(self.roi) or tuple(self.table.image_shape) != tuple(self.image_shape):
+            raise InputError(f"the remap table is for ROI {self.table.roi} of {self.table.image_shape} images,"
+                             f" not ROI {self.roi} of {tuple(self.image_shape)}")
+        self._mapping_table = self.table
         self.reset()
 
     def reset(self, *, seed: int = 0) -> None:
         self._net = self.mapping.net
-        self.table = build_remap_table(self._net, self.roi, self.image_shape)
+        self.table = self._mapping_table  # the mapping's own table (learning may have replaced it)
         self._pool_l = np.zeros((0, 2))
         self._pool_r = np.zeros((0, 2))
         self._clear = 0
