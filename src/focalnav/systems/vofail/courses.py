@@ -42,6 +42,11 @@ VAL_COURSE_SEEDS_V4 = (7, 8, 101, 102, 103)
 #: Held-out courses of ``vofail-prediction-v4``, fixed here before any v4 design run and never
 #: looked at while designing: only for v4's final table.
 TEST_COURSE_SEEDS_V4 = (201, 202, 203)
+#: Validation courses of v5: v4's validation plus v4's looked-at test courses 201-203.
+VAL_COURSE_SEEDS_V5 = (7, 8, 101, 102, 103, 201, 202, 203)
+#: Held-out courses of ``vofail-prediction-v5``, fixed here (issue 16, third round) before any
+#: v5 design run and never looked at while designing: only for v5's final table.
+TEST_COURSE_SEEDS_V5 = (301, 302, 303)
 
 #: The stereo camera of the course family (the ``vofail-offroad-v2`` mount's numbers).
 CAMERA = {"width": 320, "height": 240, "fov_deg": 90.0, "baseline_m": 0.24, "height_m": 1.4,
