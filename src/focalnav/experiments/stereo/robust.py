@@ -91,10 +91,16 @@ HELD_OUT_SEEDS_V2 = (300, 301, 302, 303, 304)
 #: held-out seeds of a v3 (a change to the detectors after v2's full profile looked at 300-304),
 #: fixed (and committed) before any run of it; 300-304 are tuning seeds from v3 on
 HELD_OUT_SEEDS_V3 = (400, 401, 402, 403, 404)
+#: held-out seeds of a v4 (a cheap disparity cue fused with match-norm, designed after v3's full
+#: profile looked at 400-404), fixed (and committed) before any run of it; 400-404 are tuning seeds
+#: from v4 on
+HELD_OUT_SEEDS_V4 = (500, 501, 502, 503, 504)
 #: what v2's constants (NORM_MARGIN) were set on
 TUNING_SEEDS_V2 = TUNING_SEEDS + HELD_OUT_SEEDS
 #: what v3's constants (HALF_VDISP) were set on
 TUNING_SEEDS_V3 = TUNING_SEEDS_V2 + HELD_OUT_SEEDS_V2
+#: what v4's constants (its disparity cue) may be set on
+TUNING_SEEDS_V4 = TUNING_SEEDS_V3 + HELD_OUT_SEEDS_V3
 #: the right camera's photometric difference (as calibrated) and the rig's pose while driving
 CONDITIONS = {
     "identical": {},
