@@ -134,6 +134,43 @@ def heldout_courses_v3(*, quick: bool = False) -> tuple[ApproachCourse, ...]:
     return tuple(courses)
 
 
+#: The held-out approach set of ``proximity-approach-v4`` (issue 24, third pass), in
+#: ``proximity-test-room-v2``: fixed and committed before any predictor ran on it, after v2's and
+#: v3's courses had been looked at (both are tuning data since). No heading, start, speed or
+#: target face of it appears in :func:`approach_courses` or :func:`heldout_courses_v3`.
+HELDOUT_V4_SCENARIO = "proximity-test-room-v2"
+
+
+def heldout_courses_v4(*, quick: bool = False) -> tuple[ApproachCourse, ...]:
+    """The held-out approaches of ``proximity-approach-v4`` in ``proximity-test-room-v2``
+    (see :data:`HELDOUT_V4_SCENARIO`): at the container from 1.9 m at headings +-4 and +-18 deg;
+    at its far (+x) face from the east side, heading -x; two crossing passes (from y = +-0.7,
+    turned 0.15 rad towards the centre line: the container crosses a side ray and leaves it
+    0.4 m beside the vehicle); at the north wall head-on and the east wall slightly skewed; at
+    the first box from -y; speeds 0.8 and 1.1 m/s. ``quick`` keeps one speed and three
+    approaches (container +4 deg, a crossing pass, the north wall)."""
+    sc = get_scenario(HELDOUT_V4_SCENARIO)
+    boxes = [p for p in sc.scene(0).primitives if 20 <= getattr(p, "object_id", 0) < 40]
+    courses = []
+    for v in ((0.8,) if quick else (0.8, 1.1)):
+        for deg in ((4.0,) if quick else (4.0, -4.0, 18.0, -18.0)):
+            a = np.deg2rad(deg)
+            courses.append(ApproachCourse(f"container/{deg:+.0f}deg/{v}mps", "container",
+                                          (-1.9 * np.cos(a), -1.9 * np.sin(a), float(a)), v, 1.35))
+        if not quick:
+            courses.append(ApproachCourse(f"container-east/{v}mps", "container", (2.0, 0.08, np.pi), v, 1.4))
+        # y0 = +0.7 turning right (-0.15 rad): the container comes in on the vehicle's right
+        for y0, side in (((0.7, "right"),) if quick else ((0.7, "right"), (-0.7, "left"))):
+            courses.append(ApproachCourse(f"cross-{side}/{v}mps", "container",
+                                          (-2.1, y0, -0.15 if y0 > 0 else 0.15), v, 3.2))
+        courses.append(ApproachCourse(f"wall-north-head-on/{v}mps", "wall", (0.6, 0.3, np.pi / 2), v, 1.3))
+        if not quick:
+            courses.append(ApproachCourse(f"wall-east-skew/{v}mps", "wall", (0.9, -0.3, 0.12), v, 1.65))
+            bx, by = boxes[0].center[:2]
+            courses.append(ApproachCourse(f"box-1-south/{v}mps", "box", (bx, by - 1.75, np.pi / 2), v, 1.1))
+    return tuple(courses)
+
+
 def _ir_rays(scenario, body2world):
     mounts = {m.name: m for m in scenario.sensors}
     poses = [body2world.compose(mounts[n].sensor2body) for n in IR_NAMES]
@@ -227,6 +264,7 @@ __all__ = [
     "ALARM_M",
     "FAR_M",
     "HELDOUT_V3_SCENARIO",
+    "HELDOUT_V4_SCENARIO",
     "SPEARMAN_RANGE_M",
     "Approach",
     "ApproachCourse",
@@ -235,5 +273,6 @@ __all__ = [
     "approach_scores",
     "drive_approach",
     "heldout_courses_v3",
+    "heldout_courses_v4",
     "network_outputs",
 ]
