@@ -135,3 +135,35 @@ def test_heldout_courses_v3_are_pinned() -> None:
     assert [(c.start, c.length_m) for c in heldout_courses_v3()[9:]] == [
         (c.start, c.length_m) for c in heldout_courses_v3()[:9]]
     assert {c.speed for c in heldout_courses_v3()[9:]} == {1.4}
+
+
+def test_v4_trials_and_heldout_courses_v4_are_pinned() -> None:
+    # the held-out set as committed in b51cda1 (before any predictor ran on it): a change here (or
+    # in test room v2's box layout) breaks the held-out claim of proximity-approach-v4
+    from focalnav.experiments import registry
+    from focalnav.systems.proximity.approach import heldout_courses_v3, heldout_courses_v4
+
+    v4 = heldout_courses_v4()
+    got = [(c.name, c.target, *(round(float(v), 4) for v in c.start), c.speed, c.length_m) for c in v4[:10]]
+    assert got == [
+        ("container/+4deg/0.8mps", "container", -1.8954, -0.1325, 0.0698, 0.8, 1.35),
+        ("container/-4deg/0.8mps", "container", -1.8954, 0.1325, -0.0698, 0.8, 1.35),
+        ("container/+18deg/0.8mps", "container", -1.807, -0.5871, 0.3142, 0.8, 1.35),
+        ("container/-18deg/0.8mps", "container", -1.807, 0.5871, -0.3142, 0.8, 1.35),
+        ("container-east/0.8mps", "container", 2.0, 0.08, 3.1416, 0.8, 1.4),
+        ("cross-right/0.8mps", "container", -2.1, 0.7, -0.15, 0.8, 3.2),
+        ("cross-left/0.8mps", "container", -2.1, -0.7, 0.15, 0.8, 3.2),
+        ("wall-north-head-on/0.8mps", "wall", 0.6, 0.3, 1.5708, 0.8, 1.3),
+        ("wall-east-skew/0.8mps", "wall", 0.9, -0.3, 0.12, 0.8, 1.65),
+        ("box-1-south/0.8mps", "box", 1.6, -0.45, 1.5708, 0.8, 1.1),
+    ]
+    assert [(c.start, c.length_m) for c in v4[10:]] == [(c.start, c.length_m) for c in v4[:10]]
+    assert {c.speed for c in v4[10:]} == {1.1} and len(heldout_courses_v4(quick=True)) == 3
+    # no start or speed of the tuning sets (v2's courses, v3's held-out ones, now looked at)
+    tuning = (*approach_courses(pa.SCENARIO), *heldout_courses_v3())
+    assert not {c.start for c in v4} & {c.start for c in tuning}
+    assert not {c.speed for c in v4} & {c.speed for c in tuning}
+    full = pa._trials_v4("full")
+    assert [t.key for t in full] == list(pa.PREDICTORS_V3) and {t.params["courses"] for t in full} == {"heldout-v4"}
+    ids = {e.id for e in registry.all_experiments()}
+    assert "proximity-approach-v4" in ids and "proximity-approach-v3" not in ids

@@ -57,12 +57,14 @@ from focalnav.systems.proximity.approach import (
     ALARM_M,
     FAR_M,
     HELDOUT_V3_SCENARIO,
+    HELDOUT_V4_SCENARIO,
     SPEARMAN_RANGE_M,
     Approach,
     approach_courses,
     approach_scores,
     drive_approach,
     heldout_courses_v3,
+    heldout_courses_v4,
     network_outputs,
 )
 from focalnav.systems.proximity.data import Dataset, DatasetSpec
@@ -233,21 +235,32 @@ PROFILES_V3 = {"quick": {"spec": V2_QUICK_SPEC, **ENSEMBLE_NETS["quick"]},
                "full": {"spec": V2_FULL_SPEC, **ENSEMBLE_NETS["full"]}}
 
 
-def _trials_v3(profile: str) -> Sequence[Trial]:
+#: Held-out approach sets by trial-parameter name: (scenario, course function).
+HELDOUT_COURSES = {"heldout-v3": (HELDOUT_V3_SCENARIO, heldout_courses_v3),
+                   "heldout-v4": (HELDOUT_V4_SCENARIO, heldout_courses_v4)}
+
+
+def _trials_v3(profile: str, courses: str = "heldout-v3") -> Sequence[Trial]:
     quick = profile == "quick"
     prof = PROFILES_V3["quick" if quick else "full"]
     common = {"n_hidden": prof["n_hidden"], "epochs": prof["epochs"], "samples": prof["samples"],
-              "mirrored": prof["mirrored"], "courses": "heldout-v3", "quick_courses": quick,
+              "mirrored": prof["mirrored"], "courses": courses, "quick_courses": quick,
               **_spec_params(prof["spec"])}
     return [Trial(key=p, seed=0, params={"predictor": p, **common}) for p in PREDICTORS_V3]
 
 
 @functools.lru_cache(maxsize=4)
+def heldout_approaches(courses: str, quick: bool, setup: str = "v2", error: int = 0) -> tuple[Approach, ...]:
+    """The held-out approaches ``courses`` (a key of :data:`HELDOUT_COURSES`) on chip set-up
+    ``setup`` (rendered once per process)."""
+    scenario, course_fn = HELDOUT_COURSES[courses]
+    cfg = feature_setup(setup)
+    return tuple(drive_approach(c, scenario=scenario, feature_config=cfg, error=error) for c in course_fn(quick=quick))
+
+
 def heldout_approaches_v3(quick: bool, setup: str = "v2", error: int = 0) -> tuple[Approach, ...]:
     """The held-out approaches of v3 on chip set-up ``setup`` (rendered once per process)."""
-    cfg = feature_setup(setup)
-    return tuple(drive_approach(c, scenario=HELDOUT_V3_SCENARIO, feature_config=cfg, error=error)
-                 for c in heldout_courses_v3(quick=quick))
+    return heldout_approaches("heldout-v3", quick, setup, error)
 
 
 def _run_v3(trial: Trial) -> list[Metric]:
@@ -256,7 +269,11 @@ def _run_v3(trial: Trial) -> list[Metric]:
     p = trial.params
     predictor = str(p["predictor"])
     spec = _spec_from(p)
-    runs = heldout_approaches_v3(bool(p["quick_courses"]), spec.features, spec.error)
+    courses = str(p.get("courses", "heldout-v3"))
+    if courses == "heldout-v3":  # through the v3 name, which tests replace
+        runs = heldout_approaches_v3(bool(p["quick_courses"]), spec.features, spec.error)
+    else:
+        runs = heldout_approaches(courses, bool(p["quick_courses"]), spec.features, spec.error)
     if predictor == "networks":
         nets = ensemble_avoidance_nets(spec, int(p["n_hidden"]), int(p["epochs"]), int(p["samples"]),
                                        bool(p["mirrored"]))
@@ -273,7 +290,9 @@ def _run_v3(trial: Trial) -> list[Metric]:
     return _score_metrics(runs, outs, what, predictor)
 
 
-EXPERIMENT_V3 = register(Experiment(
+#: v3 is no longer registered (replaced by v4, whose held-out set is new; v3's courses were
+#: looked at): kept as an object so its trials can still be run by hand.
+EXPERIMENT_V3 = Experiment(
     id="proximity-approach-v3",
     title="Proximity networks on held-out straight approaches: does the output follow distance?",
     summary=("Open loop on a held-out approach set (fixed before any predictor ran on it): the vehicle "
@@ -296,6 +315,37 @@ EXPERIMENT_V3 = register(Experiment(
         "weak to follow distance; only the full profile's numbers mean anything.",
         "v3 adds the held-out courses; v2's courses were looked at while the v3 networks were "
         "chosen, so they are tuning data now.",
+    ),
+)
+
+
+# ---------------------------------------------------------------------------- v4
+def _trials_v4(profile: str) -> Sequence[Trial]:
+    return _trials_v3(profile, "heldout-v4")
+
+
+EXPERIMENT_V4 = register(Experiment(
+    id="proximity-approach-v4",
+    title="Proximity networks on a second held-out set of straight approaches",
+    summary=("Open loop on a new held-out approach set (heldout_courses_v4, fixed before any predictor "
+             "ran on it; v3's held-out courses were looked at and are tuning data now): the vehicle is "
+             "moved straight at the IR-dark container (also its far face), across its front, at two "
+             "walls and a box of test room v2 at headings and speeds no earlier version used. Per side: "
+             "Spearman correlation of output and true distance (0.1-0.8 m) and the false-alarm rate "
+             "(output < 0.7 m while the true distance > 1 m), for the networks (mean over initialisation "
+             "samples and mirror twins), the shipped v2 networks, a constant, a nearest-neighbour lookup "
+             "and a linear read-out. Chip set-up v2, error level 0; the quick profile is a smoke test."),
+    paper="proximity-estimation-on-sensor-features",
+    trials=_trials_v4,
+    run_trial=_run_v3,
+    departures=(
+        "Not in the paper: it shows one estimate trace (Fig. 8) and the closed loop; this "
+        "experiment measures the estimate against distance directly.",
+        "The networks are averaged over initialisation samples and their mirror twins (the "
+        "paper runs one network per sensor): one network of 166 s of training driving overfits.",
+        "The quick profile's networks (N = 4, 10 epochs, 6 s of data, one sample) are far too "
+        "weak to follow distance; only the full profile's numbers mean anything.",
+        "v4 replaces v3 (same predictors, v3's held-out courses; looked at, so tuning data now).",
     ),
 ))
 

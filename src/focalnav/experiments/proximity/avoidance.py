@@ -63,6 +63,7 @@ from pathlib import Path
 
 import numpy as np
 
+from focalnav.control.reactive import ReactiveConfig
 from focalnav.experiments.figures import new_figure, save_png
 from focalnav.experiments.proximity.mn import (
     V2_FULL_SPEC,
@@ -122,15 +123,20 @@ def _trials(profile: str, profiles: dict | None = None) -> Sequence[Trial]:
     common = {"n_hidden": prof["n_hidden"], "epochs": prof["epochs"], **_spec_params(prof["spec"])}
     if "samples" in prof:  # v4: the networks are a mean over samples and mirror twins
         common.update(samples=prof["samples"], mirrored=prof["mirrored"])
+    if "car_react_m" in prof:  # v5: the car's reaction threshold for the ensemble
+        common.update(car_react_m=prof["car_react_m"])
+    # v5: held-out seeds (keys name the seed); v2-v4: seeds 0 .. trials - 1
+    first = prof.get("first_seed", 0)
+    width = 3 if first else 2
     for vehicle in ("car", "rover"):
         for mode in MODES:
-            for k in range(prof["trials"]):
-                out.append(Trial(key=f"{vehicle}/{mode}/{k:02d}", seed=k,
+            for k in range(first, first + prof["trials"]):
+                out.append(Trial(key=f"{vehicle}/{mode}/{k:0{width}d}", seed=k,
                                  params={"vehicle": vehicle, "mode": mode, "duration_s": prof["duration"][vehicle],
                                          "scenario": SCENARIO, **common}))
     for vehicle in ("car", "rover"):
-        for k in range(prof["roam_trials"]):
-            out.append(Trial(key=f"free-roam/{vehicle}/{k:02d}", seed=k,
+        for k in range(first, first + prof["roam_trials"]):
+            out.append(Trial(key=f"free-roam/{vehicle}/{k:0{width}d}", seed=k,
                              params={"vehicle": vehicle, "mode": "networks", "duration_s": prof["roam_s"],
                                      "scenario": FREE_ROAM, **common}))
     return out
@@ -155,7 +161,7 @@ def ensemble_avoidance_nets(spec: DatasetSpec, n_hidden: int, epochs: int, sampl
 @functools.lru_cache(maxsize=256)
 def _run(vehicle: str, mode: str, seed: int, duration_s: float, spec: DatasetSpec, n_hidden: int,
          epochs: int, scenario: str = "proximity-test-room-v1", samples: int = 1,
-         mirrored: bool = False) -> AvoidanceTrial:
+         mirrored: bool = False, car_react_m: float | None = None) -> AvoidanceTrial:
     if mode in BASELINE_MODES:
         models = mode
     elif samples == 1 and not mirrored:  # v3: one network per sensor
@@ -164,6 +170,9 @@ def _run(vehicle: str, mode: str, seed: int, duration_s: float, spec: DatasetSpe
         models = ensemble_avoidance_nets(spec, n_hidden, epochs, samples, mirrored)
     # the networks' chip set-up and error level (those of their training data)
     chip = {"feature_config": feature_setup(spec.features), "error": spec.error}
+    if car_react_m is not None and vehicle == "car" and mode == "networks":
+        # v5: the car reacts to the ensemble's readings below its own threshold (CAR_REACT_M)
+        chip["config"] = ReactiveConfig(react_m=float(car_react_m))
     if scenario == FREE_ROAM:  # roam from the scenario's start, unjittered in y
         return run_avoidance_trial(vehicle, models, seed=seed, duration_s=duration_s, scenario=scenario,
                                    y_jitter_m=0.0, yaw_jitter_rad=3.14159, scene_seed=FREE_ROAM_SCENE_SEED, **chip)
@@ -174,7 +183,8 @@ def _key(trial_params, seed: int) -> tuple:
     p = trial_params
     return (str(p["vehicle"]), str(p["mode"]), int(seed), float(p["duration_s"]), _spec_from(p),
             int(p["n_hidden"]), int(p["epochs"]), str(p.get("scenario", "proximity-test-room-v1")),
-            int(p.get("samples", 1)), bool(p.get("mirrored", False)))
+            int(p.get("samples", 1)), bool(p.get("mirrored", False)),
+            None if p.get("car_react_m") is None else float(p["car_react_m"]))
 
 
 #: Host-time metrics of a networks trial: name -> (StageTimes attribute, unit, what).
@@ -338,7 +348,9 @@ def _trials_v4(profile: str) -> Sequence[Trial]:
     return _trials(profile, PROFILES_V4)
 
 
-EXPERIMENT = register(Experiment(
+#: v4 is no longer registered (replaced by v5: held-out seeds, the car's threshold for the
+#: ensemble); kept as an object so its trials can still be run by hand.
+EXPERIMENT_V4 = Experiment(
     id="proximity-avoidance-v4",
     title="Proximity networks in the loop: reactive obstacle avoidance (paper IV-B, Fig. 9)",
     summary=("The RC car (manual throttle profile, ~0.9-1.9 m/s) and the differential rover "
@@ -375,5 +387,43 @@ EXPERIMENT = register(Experiment(
         "Free roaming starts at the free-roam room's centre with a random heading from the seed "
         "and ends at the first collision, always in the room of layout seed 22 (one chair, two "
         "low steps, five boxes); the paper reports its failures only qualitatively.",
+    ),
+)
+
+
+# ---------------------------------------------------------------------------- v5
+#: The car's reaction threshold (m) for the ensemble's readings in v5 (the rover and every
+#: baseline keep ReactiveConfig's 0.7 m). Chosen on tuning data only (issue 24, third pass:
+#: v2's and v3's approach courses and the closed-loop seeds 0-29), before any trial ran on
+#: :data:`HELDOUT_SEEDS_V5`; see docs/proximity.md for the rule.
+CAR_REACT_M = 0.7
+PROFILES_V5 = {
+    "quick": {**PROFILES_V4["quick"], "first_seed": HELDOUT_SEEDS_V5[0], "car_react_m": CAR_REACT_M},
+    "full": {**PROFILES_V4["full"], "first_seed": HELDOUT_SEEDS_V5[0], "car_react_m": CAR_REACT_M},
+}
+assert PROFILES_V5["full"]["trials"] == len(HELDOUT_SEEDS_V5)
+
+
+def _trials_v5(profile: str) -> Sequence[Trial]:
+    return _trials(profile, PROFILES_V5)
+
+
+EXPERIMENT = register(Experiment(
+    id="proximity-avoidance-v5",
+    title=EXPERIMENT_V4.title,
+    summary=EXPERIMENT_V4.summary + (" v5: held-out start seeds 100-129; the car reacts to the ensemble's "
+                                     "readings below its own threshold (CAR_REACT_M, chosen on tuning data)."),
+    paper="proximity-estimation-on-sensor-features",
+    trials=_trials_v5,
+    run_trial=_run_trial,
+    figures=_figures,
+    departures=(
+        *EXPERIMENT_V4.departures[:3],
+        "v5 replaces v4: held-out start seeds 100-129 (v4's seeds 0-29 were looked at and are tuning "
+        "data) and the car's reaction threshold for the ensemble (CAR_REACT_M, chosen on the tuning "
+        "approaches and seeds; the rover and the baselines keep 0.7 m). v4 replaced v3 (one network "
+        "per sensor); v3 replaced v2 (chip set-up v1 in test room v1); v2 replaced v1, whose "
+        "collided counted wall hits as container hits.",
+        *EXPERIMENT_V4.departures[4:],
     ),
 ))
