@@ -36,11 +36,13 @@ A whole macro (its 1-3 writes, e.g. ``add``: ``bus(NEWS, a, b); bus(d, NEWS)``) 
 compiled call, :func:`macro_write`. Unmasked and with no write able to pass the knee, each PE
 goes through all the macro's writes in one pass (:func:`_fused_macro`; movx: two passes, the
 second reading the neighbour's NEWS); otherwise the macro makes one pass per write (sum, loss,
-draw), plus saturation and the fixed pattern on their own passes when a value can pass the
-knee (running that case chunk by chunk in L1 was tried: no faster, and it doubled the compile
-time). The values, the bounds-free decisions and the order of the random draws are those of
+draw), plus saturation and the fixed pattern in one more pass when a value can pass the
+knee (:func:`_saturate_into`, out of place: in place, LLVM turned the select of the saturated
+and the unchanged value into a masked store, vmaskmovps, and the loop ran 2-3x slower on
+Zen 2). The values, the bounds-free decisions and the order of the random draws are those of
 the one-write-at-a-time path, bit for bit (tested against it). Saturation is the slow part: the
-rational-tanh loop costs ~1-2 ns per PE of a block it runs on, ~10x an unsaturated write.
+rational tanh costs ~1.3 ns per PE of a block it runs on at a load of ~13 on the 2-core VM (the
+same with its division replaced by a multiplication: the 13 multiply-adds are the floor).
 """
 
 from __future__ import annotations
@@ -110,29 +112,50 @@ _U = np.uint64  # unsigned indices: numba then emits no negative-index checks, L
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
-def _saturate_blocks(values, knee, span):  # pragma: no cover - compiled
-    """Soft saturation in place, on the 64-PE blocks holding a value beyond ``knee``."""
+def _tanh_sat(v, knee, span, inv_span):  # pragma: no cover - compiled
+    """f(v) of :func:`soft_saturate` in float32 with the rational tanh (v for |v| <= knee);
+    ``inv_span`` = 1 / ``span`` in float32. Branch-free: LLVM vectorises loops calling it."""
     p1, p3, p5, p7, p9, p11, p13 = _TANH_P
     q0, q2, q4, q6 = _TANH_Q
+    a = abs(v)
+    x = min(max((a - knee) * inv_span, _ZERO), _TANH_CLAMP)
+    x2 = x * x
+    num = ((((((p13 * x2 + p11) * x2 + p9) * x2 + p7) * x2 + p5) * x2 + p3) * x2 + p1) * x
+    den = ((q6 * x2 + q4) * x2 + q2) * x2 + q0
+    s = knee + span * (num / den)
+    s = s if v > _ZERO else -s
+    return s if a > knee else v
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
+def _saturate_into(out, src, knee, span, fpn, add_fpn, check):  # pragma: no cover - compiled
+    """out = f(src) [+ fpn] (``add_fpn``), f (:func:`_tanh_sat`) only on the 64-PE blocks
+    holding a value beyond ``knee`` (none unless ``check``). ``out`` and ``src`` must be
+    distinct arrays: stored in place, the select of f's two branches becomes a masked store
+    (vmaskmovps), which made the saturation ~2-3x slower on Zen 2."""
     inv_span = np.float32(1.0) / span
-    size = _U(values.size)
-    for block in range((values.size + _BLOCK - 1) // _BLOCK):
-        start = _U(block * _BLOCK)
-        stop = min(start + _U(_BLOCK), size)
+    size = _U(out.size)
+    step = _U(_BLOCK)
+    start = _U(0)
+    while start < size:
+        stop = min(start + step, size)
         over = False
-        for j in range(start, stop):
-            over |= abs(values[j]) > knee
-        if over:
+        if check:
             for j in range(start, stop):
-                v = values[j]
-                a = abs(v)
-                x = min(max((a - knee) * inv_span, _ZERO), _TANH_CLAMP)
-                x2 = x * x
-                num = ((((((p13 * x2 + p11) * x2 + p9) * x2 + p7) * x2 + p5) * x2 + p3) * x2 + p1) * x
-                den = ((q6 * x2 + q4) * x2 + q2) * x2 + q0
-                s = knee + span * (num / den)
-                s = s if v > _ZERO else -s
-                values[j] = s if a > knee else v
+                over |= abs(src[j]) > knee
+        if over and add_fpn:
+            for j in range(start, stop):
+                out[j] = _tanh_sat(src[j], knee, span, inv_span) + fpn[j]
+        elif over:
+            for j in range(start, stop):
+                out[j] = _tanh_sat(src[j], knee, span, inv_span)
+        elif add_fpn:
+            for j in range(start, stop):
+                out[j] = src[j] + fpn[j]
+        else:
+            for j in range(start, stop):
+                out[j] = src[j]
+        start = stop
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -140,6 +163,7 @@ def _noisy_write_kernel(value, noise, fpn, scale, knee, span):  # pragma: no cov
     # An argument that is None drops its step at compile time (numba prunes ``is None``
     # branches): each combination compiles to branch-free, vectorised loops. Saturation runs
     # only on blocks holding a value beyond the knee (images saturate in patches).
+    tmp = np.empty(_BLOCK, np.float32)  # the block before saturation (see _saturate_into)
     for start in range(0, value.size, _BLOCK):
         # views of the block: indices from 0 let LLVM drop numba's negative-index check
         val = value[start:start + _BLOCK]
@@ -155,7 +179,9 @@ def _noisy_write_kernel(value, noise, fpn, scale, knee, span):  # pragma: no cov
                 over |= abs(v) > knee
             val[i] = v
         if knee is not None and over:
-            _saturate_blocks(val, knee, span)
+            before = tmp[:val.size]
+            before[:] = val
+            _saturate_into(val, before, knee, span, val, False, True)
         if fpn is not None:
             pattern = fpn[start:start + _BLOCK]
             for i in range(val.size):
@@ -239,12 +265,6 @@ def _bus_values(target, a, b, c, d, nsrc, half, bank, off, fpn, flags, scale, kn
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
-def _add_into(out, x):  # pragma: no cover - compiled
-    for j in range(_U(out.size)):
-        out[j] = out[j] + x[j]
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
 def _store_where(out, values, cond):  # pragma: no cover - compiled
     """out = values where ``cond`` > 0 (uint8 FLAG or a float plane), else unchanged: a blend
     of the bit patterns, branch-free (a select compiles to a branch, ~15x slower on masks)."""
@@ -262,17 +282,23 @@ def _write(out, a, b, c, d, nsrc, half, bank, off, fpn, flags, scale, knee, span
     operations in the same order) into ``out``, everywhere or (``masked``) where ``cond`` is
     set (uint8 FLAG) or > 0 (float: ``abs``'s where(NEWS))."""
     late_fpn = (flags & _F_KNEE) != 0 and (flags & _F_FPN) != 0  # added after saturation
-    if masked:
-        if _bus_values(scratch, a, b, c, d, nsrc, half, bank, off, fpn, flags, scale, knee, sums):
-            _saturate_blocks(scratch, knee, span)
-        if late_fpn:
-            _add_into(scratch, fpn)
-        _store_where(out, scratch, cond)
+    if not flags & _F_KNEE:  # no saturation: the fixed pattern is in _error_values' pass
+        if masked:
+            _bus_values(scratch, a, b, c, d, nsrc, half, bank, off, fpn, flags, scale, knee,
+                        sums)
+            _store_where(out, scratch, cond)
+        else:
+            _bus_values(out, a, b, c, d, nsrc, half, bank, off, fpn, flags, scale, knee, sums)
         return
-    if _bus_values(out, a, b, c, d, nsrc, half, bank, off, fpn, flags, scale, knee, sums):
-        _saturate_blocks(out, knee, span)
-    if late_fpn:
-        _add_into(out, fpn)
+    # the values before saturation into scratch, then saturation and the fixed pattern in one
+    # out-of-place pass (into out, or masked into sums -- free once _bus_values returns)
+    over = _bus_values(scratch, a, b, c, d, nsrc, half, bank, off, fpn, flags, scale, knee,
+                       sums)
+    if masked:
+        _saturate_into(sums, scratch, knee, span, fpn, late_fpn, over)
+        _store_where(out, sums, cond)
+    else:
+        _saturate_into(out, scratch, knee, span, fpn, late_fpn, over)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
