@@ -80,10 +80,10 @@ def test_v4_trials_name_the_ensemble() -> None:
     assert len(full) == 2 * 5 * 30 + 2 * 5
     assert all(t.params["samples"] == pa.ENSEMBLE_NETS["full"]["samples"] and t.params["mirrored"] for t in full)
     key = pa._key(full[0].params, full[0].seed)
-    assert key[-3:] == (pa.ENSEMBLE_NETS["full"]["samples"], True, None)
+    assert key[-4:] == (pa.ENSEMBLE_NETS["full"]["samples"], True, None, 1.0)
     assert key[5] == pa.ENSEMBLE_NETS["full"]["n_hidden"]
     # v3's trials (one network per sensor) keep their keys
-    assert pa._key(pa._trials("full")[0].params, 0)[-3:] == (1, False, None)
+    assert pa._key(pa._trials("full")[0].params, 0)[-4:] == (1, False, None, 1.0)
 
 
 def test_v5_trials_use_the_heldout_seeds_and_the_car_threshold(monkeypatch) -> None:
@@ -96,7 +96,7 @@ def test_v5_trials_use_the_heldout_seeds_and_the_car_threshold(monkeypatch) -> N
     assert not {t.seed for t in full} & set(range(30))  # v4's seeds are tuning data
     assert {t.seed for t in quick if t.params["scenario"] != pa.FREE_ROAM} == {100, 101, 102}
     assert full[0].key == "car/networks/100" and len({t.key for t in full}) == len(full)
-    assert pa._key(full[0].params, full[0].seed)[-1] == pa.CAR_REACT_M
+    assert pa._key(full[0].params, full[0].seed)[-2:] == (pa.CAR_REACT_M, pa.CAR_STEER_GAIN)
     ids = {e.id for e in registry.all_experiments()}
     assert "proximity-avoidance-v5" in ids and "proximity-avoidance-v4" not in ids
     # the threshold reaches the controller of the car's networks trials only
@@ -110,6 +110,7 @@ def test_v5_trials_use_the_heldout_seeds_and_the_car_threshold(monkeypatch) -> N
     monkeypatch.setattr(pa, "ensemble_avoidance_nets", lambda *a, **k: ("nets",))
     spec = pa.V2_QUICK_SPEC
     for vehicle, mode in (("car", "networks"), ("car", "oracle"), ("rover", "networks")):
-        pa._run.__wrapped__(vehicle, mode, 100, 1.0, spec, 4, 10, pa.SCENARIO, 1, True, 0.83)
-    assert seen[("car", "networks")].react_m == 0.83
+        pa._run.__wrapped__(vehicle, mode, 100, 1.0, spec, 4, 10, pa.SCENARIO, 1, True, 0.83, 2.0)
+    cfg = seen[("car", "networks")]
+    assert cfg.react_m == 0.83 and (cfg.k_side_steer, cfg.k_centre_steer) == (4.0, 5.0)
     assert seen[("car", "oracle")] is None and seen[("rover", "networks")] is None

@@ -63,7 +63,7 @@ from pathlib import Path
 
 import numpy as np
 
-from focalnav.control.reactive import ReactiveConfig
+from focalnav.control.reactive import DEFAULT, ReactiveConfig
 from focalnav.experiments.figures import new_figure, save_png
 from focalnav.experiments.proximity.mn import (
     V2_FULL_SPEC,
@@ -123,8 +123,8 @@ def _trials(profile: str, profiles: dict | None = None) -> Sequence[Trial]:
     common = {"n_hidden": prof["n_hidden"], "epochs": prof["epochs"], **_spec_params(prof["spec"])}
     if "samples" in prof:  # v4: the networks are a mean over samples and mirror twins
         common.update(samples=prof["samples"], mirrored=prof["mirrored"])
-    if "car_react_m" in prof:  # v5: the car's reaction threshold for the ensemble
-        common.update(car_react_m=prof["car_react_m"])
+    if "car_react_m" in prof:  # v5: the car's reaction threshold and steering gain for the ensemble
+        common.update(car_react_m=prof["car_react_m"], car_steer_gain=prof["car_steer_gain"])
     # v5: held-out seeds (keys name the seed); v2-v4: seeds 0 .. trials - 1
     first = prof.get("first_seed", 0)
     width = 3 if first else 2
@@ -161,7 +161,8 @@ def ensemble_avoidance_nets(spec: DatasetSpec, n_hidden: int, epochs: int, sampl
 @functools.lru_cache(maxsize=256)
 def _run(vehicle: str, mode: str, seed: int, duration_s: float, spec: DatasetSpec, n_hidden: int,
          epochs: int, scenario: str = "proximity-test-room-v1", samples: int = 1,
-         mirrored: bool = False, car_react_m: float | None = None) -> AvoidanceTrial:
+         mirrored: bool = False, car_react_m: float | None = None,
+         car_steer_gain: float = 1.0) -> AvoidanceTrial:
     if mode in BASELINE_MODES:
         models = mode
     elif samples == 1 and not mirrored:  # v3: one network per sensor
@@ -171,8 +172,11 @@ def _run(vehicle: str, mode: str, seed: int, duration_s: float, spec: DatasetSpe
     # the networks' chip set-up and error level (those of their training data)
     chip = {"feature_config": feature_setup(spec.features), "error": spec.error}
     if car_react_m is not None and vehicle == "car" and mode == "networks":
-        # v5: the car reacts to the ensemble's readings below its own threshold (CAR_REACT_M)
-        chip["config"] = ReactiveConfig(react_m=float(car_react_m))
+        # v5: the car reacts to the ensemble's readings below its own threshold and with its
+        # steering gains scaled (CAR_REACT_M, CAR_STEER_GAIN): the mean of several networks
+        # reads flatter near an obstacle than one network did
+        chip["config"] = ReactiveConfig(react_m=float(car_react_m), k_side_steer=DEFAULT.k_side_steer * car_steer_gain,
+                                        k_centre_steer=DEFAULT.k_centre_steer * car_steer_gain)
     if scenario == FREE_ROAM:  # roam from the scenario's start, unjittered in y
         return run_avoidance_trial(vehicle, models, seed=seed, duration_s=duration_s, scenario=scenario,
                                    y_jitter_m=0.0, yaw_jitter_rad=3.14159, scene_seed=FREE_ROAM_SCENE_SEED, **chip)
@@ -184,7 +188,7 @@ def _key(trial_params, seed: int) -> tuple:
     return (str(p["vehicle"]), str(p["mode"]), int(seed), float(p["duration_s"]), _spec_from(p),
             int(p["n_hidden"]), int(p["epochs"]), str(p.get("scenario", "proximity-test-room-v1")),
             int(p.get("samples", 1)), bool(p.get("mirrored", False)),
-            None if p.get("car_react_m") is None else float(p["car_react_m"]))
+            None if p.get("car_react_m") is None else float(p["car_react_m"]), float(p.get("car_steer_gain", 1.0)))
 
 
 #: Host-time metrics of a networks trial: name -> (StageTimes attribute, unit, what).
@@ -397,10 +401,11 @@ EXPERIMENT_V4 = Experiment(
 #: v2's and v3's approach courses and the closed-loop seeds 0-29), before any trial ran on
 #: :data:`HELDOUT_SEEDS_V5`; see docs/proximity.md for the rule.
 CAR_REACT_M = 0.7
-PROFILES_V5 = {
-    "quick": {**PROFILES_V4["quick"], "first_seed": HELDOUT_SEEDS_V5[0], "car_react_m": CAR_REACT_M},
-    "full": {**PROFILES_V4["full"], "first_seed": HELDOUT_SEEDS_V5[0], "car_react_m": CAR_REACT_M},
-}
+#: The factor on the car's two steering gains (k_side_steer, k_centre_steer) in v5's networks
+#: trials; chosen with :data:`CAR_REACT_M`.
+CAR_STEER_GAIN = 1.0
+_V5 = {"first_seed": HELDOUT_SEEDS_V5[0], "car_react_m": CAR_REACT_M, "car_steer_gain": CAR_STEER_GAIN}
+PROFILES_V5 = {"quick": {**PROFILES_V4["quick"], **_V5}, "full": {**PROFILES_V4["full"], **_V5}}
 assert PROFILES_V5["full"]["trials"] == len(HELDOUT_SEEDS_V5)
 
 
