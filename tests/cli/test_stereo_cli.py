@@ -286,7 +286,9 @@ def test_fuse_flags_are_the_fused_detectors(pairs: list[Path], fitted: Path, tmp
     loaded = [load_pair(pairs[2 * s], pairs[2 * s + 1]) for s in frames]
     shape = loaded[0][0].shape
     capsys.readouterr()
-    for fuse, vdisp in (("vdisp", VDisparityConfig()), ("vdisp-half", HALF_VDISP)):
+    from focalnav.systems.stereo.plane_cue import PLANE_CUE
+
+    for fuse, vdisp in (("vdisp", VDisparityConfig()), ("vdisp-half", HALF_VDISP), ("plane", PLANE_CUE)):
         lib = FusedDetector(mapping, mapping.roi, shape, DEFAULT_CONFIG, vdisp=vdisp)
         want = [lib.step_both(a, b) for a, b in loaded]
         # one pair: a fresh detector, as the first frame of the sequence; T = 0.6 leaves the front
@@ -306,7 +308,7 @@ def test_fuse_flags_are_the_fused_detectors(pairs: list[Path], fitted: Path, tmp
             assert [got["r"][n] for n in SUBREGIONS] == pytest.approx(w.norm.r, abs=1e-6)
             assert [got["vdisp_fraction"][n] for n in SUBREGIONS] == pytest.approx(1 - w.vdisp.r, abs=1e-6)
             sources.update(by)
-        assert {"both", "v-disparity", None} <= sources
+        assert {"both", "v-disparity", None} <= sources or (fuse == "plane" and None in sources)
         # the sequence: one detector stepped over the frames
         csv, plot = tmp_path / f"{fuse}.csv", tmp_path / f"{fuse}.png"
         assert _both(["detect", "--left-dir", str(ld), "--right-dir", str(rd), "--mapping", str(fitted),
@@ -336,7 +338,7 @@ def test_fuse_flags_are_the_fused_detectors(pairs: list[Path], fitted: Path, tmp
     for argv, needle in (([*one, "--fuse", "vdisp", "--score", "match"], "match-norm score only"),
                          ([*seq, "--fuse", "vdisp-half", "--score", "nprod"], "match-norm score only"),
                          ([*one, "--fuse", "vdisp", "--debug", str(tmp_path / "d")], "--debug"),
-                         ([*one, "--fuse", "sgbm"], "--fuse 'sgbm' is not one of none, vdisp, vdisp-half"),
+                         ([*one, "--fuse", "sgbm"], "--fuse 'sgbm' is not one of none, vdisp, vdisp-half, plane"),
                          (["detect", "--left-dir", str(ld), "--mapping", m, "--fuse", "vdisp"], "--right-dir")):
         assert _both(argv) == 2
         lines = capsys.readouterr().err.strip().splitlines()

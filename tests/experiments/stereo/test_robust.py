@@ -1,4 +1,4 @@
-"""stereo-robust-v3: held-out seeds fixed and disjoint from the tuning ones, every condition
+"""stereo-robust-v4: held-out seeds fixed and disjoint from the tuning ones, every condition
 and baseline present, the counts behind the metrics; the quick profile's smoke run (slow)."""
 
 from __future__ import annotations
@@ -12,19 +12,22 @@ from focalnav.experiments.stereo import robust
 
 
 def test_held_out_seeds_are_fixed_and_disjoint() -> None:
-    # fixed (and committed) before any run of v2 / v3: do not change
+    # fixed (and committed) before any run of v2 / v3 / v4: do not change
     assert robust.HELD_OUT_SEEDS_V2 == (300, 301, 302, 303, 304)
     assert robust.HELD_OUT_SEEDS_V3 == (400, 401, 402, 403, 404)
+    assert robust.HELD_OUT_SEEDS_V4 == (500, 501, 502, 503, 504)
     assert not set(robust.HELD_OUT_SEEDS_V3) & set(robust.TUNING_SEEDS_V3)
-    assert set(robust.TUNING_SEEDS_V3) >= set(robust.HELD_OUT_SEEDS) | set(robust.TUNING_SEEDS) | set(
-        robust.HELD_OUT_SEEDS_V2)
-    exp = get_experiment("stereo-robust-v3")
+    assert not set(robust.HELD_OUT_SEEDS_V4) & set(robust.TUNING_SEEDS_V4)
+    assert set(robust.TUNING_SEEDS_V4) >= set(robust.HELD_OUT_SEEDS) | set(robust.TUNING_SEEDS) | set(
+        robust.HELD_OUT_SEEDS_V2) | set(robust.HELD_OUT_SEEDS_V3)
+    exp = get_experiment("stereo-robust-v4")
     full = exp.trials("full")
-    assert len(full) == len(robust.HELD_OUT_SEEDS_V3) * len(robust.CONDITIONS)
-    assert {t.seed for t in full} == set(robust.HELD_OUT_SEEDS_V3)
-    assert {"match-norm", "match-norm-0.97", "nprod", "always-go", "vdisp-sgbm"} <= set(robust.METHODS)
+    assert len(full) == len(robust.HELD_OUT_SEEDS_V4) * len(robust.CONDITIONS)
+    assert {t.seed for t in full} == set(robust.HELD_OUT_SEEDS_V4)
+    assert {"match-norm", "match-norm-0.97", "nprod", "always-go", "vdisp-sgbm", "plane",
+            "match-norm-or-plane"} <= set(robust.METHODS)
     quick = exp.trials("quick")
-    assert {t.seed for t in quick} <= set(robust.HELD_OUT_SEEDS_V3) and len(quick) == 1
+    assert {t.seed for t in quick} <= set(robust.HELD_OUT_SEEDS_V4) and len(quick) == 1
     both = robust.CONDITIONS["both"]
     assert both["roll_deg"] and both["pitch_deg"] and both["right_gain"] != 1 and both["right_offset"]
     assert len(robust.frame_times(robust.FULL_STEP)) == 39 and robust.frame_times(0.2)[-1] < 15.5
@@ -43,7 +46,7 @@ def test_counts_split_frames_by_coverage() -> None:
 
 @pytest.mark.slow
 def test_quick_trial_runs_and_the_do_nothing_baseline_scores_as_it_must() -> None:
-    exp = get_experiment("stereo-robust-v3")
+    exp = get_experiment("stereo-robust-v4")
     (trial,) = exp.trials("quick")
     metrics = exp.run_trial(trial)
     m = {x.name: x.value for x in metrics}
@@ -58,7 +61,8 @@ def test_quick_trial_runs_and_the_do_nothing_baseline_scores_as_it_must() -> Non
         n = {meth: sum(m[f"{meth}/{name}/{k}"] for k in ("tp", "fp", "fn", "tn")) for meth in robust.METHODS}
         assert len(set(n.values())) == 1
         # the OR of two detectors flags at least what each flags
-        for fused, vdisp in (("match-norm-or-vdisp", "vdisp-sgbm"), ("match-norm-or-vdisp-half", "vdisp-half")):
+        for fused, vdisp in (("match-norm-or-vdisp", "vdisp-sgbm"), ("match-norm-or-vdisp-half", "vdisp-half"),
+                             ("match-norm-or-plane", "plane")):
             assert m[f"{fused}/{name}/tp"] >= max(m[f"match-norm/{name}/tp"], m[f"{vdisp}/{name}/tp"])
     for name in ("left-front", "front", "right-front"):
         assert 0.5 < m[f"match-norm/{name}/threshold"] <= 1.0 and np.isfinite(m[f"match/{name}/threshold"])

@@ -1,17 +1,24 @@
-"""``stereo-robust-v3``: the CLI's default score (match-norm, thresholds from
-``calibrate-threshold``) and its fusion with v-disparity on held-out roads with varied
-obstacles, camera pairs that differ and a rig that pitches and rolls (issue 22).
+"""``stereo-robust-v4``: the CLI's default score (match-norm, thresholds from
+``calibrate-threshold``) and its fusions with v-disparity and with the road-plane disparity cue
+on held-out roads with varied obstacles, camera pairs that differ and a rig that pitches and
+rolls (issue 22).
 
 Road: ``stereo-road-v2`` (:mod:`focalnav.world.road`): v1's road, camera (320 x 240, 0.3 m
 baseline) and route, with six seeded obstacle events per seed (boxes of varied size crossing
 the lane, boxes standing beside it, cars ahead that the ego car closes on, oncoming cars, low
 kerbs), all gone by 15.5 s.
 
-Seeds: :data:`HELD_OUT_SEEDS_V3` (400-404) were fixed and committed before any run of v3; the
-obstacle generator was designed on 100-101, v1 reported 200-204 and v2 300-304, so all are
-tuning seeds now (:data:`TUNING_SEEDS_V3`): the match-norm margin :data:`NORM_MARGIN` was fixed
-before v2's held-out run, the half-size v-disparity (:data:`~focalnav.systems.stereo.fused.HALF_VDISP`)
-was set on 200-201 and 300-303.
+Seeds: :data:`HELD_OUT_SEEDS_V4` (500-504) were fixed and committed before any run of a v4
+detector; the obstacle generator was designed on 100-101, v1 reported 200-204, v2 300-304 and
+v3 400-404, so all are tuning seeds now (:data:`TUNING_SEEDS_V4`): the match-norm margin
+:data:`NORM_MARGIN` was fixed before v2's held-out run, the half-size v-disparity
+(:data:`~focalnav.systems.stereo.fused.HALF_VDISP`) was set on 200-201 and 300-303, the
+road-plane cue (:data:`~focalnav.systems.stereo.plane_cue.PLANE_CUE`) on 400-404.
+
+v3 -> v4: ``plane`` (the road-plane cue alone: OpenCV block matching on the pair reduced to
+~160 px wide over the ROI's rows, pixels whose disparity exceeds the learned mapping's road
+disparity, with match-norm's online correction, by a margin) and ``match-norm-or-plane`` (its
+OR with match-norm; ``stereo detect --fuse plane``) added; held-out seeds 500-504.
 
 v2 -> v3: ``vdisp-half`` (SGBM v-disparity on the halved pair, the ROI's rows only) and
 ``match-norm-or-vdisp-half`` (its fusion with match-norm) added; held-out seeds 400-404.
@@ -45,7 +52,11 @@ Methods (:data:`METHODS`):
 - ``match-norm-or-vdisp``: flagged where either ``match-norm`` or ``vdisp-sgbm`` flags
   (:class:`~focalnav.systems.stereo.fused.FusedDetector`);
 - ``vdisp-half``: v-disparity with :data:`~focalnav.systems.stereo.fused.HALF_VDISP`;
-- ``match-norm-or-vdisp-half``: flagged where ``match-norm`` or ``vdisp-half`` flags.
+- ``match-norm-or-vdisp-half``: flagged where ``match-norm`` or ``vdisp-half`` flags;
+- ``plane``: the road-plane cue (:class:`~focalnav.systems.stereo.plane_cue.RoadPlaneCue`,
+  :data:`~focalnav.systems.stereo.plane_cue.PLANE_CUE`) on ``match-norm``'s remap table and
+  road correction;
+- ``match-norm-or-plane``: flagged where ``match-norm`` or ``plane`` flags.
 
 Truth (right view): a sub-region holds an obstacle when obstacle pixels cover >= 10 % of it,
 is clear when none are in it, not scored in between. Per method and sub-region: F1,
@@ -77,6 +88,7 @@ from focalnav.systems.stereo import (
 from focalnav.systems.stereo.baselines import VDisparityConfig, VDisparityDetector
 from focalnav.systems.stereo.files import DEFAULT_CONFIG
 from focalnav.systems.stereo.fused import HALF_VDISP
+from focalnav.systems.stereo.plane_cue import PLANE_CUE
 from focalnav.systems.stereo.sim import SequenceRun, road_sequence, run_on_sequence
 from focalnav.world.road import LAST_OBSTACLE_S
 
@@ -110,12 +122,12 @@ CONDITIONS = {
 }
 _POSE_KEYS = ("pitch_deg", "roll_deg")
 METHODS = ("match-norm", "match-norm-0.97", "nprod", "match", "always-go", "vdisp-sgbm", "match-norm-or-vdisp",
-           "vdisp-half", "match-norm-or-vdisp-half")
+           "vdisp-half", "match-norm-or-vdisp-half", "plane", "match-norm-or-plane")
 #: full-profile frame step (s): 0.4 s (39 frames per seed and condition) keeps the 20 renders of
 #: 50 frames inside this 2-core machine's time under load; v1 sampled every 0.2 s
 FULL_STEP = 0.4
-PROFILES = {"quick": {"seeds": HELD_OUT_SEEDS_V3[:1], "conditions": ("both",), "step": 0.8},
-            "full": {"seeds": HELD_OUT_SEEDS_V3, "conditions": tuple(CONDITIONS), "step": FULL_STEP}}
+PROFILES = {"quick": {"seeds": HELD_OUT_SEEDS_V4[:1], "conditions": ("both",), "step": 0.8},
+            "full": {"seeds": HELD_OUT_SEEDS_V4, "conditions": tuple(CONDITIONS), "step": FULL_STEP}}
 TRAIN_TIMES = (16.1, 16.7, 17.3, 17.9, 18.5, 19.1)
 CALIB_TIMES = (16.0, 16.8, 17.6, 18.4, 19.2)
 MATCH_MARGIN = 0.01
@@ -200,6 +212,12 @@ def _runs(seed: int, condition: str, step: float) -> tuple[dict[str, SequenceRun
     runs["vdisp-half"] = run_on_sequence(VDisparityDetector(seq.roi, shape, HALF_VDISP), seq.left, seq.right)
     runs["match-norm-or-vdisp-half"] = run_on_sequence(
         FusedDetector.around(detector(configs["match-norm"]), HALF_VDISP), seq.left, seq.right)
+    plane = FusedDetector.around(detector(configs["match-norm"]), PLANE_CUE)
+    both = [plane.step_both(a, b) for a, b in zip(seq.left, seq.right, strict=True)]
+    for name, part in (("plane", "vdisp"), ("match-norm-or-plane", "detection")):
+        dets = [getattr(x, part) for x in both]
+        runs[name] = SequenceRun(np.array([d.r for d in dets]), np.array([d.obstacle for d in dets]),
+                                 tuple(d.decision for d in dets), np.array([d.time_s for d in dets]))
     return runs, info
 
 
@@ -290,16 +308,18 @@ def markdown_table(rows, region: str = "all") -> str:
 
 
 EXPERIMENT = register(Experiment(
-    id="stereo-robust-v3",
-    title="Stereo: the default score (match-norm, calibrated T) and its fusion with v-disparity on held-out "
-          "roads with varied obstacles, differing cameras, pitch and roll",
+    id="stereo-robust-v4",
+    title="Stereo: the default score (match-norm, calibrated T) and its fusions with v-disparity and the "
+          "road-plane cue on held-out roads with varied obstacles, differing cameras, pitch and roll",
     summary=("The CLI's default score, match-norm (per-sub-region tone curve and an online road-disparity "
              "correction) with T per sub-region from obstacle-free pairs (calibrate-threshold), on "
              "stereo-road-v2 (seeded crossing and standing boxes, cars ahead and oncoming, low kerbs) on "
-             "held-out seeds 400-404, with the right camera's gain/offset/vignetting changed and the rig "
+             "held-out seeds 500-504, with the right camera's gain/offset/vignetting changed and the rig "
              "pitched and rolled by 1 deg, beside match-norm at the fixed T = 0.97, the paper's NProd "
              "(T = 0.95), the plain match score with thresholds from clear pairs, v-disparity (SGBM), "
-             "match-norm OR v-disparity (full size, and SGBM on the halved pair), and the do-nothing "
+             "match-norm OR v-disparity (full size, and SGBM on the halved pair), the road-plane cue "
+             "(block matching on the reduced pair against the learned mapping's road disparity) alone and "
+             "OR match-norm, and the do-nothing "
              "baseline (always go). F1, false-alarm and miss rates per sub-region, and the miss rate on "
              "obstacles covering >= 15 % of a sub-region. "
              "The paper reports no such figures."),
@@ -326,7 +346,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     parser = argparse.ArgumentParser(prog="python -m focalnav.experiments.stereo.robust",
                                      description=markdown_table.__doc__.splitlines()[0])
-    parser.add_argument("run_dir", help="a reproduce --out folder holding a stereo-robust-v3 run")
+    parser.add_argument("run_dir", help="a reproduce --out folder holding a stereo-robust-v4 run")
     parser.add_argument("region", nargs="?", default="all", choices=(*SUBREGIONS, "all"))
     args = parser.parse_args(argv)
     try:

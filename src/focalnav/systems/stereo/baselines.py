@@ -226,16 +226,30 @@ class VDisparityDetector:
 
         f = self.config.downsample
         x0, y0, x1, y1 = self.roi
+        H = left.shape[0]
+        off = 0  # reduced rows cut off above before pyrDown
         if f > 1:
+            h_full = H
+            for _ in range(f // 2):  # the reduced size of the whole frame (cv2.pyrDown rounds up)
+                h_full = (h_full + 1) // 2
+            if self.config.roi_rows:
+                # pyrDown only a band around the ROI's rows: a reduced row depends on the 5 rows
+                # around it one level up, so rows >= 4 reduced rows inside the band's edges equal
+                # the whole frame's exactly (tested); the cut starts on a multiple of f
+                pad = self.config.block_size + 4
+                off = max(0, y0 // f - pad)
+                cut_end = min(H, (-(-y1 // f) + pad) * f)
+                left, right = left[off * f:cut_end], right[off * f:cut_end]
             for _ in range(f // 2):  # 2 -> once, 4 -> twice
                 left, right = cv2.pyrDown(left), cv2.pyrDown(right)
-            h, w = left.shape
-            x0, y0, x1, y1 = x0 // f, y0 // f, min(w, -(-x1 // f)), min(h, -(-y1 // f))
-        r0, r1 = 0, left.shape[0]
+            w = left.shape[1]
+            x0, y0, x1, y1 = x0 // f, y0 // f, min(w, -(-x1 // f)), min(h_full, -(-y1 // f))
+            H = h_full
+        r0, r1 = 0, H
         if self.config.roi_rows:
             pad = self.config.block_size
-            r0, r1 = max(0, y0 - pad), min(left.shape[0], y1 + pad)
-        return self.disparity(left[r0:r1], right[r0:r1]), (x0, y0, x1, y1), r0
+            r0, r1 = max(0, y0 - pad), min(H, y1 + pad)
+        return self.disparity(left[r0 - off:r1 - off], right[r0 - off:r1 - off]), (x0, y0, x1, y1), r0
 
     def step(self, left: np.ndarray, right: np.ndarray, *, images: bool = False) -> StereoDetection:
         left, right = check_pair(left, right)

@@ -22,10 +22,12 @@ from typing import Any
 
 import numpy as np
 
+from focalnav.core.errors import ConfigError
 from focalnav.systems.stereo.baselines import VDisparityConfig, VDisparityDetector
 from focalnav.systems.stereo.config import DEFAULT_CONFIG, Roi, StereoConfig
 from focalnav.systems.stereo.detector import StereoDetection, StereoDetector, decide
 from focalnav.systems.stereo.mapping import StereoMapping
+from focalnav.systems.stereo.plane_cue import PLANE_CUE, PlaneCueConfig, RoadPlaneCue
 
 #: a cheaper v-disparity for the fusion: SGBM on the pair halved (cv2.pyrDown) over the ROI's rows
 #: only (~3-4 times faster than the whole full-size frame); margin and inlier distance the same in
@@ -63,11 +65,11 @@ class FusedDetector:
     roi: Roi
     image_shape: tuple[int, int]
     config: StereoConfig = field(default_factory=lambda: DEFAULT_CONFIG)
-    vdisp: VDisparityConfig = field(default_factory=VDisparityConfig)
+    vdisp: VDisparityConfig | PlaneCueConfig = field(default_factory=VDisparityConfig)
 
     def __post_init__(self) -> None:
         self._norm = StereoDetector(self.mapping, self.roi, self.image_shape, self.config)
-        self._vdisp = VDisparityDetector(self._norm.roi, self.image_shape, self.vdisp)
+        self._vdisp = _cue(self._norm, self.vdisp)
         self.roi = self._norm.roi
 
     def reset(self, *, seed: int = 0) -> None:
@@ -76,7 +78,10 @@ class FusedDetector:
     def step_both(self, left: Any, right: Any) -> FusedDetection:
         """Both detectors on one pair, and the fused result."""
         a = self._norm.step(left, right)
-        b = self._vdisp.step(left, right)
+        if isinstance(self._vdisp, RoadPlaneCue):  # match-norm's road correction moves its plane too
+            b = self._vdisp.step(left, right, a.road_coef, checked=True)
+        else:
+            b = self._vdisp.step(left, right)
         obstacle = a.obstacle | b.obstacle
         # the turn direction from the lower of the two scores (both: 1 = clear)
         decision = decide(obstacle, np.minimum(a.r, b.r), self.config.front_action)
@@ -97,14 +102,25 @@ class FusedDetector:
         self.mapping, self.roi, self.image_shape, self.config = norm.mapping, norm.roi, norm.image_shape, norm.config
         self.vdisp = VDisparityConfig() if vdisp is None else vdisp
         self._norm = norm
-        self._vdisp = VDisparityDetector(norm.roi, norm.image_shape, self.vdisp)
+        self._vdisp = _cue(norm, self.vdisp)
         return self
+
+
+def _cue(norm: StereoDetector, vdisp: VDisparityConfig | PlaneCueConfig) -> VDisparityDetector | RoadPlaneCue:
+    """The second detector of a fusion: v-disparity, or the road-plane cue on ``norm``'s remap
+    table (the mapping's own table: a keep_learning refit does not move the cue's plane)."""
+    if isinstance(vdisp, PlaneCueConfig):
+        if norm.config.score != "match-norm":
+            raise ConfigError(f"the road-plane cue follows match-norm's road correction: it needs score"
+                              f" match-norm, not {norm.config.score}")
+        return RoadPlaneCue(norm.table, vdisp)
+    return VDisparityDetector(norm.roi, norm.image_shape, vdisp)
 
 
 #: The CLI's ``--fuse`` choices (besides ``none``) and the v-disparity each one ORs with
 #: match-norm: ``vdisp`` = stereo-robust-v3's ``match-norm-or-vdisp``, ``vdisp-half`` = its
 #: ``match-norm-or-vdisp-half``.
-FUSE_VDISP = {"vdisp": VDisparityConfig(), "vdisp-half": HALF_VDISP}
+FUSE_VDISP = {"vdisp": VDisparityConfig(), "vdisp-half": HALF_VDISP, "plane": PLANE_CUE}
 
 #: Which detector flagged a sub-region (:func:`flagged_by`); None: neither.
 FLAGGED_BY = ("match-norm", "v-disparity", "both")

@@ -1,0 +1,143 @@
+"""A cheap disparity cue for the fusion: pixels standing above the learned road plane (issue 22).
+
+match-norm misses weakly textured faces (a flat car's back disagrees with the remapped left
+image only along its edges); their disparity is larger than the road's at the same pixel.
+:class:`RoadPlaneCue` measures that directly, without v-disparity's per-frame road-line fit:
+
+- the pair is reduced (``cv2.pyrDown``, only a band around the ROI's rows) until it is about
+  ``reduced_width`` px wide (320 x 240 -> halved once, 640 x 480 -> twice), and OpenCV block
+  matching (or SGBM) gives the disparity of the right image over the ROI's rows
+  (:meth:`VDisparityDetector._reduced`);
+- the road's disparity at every reduced ROI pixel comes from the remap table (the learned
+  mapping: a right pixel's left source column minus its own column), plus match-norm's online
+  road correction (``coef``: the column shift per ROI row it applied to the remap, which follows
+  a rig pitch);
+- a pixel stands above the road where its disparity exceeds the road's by more than
+  ``margin_px`` (full-size px) plus ``margin_rel`` of the road's; a sub-region is flagged when such pixels are at least
+  ``min_fraction`` of its pixels with a disparity (and a road prediction). ``r`` = 1 - that
+  fraction.
+
+Like v-disparity it needs a rectified pair (rows of the two images aligned); unlike it, no road
+line is fitted per frame (the fit is most of v-disparity's time, and an obstacle filling the
+ROI can capture it). Used by :class:`~focalnav.systems.stereo.fused.FusedDetector` with
+:data:`PLANE_CUE` (``stereo detect --fuse plane``).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from focalnav.core.config import param, validate
+from focalnav.core.errors import ConfigError, InputError
+from focalnav.systems.stereo.baselines import VDisparityConfig, VDisparityDetector
+from focalnav.systems.stereo.config import check_pair, subregions
+from focalnav.systems.stereo.detector import StereoDetection, decide
+from focalnav.systems.stereo.remap_table import RemapTable
+
+
+@dataclass(frozen=True)
+class PlaneCueConfig:
+    """:class:`RoadPlaneCue` settings (module docstring)."""
+
+    matcher: str = param("bm", "OpenCV matcher on the reduced pair: bm or sgbm (3-way)", choices=("bm", "sgbm"))
+    reduced_width: int = param(160, "halve the pair (up to twice) while it stays at least this wide (px)", ge=16)
+    num_disparities: int = param(32, "disparity search range on the reduced pair (multiple of 16)", ge=16, le=256)
+    block_size: int = param(9, "matching block (odd; BM: at least 5)", ge=3, le=51)
+    speckle_window: int = param(100, "the matcher's speckle filter: blobs of fewer pixels with their own disparity"
+                                " are dropped (0: off)", ge=0)
+    texture: int = param(10, "BM's texture threshold (lower: more pixels of weak texture get a disparity)", ge=0)
+    margin_px: float = param(1.0, "disparity above the road's that marks a pixel (full-size px), besides margin_rel", ge=0)
+    margin_rel: float = param(0.05, "and this fraction of the road's disparity there (a low kerb's top is only"
+                              " ~10 % above it)", ge=0)
+    min_fraction: float = param(0.12, "marked pixels (of those with a disparity) that flag a sub-region", gt=0, le=1)
+    front_action: str = param("stop", "decision for an obstacle in front", choices=("stop", "turn"))
+
+    def __post_init__(self) -> None:
+        validate(self)
+        if self.num_disparities % 16:
+            raise ConfigError(f"num_disparities must be a multiple of 16, got {self.num_disparities}")
+        if self.block_size % 2 == 0:
+            raise ConfigError(f"block_size must be odd, got {self.block_size}")
+
+    def factor(self, width: int) -> int:
+        """The reduction (1, 2 or 4) for images ``width`` px wide."""
+        f = 1
+        while f < 4 and width // (2 * f) >= self.reduced_width:
+            f *= 2
+        return f
+
+
+#: the cue as ``stereo detect --fuse plane`` and stereo-robust-v4's ``match-norm-or-plane`` use it
+PLANE_CUE = PlaneCueConfig()
+
+
+class RoadPlaneCue:
+    """Pixels above the learned road plane, per sub-region of ``table``'s ROI (module docstring).
+    ``step(left, right, coef)``: ``coef`` (2,) is the road correction match-norm applied
+    (``StereoDetection.road_coef``; None: none)."""
+
+    def __init__(self, table: RemapTable, config: PlaneCueConfig = PLANE_CUE) -> None:
+        self.config = config
+        self.table = table
+        self.roi = table.roi
+        self.image_shape = tuple(table.image_shape)
+        f = self.factor = config.factor(self.image_shape[1])
+        self._vd = VDisparityDetector(self.roi, self.image_shape,
+                                      VDisparityConfig(matcher=config.matcher, num_disparities=config.num_disparities,
+                                                       block_size=config.block_size, downsample=f, roi_rows=True))
+        if config.matcher == "bm":  # the cue's own block, speckle and texture settings
+            m = self._vd._matcher
+            m.setBlockSize(max(5, config.block_size))
+            m.setSpeckleWindowSize(config.speckle_window)
+            m.setTextureThreshold(config.texture)
+        else:
+            self._vd._matcher.setSpeckleWindowSize(config.speckle_window)
+        X0, Y0, X1, Y1 = self.roi
+        H, W = self.image_shape
+        h_red, w_red = H, W
+        for _ in range(f // 2):
+            h_red, w_red = (h_red + 1) // 2, (w_red + 1) // 2
+        x0, y0, x1, y1 = X0 // f, Y0 // f, min(w_red, -(-X1 // f)), min(h_red, -(-Y1 // f))
+        self.reduced_roi = (x0, y0, x1, y1)
+        # reduced pixel (i, j) sits on full-size pixel (f i, f j) (cv2.pyrDown's kernel is centred
+        # on the even pixels); the nearest ROI pixel of the table gives the road's disparity there
+        ti = np.clip(f * np.arange(y0, y1) - Y0, 0, Y1 - Y0 - 1)
+        tj = np.clip(f * np.arange(x0, x1) - X0, 0, X1 - X0 - 1)
+        src = table.source[ti[:, None], tj[None, :], 0].astype(np.float64)
+        self._road = ((src - (X0 + tj)[None, :]) / f).astype(np.float32)  # reduced px
+        self._road_ok = table.valid[ti[:, None], tj[None, :]]
+        self._rows = ti.astype(np.float64)  # ROI rows of the reduced rows (the correction's variable)
+
+    def step(self, left: np.ndarray, right: np.ndarray, coef: np.ndarray | None = None, *,
+             images: bool = False, checked: bool = False) -> StereoDetection:
+        """One pair; ``checked``: the caller has already checked it (:func:`check_pair`: the
+        fusion, after match-norm's step accepted the same pair), so the finite-value pass over
+        both images is skipped."""
+        left, right = (np.asarray(left), np.asarray(right)) if checked else check_pair(left, right)
+        if left.shape != self.image_shape or right.shape != self.image_shape:
+            raise InputError(f"images are {left.shape}, the cue was set up for {self.image_shape}")
+        start = time.perf_counter()
+        f, cfg = self.factor, self.config
+        d, (x0, y0, x1, y1), r0 = self._vd._reduced(left, right)
+        band = d[y0 - r0:y1 - r0, x0:x1]
+        road = self._road
+        if coef is not None:
+            road = road + ((coef[0] + coef[1] * self._rows) / f).astype(np.float32)[:, None]
+        limit = road * np.float32(1.0 + cfg.margin_rel) + np.float32(cfg.margin_px / f)
+        ok = np.isfinite(band) & self._road_ok
+        above = ok & (np.where(ok, band, 0.0) > limit)
+        frac = []
+        for a, _, b, _ in subregions(self.reduced_roi):
+            n = ok[:, a - x0:b - x0].sum()
+            frac.append(above[:, a - x0:b - x0].sum() / max(n, 1))
+        frac_a = np.asarray(frac, np.float64)
+        obstacle = frac_a >= cfg.min_fraction
+        decision = decide(obstacle, 1.0 - frac_a, cfg.front_action)
+        return StereoDetection(1.0 - frac_a, obstacle, decision, time.perf_counter() - start,
+                               band if images else None, above.astype(np.float32) if images else None)
+
+
+__all__ = ["PLANE_CUE", "PlaneCueConfig", "RoadPlaneCue"]
