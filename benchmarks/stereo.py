@@ -27,8 +27,9 @@ own, interleaved on the same frame with OpenCV StereoSGBM (3-way, 64 disparities
 the same rows (the ROI's rows plus the block's half-height); prints median and 99th
 percentile of both and a verdict against the 5 ms target; then the thread CPU time of a
 :class:`~focalnav.systems.stereo.fused.FusedDetector` step (match-norm OR whole-frame SGBM
-v-disparity, and with ``HALF_VDISP``: the halved pair over the ROI's rows) on the same frames,
-as a ratio to the match-norm step. ``--part fit``: ``stereo fit``'s
+v-disparity, with ``HALF_VDISP``: the halved pair over the ROI's rows, and with ``PLANE_CUE``:
+the road-plane cue) on the same frames, as a ratio to the match-norm step, with the fused
+median's verdict against the 5 ms target. ``--part fit``: ``stereo fit``'s
 library call on 3 obstacle-free 640 x 480 pairs, with and without cross-validation, against
 the 30 s target.
 """
@@ -53,6 +54,7 @@ from focalnav.systems.stereo import (
 )
 from focalnav.systems.stereo.baselines import IpmDetector, VDisparityConfig, VDisparityDetector
 from focalnav.systems.stereo.fused import HALF_VDISP
+from focalnav.systems.stereo.plane_cue import PLANE_CUE
 from focalnav.systems.stereo.sim import road_sequence
 
 W, H = 640, 480
@@ -117,7 +119,9 @@ def sequence_part(n_frames: int) -> None:
           f" {'meets' if np.median(oc) <= 5.0 else 'MISSES'} it (wall time counts the waits of a loaded machine)")
     # FusedDetector (match-norm OR SGBM v-disparity), after the loop above: whole frame, and the
     # halved pair over the ROI's rows (HALF_VDISP)
-    for label, vcfg in (("whole frame", VDisparityConfig()), ("HALF_VDISP: halved, ROI rows", HALF_VDISP)):
+    for label, vcfg in (("SGBM v-disparity, whole frame", VDisparityConfig()),
+                        ("SGBM v-disparity, HALF_VDISP: halved, ROI rows", HALF_VDISP),
+                        ("the road-plane cue, PLANE_CUE: BM at ~160 px wide", PLANE_CUE)):
         fused = FusedDetector(mapping, seq.roi, (H, W), DEFAULT_CONFIG, vcfg)
         fused.step(seq.left[0], seq.right[0])
         fused.reset()
@@ -127,9 +131,10 @@ def sequence_part(n_frames: int) -> None:
             fused.step(a, b)
             fc.append(time.thread_time() - c0)
         fc_ms = 1e3 * np.array(fc)
-        print(f"  FusedDetector step (match-norm OR SGBM v-disparity, {label}), thread CPU time: median"
+        print(f"  FusedDetector step (match-norm OR {label}), thread CPU time: median"
               f" {np.median(fc_ms):.2f} ms, p99 {np.percentile(fc_ms, 99):.2f} ms:"
-              f" x{np.median(fc_ms) / np.median(oc):.1f} the match-norm step's")
+              f" x{np.median(fc_ms) / np.median(oc):.2f} the match-norm step's;"
+              f" {'meets' if np.median(fc_ms) <= 5.0 else 'MISSES'} the 5 ms target")
 
 
 def fit_part() -> None:
