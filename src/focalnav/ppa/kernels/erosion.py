@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from focalnav.core.config import param, validate
@@ -107,11 +108,79 @@ def window_erosion_steps(ppa: PPA, windows, *,
     return steps[0] if ppa.batch is None else steps
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
+def _erode_planes(sub, width, steps, last_comp):  # pragma: no cover - compiled
+    """Erode each plane of ``sub`` ((P, nw, h) words of ``width`` columns, in place) as the
+    program's loop does until it is empty: R_c = NOT R_b, R_d = R_c's S|W neighbours (even
+    steps) or N|E ones (odd), outside set, R_b &= NOT R_d -- :func:`bits.neighbour_or`'s word
+    operations. ``steps[p]``: iterations until empty; ``last_comp[p]``: R_c of its last
+    iteration (all valid bits set if it was empty from the start)."""
+    n_p, nw, h = sub.shape
+    full = np.uint64(0xFFFFFFFFFFFFFFFF)
+    rest = width % 64
+    tail = full if rest == 0 else (np.uint64(1) << np.uint64(rest)) - np.uint64(1)
+    top = np.uint64(1) << np.uint64((width - 1) % 64)
+    one, sh = np.uint64(1), np.uint64(63)
+    comp = np.empty((nw, h), np.uint64)
+    d = np.empty((nw, h), np.uint64)
+    for p in range(n_p):
+        x = sub[p]
+        for k in range(nw):
+            for r in range(h):
+                comp[k, r] = ~np.uint64(0)
+        comp[nw - 1, :] &= tail
+        count = 0
+        while True:
+            alive = np.uint64(0)
+            for k in range(nw):
+                for r in range(h):
+                    alive |= x[k, r]
+            if alive == 0:
+                break
+            for k in range(nw):
+                m = tail if k == nw - 1 else full
+                for r in range(h):
+                    comp[k, r] = ~x[k, r] & m
+            if count % 2 == 0:  # south, then west (bits.neighbour_or's order)
+                for k in range(nw):
+                    for r in range(h - 1):
+                        d[k, r] = comp[k, r + 1]
+                    d[k, h - 1] = tail if k == nw - 1 else full
+                    for r in range(h):
+                        w = d[k, r] | (comp[k, r] << one)
+                        if k > 0:
+                            w |= comp[k - 1, r] >> sh
+                        else:
+                            w |= one
+                        if k == nw - 1:
+                            w &= tail
+                        d[k, r] = w
+            else:  # north, then east
+                for k in range(nw):
+                    d[k, 0] = tail if k == nw - 1 else full
+                    for r in range(1, h):
+                        d[k, r] = comp[k, r - 1]
+                    for r in range(h):
+                        w = d[k, r] | (comp[k, r] >> one)
+                        if k < nw - 1:
+                            w |= comp[k + 1, r] << sh
+                        else:
+                            w |= top
+                        d[k, r] = w
+            for k in range(nw):
+                for r in range(h):
+                    x[k, r] &= ~d[k, r]
+            count += 1
+        steps[p] = count
+        last_comp[p] = comp
+
+
 def _all_windows_fused(ppa: PPA, windows: list[tuple[int, int, int, int]], ra: str, rb: str,
                        rc: str, rd: str) -> np.ndarray:
     """Every window's loop at once: the windows' bits stacked (zero-padded to the largest
-    window, which erodes like the zeros outside a window) and eroded together. Same steps,
-    counts and final registers as the program, which runs the windows one after another.
+    window, which erodes like the zeros outside a window) and eroded plane by plane in one
+    compiled call (:func:`_erode_planes`). Same steps, counts and final registers as the
+    program, which runs the windows one after another.
 
     Returns steps (B, n_windows) int64."""
     width = ppa.config.width
@@ -124,30 +193,27 @@ def _all_windows_fused(ppa: PPA, windows: list[tuple[int, int, int, int]], ra: s
         stack[k, :, :r1 - r0 + 1, :c1 - c0 + 1] = plane[:, r0:r1 + 1, c0:c1 + 1]
     sub = bits.pack(stack.reshape(k_win * n_chips, hm, wm))
     steps = np.zeros(k_win * n_chips, np.int64)
-    iterations = np.zeros(k_win, np.int64)  # each window's lock-step loop count
-    tail = bits.tail_mask(wm)
-    count = 0
-    while True:
-        alive = sub.reshape(k_win * n_chips, -1).any(axis=1)
-        if not alive.any():
-            break
-        steps[alive] += 1
-        iterations += alive.reshape(k_win, n_chips).any(axis=1)
-        comp = ~sub
-        comp[..., -1, :] &= tail
-        sub &= ~bits.neighbour_or(comp, wm, _erosion_directions(count), True)
-        count += 1
+    last_comp = np.empty_like(sub)
+    _erode_planes(sub, wm, steps, last_comp)
+    # each window's lock-step loop count: until its last chip's plane is empty
+    iterations = steps.reshape(k_win, n_chips).max(axis=1)
     ppa.counter.add("set", k_win)
     ppa.counter.add("digital", int(k_win + 2 * iterations.sum()))
     ppa.counter.add("dnews", int(iterations.sum()))
     ppa.counter.add("global_or", int(iterations.sum() + k_win))
     # final registers: those of the last window that eroded anything (later ones leave
-    # R_c and R_d alone and R_b empty)
+    # R_c and R_d alone and R_b empty): R_b empty, R_c that window's complement at its last
+    # iteration (all set on chips whose plane emptied sooner), R_d its neighbour OR
     busy = np.flatnonzero(iterations)
+    ppa.store_digital_words(rb, np.zeros_like(ppa.words[ra]))
     if busy.size:
-        _window_steps_fused(ppa, ra, rb, rc, rd, windows[int(busy[-1])], count_instructions=False)
-    else:
-        ppa.store_digital_words(rb, np.zeros_like(ppa.words[ra]))
+        k = int(busy[-1])
+        r0, c0, r1, c1 = windows[k]
+        chips = slice(k * n_chips, (k + 1) * n_chips)
+        comp = bits.unpack(last_comp[chips], wm)[:, :r1 - r0 + 1, :c1 - c0 + 1]
+        comp[steps[chips] < iterations[k]] = True
+        ppa.store_digital_words(rc, _embed(ppa, comp, windows[k], fill=True))
+        ppa.store_digital_words(rd, _embed_window_dnews(ppa, rc, int(iterations[k]) - 1))
     return steps.reshape(k_win, n_chips).T.copy()
 
 
