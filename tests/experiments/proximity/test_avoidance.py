@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from focalnav.experiments.proximity import avoidance as pa
@@ -114,3 +115,23 @@ def test_v5_trials_use_the_heldout_seeds_and_the_car_threshold(monkeypatch) -> N
     cfg = seen[("car", "networks")]
     assert cfg.react_m == 0.83 and (cfg.k_side_steer, cfg.k_centre_steer) == (4.0, 5.0)
     assert seen[("car", "oracle")] is None and seen[("rover", "networks")] is None
+
+
+def test_figures_read_paths_stored_by_worker_trials(result_rows, tmp_path, monkeypatch) -> None:
+    # with the cache on, a trial keeps its path, so the parent's figures need not rerun trials
+    # that ran in worker processes (here: _run is made to fail after the trial)
+    monkeypatch.setenv("FOCALNAV_CACHE_DIR", str(tmp_path / "cache"))
+    trial = {t.key: t for t in pa._trials_v5("quick")}["rover/none/100"]
+    trial = type(trial)(key=trial.key, seed=trial.seed, params={**trial.params, "duration_s": 0.5})
+    ms = pa._run_trial(trial)
+    a = pa._run(*pa._key(trial.params, trial.seed))
+
+    def fail(*args):
+        raise AssertionError("trial rerun")
+
+    monkeypatch.setattr(pa, "_run", fail)
+    got = pa._trial_path(trial.params, trial.seed)
+    np.testing.assert_array_equal(got.trajectory, a.trajectory)
+    assert (got.mode, got.vehicle, got.collided) == ("none", "rover", a.collided)
+    rows = result_rows(pa.EXPERIMENT.id, trial.key, ms, seed=trial.seed, params=trial.params)
+    assert [p.name for p in pa._figures(rows, tmp_path)] == ["proximity-avoidance-fig9.png"]

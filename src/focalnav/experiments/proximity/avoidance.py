@@ -240,8 +240,52 @@ _BASELINE_WHAT = {"oracle": "true IR sensors (blind to the IR-dark container)",
                   "none": "no reaction (keeps its course)"}
 
 
+#: Cache kind of a trial's path (for the figures of a run whose trials ran in worker processes).
+PATH_CACHE_KIND = "proximity-avoidance-path"
+
+
+def _path_entry(key: tuple):
+    from focalnav.core.cache import cache_entry
+
+    # the key of _run: the data set's spec as its JSON, the rest as it is
+    return cache_entry(PATH_CACHE_KIND, {"run": [None if k is key[4] else k for k in key], "spec": key[4].to_json()})
+
+
+def _store_path(key: tuple, a: AvoidanceTrial) -> None:
+    """With the cache on, keep the trial's path, so that the figures, drawn in the parent
+    process, need not rerun trials that ran in worker processes."""
+    entry = _path_entry(key)
+    if entry is None:
+        return
+    from focalnav.core.output import write_atomic
+
+    write_atomic(entry / "path.npz", lambda fh: np.savez(
+        fh, trajectory=a.trajectory, collided=a.collided, collision_object=a.collision_object))
+
+
+class _Path:
+    """What the figures draw of a trial: its path and how it ended."""
+
+    def __init__(self, trajectory, collided, collision_object, mode, vehicle):
+        self.trajectory, self.collided, self.collision_object = trajectory, bool(collided), int(collision_object)
+        self.mode, self.vehicle = mode, vehicle
+
+
+def _trial_path(params, seed: int):
+    """The trial's path from the cache (see :func:`_store_path`), else by running it (cached in
+    this process when it ran the trial)."""
+    key = _key(params, seed)
+    entry = _path_entry(key)
+    if entry is not None and (entry / "path.npz").exists():
+        with np.load(entry / "path.npz") as z:
+            return _Path(z["trajectory"], z["collided"], z["collision_object"], key[1], key[0])
+    return _run(*key)
+
+
 def _run_trial(trial: Trial) -> list[Metric]:
-    a = _run(*_key(trial.params, trial.seed))
+    key = _key(trial.params, trial.seed)
+    a = _run(*key)
+    _store_path(key, a)
     if a.scenario == FREE_ROAM:
         return _free_roam_metrics(a)
     rate = "2/30" if a.vehicle == "car" else "0/30"
@@ -282,7 +326,7 @@ def _figures(rows, out_dir: Path) -> list[Path]:
         for (_, seed), params in sorted(trials.items()):
             if params["vehicle"] != vehicle:
                 continue
-            a = _run(*_key(params, seed))  # cached in the process that ran the trials; else rerun
+            a = _trial_path(params, seed)  # cache, this process's trials, else rerun
             lab = None if a.mode in labelled else a.mode
             labelled.add(a.mode)
             # no reaction drives straight on under the other lines: dashed and on top
@@ -329,7 +373,7 @@ def _figures(rows, out_dir: Path) -> list[Path]:
                 ax.fill(corners[:, 0], corners[:, 1], color="k", alpha=0.25 if prim.object_id >= 60 else 0.6, lw=0)
         n_hit = 0
         for (_, seed), params in sorted(roams.items()):
-            a = _run(*_key(params, seed))
+            a = _trial_path(params, seed)
             ax.plot(a.trajectory[:, 0], a.trajectory[:, 1], lw=0.8, label=f"{a.vehicle} {seed}")
             if a.collided:  # labels stacked above the mark, so nearby collisions stay readable
                 ax.annotate(f"{a.vehicle} {seed}: {object_kind(a.collision_object)}", a.trajectory[-1, :2],
