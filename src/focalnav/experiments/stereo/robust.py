@@ -81,15 +81,14 @@ from focalnav.systems.stereo import (
     StereoConfig,
     StereoDetector,
     build_remap_table,
-    calibrate_region_thresholds,
-    detect,
     fit_from_pairs,
 )
 from focalnav.systems.stereo.baselines import VDisparityConfig, VDisparityDetector
+from focalnav.systems.stereo.detector import calibrate_pairs
 from focalnav.systems.stereo.files import DEFAULT_CONFIG
 from focalnav.systems.stereo.fused import HALF_VDISP
 from focalnav.systems.stereo.plane_cue import PLANE_CUE
-from focalnav.systems.stereo.sim import SequenceRun, road_sequence, run_on_sequence
+from focalnav.systems.stereo.sim import SequenceRun, road_sequence, run_on_sequence, score_regions
 from focalnav.world.road import LAST_OBSTACLE_S
 
 SCENARIO = "stereo-road-v2"
@@ -177,8 +176,7 @@ def calibrated_thresholds(table, calib, config: StereoConfig, margin: float) -> 
     """T per sub-region as ``focalnav stereo calibrate-threshold`` sets it: each clear pair of
     ``calib`` scored on its own (:func:`detect`, no memory), each sub-region's lowest less
     ``margin``."""
-    r = np.array([detect(a, b, table, config).r for a, b in zip(calib.left, calib.right, strict=True)])
-    return calibrate_region_thresholds(r, margin=margin)
+    return calibrate_pairs(list(zip(calib.left, calib.right, strict=True)), table, config, margin=margin)[0]
 
 
 def _runs(seed: int, condition: str, step: float) -> tuple[dict[str, SequenceRun], dict]:
@@ -222,9 +220,12 @@ def _runs(seed: int, condition: str, step: float) -> tuple[dict[str, SequenceRun
 
 
 def _counts(flagged: np.ndarray, fraction: np.ndarray) -> dict[str, int]:
-    pos, neg, big = fraction >= MIN_FRACTION, fraction == 0, fraction >= BIG_FRACTION
-    return {"tp": int((flagged & pos).sum()), "fp": int((flagged & neg).sum()), "fn": int((~flagged & pos).sum()),
-            "tn": int((~flagged & neg).sum()), "big": int(big.sum()), "big_missed": int((~flagged & big).sum())}
+    """Counts of one sub-region's frames (F,): :func:`score_regions`' tp/fp/fn/tn (>= MIN_FRACTION
+    an obstacle frame, 0 clear) and the frames with >= BIG_FRACTION coverage and those missed."""
+    flagged, fraction = np.asarray(flagged, bool).ravel(), np.asarray(fraction, np.float64).ravel()
+    (s,) = score_regions(flagged[:, None], fraction[:, None], np.zeros((len(fraction), 1)), min_fraction=MIN_FRACTION)
+    big = fraction >= BIG_FRACTION
+    return {"tp": s.tp, "fp": s.fp, "fn": s.fn, "tn": s.tn, "big": int(big.sum()), "big_missed": int((~flagged & big).sum())}
 
 
 #: The report's headline for the stereo system (issue 22's acceptance: large obstacles flagged by

@@ -329,3 +329,13 @@ def calibrate_region_thresholds(scores: Any, *, margin: float = 0.02) -> tuple[f
     if s.ndim != 2 or s.shape[1] != 3:
         raise InputError(f"need scores of shape (frames, 3), got {s.shape}")
     return tuple(calibrate_threshold(s[:, k], margin=margin) for k in range(3))  # type: ignore[return-value]
+
+
+def calibrate_pairs(pairs: Sequence[tuple[Any, Any]], table: RemapTable, config: StereoConfig, *,
+                    margin: float) -> tuple[tuple[float, float, float], np.ndarray]:
+    """T per sub-region from obstacle-free ``pairs`` [(left, right), ...] through ``table``: each
+    pair scored on its own (:func:`detect`, no memory between pairs), each sub-region's lowest
+    score less ``margin`` (:func:`calibrate_region_thresholds`). Returns the thresholds and the
+    scores (pairs, 3); what ``focalnav stereo calibrate-threshold`` does."""
+    r = np.array([detect(a, b, table, config).r for a, b in pairs]).reshape(-1, 3)
+    return calibrate_region_thresholds(r, margin=margin), r

@@ -28,8 +28,7 @@ from focalnav.systems.stereo.config import (  # DEFAULT_CONFIG, USER_DEFAULTS: r
 from focalnav.systems.stereo.detector import (
     StereoDetection,
     StereoDetector,
-    calibrate_region_thresholds,
-    detect,
+    calibrate_pairs,
 )
 from focalnav.systems.stereo.mapping import StereoMapping, fit_from_pairs, fit_mapping
 from focalnav.systems.stereo.points import load_points_csv
@@ -265,13 +264,10 @@ def calibrate_threshold_files(images: Sequence[str | Path], mapping_path: str | 
     pairs = [load_pair(images[i], images[i + 1]) for i in range(0, len(images), 2)]
     det, _ = detector_for(mapping_path, pairs[0][0].shape, roi=roi, config=config,
                           allow_extrapolation=allow_extrapolation)
-    scores = []
-    for k, (a, b) in enumerate(pairs):
+    for k, (a, _) in enumerate(pairs):
         if a.shape != pairs[0][0].shape:
             raise InputError(f"pair {k + 1} ({images[2 * k]}) is not the size of the first pair")
-        scores.append(detect(a, b, det.table, config).r)
-    r = np.array(scores)
-    return calibrate_region_thresholds(r, margin=margin), r
+    return calibrate_pairs(pairs, det.table, config, margin=margin)
 
 
 def map_points_file(mapping_path: str | Path, points: str | Path, out: str | Path, *,

@@ -70,8 +70,15 @@ class PlaneCueConfig:
         return f
 
 
-#: the cue as ``stereo detect --fuse plane`` and stereo-robust-v4's ``match-norm-or-plane`` use it
-PLANE_CUE = PlaneCueConfig()
+#: the cue as ``stereo detect --fuse plane`` and stereo-robust-v4's ``match-norm-or-plane`` use it.
+#: Set on stereo-robust-v4's tuning seeds 400-402 (v3's held-out seeds, 11 seed x condition
+#: sequences; v4's held-out 500-504 never run before): of margins 0.5-1.5 px, 4-13 % of the road's
+#: disparity and 4-20 % marked pixels, blocks 7/9, speckle windows 25/100, textures 5/10, this
+#: one's OR with match-norm had 1.1 % false alarms and missed 13 % of the frames with an
+#: obstacle on >= 15 % of a sub-region (match-norm alone 44 %; match-norm OR full-frame SGBM
+#: v-disparity 19 % at 1.1 % on 9 of the 11); most of its misses are low kerbs (their top is only ~10 % above
+#: the road's disparity). SGBM instead of BM: fewer hits at the same false alarms.
+PLANE_CUE = PlaneCueConfig(margin_px=1.0, margin_rel=0.08, min_fraction=0.06)
 
 
 class RoadPlaneCue:
