@@ -172,3 +172,41 @@ def test_augment_batch_scales_each_patch_then_flips_about_half():
     assert 0.8 <= gains.min() and gains.max() <= 1.2 and np.ptp(gains) > 0.35
     assert not np.shares_memory(got, x) and (x >= 0).all()  # the input is left alone
     np.testing.assert_array_equal(augment_batch(x, np.random.default_rng(7), 0.0)[~flips], x[~flips])
+
+
+def test_ensemble_flip_average_grouped_early_stopping_and_round_trip(tmp_path, vofail_patches):
+    pytest.importorskip("torch")
+    from dataclasses import replace
+
+    from focalnav.learn.vofail_cnn import TrainedCNN, group_balanced_accuracy
+
+    x, y = vofail_patches(96, 0, 0.3)
+    xv, yv = vofail_patches(60, 1, 0.3)
+    groups = np.repeat([7, 8], 30)
+    cfg = CNNConfig(width=8, cardinality=2, blocks=1, epochs=3, lr=3e-3, batch_size=32, seed=0, augment=True,
+                    keep_best=True, min_epoch=2, members=2, flip_average=True)
+    model = train_cnn(x, y, xv, yv, cfg, val_groups=groups)
+    assert len(model.members) == 1 and len(model.member_kept_epochs) == 2
+    assert all(2 <= k <= 3 for k in model.member_kept_epochs) and model.kept_epoch == model.member_kept_epochs[0]
+    # member 0 is the single network of the same seed, trained the same way
+    single = train_cnn(x, y, xv, yv, replace(cfg, members=1, flip_average=False), val_groups=groups)
+    np.testing.assert_array_equal(single.state["0.weight"], model.state["0.weight"])
+    # p(good) = mean over members and mirrors, recomputed by hand from the single networks
+    one = replace(cfg, members=1, flip_average=False)
+    nets = [TrainedCNN(one, st, model.patch_shape, (), ()) for st in (model.state, *model.members)]
+    want = np.mean([n.predict_proba(v) for n in nets for v in (xv, xv[:, :, ::-1])], axis=0)
+    np.testing.assert_allclose(model.predict_proba(xv), want, rtol=1e-6, atol=1e-7)
+    loaded = load_cnn(model.save(tmp_path / "ens.npz"))
+    np.testing.assert_array_equal(loaded.predict_proba(xv), model.predict_proba(xv))
+    assert loaded.member_kept_epochs == model.member_kept_epochs
+    # grouped balanced accuracy: the mean over groups; group 7 all rated good (0.5), group 8 right (1.0)
+    p = np.r_[np.full(30, 0.9), np.where(yv[30:], 0.9, 0.1)]
+    assert yv[:30].any() and not yv[:30].all() and yv[30:].any() and not yv[30:].all()
+    assert group_balanced_accuracy(yv, p, groups) == pytest.approx(0.75)
+    assert group_balanced_accuracy(yv, p, None) == pytest.approx(classification_metrics(yv, p)["balanced_accuracy"])
+    with pytest.raises(InputError, match="val_groups"):
+        train_cnn(x, y, xv, yv, cfg, val_groups=groups[:10])
+    # a file whose member count disagrees with its config is refused
+    bad = replace(model, members=())
+    with pytest.raises(InputError, match="ensemble members"):
+        load_cnn(bad.save(tmp_path / "bad.npz"))

@@ -232,6 +232,12 @@ class CNNConfig:
     cosine_lr: bool = param(False, "cosine learning-rate decay to zero over the training (else constant)")
     keep_best: bool = param(False, "keep the weights of the epoch with the best validation balanced accuracy "
                                    "(early stopping; else the last epoch's)")
+    min_epoch: int = param(1, "early stopping considers epochs >= this one only (a first epoch that rates "
+                              "everything one class can score well on a lopsided validation set)", ge=1, le=10000)
+    members: int = param(1, "independently initialised networks trained on the same data whose p(good) is "
+                            "averaged (member 0 is the single network of the same seed)", ge=1, le=64)
+    flip_average: bool = param(False, "average p(good) of each patch and its left-right mirror at prediction "
+                                      "(the training flips patches, so both are in-distribution)")
 
     def __post_init__(self) -> None:
         validate(self)
@@ -283,6 +289,10 @@ class TrainedCNN:
     info: ModelInfo = field(default_factory=ModelInfo)
     val_balanced_accuracy: tuple[float, ...] = ()
     kept_epoch: int = 0
+    #: states of members 1.. of an ensemble (``config.members`` > 1); member 0 is ``state``
+    members: tuple[dict, ...] = ()
+    #: kept epoch of each member (early stopping), member 0 first
+    member_kept_epochs: tuple[int, ...] = ()
 
     def with_info(self, info: ModelInfo) -> TrainedCNN:
         """This model with ``info`` recorded (saved by :meth:`save`)."""
@@ -290,26 +300,32 @@ class TrainedCNN:
             raise InputError(f"info must be a ModelInfo, got {type(info).__name__}")
         return replace(self, info=info)
 
-    def module(self) -> Any:
+    def module(self, member: int = 0) -> Any:
+        """The network of ensemble member ``member`` (0 = ``state``) in eval mode."""
         torch = _torch()
         net = _build(self.config)
-        net.load_state_dict({k: torch.from_numpy(np.array(v)) for k, v in self.state.items()})
+        state = self.state if member == 0 else self.members[member - 1]
+        net.load_state_dict({k: torch.from_numpy(np.array(v)) for k, v in state.items()})
         net.eval()
         return net
 
     def predict_proba(self, patches: np.ndarray, *, batch_size: int = 512) -> np.ndarray:
-        """p(good) (P,) of grey patches (P, h, w) of the training patch shape."""
+        """p(good) (P,) of grey patches (P, h, w) of the training patch shape: the mean over the
+        ensemble members (and, with ``config.flip_average``, over each patch and its mirror)."""
         torch = _torch()
         x = _patches(patches, "patches")
         if x.shape[1:] != self.patch_shape:
             raise InputError(f"patches must be {self.patch_shape}, got {x.shape[1:]}")
-        net = self.module()
-        out = []
-        with torch.no_grad():
-            for i in range(0, len(x), batch_size):
-                xb = torch.from_numpy((x[i:i + batch_size] - 128.0) / 64.0)[:, None]
-                out.append(torch.softmax(net(xb), dim=1)[:, 1].numpy())
-        return np.concatenate(out) if out else np.zeros(0)
+        views = [x, np.ascontiguousarray(x[:, :, ::-1])] if self.config.flip_average else [x]
+        total = np.zeros(len(x))
+        for m in range(1 + len(self.members)):
+            net = self.module(m)
+            with torch.no_grad():
+                for v in views:
+                    for i in range(0, len(x), batch_size):
+                        xb = torch.from_numpy((v[i:i + batch_size] - 128.0) / 64.0)[:, None]
+                        total[i:i + batch_size] += torch.softmax(net(xb), dim=1)[:, 1].numpy()
+        return total / ((1 + len(self.members)) * len(views))
 
     def save(self, path: str | Path) -> Path:
         """Write an NPZ file (no pickle): the weights and a JSON header."""
@@ -318,8 +334,11 @@ class TrainedCNN:
                              "val_accuracy": [None if np.isnan(v) else v for v in self.val_accuracy],
                              "val_balanced_accuracy": [None if np.isnan(v) else v
                                                        for v in self.val_balanced_accuracy],
-                             "kept_epoch": int(self.kept_epoch)})
+                             "kept_epoch": int(self.kept_epoch),
+                             "member_kept_epochs": [int(v) for v in self.member_kept_epochs]})
         arrays = {f"w:{k}": np.asarray(v) for k, v in self.state.items()}
+        for j, st in enumerate(self.members, start=1):
+            arrays.update({f"m{j}:{k}": np.asarray(v) for k, v in st.items()})
         # atomic: an interrupted save never leaves a half-written model where a good one was
         return write_atomic(path, lambda fh: np.savez(fh, __header__=np.frombuffer(header.encode(), np.uint8),
                                                       **arrays))
@@ -342,6 +361,11 @@ def load_cnn(path: str | Path) -> TrainedCNN:
         with np.load(path, allow_pickle=False) as z:
             header = json.loads(bytes(z["__header__"]).decode())
             state = {k[2:]: np.array(z[k]) for k in z.files if k.startswith("w:")}
+            extra: dict[int, dict] = {}
+            for k in z.files:
+                head, _, name = k.partition(":")
+                if len(head) > 1 and head[0] == "m" and head[1:].isdigit() and name:
+                    extra.setdefault(int(head[1:]), {})[name] = np.array(z[k])
         if header.get("format") not in _FORMATS:
             raise ValueError("not a focalnav VO-failure CNN")
         # format 1 files predate the info: every field stays "unknown"
@@ -354,17 +378,26 @@ def load_cnn(path: str | Path) -> TrainedCNN:
                 or not all(isinstance(v, int) and not isinstance(v, bool) and 0 < v <= 4096 for v in shape)):
             raise InputError(f"model file {path}: patch_shape must be two positive integers"
                              f" (rows, cols), got {shape!r}")
-        bad = sorted(k for k, v in state.items()
+        members = tuple(extra[j] for j in sorted(extra))
+        if sorted(extra) != list(range(1, len(extra) + 1)):
+            raise InputError(f"model file {path}: ensemble members must be numbered 1..{len(extra)},"
+                             f" got {sorted(extra)}")
+        bad = sorted(k for st in (state, *members) for k, v in st.items()
                      if not (np.issubdtype(v.dtype, np.number) and np.all(np.isfinite(v))))
         if bad:
             raise InputError(f"model file {path}: weight {bad[0]!r} holds NaN, infinite or"
                              " non-numeric values")
         cfg = CNNConfig(**header["config"])
+        if len(members) != cfg.members - 1:
+            raise InputError(f"model file {path}: the config says {cfg.members} ensemble members, the file holds"
+                             f" {1 + len(members)}")
         model = TrainedCNN(cfg, state, tuple(header["patch_shape"]), tuple(header["train_loss"]),
                            tuple(np.nan if v is None else v for v in header["val_accuracy"]), info,
                            tuple(np.nan if v is None else float(v) for v in header.get("val_balanced_accuracy", [])),
-                           int(header.get("kept_epoch", 0)))
-        model.module()  # the weights must fit the architecture
+                           int(header.get("kept_epoch", 0)), members,
+                           tuple(int(v) for v in header.get("member_kept_epochs", [])))
+        for m in range(1 + len(members)):
+            model.module(m)  # the weights must fit the architecture
     except FocalnavError:
         raise
     except Exception as exc:  # zip, JSON, key or shape errors: all mean a corrupt file
@@ -398,10 +431,83 @@ def augment_batch(x: np.ndarray, rng: np.random.Generator, gain_jitter: float) -
     return out
 
 
+def group_balanced_accuracy(y: np.ndarray, p_good: np.ndarray, groups: np.ndarray | None) -> float:
+    """Balanced accuracy of ``p_good`` against ``y`` (N,): over all patches with ``groups``
+    None, else the mean over the groups (e.g. validation courses, (N,) ids) of each group's
+    balanced accuracy (a group with one class contributes that class's recall), so that a model
+    failing on one course cannot hide behind a large other one."""
+    if groups is None:
+        return classification_metrics(y, p_good)["balanced_accuracy"]
+    g = np.asarray(groups)
+    if g.shape != np.shape(y):
+        raise InputError(f"groups must have shape {np.shape(y)}, got {g.shape}")
+    return float(np.mean([classification_metrics(y[g == k], p_good[g == k])["balanced_accuracy"]
+                          for k in np.unique(g)]))
+
+
+def _train_member(x: np.ndarray, y: np.ndarray, xv, yv, groups, cfg: CNNConfig, member: int):
+    """Train one network (member ``member`` of the ensemble; member 0 is seeded by ``cfg.seed``
+    alone). Returns (state, losses, val accuracies, val balanced accuracies, kept epoch)."""
+    torch = _torch()
+    rng = as_generator(cfg.seed) if member == 0 else np.random.default_rng([cfg.seed, member])
+    x, y = oversample(x, y, rng, cfg.oversample_noise)
+    losses, accs, bals = [], [], []
+    best = (-np.inf, None, 0)
+    with torch.random.fork_rng():
+        torch.manual_seed(cfg.seed + 100_003 * member)
+        net = _build(cfg)
+        opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+        steps = cfg.epochs * int(np.ceil(len(x) / cfg.batch_size))
+        sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, max(steps, 1)) if cfg.cosine_lr else None
+        lossf = torch.nn.CrossEntropyLoss(label_smoothing=cfg.label_smoothing)
+        yt = torch.from_numpy(y.astype(np.int64))
+        what = f"CNN training ({len(x)} patches" + (f", member {member + 1}/{cfg.members})" if cfg.members > 1 else ")")
+        progress = ProgressLog(logging.getLogger(__name__), what, max(cfg.epochs, 1), unit="epochs")
+        single = replace(cfg, members=1)
+        for epoch in range(cfg.epochs):
+            net.train()
+            order = rng.permutation(len(x))
+            total = 0.0
+            for i in range(0, len(x), cfg.batch_size):
+                b = order[i:i + cfg.batch_size]
+                if len(b) < 2:
+                    continue
+                xb = augment_batch(x[b], rng, cfg.gain_jitter) if cfg.augment else x[b]
+                opt.zero_grad()
+                loss = lossf(net(torch.from_numpy((xb - 128.0) / 64.0)[:, None]), yt[b])
+                loss.backward()
+                opt.step()
+                if sched is not None:
+                    sched.step()
+                total += float(loss.detach()) * len(b)
+            losses.append(total / len(x))
+            state = {k: v.detach().numpy().copy() for k, v in net.state_dict().items()}
+            if xv is not None:
+                p = TrainedCNN(single, state, x.shape[1:], (), ()).predict_proba(xv)
+                accs.append(classification_metrics(yv, p)["accuracy"])
+                bals.append(group_balanced_accuracy(yv, p, groups))
+                if cfg.keep_best and epoch + 1 >= cfg.min_epoch and bals[-1] > best[0]:
+                    best = (bals[-1], state, epoch + 1)
+            else:
+                accs.append(float("nan"))
+                bals.append(float("nan"))
+            progress.update(epoch + 1, f"loss {losses[-1]:.4f}, validation accuracy {accs[-1]:.3f}, "
+                                       f"balanced {bals[-1]:.3f}")
+        progress.finish()
+    if best[1] is not None:
+        return best[1], losses, accs, bals, best[2]
+    return state, losses, accs, bals, len(losses)
+
+
 def train_cnn(x_train: np.ndarray, y_train: np.ndarray, x_val: np.ndarray | None = None,
-              y_val: np.ndarray | None = None, config: CNNConfig | None = None) -> TrainedCNN:
+              y_val: np.ndarray | None = None, config: CNNConfig | None = None, *,
+              val_groups: np.ndarray | None = None) -> TrainedCNN:
     """Train the CNN on patches ``x_train`` (N, h, w) grey levels with labels ``y_train`` (N,)
-    bool (True = good), validating on ``x_val``/``y_val`` each epoch if given. One thread."""
+    bool (True = good), validating on ``x_val``/``y_val`` each epoch if given; with
+    ``val_groups`` ((N_val,) ids, e.g. the validation course of each patch) the early-stopping
+    score is the mean of the groups' balanced accuracies (:func:`group_balanced_accuracy`).
+    ``config.members`` > 1 trains that many networks (an ensemble; the curves are their mean).
+    One thread."""
     torch = _torch()
     cfg = config or CNNConfig()
     x = _patches(x_train, "x_train")
@@ -414,61 +520,20 @@ def train_cnn(x_train: np.ndarray, y_train: np.ndarray, x_val: np.ndarray | None
         yv = _labels(y_val, len(xv), "y_val")
         if xv.shape[1:] != x.shape[1:]:
             raise InputError(f"x_val patches {xv.shape[1:]} differ from x_train's {x.shape[1:]}")
-    rng = as_generator(cfg.seed)
-    x, y = oversample(x, y, rng, cfg.oversample_noise)
+        if val_groups is not None and np.shape(val_groups) != (len(xv),):
+            raise InputError(f"val_groups must have shape ({len(xv)},), got {np.shape(val_groups)}")
+    elif val_groups is not None:
+        raise InputError("val_groups needs x_val and y_val")
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
-    losses, accs, bals = [], [], []
-    best = (-np.inf, None, 0)
     try:
-        with torch.random.fork_rng():
-            torch.manual_seed(cfg.seed)
-            net = _build(cfg)
-            opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-            steps = cfg.epochs * int(np.ceil(len(x) / cfg.batch_size))
-            sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, max(steps, 1)) if cfg.cosine_lr else None
-            lossf = torch.nn.CrossEntropyLoss(label_smoothing=cfg.label_smoothing)
-            yt = torch.from_numpy(y.astype(np.int64))
-            progress = ProgressLog(logging.getLogger(__name__),
-                                   f"CNN training ({len(x)} patches)", max(cfg.epochs, 1), unit="epochs")
-            for epoch in range(cfg.epochs):
-                net.train()
-                order = rng.permutation(len(x))
-                total = 0.0
-                for i in range(0, len(x), cfg.batch_size):
-                    b = order[i:i + cfg.batch_size]
-                    if len(b) < 2:
-                        continue
-                    xb = augment_batch(x[b], rng, cfg.gain_jitter) if cfg.augment else x[b]
-                    opt.zero_grad()
-                    loss = lossf(net(torch.from_numpy((xb - 128.0) / 64.0)[:, None]), yt[b])
-                    loss.backward()
-                    opt.step()
-                    if sched is not None:
-                        sched.step()
-                    total += float(loss.detach()) * len(b)
-                losses.append(total / len(x))
-                state = {k: v.detach().numpy().copy() for k, v in net.state_dict().items()}
-                if xv is not None:
-                    model = TrainedCNN(cfg, state, x.shape[1:], (), ())
-                    m = classification_metrics(yv, model.predict_proba(xv))
-                    accs.append(m["accuracy"])
-                    bals.append(m["balanced_accuracy"])
-                    if cfg.keep_best and bals[-1] > best[0]:
-                        best = (bals[-1], state, epoch + 1)
-                else:
-                    accs.append(float("nan"))
-                    bals.append(float("nan"))
-                progress.update(epoch + 1, f"loss {losses[-1]:.4f}, validation accuracy {accs[-1]:.3f}, "
-                                           f"balanced {bals[-1]:.3f}")
-            progress.finish()
+        runs = [_train_member(x, y, xv, yv, val_groups, cfg, m) for m in range(cfg.members)]
     finally:
         torch.set_num_threads(threads)
-    kept = len(losses)
-    if best[1] is not None:
-        state, kept = best[1], best[2]
-    return TrainedCNN(cfg, state, tuple(x.shape[1:]), tuple(losses), tuple(accs), val_balanced_accuracy=tuple(bals),
-                      kept_epoch=kept)
+    mean = [tuple(float(v) for v in np.mean([r[j] for r in runs], axis=0)) for j in (1, 2, 3)]
+    return TrainedCNN(cfg, runs[0][0], tuple(x.shape[1:]), mean[0], mean[1], val_balanced_accuracy=mean[2],
+                      kept_epoch=runs[0][4], members=tuple(r[0] for r in runs[1:]),
+                      member_kept_epochs=tuple(r[4] for r in runs))
 
 
 def classification_metrics(y_true: np.ndarray, p_good: np.ndarray) -> dict[str, float]:
