@@ -98,6 +98,9 @@ def test_v5_trials_use_the_heldout_seeds_and_the_car_threshold(monkeypatch) -> N
     assert {t.seed for t in quick if t.params["scenario"] != pa.FREE_ROAM} == {100, 101, 102}
     assert full[0].key == "car/networks/100" and len({t.key for t in full}) == len(full)
     assert pa._key(full[0].params, full[0].seed)[-2:] == (pa.CAR_REACT_M, pa.CAR_STEER_GAIN)
+    # only the car's networks trials carry the car's rule (the others' params do not depend on it)
+    ruled = {(t.params["vehicle"], t.params["mode"]) for t in full if "car_react_m" in t.params}
+    assert ruled == {("car", "networks")}
     ids = {e.id for e in registry.all_experiments()}
     assert "proximity-avoidance-v5" in ids and "proximity-avoidance-v4" not in ids
     # the threshold reaches the controller of the car's networks trials only

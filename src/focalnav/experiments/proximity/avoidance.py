@@ -123,22 +123,24 @@ def _trials(profile: str, profiles: dict | None = None) -> Sequence[Trial]:
     common = {"n_hidden": prof["n_hidden"], "epochs": prof["epochs"], **_spec_params(prof["spec"])}
     if "samples" in prof:  # v4: the networks are a mean over samples and mirror twins
         common.update(samples=prof["samples"], mirrored=prof["mirrored"])
-    if "car_react_m" in prof:  # v5: the car's reaction threshold and steering gain for the ensemble
-        common.update(car_react_m=prof["car_react_m"], car_steer_gain=prof["car_steer_gain"])
+    # v5: the car's reaction threshold and steering gain for the ensemble, on the trials they
+    # act in only (the car's networks trials), so the other trials' params do not depend on them
+    car = {k: prof[k] for k in ("car_react_m", "car_steer_gain") if k in prof}
     # v5: held-out seeds (keys name the seed); v2-v4: seeds 0 .. trials - 1
     first = prof.get("first_seed", 0)
     width = 3 if first else 2
     for vehicle in ("car", "rover"):
         for mode in MODES:
             for k in range(first, first + prof["trials"]):
+                extra = car if (vehicle, mode) == ("car", "networks") else {}
                 out.append(Trial(key=f"{vehicle}/{mode}/{k:0{width}d}", seed=k,
                                  params={"vehicle": vehicle, "mode": mode, "duration_s": prof["duration"][vehicle],
-                                         "scenario": SCENARIO, **common}))
+                                         "scenario": SCENARIO, **common, **extra}))
     for vehicle in ("car", "rover"):
         for k in range(first, first + prof["roam_trials"]):
             out.append(Trial(key=f"free-roam/{vehicle}/{k:0{width}d}", seed=k,
                              params={"vehicle": vehicle, "mode": "networks", "duration_s": prof["roam_s"],
-                                     "scenario": FREE_ROAM, **common}))
+                                     "scenario": FREE_ROAM, **common, **(car if vehicle == "car" else {})}))
     return out
 
 
