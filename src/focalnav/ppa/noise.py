@@ -25,7 +25,7 @@ good approximation and the marginal statistics are exact, while a draw costs one
 instead of a full normal sampling (which would cost ~300 us at 256 x 256).
 
 Speed: the error of one write (loss, additive transfer error, soft saturation, fixed pattern)
-is applied by :func:`noisy_write`, one compiled pass (numba, a core dependency: it is 4-10x
+is applied by :func:`noisy_write`, one compiled call of two passes (numba, a core dependency: 4-10x
 faster than the numpy passes it replaces on writes that reach the knee). The result is
 bit-identical to the step-by-step numpy form, except that ``tanh`` of the saturation is a
 float32 rational approximation whose results differ from numpy's float32 ``tanh`` by at most
@@ -158,36 +158,6 @@ def _saturate_into(out, src, knee, span, fpn, add_fpn, check):  # pragma: no cov
         start = stop
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
-def _noisy_write_kernel(value, noise, fpn, scale, knee, span):  # pragma: no cover - compiled
-    # An argument that is None drops its step at compile time (numba prunes ``is None``
-    # branches): each combination compiles to branch-free, vectorised loops. Saturation runs
-    # only on blocks holding a value beyond the knee (images saturate in patches).
-    tmp = np.empty(_BLOCK, np.float32)  # the block before saturation (see _saturate_into)
-    for start in range(0, value.size, _BLOCK):
-        # views of the block: indices from 0 let LLVM drop numba's negative-index check
-        val = value[start:start + _BLOCK]
-        draw = val if noise is None else noise[start:start + _BLOCK]
-        over = False
-        for i in range(val.size):
-            v = val[i]
-            if scale is not None:
-                v = v * scale
-            if noise is not None:
-                v = v + draw[i]
-            if knee is not None:
-                over |= abs(v) > knee
-            val[i] = v
-        if knee is not None and over:
-            before = tmp[:val.size]
-            before[:] = val
-            _saturate_into(val, before, knee, span, val, False, True)
-        if fpn is not None:
-            pattern = fpn[start:start + _BLOCK]
-            for i in range(val.size):
-                val[i] = val[i] + pattern[i]
-
-
 # ---------------------------------------------------------------- whole macros in one call
 # Operation codes of :func:`macro_write` (the chip's macro table says which writes each is).
 OP_BUS, OP_BUS2, OP_MOV, OP_ADD, OP_SUB, OP_DIV2, OP_ABS = range(7)
@@ -278,7 +248,7 @@ def _store_where(out, values, cond):  # pragma: no cover - compiled
 @numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
 def _write(out, a, b, c, d, nsrc, half, bank, off, fpn, flags, scale, knee, span, scratch,
            cond, masked, sums):  # pragma: no cover - compiled
-    """One bus write with its error (see :func:`_noisy_write_kernel`: the same float32
+    """One bus write with its error (see :func:`noisy_write`: the same float32
     operations in the same order) into ``out``, everywhere or (``masked``) where ``cond`` is
     set (uint8 FLAG) or > 0 (float: ``abs``'s where(NEWS))."""
     late_fpn = (flags & _F_KNEE) != 0 and (flags & _F_FPN) != 0  # added after saturation
@@ -488,6 +458,22 @@ def scaled_draw(out, bank, off, sigma, value):  # pragma: no cover - compiled
         flat[j] = bank[off + j] * sigma + value
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
+def _noisy_write_flat(value, noise, fpn, flags, scale, knee, span, scratch):
+    # pragma: no cover - compiled
+    """:func:`noisy_write` on flat float32 arrays: one specialisation for every combination
+    (the flags pick loops at run time, outside them; a specialisation per None argument
+    cost ~5 s of cold compile each). The value before saturation goes to ``scratch`` (an
+    in-place pass fails LLVM's overlap check and runs scalar), then back with saturation
+    and the fixed pattern (:func:`_saturate_into`); without saturation the fixed pattern is
+    added in the first pass."""
+    scale, knee, span = np.float32(scale), np.float32(knee), np.float32(span)
+    over = _error_values(scratch, value, np.float32(1.0), False, noise, _U(0), fpn, flags,
+                         scale, knee)
+    _saturate_into(value, scratch, knee, span, fpn,
+                   (flags & _F_FPN) != 0 and (flags & _F_KNEE) != 0, over)
+
+
 def macro_write(op: int, sources: Sequence[np.ndarray], news: np.ndarray, dst: np.ndarray, *,
                 bank: np.ndarray | None, offsets: Sequence[int], fpn: np.ndarray | None,
                 mask: np.ndarray | None, scratch: tuple[np.ndarray, np.ndarray, np.ndarray],
@@ -555,7 +541,7 @@ def saturated_bound(bound: float, knee: float, limit: float) -> float:
 def noisy_write(value: np.ndarray, *, noise: np.ndarray | None = None,
                 fpn: np.ndarray | None = None, scale: float = 1.0,
                 saturation: tuple[float, float] | None = None) -> None:
-    """The error of one analog write, applied in place in one pass:
+    """The error of one analog write, applied in place in one compiled call:
     ``v = v * scale + noise``, then soft saturation (``(knee, limit)``, see
     :func:`soft_saturate`; None skips it), then ``v += fpn``.
 
@@ -574,11 +560,20 @@ def noisy_write(value: np.ndarray, *, noise: np.ndarray | None = None,
         if arr is not None and (arr.dtype != np.float32 or arr.size != flat.size):
             raise ValueError("noise and fpn must be float32 arrays of the value's size")
         extra.append(None if arr is None else np.ascontiguousarray(arr).reshape(-1))
-    knee = span = None
+    flags = 0
+    if extra[0] is not None:
+        flags |= _F_NOISE
+    if scale != 1.0:
+        flags |= _F_SCALE
+    if extra[1] is not None:
+        flags |= _F_FPN
+    knee = span = 1.0
     if saturation is not None:
-        knee, span = np.float32(saturation[0]), np.float32(saturation[1] - saturation[0])
-    _noisy_write_kernel(flat, extra[0], extra[1], None if scale == 1.0 else np.float32(scale),
-                        knee, span)
+        flags |= _F_KNEE
+        knee, span = saturation[0], saturation[1] - saturation[0]  # rounded to float32 there
+    _noisy_write_flat(flat, _NO_BANK if extra[0] is None else extra[0],
+                      flat if extra[1] is None else extra[1], flags, scale, knee, span,
+                      np.empty_like(flat))
 
 
 class NoiseBank:
