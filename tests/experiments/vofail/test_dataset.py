@@ -1,4 +1,4 @@
-"""vofail-dataset-v4: profiles use the fixed course seeds; trial metrics on synthetic course data."""
+"""vofail-dataset-v5: profiles use the fixed course seeds; trial metrics on synthetic course data."""
 
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ import pytest
 from focalnav.experiments.registry import Trial
 from focalnav.experiments.vofail import dataset as vd
 from focalnav.systems.vofail.courses import (
-    TEST_COURSE_SEEDS_V4,
+    TEST_COURSE_SEEDS_V5,
     TRAIN_COURSE_SEEDS,
-    VAL_COURSE_SEEDS_V4,
+    VAL_COURSE_SEEDS_V5,
     CourseData,
 )
 
@@ -37,11 +37,14 @@ def fake_course(course: int, distance_m: float = 80.0) -> CourseData:
 
 def test_profiles_use_the_fixed_course_seeds_and_quick_never_the_held_out_ones():
     full = vd._trials("full")
-    assert [t.params["course"] for t in full] == [*TRAIN_COURSE_SEEDS, *VAL_COURSE_SEEDS_V4, *TEST_COURSE_SEEDS_V4]
-    assert {t.params["role"] for t in full if t.params["course"] in TEST_COURSE_SEEDS_V4} == {"test"}
+    assert [t.params["course"] for t in full] == [*TRAIN_COURSE_SEEDS, *VAL_COURSE_SEEDS_V5, *TEST_COURSE_SEEDS_V5]
+    assert {t.params["role"] for t in full if t.params["course"] in TEST_COURSE_SEEDS_V5} == {"test"}
     quick = vd._trials("quick")
     assert all(t.params["course"] in TRAIN_COURSE_SEEDS for t in quick) and len(quick) == 3
-    assert vd.EXPERIMENT.id == "vofail-dataset-v4"
+    assert vd.EXPERIMENT.id == "vofail-dataset-v5"
+    # v5's held-out courses are new; v4's looked-at test courses 201-203 are v5 validation
+    assert TEST_COURSE_SEEDS_V5 == (301, 302, 303) and {201, 202, 203} <= set(VAL_COURSE_SEEDS_V5)
+    assert not set(TEST_COURSE_SEEDS_V5) & {*TRAIN_COURSE_SEEDS, *VAL_COURSE_SEEDS_V5}
 
 
 def test_trial_metrics_on_synthetic_course(monkeypatch, result_rows, tmp_path):
@@ -63,4 +66,4 @@ def test_trial_metrics_on_synthetic_course(monkeypatch, result_rows, tmp_path):
                                                                np.full(both["gravel"][1] // 2, 1.2)]))
     assert np.isnan(both["mud"][0]) and both["mud"][1] == 0
     rows = result_rows(vd.EXPERIMENT.id, "course1", vd._run_trial(t), params=t.params)
-    assert [p.name for p in vd._figures(rows, tmp_path)] == ["vofail-dataset-v4-drift.png"]
+    assert [p.name for p in vd._figures(rows, tmp_path)] == ["vofail-dataset-v5-drift.png"]

@@ -1,4 +1,4 @@
-"""vofail-prediction-v4 on synthetic course data (the real data is vofail-dataset-v4's)."""
+"""vofail-prediction-v5 on synthetic course data (the real data is vofail-dataset-v5's)."""
 
 from __future__ import annotations
 
@@ -10,13 +10,15 @@ from focalnav.core.errors import InputError
 from focalnav.experiments.registry import Trial, TrialSkipped
 from focalnav.experiments.vofail import prediction as vp
 from focalnav.systems.vofail.courses import (
-    TEST_COURSE_SEEDS_V4,
+    TEST_COURSE_SEEDS_V5,
     TRAIN_COURSE_SEEDS,
-    VAL_COURSE_SEEDS_V4,
+    VAL_COURSE_SEEDS_V5,
 )
 
-PARAMS = {"n_train": 400, "n_eval": 300, "epochs": 6, "lr": 3e-3, "label": "local", "profile": "quick",
-          "distance_m": 80.0, "train": [1, 2], "val": [3], "test": [4, 5], "place_split": True}
+# small (200 evaluation patches per course); min_epoch and the mirror average on
+PARAMS = {"n_train": 400, "n_eval": 200, "epochs": 6, "lr": 3e-3, "label": "local", "profile": "quick",
+          "distance_m": 80.0, "train": [1, 2], "val": [3, 6], "test": [4, 5], "place_split": True,
+          "members": 1, "min_epoch": 2, "flip": True}
 
 
 @pytest.fixture
@@ -31,17 +33,18 @@ def test_profiles():
     full = vp._trials("full")
     assert [t.key for t in full] == [f"{lab}/seed{s}" for lab in ("since-restart", "local") for s in (0, 1, 2)]
     p = full[0].params
-    assert (tuple(p["train"]), tuple(p["val"]), tuple(p["test"])) == (TRAIN_COURSE_SEEDS, VAL_COURSE_SEEDS_V4,
-                                                                       TEST_COURSE_SEEDS_V4)
+    assert (tuple(p["train"]), tuple(p["val"]), tuple(p["test"])) == (TRAIN_COURSE_SEEDS, VAL_COURSE_SEEDS_V5,
+                                                                       TEST_COURSE_SEEDS_V5)
     assert [t.params["place_split"] for t in full] == [True, False, False] * 2
     quick = vp._trials("quick")
-    assert len(quick) == 2 and not set(quick[0].params["test"]) & set(TEST_COURSE_SEEDS_V4)
+    assert len(quick) == 2 and not set(quick[0].params["test"]) & set(TEST_COURSE_SEEDS_V5)
 
 
 def test_trial_on_synthetic_courses(synthetic, result_rows, tmp_path):
     pytest.importorskip("torch")
     m = {x.name: x for x in vp._run_trial(Trial(key="local/seed0", seed=0, params=PARAMS))}
-    assert m["patches.train"].value == 400 and m["course4.patches"].value == 300
+    assert m["patches.train"].value == 400 and m["course4.patches"].value == 200
+    assert 2 <= m["cnn.kept_epoch"].value <= 6  # min_epoch 2
     # flat sand (poor) vs textured gravel (good): everything but the majority separates them
     for name in ("cnn", "nearest_neighbour", "texture_logistic", "region_oracle"):
         assert m[f"{name}.test.balanced_accuracy"].value > 0.9, name
@@ -55,20 +58,21 @@ def test_trial_on_synthetic_courses(synthetic, result_rows, tmp_path):
     assert m["split_warnings"].value == 0
     # the paper's label (good on the first 50 m): the headline metric carries the paper's 86 %
     p = {x.name: x for x in vp._run_trial(Trial(key="since-restart/seed0", seed=0,
-                                                 params={**PARAMS, "label": "since-restart", "place_split": False}))}
+                                                 params={**PARAMS, "label": "since-restart", "place_split": False,
+                                                         "epochs": 1}))}
     assert p["cnn.test.accuracy"].paper == 0.86 and m["cnn.test.accuracy"].paper is None
     assert p["course4.good_fraction"].value == pytest.approx((fake_course(4).target_path_m < 50).mean(), abs=0.06)
     assert "place.cnn.balanced_accuracy" not in p
     # figures: the table and, per seed-0 trial, the training curve and a model file with its record
     rows = result_rows(vp.EXPERIMENT.id, "local/seed0", m.values(), seed=0, params=PARAMS)
     names = [f.name for f in vp._figures(rows, tmp_path)]
-    assert names == ["vofail-prediction-v4-table.png", "vofail-prediction-v4-local-training.png"]
+    assert names == ["vofail-prediction-v5-table.png", "vofail-prediction-v5-local-training.png"]
     from focalnav.learn.vofail_cnn import load_cnn
 
-    model = load_cnn(tmp_path / "vofail-prediction-v4-local-model.npz")
+    model = load_cnn(tmp_path / "vofail-prediction-v5-local-model.npz")
     assert model.info.is_smoke and model.info.label == "local" and model.info.training_courses == (1, 2)
     assert model.info.image_hw == (240, 320) and model.info.camera["height_m"] == 1.4
-    assert model.info.data_summary["n_patches"] == 400
+    assert model.info.data_summary["n_patches"] == 400 and model.config.flip_average
 
 
 def test_one_class_training_courses_are_refused(synthetic, monkeypatch):
@@ -89,4 +93,4 @@ def test_without_pytorch_the_baselines_still_run(synthetic, monkeypatch, result_
     assert np.isnan(m["cnn.test.balanced_accuracy"].value) and "focalnav[torch]" in m["cnn.test.accuracy"].note
     assert m["nearest_neighbour.test.balanced_accuracy"].value > 0.9 and "cnn.final_train_loss" not in m
     rows = result_rows(vp.EXPERIMENT.id, "local/seed0", m.values(), seed=0, params=PARAMS)
-    assert [f.name for f in vp._figures(rows, tmp_path)] == ["vofail-prediction-v4-table.png"]
+    assert [f.name for f in vp._figures(rows, tmp_path)] == ["vofail-prediction-v5-table.png"]

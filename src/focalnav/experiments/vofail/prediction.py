@@ -1,12 +1,13 @@
-"""``vofail-prediction-v4``: predict good or poor VO tracking from distant image patches on
+"""``vofail-prediction-v5``: predict good or poor VO tracking from distant image patches on
 courses never seen in training (the VO-failure paper's Sec. IV, Table I, Figs. 7-8): the
-ResNeXt-style CNN beside every baseline in one table. Replaces ``vofail-prediction-v3`` (the
-v3 labels, a CNN trained 6 epochs at a constant rate whose last epoch was kept; its test
-courses 101-103 were looked at, so v4 validates on them and tests on 201-203), which replaced
+ResNeXt-style CNN beside every baseline in one table. Replaces ``vofail-prediction-v4`` (the
+same labels and data; a single CNN early-stopped on the pooled validation courses 7, 8,
+101-103; its test courses 201-203 were looked at, so v5 validates on them too and tests on
+301-303), which replaced ``vofail-prediction-v3`` (v3's labels; test courses 101-103) and
 ``vofail-prediction-v2`` (whose test places were near-copies of training places on one
 repeating course).
 
-One trial is one label x one training seed. It takes the ``vofail-dataset-v4`` patches of the
+One trial is one label x one training seed. It takes the ``vofail-dataset-v5`` patches of the
 training courses (a seeded subset), validates on the validation courses, and scores on each
 held-out test course: balanced accuracy (the headline: the classes are unbalanced), accuracy,
 ROC AUC and the class balance, for
@@ -17,29 +18,37 @@ ROC AUC and the class balance, for
 - grey histogram + gradient energy at two scales + class-balanced logistic regression,
 - the per-region lookup: an **oracle reference**, told the terrain class of each test patch.
 
-Labels: ``since-restart`` (the paper's: VO error since the last restart < 1 m; v4 restarts at
-1 m and where the VO is lost, see :mod:`focalnav.systems.vofail.courses_v4`; the headline) and ``local`` (the VO error over the 5 m driven while the place was 2.5-7.5 m
-ahead < 0.5 m). With ``place_split`` (training seed 0 of the full profile) the trial also gives
-the second, easier number: a within-course split of the training courses by 10 m road blocks
-(dealt per terrain, 5 m guard), trained and tested on the same courses.
+Labels: ``since-restart`` (the paper's: VO error since the last restart < 1 m; v4/v5 restart at
+1 m and where the VO is lost, see :mod:`focalnav.systems.vofail.courses_v4`; the headline) and
+``local`` (the VO error over the 5 m driven while the place was 2.5-7.5 m ahead < 0.5 m). With
+``place_split`` (training seed 0 of the full profile) the trial also gives the second, easier
+number: a within-course split of the training courses by 10 m road blocks (dealt per terrain,
+5 m guard), trained and tested on the same courses.
 
-The figures step writes each seed-0 CNN as ``vofail-prediction-v4-<label>-model.npz`` for
+The figures step writes each seed-0 CNN as ``vofail-prediction-v5-<label>-model.npz`` for
 ``focalnav vofail predict``.
 
-CNN training (v4): class balance by noisy minority oversampling (the paper), each batch
-augmented (random left-right flip, brightness gain 0.8-1.2: the courses' sun level varies),
-cosine learning-rate decay, and the weights of the epoch with the best balanced accuracy on
-the validation courses kept (early stopping). The baselines see the same patches; the texture
-+ logistic model standardises its features, the nearest neighbour needs no tuning.
+CNN training: class balance by noisy minority oversampling (the paper), each batch augmented
+(random left-right flip, brightness gain 0.8-1.2: the courses' sun level varies), cosine
+learning-rate decay, and per network the weights of the epoch (from ``min_epoch`` on) with the
+best validation score kept (early stopping). v5 (chosen on validation courses, see
+docs/vofail.md): the validation score is the **mean of the per-course balanced accuracies**
+(v4 pooled the courses, which kept a model that rated all of one course good), early stopping
+starts at epoch 2 (a first epoch that rates nearly everything one class scored well on the
+pooled set), and p(good) is averaged over each patch and its mirror. The CNN of one training
+seed can be the mean of ``members`` independently initialised networks trained on the same
+patches (an ensemble of the same architecture); the full profile keeps one network, as this
+shared 2-core machine had no CPU time for more. The baselines see the same patches; the
+texture + logistic model standardises its features, the nearest neighbour needs no tuning.
 
 Profiles
 --------
 - ``quick`` (smoke test; training courses only): train on 25 m of course 2, validate on course
-  1, "test" on course 3; 800 patches, 3 epochs, both labels, one seed.
-- ``full``: 100 m of training courses 1-6, validation 7, 8, 101-103, held-out test 201-203;
-  4000 training patches (seeded subset of ~25,000), 5 epochs from lr 2e-3 (cosine; sized for the
-  shared 2-core CPU), training
-  seeds 0, 1, 2, both labels.
+  1, "test" on course 3; 800 patches, 3 epochs, one network, both labels, one seed.
+- ``full``: 100 m of training courses 1-6, validation 7, 8, 101-103, 201-203, held-out test
+  301-303 (fixed before any v5 run); 4000 training patches (seeded subset of ~29,000), 5 epochs
+  from lr 2e-3 (cosine; sized for the shared 2-core CPU), one network per seed, training seeds
+  0, 1, 2, both labels.
 """
 
 from __future__ import annotations
@@ -64,9 +73,13 @@ from focalnav.experiments.vofail.dataset import course, profile
 
 logger = logging.getLogger(__name__)
 
+#: ``members``: networks averaged per training seed; ``min_epoch``: the first epoch early
+#: stopping may keep; ``flip``: p(good) averaged over each patch and its mirror (v5).
 PROFILES = {
-    "quick": {"n_train": 800, "n_eval": 800, "epochs": 3, "lr": 2e-3, "seeds": (0,)},
-    "full": {"n_train": 4000, "n_eval": 2000, "epochs": 5, "lr": 2e-3, "seeds": (0, 1, 2)},
+    "quick": {"n_train": 800, "n_eval": 800, "epochs": 3, "lr": 2e-3, "members": 1, "min_epoch": 2, "flip": True,
+              "seeds": (0,)},
+    "full": {"n_train": 4000, "n_eval": 2000, "epochs": 5, "lr": 2e-3, "members": 1, "min_epoch": 2, "flip": True,
+             "seeds": (0, 1, 2)},
 }
 PAPER_TEST_ACCURACY = 0.86
 LABELS = ("since-restart", "local")
@@ -108,7 +121,8 @@ def _pool(datas, label: str, parts=None):
     return x, y, r
 
 
-def _fit_all(x, y, reg, xv, yv, *, epochs: int, lr: float, seed: int, label: str):
+def _fit_all(x, y, reg, xv, yv, gv, *, epochs: int, lr: float, seed: int, label: str, members: int = 1,
+             min_epoch: int = 1, flip: bool = False):
     """Fit every method on (x, y); returns {name: predict(x_test, region_test) -> p_good}, the CNN
     (None without PyTorch)."""
     from focalnav.learn import vofail_baselines as vb
@@ -123,14 +137,15 @@ def _fit_all(x, y, reg, xv, yv, *, epochs: int, lr: float, seed: int, label: str
     }
     model = None
     if have_torch():
-        model = _train_cached(x, y, xv, yv, vc.CNNConfig(width=16, cardinality=4, blocks=2, epochs=epochs, lr=lr,
-                                                         seed=seed, augment=True, cosine_lr=True, keep_best=True),
-                              label)
+        cfg = vc.CNNConfig(width=16, cardinality=4, blocks=2, epochs=epochs, lr=lr, seed=seed, augment=True,
+                           cosine_lr=True, keep_best=True, members=members, min_epoch=min(min_epoch, epochs),
+                           flip_average=flip)
+        model = _train_cached(x, y, xv, yv, gv, cfg, label)
         preds["cnn"] = lambda q, _r: model.predict_proba(q)
     return preds, model
 
 
-def _train_cached(x, y, xv, yv, cfg, label: str):
+def _train_cached(x, y, xv, yv, gv, cfg, label: str):
     """train_cnn, kept on disk under FOCALNAV_CACHE_DIR (a resumed run or the figures step in
     another process reuses it; the key hashes the training data)."""
     import hashlib
@@ -140,12 +155,12 @@ def _train_cached(x, y, xv, yv, cfg, label: str):
     from focalnav.learn import vofail_cnn as vc
 
     h = hashlib.sha256()
-    for a in (x, y, xv, yv):
+    for a in (x, y, xv, yv, gv):
         h.update(np.ascontiguousarray(a).tobytes())
-    entry = cache_entry("vofail-cnn", {"version": 2, "config": asdict(cfg), "data": h.hexdigest(), "label": label})
+    entry = cache_entry("vofail-cnn", {"version": 3, "config": asdict(cfg), "data": h.hexdigest(), "label": label})
     if entry is not None and (entry / "model.npz").exists():
         return vc.load_cnn(entry / "model.npz")
-    model = vc.train_cnn(x, y, xv, yv, cfg)
+    model = vc.train_cnn(x, y, xv, yv, cfg, val_groups=gv)
     if entry is not None:
         model.save(entry / "model.npz")
     return model
@@ -153,7 +168,8 @@ def _train_cached(x, y, xv, yv, cfg, label: str):
 
 @functools.lru_cache(maxsize=4)
 def run_prediction(label: str, seed: int, train: tuple[int, ...], val: tuple[int, ...], test: tuple[int, ...],
-                   distance_m: float, n_train: int, n_eval: int, epochs: int, lr: float, place_split: bool):
+                   distance_m: float, n_train: int, n_eval: int, epochs: int, lr: float, place_split: bool,
+                   members: int = 1, min_epoch: int = 1, flip: bool = False):
     """Everything one trial scores (cached): a dict with ``train`` / ``val`` index info, the
     CNN (or None), per test course ``{course: (y, region, {method: p_good})}``, the training
     patches and, with ``place_split``, ``place`` = (y, {method: p_good}) of the within-course
@@ -166,12 +182,16 @@ def run_prediction(label: str, seed: int, train: tuple[int, ...], val: tuple[int
     rng = np.random.default_rng(seed)
     tr = [course(c, distance_m) for c in train]
     x, y, reg = _pool(tr, label)
-    xv, yv, _ = _pool([course(c, distance_m) for c in val], label)
+    vals = [course(c, distance_m) for c in val]
+    xv, yv, _ = _pool(vals, label)
+    gv = np.concatenate([np.full(len(d), c, np.int64) for c, d in zip(val, vals, strict=True)])
     warns = split_warnings({"train": y, "val": yv})
     if not len(y) or y.all() or not y.any():
         raise InputError(f"the training courses {train} give {len(y)} patches with one class only ({label} label)")
     i, iv = _subset(np.arange(len(y)), n_train, rng), _subset(np.arange(len(yv)), n_eval, rng)
-    fits, model = _fit_all(x[i], y[i], reg[i], xv[iv], yv[iv], epochs=epochs, lr=lr, seed=seed, label=label)
+    cnn_opts = {"members": members, "min_epoch": min_epoch, "flip": flip}
+    fits, model = _fit_all(x[i], y[i], reg[i], xv[iv], yv[iv], gv[iv], epochs=epochs, lr=lr, seed=seed, label=label,
+                           **cnn_opts)
     per_course = {}
     for c in test:
         d = course(c, distance_m)
@@ -186,13 +206,15 @@ def run_prediction(label: str, seed: int, train: tuple[int, ...], val: tuple[int
                  for d in tr]
         px, py, pr = _pool(tr, label, [p[0] for p in parts])
         pvx, pvy, _ = _pool(tr, label, [p[1] for p in parts])
+        pvg = np.concatenate([np.full(len(p[1]), c, np.int64) for c, p in zip(train, parts, strict=True)])
         ptx, pty, ptr = _pool(tr, label, [p[2] for p in parts])
         warns += split_warnings({"place train": py, "place test": pty})
         k, kv, kt = (_subset(np.arange(len(v)), n, rng) for v, n in ((py, n_train), (pvy, n_eval), (pty, 3 * n_eval)))
-        pfits, _ = _fit_all(px[k], py[k], pr[k], pvx[kv], pvy[kv], epochs=epochs, lr=lr, seed=seed, label=label)
+        pfits, _ = _fit_all(px[k], py[k], pr[k], pvx[kv], pvy[kv], pvg[kv], epochs=epochs, lr=lr, seed=seed,
+                            label=label, **cnn_opts)
         out["place"] = (pty[kt], {m: f(ptx[kt], ptr[kt]) for m, f in pfits.items()})
     for w in warns:
-        logger.warning("vofail-prediction-v4 (%s, seed %d): %s", label, seed, w)
+        logger.warning("vofail-prediction-v5 (%s, seed %d): %s", label, seed, w)
     out["warnings"] = tuple(warns)
     return out
 
@@ -201,7 +223,8 @@ def _key(trial: Trial) -> tuple:
     p = trial.params
     return (str(p["label"]), int(trial.seed), tuple(p["train"]), tuple(p["val"]), tuple(p["test"]),
             float(p["distance_m"]), int(p["n_train"]), int(p["n_eval"]), int(p["epochs"]), float(p["lr"]),
-            bool(p.get("place_split", False)))
+            bool(p.get("place_split", False)), int(p.get("members", 1)), int(p.get("min_epoch", 1)),
+            bool(p.get("flip", False)))
 
 
 def summarise(per_course: dict) -> dict[str, dict[str, float]]:
@@ -271,12 +294,16 @@ def _run_trial(trial: Trial) -> list[Metric]:
     out.append(Metric("cnn.final_train_loss", r["model"].train_loss[-1], "", note="label-smoothed cross-entropy"))
     out.append(Metric("cnn.final_val_accuracy", r["model"].val_accuracy[-1], "", note="validation courses"))
     m = r["model"]
+    out.append(Metric("cnn.members", float(1 + len(m.members)), "", note="networks averaged (same data, own "
+                                                                           "initialisation)"))
     if m.kept_epoch:
-        out.append(Metric("cnn.kept_epoch", float(m.kept_epoch), "", note="epoch with the best validation balanced "
-                                                                          "accuracy (early stopping)"))
+        kept = ", ".join(map(str, m.member_kept_epochs)) or str(m.kept_epoch)
+        out.append(Metric("cnn.kept_epoch", float(m.kept_epoch), "", note="network 1's epoch with the best mean "
+                          f"per-course validation balanced accuracy (early stopping); per network: {kept}"))
         if m.val_balanced_accuracy:
             out.append(Metric("cnn.kept_val_balanced_accuracy", m.val_balanced_accuracy[m.kept_epoch - 1], "",
-                              note="validation courses"))
+                              note="validation courses, mean per-course balanced accuracy at that epoch (mean over "
+                                   "the networks)"))
     return out
 
 
@@ -306,7 +333,7 @@ def _figures(rows, out_dir: Path) -> list[Path]:
         ax.set_xlabel("method (region oracle: told the terrain, a reference only)")
         ax.set_ylabel("balanced accuracy (fraction)")
         ax.legend(fontsize=9)
-        out.append(save_png(fig, out_dir / "vofail-prediction-v4-table.png", caption=(
+        out.append(save_png(fig, out_dir / "vofail-prediction-v5-table.png", caption=(
             "Balanced accuracy on the held-out test courses for each method and label: bar = mean over "
             "test courses x training seeds, error bar = their standard deviation; 0.5 (black line) is "
             "chance. The region oracle is told each patch's terrain class and is a reference, not a "
@@ -334,7 +361,7 @@ def _figures(rows, out_dir: Path) -> list[Path]:
         ax.set_ylabel("loss (cross-entropy) / accuracy (fraction)")
         ax.legend(fontsize=9)
         tag = str(p["label"])
-        out.append(save_png(fig, out_dir / f"vofail-prediction-v4-{tag}-training.png", caption=(
+        out.append(save_png(fig, out_dir / f"vofail-prediction-v5-{tag}-training.png", caption=(
             f"The failure-prediction CNN's training on the {tag} label (cf. paper Fig. 7): training loss "
             "per epoch and the accuracy on the validation courses.")))
         from focalnav.learn.vofail_cnn import ModelInfo, summarise_patches
@@ -346,17 +373,18 @@ def _figures(rows, out_dir: Path) -> list[Path]:
                          image_hw=(CAMERA["height"], CAMERA["width"]), camera=cam,
                          training_courses=tuple(int(c) for c in p["train"]), profile=str(p["profile"]),
                          data_summary=summarise_patches(r["x_train"]))
-        model.with_info(info).save(out_dir / f"vofail-prediction-v4-{tag}-model.npz")
+        model.with_info(info).save(out_dir / f"vofail-prediction-v5-{tag}-model.npz")
     return out
 
 
 EXPERIMENT = register(Experiment(
-    id="vofail-prediction-v4",
+    id="vofail-prediction-v5",
     title="Predicting VO failure on held-out off-road courses: CNN vs nearest neighbour, texture + logistic, "
           "majority and a region oracle (VO-failure paper Sec. IV, Fig. 7)",
-    summary=("Patches of vofail-dataset-v4 (later positions back-projected into earlier images of procedural "
-             "off-road courses) train a small ResNeXt-style CNN on training courses 1-6 (validation 7, 8, "
-             "101-103; early stopping); it is scored on held-out courses 201-203, fixed before any v4 run, "
+    summary=("Patches of vofail-dataset-v5 (later positions back-projected into earlier images of procedural "
+             "off-road courses) train a small ResNeXt-style CNN on training "
+             "courses 1-6 (validation 7, 8, 101-103, 201-203; early stopping on the mean per-course balanced "
+             "accuracy); it is scored on held-out courses 301-303, fixed before any v5 run, "
              "beside the training majority class, a nearest neighbour on patch pixels, grey histogram + gradient energy logistic regression and a "
              "per-region oracle reference, by balanced accuracy for the paper's label (VO error since the last "
              "restart < 1 m) and a local-window label, over three training seeds. A within-course place split "
@@ -366,12 +394,13 @@ EXPERIMENT = register(Experiment(
     run_trial=_run_trial,
     figures=_figures,
     departures=(
-        "Data: simulated vofail-dataset-v4 courses (stereo ORB VO standing in for DSO), 100 m each; far "
+        "Data: simulated vofail-dataset-v5 courses (stereo ORB VO standing in for DSO), 100 m each; far "
         "fewer patches than the paper's ~600,000.",
         "The CNN is a small ResNeXt-style net (16-channel stem, 2 blocks of cardinality 4) on 16 x 96 grey "
         "patches, trained from scratch (paper: SE-ResNeXt-50 with ImageNet weights) for 5 epochs from lr 2e-3 "
         "(cosine decay; paper lr 1e-4; CPU time) on 4000 patches, batch 64, plain dropout, flip and brightness "
-        "augmentation, the best validation epoch kept.",
+        "augmentation, the epoch (from the second) with the best mean per-course validation balanced accuracy "
+        "kept, p(good) averaged over each patch and its mirror.",
         "Scored by balanced accuracy (mean over the test courses) as the headline, since the classes are "
         "unbalanced; accuracy beside it for the paper's 86 %.",
         "Quick profile (smoke test): 25 m of training courses 1-3 (train 2, validate 1, score 3); the "

@@ -64,6 +64,11 @@ def split_of(seed: int, test: tuple[int, ...], val: tuple[int, ...]) -> str:
     return "train" if seed in TRAIN_COURSE_SEEDS else "unused"
 
 
+def course_split_v5(seed: int) -> str:
+    """``train``, ``val`` or ``test`` for a course seed in v5; other seeds are ``unused``."""
+    return split_of(seed, TEST_COURSE_SEEDS_V5, VAL_COURSE_SEEDS_V5)
+
+
 def course_split(seed: int) -> str:
     """``train``, ``val`` or ``test`` for a course seed in v3; other seeds are ``unused``."""
     return split_of(seed, TEST_COURSE_SEEDS, VAL_COURSE_SEEDS)
@@ -201,12 +206,15 @@ __all__ = [
     "SPEED_MPS",
     "TEST_COURSE_SEEDS",
     "TEST_COURSE_SEEDS_V4",
+    "TEST_COURSE_SEEDS_V5",
     "TRAIN_COURSE_SEEDS",
     "VAL_COURSE_SEEDS",
     "VAL_COURSE_SEEDS_V4",
+    "VAL_COURSE_SEEDS_V5",
     "CourseData",
     "course_config",
     "course_split",
+    "course_split_v5",
     "record_course_drive",
     "region_window_drift",
     "split_of",
