@@ -592,13 +592,15 @@ def _render(scene, camera, cam2world, *, rgb, laser_dots, texture_filter, shadow
 
     ibf = ibuf.ravel()
     ff = fbuf.ravel()
-    z = np.float32(1.0) / np.maximum(ibf, np.float32(1e-30))
+    inv_z = np.maximum(ibf, np.float32(1e-30))  # shared by the depth and the mip level
+    z = np.float32(1.0) / inv_z
     # per pixel: texture coordinates, mip term, shade and atlas base of its face (one pass)
     U, V, lod, shade = (np.empty(H * W, np.float32) for _ in range(4))
     base = np.empty(H * W, np.int32)
     _face_terms(tab, ff, xn, yn, z, U, V, lod, shade, base)
-    with np.errstate(divide="ignore"):
-        level = lod - 2 * np.log2(np.maximum(ibf, np.float32(1e-30)))
+    np.log2(inv_z, out=inv_z)  # > 0 everywhere: no divide warning
+    inv_z *= np.float32(2)
+    level = np.subtract(lod, inv_z, out=lod)  # = lod - 2 * log2(max(invz, 1e-30))
     if lod_bias:
         level += np.float32(lod_bias)
     np.clip(level, 0.0, _LOG_N, out=level)
