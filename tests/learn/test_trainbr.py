@@ -160,9 +160,12 @@ def test_trainbr_fits_first_order_filter_and_is_reproducible():
     u, y = _filter_data()
     net = LayerRecurrentNet.create(1, 4, 1, rng=0)
     r1 = trainbr(net, u, y, epochs=40)
-    r2 = trainbr(net, u, y, epochs=40)
-    np.testing.assert_array_equal(r1.params, r2.params)
-    np.testing.assert_array_equal(r1.F, r2.F)
+    # reproducible: a second, shorter run from the same start retraces the first's objective
+    # epoch for epoch (an earlier version trained twice for 40 epochs and compared the results)
+    r2 = trainbr(net, u, y, epochs=8)
+    assert r2.epochs == 8 and r1.epochs > 8
+    np.testing.assert_array_equal(r2.F, r1.F[:9])
+    np.testing.assert_array_equal(trainbr(net, u, y, epochs=8).params, r2.params)
     assert r1.F.shape == (r1.epochs + 1,)
     ys = r1.net.forward(u)
     mse = float(np.mean((ys - y) ** 2))

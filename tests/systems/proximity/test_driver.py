@@ -14,18 +14,37 @@ ROOM_A = "proximity-train-room-a-v1"
 ROOM_B = "proximity-train-room-b-v1"
 
 
+@pytest.fixture(scope="module")
+def drives() -> dict:
+    """The driver alone (no rendering), with the three IR sensors: seeded 20 s runs from random
+    headings, seeds 0-2 in both training rooms; {(scenario, seed): (episode, driver)}. Shared by
+    the tests below (each run costs ~6 ms of CPU per step)."""
+    from focalnav.systems.proximity.trial import IR_NAMES
+    from focalnav.world.sensors import make_sensor
+
+    out = {}
+    for scenario in (ROOM_A, ROOM_B):
+        sc = get_scenario(scenario)
+        mounts = {m.name: m for m in sc.sensors}
+        for seed in range(3):
+            scene = sc.scene(seed)
+            vehicle = make_vehicle(sc.vehicle)
+            yaw = float(np.random.default_rng(seed).uniform(-np.pi, np.pi))
+            sensors = {n: make_sensor("ir", sensor2body=mounts[n].sensor2body, rate_hz=mounts[n].rate_hz)
+                       for n in IR_NAMES}
+            driver = HumanDriver(scene, seed=seed, params=vehicle.params)
+            ep = simulate(scene, vehicle, VehicleState(position=sc.start[:3], yaw=yaw), driver,
+                          rate_hz=50, duration_s=20.0, sensors=sensors, seed=seed)
+            out[scenario, seed] = (ep, driver)
+    return out
+
+
 @pytest.mark.parametrize("scenario", [ROOM_A, ROOM_B])
-def test_driver_avoids_collisions(scenario: str) -> None:
-    # the driver alone (no rendering): seeded 20 s runs from random headings
-    sc = get_scenario(scenario)
+def test_driver_avoids_collisions(scenario: str, drives: dict) -> None:
+    # seeded 20 s runs from random headings
     collisions, yaw_spread = 0, []
     for seed in range(3):
-        scene = sc.scene(seed)
-        vehicle = make_vehicle(sc.vehicle)
-        yaw = float(np.random.default_rng(seed).uniform(-np.pi, np.pi))
-        driver = HumanDriver(scene, seed=seed, params=vehicle.params)
-        ep = simulate(scene, vehicle, VehicleState(position=sc.start[:3], yaw=yaw), driver,
-                      rate_hz=50, duration_s=20.0, seed=seed)
+        ep, driver = drives[scenario, seed]
         collisions += bool(ep.metadata["collided"])
         speed = ep.truth["speed"][50:]
         assert 0.7 < speed.mean() < 1.9
@@ -33,6 +52,19 @@ def test_driver_avoids_collisions(scenario: str) -> None:
         yaw_spread.append(np.ptp(np.unwrap(ep.truth["rpy"][:, 2])))
     assert collisions == 0
     assert min(yaw_spread) > np.pi  # it turns around the room, not along one route
+
+
+def test_driver_sees_obstacles_within_ir_range(drives: dict) -> None:
+    # the first 10 s of each run: obstacles within IR range (< 0.8 m) on >= 20% of the steps
+    from focalnav.systems.proximity.trial import IR_NAMES
+
+    fractions = []
+    for ep, _ in drives.values():
+        first = np.asarray(ep.timestamps) < 10.0
+        ir = np.stack([np.asarray(ep.readings[f"{k}.distance_m"]) for k in IR_NAMES], axis=1)[first]
+        assert first.sum() >= 499 and len(ir) == first.sum()
+        fractions.append(float(np.mean((ir < 0.8).any(axis=1))))
+    assert np.mean(fractions) >= 0.2, fractions
 
 
 def test_driver_reaction_delay() -> None:

@@ -6,15 +6,10 @@ import numpy as np
 import pytest
 
 from focalnav.core.errors import InputError
-from focalnav.systems.proximity.data import SCENARIOS, Dataset, DatasetSpec
-from focalnav.systems.proximity.driver import HumanDriver
+from focalnav.systems.proximity.data import Dataset, DatasetSpec
 from focalnav.systems.proximity.features import mask_features
 from focalnav.systems.proximity.train import evaluate, predict, sequences, train_proximity_nets
-from focalnav.systems.proximity.trial import IR_NAMES, ProximityTrial
-from focalnav.world.scenarios import get_scenario
-from focalnav.world.sensors import make_sensor
-from focalnav.world.sim import simulate
-from focalnav.world.vehicles import VehicleState, make_vehicle
+from focalnav.systems.proximity.trial import ProximityTrial
 
 
 def _synthetic_trial(seed: int, n: int) -> ProximityTrial:
@@ -83,26 +78,6 @@ def test_masks_select_columns_and_lead(data: Dataset) -> None:
         sequences([tr], mask="0000", side="left")
     with pytest.raises(InputError):
         train_proximity_nets(data, side="up")
-
-
-def test_driver_sees_obstacles_within_ir_range() -> None:
-    # driver alone (no rendering), seeded 10 s runs: obstacles within IR range on >= 20% of steps
-    fractions = []
-    for scenario in SCENARIOS:
-        sc = get_scenario(scenario)
-        mounts = {m.name: m for m in sc.sensors}
-        for seed in range(3):
-            scene, vehicle = sc.scene(seed), make_vehicle(sc.vehicle)
-            yaw = float(np.random.default_rng(seed).uniform(-np.pi, np.pi))
-            sensors = {n: make_sensor("ir", sensor2body=mounts[n].sensor2body, rate_hz=mounts[n].rate_hz)
-                       for n in IR_NAMES}
-            driver = HumanDriver(scene, seed=seed, params=vehicle.params)
-            ep = simulate(scene, vehicle, VehicleState(position=sc.start[:3], yaw=yaw), driver, rate_hz=50,
-                          duration_s=10.0, sensors=sensors, seed=seed)
-            assert not ep.metadata["collided"]
-            ir = np.stack([ep.readings[f"{k}.distance_m"] for k in IR_NAMES], axis=1)
-            fractions.append(float(np.mean((ir < 0.8).any(axis=1))))
-    assert np.mean(fractions) >= 0.2, fractions
 
 
 def test_trained_net_file_round_trip(data: Dataset, tmp_path) -> None:
