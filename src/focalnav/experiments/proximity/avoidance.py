@@ -445,11 +445,13 @@ EXPERIMENT_V4 = Experiment(
 #: The car's reaction threshold (m) for the ensemble's readings in v5 (the rover and every
 #: baseline keep ReactiveConfig's 0.7 m). Chosen on tuning data only (issue 24, third pass:
 #: v2's and v3's approach courses and the closed-loop seeds 0-29), before any trial ran on
-#: :data:`HELDOUT_SEEDS_V5`; see docs/proximity.md for the rule.
+#: :data:`HELDOUT_SEEDS_V5`; see docs/proximity.md for the rule. Tuning seeds 0-18, car,
+#: networks: container / wall collisions 4 / 9 (T 0.70, gain 2, chosen), 4 / 9 (T 0.71, gain 3;
+#: more steering far from anything), 5 / 8 (T 0.72, gain 2); v4's rule (0.70, gain 1) 5 / 11.
 CAR_REACT_M = 0.7
 #: The factor on the car's two steering gains (k_side_steer, k_centre_steer) in v5's networks
 #: trials; chosen with :data:`CAR_REACT_M`.
-CAR_STEER_GAIN = 1.0
+CAR_STEER_GAIN = 2.0
 _V5 = {"first_seed": HELDOUT_SEEDS_V5[0], "car_react_m": CAR_REACT_M, "car_steer_gain": CAR_STEER_GAIN}
 PROFILES_V5 = {"quick": {**PROFILES_V4["quick"], **_V5}, "full": {**PROFILES_V4["full"], **_V5}}
 assert PROFILES_V5["full"]["trials"] == len(HELDOUT_SEEDS_V5)
