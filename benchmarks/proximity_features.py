@@ -1,8 +1,13 @@
 """Benchmark of the 40-feature proximity pipeline on the simulated PPA vs the conventional
 OpenCV/NumPy version of the same features.
 
-Run: ``python benchmarks/proximity_features.py [--frames N] [--repeat R]``. Frames are rendered
-once by the world simulator (256 x 256, a proximity room); then, on one core (OpenCV threads 1),
+Run: ``python benchmarks/proximity_features.py [--source loop|route] [--frames N] [--repeat R]``.
+Frames are rendered once by the world simulator (256 x 256): by default (``loop``) the frames of
+the closed loop that ``benchmarks/proximity_loop.py`` times (RC car, ``proximity-test-room-v1``,
+networks mode, seed 0; ~68 frames until the untrained networks' car collides), ``route`` the
+first ``N`` frames of a training-room route from rest (what this script timed until issue 20's
+third session: those frames barely move, ~1 erosion step per window where the loop's need ~15,
+so the features cost ~30 % less there than in the loop); then, on one core (OpenCV threads 1),
 every contestant runs over all frames once per repeat, the contestants interleaved within each
 repeat, and the best time per frame is kept (the machine is shared). Times are the process's CPU
 time by default (``--clock cpu``: on a busy machine wall time also counts waiting for a core;
@@ -28,6 +33,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from pathlib import Path
 from unittest import mock
 
 import cv2
@@ -69,17 +75,40 @@ def opencv_baseline(frames) -> tuple[np.ndarray, np.ndarray]:
         return baseline.baseline_features(frames)
 
 
+def loop_frames() -> list[np.ndarray]:
+    """The irradiance frames of ``proximity_loop.py``'s level-0 trial, in order."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import proximity_loop
+    from focalnav.systems.proximity import avoid
+
+    frames: list[np.ndarray] = []
+    render = avoid.camera_irradiance
+
+    def recorded(*args, **kwargs):
+        frames.append(render(*args, **kwargs).copy())
+        return frames[-1]
+
+    with mock.patch.object(avoid, "camera_irradiance", recorded):
+        avoid.run_avoidance_trial("car", proximity_loop.untrained_nets(), seed=0, duration_s=4.0,
+                                  error=0, rate_hz=proximity_loop.RATE_HZ)
+    return frames
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=12)
     parser.add_argument("--batch", type=int, default=8)
+    parser.add_argument("--source", choices=("loop", "route"), default="loop",
+                        help="loop: the closed loop's frames (default); route: --frames frames "
+                             "of a training-room route from rest")
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--clock", choices=("cpu", "wall"), default="cpu",
                         help="cpu: this process's CPU time (robust to a busy machine; default)")
     args = parser.parse_args(argv)
     CLOCK[0] = time.process_time if args.clock == "cpu" else time.perf_counter
     cv2.setNumThreads(1)
-    frames = scenario_frames("proximity-train-room-a-v1", args.frames)
+    frames = loop_frames() if args.source == "loop" else scenario_frames(
+        "proximity-train-room-a-v1", args.frames)
     n = len(frames)
 
     def chip_run(level: int, batch: int | None):
@@ -117,7 +146,7 @@ def main(argv: list[str] | None = None) -> int:
     same = float(np.mean(exact == with_cv))
 
     peer = best["baseline, OpenCV FAST"]
-    print(f"40-feature pipeline, 256 x 256, {n} rendered frames, one core, best of {args.repeat}"
+    print(f"40-feature pipeline, 256 x 256, {n} rendered frames ({args.source}), one core, best of {args.repeat}"
           f" interleaved repeats ({args.clock} time per frame)\n")
     for name, t in best.items():
         print(f"  {name:34s} {t * 1e3:8.2f} ms   / OpenCV-FAST baseline = {t / peer:5.2f}")
