@@ -141,17 +141,32 @@ def test_bad_input_gives_one_line_errors(pairs: list[Path], tmp_path: Path, caps
 
 
 @pytest.fixture(scope="module")
-def fitted(pairs: list[Path], tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """One mapping (CLI defaults, no cross-validation) shared by the tests below (read only)."""
+def fitted_run(pairs: list[Path], tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
+    """One mapping (CLI defaults, no cross-validation) shared by the tests below (read only) and
+    what the fit printed."""
+    import contextlib
+    import io
+
     out = tmp_path_factory.mktemp("fit") / "m.json"
-    assert _both(["fit", *map(str, pairs[:4]), "--roi", ROI, "--out", str(out), "--no-cv"]) == 0
-    return out
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        assert _both(["fit", *map(str, pairs[:4]), "--roi", ROI, "--out", str(out), "--no-cv"]) == 0
+    return out, buf.getvalue()
 
 
-def test_fit_without_cv_and_overwrite(pairs: list[Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+@pytest.fixture(scope="module")
+def fitted(fitted_run: tuple[Path, str]) -> Path:
+    return fitted_run[0]
+
+
+def test_fit_without_cv_and_overwrite(pairs: list[Path], fitted_run: tuple[Path, str], tmp_path: Path,
+                                      capsys: pytest.CaptureFixture[str]) -> None:
+    import shutil
+
+    # the shared fit (the same command this test ran itself before: one 2-pair fit less)
     out = tmp_path / "m.json"
-    assert _both(["fit", *map(str, pairs[:4]), "--roi", ROI, "--out", str(out), "--no-cv"]) == 0
-    text = capsys.readouterr().out
+    shutil.copy(fitted_run[0], out)
+    text = fitted_run[1]
     assert "no cross-validation" in text and "plane check" in text
     data = json.loads(out.read_text())
     assert data["loo_px"] is None and len(data["homography"]) == 3

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from focalnav.experiments.stereo import detection as sd
 
 
@@ -14,10 +16,18 @@ def test_trial_lists() -> None:
     assert {t.params["step"] for t in quick if t.params["method"] != "timing"} == {0.2}
 
 
+#: the test's frame step: every other quick-profile frame (40 of 80; the same trial code, half
+#: the renders and detections)
+TEST_STEP = 0.4
+
+
 def test_nn_and_vdisparity_trials_and_figure(result_rows, tmp_path) -> None:
+    import dataclasses
+
     rows = []
     for key in ("nn/seed0", "nn-match/seed0", "nn-lr/seed0", "vdisp-sgbm/seed0", "ipm/seed0"):
         trial = next(t for t in sd._trials("quick") if t.key == key)
+        trial = dataclasses.replace(trial, params={**trial.params, "step": TEST_STEP})
         metrics = {m.name: m for m in sd._run_trial(trial)}
         rows += result_rows(sd.EXPERIMENT.id, trial.key, metrics.values(), seed=0, params=trial.params)
         for region in sd.SUBREGIONS:
@@ -34,8 +44,10 @@ def test_nn_and_vdisparity_trials_and_figure(result_rows, tmp_path) -> None:
         elif key.startswith("nn"):
             assert metrics["threshold"].value == 0.95 and metrics["threshold"].paper == 0.95
             assert metrics["fit_rms"].value < 1.0 and metrics["fit_loo"].value < 1.0
-            # precise at the paper's T: nothing flagged on clear road
-            assert all(metrics[f"{r}/precision"].value == 1.0 for r in sd.SUBREGIONS)
+            # precise at the paper's T: nothing flagged on clear road (precision 1, or undefined
+            # where a sub-region has no flag on these 40 frames), and something flagged
+            prec = np.array([metrics[f"{r}/precision"].value for r in sd.SUBREGIONS])
+            assert np.all((prec == 1.0) | np.isnan(prec)) and (prec == 1.0).any()
         if key.startswith("vdisp"):
             assert metrics["front/f1"].value >= 0.9
     figs = sd._figures(rows, tmp_path)

@@ -89,7 +89,10 @@ def held_out():
         clear = road_sequence(np.array(CLEAR_TIMES), seed=HELD_OUT_SEED, truth=False, pitch_deg=pitch)
         obst = road_sequence(obstacle_times, seed=HELD_OUT_SEED, pitch_deg=pitch)
         out[pitch] = (clear, obst)
-    return mapping, out
+    # one remap table for every test (all pairs share the size and ROI): building it is most of
+    # a test's time, and StereoDetector(table=...) / detect use it as they would their own
+    table = build_remap_table(mapping, train.roi, train.left.shape[1:])
+    return mapping, out, table
 
 
 @pytest.mark.slow
@@ -97,7 +100,7 @@ def held_out():
 @pytest.mark.parametrize("pitch", [0.0, 1.0, -1.0])
 def test_default_score_is_robust_to_gain_offset_and_pitch(held_out, gain: float, offset: float,
                                                           pitch: float) -> None:
-    mapping, seqs = held_out
+    mapping, seqs, table = held_out
     clear, obst = seqs[pitch]
     config = DEFAULT_CONFIG
     assert config.score == "match-norm"
@@ -106,11 +109,10 @@ def test_default_score_is_robust_to_gain_offset_and_pitch(held_out, gain: float,
     def perturb(img):
         return np.clip(gain * img + offset, 0, 255).astype(np.float32)
 
-    det = StereoDetector(mapping, clear.roi, clear.left.shape[1:], config)
+    det = StereoDetector(mapping, clear.roi, clear.left.shape[1:], config, table=table)
     for a, b in zip(clear.left, clear.right, strict=True):
         res = det.step(a, perturb(b))
         assert not res.obstacle.any(), (res.r, gain, offset, pitch)
-    table = build_remap_table(mapping, obst.roi, obst.left.shape[1:])
     for k in range(len(obst)):
         res = detect(obst.left[k], perturb(obst.right[k]), table, config)
         big = obst.obstacle_fraction[k] >= 0.15
@@ -119,9 +121,8 @@ def test_default_score_is_robust_to_gain_offset_and_pitch(held_out, gain: float,
 
 def test_paper_score_misses_what_the_default_flags(held_out) -> None:
     """The baseline beside the headline: NProd at the paper's T = 0.95 on the same pairs."""
-    mapping, seqs = held_out
+    _, seqs, table = held_out
     _, obst = seqs[0.0]
-    table = build_remap_table(mapping, obst.roi, obst.left.shape[1:])
     paper = np.array([detect(a, b, table, StereoConfig()).obstacle for a, b in zip(obst.left, obst.right,
                                                                                    strict=True)])
     ours = np.array([detect(a, b, table, DEFAULT_CONFIG).obstacle for a, b in zip(obst.left, obst.right,
@@ -203,20 +204,20 @@ def test_default_score_is_robust_to_rig_roll(held_out, roll: float) -> None:
     disparity tilts across the columns (about +-0.6 px at the ROI's sides here), which the
     3 x 3 range test absorbs; no false alarm on the clear pairs, every box on >= 15 % flagged.
     The baseline beside it: the plain match score flags the clear pairs."""
-    mapping, seqs = held_out
+    mapping, seqs, table = held_out
     _, obst0 = seqs[0.0]
     clear = road_sequence(np.array(CLEAR_TIMES), seed=HELD_OUT_SEED, truth=False, roll_deg=roll,
                           right_gain=1.1, right_offset=-10.0)
     obst = road_sequence(obst0.times_s, seed=HELD_OUT_SEED, roll_deg=roll, right_gain=1.1, right_offset=-10.0)
-    det = StereoDetector(mapping, clear.roi, clear.left.shape[1:], DEFAULT_CONFIG)
-    plain = StereoDetector(mapping, clear.roi, clear.left.shape[1:], StereoConfig(score="match", threshold=0.97))
+    det = StereoDetector(mapping, clear.roi, clear.left.shape[1:], DEFAULT_CONFIG, table=table)
+    plain = StereoDetector(mapping, clear.roi, clear.left.shape[1:], StereoConfig(score="match", threshold=0.97),
+                           table=table)
     plain_alarms = 0
     for a, b in zip(clear.left, clear.right, strict=True):
         res = det.step(a, b)
         assert not res.obstacle.any(), (res.r, roll)
         plain_alarms += bool(plain.step(a, b).obstacle.any())
     assert plain_alarms == len(clear)
-    table = build_remap_table(mapping, obst.roi, obst.left.shape[1:])
     big = obst.obstacle_fraction >= 0.15
     assert big.any(axis=1).sum() >= 3
     for k in range(len(obst)):
