@@ -27,13 +27,13 @@ from focalnav.core.errors import FocalnavError, InputError
 
 SCORES = ("nprod", "match", "match-lr", "match-norm")  # focalnav.systems.stereo.SCORES (not imported: lazy)
 FUSE = ("none", "vdisp", "vdisp-half", "plane")  # "none" + focalnav.systems.stereo.fused.FUSE_VDISP (not imported: lazy)
-FUSE_HELP = ("OR match-norm with SGBM v-disparity per sub-region (stereo-robust-v3's best recall): none (the"
-             " default: match-norm alone, ~4.4 ms per 640 x 480 frame); vdisp: SGBM on the whole frame (misses"
-             " 12-17 %% of frames with an obstacle on >= 15 %% of a sub-region where calibrated match-norm misses"
-             " 32-36 %%, at ~10-13 times its time per frame); vdisp-half: SGBM on the pair halved, the ROI's rows only"
-             " (misses 18-21 %%, ~2.3-2.5 times); plane: block matching on the pair reduced to ~160 px wide against"
-             " the mapping's road disparity (stereo-robust-v4; ~1.3 times). Needs --score match-norm; each flag says"
-             " which detector raised it (v-disparity: the second one, the plane cue with --fuse plane)")
+FUSE_HELP = ("OR match-norm with a disparity detector per sub-region (stereo-robust-v4, held-out road; misses of"
+             " frames with an obstacle on >= 15 %% of a sub-region, where calibrated match-norm alone misses 37-43 %%):"
+             " none (the default: match-norm alone, ~4.4-5.0 ms per 640 x 480 frame); plane: block matching on the pair"
+             " reduced to ~160 px wide against the mapping's road disparity (misses 11-27 %%, ~1.3 times its time);"
+             " vdisp-half: SGBM v-disparity on the pair halved, the ROI's rows only (9-20 %%, ~2.5 times); vdisp: SGBM"
+             " on the whole frame (9-21 %%, ~12 times). Needs --score match-norm; each flag says which detector raised"
+             " it (v-disparity: the second one, also with --fuse plane)")
 SCORE_HELP = ("match-norm (the default): the match score after a tone curve per sub-region maps the remapped left"
               " image's grey levels onto the right's and an online correction of the road's disparity (from the"
               " frame's road texture, pooled over recent frames): robust to camera gain/offset differences and"
@@ -105,7 +105,7 @@ def _cmd_detect(args: argparse.Namespace) -> int:
         raise InputError(f"--fuse {args.fuse!r} is not one of {', '.join(FUSE)}")
     fuse = None if args.fuse == "none" else args.fuse
     if fuse is not None and config.score != "match-norm":
-        raise InputError(f"--fuse {fuse} ORs v-disparity with the match-norm score only (stereo-robust-v3 evaluated"
+        raise InputError(f"--fuse {fuse} ORs a disparity cue with the match-norm score only (stereo-robust-v4 evaluated"
                          f" that); got score {config.score!r}: drop --score/the config's score or give --fuse none")
     if fuse is not None and args.debug is not None:
         raise InputError("--debug writes match-norm's images of one pair; it does not combine with --fuse"

@@ -1,5 +1,5 @@
-"""The learned-mapping score fused with v-disparity: a sub-region holds an obstacle when either
-flags it (issue 22).
+"""The learned-mapping score fused with a disparity detector (v-disparity or the road-plane
+cue): a sub-region holds an obstacle when either flags it (issue 22).
 
 The remap-and-compare scores (NProd, match, match-norm) see an obstacle where the remapped left
 and the right image disagree; a uniform or weakly textured face (a flat car's back, a box in a
@@ -8,11 +8,14 @@ plane, so on ``stereo-road-v2`` match-norm misses most such frames. v-disparity 
 :class:`~focalnav.systems.stereo.baselines.VDisparityDetector`) propagates the edges' disparity
 over the face and finds them, at ~10 times match-norm's time per frame on the whole frame (~2.3
 times with :data:`HALF_VDISP`, both with match-norm included); it needs a rectified
-pair (no calibration). :class:`FusedDetector` runs both on every frame: ``obstacle`` = match-norm's
+pair (no calibration). The road-plane cue (:mod:`~focalnav.systems.stereo.plane_cue`,
+:data:`~focalnav.systems.stereo.plane_cue.PLANE_CUE`) compares block-matching disparities on
+the reduced pair with the learned mapping's road disparity instead (~1.3 times match-norm's
+time with it included). :class:`FusedDetector` runs both on every frame: ``obstacle`` = match-norm's
 OR v-disparity's flag per sub-region; ``r`` is match-norm's score (its thresholds apply to it);
 :meth:`FusedDetector.step_both` also returns each detector's own result. This is
-``match-norm-or-vdisp`` (and, with :data:`HALF_VDISP`, ``match-norm-or-vdisp-half``) of
-``stereo-robust-v3``.
+``match-norm-or-vdisp`` (with :data:`HALF_VDISP`, ``match-norm-or-vdisp-half``; with the cue,
+``match-norm-or-plane``) of ``stereo-robust-v4``.
 """
 
 from __future__ import annotations
@@ -117,9 +120,9 @@ def _cue(norm: StereoDetector, vdisp: VDisparityConfig | PlaneCueConfig) -> VDis
     return VDisparityDetector(norm.roi, norm.image_shape, vdisp)
 
 
-#: The CLI's ``--fuse`` choices (besides ``none``) and the v-disparity each one ORs with
-#: match-norm: ``vdisp`` = stereo-robust-v3's ``match-norm-or-vdisp``, ``vdisp-half`` = its
-#: ``match-norm-or-vdisp-half``.
+#: The CLI's ``--fuse`` choices (besides ``none``) and the detector each one ORs with
+#: match-norm: ``vdisp`` = stereo-robust-v4's ``match-norm-or-vdisp``, ``vdisp-half`` = its
+#: ``match-norm-or-vdisp-half``, ``plane`` = its ``match-norm-or-plane``.
 FUSE_VDISP = {"vdisp": VDisparityConfig(), "vdisp-half": HALF_VDISP, "plane": PLANE_CUE}
 
 #: Which detector flagged a sub-region (:func:`flagged_by`); None: neither.
