@@ -123,12 +123,14 @@ def _erode_planes(sub, width, steps, last_comp):  # pragma: no cover - compiled
     one, sh = np.uint64(1), np.uint64(63)
     comp = np.empty((nw, h), np.uint64)
     d = np.empty((nw, h), np.uint64)
+    # element loops only: an array assignment (a[i, :] = ..., a[p] = b) compiles numba's
+    # shape-mismatch error path with its string formatting, ~8 s of cold compile
     for p in range(n_p):
         x = sub[p]
         for k in range(nw):
+            m = tail if k == nw - 1 else full
             for r in range(h):
-                comp[k, r] = ~np.uint64(0)
-        comp[nw - 1, :] &= tail
+                comp[k, r] = m
         count = 0
         while True:
             alive = np.uint64(0)
@@ -172,7 +174,9 @@ def _erode_planes(sub, width, steps, last_comp):  # pragma: no cover - compiled
                     x[k, r] &= ~d[k, r]
             count += 1
         steps[p] = count
-        last_comp[p] = comp
+        for k in range(nw):
+            for r in range(h):
+                last_comp[p, k, r] = comp[k, r]
 
 
 def _all_windows_fused(ppa: PPA, windows: list[tuple[int, int, int, int]], ra: str, rb: str,
