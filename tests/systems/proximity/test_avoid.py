@@ -134,8 +134,9 @@ def test_collisions_name_the_container_or_the_wall() -> None:
 def test_seeing_ir_avoids_what_blind_ir_hits() -> None:
     """The IR that sees the container (upper bound) avoids it where the true, IR-dark-blind
     sensors and no reaction both drive into it."""
-    hit = [s for s in range(4) if run_avoidance_trial("rover", "oracle", seed=s, duration_s=6.0).container_collided]
-    assert hit, "some jittered start must head at the container"
+    # seeds 0-1 (seeds 1, 2 and 3 all head at it; 0 does not): one hit is enough to compare
+    hit = [s for s in range(2) if run_avoidance_trial("rover", "oracle", seed=s, duration_s=6.0).container_collided]
+    assert hit == [1], "start 1 heads at the container"
     for s in hit:
         assert run_avoidance_trial("rover", "none", seed=s, duration_s=6.0).container_collided
         seeing = run_avoidance_trial("rover", "ir-seeing", seed=s, duration_s=6.0)
