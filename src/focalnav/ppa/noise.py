@@ -408,6 +408,9 @@ def _macro_kernel(op, s0, s1, s2, s3, nsrc, news, dst, bank, o1, o2, o3, fpn, ma
     scale, knee, span = np.float32(scale), np.float32(knee), np.float32(span)
     o1, o2, o3 = _U(o1), _U(o2), _U(o3)
     mode = (flags & _F_MASK) != 0  # masked by FLAG
+    # run-time (not literal) constants: a literal argument makes numba compile another
+    # specialisation of the callee (each _write ~3 s of cold compile)
+    one, zero, no, yes = np.int64(1), np.int64(0), np.bool_(False), np.bool_(True)
     if not flags & (_F_MASK | _F_KNEE) and flags & _F_NOISE and op != OP_BUS2:
         if not flags & _F_SCALE:
             scale = np.float32(1.0)
@@ -419,33 +422,33 @@ def _macro_kernel(op, s0, s1, s2, s3, nsrc, news, dst, bank, o1, o2, o3, fpn, ma
                          scratch, boundary, height, width, (flags & _F_INPLACE) != 0)
         return
     if op == OP_BUS:
-        _write(dst, s0, s1, s2, s3, nsrc, False, bank, o1, fpn, flags, scale, knee, span,
+        _write(dst, s0, s1, s2, s3, nsrc, no, bank, o1, fpn, flags, scale, knee, span,
                scratch, mask, mode, sums)
     elif op == OP_BUS2:  # both destinations get -(sum) / 2, each with its own error
-        _bus_values(scratch2, s0, s1, s2, s3, nsrc, True, bank, o1, fpn, 0, scale, knee, sums)
+        _bus_values(scratch2, s0, s1, s2, s3, nsrc, yes, bank, o1, fpn, zero, scale, knee, sums)
         # -(-x) is exact: the halved sum, negated twice, is each write's value
         for j in range(_U(scratch2.size)):
             scratch2[j] = -scratch2[j]
-        _write(news, scratch2, s1, s2, s3, 1, False, bank, o1, fpn, flags, scale, knee, span,
+        _write(news, scratch2, s1, s2, s3, one, no, bank, o1, fpn, flags, scale, knee, span,
                scratch, mask, mode, sums)
-        _write(dst, scratch2, s1, s2, s3, 1, False, bank, o2, fpn, flags, scale, knee, span,
+        _write(dst, scratch2, s1, s2, s3, one, no, bank, o2, fpn, flags, scale, knee, span,
                scratch, mask, mode, sums)
     elif op >= OP_MOVX:
-        _write(news, s0, s1, s2, s3, 1, False, bank, o1, fpn, flags, scale, knee, span,
+        _write(news, s0, s1, s2, s3, one, no, bank, o1, fpn, flags, scale, knee, span,
                scratch, mask, mode, sums)
         _shift_neg(scratch2, news, op - OP_MOVX, np.float32(-boundary), height, width)
-        _write(dst, scratch2, s1, s2, s3, 1, False, bank, o2, fpn, flags, scale, knee, span,
+        _write(dst, scratch2, s1, s2, s3, one, no, bank, o2, fpn, flags, scale, knee, span,
                scratch, mask, mode, sums)
     else:
         # NEWS = -(s0 [+ s1]) (div2: halved); then dst = -(NEWS [+ s1]) -- div2's bus2 wrote
         # dst once more in between (its draw o2 is spent, the value overwritten)
-        _write(news, s0, s1, s2, s3, 2 if op == OP_ADD else 1, op == OP_DIV2, bank, o1, fpn,
+        _write(news, s0, s1, s2, s3, one + (op == OP_ADD), op == OP_DIV2, bank, o1, fpn,
                flags, scale, knee, span, scratch, mask, mode, sums)
-        _write(dst, news, s1, s2, s3, 2 if op == OP_SUB else 1, False, bank,
+        _write(dst, news, s1, s2, s3, one + (op == OP_SUB), no, bank,
                o3 if op == OP_DIV2 else o2, fpn, flags, scale, knee, span, scratch, mask, mode, sums)
         if op == OP_ABS:  # where(NEWS); dst = -s0 there (s0 read after the write above)
-            _write(dst, s0, s1, s2, s3, 1, False, bank, o3, fpn, flags, scale, knee, span,
-                   scratch, news, True, sums)
+            _write(dst, s0, s1, s2, s3, one, no, bank, o3, fpn, flags, scale, knee, span,
+                   scratch, news, yes, sums)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
@@ -468,7 +471,7 @@ def _noisy_write_flat(value, noise, fpn, flags, scale, knee, span, scratch):
     and the fixed pattern (:func:`_saturate_into`); without saturation the fixed pattern is
     added in the first pass."""
     scale, knee, span = np.float32(scale), np.float32(knee), np.float32(span)
-    over = _error_values(scratch, value, np.float32(1.0), False, noise, _U(0), fpn, flags,
+    over = _error_values(scratch, value, np.float32(1.0), np.bool_(False), noise, _U(0), fpn, flags,
                          scale, knee)
     _saturate_into(value, scratch, knee, span, fpn,
                    (flags & _F_FPN) != 0 and (flags & _F_KNEE) != 0, over)
