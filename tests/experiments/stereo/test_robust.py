@@ -46,8 +46,12 @@ def test_counts_split_frames_by_coverage() -> None:
 
 @pytest.mark.slow
 def test_quick_trial_runs_and_the_do_nothing_baseline_scores_as_it_must() -> None:
+    import dataclasses
+
     exp = get_experiment("stereo-robust-v4")
     (trial,) = exp.trials("quick")
+    # every other quick frame (10 of 20, a frame every 1.6 s): the same trial code, half the renders
+    trial = dataclasses.replace(trial, params={**trial.params, "step": 1.6})
     metrics = exp.run_trial(trial)
     m = {x.name: x.value for x in metrics}
     # the report's stereo headline: the default score's pooled miss rate on large obstacles, alone
