@@ -446,9 +446,16 @@ def _macro_kernel(op, s0, s1, s2, s3, nsrc, news, dst, bank, o1, o2, o3, fpn, ma
                flags, scale, knee, span, scratch, mask, mode, sums)
         _write(dst, news, s1, s2, s3, one + (op == OP_SUB), no, bank,
                o3 if op == OP_DIV2 else o2, fpn, flags, scale, knee, span, scratch, mask, mode, sums)
-        if op == OP_ABS:  # where(NEWS); dst = -s0 there (s0 read after the write above)
-            _write(dst, s0, s1, s2, s3, one, no, bank, o3, fpn, flags, scale, knee, span,
-                   scratch, news, yes, sums)
+        if op == OP_ABS:  # where(NEWS); dst = -s0 there (s0 read after the write above):
+            # _write's masked steps, spelled out so that _write needs no specialisation for a
+            # float condition (~4 s of cold compile)
+            over = _bus_values(scratch, s0, s1, s2, s3, one, no, bank, o3, fpn, flags, scale,
+                               knee, sums)
+            if flags & _F_KNEE:
+                _saturate_into(sums, scratch, knee, span, fpn, (flags & _F_FPN) != 0, over)
+                _store_where(dst, sums, news)
+            else:
+                _store_where(dst, scratch, news)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
