@@ -16,26 +16,20 @@ ROOM_B = "proximity-train-room-b-v1"
 
 @pytest.fixture(scope="module")
 def drives() -> dict:
-    """The driver alone (no rendering), with the three IR sensors: seeded 20 s runs from random
-    headings, seeds 0-2 in both training rooms; {(scenario, seed): (episode, driver)}. Shared by
-    the tests below (each run costs ~6 ms of CPU per step)."""
-    from focalnav.systems.proximity.trial import IR_NAMES
-    from focalnav.world.sensors import make_sensor
-
+    """The driver alone (no rendering, no sensors): seeded 20 s runs from random headings, seeds
+    0-2 in both training rooms; {(scenario, seed): (episode, driver, scene, scenario object)}.
+    Shared by the tests below (each run costs ~4 ms of CPU per step)."""
     out = {}
     for scenario in (ROOM_A, ROOM_B):
         sc = get_scenario(scenario)
-        mounts = {m.name: m for m in sc.sensors}
         for seed in range(3):
             scene = sc.scene(seed)
             vehicle = make_vehicle(sc.vehicle)
             yaw = float(np.random.default_rng(seed).uniform(-np.pi, np.pi))
-            sensors = {n: make_sensor("ir", sensor2body=mounts[n].sensor2body, rate_hz=mounts[n].rate_hz)
-                       for n in IR_NAMES}
             driver = HumanDriver(scene, seed=seed, params=vehicle.params)
             ep = simulate(scene, vehicle, VehicleState(position=sc.start[:3], yaw=yaw), driver,
-                          rate_hz=50, duration_s=20.0, sensors=sensors, seed=seed)
-            out[scenario, seed] = (ep, driver)
+                          rate_hz=50, duration_s=20.0, seed=seed)
+            out[scenario, seed] = (ep, driver, scene, sc)
     return out
 
 
@@ -44,7 +38,7 @@ def test_driver_avoids_collisions(scenario: str, drives: dict) -> None:
     # seeded 20 s runs from random headings
     collisions, yaw_spread = 0, []
     for seed in range(3):
-        ep, driver = drives[scenario, seed]
+        ep, driver, _, _ = drives[scenario, seed]
         collisions += bool(ep.metadata["collided"])
         speed = ep.truth["speed"][50:]
         assert 0.7 < speed.mean() < 1.9
@@ -55,15 +49,26 @@ def test_driver_avoids_collisions(scenario: str, drives: dict) -> None:
 
 
 def test_driver_sees_obstacles_within_ir_range(drives: dict) -> None:
-    # the first 10 s of each run: obstacles within IR range (< 0.8 m) on >= 20% of the steps
+    # the first 10 s of each run: an obstacle within IR range (< 0.8 m along one of the three IR
+    # rays: the distance the IR sensors measure, noise-free) on >= 20% of the steps
     from focalnav.systems.proximity.trial import IR_NAMES
+    from focalnav.world.rangecast import RangeCaster
 
     fractions = []
-    for ep, _ in drives.values():
-        first = np.asarray(ep.timestamps) < 10.0
-        ir = np.stack([np.asarray(ep.readings[f"{k}.distance_m"]) for k in IR_NAMES], axis=1)[first]
-        assert first.sum() >= 499 and len(ir) == first.sum()
-        fractions.append(float(np.mean((ir < 0.8).any(axis=1))))
+    for ep, _, scene, sc in drives.values():
+        first = np.flatnonzero(np.asarray(ep.timestamps) < 10.0)
+        assert len(first) >= 499
+        mounts = {m.name: m for m in sc.sensors}
+        origins, dirs = [], []
+        for k in first:
+            body = VehicleState(position=tuple(ep.positions_xyz[k]), yaw=float(ep.truth["rpy"][k, 2])).body2world
+            for n in IR_NAMES:
+                ray = body.compose(mounts[n].sensor2body)
+                origins.append(ray.translation)
+                dirs.append(ray.rotation[:, 0])
+        d = RangeCaster(scene).distances(np.array(origins), np.array(dirs), max_distance=5.0, skip_ground=True,
+                                         skip_ir_dark=True).reshape(len(first), 3)
+        fractions.append(float(np.mean((d < 0.8).any(axis=1))))
     assert np.mean(fractions) >= 0.2, fractions
 
 
