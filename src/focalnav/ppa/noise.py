@@ -472,8 +472,8 @@ def scaled_draw(out, bank, off, sigma, value):  # pragma: no cover - compiled
 def _noisy_write_flat(value, noise, fpn, flags, scale, knee, span, scratch):
     # pragma: no cover - compiled
     """:func:`noisy_write` on flat float32 arrays: one specialisation for every combination
-    (the flags pick loops at run time, outside them; a specialisation per None argument
-    cost ~5 s of cold compile each). The value before saturation goes to ``scratch`` (an
+    (the flags pick loops at run time, outside them; one specialisation per None argument
+    made 11 in the ppa tests, 6.7 s of cold compile together). The value before saturation goes to ``scratch`` (an
     in-place pass fails LLVM's overlap check and runs scalar), then back with saturation
     and the fixed pattern (:func:`_saturate_into`); without saturation the fixed pattern is
     added in the first pass."""
