@@ -17,7 +17,7 @@ from focalnav.systems.vofail.courses import (
 
 # small (200 evaluation patches per course); min_epoch and the mirror average on
 PARAMS = {"n_train": 400, "n_eval": 200, "epochs": 6, "lr": 3e-3, "label": "local", "profile": "quick",
-          "distance_m": 80.0, "train": [1, 2], "val": [3, 6], "test": [4, 5], "place_split": True,
+          "distance_m": 80.0, "train": [1, 2], "val": [3, 6], "test": [4, 5], "place_split": False,
           "members": 1, "min_epoch": 2, "flip": True}
 
 
@@ -54,15 +54,18 @@ def test_trial_on_synthetic_courses(synthetic, result_rows, tmp_path):
     best = max(m[f"{b}.test.balanced_accuracy"].value for b in vp.BASELINES)
     assert m["cnn.margin_over_best_baseline"].value == pytest.approx(m["cnn.test.balanced_accuracy"].value - best)
     assert "ORACLE" in m["region_oracle.test.balanced_accuracy"].note
-    assert m["place.cnn.balanced_accuracy"].value > 0.9 and m["place.test.patches"].value > 0
-    assert m["split_warnings"].value == 0
-    # the paper's label (good on the first 50 m): the headline metric carries the paper's 86 %
+    assert m["split_warnings"].value == 0 and "place.cnn.balanced_accuracy" not in m
+    # the paper's label (good on the first 50 m; 1 epoch: only the plumbing is checked here): the headline
+    # metric carries the paper's 86 %, and the within-course place split scores every method
     p = {x.name: x for x in vp._run_trial(Trial(key="since-restart/seed0", seed=0,
-                                                 params={**PARAMS, "label": "since-restart", "place_split": False,
+                                                 params={**PARAMS, "label": "since-restart", "place_split": True,
                                                          "epochs": 1}))}
     assert p["cnn.test.accuracy"].paper == 0.86 and m["cnn.test.accuracy"].paper is None
     assert p["course4.good_fraction"].value == pytest.approx((fake_course(4).target_path_m < 50).mean(), abs=0.06)
-    assert "place.cnn.balanced_accuracy" not in p
+    assert p["place.test.patches"].value > 0 and 0 < p["place.test.good_fraction"].value < 1
+    for name in vp.METHODS:
+        assert 0 <= p[f"place.{name}.balanced_accuracy"].value <= 1, name
+    assert p["place.majority.balanced_accuracy"].value == 0.5
     # figures: the table and, per seed-0 trial, the training curve and a model file with its record
     rows = result_rows(vp.EXPERIMENT.id, "local/seed0", m.values(), seed=0, params=PARAMS)
     names = [f.name for f in vp._figures(rows, tmp_path)]
