@@ -84,7 +84,8 @@ def test_trained_tiny_network_follows_distance_on_a_held_out_approach() -> None:
     data = Dataset(DatasetSpec(n_trials=5, n_train=4, min_duration_s=2.0, max_duration_s=4.0),
                    tuple(_synthetic_approach(s, 150) for s in range(4)), (_synthetic_approach(9, 150),))
     # only the centre column is scored: one trained network stands in for all three sides
-    centre = train_proximity_nets(data, mask="1100", n_hidden=3, side="centre", epochs=40)
+    # 12 trainbr epochs: Spearman 0.97-0.98 on the held-out approach at 10, 15, 20 and 40 epochs
+    centre = train_proximity_nets(data, mask="1100", n_hidden=3, side="centre", epochs=12)
     nets = tuple(replace(centre, side=side) for side in ("left", "centre", "right"))
     held_out = data.test[0]
     a = Approach(ApproachCourse("held-out", "wall", (0.0, 0.0, 0.0), 1.0, 1.0), held_out.timestamps,
