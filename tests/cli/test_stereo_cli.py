@@ -272,9 +272,9 @@ def _untimed(text: str) -> str:
     return re.sub(r'\d+\.\d+ ms|"time_ms": [\d.]+|,[\d.]+$', "T", text, flags=re.M)
 
 
-def _by(norm: bool, vdisp: bool) -> str | None:
+def _by(norm: bool, vdisp: bool, second: str = "v-disparity") -> str | None:
     """Which detector flagged a sub-region, written out here (not the library's helper)."""
-    return {(True, True): "both", (True, False): "match-norm", (False, True): "v-disparity"}.get((norm, vdisp))
+    return {(True, True): "both", (True, False): "match-norm", (False, True): second}.get((norm, vdisp))
 
 
 def test_fuse_flags_are_the_fused_detectors(pairs: list[Path], fitted: Path, tmp_path: Path,
@@ -304,6 +304,7 @@ def test_fuse_flags_are_the_fused_detectors(pairs: list[Path], fitted: Path, tmp
     from focalnav.systems.stereo.plane_cue import PLANE_CUE
 
     for fuse, vdisp in (("vdisp", VDisparityConfig()), ("vdisp-half", HALF_VDISP), ("plane", PLANE_CUE)):
+        second = "road-plane" if fuse == "plane" else "v-disparity"
         lib = FusedDetector(mapping, mapping.roi, shape, DEFAULT_CONFIG, vdisp=vdisp)
         want = [lib.step_both(a, b) for a, b in loaded]
         # one pair: a fresh detector, as the first frame of the sequence; T = 0.6 leaves the front
@@ -316,14 +317,14 @@ def test_fuse_flags_are_the_fused_detectors(pairs: list[Path], fitted: Path, tmp
             assert _both(["detect", str(pairs[4]), str(pairs[5]), "--mapping", str(fitted), "--fuse", fuse,
                           "--json", *extra]) == 0
             got = json.loads(capsys.readouterr().out)
-            by = [_by(a, b) for a, b in zip(w.norm.obstacle, w.vdisp.obstacle, strict=True)]
+            by = [_by(a, b, second) for a, b in zip(w.norm.obstacle, w.vdisp.obstacle, strict=True)]
             assert got["fuse"] == fuse and got["decision"] == w.detection.decision
             assert [got["obstacle"][n] for n in SUBREGIONS] == w.detection.obstacle.tolist()
             assert [got["flagged_by"][n] for n in SUBREGIONS] == by
             assert [got["r"][n] for n in SUBREGIONS] == pytest.approx(w.norm.r, abs=1e-6)
             assert [got["vdisp_fraction"][n] for n in SUBREGIONS] == pytest.approx(1 - w.vdisp.r, abs=1e-6)
             sources.update(by)
-        assert {"both", "v-disparity", None} <= sources or (fuse == "plane" and None in sources)
+        assert {"both", second, None} <= sources or (fuse == "plane" and None in sources)
         # the sequence: one detector stepped over the frames
         csv, plot = tmp_path / f"{fuse}.csv", tmp_path / f"{fuse}.png"
         assert _both(["detect", "--left-dir", str(ld), "--right-dir", str(rd), "--mapping", str(fitted),
@@ -333,7 +334,7 @@ def test_fuse_flags_are_the_fused_detectors(pairs: list[Path], fitted: Path, tmp
         rows = csv.read_text().splitlines()
         head = rows[0].split(",")
         for rec, row, w in zip(recs, rows[1:], want, strict=True):
-            by = [_by(a, b) for a, b in zip(w.norm.obstacle, w.vdisp.obstacle, strict=True)]
+            by = [_by(a, b, second) for a, b in zip(w.norm.obstacle, w.vdisp.obstacle, strict=True)]
             assert [rec["flagged_by"][n] for n in SUBREGIONS] == by
             assert [rec["obstacle"][n] for n in SUBREGIONS] == w.detection.obstacle.tolist()
             assert rec["decision"] == w.detection.decision

@@ -33,7 +33,7 @@ FUSE_HELP = ("OR match-norm with a disparity detector per sub-region (stereo-rob
              " reduced to ~160 px wide against the mapping's road disparity (misses 11-27 %%, ~1.3 times its time);"
              " vdisp-half: SGBM v-disparity on the pair halved, the ROI's rows only (9-20 %%, ~2.5 times); vdisp: SGBM"
              " on the whole frame (9-21 %%, ~12 times). Needs --score match-norm; each flag says which detector raised"
-             " it (v-disparity: the second one, also with --fuse plane)")
+             " it (v-disparity, or road-plane with --fuse plane)")
 SCORE_HELP = ("match-norm (the default): the match score after a tone curve per sub-region maps the remapped left"
               " image's grey levels onto the right's and an online correction of the road's disparity (from the"
               " frame's road texture, pooled over recent frames): robust to camera gain/offset differences and"
@@ -188,7 +188,7 @@ def _detect_pair_fused(args: argparse.Namespace, config, roi, fuse: str) -> int:
     ts = config.thresholds
     tt = f"T = {ts[0]:g}" if len(set(ts.tolist())) == 1 else "T = " + "/".join(f"{t:g}" for t in ts)
     frac = "/".join(f"{v:.3f}" for v in both.vdisp_fraction)
-    print(f"{'; '.join(parts)} ({config.score}, {tt}, OR v-disparity {fuse}: obstacle fraction {frac});"
+    print(f"{'; '.join(parts)} ({config.score}, {tt}, OR {both.second} {fuse}: obstacle fraction {frac});"
           f" decision {det.decision}")
     return 0
 

@@ -113,4 +113,6 @@ def test_flagged_by_names_the_detector() -> None:
     norm, vdisp = det([True, False, True]), det([False, True, True])
     both = FusedDetection(det([True, True, True]), norm, vdisp)
     assert flagged_by(both) == ("match-norm", "v-disparity", "both")
+    # the road-plane cue's fusion (--fuse plane) names its own second detector
+    assert flagged_by(FusedDetection(both.detection, norm, vdisp, "road-plane")) == ("match-norm", "road-plane", "both")
     assert flagged_by(FusedDetection(det([False] * 3), det([False] * 3), det([False] * 3))) == (None, None, None)

@@ -322,8 +322,8 @@ class FrameRecord:
     obstacle: tuple[bool, bool, bool]
     decision: str
     time_s: float
-    #: with ``fuse``: which detector flagged each sub-region (``match-norm``, ``v-disparity``,
-    #: ``both`` or None) and v-disparity's obstacle fraction per sub-region; None without
+    #: with ``fuse``: which detector flagged each sub-region (``match-norm``, ``v-disparity`` or
+    #: ``road-plane``, ``both`` or None) and v-disparity's obstacle fraction per sub-region; None without
     by: tuple[str | None, str | None, str | None] | None = None
     vdisp_fraction: tuple[float, float, float] | None = None
 
@@ -403,8 +403,9 @@ def detect_sequence(left_dir: str | Path, right_dir: str | Path, mapping_path: s
 
 def sequence_csv(records: Sequence[FrameRecord]) -> str:
     """The records as CSV text: frame, left, right, r and obstacle per sub-region, decision, time_ms;
-    records of a fused run (``by`` set) add ``by_<sub-region>`` (match-norm, v-disparity, both or
-    empty) and ``vdisp_<sub-region>`` (v-disparity's obstacle fraction) before ``decision``."""
+    records of a fused run (``by`` set) add ``by_<sub-region>`` (match-norm, v-disparity or
+    road-plane (``--fuse plane``), both or empty) and ``vdisp_<sub-region>`` (the second
+    detector's obstacle fraction) before ``decision``."""
     from focalnav.systems.stereo.config import SUBREGIONS
 
     fused = bool(records) and records[0].by is not None
@@ -438,14 +439,14 @@ def sequence_plot(records: Sequence[FrameRecord], thresholds: Sequence[float], p
         ax.axhline(thresholds[k], color="tab:red", lw=0.8, ls="--", label=f"T = {thresholds[k]:g}")
         flagged = r[:, k] < thresholds[k]
         ax.plot(np.nonzero(flagged)[0], r[flagged, k], "x", color="tab:red", ms=4)
-        if records and records[0].by is not None:  # a fused run: v-disparity's own flags too
-            vd = np.array([rec.by[k] in ("v-disparity", "both") for rec in records])  # type: ignore[index]
-            ax.plot(np.nonzero(vd)[0], r[vd, k], "^", mfc="none", color="tab:purple", ms=6, label="v-disparity")
+        if records and records[0].by is not None:  # a fused run: the second detector's own flags too
+            vd = np.array([rec.by[k] not in (None, "match-norm") for rec in records])  # type: ignore[index]
+            ax.plot(np.nonzero(vd)[0], r[vd, k], "^", mfc="none", color="tab:purple", ms=6, label="disparity detector")
         ax.set_ylabel(name)
         ax.legend(loc="lower left", fontsize=7)
     axes[-1].set_xlabel("frame")
     fig.suptitle("stereo detect: score per sub-region (x: obstacle)" if not records or records[0].by is None
-                 else "stereo detect: match-norm score per sub-region (x: its obstacle; ^: v-disparity's)")
+                 else "stereo detect: match-norm score per sub-region (x: its obstacle; ^: the disparity detector's)")
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=100)
     plt.close(fig)

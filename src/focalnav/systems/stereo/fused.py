@@ -47,11 +47,14 @@ class FusedDetection:
     """One frame of :class:`FusedDetector`: ``detection`` (``r``: match-norm's score per
     sub-region (3,); ``obstacle``: either detector's flag; the decision from them; ``time_s``:
     both detectors' time, s), ``norm`` and ``vdisp`` (each detector's own result) and
-    ``vdisp_fraction`` (3,): v-disparity's obstacle pixels / valid pixels per sub-region."""
+    ``vdisp_fraction`` (3,): the second detector's obstacle pixels / valid pixels per sub-region;
+    ``second``: that detector's name in :func:`flagged_by` (``"v-disparity"`` or
+    ``"road-plane"``, the cue of ``--fuse plane``)."""
 
     detection: StereoDetection
     norm: StereoDetection
     vdisp: StereoDetection
+    second: str = "v-disparity"
 
     @property
     def vdisp_fraction(self) -> np.ndarray:
@@ -88,7 +91,8 @@ class FusedDetector:
         obstacle = a.obstacle | b.obstacle
         # the turn direction from the lower of the two scores (both: 1 = clear)
         decision = decide(obstacle, np.minimum(a.r, b.r), self.config.front_action)
-        return FusedDetection(StereoDetection(a.r, obstacle, decision, a.time_s + b.time_s), a, b)
+        second = "road-plane" if isinstance(self._vdisp, RoadPlaneCue) else "v-disparity"
+        return FusedDetection(StereoDetection(a.r, obstacle, decision, a.time_s + b.time_s), a, b, second)
 
     def step(self, left: Any, right: Any, *, images: bool = False) -> StereoDetection:
         """The fused detection of one pair (``images`` is accepted for the detectors' common
@@ -125,16 +129,18 @@ def _cue(norm: StereoDetector, vdisp: VDisparityConfig | PlaneCueConfig) -> VDis
 #: ``match-norm-or-vdisp-half``, ``plane`` = its ``match-norm-or-plane``.
 FUSE_VDISP = {"vdisp": VDisparityConfig(), "vdisp-half": HALF_VDISP, "plane": PLANE_CUE}
 
-#: Which detector flagged a sub-region (:func:`flagged_by`); None: neither.
+#: Which detector flagged a sub-region (:func:`flagged_by`); None: neither. The second name is
+#: the v-disparity fusions'; with the road-plane cue (``--fuse plane``) it is ``"road-plane"``.
 FLAGGED_BY = ("match-norm", "v-disparity", "both")
 
 
 def flagged_by(result: FusedDetection) -> tuple[str | None, ...]:
-    """Per sub-region (3,): ``"match-norm"``, ``"v-disparity"``, ``"both"`` or None (not
+    """Per sub-region (3,): ``"match-norm"``, the second detector's name
+    (``result.second``: ``"v-disparity"`` or ``"road-plane"``), ``"both"`` or None (not
     flagged), from each detector's own flag."""
     out: list[str | None] = []
     for a, b in zip(result.norm.obstacle, result.vdisp.obstacle, strict=True):
-        out.append(FLAGGED_BY[2] if a and b else FLAGGED_BY[0] if a else FLAGGED_BY[1] if b else None)
+        out.append(FLAGGED_BY[2] if a and b else FLAGGED_BY[0] if a else result.second if b else None)
     return tuple(out)
 
 
