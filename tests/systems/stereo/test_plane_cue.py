@@ -68,9 +68,17 @@ def cue():
 
 def test_clear_road_is_clear_and_a_raised_face_is_seen_where_it_is(cue) -> None:
     left, right, _ = _pair()
-    clear = cue.step(left, right)
+    clear = cue.step(left, right, images=True)
     assert not clear.obstacle.any() and clear.decision == "go"
     assert (1.0 - clear.r).max() < 0.02
+    # the matcher's disparity on the reduced grid and the table's road plane there both against
+    # the truth (reduced pixel (i, j) on full-size pixel (f i, f j); reduced px)
+    x0, y0, x1, y1 = cue.reduced_roi
+    truth = np.broadcast_to((_road_disparity(cue.factor * np.arange(y0, y1, dtype=float)) / cue.factor)[:, None],
+                            (y1 - y0, x1 - x0))
+    np.testing.assert_allclose(cue._road, truth, atol=1e-4)
+    ok = np.isfinite(clear.remapped)
+    assert ok.mean() > 0.6 and np.median(np.abs(clear.remapped[ok] - truth[ok])) < 0.15
     # a face at 24 px disparity (the road's there: 8-16 px) over part of the right sub-region
     left, right, cover = _pair(box=(230, 120, 290, 190), box_disp=24)
     hit = cue.step(left, right)
@@ -100,6 +108,12 @@ def test_reduction_factor_and_bad_input(cue) -> None:
         PlaneCueConfig(num_disparities=40)
     with pytest.raises(ConfigError, match="odd"):
         PlaneCueConfig(block_size=8)
+    with pytest.raises(ConfigError, match="at least 5 with matcher bm"):
+        PlaneCueConfig(block_size=3)
+    assert PlaneCueConfig(matcher="sgbm", block_size=3).block_size == 3
+    for field, bad in (("reduced_width", "160"), ("texture", 1.5), ("block_size", True)):
+        with pytest.raises(ConfigError, match=f"{field} must be an integer"):
+            PlaneCueConfig(**{field: bad})
     with pytest.raises(InputError, match="set up for"):
         cue.step(np.zeros((120, 160), np.float32), np.zeros((120, 160), np.float32))
 

@@ -56,7 +56,13 @@ class PlaneCueConfig:
     front_action: str = param("stop", "decision for an obstacle in front", choices=("stop", "turn"))
 
     def __post_init__(self) -> None:
+        for name in ("reduced_width", "num_disparities", "block_size", "speckle_window", "texture"):
+            v = getattr(self, name)  # OpenCV's setters take ints; validate() checks only the bounds
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+                raise ConfigError(f"{name} must be an integer, got {v!r}")
         validate(self)
+        if self.matcher == "bm" and self.block_size < 5:  # was silently raised to 5
+            raise ConfigError(f"block_size must be at least 5 with matcher bm (OpenCV StereoBM), got {self.block_size}")
         if self.num_disparities % 16:
             raise ConfigError(f"num_disparities must be a multiple of 16, got {self.num_disparities}")
         if self.block_size % 2 == 0:
