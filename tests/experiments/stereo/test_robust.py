@@ -57,6 +57,8 @@ def test_quick_trial_runs_and_the_do_nothing_baseline_scores_as_it_must() -> Non
     # the report's stereo headline: the default score's pooled miss rate on large obstacles, alone
     assert {x.name for x in metrics if x.headline} == {"match-norm/all/miss15"}
     assert next(x for x in metrics if x.headline).headline == robust.HEADLINE
+    # the 10 frames hold obstacle sub-region frames (3 here), so the checks below are not vacuous
+    assert m["always-go/all/fn"] > 0 and m["always-go/all/tn"] > 0
     for name in ("left-front", "front", "right-front", "all"):
         assert m[f"always-go/{name}/false_alarm"] == 0
         if m[f"always-go/{name}/tp"] + m[f"always-go/{name}/fn"] > 0:
