@@ -13,7 +13,7 @@ detector; the obstacle generator was designed on 100-101, v1 reported 200-204, v
 v3 400-404, so all are tuning seeds now (:data:`TUNING_SEEDS_V4`): the match-norm margin
 :data:`NORM_MARGIN` was fixed before v2's held-out run, the half-size v-disparity
 (:data:`~focalnav.systems.stereo.fused.HALF_VDISP`) was set on 200-201 and 300-303, the
-road-plane cue (:data:`~focalnav.systems.stereo.plane_cue.PLANE_CUE`) on 400-404.
+road-plane cue (:data:`~focalnav.systems.stereo.plane_cue.PLANE_CUE`) on 400-402.
 
 v3 -> v4: ``plane`` (the road-plane cue alone: OpenCV block matching on the pair reduced to
 ~160 px wide over the ROI's rows, pixels whose disparity exceeds the learned mapping's road
