@@ -100,9 +100,10 @@ class FusedDetector:
         return self.step_both(left, right).detection
 
     @classmethod
-    def around(cls, norm: StereoDetector, vdisp: VDisparityConfig | None = None) -> FusedDetector:
+    def around(cls, norm: StereoDetector, vdisp: VDisparityConfig | PlaneCueConfig | None = None) -> FusedDetector:
         """The fusion of an already built match-norm ``norm`` (its remap table reused, not built
-        again: the CLI's checks build it) with v-disparity ``vdisp`` (default: SGBM, whole frame);
+        again: the CLI's checks build it) with v-disparity or the road-plane cue ``vdisp``
+        (default: SGBM v-disparity, whole frame);
         the same detector as ``FusedDetector(norm.mapping, norm.roi, norm.image_shape,
         norm.config, vdisp)``."""
         self = cls.__new__(cls)
