@@ -166,7 +166,7 @@ def test_erosion_full_window_takes_k_steps(k: int, fused: bool) -> None:
 
 
 def test_erosion_steps_batch() -> None:
-    pairs = [_pair(k) for k in ("real-shift", "one", "empty")]
+    pairs = [_pair(k) for k in ("real-shift", "full", "one")]
     cfg = ErosionConfig(grid_rows=2, grid_cols=5)
     out = {}
     for fused in (True, False):
@@ -175,13 +175,19 @@ def test_erosion_steps_batch() -> None:
         ppa.mov("B", "PIX")
         ppa.capture(np.stack([c for c, _ in pairs]) / 255)
         ppa.mov("A", "PIX")
-        out[fused] = (erosion_steps(ppa, cfg), ppa.counts(), ppa.peek("A"), ppa.peek("B"))
-    steps, counts, a, b = out[True]
+        out[fused] = (erosion_steps(ppa, cfg), ppa.counts(), ppa.peek("A"), ppa.peek("B"),
+                      [ppa.peek(r) for r in ("R5", "R6", "R7", "R8")])
+    steps, counts, a, b, regs = out[True]
     assert steps.shape == (3, 2, 5)
+    # in the last window the chips' loops end at different steps (1, 20, 0): the fused path's
+    # final R_c/R_d of a chip whose window emptied sooner must be the lock-step program's
+    assert steps[:, -1, -1].tolist() == [1, 20, 0]
     for i in range(3):
         np.testing.assert_array_equal(steps[i], erosion_steps_reference(a[i], b[i], cfg))
     np.testing.assert_array_equal(steps, out[False][0])
     assert counts == out[False][1]
+    for r, got, want in zip(("R5", "R6", "R7", "R8"), regs, out[False][4], strict=True):
+        np.testing.assert_array_equal(got, want, err_msg=r)
 
 
 def test_grid_windows_cover_the_array() -> None:
