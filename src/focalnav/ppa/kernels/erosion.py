@@ -221,45 +221,6 @@ def _all_windows_fused(ppa: PPA, windows: list[tuple[int, int, int, int]], ra: s
     return steps.reshape(k_win, n_chips).T.copy()
 
 
-def _window_steps_fused(ppa: PPA, ra: str, rb: str, rc: str, rd: str,
-                        window: tuple[int, int, int, int], *,
-                        count_instructions: bool = True) -> np.ndarray:
-    """The window loop as array code on the window's bits only; same result and counts."""
-    r0, c0, r1, c1 = window
-    width = ppa.config.width
-    plane = bits.unpack(ppa.words[ra], width)[:, r0:r1 + 1, c0:c1 + 1]
-    sub = bits.pack(plane)
-    sub_w = c1 - c0 + 1
-    n_chips = plane.shape[0]
-    steps = np.zeros(n_chips, np.int64)
-    count = 0
-    last_c = None
-    while True:
-        alive = sub.reshape(n_chips, -1).any(axis=1)
-        if not alive.any():
-            break
-        steps[alive] += 1
-        comp = ~sub
-        comp[..., -1, :] &= bits.tail_mask(sub_w)
-        d = bits.neighbour_or(comp, sub_w, _erosion_directions(count), True)
-        sub &= ~d
-        last_c = comp
-        count += 1
-    # registers as the program leaves them: rb empty (eroded), rc/rd from the last iteration
-    full = np.zeros((n_chips, ppa.config.height, width), bool)
-    ppa.store_digital_words(rb, bits.pack(full))
-    if last_c is not None:
-        ppa.store_digital_words(rc, _embed(ppa, bits.unpack(last_c, sub_w), window, fill=True))
-        ppa.store_digital_words(rd, _embed_window_dnews(ppa, rc, count - 1))
-    if not count_instructions:
-        return steps
-    ppa.counter.add("set")
-    ppa.counter.add("digital", 1 + 2 * count)
-    ppa.counter.add("dnews", count)
-    ppa.counter.add("global_or", count + 1)
-    return steps
-
-
 def _embed(ppa: PPA, window_plane: np.ndarray, window: tuple[int, int, int, int], *,
            fill: bool) -> np.ndarray:
     r0, c0, r1, c1 = window
