@@ -285,23 +285,28 @@ def test_noisy_write_bit_identical_inside_the_knee(scale: float, with_fpn: bool)
         np.testing.assert_array_equal(out, _step_by_step(value, noise, fpn, scale, None))
 
 
-@pytest.mark.parametrize("knee, limit", [(128.0, 256.0), (100.0, 130.0)])
-def test_noisy_write_saturation_within_two_ulp_of_numpy_tanh(knee: float, limit: float) -> None:
+@pytest.mark.parametrize("knee, limit, with_fpn, scale", [
+    (128.0, 256.0, True, 1.0), (100.0, 130.0, True, 1.0),
+    # each branch of the out-of-place saturation pass (noise._saturate_into): no fixed
+    # pattern, and with the transfer loss
+    (128.0, 256.0, False, 1.0), (128.0, 256.0, False, 0.93), (100.0, 130.0, True, 0.93)])
+def test_noisy_write_saturation_within_two_ulp_of_numpy_tanh(knee: float, limit: float,
+                                                              with_fpn: bool, scale: float) -> None:
     """The only change of the fused pass: its float32 tanh; <= 2 ulp of the stored value,
     only beyond the knee, and still bounded by the limit."""
     rng = np.random.default_rng(8)
     value = rng.uniform(-600, 600, 65536 + 17).astype(np.float32)
     noise = (rng.standard_normal(value.shape) * 0.5).astype(np.float32)
-    fpn = (rng.standard_normal(value.shape) * 0.05).astype(np.float32)
+    fpn = (rng.standard_normal(value.shape) * 0.05).astype(np.float32) if with_fpn else None
     out = value.copy()
-    noisy_write(out, noise=noise, fpn=fpn, saturation=(knee, limit))
-    ref = _step_by_step(value, noise, fpn, 1.0, (knee, limit))
-    inside = np.abs(value + noise) <= knee
+    noisy_write(out, noise=noise, fpn=fpn, scale=scale, saturation=(knee, limit))
+    ref = _step_by_step(value, noise, fpn, scale, (knee, limit))
+    inside = np.abs(value * np.float32(scale) + noise) <= knee
     assert inside.sum() > 1000 and (~inside).sum() > 1000
     np.testing.assert_array_equal(out[inside], ref[inside])
     ulp = np.abs(out - ref) / np.spacing(np.abs(ref))
     assert ulp.max() <= 2.0, ulp.max()
-    assert np.abs(out - fpn).max() <= limit
+    assert np.abs(out - (0 if fpn is None else fpn)).max() <= limit
 
 
 def test_noisy_write_refuses_bad_arrays() -> None:
