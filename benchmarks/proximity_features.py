@@ -1,7 +1,7 @@
 """Benchmark of the 40-feature proximity pipeline on the simulated PPA vs the conventional
 OpenCV/NumPy version of the same features.
 
-Run: ``python benchmarks/proximity_features.py [--source loop|route] [--frames N] [--repeat R]``.
+Run: ``python benchmarks/proximity_features.py [--source loop | --source route [--frames N]] [--repeat R]``.
 Frames are rendered once by the world simulator (256 x 256): by default (``loop``) the frames of
 the closed loop that ``benchmarks/proximity_loop.py`` times (RC car, ``proximity-test-room-v1``,
 networks mode, seed 0; ~68 frames until the untrained networks' car collides), ``route`` the
@@ -96,7 +96,8 @@ def loop_frames() -> list[np.ndarray]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--frames", type=int, default=12)
+    parser.add_argument("--frames", type=int, default=None,
+                        help="frames of --source route (default 12); loop: the trial's own")
     parser.add_argument("--batch", type=int, default=8)
     parser.add_argument("--source", choices=("loop", "route"), default="loop",
                         help="loop: the closed loop's frames (default); route: --frames frames "
@@ -105,10 +106,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--clock", choices=("cpu", "wall"), default="cpu",
                         help="cpu: this process's CPU time (robust to a busy machine; default)")
     args = parser.parse_args(argv)
+    if args.frames is not None and args.source == "loop":  # would be silently ignored
+        parser.error("--frames applies to --source route (the loop's frames are its trial's)")
+    for name in ("frames", "batch", "repeat"):
+        if getattr(args, name) is not None and getattr(args, name) < 1:
+            parser.error(f"--{name} must be >= 1, got {getattr(args, name)}")
     CLOCK[0] = time.process_time if args.clock == "cpu" else time.perf_counter
     cv2.setNumThreads(1)
     frames = loop_frames() if args.source == "loop" else scenario_frames(
-        "proximity-train-room-a-v1", args.frames)
+        "proximity-train-room-a-v1", 12 if args.frames is None else args.frames)
     n = len(frames)
 
     def chip_run(level: int, batch: int | None):
