@@ -188,7 +188,7 @@ def _detect_pair_fused(args: argparse.Namespace, config, roi, fuse: str) -> int:
     ts = config.thresholds
     tt = f"T = {ts[0]:g}" if len(set(ts.tolist())) == 1 else "T = " + "/".join(f"{t:g}" for t in ts)
     frac = "/".join(f"{v:.3f}" for v in both.vdisp_fraction)
-    print(f"{'; '.join(parts)} ({config.score}, {tt}, OR {both.second} {fuse}: obstacle fraction {frac});"
+    print(f"{'; '.join(parts)} ({config.score}, {tt}, OR {both.second} (--fuse {fuse}): obstacle fraction {frac});"
           f" decision {det.decision}")
     return 0
 
