@@ -138,3 +138,12 @@ def test_figures_read_paths_stored_by_worker_trials(result_rows, tmp_path, monke
     assert (got.mode, got.vehicle, got.collided) == ("none", "rover", a.collided)
     rows = result_rows(pa.EXPERIMENT.id, trial.key, ms, seed=trial.seed, params=trial.params)
     assert [p.name for p in pa._figures(rows, tmp_path)] == ["proximity-avoidance-fig9.png"]
+    # the entry's key names the path format's version; an unreadable or incomplete entry is rerun
+    entry = pa._path_entry(pa._key(trial.params, trial.seed))
+    assert f'"version": {pa.PATH_CACHE_VERSION}' in (entry / "key.json").read_text()
+    monkeypatch.setattr(pa, "_run", lambda *args: "rerun")
+    for bad in (b"not an npz", b"PK\x03\x04 truncated"):
+        (entry / "path.npz").write_bytes(bad)
+        assert pa._trial_path(trial.params, trial.seed) == "rerun"
+    np.savez(entry / "path.npz", trajectory=a.trajectory)  # no collided / collision_object
+    assert pa._trial_path(trial.params, trial.seed) == "rerun"

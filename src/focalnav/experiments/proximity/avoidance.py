@@ -58,6 +58,7 @@ trained networks between runs (:mod:`focalnav.core.cache`).
 from __future__ import annotations
 
 import functools
+import zipfile
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -244,13 +245,17 @@ _BASELINE_WHAT = {"oracle": "true IR sensors (blind to the IR-dark container)",
 
 #: Cache kind of a trial's path (for the figures of a run whose trials ran in worker processes).
 PATH_CACHE_KIND = "proximity-avoidance-path"
+#: Bump when a trial's path for the same key changes (vehicle, controller, world, networks code),
+#: so that a cache kept from older code is not drawn beside new metrics.
+PATH_CACHE_VERSION = 1
 
 
 def _path_entry(key: tuple):
     from focalnav.core.cache import cache_entry
 
     # the key of _run: the data set's spec as its JSON, the rest as it is
-    return cache_entry(PATH_CACHE_KIND, {"run": [None if k is key[4] else k for k in key], "spec": key[4].to_json()})
+    return cache_entry(PATH_CACHE_KIND, {"version": PATH_CACHE_VERSION,
+                                         "run": [None if k is key[4] else k for k in key], "spec": key[4].to_json()})
 
 
 def _store_path(key: tuple, a: AvoidanceTrial) -> None:
@@ -279,8 +284,11 @@ def _trial_path(params, seed: int):
     key = _key(params, seed)
     entry = _path_entry(key)
     if entry is not None and (entry / "path.npz").exists():
-        with np.load(entry / "path.npz") as z:
-            return _Path(z["trajectory"], z["collided"], z["collision_object"], key[1], key[0])
+        try:
+            with open(entry / "path.npz", "rb") as fh, np.load(fh) as z:  # fh: closed on a bad zip too
+                return _Path(z["trajectory"], z["collided"], z["collision_object"], key[1], key[0])
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):  # unreadable entry: rerun
+            pass
     return _run(*key)
 
 
