@@ -1,6 +1,11 @@
-"""``proximity-avoidance-v4``: closed-loop obstacle avoidance (proximity paper IV-B, Fig. 9).
+"""``proximity-avoidance-v5``: closed-loop obstacle avoidance (proximity paper IV-B, Fig. 9).
 
-v4 (replaces v3): the networks in the loop are the mean over initialisation samples and mirror
+v5 (replaces v4): the trials run on the held-out seeds :data:`HELDOUT_SEEDS_V5` (100-129;
+v4's 0-29 are tuning data), and the car's networks trials react with the car's own rule
+(:data:`CAR_REACT_M`, :data:`CAR_STEER_GAIN`, chosen on tuning seeds); everything else as v4
+(:data:`EXPERIMENT_V4` stays as an unregistered object).
+
+v4 (replaced v3): the networks in the loop are the mean over initialisation samples and mirror
 twins of N = 12 networks (:data:`ENSEMBLE_NETS`, those of ``proximity-approach-v3``); the
 baselines' trials are unchanged.
 
