@@ -16,7 +16,7 @@ from focalnav.systems.vofail.courses import (
 )
 
 # small (200 evaluation patches per course); min_epoch and the mirror average on
-PARAMS = {"n_train": 400, "n_eval": 200, "epochs": 6, "lr": 3e-3, "label": "local", "profile": "quick",
+PARAMS = {"n_train": 400, "n_eval": 200, "epochs": 5, "lr": 3e-3, "label": "local", "profile": "quick",
           "distance_m": 80.0, "train": [1, 2], "val": [3, 6], "test": [4, 5], "place_split": False,
           "members": 1, "min_epoch": 2, "flip": True}
 
@@ -44,7 +44,7 @@ def test_trial_on_synthetic_courses(synthetic, result_rows, tmp_path):
     pytest.importorskip("torch")
     m = {x.name: x for x in vp._run_trial(Trial(key="local/seed0", seed=0, params=PARAMS))}
     assert m["patches.train"].value == 400 and m["course4.patches"].value == 200
-    assert 2 <= m["cnn.kept_epoch"].value <= 6  # min_epoch 2
+    assert 2 <= m["cnn.kept_epoch"].value <= 5  # min_epoch 2
     # flat sand (poor) vs textured gravel (good): everything but the majority separates them
     for name in ("cnn", "nearest_neighbour", "texture_logistic", "region_oracle"):
         assert m[f"{name}.test.balanced_accuracy"].value > 0.9, name
