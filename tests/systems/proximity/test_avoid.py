@@ -81,13 +81,15 @@ def test_tiny_networks_trial() -> None:
     assert np.all(np.isfinite(a.readings))
     # host time per stage (CPU ms per step): the library's clock reads enclose the wrapped
     # calls, so each stage is at least the wrapper's time and, the calls being nearly all of
-    # it, at most 1.25 x it + 0.2 ms per step (Camera and scene set-up; the feature masking and
-    # list building around the three network steps, ~0.1 ms)
+    # it, at most 1.25 x it + 1 ms per step (Camera and scene set-up; the feature masking and
+    # list building around the three network steps, ~0.1-0.3 ms; the slack is loose because
+    # the machine's load moves CPU time per call -- 0.2 ms failed once under pytest -n 2 --
+    # and still catches a stage that counts another's work: render and features are 3-6 ms)
     st = a.stage_times
     assert st.steps == len(a.timestamps) and st.rate_hz == 50.0
     for key in ("render", "features", "networks"):
         lib, wrapped = getattr(st, f"{key}_ms"), outer[key] * 1e3 / st.steps
-        assert 0 < wrapped <= lib + 1e-9 <= 1.25 * wrapped + 0.2, (key, lib, wrapped)
+        assert 0 < wrapped <= lib + 1e-9 <= 1.25 * wrapped + 1.0, (key, lib, wrapped)
     # the rest (physics, controller, bookkeeping) is what the whole run took beyond the stages:
     # not negative, and the four add up to the total (to rounding, 1e-9 ms)
     assert st.rest_ms > 0 and st.total_ms > st.render_ms + st.features_ms
