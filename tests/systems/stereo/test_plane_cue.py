@@ -126,7 +126,7 @@ def test_band_first_reduction_equals_reducing_the_whole_frame() -> None:
     for f in (2, 4):
         for roi in (ROI, (5, 3, 300, 237), (10, 180, 310, 240), (0, 0, 320, 60)):
             vd = VDisparityDetector(roi, (H, W), VDisparityConfig(downsample=f, roi_rows=True, num_disparities=16))
-            got, red, r0 = vd._reduced(left, right)
+            got, red, r0 = vd.reduced_disparity(left, right)
             a, b = left, right
             for _ in range(f // 2):
                 a, b = cv2.pyrDown(a), cv2.pyrDown(b)

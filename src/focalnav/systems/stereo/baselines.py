@@ -195,7 +195,7 @@ class VDisparityDetector:
         self.image_shape = tuple(image_shape)
         n, bs = config.num_disparities, config.block_size
         if config.matcher == "sgbm":
-            self._matcher = cv2.StereoSGBM.create(minDisparity=0, numDisparities=n, blockSize=bs,
+            self.matcher = cv2.StereoSGBM.create(minDisparity=0, numDisparities=n, blockSize=bs,
                                                   P1=8 * bs * bs, P2=32 * bs * bs, disp12MaxDiff=1,
                                                   uniquenessRatio=10, speckleWindowSize=100,
                                                   speckleRange=2, mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
@@ -207,19 +207,29 @@ class VDisparityDetector:
             bm.setSpeckleWindowSize(100)
             bm.setSpeckleRange(2)
             bm.setTextureThreshold(10)
-            self._matcher = bm
+            self.matcher = bm
 
     def disparity(self, left: np.ndarray, right: np.ndarray) -> np.ndarray:
         """(H, W) float32 disparity of the right image (px; NaN where none)."""
         l8 = np.clip(np.rint(left), 0, 255).astype(np.uint8)
         r8 = np.clip(np.rint(right), 0, 255).astype(np.uint8)
         # mirrored: the mirrored right image is the left (reference) image of the matcher
-        raw = self._matcher.compute(np.ascontiguousarray(r8[:, ::-1]), np.ascontiguousarray(l8[:, ::-1]))
+        raw = self.matcher.compute(np.ascontiguousarray(r8[:, ::-1]), np.ascontiguousarray(l8[:, ::-1]))
         d = raw[:, ::-1].astype(np.float32) / 16.0
         d[raw[:, ::-1] <= 0] = np.nan
         return d
 
-    def _reduced(self, left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, Roi, int]:
+    def reduced_roi(self) -> tuple[Roi, tuple[int, int]]:
+        """The ROI on the pair reduced by ``config.downsample`` (cv2.pyrDown rounds sizes up)
+        and the reduced frame's (rows, cols)."""
+        f = self.config.downsample
+        H, W = self.image_shape
+        for _ in range(f // 2):  # 2 -> once, 4 -> twice
+            H, W = (H + 1) // 2, (W + 1) // 2
+        x0, y0, x1, y1 = self.roi
+        return (x0 // f, y0 // f, min(W, -(-x1 // f)), min(H, -(-y1 // f))), (H, W)
+
+    def reduced_disparity(self, left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, Roi, int]:
         """Disparity (reduced px) of the rows ``r0:`` of the reduced pair that cover the reduced
         ROI, the reduced ROI and ``r0``: what :meth:`step` works on."""
         import cv2
@@ -229,9 +239,6 @@ class VDisparityDetector:
         H = left.shape[0]
         off = 0  # reduced rows cut off above before pyrDown
         if f > 1:
-            h_full = H
-            for _ in range(f // 2):  # the reduced size of the whole frame (cv2.pyrDown rounds up)
-                h_full = (h_full + 1) // 2
             if self.config.roi_rows:
                 # pyrDown only a band around the ROI's rows: a reduced row depends on the 5 rows
                 # around it one level up, so rows >= 4 reduced rows inside the band's edges equal
@@ -242,9 +249,7 @@ class VDisparityDetector:
                 left, right = left[off * f:cut_end], right[off * f:cut_end]
             for _ in range(f // 2):  # 2 -> once, 4 -> twice
                 left, right = cv2.pyrDown(left), cv2.pyrDown(right)
-            w = left.shape[1]
-            x0, y0, x1, y1 = x0 // f, y0 // f, min(w, -(-x1 // f)), min(h_full, -(-y1 // f))
-            H = h_full
+            (x0, y0, x1, y1), (H, _) = self.reduced_roi()
         r0, r1 = 0, H
         if self.config.roi_rows:
             pad = self.config.block_size
@@ -259,7 +264,7 @@ class VDisparityDetector:
         if self.config.downsample == 1 and not self.config.roi_rows:
             d, (x0, y0, x1, y1), r0 = self.disparity(left, right), self.roi, 0
         else:
-            d, (x0, y0, x1, y1), r0 = self._reduced(left, right)
+            d, (x0, y0, x1, y1), r0 = self.reduced_disparity(left, right)
         band = d[y0 - r0:y1 - r0]
         n = self.config.num_disparities
         valid_band = np.isfinite(band)

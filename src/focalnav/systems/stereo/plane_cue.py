@@ -7,7 +7,7 @@ image only along its edges); their disparity is larger than the road's at the sa
 - the pair is reduced (``cv2.pyrDown``, only a band around the ROI's rows) until it is about
   ``reduced_width`` px wide (320 x 240 -> halved once, 640 x 480 -> twice), and OpenCV block
   matching (or SGBM) gives the disparity of the right image over the ROI's rows
-  (:meth:`VDisparityDetector._reduced`);
+  (:meth:`VDisparityDetector.reduced_disparity`);
 - the road's disparity at every reduced ROI pixel comes from the remap table (the learned
   mapping: a right pixel's left source column minus its own column), plus match-norm's online
   road correction (``coef``: the column shift per ROI row it applied to the remap, which follows
@@ -101,20 +101,13 @@ class RoadPlaneCue:
         self._vd = VDisparityDetector(self.roi, self.image_shape,
                                       VDisparityConfig(matcher=config.matcher, num_disparities=config.num_disparities,
                                                        block_size=config.block_size, downsample=f, roi_rows=True))
-        if config.matcher == "bm":  # the cue's own block, speckle and texture settings
-            m = self._vd._matcher
-            m.setBlockSize(max(5, config.block_size))
-            m.setSpeckleWindowSize(config.speckle_window)
+        m = self._vd.matcher
+        m.setSpeckleWindowSize(config.speckle_window)
+        if config.matcher == "bm":  # the cue's own block and texture settings
+            m.setBlockSize(config.block_size)  # PlaneCueConfig refuses BM blocks under 5
             m.setTextureThreshold(config.texture)
-        else:
-            self._vd._matcher.setSpeckleWindowSize(config.speckle_window)
         X0, Y0, X1, Y1 = self.roi
-        H, W = self.image_shape
-        h_red, w_red = H, W
-        for _ in range(f // 2):
-            h_red, w_red = (h_red + 1) // 2, (w_red + 1) // 2
-        x0, y0, x1, y1 = X0 // f, Y0 // f, min(w_red, -(-X1 // f)), min(h_red, -(-Y1 // f))
-        self.reduced_roi = (x0, y0, x1, y1)
+        x0, y0, x1, y1 = self.reduced_roi = self._vd.reduced_roi()[0]
         # reduced pixel (i, j) sits on full-size pixel (f i, f j) (cv2.pyrDown's kernel is centred
         # on the even pixels); the nearest ROI pixel of the table gives the road's disparity there
         ti = np.clip(f * np.arange(y0, y1) - Y0, 0, Y1 - Y0 - 1)
@@ -134,7 +127,7 @@ class RoadPlaneCue:
             raise InputError(f"images are {left.shape}, the cue was set up for {self.image_shape}")
         start = time.perf_counter()
         f, cfg = self.factor, self.config
-        d, (x0, y0, x1, y1), r0 = self._vd._reduced(left, right)
+        d, (x0, y0, x1, y1), r0 = self._vd.reduced_disparity(left, right)
         band = d[y0 - r0:y1 - r0, x0:x1]
         road = self._road
         if coef is not None:
