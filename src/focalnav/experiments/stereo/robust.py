@@ -106,12 +106,18 @@ HELD_OUT_SEEDS_V3 = (400, 401, 402, 403, 404)
 #: profile looked at 400-404), fixed (and committed) before any run of it; 400-404 are tuning seeds
 #: from v4 on
 HELD_OUT_SEEDS_V4 = (500, 501, 502, 503, 504)
+#: held-out seeds of a v5 (a faster default path and a reworked road-plane cue, designed after v4's
+#: full profile looked at 500-504), fixed (and committed) before any run of it; 500-504 are tuning
+#: seeds from v5 on
+HELD_OUT_SEEDS_V5 = (600, 601, 602, 603, 604)
 #: what v2's constants (NORM_MARGIN) were set on
 TUNING_SEEDS_V2 = TUNING_SEEDS + HELD_OUT_SEEDS
 #: what v3's constants (HALF_VDISP) were set on
 TUNING_SEEDS_V3 = TUNING_SEEDS_V2 + HELD_OUT_SEEDS_V2
 #: what v4's constants (its disparity cue) may be set on
 TUNING_SEEDS_V4 = TUNING_SEEDS_V3 + HELD_OUT_SEEDS_V3
+#: what v5's constants may be set on
+TUNING_SEEDS_V5 = TUNING_SEEDS_V4 + HELD_OUT_SEEDS_V4
 #: the right camera's photometric difference (as calibrated) and the rig's pose while driving
 CONDITIONS = {
     "identical": {},
