@@ -118,6 +118,10 @@ PROFILES_V4 = {k: {**PROFILES[k], **ENSEMBLE_NETS[k]} for k in PROFILES}
 #: chip and sensor noise): fixed and committed before any trial ran on them. Seeds 0-29 (v2-v4's)
 #: are tuning data since v4's numbers were looked at. The quick profile keeps the first 3.
 HELDOUT_SEEDS_V5 = tuple(range(100, 130))
+#: Held-out closed-loop seeds of ``proximity-avoidance-v6`` (issue 24, fourth pass): fixed and
+#: committed before any trial ran on them (12:4x UTC, stop 30). v5's 100-129 and v2-v4's 0-29
+#: were looked at and are tuning data from now on.
+HELDOUT_SEEDS_V6 = tuple(range(200, 230))
 #: Paper Fig. 9 (collisions as a rate per trial; speeds in m/s in x in (-1, 1)).
 PAPER = {"car": {"container_collided": 2 / 30, "min_speed": 0.90, "max_speed": 1.87, "mean_speed": 1.15},
          "rover": {"container_collided": 0.0, "min_speed": 0.64, "max_speed": 0.74, "mean_speed": 0.71}}
