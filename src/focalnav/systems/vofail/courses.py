@@ -47,6 +47,25 @@ VAL_COURSE_SEEDS_V5 = (7, 8, 101, 102, 103, 201, 202, 203)
 #: Held-out courses of ``vofail-prediction-v5``, fixed here (issue 16, third round) before any
 #: v5 design run and never looked at while designing: only for v5's final table.
 TEST_COURSE_SEEDS_V5 = (301, 302, 303)
+#: v6 held-out draw rule (issue 16, fourth round), written down and committed before any v6
+#: course was driven or any method run on it: candidates are taken in this order, and a
+#: candidate is accepted when, on its full-profile data (100 m), each label (the paper's
+#: since-restart and the local one) has a minority class of at least
+#: :data:`TEST_MIN_MINORITY_V6` of the patches -- checked from the labels alone, no method run
+#: (v5's course 303 was 100 % good on the local label, so its balanced accuracy was degenerate).
+#: The first :data:`TEST_N_V6` accepted candidates are the v6 held-out courses.
+TEST_CANDIDATES_V6 = tuple(range(401, 421))
+TEST_MIN_MINORITY_V6 = 0.10
+TEST_N_V6 = 4
+
+
+def accepts_test_course_v6(good_since_restart: np.ndarray, good_local: np.ndarray) -> bool:
+    """The v6 held-out draw rule for one candidate course: both labels' (P,) bool arrays have a
+    minority class of at least :data:`TEST_MIN_MINORITY_V6` of the patches."""
+    for y in (np.asarray(good_since_restart, bool), np.asarray(good_local, bool)):
+        if not len(y) or min(y.mean(), 1.0 - y.mean()) < TEST_MIN_MINORITY_V6:
+            return False
+    return True
 
 #: The stereo camera of the course family (the ``vofail-offroad-v2`` mount's numbers).
 CAMERA = {"width": 320, "height": 240, "fov_deg": 90.0, "baseline_m": 0.24, "height_m": 1.4,
@@ -204,14 +223,18 @@ __all__ = [
     "COURSE_FAMILY_ID",
     "DRIFT_WINDOW_M",
     "SPEED_MPS",
+    "TEST_CANDIDATES_V6",
     "TEST_COURSE_SEEDS",
     "TEST_COURSE_SEEDS_V4",
     "TEST_COURSE_SEEDS_V5",
+    "TEST_MIN_MINORITY_V6",
+    "TEST_N_V6",
     "TRAIN_COURSE_SEEDS",
     "VAL_COURSE_SEEDS",
     "VAL_COURSE_SEEDS_V4",
     "VAL_COURSE_SEEDS_V5",
     "CourseData",
+    "accepts_test_course_v6",
     "course_config",
     "course_split",
     "course_split_v5",
