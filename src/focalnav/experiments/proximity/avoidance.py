@@ -119,7 +119,7 @@ PROFILES_V4 = {k: {**PROFILES[k], **ENSEMBLE_NETS[k]} for k in PROFILES}
 #: are tuning data since v4's numbers were looked at. The quick profile keeps the first 3.
 HELDOUT_SEEDS_V5 = tuple(range(100, 130))
 #: Held-out closed-loop seeds of ``proximity-avoidance-v6`` (issue 24, fourth pass): fixed and
-#: committed before any trial ran on them (12:4x UTC, stop 30). v5's 100-129 and v2-v4's 0-29
+#: committed before any trial ran on them (52d36af, 12:38 UTC, stop 30). v5's 100-129 and v2-v4's 0-29
 #: were looked at and are tuning data from now on.
 HELDOUT_SEEDS_V6 = tuple(range(200, 230))
 #: Paper Fig. 9 (collisions as a rate per trial; speeds in m/s in x in (-1, 1)).

@@ -249,6 +249,22 @@ def train_avoidance_nets(dataset: Dataset, *, mask: str = "1111", n_hidden: int 
                                       epochs=epochs, trainer=trainer) for side in ("left", "centre", "right"))
 
 
+def tie_break_sides(readings: np.ndarray, margin_m: float) -> np.ndarray:
+    """``readings`` (left, centre, right; m) with both side readings set to the larger of the
+    two when they differ by less than ``margin_m`` (m); unchanged otherwise.
+
+    The controller turns the centre intrusion towards the side that reads farther, left on a
+    tie (:func:`~focalnav.control.reactive.turn_terms`). An IR sensor reads exactly its 0.8 m
+    maximum on both sides of a head-on obstacle, so the tie holds and the turn keeps one
+    direction; two networks' outputs differ by a few cm of noise there, and the turn flipped
+    sides from step to step (issue 24, diagnosis on tuning seeds). Within the margin the
+    sides count as a tie, as for the IR sensor."""
+    r = np.array(readings, dtype=np.float64)
+    if margin_m > 0 and abs(r[0] - r[2]) < margin_m:
+        r[0] = r[2] = max(r[0], r[2])
+    return r
+
+
 def start_pose(seed: int, *, y_jitter_m: float = 0.3, yaw_jitter_rad: float = 0.15,
                scenario: str = SCENARIO) -> tuple[float, float, float]:
     """Seeded start (x, y, yaw): the scenario's start plus uniform y and heading jitter."""
@@ -262,7 +278,8 @@ def run_avoidance_trial(vehicle: str, models: Sequence[TrainedProximityNet] | st
                         duration_s: float = 6.0, y_jitter_m: float = 0.3, yaw_jitter_rad: float = 0.15,
                         config: ReactiveConfig = DEFAULT, flow_config: FlowBalanceConfig = FLOW_DEFAULT,
                         rate_hz: float = 50.0, scenario: str = SCENARIO, scene_seed: int | None = None,
-                        feature_config: ProximityFeatureConfig | None = None, error: int = 0) -> AvoidanceTrial:
+                        feature_config: ProximityFeatureConfig | None = None, error: int = 0,
+                        side_margin_m: float = 0.0) -> AvoidanceTrial:
     """Run one avoidance trial (see the module docstring).
 
     Parameters
@@ -277,12 +294,16 @@ def run_avoidance_trial(vehicle: str, models: Sequence[TrainedProximityNet] | st
         drive one room
     feature_config, error : the chip set-up and analog error level of the networks' features
         (default: the v1 set-up, level 0); they must match the networks' training data
+    side_margin_m : m, networks mode only: side readings closer than this count as a tie before
+        the controller (:func:`tie_break_sides`; 0: off); ``readings`` keep the networks' outputs
     """
     if vehicle not in VEHICLES:
         raise InputError(f"vehicle must be one of {sorted(VEHICLES)}, got {vehicle!r}")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise InputError(f"seed must be a non-negative integer, got {seed!r}")
     seed = int(seed)
+    if not (np.isfinite(side_margin_m) and side_margin_m >= 0):
+        raise InputError(f"side_margin_m must be a non-negative number of metres, got {side_margin_m!r}")
     if isinstance(models, str):
         if models not in BASELINE_MODES:
             raise InputError(f"models must be one of {BASELINE_MODES} or three networks, got {models!r}")
@@ -379,6 +400,8 @@ def run_avoidance_trial(vehicle: str, models: Sequence[TrainedProximityNet] | st
         else:
             r = np.nan_to_num(latest["r"], nan=config.react_m + 0.1)
         seen.append(r)
+        if mode == "networks" and side_margin_m > 0:
+            r = tie_break_sides(r, side_margin_m)
         if vehicle == "car":
             return CarCommand(steer=car_steer(r, config), speed=car_speed_profile(t, config))
         v, w = rover_twist(r, config)
@@ -416,4 +439,4 @@ def run_avoidance_trial(vehicle: str, models: Sequence[TrainedProximityNet] | st
 
 __all__ = ["BASELINE_MODES", "CONTAINER_ID", "FALSE_POSITIVE_RANGE_M", "MODES", "SCENARIO", "STAGES", "VEHICLES",
            "ZONE_X", "AvoidanceTrial", "StageTimes", "container_distance", "false_positive_measures", "object_kind", "run_avoidance_trial",
-           "start_pose", "train_avoidance_nets"]
+           "start_pose", "tie_break_sides", "train_avoidance_nets"]
