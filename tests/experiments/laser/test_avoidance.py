@@ -16,7 +16,8 @@ def test_trial_lists() -> None:
     assert [t.key for t in full if "summary" in t.params] == [
         "summary/faithful", "summary/best_no_memory", "summary/best", "summary/no_reaction"]
     assert len(next(t for t in full if t.key == "summary/best").params["runs"]) == 25
-    assert len(quick) == 4 * 4 + 4 and any(t.params.get("lighting") == "dark" for t in quick)
+    assert len(quick) == 4 * 2 + 4
+    assert [t.params["lighting"] for t in quick if t.params.get("pipeline") == "best"] == ["normal", "dark"]
     # only the best pipeline remembers obstacles; the others decide as the paper does (or not at all)
     assert {t.params["pipeline"]: t.params["memory_s"] for t in runs} == {
         "faithful": 0.0, "best_no_memory": 0.0, "best": la.MEMORY_S, "no_reaction": 0.0}

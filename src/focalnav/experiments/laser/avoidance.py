@@ -36,8 +36,9 @@ avoided (13 of 14, 92.8 %), waypoints (950), miscalculated waypoints (33) and th
 relative error of the waypoint distances (3.63 % after the paper corrected five bad table
 entries; 4.7 % before).
 
-Profiles: ``quick`` 4 runs of 15 s per pipeline (one dark); ``full`` 25 runs of 40 s per
-pipeline (five dark), the paper's scale.
+Profiles: ``quick`` 2 runs of 15 s per pipeline (the second dark; a smoke test: it was 4 runs
+until 2026-12-17, cut to keep the whole quick profile under 8 minutes -- the full profile is
+unchanged); ``full`` 25 runs of 40 s per pipeline (five dark), the paper's scale.
 """
 
 from __future__ import annotations
@@ -55,7 +56,7 @@ from focalnav.systems.laser.avoid import LaserRun, Pipeline, make_pipeline, run_
 from focalnav.systems.laser.controller import LaserDecisionConfig
 from focalnav.systems.laser.sim import SCENARIOS
 
-PROFILES = {"quick": {"runs": 4, "duration_s": 15.0}, "full": {"runs": 25, "duration_s": 40.0}}
+PROFILES = {"quick": {"runs": 2, "duration_s": 15.0}, "full": {"runs": 25, "duration_s": 40.0}}
 #: name -> (detector, calibration method, obstacle memory s; 0 = the paper's decisions)
 PIPELINES = {"faithful": ("faithful", "lagrange", 0.0), "best_no_memory": ("robust", "pchip", 0.0),
              "best": ("robust", "pchip", 8.0), "no_reaction": ("robust", "pchip", 0.0)}
@@ -314,6 +315,6 @@ EXPERIMENT = register(Experiment(
         "does not define it). The rms error is relative, over the dots of all waypoints.",
         "Success means no collision during the run's fixed duration (the paper's runs ended "
         "at a goal). Obstacles counted are those a dot landed on within 0.6 m.",
-        "The quick profile's 4 short runs per pipeline are a smoke test, not the paper's scale.",
+        "The quick profile's 2 short runs per pipeline are a smoke test, not the paper's scale.",
     ),
 ))
