@@ -229,6 +229,12 @@ class CNNConfig:
     augment: bool = param(False, "augment each batch: random left-right flip and a brightness gain in "
                                  "[1 - gain_jitter, 1 + gain_jitter] (the courses' sun level varies)")
     gain_jitter: float = param(0.2, "brightness gain jitter of the augmentation (fraction)", ge=0, lt=1)
+    offset_jitter: float = param(0.0, "augmentation: a grey-level offset drawn from [-offset_jitter, "
+                                      "+offset_jitter] added after the gain (0: none; v6's photometric jitter)",
+                                 ge=0, le=128)
+    gamma_jitter: float = param(0.0, "augmentation: a gamma exp(u), u uniform in [-log(1 + gamma_jitter), "
+                                     "+log(1 + gamma_jitter)], applied to x / 255 before the gain (0: none)",
+                                ge=0, le=4)
     cosine_lr: bool = param(False, "cosine learning-rate decay to zero over the training (else constant)")
     keep_best: bool = param(False, "keep the weights of the epoch with the best validation balanced accuracy "
                                    "(early stopping; else the last epoch's)")
@@ -419,13 +425,25 @@ def oversample(x: np.ndarray, y: np.ndarray, rng: np.random.Generator, noise: fl
     return np.concatenate([x, np.clip(xe, 0, 255)]), np.concatenate([y, y[extra]])
 
 
-def augment_batch(x: np.ndarray, rng: np.random.Generator, gain_jitter: float) -> np.ndarray:
-    """A training batch ``x`` (B, h, w) float32 grey levels, each patch scaled by a brightness
-    gain drawn uniformly from [1 - gain_jitter, 1 + gain_jitter] (clipped to 0..255), then half
-    of them (each with probability 0.5) flipped left-right; a new array (B, h, w) float32.
-    The draws are B gains, then B flips."""
+def augment_batch(x: np.ndarray, rng: np.random.Generator, gain_jitter: float, *, offset_jitter: float = 0.0,
+                  gamma_jitter: float = 0.0) -> np.ndarray:
+    """A training batch ``x`` (B, h, w) float32 grey levels, each patch (with ``gamma_jitter``
+    > 0 first put through a gamma 255 (x / 255)^g, log g uniform in +-log(1 + gamma_jitter))
+    scaled by a brightness gain drawn uniformly from [1 - gain_jitter, 1 + gain_jitter], shifted
+    by an offset uniform in +-``offset_jitter`` grey levels (if > 0), clipped to 0..255, then
+    half of them (each with probability 0.5) flipped left-right; a new array (B, h, w) float32.
+    The draws are B gains, then B offsets and B gammas (only where enabled), then B flips, so
+    with both new jitters 0 the draws (and the batch) are v5's."""
     gain = rng.uniform(1.0 - gain_jitter, 1.0 + gain_jitter, len(x)).astype(np.float32)
-    out = np.clip(x * gain[:, None, None], 0, 255)
+    offset = rng.uniform(-offset_jitter, offset_jitter, len(x)).astype(np.float32) if offset_jitter > 0 else None
+    if gamma_jitter > 0:
+        lg = np.log1p(gamma_jitter)
+        g = np.exp(rng.uniform(-lg, lg, len(x))).astype(np.float32)
+        x = 255.0 * (np.clip(x, 0, 255) / np.float32(255.0)) ** g[:, None, None]
+    out = x * gain[:, None, None]
+    if offset is not None:
+        out = out + offset[:, None, None]
+    out = np.clip(out, 0, 255).astype(np.float32, copy=False)
     flip = rng.random(len(x)) < 0.5
     out[flip] = out[flip, :, ::-1]
     return out
@@ -472,7 +490,8 @@ def _train_member(x: np.ndarray, y: np.ndarray, xv, yv, groups, cfg: CNNConfig, 
                 b = order[i:i + cfg.batch_size]
                 if len(b) < 2:
                     continue
-                xb = augment_batch(x[b], rng, cfg.gain_jitter) if cfg.augment else x[b]
+                xb = augment_batch(x[b], rng, cfg.gain_jitter, offset_jitter=cfg.offset_jitter,
+                                   gamma_jitter=cfg.gamma_jitter) if cfg.augment else x[b]
                 opt.zero_grad()
                 loss = lossf(net(torch.from_numpy((xb - 128.0) / 64.0)[:, None]), yt[b])
                 loss.backward()
