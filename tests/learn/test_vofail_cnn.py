@@ -174,6 +174,23 @@ def test_augment_batch_scales_each_patch_then_flips_about_half():
     np.testing.assert_array_equal(augment_batch(x, np.random.default_rng(7), 0.0)[~flips], x[~flips])
 
 
+def test_augment_batch_photometric_jitter_matches_a_per_patch_formula():
+    x = np.random.default_rng(4).uniform(0, 255, (300, 3, 5)).astype(np.float32)
+    got = augment_batch(x, np.random.default_rng(9), 0.3, offset_jitter=20.0, gamma_jitter=0.5)
+    # by hand, per patch, in float64 from the same draws (gains, offsets, gammas, then flips)
+    r = np.random.default_rng(9)
+    gains = r.uniform(0.7, 1.3, 300).astype(np.float32)
+    offs = r.uniform(-20.0, 20.0, 300).astype(np.float32)
+    gam = np.exp(r.uniform(-np.log(1.5), np.log(1.5), 300)).astype(np.float32)
+    flips = r.random(300) < 0.5
+    for k in range(300):
+        want = np.clip(255.0 * (x[k].astype(float) / 255.0) ** float(gam[k]) * float(gains[k]) + float(offs[k]), 0, 255)
+        np.testing.assert_allclose(got[k], np.fliplr(want) if flips[k] else want, atol=1e-3)
+    assert got.dtype == np.float32 and np.ptp(offs) > 35 and 1 / 1.5 <= gam.min() and gam.max() <= 1.5
+    assert gam.min() < 0.75 and gam.max() > 1.35  # the gamma range is used, not a constant
+    assert not np.shares_memory(got, x)
+
+
 def test_ensemble_flip_average_grouped_early_stopping_and_round_trip(tmp_path, vofail_patches):
     pytest.importorskip("torch")
     from dataclasses import replace
