@@ -59,6 +59,13 @@ TEST_MIN_MINORITY_V6 = 0.10
 TEST_N_V6 = 4
 
 
+#: Held-out courses of ``vofail-prediction-v6`` drawn by the rule above (candidates 401-404 were
+#: all accepted, none rejected: since-restart good 0.845 / 0.644 / 0.653 / 0.392, local good
+#: 0.783 / 0.566 / 0.438 / 0.316), fixed here before any method was run on them or any v6 design
+#: run; never looked at while designing: only for v6's final table.
+TEST_COURSE_SEEDS_V6 = (401, 402, 403, 404)
+
+
 def accepts_test_course_v6(good_since_restart: np.ndarray, good_local: np.ndarray) -> bool:
     """The v6 held-out draw rule for one candidate course: both labels' (P,) bool arrays have a
     minority class of at least :data:`TEST_MIN_MINORITY_V6` of the patches."""
@@ -227,6 +234,7 @@ __all__ = [
     "TEST_COURSE_SEEDS",
     "TEST_COURSE_SEEDS_V4",
     "TEST_COURSE_SEEDS_V5",
+    "TEST_COURSE_SEEDS_V6",
     "TEST_MIN_MINORITY_V6",
     "TEST_N_V6",
     "TRAIN_COURSE_SEEDS",
