@@ -103,6 +103,19 @@ def test_tiny_networks_trial() -> None:
     for k in ("trajectory", "timestamps", "readings"):
         assert getattr(a, k).tobytes() == getattr(b, k).tobytes(), k
     assert (a.collided, a.collision_object, a.distance) == (b.collided, b.collision_object, b.distance)
+    # side_margin_m: the controller gets the side readings tied where they differ by less than
+    # the margin (1 m: every step), the trial keeps the networks' own outputs
+    fed = []
+    with mock.patch.object(avoid, "car_steer", lambda r, cfg: fed.append(np.array(r)) or 0.0):
+        c = run_avoidance_trial("car", nets, seed=0, duration_s=0.6, side_margin_m=1.0)
+    fed = np.array(fed)
+    raw = c.readings[:len(fed)]
+    assert len(fed) >= 20
+    assert np.array_equal(fed[:, 0], np.maximum(raw[:, 0], raw[:, 2])) and np.array_equal(fed[:, 0], fed[:, 2])
+    assert np.array_equal(fed[:, 1], raw[:, 1]) and not np.array_equal(raw[:, 0], raw[:, 2])
+    for bad in (-0.1, float("nan")):
+        with pytest.raises(InputError, match="side_margin_m"):
+            run_avoidance_trial("car", nets, seed=0, duration_s=0.1, side_margin_m=bad)
     with pytest.raises(InputError):
         run_avoidance_trial("car", nets[:2], seed=0)
     with pytest.raises(InputError):
@@ -143,3 +156,25 @@ def test_seeing_ir_avoids_what_blind_ir_hits() -> None:
         assert run_avoidance_trial("rover", "none", seed=s, duration_s=6.0).container_collided
         seeing = run_avoidance_trial("rover", "ir-seeing", seed=s, duration_s=6.0)
         assert not seeing.collided and seeing.passed
+
+
+def test_tie_break_keeps_the_turn_direction_of_a_head_on_obstacle() -> None:
+    from focalnav.control.reactive import ReactiveConfig, car_steer
+
+    cfg = ReactiveConfig(k_side_steer=4.0, k_centre_steer=5.0)
+    # head-on: the centre reads an obstacle, both sides nothing (0.8 m) with a few cm of
+    # seeded noise, as the side networks do (issue 24); the turn's sign follows the noise
+    rng = np.random.default_rng(5)
+    r = np.column_stack([0.8 + 0.02 * rng.standard_normal(50), np.linspace(0.68, 0.4, 50),
+                         0.8 + 0.02 * rng.standard_normal(50)])
+    plain = np.sign([car_steer(x, cfg) for x in r])
+    tied = np.sign([car_steer(avoid.tie_break_sides(x, 0.06), cfg) for x in r])
+    assert {-1.0, 1.0} <= set(plain)  # flips both ways without the margin
+    assert np.all(tied == 1.0)  # a tie turns left, as the IR sensor's exact 0.8 / 0.8 does
+    # beyond the margin the nearer side still decides: an obstacle at the left turns right
+    x = np.array([0.5, 0.6, 0.8])
+    assert np.array_equal(avoid.tie_break_sides(x, 0.06), x) and car_steer(avoid.tie_break_sides(x, 0.06), cfg) < 0
+    # inside it both sides read the larger one; 0 is off; the input is not changed
+    y = np.array([0.78, 0.6, 0.81])
+    assert np.array_equal(avoid.tie_break_sides(y, 0.06), [0.81, 0.6, 0.81])
+    assert np.array_equal(avoid.tie_break_sides(y, 0.0), y) and np.array_equal(y, [0.78, 0.6, 0.81])
