@@ -32,6 +32,20 @@ def test_course_splits_are_disjoint_and_fixed():
     assert TEST_COURSE_SEEDS_V4 == (201, 202, 203)  # v4's hold-out, named in docs/vofail.md
 
 
+def test_v6_held_out_draw_rule_needs_both_classes_of_both_labels():
+    from focalnav.systems.vofail.courses import (
+        TEST_CANDIDATES_V6,
+        TEST_COURSE_SEEDS_V6,
+        accepts_test_course_v6,
+    )
+
+    both = np.arange(100) < 50
+    assert accepts_test_course_v6(both, np.arange(100) < 90)  # 10 % minority: accepted
+    assert not accepts_test_course_v6(both, np.arange(100) < 91)  # 9 %: rejected (v5's course 303: 0 %)
+    assert not accepts_test_course_v6(np.ones(100, bool), both) and not accepts_test_course_v6([], both)
+    assert TEST_COURSE_SEEDS_V6 == TEST_CANDIDATES_V6[:4] == (401, 402, 403, 404)  # named in docs/vofail.md
+
+
 def test_record_course_drive_is_seeded_and_checks_input():
     a = record_course_drive(2, 2.0, noise_seed=1)
     b = record_course_drive(2, 2.0, noise_seed=1)

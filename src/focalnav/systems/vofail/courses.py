@@ -66,11 +66,28 @@ TEST_N_V6 = 4
 TEST_COURSE_SEEDS_V6 = (401, 402, 403, 404)
 
 
+#: v6 training courses: v5's 1-6 plus the looked-at 201-203 (v4's test, v5's validation) and
+#: 301-303 (v5's test): more places and sun levels to generalise from (issue 16, fourth round).
+TRAIN_COURSE_SEEDS_V6 = (1, 2, 3, 4, 5, 6, 201, 202, 203, 301, 302, 303)
+#: v6 validation courses (per-course early stopping): v4's validation 7, 8, 101-103.
+VAL_COURSE_SEEDS_V6 = (7, 8, 101, 102, 103)
+
+
+def course_split_v6(seed: int) -> str:
+    """``train``, ``val`` or ``test`` for a course seed in v6; other seeds are ``unused``."""
+    if seed in TEST_COURSE_SEEDS_V6:
+        return "test"
+    if seed in VAL_COURSE_SEEDS_V6:
+        return "val"
+    return "train" if seed in TRAIN_COURSE_SEEDS_V6 else "unused"
+
+
 def accepts_test_course_v6(good_since_restart: np.ndarray, good_local: np.ndarray) -> bool:
     """The v6 held-out draw rule for one candidate course: both labels' (P,) bool arrays have a
     minority class of at least :data:`TEST_MIN_MINORITY_V6` of the patches."""
     for y in (np.asarray(good_since_restart, bool), np.asarray(good_local, bool)):
-        if not len(y) or min(y.mean(), 1.0 - y.mean()) < TEST_MIN_MINORITY_V6:
+        k = int(y.sum())
+        if not len(y) or min(k, len(y) - k) < TEST_MIN_MINORITY_V6 * len(y) - 1e-9:  # counts: 1 - 0.9 < 0.1
             return False
     return True
 
@@ -238,14 +255,17 @@ __all__ = [
     "TEST_MIN_MINORITY_V6",
     "TEST_N_V6",
     "TRAIN_COURSE_SEEDS",
+    "TRAIN_COURSE_SEEDS_V6",
     "VAL_COURSE_SEEDS",
     "VAL_COURSE_SEEDS_V4",
     "VAL_COURSE_SEEDS_V5",
+    "VAL_COURSE_SEEDS_V6",
     "CourseData",
     "accepts_test_course_v6",
     "course_config",
     "course_split",
     "course_split_v5",
+    "course_split_v6",
     "record_course_drive",
     "region_window_drift",
     "split_of",
