@@ -185,3 +185,21 @@ def test_a_detector_given_the_mappings_table_steps_like_one_that_builds_it(rig) 
         StereoDetector(net, (20, 60, 200, 150), (180, 240), DEFAULT_CONFIG, table=table)
     with pytest.raises(InputError, match="remap table is for ROI"):
         StereoDetector(net, ROI, (200, 240), DEFAULT_CONFIG, table=table)
+
+
+def test_road_shift_with_its_mask_cache_equals_without(rig) -> None:
+    """The cached per-shift masks (a detector's fixed valid mask) give the same shift, on the
+    first call (filling the cache) and after."""
+    _, table, pair = rig
+    x0, y0, x1, y1 = table.roi
+    rows = np.arange(0, y1 - y0, 3)
+    cache: dict = {}
+    for k in range(3):
+        left, right = pair(k, shift_px=1.5)
+        x = remap(left, table, backend="opencv")[rows]
+        kw = dict(max_shift=4, bands=6, sigma=0.0, normalise=False, row_step=2, rows=rows, height=y1 - y0)
+        want = road_shift(x, right[y0:y1, x0:x1][rows], table.valid[rows], **kw)
+        got = road_shift(x, right[y0:y1, x0:x1][rows], table.valid[rows], cache=cache, **kw)
+        assert np.array_equal(got.shift_px, want.shift_px, equal_nan=True) and np.array_equal(got.coef, want.coef)
+        assert abs(want.coef[0]) > 0.5  # the shift was found, not a trivial zero
+    assert len(cache) == 1

@@ -53,6 +53,12 @@ def test_v2_frames_show_obstacles_until_they_end_and_v1_is_unchanged() -> None:
     assert np.isnan(seq.shadow_fraction).all()
     assert (seq.obstacle_fraction[:len(obs)].max(axis=1) > 0).sum() >= 4  # most events are in the ROI at t0
     assert (seq.obstacle_fraction[len(obs):] == 0).all()  # after the last window: clear road
+    # the dominant obstacle per sub-region: -1 exactly where none is; at its own t0 an event
+    # in the ROI is (nearly always) the one covering most of some sub-region
+    assert np.array_equal(seq.obstacle_id < 0, seq.obstacle_fraction == 0)
+    present = [k for k in range(len(obs)) if seq.obstacle_fraction[k].max() > 0.05]
+    assert sum(obs[k].object_id in seq.obstacle_id[k] for k in present) >= len(present) - 1
+    assert ((seq.obstacle_id == -1) | (seq.obstacle_id >= 10)).all()
     v1 = road_sequence(np.array([8.4]), seed=3)
     again = road_sequence(np.array([8.4]), seed=3, scenario="stereo-road-v1")
     assert np.array_equal(v1.left, again.left) and np.array_equal(v1.obstacle_fraction, again.obstacle_fraction)

@@ -116,6 +116,7 @@ class _NormPlan:
     tone_index: tuple[np.ndarray, ...]
     invalid: np.ndarray             # ~table.valid
     local: threading.local          # .ws: this thread's Workspace; .ok: {sigma: counted_mask(table.valid)}
+    cache: dict = field(default_factory=dict)  # road_shift's masks of `valid` (read-only once set)
 
     def workspace(self) -> Workspace:
         ws = getattr(self.local, "ws", None)
@@ -181,7 +182,7 @@ def _match_norm(left: np.ndarray, y: np.ndarray, table: RemapTable, config: Ster
     else:
         part_l = apply_luts(part, luts, roi, pv)
     shift = road_shift(part_l, py, pv, max_shift=config.norm_shift_px, bands=config.norm_bands, sigma=0.0,
-                       normalise=False, row_step=2, rows=rows, height=h, checked=True)
+                       normalise=False, row_step=2, rows=rows, height=h, checked=True, cache=plan.cache)
     coef = shift.coef if road_filter is None else np.asarray(road_filter(shift), np.float64)
     shifted = abs(coef[0]) >= 0.25 or abs(coef[0] + coef[1] * (h - 1)) >= 0.25  # less: the 3 x 3 test absorbs it
     plan.local.shifted = shifted

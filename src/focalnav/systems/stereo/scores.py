@@ -403,8 +403,13 @@ def grouped_grey_quantiles(groups: Any, percents: Any) -> np.ndarray:
     sizes = [np.size(g) for g in groups]
     if min(sizes, default=0) == 0:
         raise InputError("grey_quantiles needs at least one value per group")
-    idx = np.concatenate([np.clip(((np.asarray(g, np.float32).ravel() + np.float32(64.0)) * np.float32(4.0))
-                                  .astype(np.int32), 0, 1535) + 1536 * k for k, g in enumerate(groups)])
+    # all groups in one pass (the same float32 operations per value as group by group)
+    flat = np.concatenate([np.asarray(g, np.float32).ravel() for g in groups])
+    flat += np.float32(64.0)
+    flat *= np.float32(4.0)
+    idx = flat.astype(np.int32)
+    np.clip(idx, 0, 1535, out=idx)
+    idx += np.repeat(np.arange(0, 1536 * len(groups), 1536, dtype=np.int32), sizes)
     counts = np.bincount(idx, minlength=1536 * len(groups)).reshape(len(groups), 1536)
     cdf = np.cumsum(counts, axis=1) / np.asarray(sizes, np.float64)[:, None]
     # searchsorted per group in one call: group g's cdf (in [0, 1]) and q lifted by 2 g
@@ -440,7 +445,7 @@ def _line(x: np.ndarray, y: np.ndarray) -> np.ndarray:
 def road_shift(x: Any, y: Any, valid: np.ndarray, *, max_shift: int = 4, bands: int = 6,
                sigma: float = 1.0, cap: float = 12.0, normalise: bool = True,
                row_step: int = 3, rows: np.ndarray | None = None, height: int | None = None,
-               checked: bool = False) -> RoadShift:
+               checked: bool = False, cache: dict | None = None) -> RoadShift:
     """How far the remapped left ``x`` must move along the rows to meet the right ``y`` (both
     (h, w) over the ROI), per band of rows and as a line over the rows.
 
@@ -455,7 +460,9 @@ def road_shift(x: Any, y: Any, valid: np.ndarray, *, max_shift: int = 4, bands: 
     rows high (a subsampled remap; use ``row_step=1`` then). A
     band whose minimum lies at the search's edge is dropped (NaN). The line is a least-squares
     fit to the bands left, refitted once without bands more than 1 px off it; with fewer than
-    two bands it is constant (one band) or zero."""
+    two bands it is constant (one band) or zero. ``cache``: a dict the caller keeps for one
+    fixed ``valid`` (a detector's table): the per-shift masks and their row counts are kept
+    there (they depend on ``valid`` alone; the same values, computed once)."""
     import cv2
 
     xf, yf = _as_f32(x, "X", checked), _as_f32(y, "Y", checked)
@@ -495,13 +502,22 @@ def road_shift(x: Any, y: Any, valid: np.ndarray, *, max_shift: int = 4, bands: 
     present = band_of[starts]
     cost = np.full((2 * S + 1, bands), np.inf)
     # OpenCV on column-offset views (no copies) and row sums in float64: a third of NumPy's time
-    rsum, rcnt = np.empty((len(xs), 2 * S + 1)), np.empty((len(xs), 2 * S + 1))
-    vsf, vcf, ycc = vs.astype(np.float32), np.ascontiguousarray(vc, np.float32), np.ascontiguousarray(yc)
+    rsum = np.empty((len(xs), 2 * S + 1))
+    ycc = np.ascontiguousarray(yc)
+    key = ("road_shift", S, vs.shape, int(row_step))
+    masks = None if cache is None else cache.get(key)
+    if masks is None:
+        # the valid pairs of each shift and their row counts: fixed for a fixed valid mask
+        vsf, vcf = vs.astype(np.float32), np.ascontiguousarray(vc, np.float32)
+        ms = [cv2.multiply(vsf[:, i:i + n], vcf) for i in range(2 * S + 1)]
+        rcnt = np.stack([cv2.reduce(m, 1, cv2.REDUCE_SUM, dtype=cv2.CV_64F)[:, 0] for m in ms], axis=1)
+        masks = (ms, rcnt)
+        if cache is not None:
+            cache[key] = masks
+    ms, rcnt = masks
     for i in range(2 * S + 1):  # shift s = i - S
-        m = cv2.multiply(vsf[:, i:i + n], vcf)
-        d = cv2.multiply(cv2.min(cv2.absdiff(xs[:, i:i + n], ycc), float(cap)), m)
+        d = cv2.multiply(cv2.min(cv2.absdiff(xs[:, i:i + n], ycc), float(cap)), ms[i])
         rsum[:, i] = cv2.reduce(d, 1, cv2.REDUCE_SUM, dtype=cv2.CV_64F)[:, 0]
-        rcnt[:, i] = cv2.reduce(m, 1, cv2.REDUCE_SUM, dtype=cv2.CV_64F)[:, 0]
     num = np.add.reduceat(rsum, starts, axis=0)
     den = np.add.reduceat(rcnt, starts, axis=0)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -686,7 +702,8 @@ def apply_luts(x: np.ndarray, luts: np.ndarray, roi: Roi, valid: np.ndarray, *,
     idx = b.get("idx", x.shape, np.int32)
     np.copyto(idx, scaled, casting="unsafe")  # truncation, as astype(int32)
     idx += _lut_offsets(tuple(roi))[None, :]
-    out = np.take(luts.ravel(), idx, out=b.get("lut", x.shape))
+    # mode="clip": the indices are in range already, and "raise" buffers the output (a copy)
+    out = np.take(luts.ravel(), idx, out=b.get("lut", x.shape), mode="clip")
     np.copyto(out, np.float32(0.0), where=~np.asarray(valid, bool) if invalid is None else invalid)
     return out
 

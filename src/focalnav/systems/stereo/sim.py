@@ -71,6 +71,10 @@ class StereoSequence:
     obstacle_fraction : ndarray (F, 3), float64, obstacle pixels per sub-region (right view)
     shadow_fraction : ndarray (F, 3), float64, shadowed road pixels per sub-region (right view)
     calibration : RoadCalibration
+    obstacle_id : ndarray (F, 3), int64, the obstacle object id covering most of each
+        sub-region (right view; -1: none, or rendered without ``truth``): ids >= 500 are
+        ``stereo-road-v2``'s events (:func:`~focalnav.world.road.road_obstacles`, event
+        ``id - 500``), 10-499 the roadside blocks
     """
 
     left: np.ndarray
@@ -80,6 +84,7 @@ class StereoSequence:
     obstacle_fraction: np.ndarray
     shadow_fraction: np.ndarray
     calibration: RoadCalibration
+    obstacle_id: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.times_s)
@@ -93,6 +98,16 @@ def default_roi(width: int, height: int) -> Roi:
 
 def _fractions(mask: np.ndarray, roi: Roi) -> np.ndarray:
     return np.array([mask[y0:y1, x0:x1].mean() for x0, y0, x1, y1 in subregions(roi)])
+
+
+def _dominant_ids(object_id: np.ndarray, roi: Roi) -> np.ndarray:
+    """(3,) int64: per sub-region the obstacle id (>= OBSTACLE_ID) on most pixels, -1 if none."""
+    out = []
+    for x0, y0, x1, y1 in subregions(roi):
+        ids = object_id[y0:y1, x0:x1].ravel()
+        ids = ids[ids >= OBSTACLE_ID].astype(np.int64)
+        out.append(int(np.bincount(ids).argmax()) if ids.size else -1)
+    return np.array(out, np.int64)
 
 
 def road_sequence(times_s: np.ndarray, *, seed: int = 0, noise_sigma: float = 2.0,
@@ -151,7 +166,7 @@ def road_sequence(times_s: np.ndarray, *, seed: int = 0, noise_sigma: float = 2.
             (((cam.width - 1) / 2) ** 2 + ((cam.height - 1) / 2) ** 2)
         photometric = (right_gain * (1.0 - right_vignetting * r2)).astype(np.float32)
     gen = as_generator(np.random.SeedSequence(seed, spawn_key=(81,)).generate_state(1)[0].item())
-    lefts, rights, obst, shadow = [], [], [], []
+    lefts, rights, obst, shadow, ids = [], [], [], [], []
     for t, body2world in zip(times, route_poses(sc, times), strict=True):
         scene = sc.scene(seed, float(t)) if v2 is None else road_scene(seed, float(t), v2)
         lf = render(scene, cam, body2world.compose(left2body))
@@ -165,6 +180,7 @@ def road_sequence(times_s: np.ndarray, *, seed: int = 0, noise_sigma: float = 2.
             out.append(np.clip(img, 0, 255).astype(np.float32))
         if truth:
             obst.append(_fractions(rf.object_id >= OBSTACLE_ID, roi))
+            ids.append(_dominant_ids(rf.object_id, roi))
             if not shadow_truth:
                 shadow.append(np.full(3, np.nan))
                 continue
@@ -175,7 +191,8 @@ def road_sequence(times_s: np.ndarray, *, seed: int = 0, noise_sigma: float = 2.
     nan3 = np.full((len(times), 3), np.nan)
     calib = RoadCalibration(cam.K, left2body, right2body, float(mount.baseline_m))
     return StereoSequence(np.stack(lefts), np.stack(rights), times, roi,
-                          np.array(obst) if truth else nan3, np.array(shadow) if truth else nan3, calib)
+                          np.array(obst) if truth else nan3, np.array(shadow) if truth else nan3, calib,
+                          np.array(ids, np.int64) if truth else np.full((len(times), 3), -1, np.int64))
 
 
 @lru_cache(maxsize=8)
