@@ -395,6 +395,61 @@ def _fused_macro(op, s0, s1, s2, s3, nsrc, news, dst, bank, o1, o2, o3, fpn, sca
                                         base + k, fpn)
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
+def _fused_bus_knee(dst, s0, s1, s2, s3, nsrc, bank, off, fpn, add_fpn, scale, knee, span,
+                    buf):  # pragma: no cover - compiled
+    """One unmasked bus write that may pass the knee, in one pass of 64-PE blocks: per block
+    the values before saturation (-(s0 + ...) * scale + draw, :func:`_error_values`' float32
+    operations) into ``buf`` (>= 64 floats, not a source or ``dst``), then saturation (only on
+    a block holding a value beyond ``knee``: f is the identity elsewhere) and the fixed pattern
+    into ``dst`` -- :func:`_write`'s three whole-plane passes (sum, error, saturation) with the
+    block in L1. Sources may alias ``dst``: a block is read whole before it is written."""
+    inv_span = np.float32(1.0) / span
+    size = _U(dst.size)
+    step = _U(_BLOCK)
+    m1, one = np.float32(-1.0), np.float32(1.0)
+    start = _U(0)
+    while start < size:
+        n = min(step, size - start)
+        over = False
+        if nsrc == 1:
+            for i in range(n):
+                v = s0[start + i] * m1 * one * scale + bank[off + start + i]
+                over |= abs(v) > knee
+                buf[i] = v
+        elif nsrc == 2:
+            for i in range(n):
+                j = start + i
+                v = (-s0[j] - s1[j]) * one * one * scale + bank[off + j]
+                over |= abs(v) > knee
+                buf[i] = v
+        elif nsrc == 3:
+            for i in range(n):
+                j = start + i
+                v = (-s0[j] - s1[j] - s2[j]) * one * one * scale + bank[off + j]
+                over |= abs(v) > knee
+                buf[i] = v
+        else:
+            for i in range(n):
+                j = start + i
+                v = (-s0[j] - s1[j] - s2[j] - s3[j]) * one * one * scale + bank[off + j]
+                over |= abs(v) > knee
+                buf[i] = v
+        if over and add_fpn:
+            for i in range(n):
+                dst[start + i] = _tanh_sat(buf[i], knee, span, inv_span) + fpn[start + i]
+        elif over:
+            for i in range(n):
+                dst[start + i] = _tanh_sat(buf[i], knee, span, inv_span)
+        elif add_fpn:
+            for i in range(n):
+                dst[start + i] = buf[i] + fpn[start + i]
+        else:
+            for i in range(n):
+                dst[start + i] = buf[i]
+        start += n
+
+
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _macro_kernel(op, s0, s1, s2, s3, nsrc, news, dst, bank, o1, o2, o3, fpn, mask, flags,
                   scale, knee, span, scratch, scratch2, sums, boundary, height, width):
@@ -420,6 +475,10 @@ def _macro_kernel(op, s0, s1, s2, s3, nsrc, news, dst, bank, o1, o2, o3, fpn, ma
         else:
             _fused_macro(op, s0, s1, s2, s3, nsrc, news, dst, bank, o1, o2, o3, None, scale,
                          scratch, boundary, height, width, (flags & _F_INPLACE) != 0)
+        return
+    if op == OP_BUS and flags & _F_NOISE and flags & _F_KNEE and not flags & _F_MASK and nsrc:
+        _fused_bus_knee(dst, s0, s1, s2, s3, nsrc, bank, o1, fpn, (flags & _F_FPN) != 0,
+                        scale if flags & _F_SCALE else np.float32(1.0), knee, span, scratch)
         return
     if op == OP_BUS:
         _write(dst, s0, s1, s2, s3, nsrc, no, bank, o1, fpn, flags, scale, knee, span,
