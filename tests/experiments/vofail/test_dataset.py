@@ -1,4 +1,4 @@
-"""vofail-dataset-v5: profiles use the fixed course seeds; trial metrics on synthetic course data."""
+"""vofail-dataset-v6: profiles use the fixed course seeds; trial metrics on synthetic course data."""
 
 from __future__ import annotations
 
@@ -9,9 +9,12 @@ from focalnav.experiments.registry import Trial
 from focalnav.experiments.vofail import dataset as vd
 from focalnav.systems.vofail.courses import (
     TEST_COURSE_SEEDS_V5,
+    TEST_COURSE_SEEDS_V6,
     TRAIN_COURSE_SEEDS,
-    VAL_COURSE_SEEDS_V5,
+    TRAIN_COURSE_SEEDS_V6,
+    VAL_COURSE_SEEDS_V6,
     CourseData,
+    course_split_v6,
 )
 
 
@@ -37,14 +40,16 @@ def fake_course(course: int, distance_m: float = 80.0) -> CourseData:
 
 def test_profiles_use_the_fixed_course_seeds_and_quick_never_the_held_out_ones():
     full = vd._trials("full")
-    assert [t.params["course"] for t in full] == [*TRAIN_COURSE_SEEDS, *VAL_COURSE_SEEDS_V5, *TEST_COURSE_SEEDS_V5]
-    assert {t.params["role"] for t in full if t.params["course"] in TEST_COURSE_SEEDS_V5} == {"test"}
+    assert [t.params["course"] for t in full] == [*TRAIN_COURSE_SEEDS_V6, *VAL_COURSE_SEEDS_V6, *TEST_COURSE_SEEDS_V6]
+    assert {t.params["role"] for t in full if t.params["course"] in TEST_COURSE_SEEDS_V6} == {"test"}
     quick = vd._trials("quick")
     assert all(t.params["course"] in TRAIN_COURSE_SEEDS for t in quick) and len(quick) == 3
-    assert vd.EXPERIMENT.id == "vofail-dataset-v5"
-    # v5's held-out courses are new; v4's looked-at test courses 201-203 are v5 validation
-    assert TEST_COURSE_SEEDS_V5 == (301, 302, 303) and {201, 202, 203} <= set(VAL_COURSE_SEEDS_V5)
-    assert not set(TEST_COURSE_SEEDS_V5) & {*TRAIN_COURSE_SEEDS, *VAL_COURSE_SEEDS_V5}
+    assert vd.EXPERIMENT.id == "vofail-dataset-v6"
+    # v6's held-out courses are new (named in docs/vofail.md); v5's looked-at 301-303 train in v6
+    assert TEST_COURSE_SEEDS_V6 == (401, 402, 403, 404) and set(TEST_COURSE_SEEDS_V5) <= set(TRAIN_COURSE_SEEDS_V6)
+    assert not set(TEST_COURSE_SEEDS_V6) & {*TRAIN_COURSE_SEEDS_V6, *VAL_COURSE_SEEDS_V6}
+    assert not set(TRAIN_COURSE_SEEDS_V6) & set(VAL_COURSE_SEEDS_V6)
+    assert [course_split_v6(s) for s in (1, 301, 7, 103, 404, 999)] == ["train", "train", "val", "val", "test", "unused"]
 
 
 def test_trial_metrics_on_synthetic_course(monkeypatch, result_rows, tmp_path):
@@ -66,4 +71,4 @@ def test_trial_metrics_on_synthetic_course(monkeypatch, result_rows, tmp_path):
                                                                np.full(both["gravel"][1] // 2, 1.2)]))
     assert np.isnan(both["mud"][0]) and both["mud"][1] == 0
     rows = result_rows(vd.EXPERIMENT.id, "course1", vd._run_trial(t), params=t.params)
-    assert [p.name for p in vd._figures(rows, tmp_path)] == ["vofail-dataset-v5-drift.png"]
+    assert [p.name for p in vd._figures(rows, tmp_path)] == ["vofail-dataset-v6-drift.png"]

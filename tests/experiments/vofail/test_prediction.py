@@ -1,4 +1,4 @@
-"""vofail-prediction-v5 on synthetic course data (the real data is vofail-dataset-v5's)."""
+"""vofail-prediction-v6 on synthetic course data (the real data is vofail-dataset-v6's)."""
 
 from __future__ import annotations
 
@@ -10,15 +10,15 @@ from focalnav.core.errors import InputError
 from focalnav.experiments.registry import Trial, TrialSkipped
 from focalnav.experiments.vofail import prediction as vp
 from focalnav.systems.vofail.courses import (
-    TEST_COURSE_SEEDS_V5,
-    TRAIN_COURSE_SEEDS,
-    VAL_COURSE_SEEDS_V5,
+    TEST_COURSE_SEEDS_V6,
+    TRAIN_COURSE_SEEDS_V6,
+    VAL_COURSE_SEEDS_V6,
 )
 
 # small (200 evaluation patches per course); min_epoch and the mirror average on
 PARAMS = {"n_train": 400, "n_eval": 200, "epochs": 5, "lr": 3e-3, "label": "local", "profile": "quick",
           "distance_m": 80.0, "train": [1, 2], "val": [3, 6], "test": [4, 5], "place_split": False,
-          "members": 1, "min_epoch": 2, "flip": True}
+          "members": 1, "min_epoch": 2, "flip": True, "offset": 20.0, "gamma": 0.4}
 
 
 @pytest.fixture
@@ -33,11 +33,12 @@ def test_profiles():
     full = vp._trials("full")
     assert [t.key for t in full] == [f"{lab}/seed{s}" for lab in ("since-restart", "local") for s in (0, 1, 2)]
     p = full[0].params
-    assert (tuple(p["train"]), tuple(p["val"]), tuple(p["test"])) == (TRAIN_COURSE_SEEDS, VAL_COURSE_SEEDS_V5,
-                                                                       TEST_COURSE_SEEDS_V5)
-    assert [t.params["place_split"] for t in full] == [True, False, False] * 2
+    assert (tuple(p["train"]), tuple(p["val"]), tuple(p["test"])) == (TRAIN_COURSE_SEEDS_V6, VAL_COURSE_SEEDS_V6,
+                                                                       TEST_COURSE_SEEDS_V6)
+    assert [t.params["place_split"] for t in full] == [False] * 6  # v6: off (CPU time)
+    assert (p["offset"], p["gamma"]) == (20.0, 0.4)
     quick = vp._trials("quick")
-    assert len(quick) == 2 and not set(quick[0].params["test"]) & set(TEST_COURSE_SEEDS_V5)
+    assert len(quick) == 2 and not set(quick[0].params["test"]) & set(TEST_COURSE_SEEDS_V6)
 
 
 def test_trial_on_synthetic_courses(synthetic, result_rows, tmp_path):
@@ -69,10 +70,10 @@ def test_trial_on_synthetic_courses(synthetic, result_rows, tmp_path):
     # figures: the table and, per seed-0 trial, the training curve and a model file with its record
     rows = result_rows(vp.EXPERIMENT.id, "local/seed0", m.values(), seed=0, params=PARAMS)
     names = [f.name for f in vp._figures(rows, tmp_path)]
-    assert names == ["vofail-prediction-v5-table.png", "vofail-prediction-v5-local-training.png"]
+    assert names == ["vofail-prediction-v6-table.png", "vofail-prediction-v6-local-training.png"]
     from focalnav.learn.vofail_cnn import load_cnn
 
-    model = load_cnn(tmp_path / "vofail-prediction-v5-local-model.npz")
+    model = load_cnn(tmp_path / "vofail-prediction-v6-local-model.npz")
     assert model.info.is_smoke and model.info.label == "local" and model.info.training_courses == (1, 2)
     assert model.info.image_hw == (240, 320) and model.info.camera["height_m"] == 1.4
     assert model.info.data_summary["n_patches"] == 400 and model.config.flip_average
@@ -96,4 +97,4 @@ def test_without_pytorch_the_baselines_still_run(synthetic, monkeypatch, result_
     assert np.isnan(m["cnn.test.balanced_accuracy"].value) and "focalnav[torch]" in m["cnn.test.accuracy"].note
     assert m["nearest_neighbour.test.balanced_accuracy"].value > 0.9 and "cnn.final_train_loss" not in m
     rows = result_rows(vp.EXPERIMENT.id, "local/seed0", m.values(), seed=0, params=PARAMS)
-    assert [f.name for f in vp._figures(rows, tmp_path)] == ["vofail-prediction-v5-table.png"]
+    assert [f.name for f in vp._figures(rows, tmp_path)] == ["vofail-prediction-v6-table.png"]

@@ -1,7 +1,9 @@
-"""``vofail-dataset-v5``: stereo VO with the paper's restarts over procedural off-road courses
+"""``vofail-dataset-v6``: stereo VO with the paper's restarts over procedural off-road courses
 of the ``vofail-offroad-v3`` family, its drift per terrain class, and the labelled patches of
 each course (the VO-failure paper's Sec. III-B/C, Fig. 4 analogue). Replaces
-``vofail-dataset-v4`` (the same per-course data, :func:`~focalnav.systems.vofail.courses_v4.course_data_v4`;
+``vofail-dataset-v5`` (the same per-course data; v6 adds the held-out courses 401-404, drawn by
+a rule fixed beforehand that each holds both classes of both labels, and trains on 1-6, 201-203
+and 301-303, validating on 7, 8, 101-103), which replaced ``vofail-dataset-v4`` (the same per-course data, :func:`~focalnav.systems.vofail.courses_v4.course_data_v4`;
 v5 adds the new held-out courses 301-303 and makes v4's looked-at test courses 201-203
 validation courses), which replaced ``vofail-dataset-v3`` (whose VO held its pose when lost, so the paper's label stayed poor on
 well-tracked ground after a bad patch; see :mod:`focalnav.systems.vofail.courses_v4`), which
@@ -28,9 +30,8 @@ Profiles
 - ``quick`` (smoke test): 25 m of training courses 2, 1, 3 standing in for train, validation
   and test (course 1's first 25 m is all good on the local label); the held-out courses are
   never driven in the quick profile.
-- ``full``: 100 m of every course of the v5 splits: training 1-6, validation 7, 8, 101-103
-  (v3's test courses, looked at in v3) and 201-203 (v4's, looked at in v4), held-out test
-  301-303.
+- ``full``: 100 m of every course of the v6 splits: training 1-6, 201-203 (v4's test courses)
+  and 301-303 (v5's), validation 7, 8, 101-103 (v3's test courses), held-out test 401-404.
 """
 
 from __future__ import annotations
@@ -43,17 +44,17 @@ import numpy as np
 
 from focalnav.experiments.registry import Experiment, Metric, Trial, register
 from focalnav.systems.vofail.courses import (
-    TEST_COURSE_SEEDS_V5,
-    TRAIN_COURSE_SEEDS,
-    VAL_COURSE_SEEDS_V5,
+    TEST_COURSE_SEEDS_V6,
+    TRAIN_COURSE_SEEDS_V6,
+    VAL_COURSE_SEEDS_V6,
 )
 
 #: Course seeds per profile and split (the full profile's are those fixed in
 #: :mod:`focalnav.systems.vofail.courses`; the quick smoke test uses training courses only).
 PROFILES = {
     "quick": {"distance_m": 25.0, "train": (2,), "val": (1,), "test": (3,)},
-    "full": {"distance_m": 100.0, "train": TRAIN_COURSE_SEEDS, "val": VAL_COURSE_SEEDS_V5,
-             "test": TEST_COURSE_SEEDS_V5},
+    "full": {"distance_m": 100.0, "train": TRAIN_COURSE_SEEDS_V6, "val": VAL_COURSE_SEEDS_V6,
+             "test": TEST_COURSE_SEEDS_V6},
 }
 TERRAINS = ("gravel", "rock", "dirt", "sand", "grass", "mud")
 
@@ -72,14 +73,14 @@ def _trials(profile_name: str) -> Sequence[Trial]:
 @functools.lru_cache(maxsize=24)
 def course(course_seed: int, distance_m: float):
     """:class:`~focalnav.systems.vofail.courses.CourseData` of one course with the v4 labels
-    and its v5 split (cached in this process, and its drive and VO on disk under
+    and its v6 split (cached in this process, and its drive and VO on disk under
     ``FOCALNAV_CACHE_DIR``)."""
     from dataclasses import replace
 
-    from focalnav.systems.vofail.courses import course_split_v5
+    from focalnav.systems.vofail.courses import course_split_v6
     from focalnav.systems.vofail.courses_v4 import course_data_v4
 
-    return replace(course_data_v4(int(course_seed), float(distance_m)), split=course_split_v5(int(course_seed)))
+    return replace(course_data_v4(int(course_seed), float(distance_m)), split=course_split_v6(int(course_seed)))
 
 
 def drift_by_terrain(datas) -> dict[str, tuple[float, int]]:
@@ -159,7 +160,7 @@ def _figures(rows, out_dir: Path) -> list[Path]:
     ax2.set_ylabel("VO drift (% of 10 m driven)")
     ax2.set_yscale("log")
     ax2.set_title("drift per terrain, training courses", fontsize=9)
-    return [save_png(fig, out_dir / "vofail-dataset-v5-drift.png", caption=(
+    return [save_png(fig, out_dir / "vofail-dataset-v6-drift.png", caption=(
         "Left: for each course, the fraction of VO sub-trajectories (ended by an error > 1 m or a "
         "lost frame and a restart from the truth; the paper restarts at 5 m) that lasted at least a given distance (cf. paper Fig. 4; further "
         "right is better). Right: the median drift of the raw stereo VO per terrain class over the "
@@ -169,7 +170,7 @@ def _figures(rows, out_dir: Path) -> list[Path]:
 
 
 EXPERIMENT = register(Experiment(
-    id="vofail-dataset-v5",
+    id="vofail-dataset-v6",
     title="Stereo VO with restarts over procedural off-road courses: drift per terrain and patches with both labels "
           "(VO-failure paper Sec. III, Fig. 4)",
     summary=("Procedural off-road courses (vofail-offroad-v3: non-repeating ground in world coordinates, six terrain "
@@ -179,7 +180,7 @@ EXPERIMENT = register(Experiment(
              "ground truth when its error exceeds 1 m (v4; the paper's protocol: 5 m) or the VO is lost (as DSO "
              "stops when it loses track). Later true positions are back-projected into earlier images and "
              "the patches labelled by the paper's label (error since restart < 1 m) and a local-window label. "
-             "Training courses 1-6, validation 7, 8, 101-103, 201-203, held-out test courses 301-303 (v5)."),
+             "Training courses 1-6, 201-203, 301-303, validation 7, 8, 101-103, held-out test courses 401-404 (v6)."),
     paper="predicting-vo-failure-offroad",
     trials=_trials,
     run_trial=_run_trial,
@@ -202,6 +203,6 @@ EXPERIMENT = register(Experiment(
         "A second label beside the paper's: the VO error over the 5 m driven while the place was 2.5-7.5 m "
         "ahead < 0.5 m (our VO drifts gradually, so the error since a restart depends on the history).",
         "Quick profile (smoke test): 25 m of training courses 1-3; full: 100 m of courses 1-8, 101-103, "
-        "201-203 and 301-303.",
+        "201-203, 301-303 and 401-404.",
     ),
 ))

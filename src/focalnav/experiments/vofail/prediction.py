@@ -1,13 +1,17 @@
-"""``vofail-prediction-v5``: predict good or poor VO tracking from distant image patches on
+"""``vofail-prediction-v6``: predict good or poor VO tracking from distant image patches on
 courses never seen in training (the VO-failure paper's Sec. IV, Table I, Figs. 7-8): the
-ResNeXt-style CNN beside every baseline in one table. Replaces ``vofail-prediction-v4`` (the
+ResNeXt-style CNN beside every baseline in one table. Replaces ``vofail-prediction-v5`` (trained
+on courses 1-6 only, validated on 7, 8, 101-103, 201-203, tested on 301-303, of which 303 holds
+one class only; v6 trains on 1-6, 201-203 and 301-303, validates on 7, 8, 101-103, adds a
+photometric jitter -- offset and gamma -- to the CNN's augmentation, and tests on 401-404, drawn
+by a rule fixed beforehand), which replaced ``vofail-prediction-v4`` (the
 same labels and data; a single CNN early-stopped on the pooled validation courses 7, 8,
 101-103; its test courses 201-203 were looked at, so v5 validates on them too and tests on
 301-303), which replaced ``vofail-prediction-v3`` (v3's labels; test courses 101-103) and
 ``vofail-prediction-v2`` (whose test places were near-copies of training places on one
 repeating course).
 
-One trial is one label x one training seed. It takes the ``vofail-dataset-v5`` patches of the
+One trial is one label x one training seed. It takes the ``vofail-dataset-v6`` patches of the
 training courses (a seeded subset), validates on the validation courses, and scores on each
 held-out test course: balanced accuracy (the headline: the classes are unbalanced), accuracy,
 ROC AUC and the class balance, for
@@ -25,11 +29,13 @@ Labels: ``since-restart`` (the paper's: VO error since the last restart < 1 m; v
 number: a within-course split of the training courses by 10 m road blocks (dealt per terrain,
 5 m guard), trained and tested on the same courses.
 
-The figures step writes each seed-0 CNN as ``vofail-prediction-v5-<label>-model.npz`` for
+The figures step writes each seed-0 CNN as ``vofail-prediction-v6-<label>-model.npz`` for
 ``focalnav vofail predict``.
 
 CNN training: class balance by noisy minority oversampling (the paper), each batch augmented
-(random left-right flip, brightness gain 0.8-1.2: the courses' sun level varies), cosine
+(random left-right flip, brightness gain 0.8-1.2: the courses' sun level varies; v6 adds
+a grey offset of +-20 and a gamma 1/1.4..1.4, within-course lighting shift being the suspected
+cross-course gap), cosine
 learning-rate decay, and per network the weights of the epoch (from ``min_epoch`` on) with the
 best validation score kept (early stopping). v5 (chosen on validation courses, see
 docs/vofail.md): the validation score is the **mean of the per-course balanced accuracies**
@@ -45,8 +51,9 @@ Profiles
 --------
 - ``quick`` (smoke test; training courses only): train on 25 m of course 2, validate on course
   1, "test" on course 3; 800 patches, 3 epochs, one network, both labels, one seed.
-- ``full``: 100 m of training courses 1-6, validation 7, 8, 101-103, 201-203, held-out test
-  301-303 (fixed before any v5 run); 4000 training patches (seeded subset of ~29,000), 5 epochs
+- ``full``: 100 m of training courses 1-6, 201-203, 301-303, validation 7, 8, 101-103,
+  held-out test 401-404 (fixed before any v6 run); 4000 training patches (seeded subset of
+  ~57,000), 5 epochs
   from lr 2e-3 (cosine; sized for the shared 2-core CPU), one network per seed, training seeds
   0, 1, 2, both labels.
 """
@@ -74,12 +81,15 @@ from focalnav.experiments.vofail.dataset import course, profile
 logger = logging.getLogger(__name__)
 
 #: ``members``: networks averaged per training seed; ``min_epoch``: the first epoch early
-#: stopping may keep; ``flip``: p(good) averaged over each patch and its mirror (v5).
+#: stopping may keep; ``flip``: p(good) averaged over each patch and its mirror (v5);
+#: ``offset`` / ``gamma``: the photometric jitter of the augmentation (v6, CNNConfig.offset_jitter /
+#: gamma_jitter); ``place``: the place split of seed 0 (v6 full: off, CPU time; v5 gave it).
+_AUG = {"offset": 20.0, "gamma": 0.4}
 PROFILES = {
     "quick": {"n_train": 800, "n_eval": 800, "epochs": 3, "lr": 2e-3, "members": 1, "min_epoch": 2, "flip": True,
-              "seeds": (0,)},
+              **_AUG, "place": False, "seeds": (0,)},
     "full": {"n_train": 4000, "n_eval": 2000, "epochs": 5, "lr": 2e-3, "members": 1, "min_epoch": 2, "flip": True,
-             "seeds": (0, 1, 2)},
+             **_AUG, "place": False, "seeds": (0, 1, 2)},
 }
 PAPER_TEST_ACCURACY = 0.86
 LABELS = ("since-restart", "local")
@@ -93,9 +103,9 @@ def _trials(profile_name: str) -> Sequence[Trial]:
     name = "quick" if profile_name == "quick" else "full"
     p, courses = PROFILES[name], profile(name)
     return [Trial(key=f"{label}/seed{s}", seed=s, params={
-        **{k: v for k, v in p.items() if k != "seeds"}, "label": label, "profile": name,
+        **{k: v for k, v in p.items() if k not in ("seeds", "place")}, "label": label, "profile": name,
         "distance_m": courses["distance_m"], "train": list(courses["train"]), "val": list(courses["val"]),
-        "test": list(courses["test"]), "place_split": name == "full" and s == 0}) for label in LABELS for s in p["seeds"]]
+        "test": list(courses["test"]), "place_split": bool(p["place"]) and s == 0}) for label in LABELS for s in p["seeds"]]
 
 
 def have_torch() -> bool:
@@ -122,7 +132,7 @@ def _pool(datas, label: str, parts=None):
 
 
 def _fit_all(x, y, reg, xv, yv, gv, *, epochs: int, lr: float, seed: int, label: str, members: int = 1,
-             min_epoch: int = 1, flip: bool = False):
+             min_epoch: int = 1, flip: bool = False, offset: float = 0.0, gamma: float = 0.0):
     """Fit every method on (x, y); returns {name: predict(x_test, region_test) -> p_good}, the CNN
     (None without PyTorch)."""
     from focalnav.learn import vofail_baselines as vb
@@ -139,7 +149,7 @@ def _fit_all(x, y, reg, xv, yv, gv, *, epochs: int, lr: float, seed: int, label:
     if have_torch():
         cfg = vc.CNNConfig(width=16, cardinality=4, blocks=2, epochs=epochs, lr=lr, seed=seed, augment=True,
                            cosine_lr=True, keep_best=True, members=members, min_epoch=min(min_epoch, epochs),
-                           flip_average=flip)
+                           flip_average=flip, offset_jitter=offset, gamma_jitter=gamma)
         model = _train_cached(x, y, xv, yv, gv, cfg, label)
         preds["cnn"] = lambda q, _r: model.predict_proba(q)
     return preds, model
@@ -169,7 +179,8 @@ def _train_cached(x, y, xv, yv, gv, cfg, label: str):
 @functools.lru_cache(maxsize=4)
 def run_prediction(label: str, seed: int, train: tuple[int, ...], val: tuple[int, ...], test: tuple[int, ...],
                    distance_m: float, n_train: int, n_eval: int, epochs: int, lr: float, place_split: bool,
-                   members: int = 1, min_epoch: int = 1, flip: bool = False):
+                   members: int = 1, min_epoch: int = 1, flip: bool = False, offset: float = 0.0,
+                   gamma: float = 0.0):
     """Everything one trial scores (cached): a dict with ``train`` / ``val`` index info, the
     CNN (or None), per test course ``{course: (y, region, {method: p_good})}``, the training
     patches and, with ``place_split``, ``place`` = (y, {method: p_good}) of the within-course
@@ -189,7 +200,7 @@ def run_prediction(label: str, seed: int, train: tuple[int, ...], val: tuple[int
     if not len(y) or y.all() or not y.any():
         raise InputError(f"the training courses {train} give {len(y)} patches with one class only ({label} label)")
     i, iv = _subset(np.arange(len(y)), n_train, rng), _subset(np.arange(len(yv)), n_eval, rng)
-    cnn_opts = {"members": members, "min_epoch": min_epoch, "flip": flip}
+    cnn_opts = {"members": members, "min_epoch": min_epoch, "flip": flip, "offset": offset, "gamma": gamma}
     fits, model = _fit_all(x[i], y[i], reg[i], xv[iv], yv[iv], gv[iv], epochs=epochs, lr=lr, seed=seed, label=label,
                            **cnn_opts)
     per_course = {}
@@ -214,7 +225,7 @@ def run_prediction(label: str, seed: int, train: tuple[int, ...], val: tuple[int
                             label=label, **cnn_opts)
         out["place"] = (pty[kt], {m: f(ptx[kt], ptr[kt]) for m, f in pfits.items()})
     for w in warns:
-        logger.warning("vofail-prediction-v5 (%s, seed %d): %s", label, seed, w)
+        logger.warning("vofail-prediction-v6 (%s, seed %d): %s", label, seed, w)
     out["warnings"] = tuple(warns)
     return out
 
@@ -224,7 +235,7 @@ def _key(trial: Trial) -> tuple:
     return (str(p["label"]), int(trial.seed), tuple(p["train"]), tuple(p["val"]), tuple(p["test"]),
             float(p["distance_m"]), int(p["n_train"]), int(p["n_eval"]), int(p["epochs"]), float(p["lr"]),
             bool(p.get("place_split", False)), int(p.get("members", 1)), int(p.get("min_epoch", 1)),
-            bool(p.get("flip", False)))
+            bool(p.get("flip", False)), float(p.get("offset", 0.0)), float(p.get("gamma", 0.0)))
 
 
 def summarise(per_course: dict) -> dict[str, dict[str, float]]:
@@ -333,7 +344,7 @@ def _figures(rows, out_dir: Path) -> list[Path]:
         ax.set_xlabel("method (region oracle: told the terrain, a reference only)")
         ax.set_ylabel("balanced accuracy (fraction)")
         ax.legend(fontsize=9)
-        out.append(save_png(fig, out_dir / "vofail-prediction-v5-table.png", caption=(
+        out.append(save_png(fig, out_dir / "vofail-prediction-v6-table.png", caption=(
             "Balanced accuracy on the held-out test courses for each method and label: bar = mean over "
             "test courses x training seeds, error bar = their standard deviation; 0.5 (black line) is "
             "chance. The region oracle is told each patch's terrain class and is a reference, not a "
@@ -361,7 +372,7 @@ def _figures(rows, out_dir: Path) -> list[Path]:
         ax.set_ylabel("loss (cross-entropy) / accuracy (fraction)")
         ax.legend(fontsize=9)
         tag = str(p["label"])
-        out.append(save_png(fig, out_dir / f"vofail-prediction-v5-{tag}-training.png", caption=(
+        out.append(save_png(fig, out_dir / f"vofail-prediction-v6-{tag}-training.png", caption=(
             f"The failure-prediction CNN's training on the {tag} label (cf. paper Fig. 7): training loss "
             "per epoch and the accuracy on the validation courses.")))
         from focalnav.learn.vofail_cnn import ModelInfo, summarise_patches
@@ -373,33 +384,34 @@ def _figures(rows, out_dir: Path) -> list[Path]:
                          image_hw=(CAMERA["height"], CAMERA["width"]), camera=cam,
                          training_courses=tuple(int(c) for c in p["train"]), profile=str(p["profile"]),
                          data_summary=summarise_patches(r["x_train"]))
-        model.with_info(info).save(out_dir / f"vofail-prediction-v5-{tag}-model.npz")
+        model.with_info(info).save(out_dir / f"vofail-prediction-v6-{tag}-model.npz")
     return out
 
 
 EXPERIMENT = register(Experiment(
-    id="vofail-prediction-v5",
+    id="vofail-prediction-v6",
     title="Predicting VO failure on held-out off-road courses: CNN vs nearest neighbour, texture + logistic, "
           "majority and a region oracle (VO-failure paper Sec. IV, Fig. 7)",
-    summary=("Patches of vofail-dataset-v5 (later positions back-projected into earlier images of procedural "
+    summary=("Patches of vofail-dataset-v6 (later positions back-projected into earlier images of procedural "
              "off-road courses) train a small ResNeXt-style CNN on training "
-             "courses 1-6 (validation 7, 8, 101-103, 201-203; early stopping on the mean per-course balanced "
-             "accuracy); it is scored on held-out courses 301-303, fixed before any v5 run, "
+             "courses 1-6, 201-203 and 301-303 (validation 7, 8, 101-103; early stopping on the mean per-course "
+             "balanced accuracy); it is scored on held-out courses 401-404, drawn by a rule fixed before any v6 "
+             "run (each holds both classes of both labels), "
              "beside the training majority class, a nearest neighbour on patch pixels, grey histogram + gradient energy logistic regression and a "
              "per-region oracle reference, by balanced accuracy for the paper's label (VO error since the last "
-             "restart < 1 m) and a local-window label, over three training seeds. A within-course place split "
-             "of the training courses gives a second, easier number. The paper reports 86 % test accuracy."),
+             "restart < 1 m) and a local-window label, over three training seeds (v5's within-course "
+             "place split gave a second, easier number; off in v6 for CPU time). The paper reports 86 % test accuracy."),
     paper="predicting-vo-failure-offroad",
     trials=_trials,
     run_trial=_run_trial,
     figures=_figures,
     departures=(
-        "Data: simulated vofail-dataset-v5 courses (stereo ORB VO standing in for DSO), 100 m each; far "
+        "Data: simulated vofail-dataset-v6 courses (stereo ORB VO standing in for DSO), 100 m each; far "
         "fewer patches than the paper's ~600,000.",
         "The CNN is a small ResNeXt-style net (16-channel stem, 2 blocks of cardinality 4) on 16 x 96 grey "
         "patches, trained from scratch (paper: SE-ResNeXt-50 with ImageNet weights) for 5 epochs from lr 2e-3 "
-        "(cosine decay; paper lr 1e-4; CPU time) on 4000 patches, batch 64, plain dropout, flip and brightness "
-        "augmentation, the epoch (from the second) with the best mean per-course validation balanced accuracy "
+        "(cosine decay; paper lr 1e-4; CPU time) on 4000 patches, batch 64, plain dropout, flip, brightness "
+        "gain, grey offset and gamma augmentation (v6), the epoch (from the second) with the best mean per-course validation balanced accuracy "
         "kept, p(good) averaged over each patch and its mirror.",
         "Scored by balanced accuracy (mean over the test courses) as the headline, since the classes are "
         "unbalanced; accuracy beside it for the paper's 86 %.",
