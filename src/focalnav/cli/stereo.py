@@ -26,7 +26,7 @@ from pathlib import Path
 from focalnav.core.errors import FocalnavError, InputError
 
 SCORES = ("nprod", "match", "match-lr", "match-norm")  # focalnav.systems.stereo.SCORES (not imported: lazy)
-FUSE = ("none", "vdisp", "vdisp-half", "plane")  # "none" + focalnav.systems.stereo.fused.FUSE_VDISP (not imported: lazy)
+FUSE = ("none", "vdisp", "vdisp-half", "plane", "plane-fill")  # "none" + focalnav.systems.stereo.fused.FUSE_VDISP (not imported: lazy)
 FUSE_HELP = ("OR match-norm with a disparity detector per sub-region (stereo-robust-v4, held-out road; misses of"
              " frames with an obstacle on >= 15 %% of a sub-region, where calibrated match-norm alone misses 37-43 %%):"
              " none (the default: match-norm alone, ~4.4-5.0 ms per 640 x 480 frame); plane: block matching on the pair"

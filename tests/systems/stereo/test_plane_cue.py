@@ -9,7 +9,13 @@ import pytest
 
 from focalnav.core.errors import ConfigError, InputError
 from focalnav.systems.stereo.config import subregions
-from focalnav.systems.stereo.plane_cue import PLANE_CUE, PlaneCueConfig, RoadPlaneCue
+from focalnav.systems.stereo.plane_cue import (
+    PLANE_CUE,
+    PLANE_FILL,
+    PlaneCueConfig,
+    RoadPlaneCue,
+    fill_row_gaps,
+)
 from focalnav.systems.stereo.remap_table import table_from_source
 
 H, W = 240, 320
@@ -133,3 +139,59 @@ def test_band_first_reduction_equals_reducing_the_whole_frame() -> None:
             r1 = min(a.shape[0], red[3] + vd.config.block_size)
             assert r0 == max(0, red[1] - vd.config.block_size)
             np.testing.assert_array_equal(got, vd.disparity(a[r0:r1], b[r0:r1]))
+
+
+def _fill_reference(d: np.ndarray, max_gap: int, tol: float) -> np.ndarray:
+    """fill_row_gaps written as a plain loop over the runs of NaN in each row."""
+    out = d.copy()
+    for i, row in enumerate(d):
+        j = 0
+        while j < len(row):
+            if np.isfinite(row[j]):
+                j += 1
+                continue
+            k = j
+            while k < len(row) and not np.isfinite(row[k]):
+                k += 1
+            if j > 0 and k < len(row) and k - j <= max_gap and abs(row[j - 1] - row[k]) <= tol:
+                out[i, j:k] = 0.5 * (row[j - 1] + row[k])
+            j = k
+    return out
+
+
+def test_fill_row_gaps_against_a_loop() -> None:
+    rng = np.random.default_rng(3)
+    d = rng.uniform(0, 4, (30, 50)).astype(np.float32)
+    d[rng.uniform(size=d.shape) < 0.5] = np.nan
+    d[5, 10:40] = np.nan  # a long gap between two close disparities
+    d[5, 9], d[5, 40] = 1.0, 2.0
+    d[6, :] = np.nan  # an empty row
+    for gap, tol in ((0, 1.0), (3, 0.5), (8, 1.0), (40, 4.0)):
+        got, want = fill_row_gaps(d, gap, tol), _fill_reference(d, gap, tol)
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-6)
+        assert np.array_equal(np.isnan(got), np.isnan(want))
+    assert fill_row_gaps(d, 0, 1.0) is d and np.isnan(fill_row_gaps(d, 40, 4.0)[6]).all()
+    assert np.all(fill_row_gaps(d, 40, 4.0)[5, 10:40] == 1.5) and np.isnan(fill_row_gaps(d, 29, 4.0)[5, 10:40]).all()
+    with pytest.raises(ConfigError, match="fill_gap must be an integer"):
+        PlaneCueConfig(fill_gap=2.5)
+
+
+def test_a_flat_face_is_filled_between_its_edges() -> None:
+    """A face 60 px wide (30 reduced px) standing at 24 px disparity in the front sub-region,
+    textured along its two sides only (a flat car's back: block matching finds its edges): the
+    filled cue marks its inside too."""
+    pytest.importorskip("cv2")
+    left, right, cover = _pair(box=(130, 105, 190, 160), box_disp=24)
+    right[105:160, 142:178] = 200.0
+    left[105:160, 166:202] = 200.0
+    table = _table()
+    plain = RoadPlaneCue(table, PLANE_CUE).step(left, right, images=True)
+    filled = RoadPlaneCue(table, PLANE_FILL).step(left, right, images=True)
+    assert cover[1] > 0.3
+    # the uniform inside (right image columns ~156-166, rows ~112-152; reduced by 2, less the
+    # reduced ROI's corner (8, 50)): no disparity from the matcher, marked once filled
+    inside = (slice(6, 26), slice(70, 75))
+    assert np.isnan(plain.remapped[inside]).mean() > 0.9 and plain.difference[inside].mean() < 0.1
+    assert filled.difference[inside].mean() > 0.9
+    assert (1.0 - filled.r)[1] > (1.0 - plain.r)[1] > PLANE_FILL.min_fraction
+    assert (1.0 - filled.r)[0] < 0.05  # the road beside it stays clear

@@ -1,19 +1,30 @@
-"""``stereo-robust-v4``: the CLI's default score (match-norm, thresholds from
+"""``stereo-robust-v5``: the CLI's default score (match-norm, thresholds from
 ``calibrate-threshold``) and its fusions with v-disparity and with the road-plane disparity cue
 on held-out roads with varied obstacles, camera pairs that differ and a rig that pitches and
-rolls (issue 22).
+rolls (issue 22), with the misses broken down by obstacle kind.
 
 Road: ``stereo-road-v2`` (:mod:`focalnav.world.road`): v1's road, camera (320 x 240, 0.3 m
 baseline) and route, with six seeded obstacle events per seed (boxes of varied size crossing
 the lane, boxes standing beside it, cars ahead that the ego car closes on, oncoming cars, low
 kerbs), all gone by 15.5 s.
 
-Seeds: :data:`HELD_OUT_SEEDS_V4` (500-504) were fixed and committed before any run of a v4
-detector; the obstacle generator was designed on 100-101, v1 reported 200-204, v2 300-304 and
-v3 400-404, so all are tuning seeds now (:data:`TUNING_SEEDS_V4`): the match-norm margin
-:data:`NORM_MARGIN` was fixed before v2's held-out run, the half-size v-disparity
+Seeds: :data:`HELD_OUT_SEEDS_V5` (600-604) were fixed and committed before any run of a v5
+detector; the obstacle generator was designed on 100-101, v1 reported 200-204, v2 300-304, v3
+400-404 and v4 500-504, so all are tuning seeds now (:data:`TUNING_SEEDS_V5`): the match-norm
+margin :data:`NORM_MARGIN` was fixed before v2's held-out run, the half-size v-disparity
 (:data:`~focalnav.systems.stereo.fused.HALF_VDISP`) was set on 200-201 and 300-303, the
-road-plane cue (:data:`~focalnav.systems.stereo.plane_cue.PLANE_CUE`) on 400-402.
+road-plane cue (:data:`~focalnav.systems.stereo.plane_cue.PLANE_CUE`) on 400-402, its filled
+variant (:data:`~focalnav.systems.stereo.plane_cue.PLANE_FILL`) on 500-503.
+
+v4 -> v5: held-out seeds :data:`HELD_OUT_SEEDS_V5` (600-604; 500-504 were looked at by v4's
+full profile); ``plane-fill`` (the road-plane cue with flat faces filled along the rows between
+their edges, :data:`~focalnav.systems.stereo.plane_cue.PLANE_FILL`) and ``match-norm-or-plane-fill``
+added; per method the frames with an obstacle on >= 15 % of a sub-region and those missed, per
+obstacle kind (the kind of the obstacle covering most of the sub-region: ``crossing``,
+``standing``, ``lead-car``, ``oncoming-car``, ``kerb`` of :mod:`focalnav.world.road`, or
+``roadside`` for the static roadside blocks), metrics ``METHOD/kind-KIND/big`` and
+``.../big_missed``. The match-norm step is faster (bit-identical scores), so every other row
+is v4's method unchanged.
 
 v3 -> v4: ``plane`` (the road-plane cue alone: OpenCV block matching on the pair reduced to
 ~160 px wide over the ROI's rows, pixels whose disparity exceeds the learned mapping's road
@@ -56,7 +67,11 @@ Methods (:data:`METHODS`):
 - ``plane``: the road-plane cue (:class:`~focalnav.systems.stereo.plane_cue.RoadPlaneCue`,
   :data:`~focalnav.systems.stereo.plane_cue.PLANE_CUE`) on ``match-norm``'s remap table and
   road correction;
-- ``match-norm-or-plane``: flagged where ``match-norm`` or ``plane`` flags.
+- ``match-norm-or-plane``: flagged where ``match-norm`` or ``plane`` flags;
+- ``plane-fill``: the cue with :data:`~focalnav.systems.stereo.plane_cue.PLANE_FILL` (row gaps
+  between agreeing disparities filled, pixels 1 px + 12 % above the road marked, a sub-region
+  flagged at 8 % marked pixels);
+- ``match-norm-or-plane-fill``: flagged where ``match-norm`` or ``plane-fill`` flags.
 
 Truth (right view): a sub-region holds an obstacle when obstacle pixels cover >= 10 % of it,
 is clear when none are in it, not scored in between. Per method and sub-region: F1,
@@ -87,9 +102,9 @@ from focalnav.systems.stereo.baselines import VDisparityConfig, VDisparityDetect
 from focalnav.systems.stereo.detector import calibrate_pairs
 from focalnav.systems.stereo.files import DEFAULT_CONFIG
 from focalnav.systems.stereo.fused import HALF_VDISP
-from focalnav.systems.stereo.plane_cue import PLANE_CUE
+from focalnav.systems.stereo.plane_cue import PLANE_CUE, PLANE_FILL
 from focalnav.systems.stereo.sim import SequenceRun, road_sequence, run_on_sequence, score_regions
-from focalnav.world.road import LAST_OBSTACLE_S
+from focalnav.world.road import KINDS, LAST_OBSTACLE_S, road_obstacles
 
 SCENARIO = "stereo-road-v2"
 #: seeds the obstacle generator and stereo-robust-v1 were designed on (looked at)
@@ -127,12 +142,15 @@ CONDITIONS = {
 }
 _POSE_KEYS = ("pitch_deg", "roll_deg")
 METHODS = ("match-norm", "match-norm-0.97", "nprod", "match", "always-go", "vdisp-sgbm", "match-norm-or-vdisp",
-           "vdisp-half", "match-norm-or-vdisp-half", "plane", "match-norm-or-plane")
+           "vdisp-half", "match-norm-or-vdisp-half", "plane", "match-norm-or-plane", "plane-fill",
+           "match-norm-or-plane-fill")
+#: the per-kind breakdown's kinds: the road's obstacle events and the static roadside blocks
+OBSTACLE_KINDS = (*KINDS, "roadside")
 #: full-profile frame step (s): 0.4 s (39 frames per seed and condition) keeps the 20 renders of
 #: 50 frames inside this 2-core machine's time under load; v1 sampled every 0.2 s
 FULL_STEP = 0.4
-PROFILES = {"quick": {"seeds": HELD_OUT_SEEDS_V4[:1], "conditions": ("both",), "step": 0.8},
-            "full": {"seeds": HELD_OUT_SEEDS_V4, "conditions": tuple(CONDITIONS), "step": FULL_STEP}}
+PROFILES = {"quick": {"seeds": HELD_OUT_SEEDS_V5[:1], "conditions": ("both",), "step": 0.8},
+            "full": {"seeds": HELD_OUT_SEEDS_V5, "conditions": tuple(CONDITIONS), "step": FULL_STEP}}
 TRAIN_TIMES = (16.1, 16.7, 17.3, 17.9, 18.5, 19.1)
 CALIB_TIMES = (16.0, 16.8, 17.6, 18.4, 19.2)
 MATCH_MARGIN = 0.01
@@ -216,13 +234,26 @@ def _runs(seed: int, condition: str, step: float) -> tuple[dict[str, SequenceRun
     runs["vdisp-half"] = run_on_sequence(VDisparityDetector(seq.roi, shape, HALF_VDISP), seq.left, seq.right)
     runs["match-norm-or-vdisp-half"] = run_on_sequence(
         FusedDetector.around(detector(configs["match-norm"]), HALF_VDISP), seq.left, seq.right)
-    plane = FusedDetector.around(detector(configs["match-norm"]), PLANE_CUE)
-    both = [plane.step_both(a, b) for a, b in zip(seq.left, seq.right, strict=True)]
-    for name, part in (("plane", "vdisp"), ("match-norm-or-plane", "detection")):
-        dets = [getattr(x, part) for x in both]
-        runs[name] = SequenceRun(np.array([d.r for d in dets]), np.array([d.obstacle for d in dets]),
-                                 tuple(d.decision for d in dets), np.array([d.time_s for d in dets]))
+    for cue, suffix in ((PLANE_CUE, ""), (PLANE_FILL, "-fill")):
+        plane = FusedDetector.around(detector(configs["match-norm"]), cue)
+        both = [plane.step_both(a, b) for a, b in zip(seq.left, seq.right, strict=True)]
+        for name, part in ((f"plane{suffix}", "vdisp"), (f"match-norm-or-plane{suffix}", "detection")):
+            dets = [getattr(x, part) for x in both]
+            runs[name] = SequenceRun(np.array([d.r for d in dets]), np.array([d.obstacle for d in dets]),
+                                     tuple(d.decision for d in dets), np.array([d.time_s for d in dets]))
     return runs, info
+
+
+def obstacle_kinds(seed: int, obstacle_id: np.ndarray) -> np.ndarray:
+    """The kind (:data:`OBSTACLE_KINDS`, ``""`` where none) of each dominant obstacle id of a
+    ``stereo-road-v2`` sequence of ``seed`` (``StereoSequence.obstacle_id``, any shape)."""
+    events = road_obstacles(seed)
+    ids = np.asarray(obstacle_id, np.int64)
+    out = np.full(ids.shape, "", dtype=object)
+    out[(ids >= 10) & (ids < 500)] = "roadside"
+    for k, ev in enumerate(events):
+        out[ids == 500 + k] = ev.kind
+    return out
 
 
 def _counts(flagged: np.ndarray, fraction: np.ndarray) -> dict[str, int]:
@@ -260,6 +291,7 @@ def _run_trial(trial: Trial) -> list[Metric]:
     condition, step = str(trial.params["condition"]), float(trial.params["step"])
     seq = _sequence(trial.seed, condition, step)
     runs, info = _runs(trial.seed, condition, step)
+    kinds = obstacle_kinds(trial.seed, seq.obstacle_id)
     out: list[Metric] = []
     for method in METHODS:
         flagged = np.asarray(runs[method].flagged, bool)
@@ -269,6 +301,13 @@ def _run_trial(trial: Trial) -> list[Metric]:
             out += _region_metrics(f"{method}/{name}", c)
             total = {key: total[key] + c[key] for key in total}
         out += _region_metrics(f"{method}/all", total)
+        big = seq.obstacle_fraction >= BIG_FRACTION
+        for kind in OBSTACLE_KINDS:  # frames with a large obstacle of this kind, and those missed
+            sel = big & (kinds == kind)
+            out += [Metric(f"{method}/kind-{kind}/big", float(sel.sum()), "frames",
+                           note=f"sub-region frames with a {kind} obstacle on >= {BIG_FRACTION:.0%}"),
+                    Metric(f"{method}/kind-{kind}/big_missed", float((sel & ~flagged).sum()), "frames",
+                           note="of those, missed")]
     for method, ts in info["thresholds"].items():
         margin = NORM_MARGIN if method == "match-norm" else MATCH_MARGIN
         for name, t in zip(SUBREGIONS, ts, strict=True):
@@ -315,20 +354,20 @@ def markdown_table(rows, region: str = "all") -> str:
 
 
 EXPERIMENT = register(Experiment(
-    id="stereo-robust-v4",
+    id="stereo-robust-v5",
     title="Stereo: the default score (match-norm, calibrated T) and its fusions with v-disparity and the "
           "road-plane cue on held-out roads with varied obstacles, differing cameras, pitch and roll",
     summary=("The CLI's default score, match-norm (per-sub-region tone curve and an online road-disparity "
              "correction) with T per sub-region from obstacle-free pairs (calibrate-threshold), on "
              "stereo-road-v2 (seeded crossing and standing boxes, cars ahead and oncoming, low kerbs) on "
-             "held-out seeds 500-504, with the right camera's gain/offset/vignetting changed and the rig "
+             "held-out seeds 600-604, with the right camera's gain/offset/vignetting changed and the rig "
              "pitched and rolled by 1 deg, beside match-norm at the fixed T = 0.97, the paper's NProd "
              "(T = 0.95), the plain match score with thresholds from clear pairs, v-disparity (SGBM), "
              "match-norm OR v-disparity (full size, and SGBM on the halved pair), the road-plane cue "
-             "(block matching on the reduced pair against the learned mapping's road disparity) alone and "
-             "OR match-norm, and the do-nothing "
+             "(block matching on the reduced pair against the learned mapping's road disparity; as in v4 and "
+             "with flat faces filled between their edges) alone and OR match-norm, and the do-nothing "
              "baseline (always go). F1, false-alarm and miss rates per sub-region, and the miss rate on "
-             "obstacles covering >= 15 % of a sub-region. "
+             "obstacles covering >= 15 % of a sub-region, also per obstacle kind. "
              "The paper reports no such figures."),
     paper="nn-stereo-obstacle-detection",
     trials=_trials,
@@ -344,6 +383,22 @@ EXPERIMENT = register(Experiment(
 ))
 
 
+def kinds_table(rows) -> str:
+    """The docs' per-kind table: per method, the frames with an obstacle of each kind on >= 15 %
+    of a sub-region missed / all such frames, pooled over seeds and conditions."""
+    pool = pooled(rows)
+    lines = ["| method | " + " | ".join(OBSTACLE_KINDS) + " |", "|---" * (len(OBSTACLE_KINDS) + 1) + "|"]
+    for method in METHODS:
+        cells = []
+        for kind in OBSTACLE_KINDS:
+            c = [v for (_, m, region), v in pool.items() if m == method and region == f"kind-{kind}"]
+            n, missed = sum(x["big"] for x in c), sum(x["big_missed"] for x in c)
+            cells.append(f"{missed}/{n}" if n else "-")
+        if any(x != "-" for x in cells):
+            lines.append(f"| {method} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m focalnav.experiments.stereo.robust RUN_DIR [REGION]``: the docs' table of a
     stored run (bad input: one ``error:`` line, exit 2)."""
@@ -353,15 +408,16 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     parser = argparse.ArgumentParser(prog="python -m focalnav.experiments.stereo.robust",
                                      description=markdown_table.__doc__.splitlines()[0])
-    parser.add_argument("run_dir", help="a reproduce --out folder holding a stereo-robust-v4 run")
-    parser.add_argument("region", nargs="?", default="all", choices=(*SUBREGIONS, "all"))
+    parser.add_argument("run_dir", help="a reproduce --out folder holding a stereo-robust-v5 run")
+    parser.add_argument("region", nargs="?", default="all", choices=(*SUBREGIONS, "all", "kinds"),
+                        help="a sub-region, all three pooled, or kinds: misses per obstacle kind")
     args = parser.parse_args(argv)
     try:
         with ResultStore.open(f"{args.run_dir}/{STORE_NAME}") as store:
             rows = store.rows(EXPERIMENT.id)
         if not rows:
             raise InputError(f"{args.run_dir}: no {EXPERIMENT.id} results stored")
-        print(markdown_table(rows, args.region))
+        print(kinds_table(rows) if args.region == "kinds" else markdown_table(rows, args.region))
     except FocalnavError as exc:
         parser.exit(2, f"{parser.prog}: error: {exc}\n")
     return 0

@@ -30,7 +30,7 @@ from focalnav.systems.stereo.baselines import VDisparityConfig, VDisparityDetect
 from focalnav.systems.stereo.config import DEFAULT_CONFIG, Roi, StereoConfig
 from focalnav.systems.stereo.detector import StereoDetection, StereoDetector, decide
 from focalnav.systems.stereo.mapping import StereoMapping
-from focalnav.systems.stereo.plane_cue import PLANE_CUE, PlaneCueConfig, RoadPlaneCue
+from focalnav.systems.stereo.plane_cue import PLANE_CUE, PLANE_FILL, PlaneCueConfig, RoadPlaneCue
 
 #: a cheaper v-disparity for the fusion: SGBM on the pair halved (cv2.pyrDown) over the ROI's rows
 #: only (~3-4 times faster than the whole full-size frame); margin and inlier distance the same in
@@ -126,9 +126,10 @@ def _cue(norm: StereoDetector, vdisp: VDisparityConfig | PlaneCueConfig) -> VDis
 
 
 #: The CLI's ``--fuse`` choices (besides ``none``) and the detector each one ORs with
-#: match-norm: ``vdisp`` = stereo-robust-v4's ``match-norm-or-vdisp``, ``vdisp-half`` = its
-#: ``match-norm-or-vdisp-half``, ``plane`` = its ``match-norm-or-plane``.
-FUSE_VDISP = {"vdisp": VDisparityConfig(), "vdisp-half": HALF_VDISP, "plane": PLANE_CUE}
+#: match-norm: ``vdisp`` = stereo-robust-v5's ``match-norm-or-vdisp``, ``vdisp-half`` = its
+#: ``match-norm-or-vdisp-half``, ``plane`` = its ``match-norm-or-plane``, ``plane-fill`` = its
+#: ``match-norm-or-plane-fill``.
+FUSE_VDISP = {"vdisp": VDisparityConfig(), "vdisp-half": HALF_VDISP, "plane": PLANE_CUE, "plane-fill": PLANE_FILL}
 
 #: Which detector flagged a sub-region (:func:`flagged_by`); None: neither. The second name is
 #: the v-disparity fusions'; with the road-plane cue (``--fuse plane``) it is ``"road-plane"``.

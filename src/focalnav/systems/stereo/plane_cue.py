@@ -53,10 +53,14 @@ class PlaneCueConfig:
     margin_rel: float = param(0.05, "and this fraction of the road's disparity there (a low kerb's top is only"
                               " ~10 % above it)", ge=0)
     min_fraction: float = param(0.12, "marked pixels (of those with a disparity) that flag a sub-region", gt=0, le=1)
+    fill_gap: int = param(0, "row gaps of at most this many reduced px without a disparity, between two pixels whose"
+                          " disparities agree within fill_tol, take their mean (a flat face between its edges; 0: off)",
+                          ge=0)
+    fill_tol: float = param(1.0, "how far the disparities at a gap's two ends may differ for fill_gap (reduced px)", ge=0)
     front_action: str = param("stop", "decision for an obstacle in front", choices=("stop", "turn"))
 
     def __post_init__(self) -> None:
-        for name in ("reduced_width", "num_disparities", "block_size", "speckle_window", "texture"):
+        for name in ("reduced_width", "num_disparities", "block_size", "speckle_window", "texture", "fill_gap"):
             v = getattr(self, name)  # OpenCV's setters take ints; validate() checks only the bounds
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
                 raise ConfigError(f"{name} must be an integer, got {v!r}")
@@ -85,6 +89,37 @@ class PlaneCueConfig:
 #: v-disparity 19 % at 1.1 % on 9 of the 11); most of its misses are low kerbs (their top is only ~10 % above
 #: the road's disparity). SGBM instead of BM: fewer hits at the same false alarms.
 PLANE_CUE = PlaneCueConfig(margin_px=1.0, margin_rel=0.08, min_fraction=0.06)
+#: the cue with flat faces filled (:func:`fill_row_gaps`: row gaps of up to 48 reduced px between
+#: disparities within 1 px), a pixel marked 1 px + 12 % above the road's disparity and a
+#: sub-region flagged at 8 % marked pixels: stereo-robust-v5's ``plane-fill``. Set on v5's tuning
+#: seeds 500-503 (v4's held-out seeds, looked at; 16 seed x condition sequences of the 39
+#: full-profile frames; v5's held-out 600-604 never run before), of gaps 0/16/24/32/48/64/96 px,
+#: tolerances 0.5/1 px, margins 3-12 % and 0.5/1 px and thresholds 3-15 % (fixed, or per sub-region
+#: from clear pairs: no better): there match-norm alone missed 41 % of the frames with an obstacle
+#: on >= 15 % of a sub-region (0.17 % false alarms), OR PLANE_CUE 22 % (1.4 %), OR this one 22 %
+#: (0.25 %). It finds lead cars (5 of 48 frames missed; PLANE_CUE 13, match-norm 32): block
+#: matching gives a flat car's back a disparity along its two edges only. Still missed: oncoming
+#: cars (19 of 19) and low kerbs (18 of 20).
+PLANE_FILL = PlaneCueConfig(margin_px=1.0, margin_rel=0.12, min_fraction=0.08, fill_gap=48, fill_tol=1.0)
+
+
+def fill_row_gaps(d: np.ndarray, max_gap: int, tol: float) -> np.ndarray:
+    """``d`` (h, w) disparities (NaN: none) with each row gap of at most ``max_gap`` NaN pixels
+    between two finite ones that differ by at most ``tol`` set to their mean (a new array;
+    ``max_gap`` 0: ``d`` itself). Why: block matching gives a uniform face (a flat car's back)
+    a disparity only along its edges; the face between them lies at the edges' disparity."""
+    if max_gap <= 0:
+        return d
+    w = d.shape[1]
+    have = np.isfinite(d)
+    cols = np.arange(w)
+    left = np.maximum.accumulate(np.where(have, cols, -1), axis=1)  # nearest finite column at or before
+    right = np.minimum.accumulate(np.where(have, cols, w)[:, ::-1], axis=1)[:, ::-1]  # at or after
+    dz = np.where(have, d, 0.0)
+    dl = np.take_along_axis(dz, np.clip(left, 0, w - 1), 1)
+    dr = np.take_along_axis(dz, np.clip(right, 0, w - 1), 1)
+    gap = ~have & (left >= 0) & (right < w) & (right - left - 1 <= max_gap) & (np.abs(dl - dr) <= tol)
+    return np.where(gap, 0.5 * (dl + dr), d).astype(d.dtype, copy=False)
 
 
 class RoadPlaneCue:
@@ -128,7 +163,7 @@ class RoadPlaneCue:
         start = time.perf_counter()
         f, cfg = self.factor, self.config
         d, (x0, y0, x1, y1), r0 = self._vd.reduced_disparity(left, right)
-        band = d[y0 - r0:y1 - r0, x0:x1]
+        band = fill_row_gaps(d[y0 - r0:y1 - r0, x0:x1], cfg.fill_gap, cfg.fill_tol)
         road = self._road
         if coef is not None:
             road = road + ((coef[0] + coef[1] * self._rows) / f).astype(np.float32)[:, None]
@@ -146,4 +181,4 @@ class RoadPlaneCue:
                                band if images else None, above.astype(np.float32) if images else None)
 
 
-__all__ = ["PLANE_CUE", "PlaneCueConfig", "RoadPlaneCue"]
+__all__ = ["PLANE_CUE", "PLANE_FILL", "PlaneCueConfig", "RoadPlaneCue", "fill_row_gaps"]
