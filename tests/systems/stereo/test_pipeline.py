@@ -265,6 +265,9 @@ def test_detect_with_the_match_score_and_region_thresholds() -> None:
         st.StereoConfig(score="zncc")
     with pytest.raises(InputError, match="frames, 3"):
         st.calibrate_region_thresholds(np.ones(3))
+    for bad in (float("nan"), float("inf")):  # NaN gave T = NaN (every frame an obstacle) silently
+        with pytest.raises(InputError, match="margin must be a finite number"):
+            st.calibrate_region_thresholds(scores, margin=bad)
 
 
 # ----------------------------------------------------------------------------- I/O and bad input

@@ -195,3 +195,12 @@ def test_a_flat_face_is_filled_between_its_edges() -> None:
     assert filled.difference[inside].mean() > 0.9
     assert (1.0 - filled.r)[1] > (1.0 - plain.r)[1] > PLANE_FILL.min_fraction
     assert (1.0 - filled.r)[0] < 0.05  # the road beside it stays clear
+
+
+def test_a_search_range_wider_than_the_reduced_pair_is_refused() -> None:
+    """256 disparities on the ~160 px wide reduced pair: OpenCV would leave every pixel without
+    a disparity and the cue would say clear (score 1.0) on every frame."""
+    pytest.importorskip("cv2")
+    with pytest.raises(InputError, match="num_disparities 256 plus block_size 9 exceed the 160 px wide pair"):
+        RoadPlaneCue(_table(), PlaneCueConfig(num_disparities=256))
+    assert RoadPlaneCue(_table(), PlaneCueConfig(num_disparities=144)).factor == 2

@@ -194,6 +194,11 @@ class VDisparityDetector:
         self.roi = check_roi(roi, image_shape)
         self.image_shape = tuple(image_shape)
         n, bs = config.num_disparities, config.block_size
+        width = self.reduced_roi()[1][1]
+        if n + bs > width:  # else OpenCV leaves every pixel without a disparity: all clear, silently
+            raise InputError(f"num_disparities {n} plus block_size {bs} exceed the {width} px wide pair the matcher"
+                             f" sees ({self.image_shape[1]} px reduced by {config.downsample}): no pixel would get"
+                             " a disparity; give fewer disparities")
         if config.matcher == "sgbm":
             self.matcher = cv2.StereoSGBM.create(minDisparity=0, numDisparities=n, blockSize=bs,
                                                   P1=8 * bs * bs, P2=32 * bs * bs, disp12MaxDiff=1,

@@ -316,6 +316,8 @@ class StereoDetector:
 def calibrate_threshold(scores: Any, *, margin: float = 0.005) -> float:
     """A threshold T from the scores (any shape) of obstacle-free frames: their minimum less
     ``margin`` (so every obstacle-free frame it was set on passes), clipped to (0, 1]."""
+    if not np.isfinite(margin):  # NaN would pass every comparison below and give T = NaN
+        raise InputError(f"the threshold margin must be a finite number, got {margin}")
     s = np.asarray(scores, dtype=np.float64).ravel()
     s = s[np.isfinite(s)]
     if s.size == 0:
