@@ -379,8 +379,15 @@ class PPA:
         (NEWS, or bus2's first destination) and ``dsts[1]``, with ``draws`` transfer draws;
         ``reach``: some write may pass the saturation knee (see :meth:`_after_write`)."""
         planes, borrowed = [], []
+        neighbour = None
         for x in srcs:  # IN reads draw their error here, in order
-            if x in NEIGHBOUR_SOURCES:  # into a pooled plane (a fresh one costs page faults)
+            if (x in NEIGHBOUR_SOURCES and op == noise.OP_BUS and neighbour is None
+                    and dsts[1] != "NEWS"):
+                # the compiled call reads NEWS's neighbours itself (bus(NEWS, XE) is left
+                # to the shift here: its block-wise pass would read NEWS already written)
+                neighbour = (len(planes), DIRECTIONS.index(NEIGHBOUR_SOURCES[x]))
+                planes.append(self._analog["NEWS"])  # a placeholder, not read
+            elif x in NEIGHBOUR_SOURCES:  # into a pooled plane (a fresh one costs page faults)
                 borrowed.append(shift_analog(self._analog["NEWS"], NEIGHBOUR_SOURCES[x],
                                              -self.config.analog_boundary, self._scratch()))
                 planes.append(borrowed[-1])
@@ -394,12 +401,12 @@ class PPA:
             scratch = self._kernel_scratch = tuple(np.empty(self._shape, np.float32)
                                                    for _ in range(3))
         noise.macro_write(
-            op, planes, self._analog[dsts[0]], self._analog[dsts[1]],
+            op, planes, self._analog["NEWS" if neighbour else dsts[0]], self._analog[dsts[1]],
             bank=None if tb is None else tb.values, offsets=offsets, fpn=self._fpn,
             mask=None if self._flag_all else self._flag_mask(), scratch=scratch,
             scale=1.0 - e.transfer_loss,
             saturation=(e.saturation_knee, e.saturation_limit) if reach else None,
-            boundary=self.config.analog_boundary)
+            boundary=self.config.analog_boundary, neighbour=neighbour)
         for plane in borrowed:
             self._release(plane)
         self._measured.clear()

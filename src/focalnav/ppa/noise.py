@@ -396,63 +396,109 @@ def _fused_macro(op, s0, s1, s2, s3, nsrc, news, dst, bank, o1, o2, o3, fpn, sca
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
+def _neighbour_block(out, news, start, n, c0, r, direction, edge, height, width):
+    # pragma: no cover - compiled
+    """out[start:start + n] = NEWS of the neighbour in ``direction`` (0 north .. 3 west;
+    ``edge`` beyond the array) of those PEs (row r of their chip, columns c0 ..): what
+    :func:`_shift_neg` writes there."""
+    w = _U(width)
+    if direction == 0 or direction == 2:
+        inside = r > _U(0) if direction == 0 else r < _U(height) - _U(1)
+        if inside:
+            src = start - w if direction == 0 else start + w
+            for i in range(n):
+                out[start + i] = news[src + i]
+        else:
+            for i in range(n):
+                out[start + i] = edge
+    elif direction == 1:  # east: col + 1
+        m = n if c0 + n < w else n - _U(1)  # the array's last column reads the edge
+        for i in range(m):
+            out[start + i] = news[start + i + _U(1)]
+        if m < n:
+            out[start + m] = edge
+    else:  # west: col - 1
+        first = _U(1) if c0 == _U(0) else _U(0)
+        if first:
+            out[start] = edge
+        for i in range(first, n):
+            out[start + i] = news[start + i - _U(1)]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
 def _fused_bus_knee(dst, s0, s1, s2, s3, nsrc, bank, off, fpn, add_fpn, scale, knee, span,
-                    buf):  # pragma: no cover - compiled
-    """One unmasked bus write that may pass the knee, in one pass of 64-PE blocks: per block
-    the values before saturation (-(s0 + ...) * scale + draw, :func:`_error_values`' float32
-    operations) into ``buf`` (>= 64 floats, not a source or ``dst``), then saturation (only on
-    a block holding a value beyond ``knee``: f is the identity elsewhere) and the fixed pattern
-    into ``dst`` -- :func:`_write`'s three whole-plane passes (sum, error, saturation) with the
-    block in L1. Sources may alias ``dst``: a block is read whole before it is written."""
+                    buf, nb, news, edge, height, width, shifted):  # pragma: no cover - compiled
+    """One unmasked bus write that may pass the knee, in one pass of blocks of up to 64 PEs
+    of a row: per block the values before saturation (-(s0 + ...) * scale + draw,
+    :func:`_error_values`' float32 operations) into ``buf`` (>= 64 floats, not a source or
+    ``dst``), then saturation (only on a block holding a value beyond ``knee``: f is the
+    identity elsewhere) and the fixed pattern into ``dst`` -- :func:`_write`'s whole-plane
+    passes (sum, error, saturation) with the block in L1. Sources may alias ``dst``: a block
+    is read whole before it is written. ``nb`` >= 0: source nb // 4 is the NEWS neighbour
+    nb % 4, gathered block by block into ``shifted`` (a plane; ``dst`` must not be ``news``)."""
     inv_span = np.float32(1.0) / span
-    size = _U(dst.size)
-    step = _U(_BLOCK)
     m1, one = np.float32(-1.0), np.float32(1.0)
-    start = _U(0)
-    while start < size:
-        n = min(step, size - start)
-        over = False
-        if nsrc == 1:
-            for i in range(n):
-                v = s0[start + i] * m1 * one * scale + bank[off + start + i]
-                over |= abs(v) > knee
-                buf[i] = v
-        elif nsrc == 2:
-            for i in range(n):
-                j = start + i
-                v = (-s0[j] - s1[j]) * one * one * scale + bank[off + j]
-                over |= abs(v) > knee
-                buf[i] = v
-        elif nsrc == 3:
-            for i in range(n):
-                j = start + i
-                v = (-s0[j] - s1[j] - s2[j]) * one * one * scale + bank[off + j]
-                over |= abs(v) > knee
-                buf[i] = v
-        else:
-            for i in range(n):
-                j = start + i
-                v = (-s0[j] - s1[j] - s2[j] - s3[j]) * one * one * scale + bank[off + j]
-                over |= abs(v) > knee
-                buf[i] = v
-        if over and add_fpn:
-            for i in range(n):
-                dst[start + i] = _tanh_sat(buf[i], knee, span, inv_span) + fpn[start + i]
-        elif over:
-            for i in range(n):
-                dst[start + i] = _tanh_sat(buf[i], knee, span, inv_span)
-        elif add_fpn:
-            for i in range(n):
-                dst[start + i] = buf[i] + fpn[start + i]
-        else:
-            for i in range(n):
-                dst[start + i] = buf[i]
-        start += n
+    w = _U(width)
+    step = _U(_BLOCK)
+    slot = nb // 4 if nb >= 0 else -1
+    if slot == 0:
+        s0 = shifted
+    elif slot == 1:
+        s1 = shifted
+    elif slot == 2:
+        s2 = shifted
+    elif slot == 3:
+        s3 = shifted
+    for row in range(_U(dst.size) // w):
+        r = row % _U(height)
+        c0 = _U(0)
+        while c0 < w:
+            n = min(step, w - c0)
+            start = row * w + c0
+            if slot >= 0:
+                _neighbour_block(shifted, news, start, n, c0, r, nb % 4, edge, height, width)
+            over = False
+            if nsrc == 1:
+                for i in range(n):
+                    v = s0[start + i] * m1 * one * scale + bank[off + start + i]
+                    over |= abs(v) > knee
+                    buf[i] = v
+            elif nsrc == 2:
+                for i in range(n):
+                    j = start + i
+                    v = (-s0[j] - s1[j]) * one * one * scale + bank[off + j]
+                    over |= abs(v) > knee
+                    buf[i] = v
+            elif nsrc == 3:
+                for i in range(n):
+                    j = start + i
+                    v = (-s0[j] - s1[j] - s2[j]) * one * one * scale + bank[off + j]
+                    over |= abs(v) > knee
+                    buf[i] = v
+            else:
+                for i in range(n):
+                    j = start + i
+                    v = (-s0[j] - s1[j] - s2[j] - s3[j]) * one * one * scale + bank[off + j]
+                    over |= abs(v) > knee
+                    buf[i] = v
+            if over and add_fpn:
+                for i in range(n):
+                    dst[start + i] = _tanh_sat(buf[i], knee, span, inv_span) + fpn[start + i]
+            elif over:
+                for i in range(n):
+                    dst[start + i] = _tanh_sat(buf[i], knee, span, inv_span)
+            elif add_fpn:
+                for i in range(n):
+                    dst[start + i] = buf[i] + fpn[start + i]
+            else:
+                for i in range(n):
+                    dst[start + i] = buf[i]
+            c0 += n
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _macro_kernel(op, s0, s1, s2, s3, nsrc, news, dst, bank, o1, o2, o3, fpn, mask, flags,
-                  scale, knee, span, scratch, scratch2, sums, boundary, height, width):
+                  scale, knee, span, scratch, scratch2, sums, boundary, height, width, nb):
     # pragma: no cover - compiled
     # The writes of the macro's micro-operation program, one whole-plane pass each, in the
     # program's order (so sources that alias destinations read what the program reads).
@@ -462,6 +508,23 @@ def _macro_kernel(op, s0, s1, s2, s3, nsrc, news, dst, bank, o1, o2, o3, fpn, ma
     sums = sums.reshape(sums.size)
     scale, knee, span = np.float32(scale), np.float32(knee), np.float32(span)
     o1, o2, o3 = _U(o1), _U(o2), _U(o3)
+    if (op == OP_BUS and flags & _F_NOISE and flags & _F_KNEE and not flags & _F_MASK
+            and nsrc > 0):  # one pass of blocks, the neighbour (if any) gathered per block
+        _fused_bus_knee(dst, s0, s1, s2, s3, nsrc, bank, o1, fpn, (flags & _F_FPN) != 0,
+                        scale if flags & _F_SCALE else np.float32(1.0), knee, span, scratch,
+                        nb, news, np.float32(-boundary), height, width, scratch2)
+        return
+    if nb >= 0:  # bus: source nb // 4 is NEWS's neighbour nb % 4, read before any write
+        _shift_neg(scratch2, news, nb % 4, np.float32(-boundary), height, width)
+        slot = nb // 4
+        if slot == 0:
+            s0 = scratch2
+        elif slot == 1:
+            s1 = scratch2
+        elif slot == 2:
+            s2 = scratch2
+        else:
+            s3 = scratch2
     mode = (flags & _F_MASK) != 0  # masked by FLAG
     # run-time (not literal) constants: a literal argument makes numba compile another
     # specialisation of the callee (each _write ~3 s of cold compile)
@@ -475,10 +538,6 @@ def _macro_kernel(op, s0, s1, s2, s3, nsrc, news, dst, bank, o1, o2, o3, fpn, ma
         else:
             _fused_macro(op, s0, s1, s2, s3, nsrc, news, dst, bank, o1, o2, o3, None, scale,
                          scratch, boundary, height, width, (flags & _F_INPLACE) != 0)
-        return
-    if op == OP_BUS and flags & _F_NOISE and flags & _F_KNEE and not flags & _F_MASK and nsrc:
-        _fused_bus_knee(dst, s0, s1, s2, s3, nsrc, bank, o1, fpn, (flags & _F_FPN) != 0,
-                        scale if flags & _F_SCALE else np.float32(1.0), knee, span, scratch)
         return
     if op == OP_BUS:
         _write(dst, s0, s1, s2, s3, nsrc, no, bank, o1, fpn, flags, scale, knee, span,
@@ -547,7 +606,7 @@ def macro_write(op: int, sources: Sequence[np.ndarray], news: np.ndarray, dst: n
                 bank: np.ndarray | None, offsets: Sequence[int], fpn: np.ndarray | None,
                 mask: np.ndarray | None, scratch: tuple[np.ndarray, np.ndarray, np.ndarray],
                 scale: float = 1.0, saturation: tuple[float, float] | None = None,
-                boundary: float = 0.0) -> None:
+                boundary: float = 0.0, neighbour: tuple[int, int] | None = None) -> None:
     """One macro (or bus / bus2) with the error of each of its writes, in one compiled call:
     the values of the micro-operation program of the chip's macro table, bit for bit.
 
@@ -564,6 +623,10 @@ def macro_write(op: int, sources: Sequence[np.ndarray], news: np.ndarray, dst: n
     scratch : three (B, H, W) float32 planes the call may overwrite
     scale : 1 - transfer loss; saturation : (knee, limit) or None
     boundary : ``ChipConfig.analog_boundary`` (movx)
+    neighbour : (slot, d) -- bus only: source ``slot`` is read from ``news`` (the NEWS plane;
+        a bus writes no NEWS of its own) at the neighbour in direction d (0 north .. 3 west,
+        ``-boundary`` beyond the edge), shifted inside the compiled call (the plane passed
+        in ``sources[slot]`` is not read)
     """
     flags = 0
     if bank is None:
@@ -591,7 +654,8 @@ def macro_write(op: int, sources: Sequence[np.ndarray], news: np.ndarray, dst: n
     # span rounded to float32 in the kernel from the float64 difference, as noisy_write does
     _macro_kernel(op, s[0], s[1], s[2], s[3], len(sources), news, dst, bank, o[0], o[1], o[2],
                   fpn, mask, flags, scale, knee, limit - knee, scratch[0], scratch[1],
-                  scratch[2], boundary, dst.shape[-2], dst.shape[-1])
+                  scratch[2], boundary, dst.shape[-2], dst.shape[-1],
+                  -1 if neighbour is None else 4 * neighbour[0] + neighbour[1])
 
 
 _NO_BANK = np.zeros(1, np.float32)
