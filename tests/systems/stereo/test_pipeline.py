@@ -298,6 +298,20 @@ def test_bad_input_names_the_problem() -> None:
         st.parse_roi("1,2,3")
     with pytest.raises(InputError, match="NaN"):
         st.as_grey(np.where(img > 200, np.nan, img))
+    # one bad value anywhere (SIMD blocks and their tails), float32 and float64, contiguous or a
+    # strided view; and huge finite values whose squares overflow are still accepted
+    for dtype in (np.float32, np.float64):
+        base = np.random.default_rng(1).uniform(0, 255, (37, 53)).astype(dtype)
+        for bad in (np.nan, np.inf, -np.inf):
+            for pos in ((0, 0), (36, 52), (18, 3), (36, 50)):
+                x = base.copy()
+                x[pos] = bad
+                for arr in (x, x[:, ::2] if pos[1] % 2 == 0 else x[:, 1::2]):
+                    with pytest.raises(InputError, match="NaN or infinite"):
+                        st.as_grey(arr)
+        np.testing.assert_array_equal(st.as_grey(base), base.astype(np.float32))
+    huge = np.full((4, 4), 3e38, np.float32)
+    assert np.array_equal(st.as_grey(huge), huge)
     with pytest.raises(InputError, match="dimensions"):
         st.as_grey(np.zeros((4, 4, 3)))
     with pytest.raises(InputError, match="too few matched points"):

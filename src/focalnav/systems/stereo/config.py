@@ -104,11 +104,23 @@ class StereoConfig:
 
 
 # ----------------------------------------------------------------------------- inputs, ROI
+def _all_finite(image: np.ndarray) -> bool:
+    """True when the float array holds no NaN or infinity; False may also mean "could not tell
+    cheaply" (the caller then checks element by element). A contiguous array: its dot product
+    with itself (one BLAS pass; NaN and infinities propagate, and a finite square sum that
+    overflows only sends it to the full check); else min and max."""
+    if image.flags.c_contiguous:
+        v = image.ravel()
+        with np.errstate(over="ignore", invalid="ignore"):  # inf * 0 or an overflow: the full check
+            return bool(np.isfinite(np.dot(v, v)))
+    return bool(np.isfinite(image.min()) and np.isfinite(image.max()))
+
+
 def as_grey(image: Any, what: str = "image") -> np.ndarray:
     """``image`` as a finite (H, W) float32 array (InputError naming ``what`` otherwise)."""
     if isinstance(image, np.ndarray) and image.dtype in (np.float32, np.float64) and image.ndim == 2 \
-            and image.size and np.isfinite(image.min()) and np.isfinite(image.max()):
-        arr = image  # the per-frame path: min and max (NaN-propagating) instead of an isfinite mask
+            and image.size and _all_finite(image):
+        arr = image  # the per-frame path: one NaN-propagating reduction instead of an isfinite mask
     else:
         arr = check_real_array(image, what, ndim=2)
     if arr.shape[0] < 2 or arr.shape[1] < 2:
