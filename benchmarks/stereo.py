@@ -28,7 +28,8 @@ the same rows (the ROI's rows plus the block's half-height); prints median and 9
 percentile of both and a verdict against the 5 ms target; then the thread CPU time of a
 :class:`~focalnav.systems.stereo.fused.FusedDetector` step (match-norm OR whole-frame SGBM
 v-disparity, with ``HALF_VDISP``: the halved pair over the ROI's rows, and with ``PLANE_CUE``:
-the road-plane cue) on the same frames, as a ratio to the match-norm step, with the fused
+the road-plane cue, and with ``PLANE_FILL``: the cue with flat faces filled) on the same
+frames, as a ratio to the match-norm step, with the fused
 median's verdict against the 5 ms target. ``--part fit``: ``stereo fit``'s
 library call on 3 obstacle-free 640 x 480 pairs, with and without cross-validation, against
 the 30 s target.
@@ -54,7 +55,7 @@ from focalnav.systems.stereo import (
 )
 from focalnav.systems.stereo.baselines import IpmDetector, VDisparityConfig, VDisparityDetector
 from focalnav.systems.stereo.fused import HALF_VDISP
-from focalnav.systems.stereo.plane_cue import PLANE_CUE
+from focalnav.systems.stereo.plane_cue import PLANE_CUE, PLANE_FILL
 from focalnav.systems.stereo.sim import road_sequence
 
 W, H = 640, 480
@@ -121,7 +122,8 @@ def sequence_part(n_frames: int) -> None:
     # halved pair over the ROI's rows (HALF_VDISP)
     for label, vcfg in (("SGBM v-disparity, whole frame", VDisparityConfig()),
                         ("SGBM v-disparity, HALF_VDISP: halved, ROI rows", HALF_VDISP),
-                        ("the road-plane cue, PLANE_CUE: BM at ~160 px wide", PLANE_CUE)):
+                        ("the road-plane cue, PLANE_CUE: BM at ~160 px wide", PLANE_CUE),
+                        ("the filled road-plane cue, PLANE_FILL", PLANE_FILL)):
         fused = FusedDetector(mapping, seq.roi, (H, W), DEFAULT_CONFIG, vcfg)
         fused.step(seq.left[0], seq.right[0])
         fused.reset()
