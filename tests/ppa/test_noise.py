@@ -469,17 +469,17 @@ def test_measured_bound_spares_the_next_saturation_check(monkeypatch) -> None:
         ppa.load_analog(r, rng.uniform(-60, 60, (16, 16)).astype(np.float32))
     ppa._bound["A"] = ppa._bound["B"] = 127.0  # as after a capture: loose
     calls = []
-    real = noise.macro_write
+    real = noise._macro_kernel  # the chip calls it with macro_write's arguments
 
-    def spy(*args, **kwargs):
-        calls.append(kwargs.get("saturation"))
-        return real(*args, **kwargs)
+    def spy(*args):
+        calls.append(bool(args[14] & noise._F_KNEE))  # flags: saturation checked
+        return real(*args)
 
-    monkeypatch.setattr(noise, "macro_write", spy)
+    monkeypatch.setattr(noise, "_macro_kernel", spy)
     ppa.sub("C", "A", "B")
     assert ppa._bound["C"] == pytest.approx(float(np.abs(ppa.peek("C")).max()))
     ppa.abs("D", "C")
-    assert calls[0] is not None and calls[1] is None
+    assert calls == [True, False]
 
 
 def test_scaled_draw_equals_numpy_bit_for_bit() -> None:

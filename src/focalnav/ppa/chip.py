@@ -203,6 +203,7 @@ class PPA:
         self._in_next = 0
         self._measured: dict[str, float] = {}  # largest |value| of a kernel write's results
         self._kernel_scratch: tuple[np.ndarray, ...] | None = None
+        self._kernel_args: tuple | None = None  # _kernel_constants(), made on first use
 
     # ------------------------------------------------------------------ helpers
     @property
@@ -377,36 +378,61 @@ class PPA:
                       reach: bool) -> None:
         """Run macro ``op`` (see :func:`focalnav.ppa.noise.macro_write`) writing ``dsts[0]``
         (NEWS, or bus2's first destination) and ``dsts[1]``, with ``draws`` transfer draws;
-        ``reach``: some write may pass the saturation knee (see :meth:`_after_write`)."""
+        ``reach``: some write may pass the saturation knee (see :meth:`_after_write`).
+        Calls the compiled kernel with :func:`~focalnav.ppa.noise.macro_write`'s arguments
+        built from per-chip constants (this runs once per micro-operation: ~500 per
+        proximity frame at level 3)."""
+        analog = self._analog
         planes, borrowed = [], []
-        neighbour = None
+        neighbour = -1
         for x in srcs:  # IN reads draw their error here, in order
-            if (x in NEIGHBOUR_SOURCES and op == noise.OP_BUS and neighbour is None
-                    and dsts[1] != "NEWS"):
+            arr = analog.get(x)
+            if arr is not None:
+                planes.append(arr)
+                continue
+            direction = NEIGHBOUR_SOURCES.get(x)
+            if direction is None:
+                planes.append(self._source(x))  # PIX, IN
+            elif op == noise.OP_BUS and neighbour < 0 and dsts[1] != "NEWS":
                 # the compiled call reads NEWS's neighbours itself (bus(NEWS, XE) is left
-                # to the shift here: its block-wise pass would read NEWS already written)
-                neighbour = (len(planes), DIRECTIONS.index(NEIGHBOUR_SOURCES[x]))
-                planes.append(self._analog["NEWS"])  # a placeholder, not read
-            elif x in NEIGHBOUR_SOURCES:  # into a pooled plane (a fresh one costs page faults)
-                borrowed.append(shift_analog(self._analog["NEWS"], NEIGHBOUR_SOURCES[x],
+                # to the shift below: its block-wise pass would read NEWS already written)
+                neighbour = 4 * len(planes) + DIRECTIONS.index(direction)
+                planes.append(analog["NEWS"])  # a placeholder, not read
+            else:  # into a pooled plane (a fresh one costs page faults)
+                borrowed.append(shift_analog(analog["NEWS"], direction,
                                              -self.config.analog_boundary, self._scratch()))
                 planes.append(borrowed[-1])
-            else:
-                planes.append(self._source(x))
+        k = self._kernel_args
+        if k is None:
+            k = self._kernel_args = self._kernel_constants()
+        flags, bank, fpn, scale, knee, span, scratch, boundary, height, width = k
         tb = self._transfer_bank
-        offsets = [tb.next_offset() for _ in range(draws)] if tb is not None else ()
-        e = self.error
-        scratch = self._kernel_scratch
-        if scratch is None:  # the kernel's temporaries, free again when it returns
-            scratch = self._kernel_scratch = tuple(np.empty(self._shape, np.float32)
-                                                   for _ in range(3))
-        noise.macro_write(
-            op, planes, self._analog["NEWS" if neighbour else dsts[0]], self._analog[dsts[1]],
-            bank=None if tb is None else tb.values, offsets=offsets, fpn=self._fpn,
-            mask=None if self._flag_all else self._flag_mask(), scratch=scratch,
-            scale=1.0 - e.transfer_loss,
-            saturation=(e.saturation_knee, e.saturation_limit) if reach else None,
-            boundary=self.config.analog_boundary, neighbour=neighbour)
+        o1 = o2 = o3 = 0
+        if tb is not None:
+            o1 = tb.next_offset()
+            if draws > 1:
+                o2 = tb.next_offset()
+                if draws > 2:
+                    o3 = tb.next_offset()
+        dst = analog[dsts[1]]
+        nsrc = len(planes)
+        if nsrc and planes[0] is dst:
+            flags |= noise._F_INPLACE
+        if self._flag_all:
+            mask = noise._NO_MASK
+        else:
+            mask = self._flag_mask()
+            flags |= noise._F_MASK
+        if reach:
+            flags |= noise._F_KNEE
+        else:
+            knee, span = 1.0, 0.0  # macro_write's values when nothing saturates (unused)
+        s = (*planes, dst, dst, dst, dst)
+        noise._macro_kernel(op, s[0], s[1], s[2], s[3], nsrc,
+                            analog["NEWS" if neighbour >= 0 else dsts[0]], dst, bank, o1, o2,
+                            o3, dst if fpn is None else fpn, mask, flags, scale, knee, span,
+                            scratch[0], scratch[1], scratch[2], boundary, height, width,
+                            neighbour)
         for plane in borrowed:
             self._release(plane)
         self._measured.clear()
@@ -414,9 +440,33 @@ class PPA:
             # the bounds were loose enough that saturation had to be checked: measure the
             # result (one read pass), so that macros reading it next can skip the check and
             # its extra pass -- bounds decide only whether saturation is checked, never values
-            for d in set(dsts) - {"NEWS"}:
-                low, high = cv2.minMaxLoc(self._analog[d].reshape(self._flat_shape))[:2]
-                self._measured[d] = max(high, -low)
+            for d in dsts if dsts[0] != dsts[1] else dsts[:1]:
+                if d != "NEWS":
+                    low, high = cv2.minMaxLoc(analog[d].reshape(self._flat_shape))[:2]
+                    self._measured[d] = max(high, -low)
+
+    def _kernel_constants(self) -> tuple:
+        """What every :meth:`_kernel_write` passes the compiled kernel, as
+        :func:`~focalnav.ppa.noise.macro_write` builds it: the flags of the chip's error
+        model (transfer draws, loss, fixed pattern), the draw bank, fixed pattern (None: the
+        destination stands in), 1 - loss, knee, limit - knee, the scratch planes, the
+        boundary value and the plane's height and width."""
+        e = self.error
+        tb = self._transfer_bank
+        flags = 0 if tb is None else noise._F_NOISE
+        scale = 1.0 - e.transfer_loss
+        if scale != 1.0:
+            flags |= noise._F_SCALE
+        if self._fpn is not None:
+            flags |= noise._F_FPN
+        scratch = self._kernel_scratch
+        if scratch is None:  # the kernel's temporaries, free again when it returns
+            scratch = self._kernel_scratch = tuple(np.empty(self._shape, np.float32)
+                                                   for _ in range(3))
+        knee, limit = e.saturation_knee, e.saturation_limit
+        return (flags, noise._NO_BANK if tb is None else tb.values, self._fpn, scale, knee,
+                limit - knee, scratch, self.config.analog_boundary, self._shape[-2],
+                self._shape[-1])
 
     def _set_bound(self, dst: str, bound: float) -> None:
         bound = bound if self._flag_all else max(self._bound[dst], bound)
@@ -581,7 +631,12 @@ class PPA:
         if not 1 <= len(srcs) <= 4:
             raise InputError(f"bus takes 1 to 4 sources, got {len(srcs)}")
         if self._write_kernel:
-            bound, reach = self._after_write(sum(self._source_bound(x) for x in srcs))
+            known = self._bound
+            total = 0.0
+            for x in srcs:  # sum(self._source_bound(x) ...), the common case inline
+                b = known.get(x)
+                total += self._source_bound(x) if b is None else b
+            bound, reach = self._after_write(total)
             self._kernel_write(noise.OP_BUS, (dst, dst), srcs, 1, reach)
             self._set_bound(dst, bound)
             self.counter.add("bus")
