@@ -113,6 +113,13 @@ def test_tiny_networks_trial() -> None:
     assert len(fed) >= 20
     assert np.array_equal(fed[:, 0], np.maximum(raw[:, 0], raw[:, 2])) and np.array_equal(fed[:, 0], fed[:, 2])
     assert np.array_equal(fed[:, 1], raw[:, 1]) and not np.array_equal(raw[:, 0], raw[:, 2])
+    # hold_turn: the car's steering goes through TurnHold (the rover's and baselines' not)
+    calls = []
+    with mock.patch.object(avoid.TurnHold, "steer", lambda self, r, cfg: calls.append(1) or 0.0):
+        run_avoidance_trial("car", nets, seed=0, duration_s=0.2, hold_turn=True)
+        n_car = len(calls)
+        run_avoidance_trial("car", "oracle", seed=0, duration_s=0.2, hold_turn=True)
+    assert n_car >= 10 and len(calls) == n_car
     for bad in (-0.1, float("nan")):
         with pytest.raises(InputError, match="side_margin_m"):
             run_avoidance_trial("car", nets, seed=0, duration_s=0.1, side_margin_m=bad)
@@ -178,3 +185,29 @@ def test_tie_break_keeps_the_turn_direction_of_a_head_on_obstacle() -> None:
     y = np.array([0.78, 0.6, 0.81])
     assert np.array_equal(avoid.tie_break_sides(y, 0.06), [0.81, 0.6, 0.81])
     assert np.array_equal(avoid.tie_break_sides(y, 0.0), y) and np.array_equal(y, [0.78, 0.6, 0.81])
+
+
+def test_turn_hold_keeps_the_first_direction_while_the_centre_is_near() -> None:
+    from focalnav.control.reactive import ReactiveConfig, car_steer
+
+    cfg = ReactiveConfig(k_side_steer=4.0, k_centre_steer=5.0)
+    rng = np.random.default_rng(7)
+    # far (nothing below 0.7 m), then a head-on approach with seeded side noise, then clear
+    n = 60
+    centre = np.concatenate([np.full(10, 0.8), np.linspace(0.68, 0.3, n - 20), np.full(10, 0.8)])
+    r = np.column_stack([0.8 + 0.02 * rng.standard_normal(n), centre, 0.8 + 0.02 * rng.standard_normal(n)])
+    hold = avoid.TurnHold()
+    held = np.array([hold.steer(x, cfg) for x in r])
+    plain = np.array([car_steer(x, cfg) for x in r])
+    near = centre < cfg.react_m
+    # the plain rule flips with the noise; the hold keeps the sign of its first near step
+    assert {-1.0, 1.0} <= set(np.sign(plain[near]))
+    first = np.sign(plain[near][0])
+    assert np.all(np.sign(held[near]) == first)
+    # its magnitude is the plain rule's (only the centre term's sign is held; sides read > 0.7)
+    assert np.allclose(np.abs(held), np.abs(plain))
+    # released once the centre clears: the next near step chooses afresh
+    assert hold.direction == 0 and held[0] == plain[0] == 0.0
+    assert hold.steer(np.array([0.8, 0.5, 0.6]), cfg) > 0 and hold.direction == 1
+    assert hold.steer(np.array([0.6, 0.5, 0.8]), cfg) > 0  # held left though the left is now nearer
+    assert car_steer(np.array([0.6, 0.5, 0.8]), cfg) < 0

@@ -57,6 +57,7 @@ from focalnav.control.reactive import (
     flow_car_steer,
     flow_rover_twist,
     rover_twist,
+    turn_terms,
 )
 from focalnav.core.errors import InputError
 from focalnav.systems.proximity.data import Dataset
@@ -265,6 +266,30 @@ def tie_break_sides(readings: np.ndarray, margin_m: float) -> np.ndarray:
     return r
 
 
+class TurnHold:
+    """The car's centre turn with its direction held (one bit of state per trial).
+
+    The controller turns the centre intrusion towards the side that reads farther; with the
+    networks' few cm of side noise at a head-on obstacle that direction flipped from step to
+    step (issue 24, tuning seeds). Here it is chosen at the first step the centre reads below
+    ``react_m`` and kept until the centre reads ``react_m`` or more again; the side term is the
+    controller's own. ``steer(readings, config)`` replaces :func:`~focalnav.control.reactive.car_steer`."""
+
+    def __init__(self) -> None:
+        self.direction = 0
+
+    def steer(self, readings, config: ReactiveConfig = DEFAULT) -> float:
+        side, centre = turn_terms(readings, config)
+        if readings[1] < config.react_m:
+            if self.direction == 0:
+                self.direction = 1 if centre >= 0 else -1
+            centre = abs(centre) * self.direction
+        else:
+            self.direction = 0
+        return float(np.clip(config.k_side_steer * side + config.k_centre_steer * centre,
+                             -config.max_steer, config.max_steer))
+
+
 def start_pose(seed: int, *, y_jitter_m: float = 0.3, yaw_jitter_rad: float = 0.15,
                scenario: str = SCENARIO) -> tuple[float, float, float]:
     """Seeded start (x, y, yaw): the scenario's start plus uniform y and heading jitter."""
@@ -279,7 +304,7 @@ def run_avoidance_trial(vehicle: str, models: Sequence[TrainedProximityNet] | st
                         config: ReactiveConfig = DEFAULT, flow_config: FlowBalanceConfig = FLOW_DEFAULT,
                         rate_hz: float = 50.0, scenario: str = SCENARIO, scene_seed: int | None = None,
                         feature_config: ProximityFeatureConfig | None = None, error: int = 0,
-                        side_margin_m: float = 0.0) -> AvoidanceTrial:
+                        side_margin_m: float = 0.0, hold_turn: bool = False) -> AvoidanceTrial:
     """Run one avoidance trial (see the module docstring).
 
     Parameters
@@ -296,6 +321,8 @@ def run_avoidance_trial(vehicle: str, models: Sequence[TrainedProximityNet] | st
         (default: the v1 set-up, level 0); they must match the networks' training data
     side_margin_m : m, networks mode only: side readings closer than this count as a tie before
         the controller (:func:`tie_break_sides`; 0: off); ``readings`` keep the networks' outputs
+    hold_turn : car, networks mode only: the centre turn keeps its direction while the centre
+        reads below the threshold (:class:`TurnHold`)
     """
     if vehicle not in VEHICLES:
         raise InputError(f"vehicle must be one of {sorted(VEHICLES)}, got {vehicle!r}")
@@ -382,6 +409,8 @@ def run_avoidance_trial(vehicle: str, models: Sequence[TrainedProximityNet] | st
             spent["features"] += clock() - t0
             return {}
 
+    steer = TurnHold().steer if hold_turn and mode == "networks" else car_steer
+
     def controller(t: float, st: VehicleState, readings) -> CarCommand | TwistCommand:
         if mode == "optic-flow":
             n = latest["n"]
@@ -403,7 +432,7 @@ def run_avoidance_trial(vehicle: str, models: Sequence[TrainedProximityNet] | st
         if mode == "networks" and side_margin_m > 0:
             r = tie_break_sides(r, side_margin_m)
         if vehicle == "car":
-            return CarCommand(steer=car_steer(r, config), speed=car_speed_profile(t, config))
+            return CarCommand(steer=steer(r, config), speed=car_speed_profile(t, config))
         v, w = rover_twist(r, config)
         return TwistCommand(v=v, omega=w)
 
@@ -437,6 +466,23 @@ def run_avoidance_trial(vehicle: str, models: Sequence[TrainedProximityNet] | st
         stage_times=StageTimes.from_seconds(spent, cpu_s, wall_s, len(ep.timestamps), rate_hz))
 
 
-__all__ = ["BASELINE_MODES", "CONTAINER_ID", "FALSE_POSITIVE_RANGE_M", "MODES", "SCENARIO", "STAGES", "VEHICLES",
-           "ZONE_X", "AvoidanceTrial", "StageTimes", "container_distance", "false_positive_measures", "object_kind", "run_avoidance_trial",
-           "start_pose", "tie_break_sides", "train_avoidance_nets"]
+__all__ = [
+    "BASELINE_MODES",
+    "CONTAINER_ID",
+    "FALSE_POSITIVE_RANGE_M",
+    "MODES",
+    "SCENARIO",
+    "STAGES",
+    "VEHICLES",
+    "ZONE_X",
+    "AvoidanceTrial",
+    "StageTimes",
+    "TurnHold",
+    "container_distance",
+    "false_positive_measures",
+    "object_kind",
+    "run_avoidance_trial",
+    "start_pose",
+    "tie_break_sides",
+    "train_avoidance_nets",
+]
