@@ -11,6 +11,7 @@ from focalnav.experiments.registry import Trial, TrialSkipped
 from focalnav.experiments.vofail import prediction as vp
 from focalnav.systems.vofail.courses import (
     TEST_COURSE_SEEDS_V6,
+    TRAIN_COURSE_SEEDS,
     TRAIN_COURSE_SEEDS_V6,
     VAL_COURSE_SEEDS_V6,
 )
@@ -36,7 +37,9 @@ def test_profiles():
     assert (tuple(p["train"]), tuple(p["val"]), tuple(p["test"])) == (TRAIN_COURSE_SEEDS_V6, VAL_COURSE_SEEDS_V6,
                                                                        TEST_COURSE_SEEDS_V6)
     assert [t.params["place_split"] for t in full] == [False] * 6  # v6: off (CPU time)
-    assert (p["offset"], p["gamma"]) == (20.0, 0.4)
+    assert (p["offset"], p["gamma"], p["cnn_train"]) == (20.0, 0.4, [])  # the CNN trains on every course
+    loc = full[3].params  # the local label's CNN: v5's courses 1-6 (the baselines: all v6 training courses)
+    assert loc["cnn_train"] == list(TRAIN_COURSE_SEEDS) and loc["train"] == p["train"]
     quick = vp._trials("quick")
     assert len(quick) == 2 and not set(quick[0].params["test"]) & set(TEST_COURSE_SEEDS_V6)
 
@@ -60,8 +63,11 @@ def test_trial_on_synthetic_courses(synthetic, result_rows, tmp_path):
     # metric carries the paper's 86 %, and the within-course place split scores every method
     p = {x.name: x for x in vp._run_trial(Trial(key="since-restart/seed0", seed=0,
                                                  params={**PARAMS, "label": "since-restart", "place_split": True,
-                                                         "epochs": 1}))}
+                                                         "epochs": 1, "cnn_train": [1]}))}
     assert p["cnn.test.accuracy"].paper == 0.86 and m["cnn.test.accuracy"].paper is None
+    # the CNN on its own training courses (v6's local label), the baselines on all of "train"
+    assert p["cnn.train_courses"].value == 1 and p["cnn.train_courses"].note.startswith("the CNN's training courses: 1 ")
+    assert m["cnn.train_courses"].value == 2 and p["patches.train"].value == m["patches.train"].value
     assert p["course4.good_fraction"].value == pytest.approx((fake_course(4).target_path_m < 50).mean(), abs=0.06)
     assert p["place.test.patches"].value > 0 and 0 < p["place.test.good_fraction"].value < 1
     for name in vp.METHODS:

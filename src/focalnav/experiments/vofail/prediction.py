@@ -83,14 +83,22 @@ logger = logging.getLogger(__name__)
 #: ``members``: networks averaged per training seed; ``min_epoch``: the first epoch early
 #: stopping may keep; ``flip``: p(good) averaged over each patch and its mirror (v5);
 #: ``offset`` / ``gamma``: the photometric jitter of the augmentation (v6, CNNConfig.offset_jitter /
-#: gamma_jitter); ``place``: the place split of seed 0 (v6 full: off, CPU time; v5 gave it).
-_AUG = {"offset": 20.0, "gamma": 0.4}
+#: gamma_jitter, per label: :data:`LABEL_CHOICES`); ``place``: the place split of seed 0 (v6 full:
+#: off, CPU time; v5 gave it).
 PROFILES = {
     "quick": {"n_train": 800, "n_eval": 800, "epochs": 3, "lr": 2e-3, "members": 1, "min_epoch": 2, "flip": True,
-              **_AUG, "place": False, "seeds": (0,)},
+              "place": False, "seeds": (0,)},
     "full": {"n_train": 4000, "n_eval": 2000, "epochs": 5, "lr": 2e-3, "members": 1, "min_epoch": 2, "flip": True,
-             **_AUG, "place": False, "seeds": (0, 1, 2)},
+             "place": False, "seeds": (0, 1, 2)},
 }
+_AUG = {"offset": 20.0, "gamma": 0.4}
+_NO_AUG = {"offset": 0.0, "gamma": 0.0}
+#: v6's per-label CNN choices, made on a seed-0 diagnosis on non-held-out courses (docs/vofail.md):
+#: ``cnn_courses`` the CNN's training courses in the full profile (``"v6"``: every v6 training
+#: course; ``"1-6"``: v5's), and the photometric jitter. The baselines always train on every v6
+#: training course (they scored better with them).
+LABEL_CHOICES = {"since-restart": {"cnn_courses": "v6", **_AUG},
+                 "local": {"cnn_courses": "1-6", **_NO_AUG}}
 PAPER_TEST_ACCURACY = 0.86
 LABELS = ("since-restart", "local")
 #: Methods in the table; the oracle is told the region and is not a baseline to beat.
@@ -102,10 +110,17 @@ PLACE_BLOCK_M, PLACE_GUARD_M = 10.0, 5.0
 def _trials(profile_name: str) -> Sequence[Trial]:
     name = "quick" if profile_name == "quick" else "full"
     p, courses = PROFILES[name], profile(name)
+    from focalnav.systems.vofail.courses import TRAIN_COURSE_SEEDS
+
+    def cnn_train(label: str) -> list[int]:
+        return list(TRAIN_COURSE_SEEDS) if name == "full" and LABEL_CHOICES[label]["cnn_courses"] == "1-6" else []
+
     return [Trial(key=f"{label}/seed{s}", seed=s, params={
         **{k: v for k, v in p.items() if k not in ("seeds", "place")}, "label": label, "profile": name,
-        "distance_m": courses["distance_m"], "train": list(courses["train"]), "val": list(courses["val"]),
-        "test": list(courses["test"]), "place_split": bool(p["place"]) and s == 0}) for label in LABELS for s in p["seeds"]]
+        "offset": LABEL_CHOICES[label]["offset"], "gamma": LABEL_CHOICES[label]["gamma"],
+        "cnn_train": cnn_train(label), "distance_m": courses["distance_m"], "train": list(courses["train"]),
+        "val": list(courses["val"]), "test": list(courses["test"]), "place_split": bool(p["place"]) and s == 0})
+        for label in LABELS for s in p["seeds"]]
 
 
 def have_torch() -> bool:
@@ -132,9 +147,9 @@ def _pool(datas, label: str, parts=None):
 
 
 def _fit_all(x, y, reg, xv, yv, gv, *, epochs: int, lr: float, seed: int, label: str, members: int = 1,
-             min_epoch: int = 1, flip: bool = False, offset: float = 0.0, gamma: float = 0.0):
-    """Fit every method on (x, y); returns {name: predict(x_test, region_test) -> p_good}, the CNN
-    (None without PyTorch)."""
+             min_epoch: int = 1, flip: bool = False, offset: float = 0.0, gamma: float = 0.0, xc=None, yc=None):
+    """Fit every method on (x, y) (the CNN on (xc, yc) where given: its own training courses);
+    returns {name: predict(x_test, region_test) -> p_good}, the CNN (None without PyTorch)."""
     from focalnav.learn import vofail_baselines as vb
     from focalnav.learn import vofail_cnn as vc
 
@@ -150,7 +165,7 @@ def _fit_all(x, y, reg, xv, yv, gv, *, epochs: int, lr: float, seed: int, label:
         cfg = vc.CNNConfig(width=16, cardinality=4, blocks=2, epochs=epochs, lr=lr, seed=seed, augment=True,
                            cosine_lr=True, keep_best=True, members=members, min_epoch=min(min_epoch, epochs),
                            flip_average=flip, offset_jitter=offset, gamma_jitter=gamma)
-        model = _train_cached(x, y, xv, yv, gv, cfg, label)
+        model = _train_cached(x if xc is None else xc, y if yc is None else yc, xv, yv, gv, cfg, label)
         preds["cnn"] = lambda q, _r: model.predict_proba(q)
     return preds, model
 
@@ -180,7 +195,7 @@ def _train_cached(x, y, xv, yv, gv, cfg, label: str):
 def run_prediction(label: str, seed: int, train: tuple[int, ...], val: tuple[int, ...], test: tuple[int, ...],
                    distance_m: float, n_train: int, n_eval: int, epochs: int, lr: float, place_split: bool,
                    members: int = 1, min_epoch: int = 1, flip: bool = False, offset: float = 0.0,
-                   gamma: float = 0.0):
+                   gamma: float = 0.0, cnn_train: tuple[int, ...] = ()):
     """Everything one trial scores (cached): a dict with ``train`` / ``val`` index info, the
     CNN (or None), per test course ``{course: (y, region, {method: p_good})}``, the training
     patches and, with ``place_split``, ``place`` = (y, {method: p_good}) of the within-course
@@ -201,8 +216,13 @@ def run_prediction(label: str, seed: int, train: tuple[int, ...], val: tuple[int
         raise InputError(f"the training courses {train} give {len(y)} patches with one class only ({label} label)")
     i, iv = _subset(np.arange(len(y)), n_train, rng), _subset(np.arange(len(yv)), n_eval, rng)
     cnn_opts = {"members": members, "min_epoch": min_epoch, "flip": flip, "offset": offset, "gamma": gamma}
+    xc = yc = None
+    if cnn_train and tuple(cnn_train) != tuple(train):  # v6: the CNN's own training courses (per label)
+        xa, ya, _ = _pool([course(c, distance_m) for c in cnn_train], label)
+        ic = _subset(np.arange(len(ya)), n_train, np.random.default_rng([seed, 1]))  # own stream: rng unchanged
+        xc, yc = xa[ic], ya[ic]
     fits, model = _fit_all(x[i], y[i], reg[i], xv[iv], yv[iv], gv[iv], epochs=epochs, lr=lr, seed=seed, label=label,
-                           **cnn_opts)
+                           xc=xc, yc=yc, **cnn_opts)
     per_course = {}
     for c in test:
         d = course(c, distance_m)
@@ -211,7 +231,8 @@ def run_prediction(label: str, seed: int, train: tuple[int, ...], val: tuple[int
         warns += split_warnings({f"test course {c}": yt})
         per_course[c] = (yt, rt, {m: f(d.patches[j], rt) for m, f in fits.items()})
     out = {"n_train": len(i), "n_val": len(iv), "train_good": float(y[i].mean()), "model": model,
-           "x_train": x[i], "courses": per_course}
+           "x_train": x[i] if xc is None else xc, "cnn_train": tuple(cnn_train) or tuple(train),
+           "courses": per_course}
     if place_split:
         parts = [split_by_place(d.target_path_m, block_m=PLACE_BLOCK_M, rng=0, strata=d.region, guard_m=PLACE_GUARD_M)
                  for d in tr]
@@ -235,7 +256,8 @@ def _key(trial: Trial) -> tuple:
     return (str(p["label"]), int(trial.seed), tuple(p["train"]), tuple(p["val"]), tuple(p["test"]),
             float(p["distance_m"]), int(p["n_train"]), int(p["n_eval"]), int(p["epochs"]), float(p["lr"]),
             bool(p.get("place_split", False)), int(p.get("members", 1)), int(p.get("min_epoch", 1)),
-            bool(p.get("flip", False)), float(p.get("offset", 0.0)), float(p.get("gamma", 0.0)))
+            bool(p.get("flip", False)), float(p.get("offset", 0.0)), float(p.get("gamma", 0.0)),
+            tuple(p.get("cnn_train", ())))
 
 
 def summarise(per_course: dict) -> dict[str, dict[str, float]]:
@@ -263,6 +285,8 @@ def _run_trial(trial: Trial) -> list[Metric]:
     out = [Metric("patches.train", float(r["n_train"]), "", note=f"seeded subset of training courses "
                   f"{', '.join(map(str, trial.params['train']))}"),
            Metric("patches.val", float(r["n_val"]), ""),
+           Metric("cnn.train_courses", float(len(r["cnn_train"])), "", note="the CNN's training courses: "
+                  + ", ".join(map(str, r["cnn_train"])) + " (the baselines: the courses of patches.train)"),
            Metric("train.good_fraction", r["train_good"], "", note=f"class balance, {label} label"),
            Metric("split_warnings", float(len(r["warnings"])), "", note="; ".join(r["warnings"])[:300])]
     for c, (y, _reg, preds) in r["courses"].items():
@@ -382,7 +406,7 @@ def _figures(rows, out_dir: Path) -> list[Path]:
                "pitch_deg": CAMERA["pitch_deg"], "baseline_m": CAMERA["baseline_m"]}
         info = ModelInfo(label=tag, label_definition=label_definition_v4(tag, float(p["distance_m"])),
                          image_hw=(CAMERA["height"], CAMERA["width"]), camera=cam,
-                         training_courses=tuple(int(c) for c in p["train"]), profile=str(p["profile"]),
+                         training_courses=tuple(int(c) for c in r["cnn_train"]), profile=str(p["profile"]),
                          data_summary=summarise_patches(r["x_train"]))
         model.with_info(info).save(out_dir / f"vofail-prediction-v6-{tag}-model.npz")
     return out
