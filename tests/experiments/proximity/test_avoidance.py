@@ -1,4 +1,4 @@
-"""proximity-avoidance-v5 (and v3's and v4's trial lists): trial lists, baseline trials with known outcomes and the figures."""
+"""proximity-avoidance-v6 (and v3's, v4's and v5's trial lists): trial lists, baseline trials with known outcomes and the figures."""
 
 from __future__ import annotations
 
@@ -102,7 +102,7 @@ def test_v5_trials_use_the_heldout_seeds_and_the_car_threshold(monkeypatch) -> N
     ruled = {(t.params["vehicle"], t.params["mode"]) for t in full if "car_react_m" in t.params}
     assert ruled == {("car", "networks")}
     ids = {e.id for e in registry.all_experiments()}
-    assert "proximity-avoidance-v5" in ids and "proximity-avoidance-v4" not in ids
+    assert "proximity-avoidance-v6" in ids and not ids & {"proximity-avoidance-v4", "proximity-avoidance-v5"}
     # the threshold reaches the controller of the car's networks trials only
     seen = {}
 
@@ -118,6 +118,41 @@ def test_v5_trials_use_the_heldout_seeds_and_the_car_threshold(monkeypatch) -> N
     cfg = seen[("car", "networks")]
     assert cfg.react_m == 0.83 and (cfg.k_side_steer, cfg.k_centre_steer) == (4.0, 5.0)
     assert seen[("car", "oracle")] is None and seen[("rover", "networks")] is None
+
+
+def test_v6_trials_use_new_heldout_seeds_and_the_car_turn_hold(monkeypatch) -> None:
+    full, quick, v5 = pa._trials_v6("full"), pa._trials_v6("quick"), pa._trials_v5("full")
+    assert len(full) == 2 * 5 * 30 + 2 * 5 and pa.HELDOUT_SEEDS_V6 == tuple(range(200, 230))
+    # the held-out seeds share none with the tuning seeds (v2-v4's 0-29, v5's 100-129)
+    assert {t.seed for t in full if t.params["scenario"] != pa.FREE_ROAM} == set(pa.HELDOUT_SEEDS_V6)
+    assert not {t.seed for t in full} & (set(range(30)) | set(pa.HELDOUT_SEEDS_V5))
+    assert {t.seed for t in quick if t.params["scenario"] != pa.FREE_ROAM} == {200, 201, 202}
+    assert pa.EXPERIMENT.id == "proximity-avoidance-v6" and pa.EXPERIMENT.trials is pa._trials_v6
+    assert pa.CAR_HOLD_TURN is True
+    # the hold (and v5's threshold and gains) only on the car's networks and free-roaming
+    # trials: every other trial's params are v5's but for the seed
+    ruled = {(t.params["vehicle"], t.params["mode"], t.params["scenario"]) for t in full if "car_hold_turn" in t.params}
+    assert ruled == {("car", "networks", pa.SCENARIO), ("car", "networks", pa.FREE_ROAM)}
+    by_key = {t.key.rsplit("/", 1)[0] + str(t.seed - 100): t.params for t in v5}
+    for t in full:
+        if "car_hold_turn" not in t.params:
+            assert t.params == by_key[t.key.rsplit("/", 1)[0] + str(t.seed - 200)], t.key
+    key = pa._key(full[0].params, full[0].seed)
+    assert key[-4:] == (pa.CAR_REACT_M, pa.CAR_STEER_GAIN, 0.0, True)
+    assert pa._key(v5[0].params, v5[0].seed)[-2:] == (pa.CAR_REACT_M, pa.CAR_STEER_GAIN)  # v5's keys stay
+    # the rule reaches run_avoidance_trial of the car's networks trials only
+    seen = {}
+
+    def fake(vehicle, models, **kw):
+        seen[(vehicle, models if isinstance(models, str) else "networks")] = (kw.get("side_margin_m"), kw.get("hold_turn"))
+        return None
+
+    monkeypatch.setattr(pa, "run_avoidance_trial", fake)
+    monkeypatch.setattr(pa, "ensemble_avoidance_nets", lambda *a, **k: ("nets",))
+    for vehicle, mode in (("car", "networks"), ("car", "oracle"), ("rover", "networks")):
+        pa._run.__wrapped__(vehicle, mode, 200, 1.0, pa.V2_QUICK_SPEC, 4, 10, pa.SCENARIO, 1, True, 0.7, 2.0, 0.05, True)
+    assert seen == {("car", "networks"): (0.05, True), ("car", "oracle"): (None, None),
+                    ("rover", "networks"): (None, None)}
 
 
 def test_figures_read_paths_stored_by_worker_trials(result_rows, tmp_path, monkeypatch) -> None:

@@ -135,7 +135,7 @@ def _trials(profile: str, profiles: dict | None = None) -> Sequence[Trial]:
         common.update(samples=prof["samples"], mirrored=prof["mirrored"])
     # v5: the car's reaction threshold and steering gain for the ensemble, on the trials they
     # act in only (the car's networks trials), so the other trials' params do not depend on them
-    car = {k: prof[k] for k in ("car_react_m", "car_steer_gain") if k in prof}
+    car = {k: prof[k] for k in ("car_react_m", "car_steer_gain", "car_side_margin_m", "car_hold_turn") if k in prof}
     # v5: held-out seeds (keys name the seed); v2-v4: seeds 0 .. trials - 1
     first = prof.get("first_seed", 0)
     width = 3 if first else 2
@@ -174,7 +174,8 @@ def ensemble_avoidance_nets(spec: DatasetSpec, n_hidden: int, epochs: int, sampl
 def _run(vehicle: str, mode: str, seed: int, duration_s: float, spec: DatasetSpec, n_hidden: int,
          epochs: int, scenario: str = "proximity-test-room-v1", samples: int = 1,
          mirrored: bool = False, car_react_m: float | None = None,
-         car_steer_gain: float = 1.0) -> AvoidanceTrial:
+         car_steer_gain: float = 1.0, car_side_margin_m: float = 0.0,
+         car_hold_turn: bool = False) -> AvoidanceTrial:
     if mode in BASELINE_MODES:
         models = mode
     elif samples == 1 and not mirrored:  # v3: one network per sensor
@@ -189,6 +190,10 @@ def _run(vehicle: str, mode: str, seed: int, duration_s: float, spec: DatasetSpe
         # reads flatter near an obstacle than one network did
         chip["config"] = ReactiveConfig(react_m=float(car_react_m), k_side_steer=DEFAULT.k_side_steer * car_steer_gain,
                                         k_centre_steer=DEFAULT.k_centre_steer * car_steer_gain)
+        # v6: the centre turn keeps its first direction (TurnHold); tuning candidates B/C
+        # tied near-equal side readings instead (tie_break_sides)
+        chip["side_margin_m"] = float(car_side_margin_m)
+        chip["hold_turn"] = bool(car_hold_turn)
     if scenario == FREE_ROAM:  # roam from the scenario's start, unjittered in y
         return run_avoidance_trial(vehicle, models, seed=seed, duration_s=duration_s, scenario=scenario,
                                    y_jitter_m=0.0, yaw_jitter_rad=3.14159, scene_seed=FREE_ROAM_SCENE_SEED, **chip)
@@ -200,7 +205,10 @@ def _key(trial_params, seed: int) -> tuple:
     return (str(p["vehicle"]), str(p["mode"]), int(seed), float(p["duration_s"]), _spec_from(p),
             int(p["n_hidden"]), int(p["epochs"]), str(p.get("scenario", "proximity-test-room-v1")),
             int(p.get("samples", 1)), bool(p.get("mirrored", False)),
-            None if p.get("car_react_m") is None else float(p["car_react_m"]), float(p.get("car_steer_gain", 1.0)))
+            None if p.get("car_react_m") is None else float(p["car_react_m"]), float(p.get("car_steer_gain", 1.0)),
+            # v6's rule only where a trial has it, so v2-v5's keys (and path caches) stay
+            *((float(p.get("car_side_margin_m", 0.0)), bool(p.get("car_hold_turn", False)))
+              if "car_side_margin_m" in p or "car_hold_turn" in p else ()))
 
 
 #: Host-time metrics of a networks trial: name -> (StageTimes attribute, unit, what).
@@ -478,7 +486,9 @@ def _trials_v5(profile: str) -> Sequence[Trial]:
     return _trials(profile, PROFILES_V5)
 
 
-EXPERIMENT = register(Experiment(
+#: v5 is no longer registered (replaced by v6: new held-out seeds, the car's side-tie margin);
+#: kept as an object so its trials can still be run by hand.
+EXPERIMENT_V5 = Experiment(
     id="proximity-avoidance-v5",
     title=EXPERIMENT_V4.title,
     summary=EXPERIMENT_V4.summary + (" v5: held-out start seeds 100-129; the car reacts to the ensemble's "
@@ -494,6 +504,54 @@ EXPERIMENT = register(Experiment(
         "approaches and seeds; the rover and the baselines keep 0.7 m). v4 replaced v3 (one network "
         "per sensor); v3 replaced v2 (chip set-up v1 in test room v1); v2 replaced v1, whose "
         "collided counted wall hits as container hits.",
+        *EXPERIMENT_V4.departures[4:],
+    ),
+)
+
+
+# ---------------------------------------------------------------------------- v6
+#: v6's car rule for its networks trials, on top of v5's CAR_REACT_M and CAR_STEER_GAIN: the
+#: centre turn keeps the direction it took at the first step the centre read below the threshold
+#: (:class:`~focalnav.systems.proximity.avoid.TurnHold`, candidate D), so a head-on container is
+#: turned away from in one direction, as the IR sensor's exact 0.8 / 0.8 tie does; the side
+#: networks' few cm of noise had flipped it from step to step. Chosen on the tuning seeds 0-29
+#: and 100-129 by the rule written before the candidates ran (docs/proximity.md, fourth pass):
+#: container / wall collisions in 60 tuning trials: A (v5's rule) 14 / 26, B (side-tie margin
+#: 0.03 m) 0 / 39, C (0.06 m) 0 / 40, D (this) 0 / 32. The rover and every baseline keep the plain rule.
+CAR_HOLD_TURN = True
+_V6 = {"first_seed": HELDOUT_SEEDS_V6[0], "car_react_m": CAR_REACT_M, "car_steer_gain": CAR_STEER_GAIN,
+       "car_hold_turn": CAR_HOLD_TURN}
+PROFILES_V6 = {"quick": {**PROFILES_V4["quick"], **_V6}, "full": {**PROFILES_V4["full"], **_V6}}
+assert PROFILES_V6["full"]["trials"] == len(HELDOUT_SEEDS_V6)
+
+
+def _trials_v6(profile: str) -> Sequence[Trial]:
+    return _trials(profile, PROFILES_V6)
+
+
+EXPERIMENT = register(Experiment(
+    id="proximity-avoidance-v6",
+    title=EXPERIMENT_V4.title,
+    summary=EXPERIMENT_V4.summary + (" v6: held-out start seeds 200-229; the car reacts to the ensemble's "
+                                     "readings with v5's threshold and gains and holds the direction of its "
+                                     "centre turn while the centre reads near (CAR_HOLD_TURN), chosen on "
+                                     "tuning seeds."),
+    paper="proximity-estimation-on-sensor-features",
+    trials=_trials_v6,
+    run_trial=_run_trial,
+    figures=_figures,
+    departures=(
+        *EXPERIMENT_V4.departures[:3],
+        "v6 replaces v5: held-out start seeds 200-229 (v5's 100-129 and v2-v4's 0-29 were looked at "
+        "and are tuning data) and, for the car's networks trials, the centre turn's direction held while "
+        "the centre reads below the threshold (CAR_HOLD_TURN: one bit of state; the paper's controller is "
+        "state-less, but the networks' side outputs differ by a few cm of noise at a head-on container and "
+        "the plain rule's turn flipped sides from step to step) beside v5's threshold and steering gains "
+        "(CAR_REACT_M, CAR_STEER_GAIN), all chosen on tuning seeds; the rover and the baselines keep the "
+        "plain rule at 0.7 m. v5 replaced v4 (held-out "
+        "seeds, the car's threshold and gains); v4 replaced v3 (one network per sensor); v3 replaced v2 "
+        "(chip set-up v1 in test room v1); v2 replaced v1, whose collided counted wall hits as "
+        "container hits.",
         *EXPERIMENT_V4.departures[4:],
     ),
 ))
