@@ -1,6 +1,13 @@
-"""``proximity-avoidance-v5``: closed-loop obstacle avoidance (proximity paper IV-B, Fig. 9).
+"""``proximity-avoidance-v6``: closed-loop obstacle avoidance (proximity paper IV-B, Fig. 9).
 
-v5 (replaces v4): the trials run on the held-out seeds :data:`HELDOUT_SEEDS_V5` (100-129;
+v6 (replaces v5, kept as :data:`EXPERIMENT_V5`, unregistered): the trials run on the held-out
+seeds :data:`HELDOUT_SEEDS_V6` (200-229; v5's 100-129 and 0-29 are tuning data), and the car's
+networks trials hold the direction of their centre turn while the centre reads below the
+threshold (:data:`CAR_HOLD_TURN`, :class:`~focalnav.systems.proximity.avoid.TurnHold`; chosen
+on tuning seeds: head-on, the side networks' noise flipped the turn from step to step); every
+other trial is v5's on the new seeds.
+
+v5 (replaced v4): the trials run on the held-out seeds :data:`HELDOUT_SEEDS_V5` (100-129;
 v4's 0-29 are tuning data), and the car's networks trials react with the car's own rule
 (:data:`CAR_REACT_M`, :data:`CAR_STEER_GAIN`, chosen on tuning seeds); everything else as v4
 (:data:`EXPERIMENT_V4` stays as an unregistered object).
