@@ -409,6 +409,25 @@ def test_fused_macros_in_place_bit_identical(amplitude: float, batch: int | None
         np.testing.assert_array_equal(fused.peek(r), ref.peek(r), err_msg=r)
 
 
+@pytest.mark.parametrize("batch", [None, 2])
+def test_fused_knee_macros_bit_identical_with_loose_bounds(batch: int | None) -> None:
+    """mov/add/sub/div2/bus with saturation checked on every write (bounds forced loose, as
+    after captures: div2 and mov then take the block-wise knee pass too, with their own
+    draws), aliased operands included, as the one-write-at-a-time program."""
+    fused, ref = _noisy_twins(3, batch, 125.0)
+    steps = [("div2", "A", "B"), ("mov", "C", "A"), ("add", "D", "D", "B"), ("sub", "E", "C", "E"),
+             ("div2", "F", "F"), ("mov", "NEWS", "D"), ("add", "B", "NEWS", "A"),
+             ("sub", "A", "A", "A"), ("bus", "C", "XE", "B")]
+    for name, *args in steps:
+        for ppa in (fused, ref):
+            for r in ppa._bound:
+                ppa._bound[r] = 300.0  # loose: every write checks the knee
+            getattr(ppa, name)(*args)
+    for r in ("A", "B", "C", "D", "E", "F", "NEWS"):
+        np.testing.assert_array_equal(fused.peek(r), ref.peek(r), err_msg=r)
+    assert fused.counts() == ref.counts()
+
+
 def _apply_macro(ppa: PPA, op: int, a: str, b: str, c: str, src: str, d: str, value: int) -> None:
     ppa.set_in(value)
     if op == 0:

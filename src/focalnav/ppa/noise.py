@@ -427,7 +427,7 @@ def _neighbour_block(out, news, start, n, c0, r, direction, edge, height, width)
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
 def _fused_bus_knee(dst, s0, s1, s2, s3, nsrc, bank, off, fpn, add_fpn, scale, knee, span,
-                    buf, nb, news, edge, height, width, shifted):  # pragma: no cover - compiled
+                    buf, nb, news, edge, height, width, shifted, h):  # pragma: no cover - compiled
     """One unmasked bus write that may pass the knee, in one pass of blocks of up to 64 PEs
     of a row: per block the values before saturation (-(s0 + ...) * scale + draw,
     :func:`_error_values`' float32 operations) into ``buf`` (>= 64 floats, not a source or
@@ -435,7 +435,8 @@ def _fused_bus_knee(dst, s0, s1, s2, s3, nsrc, bank, off, fpn, add_fpn, scale, k
     identity elsewhere) and the fixed pattern into ``dst`` -- :func:`_write`'s whole-plane
     passes (sum, error, saturation) with the block in L1. Sources may alias ``dst``: a block
     is read whole before it is written. ``nb`` >= 0: source nb // 4 is the NEWS neighbour
-    nb % 4, gathered block by block into ``shifted`` (a plane; ``dst`` must not be ``news``)."""
+    nb % 4, gathered block by block into ``shifted`` (a plane; ``dst`` must not be ``news``).
+    ``h``: 0.5 for div2's halving write (the sum times h before the loss), else 1."""
     inv_span = np.float32(1.0) / span
     m1, one = np.float32(-1.0), np.float32(1.0)
     w = _U(width)
@@ -460,25 +461,25 @@ def _fused_bus_knee(dst, s0, s1, s2, s3, nsrc, bank, off, fpn, add_fpn, scale, k
             over = False
             if nsrc == 1:
                 for i in range(n):
-                    v = s0[start + i] * m1 * one * scale + bank[off + start + i]
+                    v = s0[start + i] * m1 * h * scale + bank[off + start + i]
                     over |= abs(v) > knee
                     buf[i] = v
             elif nsrc == 2:
                 for i in range(n):
                     j = start + i
-                    v = (-s0[j] - s1[j]) * one * one * scale + bank[off + j]
+                    v = (-s0[j] - s1[j]) * one * h * scale + bank[off + j]
                     over |= abs(v) > knee
                     buf[i] = v
             elif nsrc == 3:
                 for i in range(n):
                     j = start + i
-                    v = (-s0[j] - s1[j] - s2[j]) * one * one * scale + bank[off + j]
+                    v = (-s0[j] - s1[j] - s2[j]) * one * h * scale + bank[off + j]
                     over |= abs(v) > knee
                     buf[i] = v
             else:
                 for i in range(n):
                     j = start + i
-                    v = (-s0[j] - s1[j] - s2[j] - s3[j]) * one * one * scale + bank[off + j]
+                    v = (-s0[j] - s1[j] - s2[j] - s3[j]) * one * h * scale + bank[off + j]
                     over |= abs(v) > knee
                     buf[i] = v
             if over and add_fpn:
@@ -512,7 +513,22 @@ def _macro_kernel(op, s0, s1, s2, s3, nsrc, news, dst, bank, o1, o2, o3, fpn, ma
             and nsrc > 0):  # one pass of blocks, the neighbour (if any) gathered per block
         _fused_bus_knee(dst, s0, s1, s2, s3, nsrc, bank, o1, fpn, (flags & _F_FPN) != 0,
                         scale if flags & _F_SCALE else np.float32(1.0), knee, span, scratch,
-                        nb, news, np.float32(-boundary), height, width, scratch2)
+                        nb, news, np.float32(-boundary), height, width, scratch2,
+                        np.float32(1.0))
+        return
+    if ((op == OP_MOV or op == OP_ADD or op == OP_SUB or op == OP_DIV2) and flags & _F_NOISE
+            and flags & _F_KNEE and not flags & _F_MASK):
+        # the macro's two writes as two such passes (each element-wise: the program's
+        # values, aliasing included): NEWS = -(s0 [+ s1]) [/ 2], then dst = -(NEWS [+ s1])
+        add_fpn = (flags & _F_FPN) != 0
+        sc = scale if flags & _F_SCALE else np.float32(1.0)
+        edge = np.float32(-boundary)
+        hw = np.float32(0.5) if op == OP_DIV2 else np.float32(1.0)
+        _fused_bus_knee(news, s0, s1, s1, s1, 2 if op == OP_ADD else 1, bank, o1, fpn, add_fpn,
+                        sc, knee, span, scratch, -1, news, edge, height, width, scratch2, hw)
+        _fused_bus_knee(dst, news, s1, s1, s1, 2 if op == OP_SUB else 1, bank,
+                        o3 if op == OP_DIV2 else o2, fpn, add_fpn, sc, knee, span, scratch, -1,
+                        news, edge, height, width, scratch2, np.float32(1.0))
         return
     if nb >= 0:  # bus: source nb // 4 is NEWS's neighbour nb % 4, read before any write
         _shift_neg(scratch2, news, nb % 4, np.float32(-boundary), height, width)
