@@ -27,13 +27,15 @@ from focalnav.core.errors import FocalnavError, InputError
 
 SCORES = ("nprod", "match", "match-lr", "match-norm")  # focalnav.systems.stereo.SCORES (not imported: lazy)
 FUSE = ("none", "vdisp", "vdisp-half", "plane", "plane-fill")  # "none" + focalnav.systems.stereo.fused.FUSE_VDISP (not imported: lazy)
-FUSE_HELP = ("OR match-norm with a disparity detector per sub-region (stereo-robust-v4, held-out road; misses of"
-             " frames with an obstacle on >= 15 %% of a sub-region, where calibrated match-norm alone misses 37-43 %%):"
-             " none (the default: match-norm alone, ~4.4-5.0 ms per 640 x 480 frame); plane: block matching on the pair"
-             " reduced to ~160 px wide against the mapping's road disparity (misses 11-27 %%, ~1.3 times its time);"
-             " vdisp-half: SGBM v-disparity on the pair halved, the ROI's rows only (9-20 %%, ~2.5 times); vdisp: SGBM"
-             " on the whole frame (9-21 %%, ~12 times). Needs --score match-norm; each flag says which detector raised"
-             " it (v-disparity, or road-plane with --fuse plane)")
+FUSE_HELP = ("OR match-norm with a disparity detector per sub-region (stereo-robust-v5, held-out road; misses of"
+             " frames with an obstacle on >= 15 %% of a sub-region, where calibrated match-norm alone misses 30-37 %%"
+             " at 0.3-0.9 %% false alarms): none (the default: match-norm alone, ~4.8 ms per 640 x 480 frame);"
+             " plane: block matching on the pair reduced to ~160 px wide against the mapping's road disparity"
+             " (misses 9-19 %% at 1.4-6.5 %%, ~1.2 times its time); plane-fill: the same with flat faces filled"
+             " between their edges, margin 12 %% (19-21 %% at 0.5-2.1 %%, ~1.25 times); vdisp-half: SGBM v-disparity"
+             " on the pair halved, the ROI's rows only (7-9 %% at 0.3-3.8 %%, ~2.6 times); vdisp: SGBM on the whole"
+             " frame (5-10 %% at 1.3-4.7 %%, ~13 times). Needs --score match-norm; each flag says which detector"
+             " raised it (v-disparity, or road-plane with --fuse plane/plane-fill)")
 SCORE_HELP = ("match-norm (the default): the match score after a tone curve per sub-region maps the remapped left"
               " image's grey levels onto the right's and an online correction of the road's disparity (from the"
               " frame's road texture, pooled over recent frames): robust to camera gain/offset differences and"
@@ -105,7 +107,7 @@ def _cmd_detect(args: argparse.Namespace) -> int:
         raise InputError(f"--fuse {args.fuse!r} is not one of {', '.join(FUSE)}")
     fuse = None if args.fuse == "none" else args.fuse
     if fuse is not None and config.score != "match-norm":
-        raise InputError(f"--fuse {fuse} ORs a disparity cue with the match-norm score only (stereo-robust-v4 evaluated"
+        raise InputError(f"--fuse {fuse} ORs a disparity cue with the match-norm score only (stereo-robust-v5 evaluated"
                          f" that); got score {config.score!r}: drop --score/the config's score or give --fuse none")
     if fuse is not None and args.debug is not None:
         raise InputError("--debug writes match-norm's images of one pair; it does not combine with --fuse"

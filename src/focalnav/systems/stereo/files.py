@@ -218,7 +218,7 @@ def _fuse_config(fuse: str, config: StereoConfig):
     if fuse not in FUSE_VDISP:
         raise InputError(f"unknown fusion {fuse!r}: choose none, {', '.join(FUSE_VDISP)}")
     if config.score != "match-norm":
-        raise InputError(f"--fuse {fuse} ORs a disparity cue with the match-norm score only (stereo-robust-v4"
+        raise InputError(f"--fuse {fuse} ORs a disparity cue with the match-norm score only (stereo-robust-v5"
                          f" evaluated that); got score {config.score!r}")
     return FUSE_VDISP[fuse]
 
