@@ -10,12 +10,14 @@ over the face and finds them, at ~10 times match-norm's time per frame on the wh
 times with :data:`HALF_VDISP`, both with match-norm included); it needs a rectified
 pair (no calibration). The road-plane cue (:mod:`~focalnav.systems.stereo.plane_cue`,
 :data:`~focalnav.systems.stereo.plane_cue.PLANE_CUE`) compares block-matching disparities on
-the reduced pair with the learned mapping's road disparity instead (~1.3 times match-norm's
-time with it included). :class:`FusedDetector` runs both on every frame: ``obstacle`` = match-norm's
+the reduced pair with the learned mapping's road disparity instead (~1.2 times match-norm's
+time with it included; :data:`~focalnav.systems.stereo.plane_cue.PLANE_FILL`, flat faces
+filled, ~1.25 times). :class:`FusedDetector` runs both on every frame: ``obstacle`` = match-norm's
 OR v-disparity's flag per sub-region; ``r`` is match-norm's score (its thresholds apply to it);
 :meth:`FusedDetector.step_both` also returns each detector's own result. This is
 ``match-norm-or-vdisp`` (with :data:`HALF_VDISP`, ``match-norm-or-vdisp-half``; with the cue,
-``match-norm-or-plane``) of ``stereo-robust-v4``.
+``match-norm-or-plane``; with the filled cue, ``match-norm-or-plane-fill``) of
+``stereo-robust-v5``.
 """
 
 from __future__ import annotations

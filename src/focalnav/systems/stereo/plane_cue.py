@@ -20,7 +20,8 @@ image only along its edges); their disparity is larger than the road's at the sa
 Like v-disparity it needs a rectified pair (rows of the two images aligned); unlike it, no road
 line is fitted per frame (the fit is most of v-disparity's time, and an obstacle filling the
 ROI can capture it). Used by :class:`~focalnav.systems.stereo.fused.FusedDetector` with
-:data:`PLANE_CUE` (``stereo detect --fuse plane``).
+:data:`PLANE_CUE` (``stereo detect --fuse plane``) or :data:`PLANE_FILL` (``--fuse plane-fill``:
+row gaps between a flat face's edges filled first, :func:`fill_row_gaps`).
 """
 
 from __future__ import annotations
@@ -80,7 +81,7 @@ class PlaneCueConfig:
         return f
 
 
-#: the cue as ``stereo detect --fuse plane`` and stereo-robust-v4's ``match-norm-or-plane`` use it.
+#: the cue as ``stereo detect --fuse plane`` and stereo-robust-v4's and v5's ``match-norm-or-plane`` use it.
 #: Set on stereo-robust-v4's tuning seeds 400-402 (v3's held-out seeds, 11 seed x condition
 #: sequences; v4's held-out 500-504 never run before): of margins 0.5-1.5 px, 4-13 % of the road's
 #: disparity and 4-20 % marked pixels, blocks 7/9, speckle windows 25/100, textures 5/10, this
