@@ -530,6 +530,19 @@ def _macro_kernel(op, s0, s1, s2, s3, nsrc, news, dst, bank, o1, o2, o3, fpn, ma
                         o3 if op == OP_DIV2 else o2, fpn, add_fpn, sc, knee, span, scratch, -1,
                         news, edge, height, width, scratch2, np.float32(1.0))
         return
+    if (op >= OP_MOVX and flags & _F_NOISE and flags & _F_KNEE and not flags & _F_MASK
+            and dst.ctypes.data != news.ctypes.data):
+        # movx: NEWS = -s0, then dst = -(NEWS's neighbour), gathered block by block from
+        # the NEWS the first pass finished (the chip's movx into NEWS takes another path)
+        add_fpn = (flags & _F_FPN) != 0
+        sc = scale if flags & _F_SCALE else np.float32(1.0)
+        edge = np.float32(-boundary)
+        _fused_bus_knee(news, s0, s1, s1, s1, 1, bank, o1, fpn, add_fpn, sc, knee, span,
+                        scratch, -1, news, edge, height, width, scratch2, np.float32(1.0))
+        _fused_bus_knee(dst, news, s1, s1, s1, 1, bank, o2, fpn, add_fpn, sc, knee, span,
+                        scratch, op - OP_MOVX, news, edge, height, width, scratch2,
+                        np.float32(1.0))
+        return
     if nb >= 0:  # bus: source nb // 4 is NEWS's neighbour nb % 4, read before any write
         _shift_neg(scratch2, news, nb % 4, np.float32(-boundary), height, width)
         slot = nb // 4
