@@ -509,39 +509,32 @@ def _macro_kernel(op, s0, s1, s2, s3, nsrc, news, dst, bank, o1, o2, o3, fpn, ma
     sums = sums.reshape(sums.size)
     scale, knee, span = np.float32(scale), np.float32(knee), np.float32(span)
     o1, o2, o3 = _U(o1), _U(o2), _U(o3)
-    if (op == OP_BUS and flags & _F_NOISE and flags & _F_KNEE and not flags & _F_MASK
-            and nsrc > 0):  # one pass of blocks, the neighbour (if any) gathered per block
-        _fused_bus_knee(dst, s0, s1, s2, s3, nsrc, bank, o1, fpn, (flags & _F_FPN) != 0,
-                        scale if flags & _F_SCALE else np.float32(1.0), knee, span, scratch,
-                        nb, news, np.float32(-boundary), height, width, scratch2,
-                        np.float32(1.0))
-        return
-    if ((op == OP_MOV or op == OP_ADD or op == OP_SUB or op == OP_DIV2) and flags & _F_NOISE
-            and flags & _F_KNEE and not flags & _F_MASK):
-        # the macro's two writes as two such passes (each element-wise: the program's
-        # values, aliasing included): NEWS = -(s0 [+ s1]) [/ 2], then dst = -(NEWS [+ s1])
+    if (flags & _F_NOISE and flags & _F_KNEE and not flags & _F_MASK
+            and ((op == OP_BUS and nsrc > 0) or op == OP_MOV or op == OP_ADD or op == OP_SUB
+                 or op == OP_DIV2 or (op >= OP_MOVX and dst.ctypes.data != news.ctypes.data))):
+        # saturation checked, unmasked: each write one pass of blocks (_fused_bus_knee), a
+        # macro's writes in their order (each element-wise: the program's values, aliasing
+        # included): bus: dst = -(s0 + ...), its NEWS neighbour (if any) gathered per block;
+        # mov/add/sub/div2/movx: NEWS = -(s0 [+ s1]) [/ 2], then dst = -(NEWS [+ s1]), movx
+        # reading the neighbour of the NEWS the first pass finished (its chip path never
+        # writes into NEWS). One call site: each inlined copy costs seconds of cold compile.
         add_fpn = (flags & _F_FPN) != 0
         sc = scale if flags & _F_SCALE else np.float32(1.0)
         edge = np.float32(-boundary)
-        hw = np.float32(0.5) if op == OP_DIV2 else np.float32(1.0)
-        _fused_bus_knee(news, s0, s1, s1, s1, 2 if op == OP_ADD else 1, bank, o1, fpn, add_fpn,
-                        sc, knee, span, scratch, -1, news, edge, height, width, scratch2, hw)
-        _fused_bus_knee(dst, news, s1, s1, s1, 2 if op == OP_SUB else 1, bank,
-                        o3 if op == OP_DIV2 else o2, fpn, add_fpn, sc, knee, span, scratch, -1,
-                        news, edge, height, width, scratch2, np.float32(1.0))
-        return
-    if (op >= OP_MOVX and flags & _F_NOISE and flags & _F_KNEE and not flags & _F_MASK
-            and dst.ctypes.data != news.ctypes.data):
-        # movx: NEWS = -s0, then dst = -(NEWS's neighbour), gathered block by block from
-        # the NEWS the first pass finished (the chip's movx into NEWS takes another path)
-        add_fpn = (flags & _F_FPN) != 0
-        sc = scale if flags & _F_SCALE else np.float32(1.0)
-        edge = np.float32(-boundary)
-        _fused_bus_knee(news, s0, s1, s1, s1, 1, bank, o1, fpn, add_fpn, sc, knee, span,
-                        scratch, -1, news, edge, height, width, scratch2, np.float32(1.0))
-        _fused_bus_knee(dst, news, s1, s1, s1, 1, bank, o2, fpn, add_fpn, sc, knee, span,
-                        scratch, op - OP_MOVX, news, edge, height, width, scratch2,
-                        np.float32(1.0))
+        for k in range(1 if op == OP_BUS else 2):
+            out, a, b, c, d, ns, off, nbk, hk = dst, s0, s1, s2, s3, nsrc, o1, nb, np.float32(1.0)
+            if op != OP_BUS and k == 0:
+                out, c, d, nbk = news, s1, s1, -1
+                ns = 2 if op == OP_ADD else 1
+                if op == OP_DIV2:
+                    hk = np.float32(0.5)
+            elif op != OP_BUS:
+                a, c, d = news, s1, s1
+                ns = 2 if op == OP_SUB else 1
+                off = o3 if op == OP_DIV2 else o2  # div2's o2 is spent on a write it overwrites
+                nbk = op - OP_MOVX if op >= OP_MOVX else -1
+            _fused_bus_knee(out, a, b, c, d, ns, bank, off, fpn, add_fpn, sc, knee, span,
+                            scratch, nbk, news, edge, height, width, scratch2, hk)
         return
     if nb >= 0:  # bus: source nb // 4 is NEWS's neighbour nb % 4, read before any write
         _shift_neg(scratch2, news, nb % 4, np.float32(-boundary), height, width)
