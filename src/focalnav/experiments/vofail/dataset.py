@@ -139,13 +139,20 @@ def _figures(rows, out_dir: Path) -> list[Path]:
     train = [datas[k] for k, p in params.items() if p.get("role") == "train"]
     fig = new_figure(11.0, 3.6)
     ax, ax2 = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
+    # one colour per split, one legend entry each: a legend of 21 courses squashed the axes to nothing
+    colours = {"train": "tab:blue", "val": "tab:green", "test": "tab:red"}
+    role_names = {"train": "training courses", "val": "validation courses", "test": "held-out test courses"}
+    seen: set[str] = set()
     for k, d in datas.items():
         dist = np.sort(d.sub_distance_m[d.sub_failed])
+        role = str(params[k].get("role", "train"))
         if len(dist):
-            ax.step(dist, 1.0 - np.arange(len(dist)) / len(dist), where="post", label=k)
+            ax.step(dist, 1.0 - np.arange(len(dist)) / len(dist), where="post", color=colours.get(role, "tab:grey"),
+                    lw=0.9, alpha=0.8, label=None if role in seen else role_names.get(role, role))
+            seen.add(role)
     ax.set_xlabel("distance before error > 1 m or lost (m)")
     ax.set_ylabel("fraction of failed sub-trajectories")
-    ax.set_title("distance before VO error (Fig. 4 analogue)", fontsize=9)
+    ax.set_title("distance before VO error (Fig. 4 analogue), one line per course", fontsize=9)
     if ax.get_lines():
         ax.legend(fontsize=9)
     else:  # an empty panel would read as a plotting failure
@@ -161,7 +168,7 @@ def _figures(rows, out_dir: Path) -> list[Path]:
     ax2.set_yscale("log")
     ax2.set_title("drift per terrain, training courses", fontsize=9)
     return [save_png(fig, out_dir / "vofail-dataset-v6-drift.png", caption=(
-        "Left: for each course, the fraction of VO sub-trajectories (ended by an error > 1 m or a "
+        "Left: for each course (coloured by split), the fraction of VO sub-trajectories (ended by an error > 1 m or a "
         "lost frame and a restart from the truth; the paper restarts at 5 m) that lasted at least a given distance (cf. paper Fig. 4; further "
         "right is better). Right: the median drift of the raw stereo VO per terrain class over the "
         "training courses, as the error over the last 10 m driven in % of 10 m, at frames whose 10 m "
