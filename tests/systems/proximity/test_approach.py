@@ -96,3 +96,28 @@ def test_trained_tiny_network_follows_distance_on_a_held_out_approach() -> None:
     untrained = tuple(train_proximity_nets(data, mask="1100", n_hidden=3, side=s, epochs=0)
                       for s in ("left", "centre", "right"))
     assert approach_scores([a], [network_outputs(untrained, a)], 1).spearman < scores.spearman
+
+
+def test_heldout_courses_v5_are_stratified_seeded_and_clear() -> None:
+    from collections import Counter
+
+    from focalnav.systems.proximity.approach import HELDOUT_V5_SCENARIO, heldout_courses_v5
+    from focalnav.world.rangecast import RangeCaster
+    from focalnav.world.scenarios import get_scenario
+
+    courses = heldout_courses_v5()
+    assert courses == heldout_courses_v5() and heldout_courses_v5(quick=True) == courses[:3]
+    faces = Counter(c.name.split("/")[0] for c in courses)
+    # every face that can be approached twice (boxes from each open side), none beside a wall
+    assert set(faces.values()) == {2} and len(faces) == 12 and len({c.name for c in courses}) == 24
+    assert not {"box-1-east", "box-1-north", "box-2-east", "box-2-south"} & set(faces)
+    assert {f.rsplit("-", 1)[1] for f in faces if f.startswith("container")} == {"west", "east", "south", "north"}
+    sc = get_scenario(HELDOUT_V5_SCENARIO)
+    caster = RangeCaster(sc.scene(0))
+    z = next(m for m in sc.sensors if m.name == "ir-centre").sensor2body.translation[2]
+    for c in courses:
+        x, y, yaw = c.start
+        assert 0.7 <= c.speed <= 1.4 and 1.0 <= c.length_m <= 1.9 and abs(x) <= 2.7 and abs(y) <= 1.7
+        # the centre line meets the target 0.3 m past the course's end: the drawn aim point
+        d = caster.distances(np.array([[x, y, z]]), np.array([[np.cos(yaw), np.sin(yaw), 0.0]]), skip_ground=True)
+        assert d[0] == pytest.approx(c.length_m + 0.3, abs=1e-6), c.name

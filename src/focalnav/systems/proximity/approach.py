@@ -18,7 +18,7 @@ the share of steps with the true distance above 1 m at which the output reads be
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -171,6 +171,105 @@ def heldout_courses_v4(*, quick: bool = False) -> tuple[ApproachCourse, ...]:
     return tuple(courses)
 
 
+#: The held-out approach set of a future ``proximity-approach-v5`` (issue 24, fourth pass): drawn
+#: by :func:`heldout_courses_v5` from a seeded distribution written down (its docstring) and
+#: committed before anything but the acceptance ray casts ran on it; for scoring networks
+#: retrained on near-obstacle views. No predictor has run on it.
+HELDOUT_V5_SCENARIO = "proximity-test-room-v2"
+HELDOUT_V5_SEED = 2430
+#: Half-width (m) of the corridor a course's path must keep clear of anything but its target.
+_V5_CLEAR_M = 0.15
+
+
+def _v5_targets(scene):
+    """(name, kind, object id, face centre xy, face direction xy, half-width m, inward normal
+    angle rad) of every face of the container and of each box (four sides each), and of the four
+    walls' inner faces; a point on a face is ``centre + u * half * direction``, u in [-1, 1]."""
+    from focalnav.world.scene import Box
+
+    out = []
+    by_id = {p.object_id: p for p in scene.primitives if isinstance(p, Box)}
+    for oid, label, kind in ((40, "container", "container"), (20, "box-1", "box"), (21, "box-2", "box")):
+        b = by_id[oid]
+        c, (hx, hy) = np.asarray(b.center[:2]), np.asarray(b.size[:2]) / 2
+        cy, sn = np.cos(b.yaw), np.sin(b.yaw)
+        ex, ey = np.array([cy, sn]), np.array([-sn, cy])  # the box's own axes
+        for side, n, t, half in (("west", -ex, ey, hy), ("east", ex, ey, hy), ("south", -ey, ex, hx),
+                                 ("north", ey, ex, hx)):
+            centre = c + n * (hx if side in ("west", "east") else hy)
+            out.append((f"{label}-{side}", kind, oid, centre, t, float(half), float(np.arctan2(-n[1], -n[0]))))
+    # ang: the heading that drives at the face (north wall: +y)
+    for oid, side, p0, t, half, ang in ((10, "north", (0.0, 2.0), (1, 0), 2.5, np.pi / 2),
+                                        (11, "south", (0.0, -2.0), (1, 0), 2.5, -np.pi / 2),
+                                        (12, "east", (3.0, 0.0), (0, 1), 1.5, 0.0),
+                                        (13, "west", (-3.0, 0.0), (0, 1), 1.5, np.pi)):
+        out.append((f"wall-{side}", "wall", oid, np.array(p0, float), np.array(t, float), half, float(ang)))
+    return out
+
+
+def heldout_courses_v5(*, quick: bool = False) -> tuple[ApproachCourse, ...]:
+    """The held-out approaches for a future ``proximity-approach-v5`` in ``proximity-test-room-v2``,
+    drawn from ``SeedSequence(HELDOUT_V5_SEED)`` by this distribution (written before drawing):
+
+    - targets: 16 faces: the container's and each box's four sides (west, east, south, north in
+      the box's own frame) and the four walls' inner faces; two rounds, each over the faces in a
+      seeded random order, one course per face and round (stratified: every face that can be
+      approached gets two, so the boxes are seen from each open side);
+    - per course: aim point uniform over the face's middle 60 % (u in [-0.6, 0.6] of its
+      half-width; walls: of 2.5 m / 1.5 m either side of the centre); heading the face's inward
+      normal plus uniform +-20 deg; start 1.3-2.2 m (uniform) back from the aim point along the
+      heading; speed uniform 0.7-1.4 m/s rounded to 0.05; the course ends 0.3 m before the aim
+      point;
+    - accepted only if the start is >= 0.3 m inside the walls and off every obstacle, and rays at
+      the IR height from the start along the heading, through the path's centre and 0.15 m to
+      either side, meet nothing but the target before the course's end + 0.3 m; else the face's
+      next draw (at most 200; a face beside a wall never passes and gets none: box 1 east and
+      north, box 2 east and south).
+
+    ``quick`` keeps the first three. Same result on every call (seeded)."""
+    from focalnav.world.rangecast import RangeCaster
+
+    sc = get_scenario(HELDOUT_V5_SCENARIO)
+    scene = sc.scene(0)
+    caster = RangeCaster(scene)
+    targets = _v5_targets(scene)
+    footprints = [(p, np.asarray(p.center[:2]), np.asarray(p.size[:2]) / 2 + 0.3) for p in scene.boxes
+                  if p.object_id >= 20]
+    z = next(m for m in sc.sensors if m.name == "ir-centre").sensor2body.translation[2]
+    rng = np.random.default_rng(np.random.SeedSequence(HELDOUT_V5_SEED))
+    courses: list[ApproachCourse] = []
+    for _round in range(2):
+        for index in rng.permutation(len(targets)):
+            name, kind, oid, face, along, half, normal = targets[int(index)]
+            own = RangeCaster(replace(scene, primitives=tuple(p for p in scene.primitives
+                                                              if getattr(p, "object_id", 0) == oid)))
+            for _ in range(200):
+                u, dheading, dist, speed = (rng.uniform(-0.6, 0.6), rng.uniform(-20.0, 20.0), rng.uniform(1.3, 2.2),
+                                            rng.uniform(0.7, 1.4))
+                heading = normal + np.deg2rad(dheading)
+                fwd = np.array([np.cos(heading), np.sin(heading)])
+                start = face + u * half * along - dist * fwd
+                length = dist - 0.3
+                if abs(start[0]) > 3.0 - 0.3 or abs(start[1]) > 2.0 - 0.3:
+                    continue
+                if any(np.all(np.abs(np.array([[np.cos(b.yaw), np.sin(b.yaw)], [-np.sin(b.yaw), np.cos(b.yaw)]])
+                                     @ (start - c)) < h) for b, c, h in footprints):
+                    continue
+                # nothing but the target in the path: each ray's hit is the target's own or beyond
+                side = np.array([-fwd[1], fwd[0]])
+                origins = np.array([[*(start + k * _V5_CLEAR_M * side), z] for k in (-1, 0, 1)])
+                dirs = np.tile([fwd[0], fwd[1], 0.0], (3, 1))
+                hit = caster.distances(origins, dirs, skip_ground=True)
+                mine = own.distances(origins, dirs, skip_ground=True)
+                if not np.all((hit >= length + 0.3 - 1e-9) | np.isclose(hit, mine)):
+                    continue
+                v = round(speed * 20) / 20
+                courses.append(ApproachCourse(f"{name}/{len(courses):02d}/{v:.2f}mps", kind,
+                                              (float(start[0]), float(start[1]), float(heading)), v, float(length)))
+                break
+    return tuple(courses[:3] if quick else courses)
+
+
 def _ir_rays(scenario, body2world):
     mounts = {m.name: m for m in scenario.sensors}
     poses = [body2world.compose(mounts[n].sensor2body) for n in IR_NAMES]
@@ -265,6 +364,8 @@ __all__ = [
     "FAR_M",
     "HELDOUT_V3_SCENARIO",
     "HELDOUT_V4_SCENARIO",
+    "HELDOUT_V5_SCENARIO",
+    "HELDOUT_V5_SEED",
     "SPEARMAN_RANGE_M",
     "Approach",
     "ApproachCourse",
@@ -274,5 +375,6 @@ __all__ = [
     "drive_approach",
     "heldout_courses_v3",
     "heldout_courses_v4",
+    "heldout_courses_v5",
     "network_outputs",
 ]
