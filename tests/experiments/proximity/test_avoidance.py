@@ -33,9 +33,10 @@ def test_baseline_trials_and_figure(result_rows, tmp_path) -> None:
         assert trial.seed == 1 and trial.params["duration_s"] == 6.0
         out[mode] = (trial, {m.name: m for m in pa._run_trial(trial)})
     oracle = out["oracle"][1]
-    assert set(oracle) == {f"oracle_{k}" for k in ("container_collided", "wall_collided", "fp_lateral", "fp_heading",
+    assert set(oracle) == {f"oracle_{k}" for k in ("container_collided", "wall_collided", "box_collided", "fp_lateral", "fp_heading",
                                                     "min_speed", "max_speed", "mean_speed", "passed")}
     assert oracle["oracle_container_collided"].value == 1.0 and oracle["oracle_wall_collided"].value == 0.0
+    assert oracle["oracle_box_collided"].value == 0.0
     assert oracle["oracle_container_collided"].paper == 0.0 and "rover" in oracle["oracle_container_collided"].note
     assert out["none"][1]["none_container_collided"].value == 1.0
     seeing = out["ir-seeing"][1]
@@ -182,3 +183,19 @@ def test_figures_read_paths_stored_by_worker_trials(result_rows, tmp_path, monke
         assert pa._trial_path(trial.params, trial.seed) == "rerun"
     np.savez(entry / "path.npz", trajectory=a.trajectory)  # no collided / collision_object
     assert pa._trial_path(trial.params, trial.seed) == "rerun"
+
+
+def test_a_box_hit_is_counted_as_a_box(monkeypatch) -> None:
+    from focalnav.systems.proximity.avoid import AvoidanceTrial
+
+    traj = np.array([[-2.5, 0.0, 0.0], [1.2, -1.1, -0.5]])
+    trial = next(t for t in pa._trials_v6("quick") if t.key == "car/ir-seeing/200")
+    for obj, kind in ((21, "box"), (12, "wall"), (40, "container"), (0, None)):
+        a = AvoidanceTrial(vehicle="car", mode="ir-seeing", seed=200, collided=obj > 0, collision_object=obj,
+                           min_speed=1.0, max_speed=1.0, mean_speed=1.0, passed=True, trajectory=traj,
+                           timestamps=np.array([0.0, 0.02]), readings=np.zeros((2, 3)), start=(-2.5, 0.0, 0.0),
+                           scenario=pa.SCENARIO)
+        monkeypatch.setattr(pa, "_run", lambda *key, a=a: a)
+        ms = {m.name: m.value for m in pa._run_trial(trial)}
+        hits = {k for k in ("container", "wall", "box") if ms[f"irsee_{k}_collided"] == 1.0}
+        assert hits == ({kind} if kind else set()), obj
