@@ -29,7 +29,7 @@ SCORES = ("nprod", "match", "match-lr", "match-norm")  # focalnav.systems.stereo
 FUSE = ("none", "vdisp", "vdisp-half", "plane", "plane-fill")  # "none" + focalnav.systems.stereo.fused.FUSE_VDISP (not imported: lazy)
 FUSE_HELP = ("OR match-norm with a disparity detector per sub-region (stereo-robust-v5, held-out road; misses of"
              " frames with an obstacle on >= 15 %% of a sub-region, where calibrated match-norm alone misses 30-37 %%"
-             " at 0.3-0.9 %% false alarms): none (the default: match-norm alone, ~4.8 ms per 640 x 480 frame);"
+             " at 0.3-0.9 %% false alarms): none (the default: match-norm alone, ~4.0-4.8 ms per 640 x 480 frame);"
              " plane: block matching on the pair reduced to ~160 px wide against the mapping's road disparity"
              " (misses 9-19 %% at 1.4-6.5 %%, ~1.2 times its time); plane-fill: the same with flat faces filled"
              " between their edges, margin 12 %% (19-21 %% at 0.5-2.1 %%, ~1.25 times); vdisp-half: SGBM v-disparity"

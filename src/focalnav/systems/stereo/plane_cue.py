@@ -116,11 +116,15 @@ def fill_row_gaps(d: np.ndarray, max_gap: int, tol: float) -> np.ndarray:
     cols = np.arange(w)
     left = np.maximum.accumulate(np.where(have, cols, -1), axis=1)  # nearest finite column at or before
     right = np.minimum.accumulate(np.where(have, cols, w)[:, ::-1], axis=1)[:, ::-1]  # at or after
-    dz = np.where(have, d, 0.0)
-    dl = np.take_along_axis(dz, np.clip(left, 0, w - 1), 1)
-    dr = np.take_along_axis(dz, np.clip(right, 0, w - 1), 1)
-    gap = ~have & (left >= 0) & (right < w) & (right - left - 1 <= max_gap) & (np.abs(dl - dr) <= tol)
-    return np.where(gap, 0.5 * (dl + dr), d).astype(d.dtype, copy=False)
+    r, c = np.nonzero(~have & (left >= 0) & (right < w) & (right - left <= max_gap + 1))
+    if r.size == 0:
+        return d
+    flat, base = d.ravel(), r * w
+    dl, dr = flat[base + left[r, c]], flat[base + right[r, c]]
+    ok = np.abs(dl - dr) <= tol
+    out = d.copy()
+    out[r[ok], c[ok]] = 0.5 * (dl[ok] + dr[ok])
+    return out
 
 
 class RoadPlaneCue:
