@@ -128,6 +128,7 @@ def test_v6_trials_use_new_heldout_seeds_and_the_car_turn_hold(monkeypatch) -> N
     assert {t.seed for t in full if t.params["scenario"] != pa.FREE_ROAM} == set(pa.HELDOUT_SEEDS_V6)
     assert not {t.seed for t in full} & (set(range(30)) | set(pa.HELDOUT_SEEDS_V5))
     assert {t.seed for t in quick if t.params["scenario"] != pa.FREE_ROAM} == {200, 201, 202}
+    assert {t.params["duration_s"] for t in quick if t.params["scenario"] == pa.FREE_ROAM} == {5.0}
     assert pa.EXPERIMENT.id == "proximity-avoidance-v6" and pa.EXPERIMENT.trials is pa._trials_v6
     assert pa.CAR_HOLD_TURN is True
     # the hold (and v5's threshold and gains) only on the car's networks and free-roaming
