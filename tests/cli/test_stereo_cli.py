@@ -290,6 +290,10 @@ def test_fuse_flags_are_the_fused_detectors(pairs: list[Path], fitted: Path, tmp
     from focalnav.systems.stereo.fused import FUSE_VDISP, HALF_VDISP, FusedDetector
 
     assert FUSE == ("none", *FUSE_VDISP)
+    from focalnav.systems.stereo.files import _fuse_config
+    from focalnav.systems.stereo.plane_cue import PLANE_FILL
+
+    assert _fuse_config("plane-fill", DEFAULT_CONFIG) is PLANE_FILL  # the same path as plane's below
     mapping = StereoMapping.load(fitted)
     ld, rd = tmp_path / "L", tmp_path / "R"
     ld.mkdir()
