@@ -396,6 +396,20 @@ def _fused_macro(op, s0, s1, s2, s3, nsrc, news, dst, bank, o1, o2, o3, fpn, sca
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
+def _put_source(slot, plane, s0, s1, s2, s3):  # pragma: no cover - compiled
+    """(s0, s1, s2, s3) with source ``slot`` (0-3; any other value: none) replaced by ``plane``."""
+    if slot == 0:
+        return plane, s1, s2, s3
+    if slot == 1:
+        return s0, plane, s2, s3
+    if slot == 2:
+        return s0, s1, plane, s3
+    if slot == 3:
+        return s0, s1, s2, plane
+    return s0, s1, s2, s3
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
 def _neighbour_block(out, news, start, n, c0, r, direction, edge, height, width):
     # pragma: no cover - compiled
     """out[start:start + n] = NEWS of the neighbour in ``direction`` (0 north .. 3 west;
@@ -442,14 +456,7 @@ def _fused_bus_knee(dst, s0, s1, s2, s3, nsrc, bank, off, fpn, add_fpn, scale, k
     w = _U(width)
     step = _U(_BLOCK)
     slot = nb // 4 if nb >= 0 else -1
-    if slot == 0:
-        s0 = shifted
-    elif slot == 1:
-        s1 = shifted
-    elif slot == 2:
-        s2 = shifted
-    elif slot == 3:
-        s3 = shifted
+    s0, s1, s2, s3 = _put_source(slot, shifted, s0, s1, s2, s3)
     for row in range(_U(dst.size) // w):
         r = row % _U(height)
         c0 = _U(0)
@@ -538,15 +545,7 @@ def _macro_kernel(op, s0, s1, s2, s3, nsrc, news, dst, bank, o1, o2, o3, fpn, ma
         return
     if nb >= 0:  # bus: source nb // 4 is NEWS's neighbour nb % 4, read before any write
         _shift_neg(scratch2, news, nb % 4, np.float32(-boundary), height, width)
-        slot = nb // 4
-        if slot == 0:
-            s0 = scratch2
-        elif slot == 1:
-            s1 = scratch2
-        elif slot == 2:
-            s2 = scratch2
-        else:
-            s3 = scratch2
+        s0, s1, s2, s3 = _put_source(nb // 4, scratch2, s0, s1, s2, s3)
     mode = (flags & _F_MASK) != 0  # masked by FLAG
     # run-time (not literal) constants: a literal argument makes numba compile another
     # specialisation of the callee (each _write ~3 s of cold compile)
