@@ -35,7 +35,11 @@ float32 rational approximation whose results differ from numpy's float32 ``tanh`
 A whole macro (its 1-3 writes, e.g. ``add``: ``bus(NEWS, a, b); bus(d, NEWS)``) runs as one
 compiled call, :func:`macro_write`. Unmasked and with no write able to pass the knee, each PE
 goes through all the macro's writes in one pass (:func:`_fused_macro`; movx: two passes, the
-second reading the neighbour's NEWS); otherwise the macro makes one pass per write (sum, loss,
+second reading the neighbour's NEWS). Unmasked with the knee checked, bus, mov, add, sub,
+div2 and movx make one pass per write over blocks of 64 PEs of a row (:func:`_fused_bus_knee`:
+the values into a block buffer, then saturation only on a block holding a value past the knee,
+and the fixed pattern; a bus's NEWS-neighbour source is gathered per block). Otherwise (masked,
+abs, bus2) the macro makes one pass per write (sum, loss,
 draw), plus saturation and the fixed pattern in one more pass when a value can pass the
 knee (:func:`_saturate_into`, out of place: in place, LLVM turned the select of the saturated
 and the unchanged value into a masked store, vmaskmovps, and the loop ran 2-3x slower on
