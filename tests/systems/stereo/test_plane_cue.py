@@ -204,3 +204,14 @@ def test_a_search_range_wider_than_the_reduced_pair_is_refused() -> None:
     with pytest.raises(InputError, match="num_disparities 256 plus block_size 9 exceed the 160 px wide pair"):
         RoadPlaneCue(_table(), PlaneCueConfig(num_disparities=256))
     assert RoadPlaneCue(_table(), PlaneCueConfig(num_disparities=144)).factor == 2
+
+
+def test_fill_row_gaps_refuses_what_is_not_a_float_image() -> None:
+    """A 1-D row gave an IndexError, integers (no NaN to fill) were silently passed through."""
+    for bad in (np.ones(5), np.ones((2, 3), np.int32), [[1.0, np.nan, 1.0]]):
+        with pytest.raises(InputError, match=r"fill_row_gaps needs an \(h, w\) float array"):
+            fill_row_gaps(bad, 3, 1.0)
+    ok = np.array([[1.0, np.nan, 1.5], [2.0, 2.0, 2.0]], np.float32)
+    assert fill_row_gaps(ok[1:], 3, 1.0) is not None and fill_row_gaps(ok, 3, 1.0)[0, 1] == 1.25
+    full = np.ones((2, 3), np.float32)
+    assert fill_row_gaps(full, 3, 1.0) is full  # nothing to fill: the input itself, as documented

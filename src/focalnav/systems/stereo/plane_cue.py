@@ -107,8 +107,12 @@ PLANE_FILL = PlaneCueConfig(margin_px=1.0, margin_rel=0.12, min_fraction=0.08, f
 def fill_row_gaps(d: np.ndarray, max_gap: int, tol: float) -> np.ndarray:
     """``d`` (h, w) disparities (NaN: none) with each row gap of at most ``max_gap`` NaN pixels
     between two finite ones that differ by at most ``tol`` set to their mean (a new array;
-    ``max_gap`` 0: ``d`` itself). Why: block matching gives a uniform face (a flat car's back)
-    a disparity only along its edges; the face between them lies at the edges' disparity."""
+    ``d`` itself when nothing is filled: ``max_gap`` 0 or no such gap). Why: block matching
+    gives a uniform face (a flat car's back) a disparity only along its edges; the face between
+    them lies at the edges' disparity."""
+    if not isinstance(d, np.ndarray) or d.ndim != 2 or d.dtype.kind != "f":  # NaN marks "none": floats only
+        raise InputError(f"fill_row_gaps needs an (h, w) float array of disparities, got "
+                         f"{getattr(d, 'shape', type(d).__name__)} {getattr(d, 'dtype', '')}".rstrip())
     if max_gap <= 0:
         return d
     w = d.shape[1]
