@@ -127,8 +127,8 @@ def test_v6_trials_use_new_heldout_seeds_and_the_car_turn_hold(monkeypatch) -> N
     # the held-out seeds share none with the tuning seeds (v2-v4's 0-29, v5's 100-129)
     assert {t.seed for t in full if t.params["scenario"] != pa.FREE_ROAM} == set(pa.HELDOUT_SEEDS_V6)
     assert not {t.seed for t in full} & (set(range(30)) | set(pa.HELDOUT_SEEDS_V5))
-    assert {t.seed for t in quick if t.params["scenario"] != pa.FREE_ROAM} == {200, 201, 202}
-    assert {t.params["duration_s"] for t in quick if t.params["scenario"] == pa.FREE_ROAM} == {5.0}
+    assert {t.seed for t in quick if t.params["scenario"] != pa.FREE_ROAM} == {200, 201}
+    assert len(quick) == 2 * 5 * 2 + 2
     assert pa.EXPERIMENT.id == "proximity-avoidance-v6" and pa.EXPERIMENT.trials is pa._trials_v6
     assert pa.CAR_HOLD_TURN is True
     # the hold (and v5's threshold and gains) only on the car's networks and free-roaming

@@ -47,7 +47,7 @@ Profiles
 - ``quick``: networks (N = 4, trainbr 10 epochs) trained on a tiny v2 data set (the 2
   training trials of 3 s of :data:`~focalnav.experiments.proximity.mn.V2_QUICK_SPEC`;
   collected once per process); 3 trials per vehicle and mode; car runs 4 s, rover 6 s, long
-  enough to get past the container; one 10 s free-roaming run per vehicle (v6: 5 s). The networks are
+  enough to get past the container; one 10 s free-roaming run per vehicle (v6: 2 trials per vehicle and mode, not 3). The networks are
   far too poorly trained to avoid anything: a smoke test, not a replication (v4: one sample
   with its mirror twin).
 - ``full``: networks (N = 12, trainbr 40 epochs; v4: samples 0-1 and their mirror twins
@@ -531,8 +531,9 @@ EXPERIMENT_V5 = Experiment(
 CAR_HOLD_TURN = True
 _V6 = {"first_seed": HELDOUT_SEEDS_V6[0], "car_react_m": CAR_REACT_M, "car_steer_gain": CAR_STEER_GAIN,
        "car_hold_turn": CAR_HOLD_TURN}
-# quick: free roaming for 5 s (v5: 10 s), so the new seeds' longer quick runs add no quick time
-PROFILES_V6 = {"quick": {**PROFILES_V4["quick"], **_V6, "roam_s": 5.0}, "full": {**PROFILES_V4["full"], **_V6}}
+# quick: 2 trials per vehicle and mode (v5: 3): the new seeds' quick car runs do not end early on
+# the container as v5's did (4.1 vs 1.7 s CPU each), so 3 would add quick time; a smoke test either way
+PROFILES_V6 = {"quick": {**PROFILES_V4["quick"], **_V6, "trials": 2}, "full": {**PROFILES_V4["full"], **_V6}}
 assert PROFILES_V6["full"]["trials"] == len(HELDOUT_SEEDS_V6)
 
 
