@@ -312,6 +312,11 @@ def test_bad_input_names_the_problem() -> None:
         np.testing.assert_array_equal(st.as_grey(base), base.astype(np.float32))
     huge = np.full((4, 4), 3e38, np.float32)
     assert np.array_equal(st.as_grey(huge), huge)
+    assert np.array_equal(st.as_grey(huge.astype(np.float64)), huge)  # float64 within float32's range
+    beyond = np.full((4, 4), 100.0)
+    beyond[2, 1] = 1e300  # finite in float64, inf once cast (it was returned as inf)
+    with pytest.raises(InputError, match="beyond float32's range"):
+        st.as_grey(beyond)
     with pytest.raises(InputError, match="dimensions"):
         st.as_grey(np.zeros((4, 4, 3)))
     with pytest.raises(InputError, match="too few matched points"):

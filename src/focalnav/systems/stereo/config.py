@@ -125,7 +125,13 @@ def as_grey(image: Any, what: str = "image") -> np.ndarray:
         arr = check_real_array(image, what, ndim=2)
     if arr.shape[0] < 2 or arr.shape[1] < 2:
         raise InputError(f"{what}: image too small, shape {arr.shape}")
-    return np.ascontiguousarray(arr, dtype=np.float32)
+    if arr.dtype.kind != "f" or arr.dtype.itemsize <= 4:
+        return np.ascontiguousarray(arr, dtype=np.float32)
+    with np.errstate(over="ignore"):  # float64 beyond float32's range casts to inf: refused below
+        out = np.ascontiguousarray(arr, dtype=np.float32)
+    if not _all_finite(out) and not np.isfinite(out).all():
+        raise InputError(f"{what}: values beyond float32's range (|x| > 3.4e38)")
+    return out
 
 
 def check_pair(left: Any, right: Any) -> tuple[np.ndarray, np.ndarray]:
