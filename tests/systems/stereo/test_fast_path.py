@@ -194,12 +194,19 @@ def test_road_shift_with_its_mask_cache_equals_without(rig) -> None:
     x0, y0, x1, y1 = table.roi
     rows = np.arange(0, y1 - y0, 3)
     cache: dict = {}
+    valid = table.valid[rows]  # one fixed mask object, as a detector's plan passes it
+    kw = dict(max_shift=4, bands=6, sigma=0.0, normalise=False, row_step=2, rows=rows, height=y1 - y0)
     for k in range(3):
         left, right = pair(k, shift_px=1.5)
         x = remap(left, table, backend="opencv")[rows]
-        kw = dict(max_shift=4, bands=6, sigma=0.0, normalise=False, row_step=2, rows=rows, height=y1 - y0)
-        want = road_shift(x, right[y0:y1, x0:x1][rows], table.valid[rows], **kw)
-        got = road_shift(x, right[y0:y1, x0:x1][rows], table.valid[rows], cache=cache, **kw)
+        want = road_shift(x, right[y0:y1, x0:x1][rows], valid, **kw)
+        got = road_shift(x, right[y0:y1, x0:x1][rows], valid, cache=cache, **kw)
         assert np.array_equal(got.shift_px, want.shift_px, equal_nan=True) and np.array_equal(got.coef, want.coef)
         assert abs(want.coef[0]) > 0.5  # the shift was found, not a trivial zero
-    assert len(cache) == 1
+    assert len(cache) == 1 and next(iter(cache.values()))[0] is valid
+    # another mask of the same shape with the same cache: its own masks, not the stale ones
+    other = valid.copy()
+    other[:, : other.shape[1] // 2] = False
+    want = road_shift(x, right[y0:y1, x0:x1][rows], other, **kw)
+    got = road_shift(x, right[y0:y1, x0:x1][rows], other, cache=cache, **kw)
+    assert np.array_equal(got.shift_px, want.shift_px, equal_nan=True) and np.array_equal(got.coef, want.coef)

@@ -462,7 +462,8 @@ def road_shift(x: Any, y: Any, valid: np.ndarray, *, max_shift: int = 4, bands: 
     fit to the bands left, refitted once without bands more than 1 px off it; with fewer than
     two bands it is constant (one band) or zero. ``cache``: a dict the caller keeps for one
     fixed ``valid`` (a detector's table): the per-shift masks and their row counts are kept
-    there (they depend on ``valid`` alone; the same values, computed once)."""
+    there (they depend on ``valid`` alone; the same values, computed once) and reused when the
+    same ``valid`` object is passed again (not modified in place in between)."""
     import cv2
 
     xf, yf = _as_f32(x, "X", checked), _as_f32(y, "Y", checked)
@@ -505,7 +506,9 @@ def road_shift(x: Any, y: Any, valid: np.ndarray, *, max_shift: int = 4, bands: 
     rsum = np.empty((len(xs), 2 * S + 1))
     ycc = np.ascontiguousarray(yc)
     key = ("road_shift", S, vs.shape, int(row_step))
-    masks = None if cache is None else cache.get(key)
+    hit = None if cache is None else cache.get(key)
+    # reused only for the very same valid array (another mask of the same shape would get stale masks)
+    masks = hit[1] if hit is not None and hit[0] is valid else None
     if masks is None:
         # the valid pairs of each shift and their row counts: fixed for a fixed valid mask
         vsf, vcf = vs.astype(np.float32), np.ascontiguousarray(vc, np.float32)
@@ -513,7 +516,7 @@ def road_shift(x: Any, y: Any, valid: np.ndarray, *, max_shift: int = 4, bands: 
         rcnt = np.stack([cv2.reduce(m, 1, cv2.REDUCE_SUM, dtype=cv2.CV_64F)[:, 0] for m in ms], axis=1)
         masks = (ms, rcnt)
         if cache is not None:
-            cache[key] = masks
+            cache[key] = (valid, masks)
     ms, rcnt = masks
     for i in range(2 * S + 1):  # shift s = i - S
         d = cv2.multiply(cv2.min(cv2.absdiff(xs[:, i:i + n], ycc), float(cap)), ms[i])
