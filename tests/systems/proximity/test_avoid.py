@@ -103,23 +103,19 @@ def test_tiny_networks_trial() -> None:
     for k in ("trajectory", "timestamps", "readings"):
         assert getattr(a, k).tobytes() == getattr(b, k).tobytes(), k
     assert (a.collided, a.collision_object, a.distance) == (b.collided, b.collision_object, b.distance)
-    # side_margin_m: the controller gets the side readings tied where they differ by less than
-    # the margin (1 m: every step), the trial keeps the networks' own outputs
+    # side_margin_m and hold_turn in one run: the car's steering goes through TurnHold (the
+    # oracle's does not), which gets the side readings tied where they differ by less than the
+    # margin (1 m: every step); the trial keeps the networks' own outputs
     fed = []
-    with mock.patch.object(avoid, "car_steer", lambda r, cfg: fed.append(np.array(r)) or 0.0):
-        c = run_avoidance_trial("car", nets, seed=0, duration_s=0.3, side_margin_m=1.0)
+    with mock.patch.object(avoid.TurnHold, "steer", lambda self, r, cfg: fed.append(np.array(r)) or 0.0):
+        c = run_avoidance_trial("car", nets, seed=0, duration_s=0.3, side_margin_m=1.0, hold_turn=True)
+        n_car = len(fed)
+        run_avoidance_trial("car", "oracle", seed=0, duration_s=0.1, hold_turn=True)
+    assert n_car >= 15 and len(fed) == n_car
     fed = np.array(fed)
     raw = c.readings[:len(fed)]
-    assert len(fed) >= 15
     assert np.array_equal(fed[:, 0], np.maximum(raw[:, 0], raw[:, 2])) and np.array_equal(fed[:, 0], fed[:, 2])
     assert np.array_equal(fed[:, 1], raw[:, 1]) and not np.array_equal(raw[:, 0], raw[:, 2])
-    # hold_turn: the car's steering goes through TurnHold (the rover's and baselines' not)
-    calls = []
-    with mock.patch.object(avoid.TurnHold, "steer", lambda self, r, cfg: calls.append(1) or 0.0):
-        run_avoidance_trial("car", nets, seed=0, duration_s=0.1, hold_turn=True)
-        n_car = len(calls)
-        run_avoidance_trial("car", "oracle", seed=0, duration_s=0.1, hold_turn=True)
-    assert n_car >= 5 and len(calls) == n_car
     for bad in (-0.1, float("nan")):
         with pytest.raises(InputError, match="side_margin_m"):
             run_avoidance_trial("car", nets, seed=0, duration_s=0.1, side_margin_m=bad)
