@@ -133,6 +133,16 @@ def test_model_info_round_trips_and_old_files_load_unknown(tmp_path, tiny_vofail
     np.savez(tmp_path / "bad.npz", **arrays)
     with pytest.raises(InputError, match=r"bad\.npz.*unknown keys \['colour'\]"):
         load_cnn(tmp_path / "bad.npz")
+    # a malformed config field (v6's jitters included) is refused, naming the file and the field
+    good = {**header, "info": info.as_dict()}
+    for field, value, why in (("offset_jitter", -5.0, "must be >= 0"), ("offset_jitter", "abc", "expected a number"),
+                              ("gamma_jitter", None, "expected a number"), ("gain_jitter", True, "expected a number"),
+                              ("colour", 1, "unknown config key colour")):
+        arrays["__header__"] = np.frombuffer(json.dumps({**good, "config": {**good["config"], field: value}}).encode(),
+                                             np.uint8)
+        np.savez(tmp_path / "cfg.npz", **arrays)
+        with pytest.raises(InputError, match=rf"cfg\.npz: config .*{why}"):
+            load_cnn(tmp_path / "cfg.npz")
     header["info"] = {**info.as_dict(), "data_summary": {"mean": {"p1": 5.0, "p99": 1.0}}}
     arrays["__header__"] = np.frombuffer(json.dumps(header).encode(), np.uint8)
     np.savez(tmp_path / "bad2.npz", **arrays)

@@ -24,8 +24,8 @@ from typing import Any
 
 import numpy as np
 
-from focalnav.core.config import param, validate
-from focalnav.core.errors import FocalnavError, InputError
+from focalnav.core.config import from_mapping, param, validate
+from focalnav.core.errors import ConfigError, FocalnavError, InputError
 from focalnav.core.imageio import check_npz_headers, write_atomic
 from focalnav.core.progress import ProgressLog
 from focalnav.core.rng import as_generator
@@ -393,7 +393,10 @@ def load_cnn(path: str | Path) -> TrainedCNN:
         if bad:
             raise InputError(f"model file {path}: weight {bad[0]!r} holds NaN, infinite or"
                              " non-numeric values")
-        cfg = CNNConfig(**header["config"])
+        try:  # from_mapping: wrongly typed or unknown fields are refused, not stored
+            cfg = from_mapping(CNNConfig, header["config"])
+        except ConfigError as exc:
+            raise InputError(f"model file {path}: config {exc}") from None
         if len(members) != cfg.members - 1:
             raise InputError(f"model file {path}: the config says {cfg.members} ensemble members, the file holds"
                              f" {1 + len(members)}")
