@@ -182,6 +182,11 @@ def test_augment_batch_scales_each_patch_then_flips_about_half():
     assert 0.8 <= gains.min() and gains.max() <= 1.2 and np.ptp(gains) > 0.35
     assert not np.shares_memory(got, x) and (x >= 0).all()  # the input is left alone
     np.testing.assert_array_equal(augment_batch(x, np.random.default_rng(7), 0.0)[~flips], x[~flips])
+    # with the v6 jitters off (the defaults) the generator is left where v5's two draws leave it, so the
+    # following batches and epochs are v5's too
+    after = np.random.default_rng(7)
+    augment_batch(x, after, 0.2, offset_jitter=0.0, gamma_jitter=0.0)
+    assert after.bit_generator.state == r.bit_generator.state
 
 
 def test_augment_batch_photometric_jitter_matches_a_per_patch_formula():

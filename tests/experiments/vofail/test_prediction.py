@@ -55,6 +55,7 @@ def test_trial_on_synthetic_courses(synthetic, result_rows, tmp_path):
     assert m["majority.test.balanced_accuracy"].value == 0.5
     assert m["cnn.test.balanced_accuracy"].value == pytest.approx(
         np.mean([m["course4.cnn.balanced_accuracy"].value, m["course5.cnn.balanced_accuracy"].value]))
+    assert set(vp.BASELINES) == {"majority", "nearest_neighbour", "texture_logistic"}  # never the oracle
     best = max(m[f"{b}.test.balanced_accuracy"].value for b in vp.BASELINES)
     assert m["cnn.margin_over_best_baseline"].value == pytest.approx(m["cnn.test.balanced_accuracy"].value - best)
     assert "ORACLE" in m["region_oracle.test.balanced_accuracy"].note

@@ -42,6 +42,8 @@ def test_v6_held_out_draw_rule_needs_both_classes_of_both_labels():
     both = np.arange(100) < 50
     assert accepts_test_course_v6(both, np.arange(100) < 90)  # 10 % minority: accepted
     assert not accepts_test_course_v6(both, np.arange(100) < 91)  # 9 %: rejected (v5's course 303: 0 %)
+    # the minority may be either class, on either label
+    assert accepts_test_course_v6(np.arange(100) < 10, both) and not accepts_test_course_v6(np.arange(100) < 9, both)
     assert not accepts_test_course_v6(np.ones(100, bool), both) and not accepts_test_course_v6([], both)
     assert TEST_COURSE_SEEDS_V6 == TEST_CANDIDATES_V6[:4] == (401, 402, 403, 404)  # named in docs/vofail.md
 
