@@ -135,6 +135,12 @@ def test_model_info_round_trips_and_old_files_load_unknown(tmp_path, tiny_vofail
         load_cnn(tmp_path / "bad.npz")
     # a malformed config field (v6's jitters included) is refused, naming the file and the field
     good = {**header, "info": info.as_dict()}
+    for field, value in (("training_courses", [True]), ("image_hw", [240, 0]), ("image_hw", [True, 320])):
+        arrays["__header__"] = np.frombuffer(json.dumps({**good, "info": {**good["info"], field: value}}).encode(),
+                                             np.uint8)
+        np.savez(tmp_path / "info.npz", **arrays)
+        with pytest.raises(InputError, match=rf"info\.npz: model info {field} must be"):
+            load_cnn(tmp_path / "info.npz")
     for field, value, why in (("offset_jitter", -5.0, "must be >= 0"), ("offset_jitter", "abc", "expected a number"),
                               ("gamma_jitter", None, "expected a number"), ("gain_jitter", True, "expected a number"),
                               ("colour", 1, "unknown config key colour")):

@@ -192,10 +192,11 @@ class ModelInfo:
         if unknown:
             raise InputError(f"model info has unknown keys {unknown}")
         hw = d.get("image_hw")
-        if hw is not None and not (isinstance(hw, list) and len(hw) == 2 and all(isinstance(v, int) for v in hw)):
-            raise InputError(f"model info image_hw must be two integers, got {hw!r}")
+        # type(v) is int: JSON true / false are Python ints and are no image size or course seed
+        if hw is not None and not (isinstance(hw, list) and len(hw) == 2 and all(type(v) is int and v > 0 for v in hw)):
+            raise InputError(f"model info image_hw must be two positive integers, got {hw!r}")
         courses = d.get("training_courses", [])
-        if not (isinstance(courses, list) and all(isinstance(v, int) for v in courses)):
+        if not (isinstance(courses, list) and all(type(v) is int for v in courses)):
             raise InputError(f"model info training_courses must be integers, got {courses!r}")
         summary = d.get("data_summary")
         if summary is not None:
