@@ -521,8 +521,11 @@ def _macro_kernel(op, s0, s1, s2, s3, nsrc, news, dst, bank, o1, o2, o3, fpn, ma
     scale, knee, span = np.float32(scale), np.float32(knee), np.float32(span)
     o1, o2, o3 = _U(o1), _U(o2), _U(o3)
     if (flags & _F_NOISE and flags & _F_KNEE and not flags & _F_MASK
-            and ((op == OP_BUS and nsrc > 0) or op == OP_MOV or op == OP_ADD or op == OP_SUB
-                 or op == OP_DIV2 or (op >= OP_MOVX and dst.ctypes.data != news.ctypes.data))):
+            and ((op == OP_BUS and nsrc > 0 and (nb < 0 or dst.ctypes.data != news.ctypes.data))
+                 or op == OP_MOV or op == OP_ADD or op == OP_SUB or op == OP_DIV2
+                 or (op >= OP_MOVX and dst.ctypes.data != news.ctypes.data))):
+        # (a NEWS-neighbour source written into NEWS itself takes the shift below: block by
+        # block, north and west would read rows / columns already written)
         # saturation checked, unmasked: each write one pass of blocks (_fused_bus_knee), a
         # macro's writes in their order (each element-wise: the program's values, aliasing
         # included): bus: dst = -(s0 + ...), its NEWS neighbour (if any) gathered per block;
