@@ -9,7 +9,7 @@ is shared). The three networks are untrained ``layrecnet``s (12 hidden units, ma
 drawn from a fixed seed): a step costs what a trained one costs, and their readings only steer
 the car. Stage times are the trial's own (:class:`~focalnav.systems.proximity.avoid.StageTimes`,
 a few clock reads per step around the render, feature and network calls and around the
-simulated run; the numbers the report shows for ``proximity-avoidance-v5``); "physics and
+simulated run; the numbers the report shows for ``proximity-avoidance-v6``); "physics and
 rest" is the run's CPU time minus those (vehicle dynamics, collision checks, IR sensors,
 controller, bookkeeping, the feature masking before the networks). Only the loop is timed:
 the trial's set-up (scene, the chip's fixed-pattern maps; ~0.2 s at level 3) is not. Until

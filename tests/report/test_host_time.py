@@ -1,4 +1,4 @@
-"""The report's host-time table: proximity-avoidance-v5's per-stage loop times appear in the
+"""The report's host-time table: proximity-avoidance-v6's per-stage loop times appear in the
 experiment's section, one line per stage with the mean and range over trials, and not in the
 paper-vs-ours table."""
 
