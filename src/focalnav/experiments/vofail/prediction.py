@@ -2,9 +2,9 @@
 courses never seen in training (the VO-failure paper's Sec. IV, Table I, Figs. 7-8): the
 ResNeXt-style CNN beside every baseline in one table. Replaces ``vofail-prediction-v5`` (trained
 on courses 1-6 only, validated on 7, 8, 101-103, 201-203, tested on 301-303, of which 303 holds
-one class only; v6 trains on 1-6, 201-203 and 301-303, validates on 7, 8, 101-103, adds a
-photometric jitter -- offset and gamma -- to the CNN's augmentation, and tests on 401-404, drawn
-by a rule fixed beforehand), which replaced ``vofail-prediction-v4`` (the
+one class only; v6 trains on 1-6, 201-203 and 301-303 -- the local label's CNN on 1-6 only --,
+validates on 7, 8, 101-103, adds a photometric jitter -- offset and gamma -- to the paper's
+label CNN's augmentation, and tests on 401-404, drawn by a rule fixed beforehand), which replaced ``vofail-prediction-v4`` (the
 same labels and data; a single CNN early-stopped on the pooled validation courses 7, 8,
 101-103; its test courses 201-203 were looked at, so v5 validates on them too and tests on
 301-303), which replaced ``vofail-prediction-v3`` (v3's labels; test courses 101-103) and
@@ -25,7 +25,7 @@ ROC AUC and the class balance, for
 Labels: ``since-restart`` (the paper's: VO error since the last restart < 1 m; v4/v5 restart at
 1 m and where the VO is lost, see :mod:`focalnav.systems.vofail.courses_v4`; the headline) and
 ``local`` (the VO error over the 5 m driven while the place was 2.5-7.5 m ahead < 0.5 m). With
-``place_split`` (training seed 0 of the full profile) the trial also gives the second, easier
+``place_split`` (v5: training seed 0 of the full profile; off in v6) the trial also gives the second, easier
 number: a within-course split of the training courses by 10 m road blocks (dealt per terrain,
 5 m guard), trained and tested on the same courses.
 
@@ -33,8 +33,8 @@ The figures step writes each seed-0 CNN as ``vofail-prediction-v6-<label>-model.
 ``focalnav vofail predict``.
 
 CNN training: class balance by noisy minority oversampling (the paper), each batch augmented
-(random left-right flip, brightness gain 0.8-1.2: the courses' sun level varies; v6 adds
-a grey offset of +-20 and a gamma 1/1.4..1.4, within-course lighting shift being the suspected
+(random left-right flip, brightness gain 0.8-1.2: the courses' sun level varies; v6 adds, on
+the paper's label only (:data:`LABEL_CHOICES`), a grey offset of +-20 and a gamma 1/1.4..1.4, within-course lighting shift being the suspected
 cross-course gap), cosine
 learning-rate decay, and per network the weights of the epoch (from ``min_epoch`` on) with the
 best validation score kept (early stopping). v5 (chosen on validation courses, see
@@ -417,8 +417,9 @@ EXPERIMENT = register(Experiment(
     title="Predicting VO failure on held-out off-road courses: CNN vs nearest neighbour, texture + logistic, "
           "majority and a region oracle (VO-failure paper Sec. IV, Fig. 7)",
     summary=("Patches of vofail-dataset-v6 (later positions back-projected into earlier images of procedural "
-             "off-road courses) train a small ResNeXt-style CNN on training "
-             "courses 1-6, 201-203 and 301-303 (validation 7, 8, 101-103; early stopping on the mean per-course "
+             "off-road courses) train a small ResNeXt-style CNN (paper's label: on "
+             "courses 1-6, 201-203 and 301-303 with a photometric jitter; local label: on courses 1-6; the "
+             "baselines on all 12) (validation 7, 8, 101-103; early stopping on the mean per-course "
              "balanced accuracy); it is scored on held-out courses 401-404, drawn by a rule fixed before any v6 "
              "run (each holds both classes of both labels), "
              "beside the training majority class, a nearest neighbour on patch pixels, grey histogram + gradient energy logistic regression and a "
@@ -435,7 +436,7 @@ EXPERIMENT = register(Experiment(
         "The CNN is a small ResNeXt-style net (16-channel stem, 2 blocks of cardinality 4) on 16 x 96 grey "
         "patches, trained from scratch (paper: SE-ResNeXt-50 with ImageNet weights) for 5 epochs from lr 2e-3 "
         "(cosine decay; paper lr 1e-4; CPU time) on 4000 patches, batch 64, plain dropout, flip, brightness "
-        "gain, grey offset and gamma augmentation (v6), the epoch (from the second) with the best mean per-course validation balanced accuracy "
+        "gain augmentation (v6, paper's label only: also a grey offset and gamma), the epoch (from the second) with the best mean per-course validation balanced accuracy "
         "kept, p(good) averaged over each patch and its mirror.",
         "Scored by balanced accuracy (mean over the test courses) as the headline, since the classes are "
         "unbalanced; accuracy beside it for the paper's 86 %.",
