@@ -29,13 +29,15 @@ scripted), reported but not compared with the paper.
 
 Each trial runs :func:`focalnav.systems.proximity.avoid.run_avoidance_trial`: the RC car or the
 differential rover starts at (-2.5, 0) in ``proximity-test-room-v2`` with a seeded y / heading
-jitter and drives at the IR-dark container, the state-less reactive controller fed either by
-the three proximity networks (mask 1111), by the true IR sensors (the oracle, which cannot
-see the container), or -- a conventional baseline -- by the optic-flow balance controller on
-the same camera, by no reaction, or by an IR that sees the container. Metrics per mode:
-container_collided (0/1; the paper's 2/30 for the car and 0/30 for the rover as a rate),
-wall_collided, fp_lateral (m) and fp_heading (rad) before the container came within 1 m,
-min/max/mean speed in the measured zone x in (-1, 1) m.
+jitter and drives at the IR-dark container, the reactive controller (state-less but for v6's
+car turn hold) fed either by the three proximity networks (mask 1111), by the true IR sensors
+(the oracle, which cannot see the container), or -- a conventional baseline -- by the
+optic-flow balance controller on the same camera, by no reaction, or by an IR that sees the
+container. Metrics per mode: container_collided (0/1; the paper's 2/30 for the car and 0/30
+for the rover as a rate), wall_collided, box_collided (v6; one of test room v2's two boxes: a
+run stops at its first collision, so at most one of the three is 1), fp_lateral (m) and
+fp_heading (rad) before the container came within 1 m, min/max/mean speed in the measured
+zone x in (-1, 1) m.
 
 Free roaming (paper IV-C): the vehicles also roam ``proximity-free-roam-v1`` (boxes, chairs with
 thin legs, low steps) with the networks in the loop until the first collision or the end of
@@ -496,7 +498,7 @@ def _trials_v5(profile: str) -> Sequence[Trial]:
     return _trials(profile, PROFILES_V5)
 
 
-#: v5 is no longer registered (replaced by v6: new held-out seeds, the car's side-tie margin);
+#: v5 is no longer registered (replaced by v6: new held-out seeds, the car's turn hold);
 #: kept as an object so its trials can still be run by hand.
 EXPERIMENT_V5 = Experiment(
     id="proximity-avoidance-v5",
