@@ -411,14 +411,16 @@ def test_fused_macros_in_place_bit_identical(amplitude: float, batch: int | None
 
 @pytest.mark.parametrize("batch", [None, 2])
 def test_fused_knee_macros_bit_identical_with_loose_bounds(batch: int | None) -> None:
-    """mov/add/sub/div2/movx/bus with saturation checked on every write (bounds forced loose, as
-    after captures: div2 and mov then take the block-wise knee pass too, with their own
-    draws), aliased operands included, as the one-write-at-a-time program."""
+    """mov/add/sub/div2/movx/bus (1-4 sources) with saturation checked on every write (bounds
+    forced loose, as after captures: div2 and mov then take the block-wise knee pass too, with
+    their own draws), aliased operands included, as the one-write-at-a-time program."""
     fused, ref = _noisy_twins(3, batch, 125.0)
     steps = [("div2", "A", "B"), ("mov", "C", "A"), ("add", "D", "D", "B"), ("sub", "E", "C", "E"),
              ("div2", "F", "F"), ("mov", "NEWS", "D"), ("add", "B", "NEWS", "A"),
              ("sub", "A", "A", "A"), ("bus", "C", "XE", "B"), ("movx", "B", "C", "east"),
-             ("movx", "A", "A", "north"), ("movx", "F", "B", "west"), ("movx", "E", "D", "south")]
+             ("movx", "A", "A", "north"), ("movx", "F", "B", "west"), ("movx", "E", "D", "south"),
+             ("bus", "D", "A", "B", "C"), ("bus", "E", "E", "A", "XW", "C"),
+             ("bus", "F", "A", "B", "C", "D"), ("bus", "A", "B", "A", "C", "XN")]
     for name, *args in steps:
         for ppa in (fused, ref):
             for r in ppa._bound:
