@@ -438,14 +438,15 @@ def test_macro_write_neighbour_into_news_reads_news_before_writing(direction: in
     written going north or west): as the masked path (shift first) bit for bit and as numpy's
     shift + noisy_write."""
     rng = np.random.default_rng(3)
-    shape = (6, 70)  # not a multiple of the 64-PE blocks
+    shape = (1, 6, 70)  # (B, H, W) as the chip's planes (no other numba specialisation); W
+    # not a multiple of the 64-PE blocks
     news0 = rng.uniform(-200, 200, shape).astype(np.float32)
     b = rng.uniform(-200, 200, shape).astype(np.float32)
     bank = rng.standard_normal(1000).astype(np.float32)
     fpn = (0.05 * rng.standard_normal(shape)).astype(np.float32)
     scratch = tuple(np.empty(shape, np.float32) for _ in range(3))
     out = []
-    for mask in (None, np.ones(shape, np.uint8)):
+    for mask in (None, np.ones(shape[1:], np.uint8)):
         news = news0.copy()
         noise.macro_write(noise.OP_BUS, [news, b], news, news, bank=bank, offsets=[5], fpn=fpn,
                           mask=mask, scratch=scratch, scale=0.97, saturation=(128.0, 256.0),
@@ -453,8 +454,8 @@ def test_macro_write_neighbour_into_news_reads_news_before_writing(direction: in
         out.append(news)
     np.testing.assert_array_equal(out[0], out[1])
     dy, dx = ((-1, 0), (0, 1), (1, 0), (0, -1))[direction]  # north: row - 1, east: col + 1
-    padded = np.pad(news0, 1)  # boundary 0 beyond the edge
-    shifted = padded[1 + dy:1 + dy + shape[0], 1 + dx:1 + dx + shape[1]]
+    padded = np.pad(news0[0], 1)  # boundary 0 beyond the edge
+    shifted = padded[1 + dy:1 + dy + shape[1], 1 + dx:1 + dx + shape[2]][None]
     ref = -(shifted + b)
     noisy_write(ref, noise=bank[5:5 + ref.size].reshape(shape), fpn=fpn, scale=0.97,
                 saturation=(128.0, 256.0))
