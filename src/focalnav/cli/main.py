@@ -102,7 +102,7 @@ def _build_parser() -> argparse.ArgumentParser:
                                      " report.html into a new run folder.")
     prof = rep.add_mutually_exclusive_group()
     prof.add_argument("--quick", dest="profile", action="store_const", const="quick",
-                      help="laptop scale, a smoke test (default): every experiment took 7 min 45 s"
+                      help="laptop scale, a smoke test (default): every experiment took 5 min 0 s"
                            " in one worker on an idle 2-core machine (longer when it is busy)")
     prof.add_argument("--full", dest="profile", action="store_const", const="full",
                       help="the results' scale: the paper's where it fits one machine, otherwise"
