@@ -16,7 +16,8 @@ pairs, then times, per frame and in the same run:
 - stereo IPM with the true calibration (two ``warpPerspective`` + NProd);
 - v-disparity with OpenCV StereoSGBM (3-way) and with StereoBM (disparity, road line, flags);
 
-and prints each time with its ratio to the baseline. The one-off table build is printed
+and prints each time with its ratio to the baseline and a verdict on issue 20's target for the
+disparity-check variant (match-lr <= 5 ms per frame). The one-off table build is printed
 too. Timings are the best of several repeats (machines are shared); OpenCV runs on one
 thread.
 
@@ -219,6 +220,9 @@ def main(argv: list[str] | None = None) -> int:
           f" pixel) {lut_s * 1e3:.0f} ms = {lut_s / base:.0f} NN-LUT frames")
     print(f"  at 15 fps (the rig's rate) a frame has 66.7 ms: NN-LUT uses {100 * base / (1 / 15):.1f} %,"
           f" match-lr {100 * rows[3][1] / (1 / 15):.1f} %, SGBM v-disparity {100 * rows[7][1] / (1 / 15):.0f} %")
+    lr_ms = rows[3][1] * 1e3
+    print(f"  target (issue 20): the disparity-check variant (match-lr, frames with obstacles) <= 5 ms per"
+          f" 640 x 480 frame: {lr_ms:.2f} ms -> {'met' if lr_ms <= 5.0 else 'NOT met'}")
     return 0
 
 
