@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from focalnav.core.errors import InputError
 from focalnav.ppa import PPA, ChipConfig, ErrorModel, noise
 from focalnav.ppa.noise import NoiseBank, noisy_write, soft_saturate
 
@@ -460,6 +461,19 @@ def test_macro_write_neighbour_into_news_reads_news_before_writing(direction: in
     noisy_write(ref, noise=bank[5:5 + ref.size].reshape(shape), fpn=fpn, scale=0.97,
                 saturation=(128.0, 256.0))
     np.testing.assert_allclose(out[0], ref, rtol=0, atol=1e-3)
+
+
+@pytest.mark.parametrize(("op", "neighbour", "what"), [
+    (noise.OP_MOV, (0, 1), "bus"), (noise.OP_BUS, (2, 1), "slot"), (noise.OP_BUS, (0, 4), "direction")])
+def test_macro_write_refuses_a_neighbour_it_would_not_read(op: int, neighbour: tuple, what: str) -> None:
+    """neighbour= only for the bus, with a slot among its sources and a direction 0..3 (another
+    macro ignored it on the block-wise path and shifted on the other)."""
+    shape = (1, 4, 8)
+    a, b = (np.zeros(shape, np.float32) for _ in range(2))
+    scratch = tuple(np.empty(shape, np.float32) for _ in range(3))
+    with pytest.raises(InputError, match=what):
+        noise.macro_write(op, [a, b], a, b, bank=None, offsets=[0], fpn=None, mask=None, scratch=scratch,
+                          neighbour=neighbour)
 
 
 def _apply_macro(ppa: PPA, op: int, a: str, b: str, c: str, src: str, d: str, value: int) -> None:

@@ -58,7 +58,7 @@ import numba
 import numpy as np
 
 from focalnav.core.config import param, validate
-from focalnav.core.errors import ConfigError
+from focalnav.core.errors import ConfigError, InputError
 
 
 @dataclass(frozen=True)
@@ -656,6 +656,15 @@ def macro_write(op: int, sources: Sequence[np.ndarray], news: np.ndarray, dst: n
         ``-boundary`` beyond the edge), shifted inside the compiled call (the plane passed
         in ``sources[slot]`` is not read)
     """
+    if neighbour is not None:
+        # only a bus reads a neighbour in the compiled call; another macro would ignore it on
+        # one path and shift on the other
+        if op != OP_BUS:
+            raise InputError(f"macro_write: neighbour= is for the bus (op {OP_BUS}) only, got op {op}")
+        slot, d = neighbour
+        if not (0 <= slot < len(sources) and 0 <= d < 4):
+            raise InputError(f"macro_write: neighbour (slot, direction) must have slot in 0..{len(sources) - 1}"
+                             f" and direction in 0..3, got {neighbour}")
     flags = 0
     if bank is None:
         bank = _NO_BANK
