@@ -453,12 +453,8 @@ class PPA:
         boundary value and the plane's height and width."""
         e = self.error
         tb = self._transfer_bank
-        flags = 0 if tb is None else noise._F_NOISE
         scale = 1.0 - e.transfer_loss
-        if scale != 1.0:
-            flags |= noise._F_SCALE
-        if self._fpn is not None:
-            flags |= noise._F_FPN
+        flags = noise.error_flags(tb is not None, scale, self._fpn is not None)
         scratch = self._kernel_scratch
         if scratch is None:  # the kernel's temporaries, free again when it returns
             scratch = self._kernel_scratch = tuple(np.empty(self._shape, np.float32)

@@ -630,6 +630,13 @@ def _noisy_write_flat(value, noise, fpn, flags, scale, knee, span, scratch):
                    (flags & _F_FPN) != 0 and (flags & _F_KNEE) != 0, over)
 
 
+def error_flags(noisy: bool, scale: float, fixed_pattern: bool) -> int:
+    """The compiled macro kernel's flags of an error model: transfer draws (``noisy``), a loss
+    (``scale`` != 1) and a fixed pattern -- shared by :func:`macro_write` and the chip's
+    per-chip kernel constants (:meth:`~focalnav.ppa.chip.PPA._kernel_constants`)."""
+    return (_F_NOISE if noisy else 0) | (_F_SCALE if scale != 1.0 else 0) | (_F_FPN if fixed_pattern else 0)
+
+
 def macro_write(op: int, sources: Sequence[np.ndarray], news: np.ndarray, dst: np.ndarray, *,
                 bank: np.ndarray | None, offsets: Sequence[int], fpn: np.ndarray | None,
                 mask: np.ndarray | None, scratch: tuple[np.ndarray, np.ndarray, np.ndarray],
@@ -665,21 +672,15 @@ def macro_write(op: int, sources: Sequence[np.ndarray], news: np.ndarray, dst: n
         if not (0 <= slot < len(sources) and 0 <= d < 4):
             raise InputError(f"macro_write: neighbour (slot, direction) must have slot in 0..{len(sources) - 1}"
                              f" and direction in 0..3, got {neighbour}")
-    flags = 0
+    flags = error_flags(bank is not None, scale, fpn is not None)
     if bank is None:
         bank = _NO_BANK
-    else:
-        flags |= _F_NOISE
-    if scale != 1.0:
-        flags |= _F_SCALE
     knee = limit = 1.0
     if saturation is not None:
         flags |= _F_KNEE
         knee, limit = saturation
     if fpn is None:
         fpn = dst
-    else:
-        flags |= _F_FPN
     if mask is None:
         mask = _NO_MASK
     else:
