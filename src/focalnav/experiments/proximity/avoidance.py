@@ -340,7 +340,7 @@ def _run_trial(trial: Trial) -> list[Metric]:
                paper=PAPER[a.vehicle]["container_collided"], note=what, better="lower"),
         Metric(f"{prefix}wall_collided", float(a.wall_collided), "", note=f"{a.vehicle}, {a.mode}: 1 = hit a wall"),
         # test room v2 has two boxes beside the walls: a run can end on one after the container
-        Metric(f"{prefix}box_collided", float(a.collided and a.collision_kind == "box"), "",
+        Metric(f"{prefix}box_collided", float(a.box_collided), "",
                note=f"{a.vehicle}, {a.mode}: 1 = hit one of the room's boxes"),
         Metric(f"{prefix}fp_lateral", lateral, "m", note=f"{a.vehicle}, {a.mode}: largest distance from the start line {before}"),
         Metric(f"{prefix}fp_heading", turn, "rad", note=f"{a.vehicle}, {a.mode}: largest heading change {before}"),

@@ -206,6 +206,10 @@ class AvoidanceTrial:
     def wall_collided(self) -> bool:
         return self.collided and self.collision_kind == "wall"
 
+    @property
+    def box_collided(self) -> bool:
+        return self.collided and self.collision_kind == "box"
+
 
 def container_distance(trajectory: np.ndarray, scene) -> np.ndarray:
     """Distance (m) in the ground plane from each (x, y) of ``trajectory`` (T, >= 2) to the
