@@ -103,7 +103,13 @@ from focalnav.systems.stereo.detector import calibrate_pairs
 from focalnav.systems.stereo.files import DEFAULT_CONFIG
 from focalnav.systems.stereo.fused import HALF_VDISP
 from focalnav.systems.stereo.plane_cue import PLANE_CUE, PLANE_FILL
-from focalnav.systems.stereo.sim import SequenceRun, road_sequence, run_on_sequence, score_regions
+from focalnav.systems.stereo.sim import (
+    OBSTACLE_ID,
+    SequenceRun,
+    road_sequence,
+    run_on_sequence,
+    score_regions,
+)
 from focalnav.world.road import KINDS, LAST_OBSTACLE_S, road_obstacles
 
 SCENARIO = "stereo-road-v2"
@@ -250,9 +256,9 @@ def obstacle_kinds(seed: int, obstacle_id: np.ndarray) -> np.ndarray:
     events = road_obstacles(seed)
     ids = np.asarray(obstacle_id, np.int64)
     out = np.full(ids.shape, "", dtype=object)
-    out[(ids >= 10) & (ids < 500)] = "roadside"
-    for k, ev in enumerate(events):
-        out[ids == 500 + k] = ev.kind
+    out[ids >= OBSTACLE_ID] = "roadside"  # every obstacle id that is not one of the road's events
+    for ev in events:
+        out[ids == ev.object_id] = ev.kind
     return out
 
 
